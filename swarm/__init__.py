@@ -1,0 +1,15 @@
+"""The paper's math, pure numpy/numba, no I/O.
+
+Modules:
+    params     -- frozen parameter sets for law (41) and the Olfati-Saber baseline
+    kernels    -- sigma-norm, bump, w1, potentials and their gradients (elementwise)
+    structure  -- structure matrix Xi, checkerboard blocks, slot offsets, topology (42)
+    ltm        -- light transmission model (reference numpy implementation)
+    neighbors  -- cell-list (spatial hash) neighbour search, O(N) per step
+    law        -- control law (41) as a compiled kernel over an observation set
+    olfati     -- Olfati-Saber Algorithm 3 baseline kernel
+    energy     -- energy terms of (51)
+    metrics    -- Table I indicators
+"""
+
+__all__: list[str] = []

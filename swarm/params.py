@@ -1,0 +1,235 @@
+"""Parameter sets for the proposed law (41) and the Olfati-Saber baseline.
+
+All lengths are metres, times seconds, angles radians. Values and their status
+(PAPER / PROPOSAL / GUESS) follow ``algorithm.md`` Parts 2.9 and 6; every flag the
+spec names is a field here so that a mission file can select it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "W1_MODES",
+    "LTM_MODES",
+    "LTM_FRAMES",
+    "NEIGHBOUR_SETS",
+    "LawParams",
+    "OlfatiParams",
+    "sigma_norm_scalar",
+    "params_from_mapping",
+]
+
+W1_MODES = ("hybrid", "plus", "literal")
+LTM_MODES = ("binary", "continuous")
+LTM_FRAMES = ("centred", "literal")
+NEIGHBOUR_SETS = ("all", "edges")
+D_MODES = ("pair", "single")
+
+
+def sigma_norm_scalar(z: float, eps: float) -> float:
+    """Sigma-norm of a Euclidean length ``z`` (m): (sqrt(1 + eps z^2) - 1) / eps."""
+    return (math.sqrt(1.0 + eps * z * z) - 1.0) / eps
+
+
+@dataclass(frozen=True, kw_only=True)
+class LawParams:
+    """Parameters of the proposed control law (41) with the LTM (``algorithm.md`` 2.4-2.7, 6).
+
+    Defaults are the "best combination" of ``algorithm.md`` Part 6 item 2 plus the
+    fixes documented in ``docs/reproducing-the-paper.md``; set the flags back to reproduce
+    the literal law.
+    """
+
+    eps: float = 0.1
+    """Sigma-norm parameter epsilon (GUESS, Olfati-Saber)."""
+    eta: float = 0.2
+    """Bump function parameter of rho_eta in psi_alpha (GUESS)."""
+    r_alpha: float = 10.0
+    """Neighbour interaction radius, Euclidean metres (PAPER, interpreted)."""
+    r_o: float = 1.2
+    """Obstacle-set radius, Euclidean metres (PAPER, interpreted)."""
+    d_mode: str = "pair"
+    """"pair": d_ij = slot distance ||o_i - o_j||; "single": d = d_single for all pairs."""
+    d_single: float = 1.5
+    """Desired distance (m) used when d_mode == "single"."""
+    w1_mode: str = "hybrid"
+    """"hybrid" (literal barrier below d, bounded attraction above), "plus" (sigma_1), "literal"."""
+    kappa: float = 0.05
+    """Clamp of the literal w1 denominator."""
+    neighbour_set: str = "all"
+    """"all": potential over all group members; "edges": only the (42) edges."""
+    tau1: float = 0.4
+    """C1 = 1 + tau1 P (PAPER c0)."""
+    tau2: float = 0.25
+    """C2 = 1 + tau2 / P (PAPER c1)."""
+    delta_m: float = 0.4
+    """Distance-factor exponent for middle UAVs (PAPER delta_C)."""
+    delta_b: float = 0.8
+    """Distance-factor exponent for boundary UAVs (PAPER delta_B)."""
+    r_ltm: float = 2.5
+    """LTM detection radius (m) (GUESS)."""
+    r_uav: float = 0.2
+    """UAV body radius (m) used as LTM occluder size (GUESS)."""
+    p_min: float = 0.05
+    """Floor of P in C2 = 1 + tau2 / max(P, P_min)."""
+    ltm_mode: str = "binary"
+    """Per-sector transmission: "binary" or "continuous"."""
+    ltm_frame: str = "centred"
+    """"centred": heading at the middle of the FOV [-5pi/6, 5pi/6]; "literal": FOV [-pi/3, 4pi/3] from heading."""
+    lambda_normalised: bool = False
+    """Use lambda = exp(-delta (R_LTM - D)) instead of exp(delta D) (tau1, tau2 rescaled to match)."""
+    c4: float = 1.0
+    """Velocity damping toward p^r (1/s) (GUESS)."""
+    u_r_max: float = 0.5
+    """Cap on the structure force magnitude (m/s^2); math.inf is the literal law (Part 6)."""
+    consensus_sign: int = 1
+    """+1: sum a (p_j - p_i) (corrected); -1: the printed anti-consensus sign."""
+    all_aircraft_obstacles: bool = True
+    """(i) every aircraft closer than r_o is in the obstacle set, group-mates included."""
+    lookahead_tau: float = 1.5
+    """(ii) obstacle terms evaluated at q + tau p when that is closer (s); 0 disables."""
+    k_app: float = 5.0
+    """(iii) approach damping gain (1/s) on closing speed to obstacle-set members; 0 disables."""
+    body_margin_uav: float = 0.0
+    """Distance (m) subtracted from aircraft-aircraft distances in the obstacle term (body size)."""
+    body_margin_obstacle: float = 0.0
+    """Distance (m) subtracted from aircraft-obstacle surface distances in the obstacle term."""
+    s_floor: float = 1e-3
+    """Floor of the obstacle-term sigma distance, avoids division by zero at contact."""
+
+    def __post_init__(self) -> None:
+        _check_choice("w1_mode", self.w1_mode, W1_MODES)
+        _check_choice("ltm_mode", self.ltm_mode, LTM_MODES)
+        _check_choice("ltm_frame", self.ltm_frame, LTM_FRAMES)
+        _check_choice("neighbour_set", self.neighbour_set, NEIGHBOUR_SETS)
+        _check_choice("d_mode", self.d_mode, D_MODES)
+        for name in ("eps", "eta", "r_alpha", "r_o", "r_ltm", "p_min", "d_single", "kappa", "s_floor"):
+            _check_positive(name, getattr(self, name))
+        for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav",
+                     "body_margin_uav", "body_margin_obstacle"):
+            _check_nonnegative(name, getattr(self, name))
+        if self.eta >= 1.0:
+            raise ValueError(f"eta must be in (0, 1), got {self.eta}")
+        if self.consensus_sign not in (1, -1):
+            raise ValueError(f"consensus_sign must be +1 or -1, got {self.consensus_sign}")
+
+    @property
+    def r_alpha_s(self) -> float:
+        """Sigma-norm of r_alpha."""
+        return sigma_norm_scalar(self.r_alpha, self.eps)
+
+    @property
+    def r_o_s(self) -> float:
+        """Sigma-norm of r_o."""
+        return sigma_norm_scalar(self.r_o, self.eps)
+
+    def search_radius(self, v_max: float) -> float:
+        """Radius (m) within which other aircraft can influence this law in one step.
+
+        Covers the LTM radius and the obstacle set including the look-ahead
+        (relative speed at most 2 v_max over lookahead_tau) and body margins.
+        """
+        obs = self.r_o + self.body_margin_uav + 2.0 * v_max * self.lookahead_tau
+        return max(self.r_ltm, obs)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OlfatiParams:
+    """Olfati-Saber (2006) Algorithm 3 on the same airframe (``algorithm.md`` 1.1, 1.4, 6.4)."""
+
+    eps: float = 0.1
+    """Sigma-norm parameter."""
+    a: float = 5.0
+    """Action-function parameter a (0 < a <= b)."""
+    b: float = 5.0
+    """Action-function parameter b."""
+    h_alpha: float = 0.2
+    """Bump parameter of alpha-agent interactions."""
+    h_beta: float = 0.9
+    """Bump parameter of beta-agent (obstacle) interactions."""
+    d: float = 1.5
+    """Lattice distance (m) = slot spacing."""
+    r: float = 1.8
+    """Interaction range (m) = 1.2 d."""
+    d_beta: float = 1.0
+    """Obstacle distance d' (m) = r' / 1.2."""
+    r_beta: float = 1.2
+    """Obstacle range r' (m) = r_o."""
+    c1_alpha: float = 30.0
+    """Gradient gain of alpha interactions (swept, Part 6 item 4)."""
+    c2_alpha: float | None = None
+    """Consensus gain (None: 2 sqrt(c1_alpha))."""
+    c1_beta: float = 300.0
+    """Gradient gain of beta interactions."""
+    c2_beta: float | None = None
+    """Velocity gain of beta interactions (None: 2 sqrt(c1_beta))."""
+    c1_gamma: float = 1.2
+    """Navigation position gain."""
+    c2_gamma: float | None = None
+    """Navigation velocity gain (None: 2 sqrt(c1_gamma))."""
+    gamma_bounded: bool = True
+    """Use sigma_1 in the gamma position term (TUHH, tjards)."""
+
+    def __post_init__(self) -> None:
+        for name in ("eps", "a", "b", "d", "r", "d_beta", "r_beta"):
+            _check_positive(name, getattr(self, name))
+        if self.a > self.b:
+            raise ValueError(f"need 0 < a <= b, got a={self.a}, b={self.b}")
+        for name in ("h_alpha", "h_beta"):
+            v = getattr(self, name)
+            if not 0.0 < v < 1.0:
+                raise ValueError(f"{name} must be in (0, 1), got {v}")
+
+    def gain(self, name: str) -> float:
+        """Return gain ``name`` with the c2 = 2 sqrt(c1) convention applied to None values."""
+        value = getattr(self, name)
+        if value is not None:
+            return float(value)
+        c1 = getattr(self, name.replace("c2_", "c1_"))
+        return 2.0 * math.sqrt(c1)
+
+
+def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+
+
+def _check_nonnegative(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and not math.isnan(value) and value >= 0):
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+
+
+def params_from_mapping(cls: type[Any], data: dict[str, Any], where: str) -> Any:
+    """Build a frozen params dataclass from a mapping, rejecting unknown keys.
+
+    Args:
+        cls: LawParams or OlfatiParams (any keyword-only dataclass).
+        data: key/value pairs, e.g. from a mission file.
+        where: dotted location used in error messages ("law", "baseline").
+
+    Raises:
+        ValueError: naming ``where.key`` for an unknown key or an invalid value.
+    """
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in names:
+            raise ValueError(f"{where}.{key}: unknown parameter (known: {', '.join(sorted(names))})")
+    values = dict(data)
+    for key, val in values.items():
+        if isinstance(val, str) and val.lower() in ("inf", "infinity"):
+            values[key] = math.inf
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from exc
+
+
