@@ -1,0 +1,338 @@
+"""Vectorised MAVLink 2 batch encoder and decoder (numpy), for one message type at a time.
+
+Theory of operation
+-------------------
+The simulator emits the same few telemetry messages for thousands of aircraft every tick.  pymavlink
+costs ~12 µs to encode one message; here we build all N frames of one message type at once:
+
+1. *Payload.*  A packed little-endian numpy structured array with pymavlink's wire layout (see
+   :mod:`protocol._layout`) is filled column by column from the field arrays (shape [N], or [N, k] for
+   ``type[k]`` arrays, ``S<k>`` for ``char[k]``) and viewed as a ``uint8`` matrix [N, L].
+2. *Truncation.*  MAVLink 2 drops trailing zero bytes of the payload, keeping at least one byte (exactly
+   what pymavlink's ``_pack`` does); the per-row payload length is found with one ``argmax``.
+3. *Header.*  Columns of a [N, 12 + L] frame matrix: 0xFD, len, incompat 0, compat 0, seq, sysid,
+   compid, msgid (3 bytes LE).
+4. *CRC.*  CRC-16/MCRF4XX (x25) with a 256-entry table, advanced for all N rows at once column by
+   column: header bytes 1..9, payload bytes while ``j < len``, then the CRC_EXTRA byte at ``j == len``
+   (a ``np.where`` keeps rows that are already finished).
+5. *Pack.*  The CRC goes to columns ``10+len`` and ``11+len`` of each row; a boolean mask over the
+   matrix gathers the variable-length rows into one ``bytes`` buffer, with offsets from a cumsum.
+
+The output is byte-identical to pymavlink (property-tested in ``tests/protocol``).  Unsigned frames
+only: signed telemetry goes through :class:`protocol.codec.Encoder`.
+
+:class:`BatchDecoder` is the inverse for many frames of one type: frames are gathered into a zero-padded
+matrix, header/length/CRC are checked vectorised (bad frames are flagged in ``valid``, never raised, in
+the jax-md "errors are data" style) and the payload matrix is viewed as the structured dtype.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._layout import MessageLayout, build_layout, x25_table
+from .errors import EncodeError, InvalidArgumentError
+
+__all__ = ["BatchEncoder", "BatchDecoder", "EncodedBatch", "DecodedBatch", "x25_crc_rows"]
+
+
+@dataclass(frozen=True)
+class EncodedBatch:
+    """N encoded frames stored back to back.
+
+    Attributes:
+        buffer: all frames concatenated (ready to send as one stream, or sliced per datagram).
+        offsets: int64 array [N + 1]; frame ``i`` is ``buffer[offsets[i]:offsets[i + 1]]``.
+    """
+
+    buffer: bytes
+    offsets: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    def __getitem__(self, i: int) -> bytes:
+        return self.buffer[int(self.offsets[i]) : int(self.offsets[i + 1])]
+
+    def packets(self) -> list[bytes]:
+        """Return the frames as a list of ``bytes`` (one per aircraft)."""
+        b = self.buffer
+        o = self.offsets.tolist()
+        return [b[o[i] : o[i + 1]] for i in range(len(o) - 1)]
+
+
+@dataclass(frozen=True)
+class DecodedBatch:
+    """Field arrays decoded from N frames of one message type.
+
+    Attributes:
+        fields: field name -> array [N] (or [N, k] for arrays; ``S<k>`` bytes for char arrays, numpy
+            strips trailing NULs on element access).  Values of invalid rows are unspecified.
+        sysid: uint8 [N] source system ids.
+        compid: uint8 [N] source component ids.
+        seq: uint8 [N] sequence numbers.
+        valid: bool [N]; False if the frame is not an unsigned MAVLink 2 frame of this type with a
+            consistent length and a correct CRC.
+    """
+
+    fields: dict[str, np.ndarray]
+    sysid: np.ndarray
+    compid: np.ndarray
+    seq: np.ndarray
+    valid: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.valid)
+
+
+def x25_crc_rows(
+    table: np.ndarray, rows: np.ndarray, lengths: np.ndarray, extra: int, start: int = 0
+) -> np.ndarray:
+    """CRC-16/MCRF4XX of each row's first ``lengths[r]`` bytes (from column ``start``) then ``extra``.
+
+    Args:
+        table: the 256-entry table from :func:`protocol._layout.x25_table`.
+        rows: uint8 matrix [N, W].
+        lengths: int array [N]; bytes of each row to include (``start + lengths <= W``).
+        extra: one final byte appended to every row (the message's CRC_EXTRA).
+        start: first column to include.
+
+    Returns:
+        uint16 array [N] of CRCs.
+    """
+    n = rows.shape[0]
+    crc = np.full(n, 0xFFFF, dtype=np.uint16)
+    if n == 0:
+        return crc
+    lengths = np.asarray(lengths)
+    lmin = int(lengths.min())
+    lmax = int(lengths.max())
+    extra_col = np.full(n, extra, dtype=np.uint8)
+    # Columns every row includes: no masking needed.
+    for j in range(lmin):
+        crc = (crc >> 8) ^ table[(crc ^ rows[:, start + j]) & 0xFF]
+    for j in range(lmin, lmax + 1):
+        if j < rows.shape[1] - start:
+            byte = np.where(j < lengths, rows[:, start + j], extra_col)
+        else:
+            byte = extra_col
+        new = (crc >> 8) ^ table[(crc ^ byte) & 0xFF]
+        crc = np.where(j <= lengths, new, crc)
+    return crc
+
+
+def _as_column(layout: MessageLayout, name: str, code: str, alen: int, value: Any, n: int) -> np.ndarray:
+    """Convert and range-check one field's values for ``n`` rows."""
+    target = layout.dtype.fields[name][0]  # type: ignore[index]
+    if code == "c":
+        width = max(alen, 1)
+        if isinstance(value, str | bytes):
+            value = [value] * n
+        items = []
+        for k, v in enumerate(value if not isinstance(value, np.ndarray) else value.tolist()):
+            b = v.encode("ascii") if isinstance(v, str) else bytes(v)
+            if len(b) > width:
+                raise EncodeError(layout.name, name, f"row {k}: {b!r} longer than char[{width}]")
+            items.append(b)
+        arr = np.array(items, dtype=f"S{width}")
+        if arr.shape != (n,):
+            raise EncodeError(layout.name, name, f"expected {n} strings, got shape {arr.shape}")
+        return arr
+    a = np.asarray(value)
+    shape = (n, alen) if alen else (n,)
+    try:
+        a = np.broadcast_to(a, shape)
+    except ValueError:
+        raise EncodeError(layout.name, name, f"shape {a.shape} does not broadcast to {shape}") from None
+    base = target.base if alen else target
+    if code in "fd":
+        if a.dtype.kind not in "fiub":
+            raise EncodeError(layout.name, name, f"dtype {a.dtype} is not numeric")
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = a.astype(base)
+        bad = np.isinf(out) & np.isfinite(a.astype(np.float64))
+        if bad.any():
+            k = np.argwhere(bad)[0]
+            raise EncodeError(layout.name, name, f"value {a[tuple(k)]!r} at {tuple(int(x) for x in k)} "
+                                                 f"overflows {base}")
+        return out
+    info = np.iinfo(base)
+    if a.dtype.kind == "f":
+        if not np.all(np.isfinite(a)) or np.any(a != np.floor(a)):
+            k = np.argwhere(~np.isfinite(a) | (a != np.floor(a)))[0]
+            raise EncodeError(layout.name, name, f"non-integral value {a[tuple(k)]!r} for {base}")
+    elif a.dtype.kind not in "iub":
+        raise EncodeError(layout.name, name, f"dtype {a.dtype} is not an integer type")
+    if a.size:
+        lo, hi = a.min(), a.max()
+        if lo < info.min or hi > info.max:
+            bad_v = lo if lo < info.min else hi
+            raise EncodeError(layout.name, name, f"value {bad_v} out of range [{info.min}, {info.max}] "
+                                                 f"for {base}")
+    return a.astype(base)
+
+
+def _ids(name: str, value: Any, n: int) -> np.ndarray:
+    a = np.broadcast_to(np.asarray(value), (n,))
+    if a.dtype.kind not in "iu":
+        raise InvalidArgumentError(f"{name} must be integers, got dtype {a.dtype}")
+    if a.size and (a.min() < 0 or a.max() > 255):
+        raise InvalidArgumentError(f"{name} must be 0..255, got range [{a.min()}, {a.max()}]")
+    return a.astype(np.uint8)
+
+
+class BatchEncoder:
+    """Encode N unsigned MAVLink 2 frames of one message type from field arrays.
+
+    Args:
+        message: message name (``"GLOBAL_POSITION_INT"``), id or pymavlink class.
+
+    Raises:
+        InvalidArgumentError: if the message is unknown.
+    """
+
+    def __init__(self, message: str | int | type) -> None:
+        self.layout = build_layout(message)
+        self._table = x25_table()
+
+    def encode(
+        self, fields: Mapping[str, Any], *, sysid: Any, compid: Any, seq: Any, n: int | None = None
+    ) -> EncodedBatch:
+        """Encode one frame per row.
+
+        Args:
+            fields: field name -> array-like [N] ([N, k] for ``type[k]``, list of str/bytes for
+                ``char[k]``) or scalar (broadcast).  Fields with a default in pymavlink's ``<name>_encode``
+                (extensions, HEARTBEAT ``mavlink_version``) may be omitted.  Units are MAVLink's.
+            sysid: source system id per row (array [N] or scalar), 0..255.
+            compid: source component id per row, 0..255.
+            seq: sequence number per row, 0..255 (the caller owns the per-aircraft counters).
+            n: number of rows; inferred from the longest array argument when omitted.
+
+        Returns:
+            The :class:`EncodedBatch`.
+
+        Raises:
+            EncodeError: missing/unknown field, value out of range, non-integral value for an int field.
+            InvalidArgumentError: bad sysid/compid/seq.
+        """
+        lay = self.layout
+        unknown = set(fields) - set(lay.wire_fields)
+        if unknown:
+            raise EncodeError(lay.name, sorted(unknown)[0], f"unknown field(s) {sorted(unknown)}")
+        if n is None:
+            n = 1
+            for v in (sysid, compid, seq, *fields.values()):
+                if isinstance(v, str | bytes):
+                    continue
+                shape = np.shape(v)
+                if shape:
+                    n = max(n, shape[0])
+        rec = np.zeros(n, dtype=lay.dtype)
+        for name, code, alen in zip(lay.wire_fields, lay.wire_codes, lay.array_lengths, strict=True):
+            if name in fields:
+                value = fields[name]
+            elif name in lay.defaults:
+                value = lay.defaults[name]
+            else:
+                raise EncodeError(lay.name, name, "missing field (no default)")
+            rec[name] = _as_column(lay, name, code, alen, value, n)
+        L = lay.payload_len
+        payload = rec.view(np.uint8).reshape(n, L)
+        nz = payload != 0
+        plen = np.where(nz.any(axis=1), L - np.argmax(nz[:, ::-1], axis=1), 1).astype(np.int64)
+        frame = np.zeros((n, L + 12), dtype=np.uint8)
+        frame[:, 0] = 0xFD
+        frame[:, 1] = plen
+        frame[:, 4] = _ids("seq", seq, n)
+        frame[:, 5] = _ids("sysid", sysid, n)
+        frame[:, 6] = _ids("compid", compid, n)
+        frame[:, 7] = lay.msgid & 0xFF
+        frame[:, 8] = (lay.msgid >> 8) & 0xFF
+        frame[:, 9] = lay.msgid >> 16
+        frame[:, 10 : 10 + L] = payload
+        crc = x25_crc_rows(self._table, frame, plen + 9, lay.crc_extra, start=1)
+        rows = np.arange(n)
+        frame[rows, 10 + plen] = (crc & 0xFF).astype(np.uint8)
+        frame[rows, 11 + plen] = (crc >> 8).astype(np.uint8)
+        flen = plen + 12
+        mask = np.arange(L + 12)[None, :] < flen[:, None]
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(flen, out=offsets[1:])
+        return EncodedBatch(buffer=frame[mask].tobytes(), offsets=offsets)
+
+
+class BatchDecoder:
+    """Decode many unsigned MAVLink 2 frames of one message type into field arrays.
+
+    Args:
+        message: message name, id or pymavlink class.
+
+    Raises:
+        InvalidArgumentError: if the message is unknown.
+    """
+
+    def __init__(self, message: str | int | type) -> None:
+        self.layout = build_layout(message)
+        self._table = x25_table()
+
+    def decode(self, frames: Sequence[bytes]) -> DecodedBatch:
+        """Decode a list of single frames.
+
+        Args:
+            frames: one complete frame per item.
+
+        Returns:
+            The :class:`DecodedBatch` (check ``valid``).
+        """
+        lens = np.fromiter((len(f) for f in frames), dtype=np.int64, count=len(frames))
+        offsets = np.zeros(len(frames) + 1, dtype=np.int64)
+        np.cumsum(lens, out=offsets[1:])
+        return self.decode_buffer(b"".join(frames), offsets)
+
+    def decode_buffer(self, buffer: bytes, offsets: Any) -> DecodedBatch:
+        """Decode frames stored back to back (e.g. an :class:`EncodedBatch`).
+
+        Args:
+            buffer: concatenated frames.
+            offsets: int array [N + 1] of frame boundaries.
+
+        Returns:
+            The :class:`DecodedBatch` (check ``valid``).
+
+        Raises:
+            InvalidArgumentError: if the offsets are not non-decreasing within the buffer.
+        """
+        lay = self.layout
+        L = lay.payload_len
+        off = np.asarray(offsets, dtype=np.int64)
+        n = len(off) - 1
+        lens = np.diff(off)
+        if n < 0 or (n and (lens.min() < 0 or off[0] < 0 or off[-1] > len(buffer))):
+            raise InvalidArgumentError(f"offsets do not describe frames inside a {len(buffer)}-byte buffer")
+        raw = np.frombuffer(buffer, dtype=np.uint8)
+        width = max(int(lens.max()) if n else 0, L + 12)
+        cols = np.arange(width)
+        if raw.size:
+            idx = np.minimum(off[:-1, None] + cols[None, :], raw.size - 1)
+            m = np.where(cols[None, :] < lens[:, None], raw[idx], 0).astype(np.uint8)
+        else:
+            m = np.zeros((n, width), dtype=np.uint8)
+        plen = m[:, 1].astype(np.int64)
+        msgid = m[:, 7].astype(np.int64) | (m[:, 8].astype(np.int64) << 8) | (m[:, 9].astype(np.int64) << 16)
+        valid = (lens >= 12) & (m[:, 0] == 0xFD) & (m[:, 2] == 0) & (msgid == lay.msgid) & (plen + 12 == lens)
+        crc_len = np.where(valid, plen + 9, 0)
+        crc = x25_crc_rows(self._table, m, crc_len, lay.crc_extra, start=1)
+        rows = np.arange(n)
+        lo = m[rows, np.minimum(10 + plen, width - 1)].astype(np.uint16)
+        hi = m[rows, np.minimum(11 + plen, width - 1)].astype(np.uint16)
+        valid &= (lo | (hi << 8)) == crc
+        payload = np.where(np.arange(L)[None, :] < plen[:, None], m[:, 10 : 10 + L], 0).astype(np.uint8)
+        rec = np.ascontiguousarray(payload).view(lay.dtype).reshape(n)
+        fields = {name: rec[name] for name in lay.wire_fields}
+        return DecodedBatch(fields=fields, sysid=m[:, 5].copy(), compid=m[:, 6].copy(), seq=m[:, 4].copy(),
+                            valid=valid)

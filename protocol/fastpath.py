@@ -1,0 +1,289 @@
+"""Fast single-frame MAVLink 2 decoder for the hot inbound messages.
+
+Theory of operation
+-------------------
+pymavlink's ``MAVLink.decode`` costs ~20 µs per message: it copies the frame several times, builds a
+``bytearray`` for the CRC, reorders fields through Python lists and runs a generated ``__init__``.
+For the handful of messages that dominate a swarm link (setpoints, commands, heartbeats, position
+telemetry) we instead:
+
+1. unpack the header with one precompiled ``struct.Struct``;
+2. check the CRC with ``fastcrc.crc16.mcrf4xx`` over a ``memoryview`` (no copy) plus the CRC_EXTRA byte;
+3. ``unpack_from`` the payload with pymavlink's own precompiled payload struct (zero-padding a
+   MAVLink 2 truncated payload first);
+4. wrap the values in a :class:`FastMessage` -- a ``__slots__`` object that stores the value tuple in
+   wire order and resolves field names through a per-type index.
+
+:class:`FastMessage` duck-types the parts of the pymavlink message API that the rest of fwswarm uses:
+attribute access by field name, ``get_type()``, ``get_msgId()``, ``get_srcSystem()``,
+``get_srcComponent()``, ``get_seq()``, ``get_signed()`` and ``to_dict()``.  Field values are identical
+to pymavlink's (ints, floats widened from float32, ``str`` for char arrays, ``list`` for numeric arrays).
+
+Only *unsigned* frames take the fast path; signed frames (and ids not in the hot set) go through
+pymavlink.  Every table lives on the :class:`FastDecoder` instance; nothing is built at import.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterable
+from typing import Any
+
+from fastcrc import crc16
+from pymavlink.dialects.v20 import common as _mav
+
+from ._layout import MessageLayout, build_layout
+from .errors import (
+    BadCRCError,
+    FrameError,
+    GarbageError,
+    TruncatedFrameError,
+    UnknownMessageError,
+)
+
+__all__ = ["FastMessage", "FastDecoder", "HOT_MESSAGES"]
+
+#: Names of the messages decoded on the fast path by default.
+HOT_MESSAGES: tuple[str, ...] = (
+    "HEARTBEAT",
+    "SET_POSITION_TARGET_LOCAL_NED",
+    "COMMAND_INT",
+    "COMMAND_LONG",
+    "COMMAND_ACK",
+    "GLOBAL_POSITION_INT",
+    "ADSB_VEHICLE",
+    "ATTITUDE",
+    "LOCAL_POSITION_NED",
+    "VFR_HUD",
+    "SYS_STATUS",
+    "TIMESYNC",
+)
+
+
+class _FastType:
+    """Per-message-type decode table shared by all :class:`FastMessage` of that type."""
+
+    __slots__ = ("layout", "name", "msgid", "fieldnames", "index", "crc_extra", "unpacker", "groups", "pad")
+
+    def __init__(self, layout: MessageLayout) -> None:
+        self.layout = layout
+        self.name = layout.name
+        self.msgid = layout.msgid
+        self.fieldnames = layout.fieldnames
+        self.index = {name: i for i, name in enumerate(layout.wire_fields)}
+        self.crc_extra = bytes([layout.crc_extra])
+        self.unpacker = layout.unpacker
+        self.pad = bytes(layout.payload_len)
+        # groups: None for array-free messages, else per wire field (kind, count):
+        # kind 0 scalar, 1 numeric array (count items), 2 char array (one bytes item).
+        if layout.has_arrays or "c" in layout.wire_codes:
+            groups: list[tuple[int, int]] = []
+            for code, alen in zip(layout.wire_codes, layout.array_lengths, strict=True):
+                if code == "c":
+                    groups.append((2, 1))
+                elif alen:
+                    groups.append((1, alen))
+                else:
+                    groups.append((0, 1))
+            self.groups: list[tuple[int, int]] | None = groups
+        else:
+            self.groups = None
+
+    def regroup(self, flat: tuple[Any, ...]) -> tuple[Any, ...]:
+        """Group a flat unpacked tuple into per-field values (lists for arrays, str for chars)."""
+        out: list[Any] = []
+        i = 0
+        for kind, count in self.groups or ():
+            if kind == 0:
+                out.append(flat[i])
+            elif kind == 1:
+                out.append(list(flat[i : i + count]))
+            else:
+                out.append(flat[i].split(b"\x00", 1)[0].decode("ascii", errors="replace"))
+            i += count
+        return tuple(out)
+
+
+class FastMessage:
+    """Lightweight decoded message (see module docstring for the duck-typed API).
+
+    Field values are read as attributes (``m.lat``); header values through the pymavlink-style getters.
+    """
+
+    __slots__ = ("_t", "_values", "_sysid", "_compid", "_seq")
+
+    def __init__(self, t: _FastType, values: tuple[Any, ...], sysid: int, compid: int, seq: int) -> None:
+        self._t = t
+        self._values = values
+        self._sysid = sysid
+        self._compid = compid
+        self._seq = seq
+
+    def __getattr__(self, name: str) -> Any:
+        # Only called when normal lookup fails, i.e. for payload fields.
+        t = object.__getattribute__(self, "_t")
+        try:
+            return object.__getattribute__(self, "_values")[t.index[name]]
+        except KeyError:
+            raise AttributeError(f"{t.name} has no field {name!r}") from None
+
+    def get_type(self) -> str:
+        """Return the message name, e.g. ``"ATTITUDE"``."""
+        return self._t.name
+
+    def get_msgId(self) -> int:  # noqa: N802 - pymavlink spelling
+        """Return the 24-bit message id."""
+        return self._t.msgid
+
+    def get_srcSystem(self) -> int:  # noqa: N802
+        """Return the source system id from the header."""
+        return self._sysid
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        """Return the source component id from the header."""
+        return self._compid
+
+    def get_seq(self) -> int:
+        """Return the MAVLink sequence number (0..255)."""
+        return self._seq
+
+    def get_signed(self) -> bool:
+        """Return False: only unsigned frames take the fast path."""
+        return False
+
+    def get_fieldnames(self) -> list[str]:
+        """Return the field names in pymavlink (XML) order."""
+        return list(self._t.fieldnames)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return ``{"mavpackettype": name, field: value, ...}`` like pymavlink's ``to_dict``."""
+        t = self._t
+        d: dict[str, Any] = {"mavpackettype": t.name}
+        for name in t.fieldnames:
+            d[name] = self._values[t.index[name]]
+        return d
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{k}={v!r}" for k, v in self.to_dict().items() if k != "mavpackettype")
+        return f"FastMessage<{self._t.name} from {self._sysid}:{self._compid} seq {self._seq}>({body})"
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, FastMessage):
+            return NotImplemented
+        return (
+            self._t.msgid == other._t.msgid
+            and self._values == other._values
+            and (self._sysid, self._compid, self._seq) == (other._sysid, other._compid, other._seq)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+class FastDecoder:
+    """Decode single MAVLink 2 frames quickly; falls back to pymavlink for other ids / signed frames.
+
+    Args:
+        messages: names, ids or classes to decode on the fast path (default :data:`HOT_MESSAGES`).
+
+    Raises:
+        InvalidArgumentError: if a message is not in the common dialect.
+    """
+
+    def __init__(self, messages: Iterable[str | int | type] | None = None) -> None:
+        names = HOT_MESSAGES if messages is None else tuple(messages)
+        self._types: dict[int, _FastType] = {}
+        for m in names:
+            t = _FastType(build_layout(m))
+            self._types[t.msgid] = t
+        self._header = struct.Struct("<BBBBBBBHB")
+        self._crc = struct.Struct("<H")
+        self._mav = _mav.MAVLink(None)
+        self._mav.robust_parsing = False
+
+    def supports(self, msgid: int) -> bool:
+        """Return True if ``msgid`` is decoded on the fast path."""
+        return msgid in self._types
+
+    @property
+    def msgids(self) -> frozenset[int]:
+        """Message ids decoded on the fast path."""
+        return frozenset(self._types)
+
+    def decode_verified(
+        self, buf: bytes | bytearray | memoryview, pos: int, plen: int, msgid: int, sysid: int, compid: int,
+        seq: int,
+    ) -> FastMessage:
+        """Decode the payload of a frame whose framing and CRC the caller has already verified.
+
+        Args:
+            buf: buffer holding the frame.
+            pos: offset of the frame's 0xFD start marker in ``buf``.
+            plen: payload length from the header (bytes, after trailing-zero truncation).
+            msgid: message id (must satisfy :meth:`supports`).
+            sysid: source system id.
+            compid: source component id.
+            seq: sequence number.
+
+        Returns:
+            The decoded :class:`FastMessage`.
+        """
+        t = self._types[msgid]
+        full = t.unpacker.size
+        if plen >= full:
+            flat = t.unpacker.unpack_from(buf, pos + 10)
+        else:
+            flat = t.unpacker.unpack(bytes(buf[pos + 10 : pos + 10 + plen]) + t.pad[: full - plen])
+        if t.groups is not None:
+            flat = t.regroup(flat)
+        return FastMessage(t, flat, sysid, compid, seq)
+
+    def crc_extra(self, msgid: int) -> bytes | None:
+        """Return the CRC_EXTRA byte (as 1-byte ``bytes``) of a fast-path id, else None."""
+        t = self._types.get(msgid)
+        return None if t is None else t.crc_extra
+
+    def decode(self, frame: bytes | bytearray) -> Any:
+        """Decode exactly one complete MAVLink frame.
+
+        Args:
+            frame: one frame starting at the start marker (0xFD, or 0xFE for MAVLink 1).
+
+        Returns:
+            A :class:`FastMessage` for unsigned fast-path ids, else a pymavlink message object.
+
+        Raises:
+            GarbageError: no start marker / invalid incompat flags.
+            TruncatedFrameError: fewer bytes than the header announces.
+            UnknownMessageError: message id not in the common dialect.
+            BadCRCError: CRC mismatch.
+            FrameError: pymavlink rejected the frame for another reason.
+        """
+        n = len(frame)
+        if n < 1 or frame[0] not in (0xFD, 0xFE):
+            raise GarbageError(n, frame[0] if n else 0, 0)
+        if frame[0] == 0xFD and n >= 10:
+            _, plen, iflags, _cflags, seq, sysid, compid, lo, hi = self._header.unpack_from(frame, 0)
+            msgid = lo | (hi << 16)
+            if iflags & ~1:
+                raise GarbageError(1, frame[0], 0)
+            need = plen + 12 + (13 if iflags & 1 else 0)
+            if n < need:
+                raise TruncatedFrameError(need, n, 0)
+            t = self._types.get(msgid)
+            if t is not None and not iflags & 1:
+                crc = crc16.mcrf4xx(t.crc_extra, crc16.mcrf4xx(memoryview(frame)[1 : 10 + plen], 0xFFFF))
+                got = self._crc.unpack_from(frame, 10 + plen)[0]
+                if crc != got:
+                    raise BadCRCError(got, crc, msgid, sysid, compid, 0)
+                return self.decode_verified(frame, 0, plen, msgid, sysid, compid, seq)
+            if msgid not in _mav.mavlink_map:
+                raise UnknownMessageError(msgid, sysid, compid, 0)
+        elif frame[0] == 0xFD:
+            raise TruncatedFrameError(10, n, 0)
+        try:
+            return self._mav.decode(bytearray(frame))
+        except _mav.MAVError as exc:
+            text = str(exc.message)
+            if "CRC" in text:
+                raise FrameError(f"bad CRC: {text}", 0) from exc
+            raise FrameError(f"pymavlink rejected frame: {text}", 0) from exc
