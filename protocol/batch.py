@@ -112,9 +112,16 @@ def x25_crc_rows(
     lmin = int(lengths.min())
     lmax = int(lengths.max())
     extra_col = np.full(n, extra, dtype=np.uint8)
-    # Columns every row includes: no masking needed.
+    # Columns every row includes: no masking needed (in-place ops, np.take: ~4 ufunc calls per column).
+    idx = np.empty(n, dtype=np.uint16)
+    looked = np.empty(n, dtype=np.uint16)
+    cols = np.ascontiguousarray(rows[:, start : start + lmin].T)
     for j in range(lmin):
-        crc = (crc >> 8) ^ table[(crc ^ rows[:, start + j]) & 0xFF]
+        np.bitwise_xor(crc, cols[j], out=idx)
+        np.bitwise_and(idx, 0xFF, out=idx)
+        np.right_shift(crc, 8, out=crc)
+        np.take(table, idx, out=looked)
+        np.bitwise_xor(crc, looked, out=crc)
     for j in range(lmin, lmax + 1):
         if j < rows.shape[1] - start:
             byte = np.where(j < lengths, rows[:, start + j], extra_col)

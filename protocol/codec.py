@@ -166,8 +166,9 @@ class ParserStats:
         bad_crc: frames with a CRC mismatch.
         bad_signature: signed frames that failed verification (bad signature or stale timestamp).
         unsigned_rejected: unsigned frames rejected because signing is required.
-        garbage_bytes: bytes skipped while hunting for a start marker (includes the bodies of frames
-            rejected for bad CRC or truncation, which are rescanned byte by byte).
+        garbage_bytes: bytes skipped while hunting for a start marker, not counting bytes inside the
+            span of a frame already counted as ``bad_crc`` or ``truncated`` (those spans are rescanned
+            byte by byte for a valid frame, but not reported twice).
         truncated: frames cut short by the end of a datagram (at most one per datagram).
         unknown_msgid: frames whose message id is not in the common dialect.
         decode_failed: frames pymavlink refused for another reason.
@@ -226,6 +227,7 @@ class Parser:
         self._buf = b""
         self._max_errors = max_errors
         self._truncated_seen = False
+        self._shadow_end = 0
         self.stats = ParserStats()
         #: Errors found by the most recent :meth:`feed` (at most ``max_errors``).
         self.last_errors: list[RemoteProtocolError] = []
@@ -291,6 +293,7 @@ class Parser:
             self._buf = b""
         out: list[Message] = []
         self._truncated_seen = False
+        self._shadow_end = 0
         n = len(buf)
         i = 0
         fast = self._fast
@@ -302,8 +305,7 @@ class Parser:
                 j2 = buf.find(b"\xfd", i)
                 j1 = buf.find(b"\xfe", i)
                 j = min(j for j in (j1, j2, n) if j >= 0)
-                st.garbage_bytes += j - i
-                self._err(GarbageError(j - i, b0, i))
+                self._garbage(buf, i, j)
                 i = j
                 continue
             avail = n - i
@@ -317,8 +319,7 @@ class Parser:
                 _, plen, iflags, _cf, seq, sysid, compid, lo, hi = _HDR2.unpack_from(buf, i)
                 msgid = lo | (hi << 16)
                 if iflags & ~1:
-                    st.garbage_bytes += 1
-                    self._err(GarbageError(1, b0, i))
+                    self._garbage(buf, i, i + 1)
                     i += 1
                     continue
                 signed = iflags & 1
@@ -349,8 +350,7 @@ class Parser:
                     self._err(UnknownMessageError(msgid, sysid, compid, i))
                     i = nxt
                 else:
-                    st.garbage_bytes += 1
-                    self._err(GarbageError(1, b0, i))
+                    self._garbage(buf, i, i + 1)
                     i += 1
                 continue
             crc = crc16.mcrf4xx(bytes((cls.crc_extra,)), crc16.mcrf4xx(view[i + 1 : i + hlen + plen], 0xFFFF))
@@ -358,6 +358,7 @@ class Parser:
             if crc != got:
                 st.bad_crc += 1
                 self._err(BadCRCError(got, crc, msgid, sysid, compid, i))
+                self._shadow_end = max(self._shadow_end, i + flen)
                 i += 1
                 continue
             if fast is not None and hlen == 10 and not signed and fast.supports(msgid):
@@ -394,6 +395,12 @@ class Parser:
             self._truncated_seen = True
             self.stats.truncated += 1
             self._err(TruncatedFrameError(need, avail, i))
-        else:
-            self.stats.garbage_bytes += 1
+        self._shadow_end = len(buf)
         return False
+
+    def _garbage(self, buf: bytes, i: int, j: int) -> None:
+        """Account bytes ``buf[i:j]`` skipped while hunting, except those inside a rejected frame."""
+        start = max(i, self._shadow_end)
+        if j > start:
+            self.stats.garbage_bytes += j - start
+            self._err(GarbageError(j - start, buf[start], start))
