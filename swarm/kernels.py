@@ -128,19 +128,20 @@ def _sigma1(z: float) -> float:
 def _phi_action(z: float, a: float, b: float) -> float:
     """Olfati-Saber action function phi (O5): 0.5((a+b) sigma_1(z + c) + (a - b))."""
     c = abs(a - b) / math.sqrt(4.0 * a * b)
-    return 0.5 * ((a + b) * _sigma1(z + c) + (a - b))
+    return 0.5 * ((a + b) * sigma1_s(z + c) + (a - b))
 
 
 def _phi_alpha(z: float, r_a: float, d_a: float, h: float, a: float, b: float) -> float:
     """Olfati-Saber phi_alpha (O6): rho_h(z / r_a) phi(z - d_a); z, r_a, d_a are sigma-norms."""
-    return _bump(z / r_a, h) * _phi_action(z - d_a, a, b)
+    return bump_s(z / r_a, h) * phi_action_s(z - d_a, a, b)
 
 
 def _phi_beta(z: float, d_b: float, h: float) -> float:
     """Olfati-Saber phi_beta (O12): rho_h(z / d_b) (sigma_1(z - d_b) - 1); purely repulsive."""
-    return _bump(z / d_b, h) * (_sigma1(z - d_b) - 1.0)
+    return bump_s(z / d_b, h) * (sigma1_s(z - d_b) - 1.0)
 
 
+# Composite sources above call the compiled ``*_s`` forms (resolved lazily at compile time).
 # --- compiled scalar forms for kernels ---------------------------------------------------
 
 sigma_norm_s = njit(cache=True, inline="always")(_sigma_norm)

@@ -134,7 +134,7 @@ class LawParams:
         (relative speed at most 2 v_max over lookahead_tau) and body margins.
         """
         obs = self.r_o + self.body_margin_uav + 2.0 * v_max * self.lookahead_tau
-        return max(self.r_ltm, obs)
+        return max(self.r_ltm + self.r_uav, obs)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,0 +1,45 @@
+"""``fwswarm`` command line.
+
+Subcommands register themselves through ``add_parser(subparsers)`` / ``run(args) -> int``
+functions in their own modules, imported lazily so that ``fwswarm --help`` stays fast.
+Exit status: 0 success, 1 run failure, 2 invalid input (mission, arguments, ports).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+__all__ = ["main", "build_parser"]
+
+_SUBCOMMANDS = {
+    "sim": "gcs.cmd_sim",
+    "compare": "gcs.cmd_compare",
+    "vehicles": "vehicle_sim.cli",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the top-level parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(prog="fwswarm", description="Large fixed-wing UAV swarm SITL (MAVLink 2)")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module in _SUBCOMMANDS.items():
+        importlib.import_module(module).add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fwswarm`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,439 @@
+"""Missions: YAML files loaded into frozen dataclasses, validated on load.
+
+A mission names the formation, the reference motion, the obstacles, the breakdown, the
+timing (integration step, control period, command style), the airframe limits, the law
+and baseline parameters and the metric settings. Every random choice (obstacle layout,
+initial jitter) derives from ``seed``. Invalid input raises :class:`MissionError` whose
+message names the field and the reason in one line, e.g.
+``missions/x.yaml: time.dt: must be a positive number, got -1``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from swarm.params import LawParams, OlfatiParams, params_from_mapping
+from swarm.structure import Structure, build_structure, middle_groups
+from vehicle_sim.airframe import AirframeLimits
+
+__all__ = [
+    "MissionError",
+    "Mission",
+    "TimeConfig",
+    "ObstacleConfig",
+    "BreakdownConfig",
+    "MetricConfig",
+    "InitialConfig",
+    "load_mission",
+    "mission_from_mapping",
+    "generate_obstacles",
+]
+
+
+class MissionError(ValueError):
+    """An invalid mission: the message says which field and why."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimeConfig:
+    """Timing of a run (seconds)."""
+
+    dt: float = 0.05
+    """Integration step (s)."""
+    t_end: float = 375.0
+    """End of the run (s)."""
+    control_period: float = 0.05
+    """Controller update period (s), a multiple of dt; commands are held in between."""
+    command: str = "accel"
+    """"accel": overloads (n_v, n_psi) held; "setpoint": forward speed + turn rate tracked by the autopilot."""
+    tau_v: float = 0.05
+    """Autopilot speed-hold time constant (s) in "setpoint" mode."""
+    log_every: int = 2
+    """Log a record every this many integration steps."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ObstacleConfig:
+    """Circular obstacles: explicit list or a seeded random layout (``algorithm.md`` 2.9)."""
+
+    circles: tuple[tuple[float, float, float], ...] = ()
+    """Explicit obstacles (x m, y m, radius m), ENU."""
+    random_count: int = 0
+    """Number of random circles to add."""
+    radius: tuple[float, float] = (1.0, 3.0)
+    """Uniform radius range (m)."""
+    arc: tuple[float, float] = (45.0, 105.0)
+    """Uniform range of the centre's arc length along the route (m)."""
+    lateral: tuple[float, float] = (-15.0, 15.0)
+    """Uniform range of the centre's lateral offset from the route (m)."""
+    min_gap: float = 8.0
+    """Minimum distance between random centres (m)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BreakdownConfig:
+    """Scenario c: groups that stop obeying at ``t`` and fly east at v_min."""
+
+    t: float = math.inf
+    """Breakdown time (s); inf = none."""
+    groups: tuple[int, ...] = ()
+    """Explicit group ids."""
+    middle: int = 0
+    """Number of groups closest to the formation centre (added to ``groups``)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class InitialConfig:
+    """Seeded initial state around the slots (``algorithm.md`` 2.9)."""
+
+    position_jitter: float = 0.3
+    """Half-width (m) of the uniform position jitter around q^r(0) + slot."""
+    heading_jitter_deg: float = 15.0
+    """Half-width (deg) of the uniform heading jitter around the reference heading."""
+    speed: tuple[float, float] = (0.2, 0.6)
+    """Uniform initial speed range (m/s)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class MetricConfig:
+    """Settings of the Table I indicators (``algorithm.md`` Part 4)."""
+
+    d_coll: float = 0.4
+    """UAV-UAV collision distance (m) = 2 r_uav."""
+    r_uav: float = 0.2
+    """UAV radius (m) for collisions with obstacles."""
+    window: float = 5.0
+    """Final-speed averaging window W (s)."""
+    tol_v: float = 0.01
+    """Speed tolerance of N_u (m/s)."""
+    e_tol: float = 0.15
+    """Position-error tolerance of T_o (m)."""
+    v_tol: float = 0.01
+    """Speed-error tolerance of T_o (m/s)."""
+    t_hold: float = 5.0
+    """Hold window of T_o (s)."""
+    t0_curv: float = 10.0
+    """Curvature maxima ignore t < t0 (s)."""
+    d_infl: float = 2.5
+    """Obstacle influence distance for t_exit (m)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Mission:
+    """A validated mission."""
+
+    name: str
+    description: str = ""
+    seed: int = 1
+    method: str = "ltm"
+    structure: Structure
+    block_rows: tuple[int, ...]
+    block_cols: tuple[int, ...]
+    spacing: tuple[float, float] = (1.5, 1.5)
+    qr0: tuple[float, float] = (3.25, -22.25)
+    pr: tuple[float, float] = (0.24, 0.32)
+    area_a: tuple[float, float, float, float] = (0.0, 50.0, -30.0, 20.0)
+    area_b: tuple[float, float, float, float] = (90.0, 140.0, 90.0, 140.0)
+    time: TimeConfig = field(default_factory=TimeConfig)
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+    breakdown: BreakdownConfig = field(default_factory=BreakdownConfig)
+    initial: InitialConfig = field(default_factory=InitialConfig)
+    metrics: MetricConfig = field(default_factory=MetricConfig)
+    airframe: AirframeLimits = field(default_factory=AirframeLimits)
+    law: LawParams = field(default_factory=LawParams)
+    baseline: OlfatiParams = field(default_factory=OlfatiParams)
+    source: str = "<mapping>"
+
+    @property
+    def n_uav(self) -> int:
+        """Number of UAVs."""
+        return self.structure.n_uav
+
+    def with_seed(self, seed: int) -> Mission:
+        """Same mission with another seed."""
+        return replace(self, seed=int(seed))
+
+    def with_method(self, method: str) -> Mission:
+        """Same mission flown by another method ("ltm" or "olfati-saber")."""
+        if method not in ("ltm", "olfati-saber"):
+            raise MissionError(f"{self.source}: method: must be 'ltm' or 'olfati-saber', got {method!r}")
+        return replace(self, method=method)
+
+    def failed_groups(self) -> np.ndarray:
+        """Group ids that break down (explicit plus the ``middle`` closest to the centre)."""
+        ids = set(int(g) for g in self.breakdown.groups)
+        if self.breakdown.middle:
+            ids |= set(int(g) for g in middle_groups(self.structure, self.breakdown.middle))
+        return np.array(sorted(ids), dtype=np.int64)
+
+
+def _err(src: str, path: str, reason: str) -> MissionError:
+    return MissionError(f"{src}: {path}: {reason}")
+
+
+def _num(src: str, path: str, val: Any, *, positive: bool = False, nonneg: bool = False,
+         allow_inf: bool = False) -> float:
+    if isinstance(val, str) and val.strip().lower() in ("inf", "infinity", ".inf"):
+        val = math.inf
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise _err(src, path, f"must be a number, got {val!r}")
+    f = float(val)
+    if math.isnan(f) or (math.isinf(f) and not allow_inf):
+        raise _err(src, path, f"must be finite, got {val!r}")
+    if positive and not f > 0:
+        raise _err(src, path, f"must be a positive number, got {val!r}")
+    if nonneg and not f >= 0:
+        raise _err(src, path, f"must be >= 0, got {val!r}")
+    return f
+
+
+def _pair(src: str, path: str, val: Any, *, ordered: bool = False) -> tuple[float, float]:
+    if not isinstance(val, (list, tuple)) or len(val) != 2:
+        raise _err(src, path, f"must be a list of 2 numbers, got {val!r}")
+    a, b = (_num(src, f"{path}[{i}]", x) for i, x in enumerate(val))
+    if ordered and a > b:
+        raise _err(src, path, f"lower bound {a} exceeds upper bound {b}")
+    return a, b
+
+
+def _section(src: str, data: dict[str, Any], key: str) -> dict[str, Any]:
+    sec = data.get(key, {})
+    if sec is None:
+        return {}
+    if not isinstance(sec, dict):
+        raise _err(src, key, f"must be a mapping, got {type(sec).__name__}")
+    return sec
+
+
+def _check_keys(src: str, where: str, sec: dict[str, Any], allowed: set[str]) -> None:
+    for k in sec:
+        if k not in allowed:
+            raise _err(src, f"{where}.{k}" if where else str(k), f"unknown key (allowed: {', '.join(sorted(allowed))})")
+
+
+def _simple_dc(src: str, where: str, cls: type[Any], sec: dict[str, Any], tuple_keys: tuple[str, ...] = ()) -> Any:
+    names = {f.name: f for f in fields(cls)}
+    _check_keys(src, where, sec, set(names))
+    values: dict[str, Any] = {}
+    for k, val in sec.items():
+        default = names[k].default
+        if k in tuple_keys:
+            values[k] = _pair(src, f"{where}.{k}", val, ordered=True)
+        elif isinstance(default, bool):
+            if not isinstance(val, bool):
+                raise _err(src, f"{where}.{k}", f"must be true or false, got {val!r}")
+            values[k] = val
+        elif isinstance(default, int) and not isinstance(default, bool):
+            if isinstance(val, bool) or not isinstance(val, int):
+                raise _err(src, f"{where}.{k}", f"must be an integer, got {val!r}")
+            values[k] = val
+        elif isinstance(default, float):
+            values[k] = _num(src, f"{where}.{k}", val, allow_inf=math.isinf(default))
+        else:
+            values[k] = val
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise _err(src, where, str(exc)) from exc
+
+
+def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
+    """Validate a parsed YAML mapping and build a :class:`Mission`.
+
+    Raises:
+        MissionError: naming the first invalid field and the reason.
+    """
+    src = source
+    if not isinstance(data, dict):
+        raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
+    allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
+               "breakdown", "initial", "metrics", "airframe", "law", "baseline"}
+    _check_keys(src, "", data, allowed)
+    name = data.get("name", Path(src).stem)
+    if not isinstance(name, str) or not name:
+        raise _err(src, "name", f"must be a non-empty string, got {name!r}")
+    seed = data.get("seed", 1)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _err(src, "seed", f"must be a non-negative integer, got {seed!r}")
+    method = data.get("method", "ltm")
+    if method not in ("ltm", "olfati-saber"):
+        raise _err(src, "method", f"must be 'ltm' or 'olfati-saber', got {method!r}")
+
+    st = _section(src, data, "structure")
+    _check_keys(src, "structure", st, {"block_rows", "block_cols", "spacing", "a", "b", "block_size"})
+    if "block_rows" in st or "block_cols" in st:
+        rows, cols = st.get("block_rows"), st.get("block_cols")
+        for key, val in (("block_rows", rows), ("block_cols", cols)):
+            if not isinstance(val, list) or not val or not all(isinstance(x, int) and x > 0 for x in val):
+                raise _err(src, f"structure.{key}", f"must be a non-empty list of positive integers, got {val!r}")
+    else:
+        a, b = st.get("a", 8), st.get("b", 10)
+        size = st.get("block_size", [3, 3])
+        for key, val in (("a", a), ("b", b)):
+            if isinstance(val, bool) or not isinstance(val, int) or val < 2 or val % 2:
+                raise _err(src, f"structure.{key}", f"must be an even integer >= 2 (eq 4), got {val!r}")
+        if (not isinstance(size, list) or len(size) != 2
+                or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in size)):
+            raise _err(src, "structure.block_size", f"must be [n_l, m_k] positive integers, got {size!r}")
+        rows, cols = [size[0]] * a, [size[1]] * b
+    spacing = _pair(src, "structure.spacing", st.get("spacing", [1.5, 1.5]))
+    if spacing[0] <= 0 or spacing[1] <= 0:
+        raise _err(src, "structure.spacing", f"must be positive, got {list(spacing)}")
+    try:
+        structure = build_structure(rows, cols, spacing[0], spacing[1])
+    except ValueError as exc:
+        raise _err(src, "structure", str(exc)) from exc
+
+    ref = _section(src, data, "reference")
+    _check_keys(src, "reference", ref, {"start", "velocity", "start_centre"})
+    pr = _pair(src, "reference.velocity", ref.get("velocity", [0.24, 0.32]))
+    if "start" in ref and "start_centre" in ref:
+        raise _err(src, "reference", "give either start (q^r(0)) or start_centre (formation centre), not both")
+    if "start" in ref:
+        qr0 = _pair(src, "reference.start", ref["start"])
+    else:
+        c = _pair(src, "reference.start_centre", ref.get("start_centre", [25.0, -5.0]))
+        qr0 = (c[0] - float(structure.centre[0]), c[1] - float(structure.centre[1]))
+
+    areas = _section(src, data, "areas")
+    _check_keys(src, "areas", areas, {"A", "B"})
+    area = {}
+    for key, default in (("A", (0.0, 50.0, -30.0, 20.0)), ("B", (90.0, 140.0, 90.0, 140.0))):
+        val = areas.get(key, list(default))
+        if not isinstance(val, list) or len(val) != 4:
+            raise _err(src, f"areas.{key}", f"must be [x_min, x_max, y_min, y_max], got {val!r}")
+        xs = tuple(_num(src, f"areas.{key}[{i}]", x) for i, x in enumerate(val))
+        if xs[0] >= xs[1] or xs[2] >= xs[3]:
+            raise _err(src, f"areas.{key}", f"min must be below max, got {list(xs)}")
+        area[key] = xs
+
+    tcfg = _simple_dc(src, "time", TimeConfig, _section(src, data, "time"))
+    for key in ("dt", "t_end", "control_period", "tau_v"):
+        _num(src, f"time.{key}", getattr(tcfg, key), positive=True)
+    if tcfg.command not in ("accel", "setpoint"):
+        raise _err(src, "time.command", f"must be 'accel' or 'setpoint', got {tcfg.command!r}")
+    ratio = tcfg.control_period / tcfg.dt
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise _err(src, "time.control_period", f"must be a positive multiple of dt={tcfg.dt}, got {tcfg.control_period}")
+    if tcfg.log_every < 1:
+        raise _err(src, "time.log_every", f"must be >= 1, got {tcfg.log_every}")
+    if tcfg.t_end < tcfg.dt:
+        raise _err(src, "time.t_end", f"must be at least dt={tcfg.dt}, got {tcfg.t_end}")
+
+    osec = _section(src, data, "obstacles")
+    _check_keys(src, "obstacles", osec, {"circles", "random"})
+    circles = []
+    for i, c in enumerate(osec.get("circles", []) or []):
+        if not isinstance(c, dict):
+            raise _err(src, f"obstacles.circles[{i}]", "must be a mapping with centre and radius")
+        _check_keys(src, f"obstacles.circles[{i}]", c, {"centre", "radius"})
+        if "centre" not in c or "radius" not in c:
+            raise _err(src, f"obstacles.circles[{i}]", "needs both centre and radius")
+        cx, cy = _pair(src, f"obstacles.circles[{i}].centre", c["centre"])
+        r = _num(src, f"obstacles.circles[{i}].radius", c["radius"], positive=True)
+        circles.append((cx, cy, r))
+    rnd = osec.get("random", {}) or {}
+    if not isinstance(rnd, dict):
+        raise _err(src, "obstacles.random", "must be a mapping")
+    _check_keys(src, "obstacles.random", rnd, {"count", "radius", "arc", "lateral", "min_gap"})
+    count = rnd.get("count", 0)
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise _err(src, "obstacles.random.count", f"must be a non-negative integer, got {count!r}")
+    ocfg = ObstacleConfig(
+        circles=tuple(circles),
+        random_count=count,
+        radius=_pair(src, "obstacles.random.radius", rnd.get("radius", [1.0, 3.0]), ordered=True),
+        arc=_pair(src, "obstacles.random.arc", rnd.get("arc", [45.0, 105.0]), ordered=True),
+        lateral=_pair(src, "obstacles.random.lateral", rnd.get("lateral", [-15.0, 15.0]), ordered=True),
+        min_gap=_num(src, "obstacles.random.min_gap", rnd.get("min_gap", 8.0), nonneg=True),
+    )
+    if ocfg.radius[0] <= 0:
+        raise _err(src, "obstacles.random.radius", f"radii must be positive, got {list(ocfg.radius)}")
+
+    bsec = _section(src, data, "breakdown")
+    _check_keys(src, "breakdown", bsec, {"t", "groups", "middle"})
+    groups = bsec.get("groups", []) or []
+    if not isinstance(groups, list) or not all(isinstance(g, int) and not isinstance(g, bool) for g in groups):
+        raise _err(src, "breakdown.groups", f"must be a list of group ids, got {groups!r}")
+    for g in groups:
+        if not 0 <= g < structure.n_groups:
+            raise _err(src, "breakdown.groups", f"group id {g} outside 0..{structure.n_groups - 1}")
+    middle = bsec.get("middle", 0)
+    if isinstance(middle, bool) or not isinstance(middle, int) or not 0 <= middle <= structure.n_groups:
+        raise _err(src, "breakdown.middle", f"must be an integer in 0..{structure.n_groups}, got {middle!r}")
+    bcfg = BreakdownConfig(t=_num(src, "breakdown.t", bsec.get("t", math.inf), nonneg=True, allow_inf=True),
+                           groups=tuple(groups), middle=middle)
+
+    icfg = _simple_dc(src, "initial", InitialConfig, _section(src, data, "initial"), tuple_keys=("speed",))
+    mcfg = _simple_dc(src, "metrics", MetricConfig, _section(src, data, "metrics"))
+    for key in ("d_coll", "window", "t_hold", "d_infl"):
+        _num(src, f"metrics.{key}", getattr(mcfg, key), positive=True)
+    air = _simple_dc(src, "airframe", AirframeLimits, _section(src, data, "airframe"))
+    try:
+        law = params_from_mapping(LawParams, _section(src, data, "law"), "law")
+        base = params_from_mapping(OlfatiParams, _section(src, data, "baseline"), "baseline")
+    except ValueError as exc:
+        raise MissionError(f"{src}: {exc}") from exc
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        raise _err(src, "description", "must be a string")
+    return Mission(
+        name=name, description=desc, seed=seed, method=method, structure=structure,
+        block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
+        area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
+        metrics=mcfg, airframe=air, law=law, baseline=base, source=src,
+    )
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Load and validate a mission YAML file.
+
+    Raises:
+        MissionError: unreadable file, YAML syntax error or invalid field (one line).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MissionError(f"{p}: cannot read mission: {exc.strerror or exc}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "?"
+        raise MissionError(f"{p}: YAML syntax error at {where}: {getattr(exc, 'problem', exc)}") from exc
+    return mission_from_mapping(data, str(p))
+
+
+def generate_obstacles(m: Mission) -> np.ndarray:
+    """Obstacle circles [K, 3] (x, y, radius; m, ENU): explicit ones plus the seeded random layout.
+
+    Random centres lie along the route from the formation centre at t = 0 in the direction
+    of p^r, at arc length U(arc) and lateral offset U(lateral), at least ``min_gap`` apart
+    (rejection sampling, seeded from the mission seed).
+    """
+    out = [list(c) for c in m.obstacles.circles]
+    oc = m.obstacles
+    if oc.random_count:
+        rng = np.random.default_rng(np.random.SeedSequence([m.seed, 1]))
+        start = np.asarray(m.qr0) + m.structure.centre
+        d = np.asarray(m.pr) / np.linalg.norm(m.pr)
+        perp = np.array([-d[1], d[0]])
+        placed: list[np.ndarray] = []
+        tries = 0
+        while len(placed) < oc.random_count:
+            tries += 1
+            if tries > 100000:
+                raise MissionError(f"{m.source}: obstacles.random: cannot place {oc.random_count} circles "
+                                   f"{oc.min_gap} m apart in the given arc/lateral ranges")
+            c = start + rng.uniform(*oc.arc) * d + rng.uniform(*oc.lateral) * perp
+            if all(np.linalg.norm(c - o) >= oc.min_gap for o in placed):
+                placed.append(c)
+                out.append([float(c[0]), float(c[1]), float(rng.uniform(*oc.radius))])
+    return np.asarray(out, dtype=float).reshape(-1, 3)

@@ -1,0 +1,348 @@
+"""Control law (41) with the LTM, as a compiled kernel over an observation set ("view").
+
+The kernel is sans-I/O: it takes what a group controller observes -- positions,
+velocities and headings of the aircraft it knows about, which of them are its group
+mates, which are broken down, the known obstacle circles and the reference -- and returns
+the Cartesian acceleration command u (m/s^2, ENU) for each controlled aircraft, plus the
+LTM diagnostics. The in-process runner calls it once per control step for all groups at
+once (a view of the whole swarm); a MAVLink group controller calls it for its own members
+with the traffic its aircraft report. Same code, same result.
+
+Law (``algorithm.md`` 2.7 and Part 6) for controlled UAV i::
+
+    u_i = - sum_{j in N^alpha_i} C1_i rho_eta(s_ij / r_alpha_s) w1(s_ij; d_ij) sigma_eps(q_i - q_j)
+          + sign * sum_j a_ij (p_j - p_i)
+          - sum_{nu in N^o_i} C2_i (s_inu - r_o_s) / s_inu^3 sigma_eps(q_i - q^o_nu)
+          + k_app * sum_{nu in N^o_i} max(0, closing speed) n_away
+          - cap(||qhat_i||_s sigma_eps(qhat_i), u_r_max)
+          - c4 (p_i - p^r)
+
+View layout (all arrays indexed by view index 0..M-1):
+    q [M, 2] m, p [M, 2] m/s, heading [M] rad (ENU), group [M] int, failed [M] bool,
+    alive [M] bool, slot [M, 2] m (used for controlled entries).
+    Member CSR (static, from :func:`swarm.structure.member_lists`): mem_ptr [M + 1],
+    mem_idx [E] (view indices), mem_adj [E] (a_ij), mem_pot [E] (1: alpha potential acts),
+    mem_ds [E] (sigma-norm of d_ij).
+    Candidate CSR: cand_ptr [M + 1], cand_idx [C]: for each controlled i, every aircraft
+    that may be within :meth:`LawParams.search_radius` (a superset is fine; the kernel
+    filters by distance).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from swarm.kernels import bump_s, psi_o_grad_scale_s, w1_mode_code, w1_s
+from swarm.ltm import fov_start, ltm_block_binary_s, ltm_rays_s, ltm_sectors_s, ltm_select_s
+from swarm.params import LawParams
+
+__all__ = [
+    "pack_law_params",
+    "law41_kernel",
+    "DIAG_P",
+    "DIAG_C1",
+    "DIAG_C2",
+    "DIAG_INB",
+    "DIAG_PPRIME",
+    "DIAG_D",
+    "DIAG_NOBS",
+    "DIAG_KSTAR",
+    "N_DIAG",
+]
+
+# packed parameter vector layout
+_EPS, _ETA, _RA_S, _RO, _RO_S, _W1, _KAPPA, _TAU1, _TAU2, _DM, _DB, _RLTM, _RUAV, _PMIN = range(14)
+_LTMC, _FOV0, _LNORM, _C4, _URMAX, _CSIGN, _ALLOBS, _TLA, _KAPP, _MU, _MO, _SFLOOR = range(14, 26)
+_NPARAM = 26
+
+DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
+N_DIAG = 8
+
+
+def pack_law_params(p: LawParams) -> np.ndarray:
+    """Pack :class:`LawParams` into the float64 vector the kernel reads."""
+    v = np.zeros(_NPARAM)
+    v[_EPS] = p.eps
+    v[_ETA] = p.eta
+    v[_RA_S] = p.r_alpha_s
+    v[_RO] = p.r_o
+    v[_RO_S] = p.r_o_s
+    v[_W1] = w1_mode_code(p.w1_mode)
+    v[_KAPPA] = p.kappa
+    v[_TAU1] = p.tau1
+    v[_TAU2] = p.tau2
+    v[_DM] = p.delta_m
+    v[_DB] = p.delta_b
+    v[_RLTM] = p.r_ltm
+    v[_RUAV] = p.r_uav
+    v[_PMIN] = p.p_min
+    v[_LTMC] = 1.0 if p.ltm_mode == "continuous" else 0.0
+    v[_FOV0] = fov_start(p.ltm_frame)
+    v[_LNORM] = 1.0 if p.lambda_normalised else 0.0
+    v[_C4] = p.c4
+    v[_URMAX] = p.u_r_max
+    v[_CSIGN] = p.consensus_sign
+    v[_ALLOBS] = 1.0 if p.all_aircraft_obstacles else 0.0
+    v[_TLA] = p.lookahead_tau
+    v[_KAPP] = p.k_app
+    v[_MU] = p.body_margin_uav
+    v[_MO] = p.body_margin_obstacle
+    v[_SFLOOR] = p.s_floor
+    return v
+
+
+@njit(cache=True, inline="always")
+def _sig(z: float, eps: float) -> float:
+    return (math.sqrt(1.0 + eps * z * z) - 1.0) / eps
+
+
+@njit(cache=True)
+def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, prm: np.ndarray) -> tuple[float, float]:
+    """-C2 grad psi_o for an obstacle-set member at vector z = q_i - q_o (|z| > 0) and
+    effective (margin-reduced) distance dist_eff (m). Returns the force on i (m/s^2)."""
+    eps = prm[_EPS]
+    norm = math.sqrt(zx * zx + zy * zy)
+    de = dist_eff if dist_eff > 0.0 else 0.0
+    s = _sig(de, eps)
+    if s < prm[_SFLOOR]:
+        s = prm[_SFLOOR]
+        de = math.sqrt(((eps * s + 1.0) ** 2 - 1.0) / eps)
+    g = psi_o_grad_scale_s(s, prm[_RO_S])  # <= 0
+    # sigma_eps of the effective vector (direction of z, length de)
+    scale = de / (norm * math.sqrt(1.0 + eps * de * de))
+    return -c2 * g * zx * scale, -c2 * g * zy * scale
+
+
+@njit(cache=True)
+def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.ndarray, group: np.ndarray,
+                 failed: np.ndarray, alive: np.ndarray, slot: np.ndarray,
+                 mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
+                 mem_ds: np.ndarray, cand_ptr: np.ndarray, cand_idx: np.ndarray,
+                 obs_c: np.ndarray, obs_r: np.ndarray, qr: np.ndarray, pr: np.ndarray, prm: np.ndarray,
+                 u_out: np.ndarray, diag: np.ndarray) -> None:
+    """Law (41) for ctrl[t_lo:t_hi] (one worker's share; see :func:`law41_kernel`)."""
+    eps = prm[_EPS]
+    r_ltm = prm[_RLTM]
+    r_uav = prm[_RUAV]
+    r_o = prm[_RO]
+    tla = prm[_TLA]
+    all_obs = prm[_ALLOBS] > 0.5
+    continuous = prm[_LTMC] > 0.5
+    fov0 = prm[_FOV0]
+    n_obs_c = obs_c.shape[0]
+    max_occ = 8
+    for t in range(t_lo, t_hi):
+        c = cand_ptr[ctrl[t] + 1] - cand_ptr[ctrl[t]]
+        if c + n_obs_c > max_occ:
+            max_occ = c + n_obs_c
+    reach_uav_sq = (r_o + prm[_MU]) ** 2
+    rel = np.empty(max_occ)
+    half = np.empty(max_occ)
+    tsec = np.empty(5)
+    blocked = np.zeros(5, dtype=np.bool_)
+    ray_x = np.empty(6)
+    ray_y = np.empty(6)
+    for t in range(t_lo, t_hi):
+        i = ctrl[t]
+        qx = q[i, 0]
+        qy = q[i, 1]
+        px = p[i, 0]
+        py = p[i, 1]
+        hdg = heading[i]
+        gi = group[i]
+        # ---------------- LTM: occluders and distance factor -----------------
+        n_occ = 0
+        dmin = r_ltm
+        if not continuous:
+            ltm_rays_s(hdg, fov0, ray_x, ray_y)
+            for k in range(5):
+                blocked[k] = False
+        for e in range(cand_ptr[i], cand_ptr[i + 1]):
+            j = cand_idx[e]
+            if j == i or not alive[j]:
+                continue
+            dx = q[j, 0] - qx
+            dy = q[j, 1] - qy
+            dist = math.sqrt(dx * dx + dy * dy)
+            if dist - r_uav >= r_ltm or dist <= 0.0:
+                continue
+            if continuous:
+                b = math.atan2(dy, dx) - hdg
+                rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
+                half[n_occ] = math.asin(min(1.0, r_uav / dist))
+                n_occ += 1
+            else:
+                ltm_block_binary_s(dx, dy, min(r_uav, dist), ray_x, ray_y, blocked)
+            mate = group[j] == gi and not failed[j]
+            if not mate and dist < dmin:
+                dmin = dist
+        for o in range(n_obs_c):
+            dx = obs_c[o, 0] - qx
+            dy = obs_c[o, 1] - qy
+            dist = math.sqrt(dx * dx + dy * dy)
+            surf = dist - obs_r[o]
+            if surf >= r_ltm or dist <= 0.0:
+                continue
+            if continuous:
+                b = math.atan2(dy, dx) - hdg
+                rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
+                half[n_occ] = math.asin(min(1.0, obs_r[o] / dist))
+                n_occ += 1
+            else:
+                ltm_block_binary_s(dx, dy, min(obs_r[o], dist), ray_x, ray_y, blocked)
+            sd = surf if surf > 0.0 else 0.0
+            if sd < dmin:
+                dmin = sd
+        if continuous:
+            ltm_sectors_s(rel, half, n_occ, fov0, continuous, tsec)
+        else:
+            for k in range(5):
+                tsec[k] = 0.0 if blocked[k] else 1.0
+        kstar, pprime, in_b = ltm_select_s(tsec, fov0, continuous)
+        delta = prm[_DB] if in_b else prm[_DM]
+        if prm[_LNORM] > 0.5:
+            lam = math.exp(-delta * (r_ltm - dmin))
+        else:
+            lam = math.exp(delta * dmin)
+        pp = pprime * lam
+        c1 = 1.0 + prm[_TAU1] * pp
+        c2 = 1.0 + prm[_TAU2] / max(pp, prm[_PMIN])
+        ux = 0.0
+        uy = 0.0
+        # ---------------- alpha potential and consensus over group members ----------
+        for e in range(mem_ptr[i], mem_ptr[i + 1]):
+            j = mem_idx[e]
+            if not alive[j] or failed[j]:
+                continue
+            zx = qx - q[j, 0]
+            zy = qy - q[j, 1]
+            if mem_pot[e] > 0.0:
+                z = math.sqrt(zx * zx + zy * zy)
+                s = _sig(z, eps)
+                f = c1 * bump_s(s / prm[_RA_S], prm[_ETA]) * w1_s(s, mem_ds[e], int(prm[_W1]), prm[_KAPPA])
+                g = f / math.sqrt(1.0 + eps * z * z)
+                ux -= g * zx
+                uy -= g * zy
+            a = mem_adj[e]
+            if a != 0.0:
+                ux += prm[_CSIGN] * a * (p[j, 0] - px)
+                uy += prm[_CSIGN] * a * (p[j, 1] - py)
+        # ---------------- obstacle set: aircraft ------------------------------------
+        n_set = 0
+        for e in range(cand_ptr[i], cand_ptr[i + 1]):
+            j = cand_idx[e]
+            if j == i or not alive[j]:
+                continue
+            mate = group[j] == gi and not failed[j]
+            if mate and not all_obs:
+                continue
+            zx = qx - q[j, 0]
+            zy = qy - q[j, 1]
+            d0sq = zx * zx + zy * zy
+            rvx = px - p[j, 0]
+            rvy = py - p[j, 1]
+            lx = zx + tla * rvx
+            ly = zy + tla * rvy
+            d1sq = lx * lx + ly * ly if tla > 0.0 else d0sq
+            if d0sq <= 0.0 or min(d0sq, d1sq) >= reach_uav_sq:
+                continue
+            d0 = math.sqrt(d0sq)
+            wx = zx
+            wy = zy
+            dsel = d0
+            if d1sq < d0sq and d1sq > 1e-18:
+                wx = lx
+                wy = ly
+                dsel = math.sqrt(d1sq)
+            deff = dsel - prm[_MU]
+            if deff >= r_o:
+                continue
+            n_set += 1
+            fx, fy = _obstacle_push(wx, wy, deff, c2, prm)
+            ux += fx
+            uy += fy
+            if prm[_KAPP] > 0.0 and d0 - prm[_MU] < r_o:
+                closing = -(zx * rvx + zy * rvy) / d0
+                if closing > 0.0:
+                    ux += prm[_KAPP] * closing * zx / d0
+                    uy += prm[_KAPP] * closing * zy / d0
+        # ---------------- obstacle set: physical circles ----------------------------
+        for o in range(n_obs_c):
+            cx = qx - obs_c[o, 0]
+            cy = qy - obs_c[o, 1]
+            cn = math.sqrt(cx * cx + cy * cy)
+            if cn <= 1e-9:
+                continue
+            d0 = cn - obs_r[o]
+            wx = cx
+            wy = cy
+            dsel = d0
+            if tla > 0.0:
+                lx = cx + tla * px
+                ly = cy + tla * py
+                ln = math.sqrt(lx * lx + ly * ly)
+                d1 = ln - obs_r[o]
+                if d1 < d0 and ln > 1e-9:
+                    wx = lx
+                    wy = ly
+                    dsel = d1
+            deff = dsel - prm[_MO]
+            if deff >= r_o:
+                continue
+            n_set += 1
+            fx, fy = _obstacle_push(wx, wy, deff, c2, prm)
+            ux += fx
+            uy += fy
+            if prm[_KAPP] > 0.0 and d0 - prm[_MO] < r_o:
+                closing = -(cx * px + cy * py) / cn
+                if closing > 0.0:
+                    ux += prm[_KAPP] * closing * cx / cn
+                    uy += prm[_KAPP] * closing * cy / cn
+        # ---------------- structure (reference) force, capped -----------------------
+        hx = qx - qr[0] - slot[i, 0]
+        hy = qy - qr[1] - slot[i, 1]
+        hn = math.sqrt(hx * hx + hy * hy)
+        s = _sig(hn, eps)
+        g = s / math.sqrt(1.0 + eps * hn * hn)
+        gx = g * hx
+        gy = g * hy
+        gm = g * hn
+        if gm > prm[_URMAX]:
+            gx *= prm[_URMAX] / gm
+            gy *= prm[_URMAX] / gm
+        ux -= gx
+        uy -= gy
+        # ---------------- damping toward the reference velocity ---------------------
+        ux -= prm[_C4] * (px - pr[0])
+        uy -= prm[_C4] * (py - pr[1])
+        u_out[t, 0] = ux
+        u_out[t, 1] = uy
+        diag[t, DIAG_P] = pp
+        diag[t, DIAG_C1] = c1
+        diag[t, DIAG_C2] = c2
+        diag[t, DIAG_INB] = 1.0 if in_b else 0.0
+        diag[t, DIAG_PPRIME] = pprime
+        diag[t, DIAG_D] = dmin
+        diag[t, DIAG_NOBS] = n_set
+        diag[t, DIAG_KSTAR] = kstar
+
+
+@njit(cache=True)
+def law41_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.ndarray, group: np.ndarray,
+                 failed: np.ndarray, alive: np.ndarray, slot: np.ndarray,
+                 mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
+                 mem_ds: np.ndarray, cand_ptr: np.ndarray, cand_idx: np.ndarray,
+                 obs_c: np.ndarray, obs_r: np.ndarray, qr: np.ndarray, pr: np.ndarray, prm: np.ndarray,
+                 u_out: np.ndarray, diag: np.ndarray) -> None:
+    """Evaluate law (41) for the controlled view entries ``ctrl`` [K].
+
+    Outputs ``u_out`` [K, 2] (m/s^2, ENU) and ``diag`` [K, N_DIAG] (P, C1, C2, inB, P', D,
+    obstacle-set size, selected sector). See the module docstring for the view layout.
+    (Single-threaded on purpose: numba's parallel regions cost milliseconds per call on
+    the 2-core target machine, more than the whole step.)
+    """
+    _law41_range(0, ctrl.shape[0], ctrl, q, p, heading, group, failed, alive, slot, mem_ptr, mem_idx, mem_adj,
+                 mem_pot, mem_ds, cand_ptr, cand_idx, obs_c, obs_r, qr, pr, prm, u_out, diag)
