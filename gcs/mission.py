@@ -268,7 +268,8 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     st = _section(src, data, "structure")
     _check_keys(src, "structure", st, {"block_rows", "block_cols", "spacing", "a", "b", "block_size"})
     if "block_rows" in st or "block_cols" in st:
-        rows, cols = st.get("block_rows"), st.get("block_cols")
+        rows: list[int] = st.get("block_rows", [])
+        cols: list[int] = st.get("block_cols", [])
         for key, val in (("block_rows", rows), ("block_cols", cols)):
             if not isinstance(val, list) or not val or not all(isinstance(x, int) and x > 0 for x in val):
                 raise _err(src, f"structure.{key}", f"must be a non-empty list of positive integers, got {val!r}")
@@ -303,12 +304,13 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
 
     areas = _section(src, data, "areas")
     _check_keys(src, "areas", areas, {"A", "B"})
-    area = {}
+    area: dict[str, tuple[float, float, float, float]] = {}
     for key, default in (("A", (0.0, 50.0, -30.0, 20.0)), ("B", (90.0, 140.0, 90.0, 140.0))):
         val = areas.get(key, list(default))
         if not isinstance(val, list) or len(val) != 4:
             raise _err(src, f"areas.{key}", f"must be [x_min, x_max, y_min, y_max], got {val!r}")
-        xs = tuple(_num(src, f"areas.{key}[{i}]", x) for i, x in enumerate(val))
+        x0, x1, y0, y1 = (_num(src, f"areas.{key}[{i}]", x) for i, x in enumerate(val))
+        xs = (x0, x1, y0, y1)
         if xs[0] >= xs[1] or xs[2] >= xs[3]:
             raise _err(src, f"areas.{key}", f"min must be below max, got {list(xs)}")
         area[key] = xs
