@@ -1,0 +1,109 @@
+"""Lockstep clock bookkeeping (sans-I/O): which controlling peers hold the simulated clock.
+
+Theory of operation
+-------------------
+A *controlling peer* of aircraft ``i`` is an address that has sent ``i`` a setpoint
+(:func:`vehicle_sim.core.is_setpoint`: SET_POSITION_TARGET_LOCAL_NED or a GUIDED_CHANGE_* command).
+Plain ground stations never become controllers and never hold the clock.
+
+Frame ``k`` is *answered* by a controller when, after frame ``k``'s telemetry went out, it sends
+aircraft ``i`` either a message whose ``time_boot_ms`` equals frame ``k``'s time_boot_ms (e.g.
+SET_POSITION_TARGET_LOCAL_NED echoing it) or a setpoint without a ``time_boot_ms`` field
+(COMMAND_INT). A message carrying a *different* time_boot_ms does not answer (it is late).
+
+The simulator advances to frame ``k + 1`` when every *live* controller has answered frame ``k``. A
+controller that has not answered within the wall-clock timeout is marked silent and stops holding
+the clock; it becomes live again with its next answer. All times are passed in (seconds).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Hashable
+from dataclasses import dataclass
+from typing import Any
+
+from .core import is_setpoint
+
+__all__ = ["LockstepClock"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class _Controller:
+    answered: int = -1
+    live: bool = True
+
+
+class LockstepClock:
+    """Tracks controllers and answers per frame.
+
+    Args:
+        timeout: wall-clock seconds a live controller may take to answer a frame.
+    """
+
+    def __init__(self, timeout: float) -> None:
+        if not timeout > 0:
+            raise ValueError(f"lockstep timeout must be > 0 s, got {timeout}")
+        self.timeout = timeout
+        self.frame = 0
+        self.frame_ms = 0
+        self.started_at = 0.0
+        self._ctl: dict[tuple[int, Hashable], _Controller] = {}
+        self.silenced = 0
+        """How many times a controller was marked silent."""
+
+    def begin_frame(self, frame: int, frame_ms: int, now: float) -> None:
+        """Frame ``frame`` (time_boot_ms ``frame_ms``) has been sent at wall time ``now``."""
+        self.frame, self.frame_ms, self.started_at = frame, frame_ms, now
+
+    def note(self, i: int, peer: Hashable, msg: Any) -> bool:
+        """Account a valid message from ``peer`` to aircraft ``i``; return True if it answers the frame."""
+        key = (i, peer)
+        c = self._ctl.get(key)
+        sp = is_setpoint(msg)
+        if c is None:
+            if not sp:
+                return False
+            c = self._ctl[key] = _Controller()
+            log.info("aircraft %d: %s is a controlling peer", i, peer)
+        tb = getattr(msg, "time_boot_ms", None)
+        answers = (tb == self.frame_ms) if tb is not None else sp
+        if answers:
+            c.answered = self.frame
+            if not c.live:
+                c.live = True
+                log.info("aircraft %d: controller %s answered again, holding the clock", i, peer)
+        return answers
+
+    def ready(self) -> bool:
+        """True when every live controller has answered the current frame."""
+        f = self.frame
+        return all(c.answered >= f for c in self._ctl.values() if c.live)
+
+    def deadline(self) -> float:
+        """Wall time at which unanswered controllers are marked silent."""
+        return self.started_at + self.timeout
+
+    def expire(self, now: float) -> int:
+        """Mark live controllers that missed the deadline silent; return how many."""
+        if now < self.deadline():
+            return 0
+        n = 0
+        for (i, peer), c in self._ctl.items():
+            if c.live and c.answered < self.frame:
+                c.live = False
+                n += 1
+                log.warning("aircraft %d: controller %s silent for %.2f s at frame %d; not holding the clock",
+                            i, peer, self.timeout, self.frame)
+        self.silenced += n
+        return n
+
+    def controlled(self) -> int:
+        """Number of aircraft with at least one live controller."""
+        return len({i for (i, _), c in self._ctl.items() if c.live})
+
+    def controller_keys(self) -> list[tuple[int, Hashable]]:
+        """``(aircraft, peer)`` of every known controller (live or silent)."""
+        return list(self._ctl)

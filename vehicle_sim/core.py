@@ -1,0 +1,581 @@
+"""Autopilot core (sans-I/O): MAVLink message handling and telemetry for a :class:`Fleet`.
+
+:class:`AutopilotCore` is what the UDP server drives::
+
+    replies = core.handle_message(i, msg, peer, now)   # pymavlink messages back to ``peer``
+    core.step(dt)                                      # physics of every aircraft
+    for i, peer, datagram in core.telemetry_due(frame): ...
+    for i, msg in core.drain_outbox(): ...             # to every peer of aircraft i
+
+``peer`` is any hashable address (``(host, port)`` for UDP); ``now`` is a wall-clock time (s) used
+only for peer liveness. Simulated time is ``core.fleet.t``; frame ``k`` has
+``time_boot_ms = round(k * 1000 / rate)``.
+
+What the autopilot speaks follows ``mavlink.md`` §1.9 and ArduPlane GUIDED (§2.1); see the
+handler docstrings for each message. Every message addressed to another system/component
+(``target_system`` not 0/own, ``target_component`` not 0/1) is dropped and counted in
+``fleet.counters["wrong_target"]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Hashable
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from protocol import frames
+from protocol.signing import SigningConfig
+
+from .autopilot import SP_COURSE, SP_RATE, Fault, Fleet, PlaneMode
+from .config import SimConfig
+from .telemetry import (
+    DATA_STREAM_GROUPS,
+    STREAM_INDEX,
+    STREAM_MSGID,
+    STREAMS,
+    PeerTable,
+    Transmitter,
+    build_fields,
+    traffic_fields,
+    traffic_lists,
+)
+
+__all__ = ["AutopilotCore", "is_setpoint", "MAX_DATAGRAM", "GUIDED_COMMANDS"]
+
+log = logging.getLogger(__name__)
+
+MAX_DATAGRAM = 1400
+"""Telemetry datagrams are cut at MAVLink frame boundaries to stay below this many bytes."""
+GUIDED_COMMANDS = frozenset((mav.MAV_CMD_GUIDED_CHANGE_SPEED, mav.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+                             mav.MAV_CMD_GUIDED_CHANGE_HEADING))
+"""COMMAND_INT/LONG ids that count as setpoints (ArduPlane guided slew)."""
+_MASK_VELOCITY = 3527
+_MASK_SPEED_YAWRATE = 1479
+_FTP_NAK = 129
+_FTP_ERR_FILE_NOT_FOUND = 10
+_FTP_ERR_UNKNOWN_COMMAND = 7
+_MISSION_TYPES = (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY)
+_MAX_MISSION_ITEMS = 1000
+_TIME_STREAMS = [STREAM_INDEX[n] for n in ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE",
+                                           "SYSTEM_TIME")]
+_WARN_PERIOD = 1.0  # s sim time between two setpoint-rejection STATUSTEXTs of one aircraft
+
+
+def is_setpoint(msg: Any) -> bool:
+    """True for messages that make their sender a controlling peer (setpoints, guided-slew commands)."""
+    name = msg.get_type()
+    if name == "SET_POSITION_TARGET_LOCAL_NED":
+        return True
+    return name in ("COMMAND_INT", "COMMAND_LONG") and msg.command in GUIDED_COMMANDS
+
+
+def _text(s: str) -> bytes:
+    return s.encode("ascii", "replace")[:50]
+
+
+class AutopilotCore:
+    """N autopilots: state, parameters, per-peer streams and message handling (no I/O).
+
+    Args:
+        config: simulator configuration.
+        signing: sign outgoing frames with this config (``None``: unsigned, batch-encoded telemetry).
+    """
+
+    def __init__(self, config: SimConfig, signing: SigningConfig | None = None) -> None:
+        self.config = config
+        self.fleet = Fleet(config)
+        self.peers = PeerTable(config.count, config.rate)
+        self.tx = Transmitter(self.fleet.ident.sysid, signing)
+        self.frame = 0
+        self._outbox: list[tuple[int, Any]] = []
+        self._last_warn = np.full(config.count, -math.inf)
+        self._warned_mode = np.zeros(config.count, dtype=np.bool_)
+        self._missions: dict[tuple[int, int], list[Any]] = {}
+        self._upload: dict[int, tuple[int, int, list[Any]]] = {}
+        self._unknown: set[str] = set()
+        self.unhandled = np.zeros(config.count, dtype=np.int64)
+        """Per-aircraft count of valid messages of types this autopilot does not handle."""
+        self._handlers: dict[str, Callable[[int, Any], list[Any]]] = {
+            "HEARTBEAT": self._nop, "SET_POSITION_TARGET_LOCAL_NED": self._h_setpoint,
+            "COMMAND_LONG": self._h_command, "COMMAND_INT": self._h_command, "SET_MODE": self._h_set_mode,
+            "PARAM_REQUEST_LIST": self._h_param_list, "PARAM_REQUEST_READ": self._h_param_read,
+            "PARAM_SET": self._h_param_set, "REQUEST_DATA_STREAM": self._h_request_data_stream,
+            "MISSION_REQUEST_LIST": self._h_mission_list, "MISSION_REQUEST_INT": self._h_mission_request,
+            "MISSION_REQUEST": self._h_mission_request, "MISSION_CLEAR_ALL": self._h_mission_clear,
+            "MISSION_COUNT": self._h_mission_count, "MISSION_ITEM_INT": self._h_mission_item,
+            "MISSION_ITEM": self._h_mission_item, "MISSION_ACK": self._nop, "TIMESYNC": self._h_timesync,
+            "FILE_TRANSFER_PROTOCOL": self._h_ftp, "SYSTEM_TIME": self._nop, "RADIO_STATUS": self._nop,
+        }
+        self._peer: Hashable = None
+        self._row = -1
+
+    # ------------------------------------------------------------------ time
+    @property
+    def time_boot_ms(self) -> int:
+        """time_boot_ms of the current frame."""
+        return int(round(self.frame * 1000.0 / self.config.rate))
+
+    def step(self, dt: float) -> None:
+        """Advance the physics of every aircraft by ``dt`` seconds (see :meth:`Fleet.step`)."""
+        self.fleet.step(dt)
+
+    def step_frame(self) -> None:
+        """Advance one telemetry frame: ``substeps`` physics steps of ``dt``, then ``frame += 1``."""
+        for _ in range(self.config.substeps):
+            self.fleet.step(self.config.dt)
+        self.frame += 1
+
+    # ------------------------------------------------------------------ entry points
+    def target_ok(self, i: int, msg: Any) -> bool:
+        """True unless ``msg`` names a target system/component other than aircraft ``i`` (0 = broadcast)."""
+        ts = getattr(msg, "target_system", 0)
+        if ts not in (0, int(self.fleet.ident.sysid[i])):
+            return False
+        return getattr(msg, "target_component", 0) in (0, 1)
+
+    def handle_message(self, i: int, msg: Any, peer: Hashable, now: float) -> list[Any]:
+        """Process one decoded message received by aircraft ``i`` from ``peer``.
+
+        Args:
+            i: aircraft index.
+            msg: pymavlink message (or :class:`protocol.fastpath.FastMessage`).
+            peer: hashable sender address; it is registered as a telemetry peer.
+            now: wall-clock time (s), for peer liveness only.
+
+        Returns:
+            pymavlink messages to send back to ``peer`` (broadcast replies go to :meth:`drain_outbox`).
+        """
+        if not self.target_ok(i, msg):
+            self.fleet.counters["wrong_target"][i] += 1
+            return []
+        self._row, _ = self.peers.touch(i, peer, now, self.frame)
+        self._peer = peer
+        name = msg.get_type()
+        h = self._handlers.get(name)
+        if h is None:
+            self.unhandled[i] += 1
+            if name not in self._unknown:
+                self._unknown.add(name)
+                log.info("ignoring %s messages (not handled by the simulated autopilot)", name)
+            return []
+        try:
+            return h(i, msg)
+        except Exception:  # a handler bug must not stop the simulation
+            log.exception("error handling %s for aircraft %d", name, i)
+            return []
+
+    def drain_outbox(self) -> list[tuple[int, Any]]:
+        """Return and clear ``(aircraft, message)`` pairs to send to every peer of that aircraft
+        (STATUSTEXT announcements, PARAM_VALUE after a PARAM_SET)."""
+        for i, sev, text in self.fleet.drain_announcements():
+            self._outbox.append((i, mav.MAVLink_statustext_message(sev, _text(text))))
+        out, self._outbox = self._outbox, []
+        return out
+
+    def telemetry_due(self, frame: int | None = None, rows: list[int] | None = None,
+                      need_time: set[int] | None = None) -> list[tuple[int, Hashable, bytes]]:
+        """Build the telemetry datagrams due at ``frame`` (default: the current frame).
+
+        Args:
+            frame: frame number.
+            rows: only these peer rows (a new peer's catch-up); default every active pair.
+            need_time: peer rows that must get a message carrying ``time_boot_ms`` in every frame
+                (lockstep controllers); SYSTEM_TIME is added when none of their due streams has one.
+
+        Returns:
+            ``(aircraft, peer, datagram)`` triples in deterministic order (by pair registration).
+        """
+        frame = self.frame if frame is None else frame
+        ms = int(round(frame * 1000.0 / self.config.rate))
+        prow, due = self.peers.due(self.fleet, frame, None if rows is None else np.asarray(rows))
+        if prow.size == 0:
+            return []
+        if need_time:
+            has_time = due[:, _TIME_STREAMS].any(axis=1)
+            force = np.isin(prow, list(need_time)) & ~has_time
+            due[force, STREAM_INDEX["SYSTEM_TIME"]] = True
+        if not due.any():
+            return []
+        veh = self.peers.veh[prow]
+        packets: dict[tuple[int, int], list[bytes]] = {}
+        for k, name in enumerate(STREAMS):
+            col = due[:, k]
+            if not col.any():
+                continue
+            senders = np.unique(veh[col])
+            if name == "ADSB_VEHICLE":
+                ptr, heard = traffic_lists(self.fleet, senders)
+                owner = np.repeat(senders, np.diff(ptr))
+                pk = self.tx.encode_rows(name, traffic_fields(self.fleet, heard), owner)
+                for r, i in enumerate(senders.tolist()):
+                    packets[(i, k)] = pk[int(ptr[r]):int(ptr[r + 1])]
+            else:
+                pk = self.tx.encode_rows(name, build_fields(self.fleet, name, senders, ms), senders)
+                for i, b in zip(senders.tolist(), pk, strict=True):
+                    packets[(i, k)] = [b]
+        out: list[tuple[int, Hashable, bytes]] = []
+        for r in np.flatnonzero(due.any(axis=1)).tolist():
+            i = int(veh[r])
+            chunks: list[bytes] = []
+            size = 0
+            for k in np.flatnonzero(due[r]).tolist():
+                for b in packets.get((i, k), ()):
+                    if size + len(b) > MAX_DATAGRAM and chunks:
+                        out.append((i, self.peers.peer[int(prow[r])], b"".join(chunks)))
+                        chunks, size = [], 0
+                    chunks.append(b)
+                    size += len(b)
+            if chunks:
+                out.append((i, self.peers.peer[int(prow[r])], b"".join(chunks)))
+        return out
+
+    def message_now(self, i: int, name: str) -> Any:
+        """A pymavlink message ``name`` describing aircraft ``i`` now (REQUEST_MESSAGE and tests)."""
+        idx = np.array([i])
+        fields = build_fields(self.fleet, name, idx, self.time_boot_ms)
+        cls = getattr(mav, f"MAVLink_{name.lower()}_message")
+        kw = {}
+        for key, val in fields.items():
+            a = np.asarray(val)
+            kw[key] = (a[0] if a.ndim and a.shape[0] == 1 else a).tolist() if a.ndim else a.item()
+        return cls(**kw)
+
+    # ------------------------------------------------------------------ helpers
+    def _ack(self, msg: Any, command: int, result: int) -> Any:
+        return mav.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def _reject(self, i: int, counter: str, text: str) -> list[Any]:
+        self.fleet.counters[counter][i] += 1
+        t = self.fleet.t
+        if t - self._last_warn[i] >= _WARN_PERIOD:
+            self._last_warn[i] = t
+            self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, text)
+        return []
+
+    def _nop(self, i: int, msg: Any) -> list[Any]:
+        return []
+
+    def _set_mode(self, i: int, mode: int) -> bool:
+        if not self.fleet.set_mode(i, mode):
+            return False
+        self._warned_mode[i] = False
+        return True
+
+    def _speed_ok(self, i: int, v: float) -> tuple[float | None, str]:
+        p = self.fleet.params
+        lo, hi, tol = p.get(i, "AIRSPEED_MIN"), p.get(i, "AIRSPEED_MAX"), p.get(i, "GUID_SPD_TOL")
+        if not math.isfinite(v) or v < lo - tol or v > hi + tol:
+            return None, f"Setpoint rejected: speed {v:.3g} not in [{lo:.3g},{hi:.3g}]"
+        return min(max(v, lo), hi), ""
+
+    def _guided_gate(self, i: int) -> str | None:
+        """Why aircraft ``i`` cannot take a setpoint now (None if it can)."""
+        f = int(self.fleet.s.faults[i])
+        if f & (Fault.BREAKDOWN | Fault.COLLIDED):
+            return "broken"
+        if self.fleet.s.mode[i] != PlaneMode.GUIDED:
+            return "mode"
+        return None
+
+    # ------------------------------------------------------------------ setpoints
+    def _h_setpoint(self, i: int, msg: Any) -> list[Any]:
+        """SET_POSITION_TARGET_LOCAL_NED in GUIDED: velocity vector (LOCAL_NED, mask 3527) or forward
+        speed + yaw rate (BODY_NED/BODY_FRD, mask 1479). Anything else is rejected and counted."""
+        gate = self._guided_gate(i)
+        if gate == "broken":
+            self.fleet.counters["ignored_broken"][i] += 1
+            return []
+        if gate == "mode":
+            self.fleet.counters["setpoints_not_guided"][i] += 1
+            if not self._warned_mode[i]:
+                self._warned_mode[i] = True
+                self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, "Setpoint ignored: not in GUIDED")
+            return []
+        frame, mask = int(msg.coordinate_frame), int(msg.type_mask)
+        if frame == mav.MAV_FRAME_LOCAL_NED and mask == _MASK_VELOCITY:
+            vn, ve = float(msg.vx), float(msg.vy)
+            if not (math.isfinite(vn) and math.isfinite(ve)):
+                return self._reject(i, "rejected_setpoints", "Setpoint rejected: non-finite velocity")
+            v, why = self._speed_ok(i, math.hypot(vn, ve))
+            if v is None:
+                return self._reject(i, "rejected_setpoints", why)
+            e, n = frames.ned_to_enu(np.array([vn, ve]))
+            self.fleet.apply_setpoint(i, SP_COURSE, v, math.atan2(n, e))
+            return []
+        if frame in (mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_FRD) and mask == _MASK_SPEED_YAWRATE:
+            vx, yr = float(msg.vx), float(msg.yaw_rate)
+            if not (math.isfinite(vx) and math.isfinite(yr)):
+                return self._reject(i, "rejected_setpoints", "Setpoint rejected: non-finite value")
+            v, why = self._speed_ok(i, vx)
+            if v is None:
+                return self._reject(i, "rejected_setpoints", why)
+            rmax = self.fleet.params.get(i, "GUID_RATE_MAX")
+            if abs(yr) > rmax:
+                return self._reject(i, "rejected_setpoints", f"Setpoint rejected: yaw rate {yr:.3g} > {rmax:g}")
+            self.fleet.apply_setpoint(i, SP_RATE, v, frames.yaw_rate_to_heading_rate(yr))
+            return []
+        return self._reject(i, "rejected_setpoints", f"Setpoint rejected: frame {frame} mask {mask}")
+
+    def _guided_command(self, i: int, msg: Any, cmd: int, p: list[float], z: float, cframe: int) -> int:
+        """ArduPlane GUIDED_CHANGE_SPEED / _ALTITUDE / _HEADING; returns the MAV_RESULT."""
+        gate = self._guided_gate(i)
+        if gate is not None:
+            self.fleet.counters["ignored_broken" if gate == "broken" else "setpoints_not_guided"][i] += 1
+            return mav.MAV_RESULT_FAILED
+        s = self.fleet.s
+        if cmd == mav.MAV_CMD_GUIDED_CHANGE_SPEED:
+            if int(p[0]) != mav.SPEED_TYPE_AIRSPEED:
+                return mav.MAV_RESULT_DENIED
+            lo, hi = self.fleet.params.get(i, "AIRSPEED_MIN"), self.fleet.params.get(i, "AIRSPEED_MAX")
+            if not (math.isfinite(p[1]) and lo <= p[1] <= hi):
+                self._reject(i, "rejected_setpoints", f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]")
+                return mav.MAV_RESULT_FAILED
+            s.v_sp[i] = p[1]
+        elif cmd == mav.MAV_CMD_GUIDED_CHANGE_HEADING:
+            htype = int(p[0]) if math.isfinite(p[0]) else -1
+            if htype == mav.HEADING_TYPE_DEFAULT:
+                self.fleet.apply_setpoint(i, SP_COURSE, float(s.v_sp[i]), float(s.phi[i]))
+                return mav.MAV_RESULT_ACCEPTED
+            if htype not in (mav.HEADING_TYPE_COURSE_OVER_GROUND, mav.HEADING_TYPE_HEADING):
+                return mav.MAV_RESULT_DENIED
+            if not (math.isfinite(p[1]) and 0.0 <= p[1] <= 360.0) or not math.isfinite(p[2]):
+                self._reject(i, "rejected_setpoints", f"Heading {p[1]:.4g} not in [0,360]")
+                return mav.MAV_RESULT_DENIED
+            cap = p[2] / max(float(s.v[i]), 1e-6) if p[2] > 0 else math.inf
+            chi = frames.yaw_to_heading(math.radians(p[1]))
+            self.fleet.apply_setpoint(i, SP_COURSE, float(s.v_sp[i]), float(chi), cap)
+            return mav.MAV_RESULT_ACCEPTED
+        else:  # CHANGE_ALTITUDE
+            if not math.isfinite(z):
+                self._reject(i, "rejected_setpoints", "Altitude not finite")
+                return mav.MAV_RESULT_DENIED
+            if cframe in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT):
+                z = z - self.config.origin.alt0
+            elif cframe not in (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+                return mav.MAV_RESULT_DENIED
+            s.alt_target[i] = z
+            s.alt_rate[i] = p[2] if math.isfinite(p[2]) and p[2] > 0 else 2.0
+        self.fleet.touch_setpoint(i)
+        return mav.MAV_RESULT_ACCEPTED
+
+    # ------------------------------------------------------------------ commands
+    def _h_command(self, i: int, msg: Any) -> list[Any]:
+        """COMMAND_LONG / COMMAND_INT -> COMMAND_ACK to the requester (+ requested messages)."""
+        cmd = int(msg.command)
+        if msg.get_type() == "COMMAND_INT":
+            p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4),
+                 float(msg.x), float(msg.y), float(msg.z)]
+            cframe = int(msg.frame)
+        else:
+            p = [float(getattr(msg, f"param{k}")) for k in range(1, 8)]
+            cframe = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT
+        fl = self.fleet
+        extra: list[Any] = []
+        if cmd in GUIDED_COMMANDS:
+            result = self._guided_command(i, msg, cmd, p[:4], p[6], cframe)
+        elif cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] == 1.0:
+                result = mav.MAV_RESULT_FAILED if fl.s.faults[i] & Fault.COLLIDED else mav.MAV_RESULT_ACCEPTED
+                if result == mav.MAV_RESULT_ACCEPTED:
+                    fl.s.armed[i] = True
+            elif p[0] == 0.0:
+                fl.s.armed[i] = False
+                result = mav.MAV_RESULT_ACCEPTED
+            else:
+                result = mav.MAV_RESULT_DENIED
+        elif cmd == mav.MAV_CMD_DO_SET_MODE:
+            if not (math.isfinite(p[0]) and int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+                result = mav.MAV_RESULT_UNSUPPORTED
+            elif fl.s.faults[i] & (Fault.BREAKDOWN | Fault.COLLIDED) or not math.isfinite(p[1]):
+                result = mav.MAV_RESULT_FAILED
+            else:
+                result = mav.MAV_RESULT_ACCEPTED if self._set_mode(i, int(p[1])) else mav.MAV_RESULT_FAILED
+        elif cmd in (mav.MAV_CMD_REQUEST_MESSAGE, mav.MAV_CMD_GET_HOME_POSITION,
+                     mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            want = {mav.MAV_CMD_GET_HOME_POSITION: mav.MAVLINK_MSG_ID_HOME_POSITION,
+                    mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+                    }.get(cmd, int(p[0]) if math.isfinite(p[0]) else -1)
+            name = self._requestable().get(want)
+            result = mav.MAV_RESULT_ACCEPTED if name else mav.MAV_RESULT_UNSUPPORTED
+            if name:
+                extra.append(self.message_now(i, name))
+        elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            name = self._stream_name(p[0])
+            if name is None or not math.isfinite(p[1]):
+                result = mav.MAV_RESULT_UNSUPPORTED if name is None else mav.MAV_RESULT_DENIED
+            else:
+                hz = None if p[1] == 0 else (0.0 if p[1] < 0 else 1e6 / p[1])
+                self.peers.set_rate(self._row, [name], hz, self.frame)
+                result = mav.MAV_RESULT_ACCEPTED
+        elif cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
+            name = self._stream_name(p[0])
+            if name is None:
+                interval = 0
+            else:
+                hz = float(self.peers.hz(fl, np.array([self._row]))[0, STREAM_INDEX[name]])
+                interval = int(round(1e6 / hz)) if hz > 0 else -1
+            result = mav.MAV_RESULT_ACCEPTED
+            extra.append(mav.MAVLink_message_interval_message(int(p[0]) if math.isfinite(p[0]) else 0, interval))
+        else:
+            result = mav.MAV_RESULT_UNSUPPORTED
+        return [self._ack(msg, cmd, result), *extra]
+
+    @staticmethod
+    def _requestable() -> dict[int, str]:
+        out = {mid: name for name, mid in STREAM_MSGID.items() if name != "ADSB_VEHICLE"}
+        out[mav.MAVLINK_MSG_ID_HOME_POSITION] = "HOME_POSITION"
+        out[mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION] = "AUTOPILOT_VERSION"
+        return out
+
+    @staticmethod
+    def _stream_name(msgid: float) -> str | None:
+        if not math.isfinite(msgid):
+            return None
+        for name, mid in STREAM_MSGID.items():
+            if mid == int(msgid):
+                return name
+        return None
+
+    def _h_set_mode(self, i: int, msg: Any) -> list[Any]:
+        """SET_MODE (deprecated): like ArduPilot, answered with COMMAND_ACK whose command is 11."""
+        if not int(msg.base_mode) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = mav.MAV_RESULT_UNSUPPORTED
+        elif self.fleet.s.faults[i] & (Fault.BREAKDOWN | Fault.COLLIDED):
+            result = mav.MAV_RESULT_FAILED
+        else:
+            result = mav.MAV_RESULT_ACCEPTED if self._set_mode(i, int(msg.custom_mode)) else mav.MAV_RESULT_FAILED
+        return [self._ack(msg, mav.MAVLINK_MSG_ID_SET_MODE, result)]
+
+    def _h_request_data_stream(self, i: int, msg: Any) -> list[Any]:
+        """REQUEST_DATA_STREAM: set this peer's rate of an ArduPilot stream group (no reply)."""
+        names = DATA_STREAM_GROUPS.get(int(msg.req_stream_id))
+        if names is not None:
+            hz = float(msg.req_message_rate) if msg.start_stop else 0.0
+            self.peers.set_rate(self._row, names, min(hz, self.config.rate), self.frame)
+        return []
+
+    # ------------------------------------------------------------------ parameters
+    def _param_value(self, i: int, k: int) -> Any:
+        spec = self.fleet.params.table.specs[k]
+        return mav.MAVLink_param_value_message(spec.name.encode(), float(self.fleet.params.values[i, k]),
+                                               spec.ptype, len(self.fleet.params.table), k)
+
+    def _h_param_list(self, i: int, msg: Any) -> list[Any]:
+        """PARAM_REQUEST_LIST: every PARAM_VALUE."""
+        return [self._param_value(i, k) for k in range(len(self.fleet.params.table))]
+
+    def _h_param_read(self, i: int, msg: Any) -> list[Any]:
+        """PARAM_REQUEST_READ by index (>= 0) or by id; unknown parameters get no reply."""
+        tab = self.fleet.params.table
+        k = int(msg.param_index)
+        if k < 0:
+            k = tab.index.get(str(msg.param_id).rstrip("\x00"), -1)
+        return [self._param_value(i, k)] if 0 <= k < len(tab) else []
+
+    def _h_param_set(self, i: int, msg: Any) -> list[Any]:
+        """PARAM_SET: PARAM_VALUE with the current value to every peer; refusals add a STATUSTEXT."""
+        name = str(msg.param_id).rstrip("\x00")
+        tab = self.fleet.params.table
+        if name not in tab:
+            self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, f"Unknown parameter {name}"[:50])
+            return []
+        why = self.fleet.params.set(i, name, float(msg.param_value))
+        if why is not None:
+            self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, f"Param refused: {why}")
+        else:
+            log.info("aircraft %d: %s = %g", i, name, self.fleet.params.get(i, name))
+        self._outbox.append((i, self._param_value(i, tab.index[name])))
+        return []
+
+    # ------------------------------------------------------------------ missions
+    def _h_mission_list(self, i: int, msg: Any) -> list[Any]:
+        mtype = int(getattr(msg, "mission_type", 0))
+        n = len(self._missions.get((i, mtype), ()))
+        return [mav.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), n, mtype)]
+
+    def _mission_ack(self, msg: Any, result: int, mtype: int) -> Any:
+        return mav.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), result, mtype)
+
+    def _h_mission_request(self, i: int, msg: Any) -> list[Any]:
+        mtype = int(getattr(msg, "mission_type", 0))
+        items = self._missions.get((i, mtype), [])
+        seq = int(msg.seq)
+        if not 0 <= seq < len(items):
+            return [self._mission_ack(msg, mav.MAV_MISSION_INVALID_SEQUENCE, mtype)]
+        it = items[seq]
+        return [mav.MAVLink_mission_item_int_message(
+            msg.get_srcSystem(), msg.get_srcComponent(), seq, it["frame"], it["command"], 0, it["autocontinue"],
+            it["param1"], it["param2"], it["param3"], it["param4"], it["x"], it["y"], it["z"], mtype)]
+
+    def _h_mission_clear(self, i: int, msg: Any) -> list[Any]:
+        mtype = int(getattr(msg, "mission_type", 0))
+        for t in _MISSION_TYPES if mtype == mav.MAV_MISSION_TYPE_ALL else (mtype,):
+            self._missions.pop((i, t), None)
+        return [self._mission_ack(msg, mav.MAV_MISSION_ACCEPTED, mtype)]
+
+    def _h_mission_count(self, i: int, msg: Any) -> list[Any]:
+        """MISSION_COUNT starts an upload: items are requested one by one, then ACKed.
+        Items are stored and served back on download, but never flown (AUTO loiters)."""
+        mtype = int(getattr(msg, "mission_type", 0))
+        n = int(msg.count)
+        if mtype not in _MISSION_TYPES:
+            return [self._mission_ack(msg, mav.MAV_MISSION_UNSUPPORTED, mtype)]
+        if n > _MAX_MISSION_ITEMS:
+            self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, f"Mission too long: {n} > {_MAX_MISSION_ITEMS}")
+            return [self._mission_ack(msg, mav.MAV_MISSION_NO_SPACE, mtype)]
+        if n == 0:
+            self._missions.pop((i, mtype), None)
+            return [self._mission_ack(msg, mav.MAV_MISSION_ACCEPTED, mtype)]
+        self._upload[i] = (mtype, n, [])
+        return [mav.MAVLink_mission_request_int_message(msg.get_srcSystem(), msg.get_srcComponent(), 0, mtype)]
+
+    def _h_mission_item(self, i: int, msg: Any) -> list[Any]:
+        mtype = int(getattr(msg, "mission_type", 0))
+        up = self._upload.get(i)
+        if up is None or up[0] != mtype:
+            return [self._mission_ack(msg, mav.MAV_MISSION_DENIED, mtype)]
+        _, n, items = up
+        if int(msg.seq) != len(items):
+            return [mav.MAVLink_mission_request_int_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                            len(items), mtype)]
+        x, y = msg.x, msg.y
+        if msg.get_type() == "MISSION_ITEM" and int(msg.frame) in (0, 3, 10):
+            x, y = int(round(x * 1e7)), int(round(y * 1e7))
+        items.append({"frame": int(msg.frame), "command": int(msg.command), "autocontinue": int(msg.autocontinue),
+                      "param1": float(msg.param1), "param2": float(msg.param2), "param3": float(msg.param3),
+                      "param4": float(msg.param4), "x": int(x), "y": int(y), "z": float(msg.z)})
+        if len(items) < n:
+            return [mav.MAVLink_mission_request_int_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                            len(items), mtype)]
+        del self._upload[i]
+        self._missions[(i, mtype)] = items
+        return [self._mission_ack(msg, mav.MAV_MISSION_ACCEPTED, mtype)]
+
+    # ------------------------------------------------------------------ misc
+    def _h_timesync(self, i: int, msg: Any) -> list[Any]:
+        """TIMESYNC request (tc1 = 0): reply with tc1 = sim time (ns) and the request's ts1."""
+        if int(msg.tc1) != 0:
+            return []
+        return [mav.MAVLink_timesync_message(int(round(self.fleet.t * 1e9)), int(msg.ts1))]
+
+    def _h_ftp(self, i: int, msg: Any) -> list[Any]:
+        """FILE_TRANSFER_PROTOCOL: NAK everything (MAVProxy then falls back to PARAM_REQUEST_LIST)."""
+        p = list(msg.payload)
+        seq = (p[0] | (p[1] << 8)) + 1
+        opcode = p[3]
+        err = _FTP_ERR_FILE_NOT_FOUND if opcode in (3, 4, 6, 7) else _FTP_ERR_UNKNOWN_COMMAND
+        out = [seq & 0xFF, (seq >> 8) & 0xFF, p[2], _FTP_NAK, 1, opcode, 0, 0, 0, 0, 0, 0, err]
+        out += [0] * (251 - len(out))
+        return [mav.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(), out)]
+
+    def counters(self) -> dict[str, int]:
+        """Fleet-wide totals of the autopilot counters."""
+        out = self.fleet.counter_totals()
+        out["unhandled"] = int(self.unhandled.sum())
+        return out
+
+

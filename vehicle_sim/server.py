@@ -1,0 +1,285 @@
+"""UDP server hosting N simulated autopilots in one process: the thin I/O around :class:`AutopilotCore`.
+
+Each aircraft ``i`` is its own MAVLink endpoint on ``host:base_port + i`` (component id 1). An
+endpoint learns its peers from incoming packets (MAVProxy, MAVSDK and controllers send first) and
+sends telemetry to every peer heard within ``peer_timeout`` seconds (wall clock).
+
+One frame (:meth:`VehicleSim.step_frame`)::
+
+    send frame k telemetry (time_boot_ms = k * 1000 / rate) and queued broadcasts
+    lockstep: receive and handle input until every live controller answered frame k
+              (see vehicle_sim.clock) or the wall-clock timeout marks the missing ones silent;
+              frame 0 is additionally held until ``wait_controllers`` aircraft have a controller
+    realtime: receive and handle input until the wall-clock time of frame k + 1 (scaled by speedup)
+    physics: substeps of dt (collisions every substep), then k += 1
+
+Running in the background (for tests and the ground station)::
+
+    sim = VehicleSim(SimConfig(count=9, base_port=0))
+    sim.open()                      # binds every port (PortInUseError names host:port)
+    thread = sim.start_background(duration=None)
+    ...                             # talk to sim.ports[i]
+    sim.stop(); thread.join()
+
+or as a subprocess: ``fwswarm vehicles --count 9 --base-port 14600 --clock realtime``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Hashable
+from typing import Any
+
+from protocol.codec import Parser
+from protocol.signing import SigningConfig
+from protocol.udp import UdpMux
+
+from .autopilot import CollisionEvent
+from .clock import LockstepClock
+from .config import SimConfig
+from .core import AutopilotCore
+
+__all__ = ["VehicleSim"]
+
+log = logging.getLogger(__name__)
+
+
+class VehicleSim:
+    """N simulated autopilots behind N UDP endpoints.
+
+    Args:
+        config: the configuration.
+        wall_clock: monotonic clock (s), injectable for tests.
+
+    Attributes:
+        core: the sans-I/O autopilot core (state in ``core.fleet``).
+        clock: the lockstep bookkeeping.
+    """
+
+    def __init__(self, config: SimConfig, *, wall_clock: Callable[[], float] = time.monotonic) -> None:
+        self.config = config
+        self.signing = (SigningConfig.from_passphrase(config.signing_passphrase)
+                        if config.signing_passphrase else None)
+        self.core = AutopilotCore(config, self.signing)
+        self.clock = LockstepClock(config.lockstep_timeout)
+        self._now = wall_clock
+        self._mux: UdpMux | None = None
+        self._parsers: list[Parser] = []
+        self._stop = threading.Event()
+        self._frame_sent = -1
+        self._rt_start: float | None = None
+        self.ports: list[int] = []
+        self.datagrams_in = 0
+        self.datagrams_out = 0
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self) -> None:
+        """Bind one UDP endpoint per aircraft.
+
+        Raises:
+            PortInUseError: if a ``host:port`` is taken (nothing stays bound).
+        """
+        _raise_fd_limit(self.config.count + 64)
+        mux = UdpMux()
+        cfg = self.config
+        ports = [cfg.base_port + i if cfg.base_port else 0 for i in range(cfg.count)]
+        try:
+            mux.bind_many(cfg.host, ports)
+        except BaseException:
+            mux.close()
+            raise
+        self._mux = mux
+        self.ports = [mux[i].address[1] for i in range(cfg.count)]
+        self._parsers = [Parser(self.signing) for _ in range(cfg.count)]
+        log.info("%d autopilots on %s:%d..%d (%s clock)", cfg.count, cfg.host, self.ports[0], self.ports[-1],
+                 cfg.clock)
+
+    def close(self) -> None:
+        """Close every socket (idempotent) and log the counters."""
+        if self._mux is not None:
+            self._mux.close()
+            self._mux = None
+            log.info("counters at t=%.2f s: %s", self.core.fleet.t, self.stats())
+
+    def __enter__(self) -> VehicleSim:
+        if self._mux is None:
+            self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def stop(self) -> None:
+        """Ask a running :meth:`run` (e.g. in a background thread) to return after the current frame."""
+        self._stop.set()
+
+    def start_background(self, duration: float | None = None) -> threading.Thread:
+        """Run :meth:`run` in a daemon thread (open the sim first); stop with :meth:`stop`."""
+        if self._mux is None:
+            self.open()
+        th = threading.Thread(target=self.run, kwargs={"duration": duration}, name="vehicle-sim", daemon=True)
+        th.start()
+        return th
+
+    # ------------------------------------------------------------------ running
+    def run(self, duration: float | None = None) -> None:
+        """Step frames until ``duration`` seconds of sim time have passed (None: until :meth:`stop`)."""
+        end_frame = None if duration is None else int(round(duration * self.config.rate))
+        try:
+            while not self._stop.is_set() and (end_frame is None or self.core.frame < end_frame):
+                self.step_frame()
+        finally:
+            log.info("run ended at t=%.2f s, frame %d", self.core.fleet.t, self.core.frame)
+
+    def run_for(self, sim_seconds: float | None = None, *, frames: int | None = None) -> None:
+        """Step ``frames`` frames (or ``sim_seconds`` worth of frames) in the configured clock."""
+        n = frames if frames is not None else int(round((sim_seconds or 0.0) * self.config.rate))
+        for _ in range(n):
+            if self._stop.is_set():
+                break
+            self.step_frame()
+
+    def step_frame(self) -> None:
+        """Send the current frame, wait for answers (lockstep) or for the frame time (realtime), step."""
+        if self._mux is None:
+            raise RuntimeError("VehicleSim.open() has not been called")
+        core = self.core
+        now = self._now()
+        core.peers.expire(now, self.config.peer_timeout)
+        self._send_frame(now)
+        if self.config.clock == "lockstep":
+            self._wait_lockstep()
+        else:
+            self._wait_realtime()
+        core.step_frame()
+        self._flush_outbox()
+
+    def _send_frame(self, now: float) -> None:
+        core = self.core
+        self.clock.begin_frame(core.frame, core.time_boot_ms, now)
+        self._frame_sent = core.frame
+        for i, peer, data in core.telemetry_due(need_time=self._controller_rows()):
+            self._send(i, data, peer)
+        self._flush_outbox()
+
+    def _controller_rows(self) -> set[int]:
+        rows = self.core.peers.rows
+        return {rows[k] for k in self.clock.controller_keys() if k in rows}
+
+    def _wait_lockstep(self) -> None:
+        cfg = self.config
+        hold_start = self.core.frame == 0 and cfg.wait_controllers > 0
+        start_deadline = self._now() + cfg.start_timeout
+        self._pump(0.0)
+        while True:
+            now = self._now()
+            if hold_start:
+                if self.clock.controlled() >= cfg.wait_controllers and self.clock.ready():
+                    return
+                if now >= start_deadline:
+                    log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
+                                self.clock.controlled(), cfg.start_timeout)
+                    return
+                self._pump(min(0.05, start_deadline - now))
+                continue
+            if self.clock.ready():
+                return
+            if now >= self.clock.deadline():
+                self.clock.expire(now)
+                return
+            self._pump(self.clock.deadline() - now)
+
+    def _wait_realtime(self) -> None:
+        cfg = self.config
+        if self._rt_start is None:
+            self._rt_start = self._now() - self.core.frame * cfg.frame_period / cfg.speedup
+        deadline = self._rt_start + (self.core.frame + 1) * cfg.frame_period / cfg.speedup
+        while True:
+            left = deadline - self._now()
+            self._pump(max(left, 0.0))
+            if left <= 0:
+                return
+
+    # ------------------------------------------------------------------ input
+    def _pump(self, timeout: float) -> None:
+        if self._mux is None:
+            return
+        for idx, data, addr in self._mux.poll(timeout):
+            self.feed(idx, data, addr)
+
+    def feed(self, i: int, data: bytes, addr: Hashable) -> None:
+        """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets)."""
+        self.datagrams_in += 1
+        core = self.core
+        now = self._now()
+        for msg in self._parsers[i].feed(data):
+            if not core.target_ok(i, msg):
+                core.handle_message(i, msg, addr, now)  # counts the drop
+                continue
+            _, new = core.peers.touch(i, addr, now, core.frame)
+            replies = core.handle_message(i, msg, addr, now)
+            self.clock.note(i, addr, msg)
+            for r in replies:
+                self._send(i, core.tx.encode_one(i, r), addr)
+            if new and self._frame_sent == core.frame:
+                row = core.peers.rows[(i, addr)]
+                for j, peer, dg in core.telemetry_due(rows=[row]):
+                    self._send(j, dg, peer)
+        self._flush_outbox()
+
+    def _flush_outbox(self) -> None:
+        core = self.core
+        for i, msg in core.drain_outbox():
+            rows = core.peers.rows_of(i)
+            if not rows:
+                continue
+            data = core.tx.encode_one(i, msg)
+            for r in rows:
+                self._send(i, data, core.peers.peer[r])
+
+    def _send(self, i: int, data: bytes, addr: Any) -> None:
+        if self._mux is not None:
+            self.datagrams_out += 1
+            self._mux[i].send_to(data, addr)
+
+    # ------------------------------------------------------------------ introspection
+    @property
+    def collisions(self) -> list[CollisionEvent]:
+        """Collision events so far."""
+        return self.core.fleet.collisions
+
+    def endpoint_stats(self, i: int) -> dict[str, int]:
+        """Decode counters of aircraft ``i``'s endpoint (bad CRC, garbage, truncated, unsigned, ...)."""
+        out = self._parsers[i].stats.as_dict() if self._parsers else {}
+        for k, arr in self.core.fleet.counters.items():
+            out[k] = int(arr[i])
+        return out
+
+    def stats(self) -> dict[str, int]:
+        """Totals over all endpoints: decode counters, autopilot counters, datagrams, silenced controllers."""
+        out: dict[str, int] = {}
+        for p in self._parsers:
+            for k, v in p.stats.as_dict().items():
+                out[k] = out.get(k, 0) + v
+        out.update(self.core.counters())
+        out["datagrams_in"] = self.datagrams_in
+        out["datagrams_out"] = self.datagrams_out
+        out["controllers_silenced"] = self.clock.silenced
+        return out
+
+
+def _raise_fd_limit(want: int) -> None:
+    """Raise RLIMIT_NOFILE towards ``want`` (one socket per aircraft); best effort."""
+    try:
+        import resource
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+        if soft < want:
+            new = want if hard == resource.RLIM_INFINITY else min(want, hard)
+            resource.setrlimit(resource.RLIMIT_NOFILE, (new, hard))
+            if new < want:
+                log.warning("open-file limit %d < %d sockets needed; raise ulimit -n", new, want)
+    except (ImportError, ValueError, OSError) as exc:  # pragma: no cover - platform dependent
+        log.debug("cannot raise the open-file limit: %s", exc)
