@@ -56,7 +56,8 @@ __all__ = [
 # packed parameter vector layout
 _EPS, _ETA, _RA_S, _RO, _RO_S, _W1, _KAPPA, _TAU1, _TAU2, _DM, _DB, _RLTM, _RUAV, _PMIN = range(14)
 _LTMC, _FOV0, _LNORM, _C4, _URMAX, _CSIGN, _ALLOBS, _TLA, _KAPP, _MU, _MO, _SFLOOR = range(14, 26)
-_NPARAM = 26
+_RMATE, _MUNIT = 26, 27  # mate radius, aircraft gain
+_NPARAM = 28
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
 N_DIAG = 8
@@ -91,6 +92,8 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_MU] = p.body_margin_uav
     v[_MO] = p.body_margin_obstacle
     v[_SFLOOR] = p.s_floor
+    v[_RMATE] = p.mate_radius
+    v[_MUNIT] = p.aircraft_gain
     return v
 
 
@@ -139,6 +142,8 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         if c + n_obs_c > max_occ:
             max_occ = c + n_obs_c
     reach_uav_sq = (r_o + prm[_MU]) ** 2
+    r_mate = min(prm[_RMATE], r_o)
+    reach_mate_sq = (r_mate + prm[_MU]) ** 2
     rel = np.empty(max_occ)
     half = np.empty(max_occ)
     tsec = np.empty(5)
@@ -247,7 +252,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             lx = zx + tla * rvx
             ly = zy + tla * rvy
             d1sq = lx * lx + ly * ly if tla > 0.0 else d0sq
-            if d0sq <= 0.0 or min(d0sq, d1sq) >= reach_uav_sq:
+            if d0sq <= 0.0 or min(d0sq, d1sq) >= (reach_mate_sq if mate else reach_uav_sq):
                 continue
             d0 = math.sqrt(d0sq)
             wx = zx
@@ -258,13 +263,14 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                 wy = ly
                 dsel = math.sqrt(d1sq)
             deff = dsel - prm[_MU]
-            if deff >= r_o:
+            lim_j = r_mate if mate else r_o
+            if deff >= lim_j:
                 continue
             n_set += 1
-            fx, fy = _obstacle_push(wx, wy, deff, c2, prm)
+            fx, fy = _obstacle_push(wx, wy, deff, prm[_MUNIT] if prm[_MUNIT] > 0.0 else c2, prm)
             ux += fx
             uy += fy
-            if prm[_KAPP] > 0.0 and d0 - prm[_MU] < r_o:
+            if prm[_KAPP] > 0.0 and d0 - prm[_MU] < lim_j:
                 closing = -(zx * rvx + zy * rvy) / d0
                 if closing > 0.0:
                     ux += prm[_KAPP] * closing * zx / d0

@@ -90,6 +90,14 @@ class LawParams:
     """+1: sum a (p_j - p_i) (corrected); -1: the printed anti-consensus sign."""
     all_aircraft_obstacles: bool = True
     """(i) every aircraft closer than r_o is in the obstacle set, group-mates included."""
+    mate_radius: float = 1.2
+    """Group-mates join the obstacle set only closer than this (m) when all_aircraft_obstacles;
+    r_o (1.2) is Part 6's (i). Smaller values keep a compressed group out of its own obstacle set."""
+    aircraft_gain: float = 1.0
+    """Gain of the obstacle term for *aircraft* in the obstacle set: 0 = the UAV's own LTM
+    gain C2_i (literal; non-reciprocal, since C2_i != C2_j), > 0 = this constant for every
+    aircraft pair, so aircraft-aircraft repulsion is equal and opposite and a cluster in
+    contact cannot propel itself. Physical obstacles always use C2_i."""
     lookahead_tau: float = 1.5
     """(ii) obstacle terms evaluated at q + tau p when that is closer (s); 0 disables."""
     k_app: float = 5.0
@@ -109,7 +117,7 @@ class LawParams:
         _check_choice("d_mode", self.d_mode, D_MODES)
         for name in ("eps", "eta", "r_alpha", "r_o", "r_ltm", "p_min", "d_single", "kappa", "s_floor"):
             _check_positive(name, getattr(self, name))
-        for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav",
+        for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius", "aircraft_gain",
                      "body_margin_uav", "body_margin_obstacle"):
             _check_nonnegative(name, getattr(self, name))
         if self.eta >= 1.0:

@@ -1,0 +1,54 @@
+"""Safe on-disk cache for the numba-compiled kernels.
+
+Numba's own cache invalidates a compiled function only when *its* source file changes,
+not when a function it calls (in another module) changes, so a stale engine can survive an
+edit of ``swarm/law.py``. :func:`configure_jit_cache` points ``NUMBA_CACHE_DIR`` at a
+directory keyed by a hash of every source file that holds compiled code, so any edit
+gives a fresh cache. It must run before numba is imported; the CLI, the test suite and
+the benchmarks call it first thing. Importing this module has no side effects.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["configure_jit_cache", "jit_source_hash"]
+
+_JIT_PACKAGES = ("swarm", "vehicle_sim", "gcs")
+
+
+def jit_source_hash() -> str:
+    """SHA-256 (first 16 hex digits) over the Python sources of the compiled packages."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for pkg in _JIT_PACKAGES:
+        for path in sorted((root / pkg).glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def configure_jit_cache(base: str | os.PathLike[str] | None = None) -> Path | None:
+    """Set ``NUMBA_CACHE_DIR`` to ``<base>/numba-<source hash>`` unless already set.
+
+    Args:
+        base: cache root; default ``$XDG_CACHE_HOME/fwswarm`` or ``~/.cache/fwswarm``.
+
+    Returns:
+        The directory used, or None if numba was already imported or the variable was set
+        by the user (then numba's defaults or the user's choice apply).
+    """
+    if "NUMBA_CACHE_DIR" in os.environ or "numba" in sys.modules:
+        return None
+    if base is None:
+        base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fwswarm"
+    path = Path(base) / f"numba-{jit_source_hash()}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    os.environ["NUMBA_CACHE_DIR"] = str(path)
+    return path
