@@ -1,0 +1,64 @@
+"""Lockstep over real UDP: controllers hold the clock; same seed + same inputs -> same telemetry bytes."""
+
+from __future__ import annotations
+
+import time
+
+from pymavlink import mavutil
+
+from vehicle_sim.autopilot import Fault
+from vehicle_sim.config import SimConfig
+from vehicle_sim.server import VehicleSim
+from vehicle_sim.testing import EchoController, body_rate_setpoint, connect, wait_msg
+
+mav = mavutil.mavlink
+
+
+def _policy(k: int, ms: int):
+    return body_rate_setpoint(ms, 0.4 + 0.1 * k, 0.3 * (-1) ** k)
+
+
+def _run_once(n: int, frames: int) -> tuple[list[list[bytes]], VehicleSim]:
+    sim = VehicleSim(SimConfig(count=n, base_port=0, networks="2", seed=7, wait_controllers=n,
+                               lockstep_timeout=2.0, start_timeout=10.0))
+    sim.open()
+    try:
+        with EchoController(sim.ports, policy=_policy, record=True) as ctl:
+            sim.run_for(frames=frames)
+            time.sleep(0.2)
+        return ctl.received, sim
+    finally:
+        sim.close()
+
+
+def test_lockstep_deterministic_and_held_by_controller():
+    a, sim_a = _run_once(3, 40)
+    b, sim_b = _run_once(3, 40)
+    assert sim_a.clock.silenced == 0 and sim_b.clock.silenced == 0
+    for k in range(3):
+        assert len(a[k]) >= 40
+        assert a[k] == b[k]
+    assert sim_a.core.fleet.counters["accepted_setpoints"].min() >= 40
+    assert (sim_a.core.fleet.s.faults == 0).all()
+    # the commanded speeds were flown
+    speeds = sim_a.core.fleet.s.v
+    assert abs(speeds[0] - 0.4) < 1e-6 and abs(speeds[2] - 0.6) < 1e-6
+
+
+def test_silent_controller_times_out_and_gcs_does_not_hold(sim_factory):
+    sim = sim_factory(clock="lockstep", lockstep_timeout=0.2, sp_timeout=0.5)
+    gcs = connect(sim.ports[0])  # plain GCS: heartbeats only, never holds the clock
+    t0 = sim.core.fleet.t
+    time.sleep(0.5)
+    assert sim.core.fleet.t - t0 > 5.0  # free-running
+    # a controller that sends one setpoint and then goes quiet holds the clock only for the timeout
+    gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
+                                               0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)
+    deadline = time.monotonic() + 3
+    while sim.clock.silenced == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert sim.clock.silenced >= 1
+    # setpoints stopped -> failsafe in sim time, announced by STATUSTEXT and CRITICAL heartbeats
+    wait_msg(gcs, "HEARTBEAT", timeout=5, cond=lambda h: h.system_status == mav.MAV_STATE_CRITICAL)
+    assert sim.core.fleet.s.faults[0] & Fault.SETPOINT_TIMEOUT
+    gcs.close()
