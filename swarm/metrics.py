@@ -134,6 +134,8 @@ class MetricInput:
     """Full-rate max of |n_psi|/v for t >= t0 (m^-1), if the engine measured it."""
     k_cmd_max_full: float = math.nan
     """Full-rate max of |n_psi_cmd|/v for t >= t0 (m^-1), if measured."""
+    heading: np.ndarray | None = None
+    """[R, N] heading phi (rad, from east); None: the vector N_u uses the window's net displacement."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -485,10 +487,17 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
     n_u_ref, _ = count_same_speed(v_fin, elig, tol.tol_v, pr_norm)
     sweep = {f"{x:g}": count_same_speed(v_fin, elig, x)[0] for x in tol.tol_v_sweep}
     sweep_ref = {f"{x:g}": count_same_speed(v_fin, elig, x, pr_norm)[0] for x in tol.tol_v_sweep}
-    sel = d.t >= d.t[-1] - tol.window - 1e-9
-    heading_v = np.diff(d.pos[sel], axis=0) / np.diff(d.t[sel])[:, None, None] if sel.sum() > 1 else None
-    if heading_v is not None and elig.any():
-        p_fin = heading_v.mean(axis=0)[elig]
+    sel = np.asarray(d.t >= d.t[-1] - tol.window - 1e-9, dtype=bool)
+    if d.heading is not None:
+        sp = np.asarray(d.speed, dtype=float)[sel]
+        ph = np.asarray(d.heading, dtype=float)[sel]
+        p_fin_all = np.stack([(sp * np.cos(ph)).mean(axis=0), (sp * np.sin(ph)).mean(axis=0)], axis=-1)
+    else:
+        k0, k1 = int(np.flatnonzero(sel)[0]), r - 1
+        span = float(d.t[k1] - d.t[k0]) or math.nan
+        p_fin_all = (np.asarray(d.pos[k1], dtype=float) - np.asarray(d.pos[k0], dtype=float)) / span
+    if elig.any():
+        p_fin = p_fin_all[elig]
         n_u_vec = int(np.sum(np.linalg.norm(p_fin - p_fin.mean(axis=0), axis=1) <= tol.tol_v + 1e-12))
     else:
         n_u_vec = 0

@@ -1,0 +1,336 @@
+"""Run outputs: Table I metrics (``metrics.json``), the trajectory log (``trajectory.npz``)
+and the paper-style figures.
+
+Theory of operation: a :class:`gcs.sim.SimResult` is first viewed as a
+:class:`Trajectory` (plain arrays, no mission object), which is also what
+:func:`load_trajectory` returns, so metrics and figures can be recomputed from a saved
+run. :func:`metric_input` maps a Trajectory onto :class:`swarm.metrics.MetricInput`;
+:func:`metrics_dict` produces the JSON document whose NaN/inf values become ``null``.
+Nothing here prints; the CLI modules own the console.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs.mission import MetricConfig, Mission
+from gcs.sim import SimResult
+from swarm.energy import EnergySeries, energy_series
+from swarm.metrics import Indicators, MetricInput, Tolerances, table1_indicators
+from swarm.structure import member_lists
+
+__all__ = [
+    "Trajectory",
+    "RunOutputs",
+    "REQUIRED_KEYS",
+    "UNITS",
+    "trajectory_from_result",
+    "tolerances_from",
+    "metric_input",
+    "compute_indicators",
+    "compute_energy",
+    "metrics_dict",
+    "json_safe",
+    "write_json",
+    "save_trajectory",
+    "load_trajectory",
+    "default_run_dir",
+    "write_run",
+]
+
+REQUIRED_KEYS = ("n_uav", "method", "gamma", "N_u", "T_o", "T_p", "P_u", "k_u_traj", "k_u_cmd", "k_u_swarm",
+                 "collisions", "sim_time_s", "wall_time_s")
+"""Top-level keys every ``metrics.json`` has."""
+
+UNITS = {
+    "gamma": "fraction", "N_u": "UAVs", "T_o": "s", "T_p": "s (wall, main loop only)", "P_u": "m",
+    "k_u_traj": "1/m", "k_u_cmd": "1/m", "k_u_swarm": "1/m", "e_pos": "m", "sim_time_s": "s",
+    "wall_time_s": "s", "min_separation": "m", "min_obstacle_gap": "m", "positions": "m, ENU (x east, y north)",
+}
+"""Units of the metrics (also written into ``metrics.json``)."""
+
+_COLL_KIND = {"uav": 0, "obstacle": 1}
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A run's arrays (R records, N UAVs, F fields, K obstacles, C collisions).
+
+    Attributes:
+        name, method, seed: mission name, method ("ltm"/"olfati-saber"), seed.
+        t: [R] s; qr: [R, 2] m; log: [R, N, F] float32 with fields ``fields``.
+        group: [N]; slot: [N, 2] m; path: [N] full-rate path length (m).
+        alive_end: [N] bool, never collided.
+        obstacles: [K, 3] (x, y, radius) m; failed_groups: [G_f] group ids.
+        collisions: [C, 6] (t s, i, kind 0 uav / 1 obstacle, j or -1, obstacle or -1, distance m).
+        pr: [2] m/s; area_a, area_b: (x_min, x_max, y_min, y_max) m.
+        scalars: k_traj_max, k_cmd_max, min_separation, min_obstacle_gap, wall_time_s, sim_time_s.
+        tolerances: the metric settings of the run.
+    """
+
+    name: str
+    method: str
+    seed: int
+    t: np.ndarray
+    qr: np.ndarray
+    log: np.ndarray
+    fields: tuple[str, ...]
+    group: np.ndarray
+    slot: np.ndarray
+    path: np.ndarray
+    alive_end: np.ndarray
+    obstacles: np.ndarray
+    failed_groups: np.ndarray
+    collisions: np.ndarray
+    pr: np.ndarray
+    area_a: tuple[float, float, float, float]
+    area_b: tuple[float, float, float, float]
+    scalars: dict[str, float]
+    tolerances: Tolerances
+
+    def f(self, name: str) -> np.ndarray:
+        """Log field ``name`` as a [R, N] array."""
+        return self.log[:, :, self.fields.index(name)]
+
+    @property
+    def n_uav(self) -> int:
+        """Number of UAVs N."""
+        return int(self.group.shape[0])
+
+    @property
+    def pos(self) -> np.ndarray:
+        """[R, N, 2] positions (m)."""
+        return np.stack([self.f("x"), self.f("y")], axis=-1)
+
+    @property
+    def vel(self) -> np.ndarray:
+        """[R, N, 2] velocities v (cos phi, sin phi) (m/s)."""
+        v, phi = self.f("v").astype(float), self.f("phi").astype(float)
+        return np.stack([v * np.cos(phi), v * np.sin(phi)], axis=-1)
+
+
+@dataclass(frozen=True)
+class RunOutputs:
+    """What :func:`write_run` wrote and computed."""
+
+    directory: Path
+    files: dict[str, Path]
+    metrics: dict[str, Any]
+    indicators: Indicators
+
+
+def tolerances_from(mc: MetricConfig) -> Tolerances:
+    """The :class:`swarm.metrics.Tolerances` of a mission's metric settings."""
+    return Tolerances(window=mc.window, tol_v=mc.tol_v, e_tol=mc.e_tol, v_tol=mc.v_tol, t_hold=mc.t_hold,
+                      t0_curv=mc.t0_curv, d_infl=mc.d_infl)
+
+
+def trajectory_from_result(res: SimResult) -> Trajectory:
+    """View a :class:`SimResult` as a :class:`Trajectory` (arrays are shared, not copied)."""
+    m = res.mission
+    coll = np.array([[e.t, e.i, _COLL_KIND[e.kind], -1 if e.j is None else e.j,
+                      -1 if e.obstacle is None else e.obstacle, e.distance] for e in res.collisions],
+                    dtype=float).reshape(-1, 6)
+    return Trajectory(
+        name=m.name, method=m.method, seed=m.seed, t=res.t, qr=res.qr, log=res.log, fields=tuple(res.fields),
+        group=res.group, slot=res.slot, path=res.path, alive_end=res.alive_final, obstacles=res.obstacles,
+        failed_groups=res.failed_groups, collisions=coll, pr=np.asarray(m.pr, dtype=float),
+        area_a=m.area_a, area_b=m.area_b,
+        scalars={"k_traj_max": res.k_traj_max, "k_cmd_max": res.k_cmd_max, "min_separation": res.min_separation,
+                 "min_obstacle_gap": res.min_obstacle_gap, "wall_time_s": res.wall_time_s,
+                 "sim_time_s": res.sim_time_s},
+        tolerances=tolerances_from(m.metrics),
+    )
+
+
+def metric_input(tr: Trajectory) -> MetricInput:
+    """Map a :class:`Trajectory` onto the arrays of :func:`swarm.metrics.table1_indicators`."""
+    return MetricInput(
+        t=np.asarray(tr.t, dtype=float), pos=tr.pos, speed=tr.f("v"), n_psi=tr.f("n_psi"),
+        n_psi_cmd=tr.f("n_psi_cmd"), alive=tr.f("alive") > 0.5, failed=tr.f("failed") > 0.5,
+        qr=np.asarray(tr.qr, dtype=float), pr=tr.pr, slot=tr.slot, path=tr.path, alive_end=tr.alive_end,
+        obstacles=tr.obstacles, area_b=tr.area_b, wall_time_s=tr.scalars.get("wall_time_s", math.nan),
+        k_traj_max_full=tr.scalars.get("k_traj_max", math.nan), k_cmd_max_full=tr.scalars.get("k_cmd_max", math.nan),
+        heading=tr.f("phi"),
+    )
+
+
+def compute_indicators(tr: Trajectory, tol: Tolerances | None = None) -> Indicators:
+    """Table I indicators of a run (``tol`` defaults to the run's own settings)."""
+    return table1_indicators(metric_input(tr), tr.tolerances if tol is None else tol)
+
+
+def compute_energy(res: SimResult, every_s: float = 1.0) -> EnergySeries:
+    """Energy (51) of a run, sampled every ``every_s`` seconds, with the run's law parameters."""
+    m: Mission = res.mission
+    tr = trajectory_from_result(res)
+    ml = member_lists(m.structure, m.law.d_mode, m.law.d_single, m.law.neighbour_set, m.law.r_alpha)
+    return energy_series(tr.t, tr.pos, tr.vel, tr.qr, tr.pr, tr.f("alive") > 0.5, tr.f("failed") > 0.5, tr.group,
+                         tr.slot, ml, tr.obstacles, m.law, every_s=every_s, c1=tr.f("C1"), c2=tr.f("C2"))
+
+
+def json_safe(obj: Any) -> Any:
+    """Recursively convert numpy scalars/arrays and tuples to JSON types; NaN and inf become None."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as strict JSON (``allow_nan=False`` after :func:`json_safe`)."""
+    path.write_text(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, object]] | None = None
+                 ) -> dict[str, Any]:
+    """The ``metrics.json`` document: :data:`REQUIRED_KEYS` first, then every variant.
+
+    Args:
+        tr: the run.
+        ind: its indicators.
+        collisions: event dicts (``CollisionEvent.as_dict()``); None rebuilds them from ``tr``.
+    """
+    if collisions is None:
+        collisions = []
+        for row in tr.collisions:
+            ev: dict[str, object] = {"t": round(float(row[0]), 6), "i": int(row[1]),
+                                     "kind": "uav" if int(row[2]) == 0 else "obstacle",
+                                     "distance": round(float(row[5]), 6)}
+            if int(row[3]) >= 0:
+                ev["j"] = int(row[3])
+            if int(row[4]) >= 0:
+                ev["obstacle"] = int(row[4])
+            collisions.append(ev)
+    sc = tr.scalars
+    wall = float(sc.get("wall_time_s", math.nan))
+    sim = float(sc.get("sim_time_s", math.nan))
+    doc: dict[str, Any] = {
+        "n_uav": tr.n_uav, "method": tr.method, "gamma": ind.gamma, "N_u": ind.N_u, "T_o": ind.T_o,
+        "T_p": ind.T_p, "P_u": ind.P_u, "k_u_traj": ind.k_u_traj, "k_u_cmd": ind.k_u_cmd,
+        "k_u_swarm": ind.k_u_swarm, "collisions": collisions, "sim_time_s": sim, "wall_time_s": wall,
+        "mission": tr.name, "seed": tr.seed, "n_collisions": len(collisions),
+        "min_separation": sc.get("min_separation", math.nan),
+        "min_obstacle_gap": sc.get("min_obstacle_gap", math.nan),
+        "sim_seconds_per_wall_second": sim / wall if wall > 0 else math.nan,
+        "failed_groups": [int(g) for g in tr.failed_groups],
+    }
+    for k, v in ind.as_dict().items():
+        doc.setdefault(k, v)
+    doc["tolerances"] = asdict(tr.tolerances)
+    doc["units"] = UNITS
+    doc["notes"] = [
+        "gamma at other collision distances is not recomputable from the log (a UAV removed at d_coll changes "
+        "the rest of the run); 'proximity' is the fraction of UAVs that came within d of another live UAV at a "
+        "log record, which is not gamma.",
+        "k_u_traj / k_u_cmd are the engine's full-rate maxima for t >= t0 over healthy UAVs; *_log and *_p99 are "
+        "computed from the log records; k_u_swarm is the curvature of the Savitzky-Golay smoothed centroid of "
+        "the healthy UAVs alive at T_end.",
+        "e_pos_avoid_* are over per-UAV errors ||q - q^r - o|| with t in [t_enter, t_exit].",
+    ]
+    return doc
+
+
+def save_trajectory(tr: Trajectory, path: Path) -> None:
+    """Write ``trajectory.npz`` (compressed); read it back with :func:`load_trajectory`."""
+    np.savez_compressed(
+        path, t=tr.t, qr=tr.qr, log=tr.log, fields=np.array(tr.fields), group=tr.group, slot=tr.slot,
+        path=tr.path, alive_end=tr.alive_end, obstacles=tr.obstacles, failed_groups=tr.failed_groups,
+        collisions=tr.collisions, pr=tr.pr, area_a=np.array(tr.area_a), area_b=np.array(tr.area_b),
+        meta=np.array(json.dumps(json_safe({"name": tr.name, "method": tr.method, "seed": tr.seed,
+                                            "scalars": tr.scalars, "tolerances": asdict(tr.tolerances)}))),
+    )
+
+
+def load_trajectory(path: str | Path) -> Trajectory:
+    """Load a ``trajectory.npz`` written by :func:`save_trajectory`.
+
+    Returns:
+        The :class:`Trajectory`: ``t`` [R] (s), ``qr`` [R, 2] (m), ``log`` [R, N, F] float32 with
+        ``fields`` (:data:`gcs.engine.LOG_FIELDS`), ``group`` [N], ``slot`` [N, 2] (m), ``path`` [N] (m),
+        ``alive_end`` [N], ``obstacles`` [K, 3] (m), ``failed_groups``, ``collisions`` [C, 6], ``pr``,
+        areas, scalars (null values come back as NaN) and tolerances.
+
+    Raises:
+        ValueError: if the file lacks a required array.
+    """
+    with np.load(Path(path), allow_pickle=False) as z:
+        need = ("t", "qr", "log", "fields", "group", "slot", "path", "alive_end", "obstacles", "failed_groups",
+                "collisions", "pr", "area_a", "area_b", "meta")
+        missing = [k for k in need if k not in z.files]
+        if missing:
+            raise ValueError(f"{path}: not a fwswarm trajectory, missing {', '.join(missing)}")
+        meta = json.loads(str(z["meta"]))
+        scalars = {k: (math.nan if v is None else float(v)) for k, v in meta["scalars"].items()}
+        tol: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in meta["tolerances"].items()}
+        a, b = z["area_a"], z["area_b"]
+        return Trajectory(
+            name=meta["name"], method=meta["method"], seed=int(meta["seed"]), t=z["t"], qr=z["qr"], log=z["log"],
+            fields=tuple(str(s) for s in z["fields"]), group=z["group"], slot=z["slot"], path=z["path"],
+            alive_end=z["alive_end"].astype(bool), obstacles=z["obstacles"].reshape(-1, 3),
+            failed_groups=z["failed_groups"], collisions=z["collisions"].reshape(-1, 6), pr=z["pr"],
+            area_a=(float(a[0]), float(a[1]), float(a[2]), float(a[3])),
+            area_b=(float(b[0]), float(b[1]), float(b[2]), float(b[3])),
+            scalars=scalars, tolerances=Tolerances(**tol),
+        )
+
+
+def default_run_dir(m: Mission, root: str | Path = "runs") -> Path:
+    """``runs/<mission-name>-<method>-seed<N>`` (the name made filesystem-safe)."""
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
+    return Path(root) / f"{safe}-{m.method}-seed{m.seed}"
+
+
+def write_run(res: SimResult, out_dir: str | Path, figures: bool = True, trajectory: bool = True,
+              energy_every_s: float = 1.0) -> RunOutputs:
+    """Write a run's outputs into ``out_dir`` (created if needed).
+
+    Files: ``metrics.json``; ``trajectory.npz`` (if ``trajectory``); with ``figures`` also
+    ``speed.png``, ``position_error.png``, ``paths.png`` and ``energy.png`` (the energy
+    series is also stored as ``energy.npz``).
+
+    Returns:
+        :class:`RunOutputs`.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tr = trajectory_from_result(res)
+    ind = compute_indicators(tr)
+    doc = metrics_dict(tr, ind, [e.as_dict() for e in res.collisions])
+    files: dict[str, Path] = {}
+    if figures:
+        from gcs import figures as fig
+
+        es = compute_energy(res, energy_every_s)
+        doc["energy_final"] = {"J_alpha": es.j_alpha[-1], "J_o": es.j_o[-1], "J_r": es.j_r[-1], "K": es.k[-1],
+                               "L": es.l[-1]} if es.t.size else {}
+        np.savez_compressed(out / "energy.npz", t=es.t, j_alpha=es.j_alpha, j_o=es.j_o, j_r=es.j_r, k=es.k,
+                            l=es.l, j_alpha_c=es.j_alpha_c, j_o_c=es.j_o_c)
+        files["energy.npz"] = out / "energy.npz"
+        files.update(fig.write_figures(tr, ind, es, out))
+    files["metrics.json"] = out / "metrics.json"
+    write_json(files["metrics.json"], doc)
+    if trajectory:
+        files["trajectory.npz"] = out / "trajectory.npz"
+        save_trajectory(tr, files["trajectory.npz"])
+    return RunOutputs(directory=out, files=files, metrics=doc, indicators=ind)
+
