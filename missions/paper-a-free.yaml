@@ -1,0 +1,10 @@
+# Paper scenario a (Li et al., Sec. V-B1a): no obstacles; every UAV's speed converges to
+# |p^r| = 0.4 m/s and the slot error toward 0 (Fig. 7a, 7b, 7c).
+name: paper-a-free
+description: 360 UAVs / 40 groups, A -> B, no obstacles
+seed: 1
+method: ltm
+structure: {a: 8, b: 10, block_size: [3, 3], spacing: [1.5, 1.5]}
+reference: {start_centre: [25.0, -5.0], velocity: [0.24, 0.32]}
+areas: {A: [0, 50, -30, 20], B: [90, 140, 90, 140]}
+time: {dt: 0.05, t_end: 375.0, control_period: 0.05, command: accel, log_every: 2}

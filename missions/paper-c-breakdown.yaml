@@ -1,0 +1,12 @@
+# Paper scenario c (Li et al., Sec. V-B1c): at t = 150 s the 4 groups in the middle of the
+# formation break down and fly east at v_min, uncontrolled; everyone else sees them only
+# as obstacles (Figs. 10, 11).
+name: paper-c-breakdown
+description: 360 UAVs / 40 groups, 4 middle groups fail at t = 150 s and fly east at v_min
+seed: 1
+method: ltm
+structure: {a: 8, b: 10, block_size: [3, 3], spacing: [1.5, 1.5]}
+reference: {start_centre: [25.0, -5.0], velocity: [0.24, 0.32]}
+areas: {A: [0, 50, -30, 20], B: [90, 140, 90, 140]}
+time: {dt: 0.05, t_end: 375.0, control_period: 0.05, command: accel, log_every: 2}
+breakdown: {t: 150.0, middle: 4}
