@@ -36,7 +36,6 @@ import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 __all__ = [
     "Tolerances",
@@ -386,8 +385,11 @@ def centroid_curvature(t: np.ndarray, pos: np.ndarray, members: np.ndarray, t0: 
         polyorder: polynomial order of the filter.
 
     Returns:
-        The maximum over t >= t0, or NaN (empty set, or too few records for the window).
+        The maximum over t >= t0, excluding the half-window at either end of the log (where
+        the filter extrapolates), or NaN (empty set, or too few records for the window).
     """
+    from scipy.signal import savgol_filter
+
     m = np.asarray(members, dtype=bool)
     if not m.any() or len(t) < 3:
         return math.nan
@@ -400,7 +402,11 @@ def centroid_curvature(t: np.ndarray, pos: np.ndarray, members: np.ndarray, t0: 
         return math.nan
     d1 = savgol_filter(c, wl, polyorder, deriv=1, delta=dt, axis=0, mode="interp")
     d2 = savgol_filter(c, wl, polyorder, deriv=2, delta=dt, axis=0, mode="interp")
-    kap = planar_curvature(d1, d2)[np.asarray(t) >= t0]
+    keep = np.asarray(t) >= t0
+    half = wl // 2
+    keep[:half] = False  # the filter's edge values are polynomial extrapolations
+    keep[len(keep) - half:] = False
+    kap = planar_curvature(d1, d2)[keep]
     kap = kap[np.isfinite(kap)]
     return float(kap.max()) if kap.size else math.nan
 

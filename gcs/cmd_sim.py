@@ -1,0 +1,126 @@
+"""``fwswarm sim MISSION``: fly one mission in-process and write its outputs.
+
+Output directory (default ``runs/<mission-name>-<method>-seed<N>``): ``metrics.json``,
+``trajectory.npz`` and, unless ``--no-figures``, ``speed.png``, ``position_error.png``,
+``paths.png``, ``energy.png`` (+ ``energy.npz``). Exit status 0 on success, 2 for an
+invalid or unreadable mission (one line on stderr naming the field).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+__all__ = ["add_parser", "run", "load_for_cli", "summary_table", "fmt"]
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register the ``sim`` subcommand (sets ``func=run``)."""
+    p = subparsers.add_parser("sim", help="fly a mission in-process and write metrics, trajectory and figures",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None,
+                   help="control method (default: the mission's)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
+    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-<method>-seed<N>)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and the energy series")
+    p.set_defaults(func=run)
+
+
+def load_for_cli(path: str, method: str | None, seed: int | None) -> Any:
+    """Load a mission and apply --method/--seed; None (after printing the one-line error to
+    stderr) when the mission is invalid or unreadable."""
+    from gcs.mission import MissionError, load_mission
+
+    try:
+        m = load_mission(path)
+        if method is not None:
+            m = m.with_method(method)
+        if seed is not None:
+            if seed < 0:
+                raise MissionError(f"{path}: --seed: must be a non-negative integer, got {seed}")
+            m = m.with_seed(seed)
+    except MissionError as exc:
+        sys.stderr.write(f"fwswarm: {exc}\n")
+        return None
+    return m
+
+
+def fmt(value: Any, digits: int = 3) -> str:
+    """Compact display of a metric value ("NaN" for NaN/None, %.3g-style otherwise)."""
+    if value is None:
+        return "NaN"
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, int):
+        return str(value)
+    f = float(value)
+    if not math.isfinite(f):
+        return "NaN" if math.isnan(f) else str(f)
+    if f != 0 and (abs(f) >= 1e5 or abs(f) < 1e-3):
+        return f"{f:.{digits}e}"
+    return f"{f:.{digits}g}" if abs(f) < 1000 else f"{f:.0f}"
+
+
+def summary_table(doc: dict[str, Any], title: str) -> Table:
+    """Rich table of the Table I indicators of one ``metrics.json`` document."""
+    tab = Table(title=title, show_lines=False)
+    tab.add_column("indicator")
+    tab.add_column("value", justify="right")
+    tab.add_column("notes")
+    n = doc["n_uav"]
+    rows = [
+        ("gamma (survival)", f"{100 * doc['gamma']:.1f}%" if doc["gamma"] is not None else "NaN",
+         f"{doc['n_survived']}/{n} never collided"),
+        ("N_u (same final speed)", fmt(doc["N_u"]), f"v* = {fmt(doc['v_star'])} m/s; v*=|p^r|: {doc['N_u_ref']}"),
+        ("T_o (s)", fmt(doc["T_o"]), f"t_exit = {fmt(doc['t_exit'])} s, t_conv = {fmt(doc['t_conv'])} s"),
+        ("T_p (s, main loop)", fmt(doc["T_p"]), f"{fmt(doc['sim_seconds_per_wall_second'])} sim s / wall s"),
+        ("P_u (m)", fmt(doc["P_u"]), "mean path of UAVs alive at T_end"),
+        ("k_u traj (1/m)", fmt(doc["k_u_traj"]), f"p99 {fmt(doc['k_u_traj_p99'])}"),
+        ("k_u cmd (1/m)", fmt(doc["k_u_cmd"]), f"p99 {fmt(doc['k_u_cmd_p99'])}"),
+        ("k_u swarm (1/m)", fmt(doc["k_u_swarm"]), "smoothed centroid path"),
+        ("collisions", str(doc["n_collisions"]), ""),
+        ("min separation (m)", fmt(doc["min_separation"]), f"min obstacle gap {fmt(doc['min_obstacle_gap'])} m"),
+        ("e_pos during avoidance (m)", fmt(doc["e_pos_avoid_max"]),
+         f"min {fmt(doc['e_pos_avoid_min'])}, mean {fmt(doc['e_pos_avoid_mean'])}"),
+        ("e_pos at T_end, max (m)", fmt(doc["e_pos_final_max"]), ""),
+    ]
+    if doc.get("failed_groups"):
+        rows.append(("healthy survival", fmt(doc["healthy_survival"]), f"failed groups {doc['failed_groups']}"))
+        rows.append(("reached B in formation", fmt(doc["reached_b"]),
+                     f"{doc['reached_b_count']} UAVs; all healthy: {doc['healthy_goal_met']}"))
+    for r in rows:
+        tab.add_row(*r)
+    return tab
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``fwswarm sim``; returns the exit status."""
+    from gcs.report import default_run_dir, write_run
+    from gcs.sim import run_mission
+
+    m = load_for_cli(args.mission, args.method, args.seed)
+    if m is None:
+        return 2
+    console = Console()
+    out = Path(args.out) if args.out else default_run_dir(m)
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
+        task = prog.add_task(f"{m.name} {m.method} seed {m.seed}", total=m.time.t_end, t="")
+
+        def progress(t_sim: float, t_end: float) -> None:
+            prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
+
+        res = run_mission(m, progress=progress)
+        prog.update(task, description="writing outputs")
+        outputs = write_run(res, out, figures=not args.no_figures)
+    console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
+    console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")
+    return 0
