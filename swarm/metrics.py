@@ -23,6 +23,8 @@ Choices where the spec leaves room (documented again at each function):
   d_coll = 0.4 m stops moving and stops being an obstacle, so a run with another d_coll
   is a different trajectory. Only :func:`proximity_fractions` (how many UAVs ever came
   within d of another live UAV at a log record) is reported, and it is not gamma.
+* t_exit also counts broken-down aircraft as (moving) obstacles: the last instant a
+  healthy UAV is within D_infl of a broken-down one (:func:`failed_contact_window`).
 * e_pos statistics "during avoidance" are over every (healthy, alive UAV, record) pair
   with t in [t_enter, t_exit] (first/last instant any UAV is within D_infl of an
   obstacle), i.e. per-UAV errors, which is what the paper's "min 0 m" implies.
@@ -46,6 +48,7 @@ __all__ = [
     "final_speeds",
     "count_same_speed",
     "obstacle_contact_window",
+    "failed_contact_window",
     "formation_errors",
     "convergence_time",
     "curvature_stats",
@@ -290,6 +293,35 @@ def obstacle_contact_window(t: np.ndarray, pos: np.ndarray, alive: np.ndarray, o
     return float(t[hit[0]]), float(t[hit[-1]])
 
 
+def failed_contact_window(t: np.ndarray, pos: np.ndarray, alive: np.ndarray, failed: np.ndarray,
+                          d_infl: float) -> tuple[float, float]:
+    """(t_enter, t_exit) for broken-down aircraft as moving obstacles (scenario c): first and
+    last record at which an alive healthy UAV is closer than ``d_infl`` (m, centre distance)
+    to an alive broken-down one. (NaN, NaN) when that never happens.
+
+    Args:
+        t: [R] s; pos: [R, N, 2] m; alive, failed: [R, N] bool.
+    """
+    fl = np.asarray(failed, dtype=bool)
+    al = np.asarray(alive, dtype=bool)
+    healthy = ~fl.any(axis=0)
+    cols_f = np.flatnonzero(fl.any(axis=0))
+    cols_h = np.flatnonzero(healthy)
+    if cols_f.size == 0 or cols_h.size == 0:
+        return math.nan, math.nan
+    near = np.zeros(len(t), dtype=bool)
+    for k in np.flatnonzero((fl[:, cols_f] & al[:, cols_f]).any(axis=1)):
+        pf = np.asarray(pos[k, cols_f[al[k, cols_f] & fl[k, cols_f]]], dtype=float)
+        ph = np.asarray(pos[k, cols_h[al[k, cols_h]]], dtype=float)
+        if pf.size and ph.size:
+            d2 = ((ph[:, None, :] - pf[None, :, :]) ** 2).sum(axis=-1)
+            near[k] = bool((d2 < d_infl * d_infl).any())
+    if not near.any():
+        return math.nan, math.nan
+    hit = np.flatnonzero(near)
+    return float(t[hit[0]]), float(t[hit[-1]])
+
+
 def formation_errors(pos: np.ndarray, qr: np.ndarray, slot: np.ndarray, speed: np.ndarray, pr_norm: float,
                      mask: np.ndarray) -> dict[str, np.ndarray]:
     """Formation errors over time (4.3, Fig. 7b).
@@ -512,9 +544,14 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
     mask = alive & healthy[None, :]
     fe = formation_errors(d.pos, d.qr, d.slot, d.speed, pr_norm, mask)
     t_enter, t_exit = obstacle_contact_window(d.t, d.pos, alive, d.obstacles, tol.d_infl)
+    has_obs = np.asarray(d.obstacles).reshape(-1, 3).shape[0] > 0 and t_exit > t_enter
+    f_enter, f_exit = failed_contact_window(d.t, d.pos, alive, d.failed, tol.d_infl)
+    if math.isfinite(f_exit):
+        t_enter = min(t_enter, f_enter) if has_obs else f_enter
+        t_exit = max(t_exit, f_exit)
+        has_obs = True
     t_conv = convergence_time(d.t, fe["e_pos_max"], fe["e_vel_max"], t_exit, tol.e_tol, tol.v_tol, tol.t_hold)
     t_o = t_conv - t_exit if math.isfinite(t_conv) else math.nan
-    has_obs = np.asarray(d.obstacles).reshape(-1, 3).shape[0] > 0 and t_exit > t_enter
     if has_obs:
         win = (d.t >= t_enter) & (d.t <= t_exit)
         e_win = fe["e_pos"][win]

@@ -216,3 +216,16 @@ def test_shape_errors_raise() -> None:
         table1_indicators(replace(d, path=np.zeros(3)), Tolerances())
     with pytest.raises(ValueError, match="inconsistent"):
         table1_indicators(replace(d, qr=d.qr[:-1]), Tolerances())
+
+
+def test_failed_aircraft_count_as_moving_obstacles_for_t_exit() -> None:
+    from swarm.metrics import failed_contact_window
+
+    t = np.arange(0.0, 10.01, 1.0)
+    pos = np.zeros((t.size, 2, 2))
+    pos[:, 1, 0] = 10.0 - 2.0 * t  # the broken-down UAV 1 passes UAV 0 at t = 5
+    failed = np.zeros((t.size, 2), dtype=bool)
+    failed[:, 1] = True
+    alive = np.ones((t.size, 2), dtype=bool)
+    assert failed_contact_window(t, pos, alive, failed, 2.5) == (4.0, 6.0)
+    assert all(math.isnan(x) for x in failed_contact_window(t, pos, alive, np.zeros_like(failed), 2.5))
