@@ -212,7 +212,7 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 npc = cmd[i, 1]
             else:
                 nvc, npc = track_setpoint_s(cmd[i, 0], cmd[i, 1], v[i], tau_v)
-            nva, npa = saturate_s(nvc, npc, v[i], lim)
+            nva, npa = saturate_s(nvc, npc, v[i], dt, lim)
             x0 = pos[i, 0]
             y0 = pos[i, 1]
             x1, y1, p1, v1 = integrate_s(x0, y0, phi[i], v[i], nva, npa, dt, lim)

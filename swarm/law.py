@@ -57,7 +57,8 @@ __all__ = [
 _EPS, _ETA, _RA_S, _RO, _RO_S, _W1, _KAPPA, _TAU1, _TAU2, _DM, _DB, _RLTM, _RUAV, _PMIN = range(14)
 _LTMC, _FOV0, _LNORM, _C4, _URMAX, _CSIGN, _ALLOBS, _TLA, _KAPP, _MU, _MO, _SFLOOR = range(14, 26)
 _RMATE, _MUNIT = 26, 27  # mate radius, aircraft gain
-_NPARAM = 28
+_GWK, _GWR, _GWV = 28, 29, 30  # give-way gain, radius, speed
+_NPARAM = 31
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
 N_DIAG = 8
@@ -94,6 +95,9 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_SFLOOR] = p.s_floor
     v[_RMATE] = p.mate_radius
     v[_MUNIT] = p.aircraft_gain
+    v[_GWK] = p.give_way_gain
+    v[_GWR] = p.give_way_radius
+    v[_GWV] = p.give_way_speed
     return v
 
 
@@ -120,13 +124,19 @@ def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, prm: np.nda
 
 
 @njit(cache=True)
-def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.ndarray, group: np.ndarray,
-                 failed: np.ndarray, alive: np.ndarray, slot: np.ndarray,
+def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.ndarray,
+                 group: np.ndarray, failed: np.ndarray, alive: np.ndarray, slot: np.ndarray,
                  mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
                  mem_ds: np.ndarray, cand_ptr: np.ndarray, cand_idx: np.ndarray,
                  obs_c: np.ndarray, obs_r: np.ndarray, qr: np.ndarray, pr: np.ndarray, prm: np.ndarray,
                  u_out: np.ndarray, diag: np.ndarray) -> None:
-    """Law (41) for ctrl[t_lo:t_hi] (one worker's share; see :func:`law41_kernel`)."""
+    """Law (41) for ctrl[t_lo:t_hi] (see :func:`law41_kernel`).
+
+    Theory of operation: one pass over each UAV's candidates does the LTM occlusion, the
+    distance factor, the give-way term and the obstacle set. Obstacle pushes that carry
+    the LTM gain C2 are accumulated per unit gain and scaled once C2 is known (they are
+    linear in C2), so no candidate is visited twice.
+    """
     eps = prm[_EPS]
     r_ltm = prm[_RLTM]
     r_uav = prm[_RUAV]
@@ -135,15 +145,21 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     all_obs = prm[_ALLOBS] > 0.5
     continuous = prm[_LTMC] > 0.5
     fov0 = prm[_FOV0]
+    k_app = prm[_KAPP]
+    margin = prm[_MU]
+    air_gain = prm[_MUNIT]
+    gw_k = prm[_GWK]
+    gw_r2 = prm[_GWR] * prm[_GWR]
     n_obs_c = obs_c.shape[0]
     max_occ = 8
     for t in range(t_lo, t_hi):
         c = cand_ptr[ctrl[t] + 1] - cand_ptr[ctrl[t]]
         if c + n_obs_c > max_occ:
             max_occ = c + n_obs_c
-    reach_uav_sq = (r_o + prm[_MU]) ** 2
+    ltm_reach_sq = (r_ltm + r_uav) ** 2
+    reach_uav_sq = (r_o + margin) ** 2
     r_mate = min(prm[_RMATE], r_o)
-    reach_mate_sq = (r_mate + prm[_MU]) ** 2
+    reach_mate_sq = (r_mate + margin) ** 2
     rel = np.empty(max_occ)
     half = np.empty(max_occ)
     tsec = np.empty(5)
@@ -158,49 +174,138 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         py = p[i, 1]
         hdg = heading[i]
         gi = group[i]
-        # ---------------- LTM: occluders and distance factor -----------------
         n_occ = 0
         dmin = r_ltm
+        n_set = 0
+        ux = 0.0  # forces independent of C1, C2
+        uy = 0.0
+        cx2 = 0.0  # obstacle pushes per unit C2
+        cy2 = 0.0
         if not continuous:
             ltm_rays_s(hdg, fov0, ray_x, ray_y)
             for k in range(5):
                 blocked[k] = False
+        # ---------------- aircraft: LTM occluders, distance factor, give way, obstacle set ----------
         for e in range(cand_ptr[i], cand_ptr[i + 1]):
             j = cand_idx[e]
             if j == i or not alive[j]:
                 continue
-            dx = q[j, 0] - qx
-            dy = q[j, 1] - qy
-            dist = math.sqrt(dx * dx + dy * dy)
-            if dist - r_uav >= r_ltm or dist <= 0.0:
+            zx = qx - q[j, 0]
+            zy = qy - q[j, 1]
+            d0sq = zx * zx + zy * zy
+            if d0sq <= 0.0:
                 continue
-            if continuous:
-                b = math.atan2(dy, dx) - hdg
-                rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
-                half[n_occ] = math.asin(min(1.0, r_uav / dist))
-                n_occ += 1
-            else:
-                ltm_block_binary_s(dx, dy, min(r_uav, dist), ray_x, ray_y, blocked)
             mate = group[j] == gi and not failed[j]
-            if not mate and dist < dmin:
-                dmin = dist
-        for o in range(n_obs_c):
-            dx = obs_c[o, 0] - qx
-            dy = obs_c[o, 1] - qy
-            dist = math.sqrt(dx * dx + dy * dy)
-            surf = dist - obs_r[o]
-            if surf >= r_ltm or dist <= 0.0:
+            if d0sq < ltm_reach_sq:
+                dist = math.sqrt(d0sq)
+                if continuous:
+                    b = math.atan2(-zy, -zx) - hdg
+                    rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
+                    half[n_occ] = math.asin(min(1.0, r_uav / dist))
+                    n_occ += 1
+                else:
+                    ltm_block_binary_s(-zx, -zy, min(r_uav, dist), ray_x, ray_y, blocked)
+                if not mate and dist < dmin:
+                    dmin = dist
+            if gw_k > 0.0 and not mate and d0sq < gw_r2:
+                # give way: j moves through the formation with w = p_j - p^r; slide out of its path
+                wx = p[j, 0] - pr[0]
+                wy = p[j, 1] - pr[1]
+                wn = math.sqrt(wx * wx + wy * wy)
+                if wn > prm[_GWV]:
+                    wx /= wn
+                    wy /= wn
+                    along = zx * wx + zy * wy
+                    if along > -0.5:
+                        ppx = zx - along * wx
+                        ppy = zy - along * wy
+                        pn = math.sqrt(ppx * ppx + ppy * ppy)
+                        if pn < 1e-6:
+                            ppx = -wy
+                            ppy = wx
+                            pn = 1.0
+                        gain = gw_k * min(1.0, wn / 0.4) * bump_s(math.sqrt(d0sq) / prm[_GWR], 0.5)
+                        ux += gain * ppx / pn
+                        uy += gain * ppy / pn
+            if mate and not all_obs:
                 continue
-            if continuous:
-                b = math.atan2(dy, dx) - hdg
-                rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
-                half[n_occ] = math.asin(min(1.0, obs_r[o] / dist))
-                n_occ += 1
+            rvx = px - p[j, 0]
+            rvy = py - p[j, 1]
+            lx = zx + tla * rvx
+            ly = zy + tla * rvy
+            d1sq = lx * lx + ly * ly if tla > 0.0 else d0sq
+            if min(d0sq, d1sq) >= (reach_mate_sq if mate else reach_uav_sq):
+                continue
+            d0 = math.sqrt(d0sq)
+            wx = zx
+            wy = zy
+            dsel = d0
+            if d1sq < d0sq and d1sq > 1e-18:
+                wx = lx
+                wy = ly
+                dsel = math.sqrt(d1sq)
+            deff = dsel - margin
+            lim_j = r_mate if mate else r_o
+            if deff >= lim_j:
+                continue
+            n_set += 1
+            if air_gain > 0.0:
+                fx, fy = _obstacle_push(wx, wy, deff, air_gain, prm)
+                ux += fx
+                uy += fy
             else:
-                ltm_block_binary_s(dx, dy, min(obs_r[o], dist), ray_x, ray_y, blocked)
-            sd = surf if surf > 0.0 else 0.0
-            if sd < dmin:
-                dmin = sd
+                fx, fy = _obstacle_push(wx, wy, deff, 1.0, prm)
+                cx2 += fx
+                cy2 += fy
+            if k_app > 0.0 and d0 - margin < lim_j:
+                closing = -(zx * rvx + zy * rvy) / d0
+                if closing > 0.0:
+                    ux += k_app * closing * zx / d0
+                    uy += k_app * closing * zy / d0
+        # ---------------- physical circles: LTM, distance factor, obstacle set ----------------------
+        for o in range(n_obs_c):
+            cx = qx - obs_c[o, 0]
+            cy = qy - obs_c[o, 1]
+            cn = math.sqrt(cx * cx + cy * cy)
+            if cn <= 1e-9:
+                continue
+            d0 = cn - obs_r[o]
+            if d0 < r_ltm:
+                if continuous:
+                    b = math.atan2(-cy, -cx) - hdg
+                    rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
+                    half[n_occ] = math.asin(min(1.0, obs_r[o] / cn))
+                    n_occ += 1
+                else:
+                    ltm_block_binary_s(-cx, -cy, min(obs_r[o], cn), ray_x, ray_y, blocked)
+                sd = d0 if d0 > 0.0 else 0.0
+                if sd < dmin:
+                    dmin = sd
+            wx = cx
+            wy = cy
+            dsel = d0
+            if tla > 0.0:
+                lx = cx + tla * px
+                ly = cy + tla * py
+                ln = math.sqrt(lx * lx + ly * ly)
+                d1 = ln - obs_r[o]
+                if d1 < d0 and ln > 1e-9:
+                    wx = lx
+                    wy = ly
+                    dsel = d1
+            deff = dsel - prm[_MO]
+            if deff >= r_o:
+                continue
+            n_set += 1
+            fx, fy = _obstacle_push(wx, wy, deff, 1.0, prm)
+            cx2 += fx
+            cy2 += fy
+            if k_app > 0.0 and d0 - prm[_MO] < r_o:
+                closing = -(cx * px + cy * py) / cn
+                if closing > 0.0:
+                    ux += k_app * closing * cx / cn
+                    uy += k_app * closing * cy / cn
+        # ---------------- LTM result: P, C1, C2 --------------------------------------------------
         if continuous:
             ltm_sectors_s(rel, half, n_occ, fov0, continuous, tsec)
         else:
@@ -215,9 +320,9 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         pp = pprime * lam
         c1 = 1.0 + prm[_TAU1] * pp
         c2 = 1.0 + prm[_TAU2] / max(pp, prm[_PMIN])
-        ux = 0.0
-        uy = 0.0
-        # ---------------- alpha potential and consensus over group members ----------
+        ux += c2 * cx2
+        uy += c2 * cy2
+        # ---------------- alpha potential and consensus over group members ----------------------
         for e in range(mem_ptr[i], mem_ptr[i + 1]):
             j = mem_idx[e]
             if not alive[j] or failed[j]:
@@ -235,79 +340,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             if a != 0.0:
                 ux += prm[_CSIGN] * a * (p[j, 0] - px)
                 uy += prm[_CSIGN] * a * (p[j, 1] - py)
-        # ---------------- obstacle set: aircraft ------------------------------------
-        n_set = 0
-        for e in range(cand_ptr[i], cand_ptr[i + 1]):
-            j = cand_idx[e]
-            if j == i or not alive[j]:
-                continue
-            mate = group[j] == gi and not failed[j]
-            if mate and not all_obs:
-                continue
-            zx = qx - q[j, 0]
-            zy = qy - q[j, 1]
-            d0sq = zx * zx + zy * zy
-            rvx = px - p[j, 0]
-            rvy = py - p[j, 1]
-            lx = zx + tla * rvx
-            ly = zy + tla * rvy
-            d1sq = lx * lx + ly * ly if tla > 0.0 else d0sq
-            if d0sq <= 0.0 or min(d0sq, d1sq) >= (reach_mate_sq if mate else reach_uav_sq):
-                continue
-            d0 = math.sqrt(d0sq)
-            wx = zx
-            wy = zy
-            dsel = d0
-            if d1sq < d0sq and d1sq > 1e-18:
-                wx = lx
-                wy = ly
-                dsel = math.sqrt(d1sq)
-            deff = dsel - prm[_MU]
-            lim_j = r_mate if mate else r_o
-            if deff >= lim_j:
-                continue
-            n_set += 1
-            fx, fy = _obstacle_push(wx, wy, deff, prm[_MUNIT] if prm[_MUNIT] > 0.0 else c2, prm)
-            ux += fx
-            uy += fy
-            if prm[_KAPP] > 0.0 and d0 - prm[_MU] < lim_j:
-                closing = -(zx * rvx + zy * rvy) / d0
-                if closing > 0.0:
-                    ux += prm[_KAPP] * closing * zx / d0
-                    uy += prm[_KAPP] * closing * zy / d0
-        # ---------------- obstacle set: physical circles ----------------------------
-        for o in range(n_obs_c):
-            cx = qx - obs_c[o, 0]
-            cy = qy - obs_c[o, 1]
-            cn = math.sqrt(cx * cx + cy * cy)
-            if cn <= 1e-9:
-                continue
-            d0 = cn - obs_r[o]
-            wx = cx
-            wy = cy
-            dsel = d0
-            if tla > 0.0:
-                lx = cx + tla * px
-                ly = cy + tla * py
-                ln = math.sqrt(lx * lx + ly * ly)
-                d1 = ln - obs_r[o]
-                if d1 < d0 and ln > 1e-9:
-                    wx = lx
-                    wy = ly
-                    dsel = d1
-            deff = dsel - prm[_MO]
-            if deff >= r_o:
-                continue
-            n_set += 1
-            fx, fy = _obstacle_push(wx, wy, deff, c2, prm)
-            ux += fx
-            uy += fy
-            if prm[_KAPP] > 0.0 and d0 - prm[_MO] < r_o:
-                closing = -(cx * px + cy * py) / cn
-                if closing > 0.0:
-                    ux += prm[_KAPP] * closing * cx / cn
-                    uy += prm[_KAPP] * closing * cy / cn
-        # ---------------- structure (reference) force, capped -----------------------
+        # ---------------- structure (reference) force, capped -----------------------------------
         hx = qx - qr[0] - slot[i, 0]
         hy = qy - qr[1] - slot[i, 1]
         hn = math.sqrt(hx * hx + hy * hy)
@@ -321,7 +354,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             gy *= prm[_URMAX] / gm
         ux -= gx
         uy -= gy
-        # ---------------- damping toward the reference velocity ---------------------
+        # ---------------- damping toward the reference velocity ---------------------------------
         ux -= prm[_C4] * (px - pr[0])
         uy -= prm[_C4] * (py - pr[1])
         u_out[t, 0] = ux

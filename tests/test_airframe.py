@@ -52,9 +52,22 @@ def test_turn_radius_and_speed_limits_enforced():
 
 def test_saturate_vectorized_matches_w_lim():
     v = np.array([0.2, 0.4, 1.0])
-    nv, npsi = saturate(np.array([5.0, -5.0, 0.0]), np.array([10.0, -10.0, 10.0]), v, LIM)
+    nv, npsi = saturate(np.array([0.0, 0.0, 0.0]), np.array([10.0, -10.0, 10.0]), v, 0.05, LIM)
     np.testing.assert_allclose(npsi, [0.4, -0.8, 2.0])
     assert LIM.turn_rate_limit(0.4) == pytest.approx(0.8)
+    # the turn-rate limit uses the speed the step is flown at: braking 1.0 -> 0.2 m/s in one step
+    nv, npsi = saturate(np.array([-100.0]), np.array([10.0]), np.array([1.0]), 0.05, LIM)
+    assert nv[0] == pytest.approx((0.2 - 1.0) / 0.05) and npsi[0] == pytest.approx(0.4)
+
+
+def test_flown_curvature_never_exceeds_one_over_rmin():
+    init, step = make_fleet(LIM, 0.05)
+    rng = np.random.default_rng(5)
+    n = 200
+    s = init(np.zeros((n, 2)), np.zeros(n), rng.uniform(0.2, 1.0, n))
+    for _ in range(100):
+        s, nv, npsi = step(s, rng.choice([-100.0, 100.0], n), rng.choice([-100.0, 100.0], n))
+        assert np.all(np.abs(npsi) / s.v <= 1.0 / LIM.r_min + 1e-9)
 
 
 def test_nan_commands_apply_as_zero():

@@ -6,10 +6,10 @@ heading phi (rad, counter-clockwise from east) and speed v (m/s). Inputs are the
 
 Semi-implicit Euler, the same for every method and transport::
 
-    w_lim   = min(w_max, v / R_min, n_max g / v)
-    n_psi   = clip(n_psi_cmd, -w_lim, w_lim)
     n_v     = clip(n_v_cmd, -a_v_max, a_v_max)
     v'      = clip(v + n_v dt, v_min, v_max)
+    w_lim   = min(w_max, v' / R_min, n_max g / v')     (the speed the step is flown at)
+    n_psi   = clip(n_psi_cmd, -w_lim, w_lim)
     phi'    = phi + n_psi dt
     x'      = x + v' cos(phi') dt,   y' = y + v' sin(phi') dt
 
@@ -98,16 +98,15 @@ def accel_to_unicycle_s(ux: float, uy: float, phi: float, v: float) -> tuple[flo
 
 
 @njit(cache=True, inline="always")
-def saturate_s(n_v_cmd: float, n_psi_cmd: float, v: float, lim: np.ndarray) -> tuple[float, float]:
-    """Saturation of (12)-(13): returns the applied (n_v, n_psi). NaN commands apply as 0."""
-    w_lim = min(lim[3], v / lim[2], lim[4] / v)
-    n_psi = n_psi_cmd
-    if not (n_psi == n_psi):
-        n_psi = 0.0
-    if n_psi > w_lim:
-        n_psi = w_lim
-    elif n_psi < -w_lim:
-        n_psi = -w_lim
+def saturate_s(n_v_cmd: float, n_psi_cmd: float, v: float, dt: float, lim: np.ndarray) -> tuple[float, float]:
+    """Saturation of (12)-(13) for one step of length dt: returns the applied (n_v, n_psi).
+
+    The speed limits are applied to the speed the step is flown at, v' = clip(v + n_v dt),
+    and the turn-rate limit w_lim(v') = min(w_max, v'/R_min, n_max/v') uses that same
+    speed, so the flown turn radius v'/|n_psi| never drops below R_min even when the
+    speed falls within the step. The returned n_v is the effective (v' - v)/dt.
+    NaN commands apply as 0.
+    """
     n_v = n_v_cmd
     if not (n_v == n_v):
         n_v = 0.0
@@ -115,7 +114,20 @@ def saturate_s(n_v_cmd: float, n_psi_cmd: float, v: float, lim: np.ndarray) -> t
         n_v = lim[5]
     elif n_v < -lim[5]:
         n_v = -lim[5]
-    return n_v, n_psi
+    v2 = v + n_v * dt
+    if v2 < lim[0]:
+        v2 = lim[0]
+    elif v2 > lim[1]:
+        v2 = lim[1]
+    w_lim = min(lim[3], v2 / lim[2], lim[4] / v2)
+    n_psi = n_psi_cmd
+    if not (n_psi == n_psi):
+        n_psi = 0.0
+    if n_psi > w_lim:
+        n_psi = w_lim
+    elif n_psi < -w_lim:
+        n_psi = -w_lim
+    return (v2 - v) / dt, n_psi
 
 
 @njit(cache=True, inline="always")
@@ -177,7 +189,7 @@ class FleetState:
 def _step_inplace(pos: np.ndarray, phi: np.ndarray, v: np.ndarray, n_v_cmd: np.ndarray, n_psi_cmd: np.ndarray,
                   dt: float, lim: np.ndarray, n_v_out: np.ndarray, n_psi_out: np.ndarray) -> None:
     for i in range(pos.shape[0]):
-        n_v, n_psi = saturate_s(n_v_cmd[i], n_psi_cmd[i], v[i], lim)
+        n_v, n_psi = saturate_s(n_v_cmd[i], n_psi_cmd[i], v[i], dt, lim)
         x, y, p2, v2 = integrate_s(pos[i, 0], pos[i, 1], phi[i], v[i], n_v, n_psi, dt, lim)
         pos[i, 0] = x
         pos[i, 1] = y
@@ -235,9 +247,12 @@ def accel_to_unicycle(u: np.ndarray, phi: np.ndarray, v: np.ndarray) -> tuple[np
     return c * u[:, 0] + s * u[:, 1], (-s * u[:, 0] + c * u[:, 1]) / v
 
 
-def saturate(n_v_cmd: np.ndarray, n_psi_cmd: np.ndarray, v: np.ndarray, limits: AirframeLimits
+def saturate(n_v_cmd: np.ndarray, n_psi_cmd: np.ndarray, v: np.ndarray, dt: float, limits: AirframeLimits
              ) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorized saturation of (12)-(13); returns applied (n_v, n_psi)."""
+    """Vectorized :func:`saturate_s`; returns applied (n_v [N], n_psi [N])."""
     v = np.asarray(v, dtype=float)
-    w_lim = np.minimum(np.minimum(limits.w_max, v / limits.r_min), limits.n_max_g * G0 / v)
-    return (np.clip(n_v_cmd, -limits.a_v_max, limits.a_v_max), np.clip(n_psi_cmd, -w_lim, w_lim))
+    n_v = np.clip(np.nan_to_num(np.asarray(n_v_cmd, dtype=float), nan=0.0), -limits.a_v_max, limits.a_v_max)
+    v2 = np.clip(v + n_v * dt, limits.v_min, limits.v_max)
+    w_lim = np.minimum(np.minimum(limits.w_max, v2 / limits.r_min), limits.n_max_g * G0 / v2)
+    n_psi = np.nan_to_num(np.asarray(n_psi_cmd, dtype=float), nan=0.0)
+    return (v2 - v) / dt, np.clip(n_psi, -w_lim, w_lim)

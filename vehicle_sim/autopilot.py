@@ -191,7 +191,7 @@ def _advance(pos: np.ndarray, phi: np.ndarray, v: np.ndarray, alt: np.ndarray, a
             else:  # MANUAL, FBWA without a pilot: hold course and speed
                 r = 0.0
             nvc, npc = track_setpoint_s(vs, r, v[i], tau_v[i])
-        n_v, n_psi = saturate_s(nvc, npc, v[i], lim)
+        n_v, n_psi = saturate_s(nvc, npc, v[i], dt, lim)
         x, y, p2, v2 = integrate_s(pos[i, 0], pos[i, 1], phi[i], v[i], n_v, n_psi, dt, lim)
         pos[i, 0] = x
         pos[i, 1] = y
