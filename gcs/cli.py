@@ -18,6 +18,7 @@ __all__ = ["main", "build_parser"]
 _SUBCOMMANDS = {
     "sim": "gcs.cmd_sim",
     "compare": "gcs.cmd_compare",
+    "sweep": "gcs.cmd_sweep",
     "vehicles": "vehicle_sim.cli",
 }
 

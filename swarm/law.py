@@ -58,7 +58,8 @@ _EPS, _ETA, _RA_S, _RO, _RO_S, _W1, _KAPPA, _TAU1, _TAU2, _DM, _DB, _RLTM, _RUAV
 _LTMC, _FOV0, _LNORM, _C4, _URMAX, _CSIGN, _ALLOBS, _TLA, _KAPP, _MU, _MO, _SFLOOR = range(14, 26)
 _RMATE, _MUNIT = 26, 27  # mate radius, aircraft gain
 _GWK, _GWR, _GWV = 28, 29, 30  # give-way gain, radius, speed
-_NPARAM = 31
+_LACPA = 31  # look-ahead mode: 1 closest point of approach, 0 endpoint
+_NPARAM = 32
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
 N_DIAG = 8
@@ -98,6 +99,7 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_GWK] = p.give_way_gain
     v[_GWR] = p.give_way_radius
     v[_GWV] = p.give_way_speed
+    v[_LACPA] = 1.0 if p.lookahead_mode == "cpa" else 0.0
     return v
 
 
@@ -107,9 +109,13 @@ def _sig(z: float, eps: float) -> float:
 
 
 @njit(cache=True)
-def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, prm: np.ndarray) -> tuple[float, float]:
-    """-C2 grad psi_o for an obstacle-set member at vector z = q_i - q_o (|z| > 0) and
-    effective (margin-reduced) distance dist_eff (m). Returns the force on i (m/s^2)."""
+def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, r_cut_s: float, prm: np.ndarray
+                   ) -> tuple[float, float]:
+    """-C2 grad psi_o for an obstacle-set member at vector z = q_i - q_o (|z| > 0).
+
+    ``dist_eff`` = distance - margin (m) and ``r_cut_s`` = sigma-norm of (r_o - margin):
+    with a body margin the potential is singular at the collision distance and still
+    vanishes (C^1) at the real distance r_o. Returns the force on i (m/s^2)."""
     eps = prm[_EPS]
     norm = math.sqrt(zx * zx + zy * zy)
     de = dist_eff if dist_eff > 0.0 else 0.0
@@ -117,7 +123,7 @@ def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, prm: np.nda
     if s < prm[_SFLOOR]:
         s = prm[_SFLOOR]
         de = math.sqrt(((eps * s + 1.0) ** 2 - 1.0) / eps)
-    g = psi_o_grad_scale_s(s, prm[_RO_S])  # <= 0
+    g = psi_o_grad_scale_s(s, r_cut_s)  # <= 0
     # sigma_eps of the effective vector (direction of z, length de)
     scale = de / (norm * math.sqrt(1.0 + eps * de * de))
     return -c2 * g * zx * scale, -c2 * g * zy * scale
@@ -146,6 +152,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     continuous = prm[_LTMC] > 0.5
     fov0 = prm[_FOV0]
     k_app = prm[_KAPP]
+    cpa = prm[_LACPA] > 0.5
     margin = prm[_MU]
     air_gain = prm[_MUNIT]
     gw_k = prm[_GWK]
@@ -157,9 +164,14 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         if c + n_obs_c > max_occ:
             max_occ = c + n_obs_c
     ltm_reach_sq = (r_ltm + r_uav) ** 2
-    reach_uav_sq = (r_o + margin) ** 2
+    reach_uav_sq = r_o * r_o
     r_mate = min(prm[_RMATE], r_o)
-    reach_mate_sq = (r_mate + margin) ** 2
+    reach_mate_sq = r_mate * r_mate
+    # body margins shift the potential: singular at the margin, zero at the real cut-off
+    cut_uav_s = _sig(r_o - margin, eps)
+    cut_mate_s = _sig(r_mate - margin, eps)
+    margin_o = prm[_MO]
+    cut_obs_s = _sig(r_o - margin_o, eps)
     rel = np.empty(max_occ)
     half = np.empty(max_occ)
     tsec = np.empty(5)
@@ -231,8 +243,13 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                 continue
             rvx = px - p[j, 0]
             rvy = py - p[j, 1]
-            lx = zx + tla * rvx
-            ly = zy + tla * rvy
+            th = tla
+            if cpa and tla > 0.0:
+                rv2 = rvx * rvx + rvy * rvy
+                th = -(zx * rvx + zy * rvy) / rv2 if rv2 > 1e-12 else 0.0
+                th = 0.0 if th < 0.0 else (tla if th > tla else th)
+            lx = zx + th * rvx
+            ly = zy + th * rvy
             d1sq = lx * lx + ly * ly if tla > 0.0 else d0sq
             if min(d0sq, d1sq) >= (reach_mate_sq if mate else reach_uav_sq):
                 continue
@@ -245,16 +262,17 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                 wy = ly
                 dsel = math.sqrt(d1sq)
             deff = dsel - margin
-            lim_j = r_mate if mate else r_o
+            lim_j = (r_mate if mate else r_o) - margin
+            cut_s = cut_mate_s if mate else cut_uav_s
             if deff >= lim_j:
                 continue
             n_set += 1
             if air_gain > 0.0:
-                fx, fy = _obstacle_push(wx, wy, deff, air_gain, prm)
+                fx, fy = _obstacle_push(wx, wy, deff, air_gain, cut_s, prm)
                 ux += fx
                 uy += fy
             else:
-                fx, fy = _obstacle_push(wx, wy, deff, 1.0, prm)
+                fx, fy = _obstacle_push(wx, wy, deff, 1.0, cut_s, prm)
                 cx2 += fx
                 cy2 += fy
             if k_app > 0.0 and d0 - margin < lim_j:
@@ -285,22 +303,27 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             wy = cy
             dsel = d0
             if tla > 0.0:
-                lx = cx + tla * px
-                ly = cy + tla * py
+                th = tla
+                if cpa:
+                    pv2 = px * px + py * py
+                    th = -(cx * px + cy * py) / pv2 if pv2 > 1e-12 else 0.0
+                    th = 0.0 if th < 0.0 else (tla if th > tla else th)
+                lx = cx + th * px
+                ly = cy + th * py
                 ln = math.sqrt(lx * lx + ly * ly)
                 d1 = ln - obs_r[o]
                 if d1 < d0 and ln > 1e-9:
                     wx = lx
                     wy = ly
                     dsel = d1
-            deff = dsel - prm[_MO]
-            if deff >= r_o:
+            deff = dsel - margin_o
+            if deff >= r_o - margin_o:
                 continue
             n_set += 1
-            fx, fy = _obstacle_push(wx, wy, deff, 1.0, prm)
+            fx, fy = _obstacle_push(wx, wy, deff, 1.0, cut_obs_s, prm)
             cx2 += fx
             cy2 += fy
-            if k_app > 0.0 and d0 - prm[_MO] < r_o:
+            if k_app > 0.0 and d0 < r_o:
                 closing = -(cx * px + cy * py) / cn
                 if closing > 0.0:
                     ux += k_app * closing * cx / cn

@@ -98,14 +98,29 @@ class LawParams:
     gain C2_i (literal; non-reciprocal, since C2_i != C2_j), > 0 = this constant for every
     aircraft pair, so aircraft-aircraft repulsion is equal and opposite and a cluster in
     contact cannot propel itself. Physical obstacles always use C2_i."""
+    give_way_gain: float = 0.0
+    """Give-way acceleration (m/s^2): an aircraft of another group that moves through the
+    formation (velocity relative to p^r above ``give_way_speed``) pushes UAVs in its path
+    sideways, perpendicular to its formation-relative velocity, instead of only radially.
+    0 disables (literal law)."""
+    give_way_radius: float = 3.0
+    """Range (m) of the give-way term (smooth bump fall-off)."""
+    give_way_speed: float = 0.1
+    """Formation-relative speed (m/s) above which an aircraft counts as moving through."""
     lookahead_tau: float = 1.5
-    """(ii) obstacle terms evaluated at q + tau p when that is closer (s); 0 disables."""
+    """(ii) look-ahead horizon (s): obstacle terms are evaluated at a predicted relative
+    position when that is closer; 0 disables."""
+    lookahead_mode: str = "cpa"
+    """"cpa": the closest point of approach within [0, tau] (continuous in the state);
+    "endpoint": Part 6's q + tau p, used when closer than now (switches discontinuously)."""
     k_app: float = 5.0
     """(iii) approach damping gain (1/s) on closing speed to obstacle-set members; 0 disables."""
     body_margin_uav: float = 0.0
-    """Distance (m) subtracted from aircraft-aircraft distances in the obstacle term (body size)."""
+    """Body size in the aircraft-aircraft obstacle term (m): the potential is shifted so that it is
+    singular at this distance (set it to the collision distance 2 r_uav) and still vanishes at r_o.
+    0 is the literal point model."""
     body_margin_obstacle: float = 0.0
-    """Distance (m) subtracted from aircraft-obstacle surface distances in the obstacle term."""
+    """Same for physical obstacles (m, from the obstacle surface; r_uav puts the barrier at contact)."""
     s_floor: float = 1e-3
     """Floor of the obstacle-term sigma distance, avoids division by zero at contact."""
 
@@ -115,13 +130,17 @@ class LawParams:
         _check_choice("ltm_frame", self.ltm_frame, LTM_FRAMES)
         _check_choice("neighbour_set", self.neighbour_set, NEIGHBOUR_SETS)
         _check_choice("d_mode", self.d_mode, D_MODES)
+        _check_choice("lookahead_mode", self.lookahead_mode, ("cpa", "endpoint"))
         for name in ("eps", "eta", "r_alpha", "r_o", "r_ltm", "p_min", "d_single", "kappa", "s_floor"):
             _check_positive(name, getattr(self, name))
-        for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius", "aircraft_gain",
+        for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius", "aircraft_gain", "give_way_gain",
+                     "give_way_radius", "give_way_speed",
                      "body_margin_uav", "body_margin_obstacle"):
             _check_nonnegative(name, getattr(self, name))
         if self.eta >= 1.0:
             raise ValueError(f"eta must be in (0, 1), got {self.eta}")
+        if self.body_margin_uav >= self.r_o or self.body_margin_obstacle >= self.r_o:
+            raise ValueError(f"body margins must be below r_o = {self.r_o}")
         if self.consensus_sign not in (1, -1):
             raise ValueError(f"consensus_sign must be +1 or -1, got {self.consensus_sign}")
 
@@ -141,8 +160,9 @@ class LawParams:
         Covers the LTM radius and the obstacle set including the look-ahead
         (relative speed at most 2 v_max over lookahead_tau) and body margins.
         """
-        obs = self.r_o + self.body_margin_uav + 2.0 * v_max * self.lookahead_tau
-        return max(self.r_ltm + self.r_uav, obs)
+        obs = self.r_o + 2.0 * v_max * self.lookahead_tau
+        gw = self.give_way_radius if self.give_way_gain > 0 else 0.0
+        return max(self.r_ltm + self.r_uav, obs, gw)
 
 
 @dataclass(frozen=True, kw_only=True)

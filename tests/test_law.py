@@ -42,11 +42,11 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
                                                          prm.kappa) * kn.sigma_grad(z, eps)
         u += ml.adj[e] * (p[j] - p[i])
 
-    def push(z, dist_eff, gain):
+    def push(z, dist_eff, gain, cut):
         s = max(kn.sigma_norm(max(dist_eff, 0.0), eps), prm.s_floor)
         de = kn.sigma_norm_inverse(s, eps)
         zeff = z / np.linalg.norm(z) * de
-        return -gain * kn.psi_o_grad_scale(s, ro_s) * kn.sigma_grad(zeff, eps)
+        return -gain * kn.psi_o_grad_scale(s, kn.sigma_norm(cut, eps)) * kn.sigma_grad(zeff, eps)
 
     for j in others:
         mate = group[j] == group[i] and not failed[j]
@@ -54,27 +54,34 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
             continue
         z0 = q[i] - q[j]
         rv = p[i] - p[j]
-        z1 = z0 + prm.lookahead_tau * rv
+        th = prm.lookahead_tau
+        if prm.lookahead_mode == "cpa" and rv @ rv > 1e-12:
+            th = float(np.clip(-(z0 @ rv) / (rv @ rv), 0.0, prm.lookahead_tau))
+        z1 = z0 + th * rv
         z = z1 if np.linalg.norm(z1) < np.linalg.norm(z0) else z0
         limit = min(prm.mate_radius, prm.r_o) if mate else prm.r_o
-        if np.linalg.norm(z) - prm.body_margin_uav >= limit:
+        if np.linalg.norm(z) >= limit:
             continue
-        u += push(z, np.linalg.norm(z) - prm.body_margin_uav, prm.aircraft_gain or c2)
+        m = prm.body_margin_uav
+        u += push(z, np.linalg.norm(z) - m, prm.aircraft_gain or c2, limit - m)
         d0 = np.linalg.norm(z0)
-        if d0 - prm.body_margin_uav < limit:
+        if d0 < limit:
             closing = -(z0 @ rv) / d0
             if closing > 0:
                 u += prm.k_app * closing * z0 / d0
     for cx, cy, rr in obs:
         c = np.array([cx, cy])
         v0 = q[i] - c
-        v1 = q[i] + prm.lookahead_tau * p[i] - c
+        th = prm.lookahead_tau
+        if prm.lookahead_mode == "cpa":
+            th = float(np.clip(-(v0 @ p[i]) / (p[i] @ p[i]), 0.0, prm.lookahead_tau))
+        v1 = q[i] + th * p[i] - c
         d0 = np.linalg.norm(v0) - rr
         d1 = np.linalg.norm(v1) - rr
         v, d = (v1, d1) if d1 < d0 else (v0, d0)
         if d >= prm.r_o:
             continue
-        u += push(v, d, c2)
+        u += push(v, d - prm.body_margin_obstacle, c2, prm.r_o - prm.body_margin_obstacle)
         if d0 < prm.r_o:
             closing = -(v0 @ p[i]) / np.linalg.norm(v0)
             if closing > 0:
@@ -104,6 +111,8 @@ def _scenario(seed, jitter, with_obstacle):
     LawParams(w1_mode="plus", u_r_max=math.inf, lookahead_tau=0.0, k_app=0.0, all_aircraft_obstacles=False,
               aircraft_gain=0.0),
     LawParams(w1_mode="literal", body_margin_uav=0.2, mate_radius=0.8),
+    LawParams(body_margin_uav=0.4, body_margin_obstacle=0.2, aircraft_gain=0.0),
+    LawParams(lookahead_mode="endpoint"),
 ])
 def test_kernel_matches_reference(seed, params):
     s, q, p, hdg, obs = _scenario(seed, 0.6, seed % 2 == 0)

@@ -1,0 +1,90 @@
+"""In-process benchmark: paper scenario b for both methods, side by side, and N scaling.
+
+Usage:
+    python benchmarks/bench_insim.py paper            # scenario b, ltm vs olfati-saber
+    python benchmarks/bench_insim.py scaling          # N = 360, 1440, 5760, 23040
+    python benchmarks/bench_insim.py all
+
+Prints wall time of the main loop (T_p: control, LTM, integration, collision checks,
+logging; JIT compile and output writing excluded), simulated seconds per wall second,
+UAV-steps per second and the ratio ours / baseline; for scaling, the cost per UAV-step
+at each N and its ratio to N = 360. Each figure is the median of ``--repeats`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import statistics
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from gcs.jitcache import configure_jit_cache  # noqa: E402
+
+configure_jit_cache()
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from gcs.mission import load_mission  # noqa: E402
+from gcs.sim import run_mission  # noqa: E402
+from swarm.structure import scaled_structure  # noqa: E402
+
+
+def _median_run(mission, repeats: int):
+    walls = []
+    res = None
+    for _ in range(repeats):
+        res = run_mission(mission)
+        walls.append(res.wall_time_s)
+    return statistics.median(walls), res
+
+
+def bench_paper(repeats: int) -> None:
+    m = load_mission(ROOT / "missions" / "paper-b-obstacles.yaml")
+    rows = []
+    for method in ("ltm", "olfati-saber"):
+        wall, res = _median_run(m.with_method(method), repeats)
+        uav_steps = m.n_uav * res.n_steps
+        rows.append((method, wall, res.sim_time_s / wall, uav_steps / wall, res.alive_final.mean()))
+    print(f"paper scenario b: N = {m.n_uav}, {m.time.t_end:g} s simulated, dt = {m.time.dt} s, "
+          f"median of {repeats}")
+    print(f"{'method':<14}{'wall s':>9}{'sim s/wall s':>14}{'UAV-steps/s':>14}{'gamma':>8}")
+    for method, wall, rate, ups, gamma in rows:
+        print(f"{method:<14}{wall:>9.3f}{rate:>14.1f}{ups:>14.3e}{gamma:>8.3f}")
+    print(f"ratio wall ours / baseline = {rows[0][1] / rows[1][1]:.3f}")
+
+
+def bench_scaling(repeats: int, t_end: float) -> None:
+    base = load_mission(ROOT / "missions" / "paper-b-obstacles.yaml")
+    print(f"scaling: same structure, more blocks; scenario b obstacles; {t_end:g} s simulated; median of {repeats}")
+    print(f"{'N':>7}{'wall s':>9}{'us per UAV-step':>17}{'ratio to N=360':>16}")
+    first = None
+    for factor in (1, 2, 4, 8):
+        s = scaled_structure(factor)
+        m = dataclasses.replace(base, structure=s, time=dataclasses.replace(base.time, t_end=t_end, log_every=10))
+        wall, res = _median_run(m, repeats)
+        cost = wall / (s.n_uav * res.n_steps) * 1e6
+        first = first or cost
+        print(f"{s.n_uav:>7}{wall:>9.3f}{cost:>17.3f}{cost / first:>16.2f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=("paper", "scaling", "all"))
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--scaling-t-end", type=float, default=60.0, help="simulated seconds per scaling run")
+    args = ap.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    if args.what in ("paper", "all"):
+        bench_paper(args.repeats)
+    if args.what in ("scaling", "all"):
+        bench_scaling(args.repeats, args.scaling_t_end)
+
+
+if __name__ == "__main__":
+    main()
