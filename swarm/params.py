@@ -110,7 +110,7 @@ class LawParams:
     lookahead_tau: float = 1.5
     """(ii) look-ahead horizon (s): obstacle terms are evaluated at a predicted relative
     position when that is closer; 0 disables."""
-    lookahead_mode: str = "cpa"
+    lookahead_mode: str = "endpoint"
     """"cpa": the closest point of approach within [0, tau] (continuous in the state);
     "endpoint": Part 6's q + tau p, used when closer than now (switches discontinuously)."""
     k_app: float = 5.0

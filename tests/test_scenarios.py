@@ -1,0 +1,100 @@
+"""The paper's results on the real missions (full size: 360 UAVs, 375 s) and engine properties.
+
+Each full run costs about 2-4 s of compiled simulation on the 2-core CI machine.
+"""
+
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.mission import load_mission, mission_from_mapping
+from gcs.sim import run_mission
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def _slot_error(r):
+    x, y = r.f("x"), r.f("y")
+    return np.hypot(x - r.qr[:, :1] - r.slot[:, 0], y - r.qr[:, 1:] - r.slot[:, 1])
+
+
+def test_scenario_a_converges_to_reference_speed_and_slots():
+    r = run_mission(load_mission(MISSIONS / "paper-a-free.yaml"))
+    assert r.collisions == ()
+    v = r.f("v")
+    assert np.all(np.abs(v[-1] - 0.4) <= 0.01), np.abs(v[-1] - 0.4).max()
+    e = _slot_error(r)
+    k_mid = int(0.5 * len(r.t))
+    assert e[-1].max() < 0.15 and e[-1].max() < e[k_mid].max() + 1e-9 and e[-1].max() < 0.5 * e[0].max()
+    assert np.median(e[-1]) < 0.1
+
+
+def _small(extra=None, **time):
+    doc = {
+        "name": "small", "seed": 3,
+        "structure": {"a": 2, "b": 2, "block_size": [3, 3]},
+        "reference": {"start_centre": [0.0, 0.0], "velocity": [0.4, 0.0]},
+        "time": {"dt": 0.05, "t_end": 30.0, "log_every": 1, **time},
+        "obstacles": {"circles": [{"centre": [8.0, 1.0], "radius": 1.0}]},
+    }
+    doc.update(extra or {})
+    return mission_from_mapping(doc, "small")
+
+
+def test_same_mission_same_seed_same_trajectories():
+    a = run_mission(_small())
+    b = run_mission(_small())
+    np.testing.assert_array_equal(a.log, b.log)
+    assert a.collisions == b.collisions
+    c = run_mission(_small().with_seed(4))
+    assert not np.array_equal(a.log, c.log)
+
+
+def test_setpoint_mode_with_tau_dt_equals_direct_overloads():
+    direct = run_mission(_small(t_end=20.0, command="accel"))
+    sp = run_mission(_small(t_end=20.0, command="setpoint", tau_v=0.05))
+    np.testing.assert_allclose(sp.f("x"), direct.f("x"), atol=1e-6)
+    np.testing.assert_allclose(sp.f("y"), direct.f("y"), atol=1e-6)
+
+
+def test_fixed_control_period_holds_commands():
+    r = run_mission(_small(t_end=10.0, control_period=0.1, command="setpoint", tau_v=0.1))
+    ncmd = r.f("n_psi_cmd")[:, 0]
+    # commands change only on control steps (every 2nd integration step), logged every step
+    changes = np.flatnonzero(np.diff(ncmd) != 0) + 1
+    assert len(changes) > 10
+    assert np.all((np.round(r.t[changes] / 0.05).astype(int) - 1) % 2 == 0)
+    assert r.collisions == ()
+
+
+def test_olfati_baseline_runs_on_same_airframe():
+    r = run_mission(_small().with_method("olfati-saber"))
+    v = r.f("v")
+    assert np.all(v >= 0.2 - 1e-6) and np.all(v <= 1.0 + 1e-6)
+    assert np.all(np.isnan(r.f("P")))  # no LTM diagnostics for the baseline
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_scenario_b_survival_guard(seed):
+    """Guards the survival figure reached in docs/reproducing-the-paper.md from regressing."""
+    r = run_mission(load_mission(MISSIONS / "paper-b-obstacles.yaml").with_seed(seed))
+    assert r.alive_final.mean() >= SURVIVAL_FLOOR_B
+
+
+def test_scenario_c_healthy_uavs_survive():
+    m = load_mission(MISSIONS / "paper-c-breakdown.yaml")
+    r = run_mission(m)
+    failed = np.isin(r.group, r.failed_groups)
+    assert failed.sum() == 36
+    healthy_alive = r.alive_final[~failed]
+    assert healthy_alive.mean() >= SURVIVAL_FLOOR_C
+    # broken-down aircraft fly east at v_min after the breakdown
+    k = -1
+    np.testing.assert_allclose(r.f("v")[k, failed & r.alive_final], 0.2, atol=1e-6)
+    np.testing.assert_allclose(np.cos(r.f("phi")[k, failed & r.alive_final]), 1.0, atol=1e-6)
+
+
+SURVIVAL_FLOOR_B = 0.99
+SURVIVAL_FLOOR_C = 0.99
