@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from ._layout import MessageLayout, build_layout, x25_table
 from .errors import EncodeError, InvalidArgumentError
@@ -105,10 +106,33 @@ def x25_crc_rows(
         uint16 array [N] of CRCs.
     """
     n = rows.shape[0]
-    crc = np.full(n, 0xFFFF, dtype=np.uint16)
     if n == 0:
-        return crc
-    lengths = np.asarray(lengths)
+        return np.full(0, 0xFFFF, dtype=np.uint16)
+    lengths = np.ascontiguousarray(lengths, dtype=np.int64)
+    if rows.dtype != np.uint8 or int(lengths.min()) < 0 or int(lengths.max()) > rows.shape[1] - start:
+        # a row may run past the matrix: bytes beyond it are replaced by ``extra`` (numpy path)
+        return _x25_crc_rows_np(table, rows, lengths, extra, start)
+    return _x25_crc_rows_nb(table, rows, lengths, np.uint8(extra), start)
+
+
+@njit(cache=True)
+def _x25_crc_rows_nb(table: np.ndarray, rows: np.ndarray, lengths: np.ndarray, extra: np.uint8,
+                     start: int) -> np.ndarray:
+    n = rows.shape[0]
+    out = np.empty(n, dtype=np.uint16)
+    for r in range(n):
+        crc = np.uint16(0xFFFF)
+        for j in range(start, start + lengths[r]):
+            crc = (crc >> np.uint16(8)) ^ table[(crc ^ rows[r, j]) & np.uint16(0xFF)]
+        crc = (crc >> np.uint16(8)) ^ table[(crc ^ extra) & np.uint16(0xFF)]
+        out[r] = crc
+    return out
+
+
+def _x25_crc_rows_np(table: np.ndarray, rows: np.ndarray, lengths: np.ndarray, extra: int,
+                     start: int) -> np.ndarray:
+    n = rows.shape[0]
+    crc = np.full(n, 0xFFFF, dtype=np.uint16)
     lmin = int(lengths.min())
     lmax = int(lengths.max())
     extra_col = np.full(n, extra, dtype=np.uint8)
@@ -137,6 +161,11 @@ def _as_column(layout: MessageLayout, name: str, code: str, alen: int, value: An
     target = layout.dtype.fields[name][0]  # type: ignore[index]
     if code == "c":
         width = max(alen, 1)
+        if isinstance(value, np.ndarray) and value.dtype.kind == "S" and value.shape == (n,):
+            if value.dtype.itemsize > width and (np.char.str_len(value) > width).any():
+                k = int(np.argmax(np.char.str_len(value) > width))
+                raise EncodeError(layout.name, name, f"row {k}: {value[k]!r} longer than char[{width}]")
+            return value.astype(f"S{width}")
         if isinstance(value, str | bytes):
             value = [value] * n
         items = []

@@ -230,6 +230,8 @@ class Fleet:
         n = config.count
         self.n = n
         self.ident: Identity = make_identity(config)
+        self.callsigns = np.array(self.ident.callsign, dtype="S8")
+        """[N] callsigns as a numpy bytes array (ADSB_VEHICLE batch encoding)."""
         self.params = ParamStore(make_param_table(
             config.limits, adsb_radius=config.adsb_radius, adsb_max=config.adsb_max,
             sp_timeout=config.sp_timeout, tau_v=config.tau_v, rate=config.rate), n)

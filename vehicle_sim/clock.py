@@ -60,16 +60,19 @@ class LockstepClock:
 
     def note(self, i: int, peer: Hashable, msg: Any) -> bool:
         """Account a valid message from ``peer`` to aircraft ``i``; return True if it answers the frame."""
+        return self.note_fields(i, peer, is_setpoint(msg), getattr(msg, "time_boot_ms", None))
+
+    def note_fields(self, i: int, peer: Hashable, setpoint: bool, time_boot_ms: int | None) -> bool:
+        """:meth:`note` for a message already classified: is it a setpoint, and its ``time_boot_ms``
+        (``None`` if the message has no such field)."""
         key = (i, peer)
         c = self._ctl.get(key)
-        sp = is_setpoint(msg)
         if c is None:
-            if not sp:
+            if not setpoint:
                 return False
             c = self._ctl[key] = _Controller()
             log.info("aircraft %d: %s is a controlling peer", i, peer)
-        tb = getattr(msg, "time_boot_ms", None)
-        answers = (tb == self.frame_ms) if tb is not None else sp
+        answers = (time_boot_ms == self.frame_ms) if time_boot_ms is not None else setpoint
         if answers:
             c.answered = self.frame
             if not c.live:

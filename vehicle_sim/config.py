@@ -80,7 +80,8 @@ class SimConfig:
         breakdown: ``(aircraft index, sim time s)`` pairs: from that time the aircraft ignores
             commands and flies east at v_min.
         adsb_include_own_network: also report aircraft of the receiver's own network as traffic.
-        adsb_radius: default ADSB_LIST_RADIUS (m).
+        adsb_radius: default ADSB_LIST_RADIUS (m); 5 m covers the ~4.5 m the group controllers need
+            (their law reacts to other aircraft within ~4.2 m); ArduPilot bounds traffic the same way.
         adsb_max: default ADSB_LIST_MAX.
         sp_timeout: default GUID_SP_TIMEOUT (s).
         tau_v: default GUID_SPD_TAU (s).
@@ -117,7 +118,7 @@ class SimConfig:
     obstacles: tuple[Obstacle, ...] = ()
     breakdown: tuple[tuple[int, float], ...] = ()
     adsb_include_own_network: bool = False
-    adsb_radius: float = 10.0
+    adsb_radius: float = 5.0
     adsb_max: int = 25
     sp_timeout: float = 1.0
     tau_v: float = 0.05

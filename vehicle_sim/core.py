@@ -25,6 +25,7 @@ from collections.abc import Callable, Hashable
 from typing import Any
 
 import numpy as np
+from numba import njit
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
@@ -71,6 +72,35 @@ def is_setpoint(msg: Any) -> bool:
     if name == "SET_POSITION_TARGET_LOCAL_NED":
         return True
     return name in ("COMMAND_INT", "COMMAND_LONG") and msg.command in GUIDED_COMMANDS
+
+
+@njit(cache=True)
+def _datagram_cuts(row: np.ndarray, length: np.ndarray, limit: int) -> np.ndarray:
+    """Indices of the frames that start a datagram: frames of one row are packed greedily in order,
+    a new datagram starts at a new row or when the next frame would exceed ``limit`` bytes."""
+    out = np.empty(row.shape[0], dtype=np.int64)
+    m = 0
+    size = 0
+    for f in range(row.shape[0]):
+        if f == 0 or row[f] != row[f - 1] or size + length[f] > limit:
+            out[m] = f
+            m += 1
+            size = 0
+        size += length[f]
+    return out[:m]
+
+
+@njit(cache=True)
+def _gather(src: np.ndarray, start: np.ndarray, length: np.ndarray, total: int) -> np.ndarray:
+    """Concatenate ``src[start[f]:start[f] + length[f]]`` for every f."""
+    out = np.empty(total, dtype=np.uint8)
+    k = 0
+    for f in range(start.shape[0]):
+        a = start[f]
+        for b in range(length[f]):
+            out[k] = src[a + b]
+            k += 1
+    return out
 
 
 def _text(s: str) -> bytes:
@@ -201,37 +231,57 @@ class AutopilotCore:
         if not due.any():
             return []
         veh = self.peers.veh[prow]
-        packets: dict[tuple[int, int], list[bytes]] = {}
+        rr, kk = np.nonzero(due)  # due (row, stream) pairs in output order: by row, then by stream
+        start = np.zeros(rr.size, dtype=np.int64)  # first global frame index of each pair
+        count = np.zeros(rr.size, dtype=np.int64)  # frames of each pair
+        bufs: list[bytes] = []
+        offs: list[np.ndarray] = []
+        g0 = 0  # global index of the next stream's first frame
+        b0 = 0  # byte offset of the next stream's buffer in the joined buffer
         for k, name in enumerate(STREAMS):
-            col = due[:, k]
-            if not col.any():
+            sel = kk == k
+            if not sel.any():
                 continue
-            senders = np.unique(veh[col])
+            vk = veh[rr[sel]]
+            senders = np.unique(vk)
+            where = np.searchsorted(senders, vk)
             if name == "ADSB_VEHICLE":
                 ptr, heard = traffic_lists(self.fleet, senders)
                 owner = np.repeat(senders, np.diff(ptr))
-                pk = self.tx.encode_rows(name, traffic_fields(self.fleet, heard), owner)
-                for r, i in enumerate(senders.tolist()):
-                    packets[(i, k)] = pk[int(ptr[r]):int(ptr[r + 1])]
+                enc = self.tx.encode_batch(name, traffic_fields(self.fleet, heard), owner)
+                start[sel] = g0 + ptr[where]
+                count[sel] = ptr[where + 1] - ptr[where]
+                nf = int(ptr[-1])
             else:
-                pk = self.tx.encode_rows(name, build_fields(self.fleet, name, senders, ms), senders)
-                for i, b in zip(senders.tolist(), pk, strict=True):
-                    packets[(i, k)] = [b]
-        out: list[tuple[int, Hashable, bytes]] = []
-        for r in np.flatnonzero(due.any(axis=1)).tolist():
-            i = int(veh[r])
-            chunks: list[bytes] = []
-            size = 0
-            for k in np.flatnonzero(due[r]).tolist():
-                for b in packets.get((i, k), ()):
-                    if size + len(b) > MAX_DATAGRAM and chunks:
-                        out.append((i, self.peers.peer[int(prow[r])], b"".join(chunks)))
-                        chunks, size = [], 0
-                    chunks.append(b)
-                    size += len(b)
-            if chunks:
-                out.append((i, self.peers.peer[int(prow[r])], b"".join(chunks)))
-        return out
+                enc = self.tx.encode_batch(name, build_fields(self.fleet, name, senders, ms), senders)
+                start[sel] = g0 + where
+                count[sel] = 1
+                nf = senders.size
+            if nf:
+                bufs.append(enc.buffer)
+                offs.append(enc.offsets[:-1] + b0)
+                b0 += len(enc.buffer)
+            g0 += nf
+        if g0 == 0:
+            return []
+        goff = np.concatenate(offs)
+        glen = np.diff(np.r_[goff, b0])
+        total = int(count.sum())
+        # global frame index of every output frame, rows' frames contiguous and in order
+        fidx = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)
+        frow = np.repeat(rr, count)
+        flen = glen[fidx]
+        fend = np.cumsum(flen)
+        fpos = fend - flen
+        data = _gather(np.frombuffer(b"".join(bufs), dtype=np.uint8), goff[fidx], flen, int(fend[-1])).tobytes()
+        cuts = _datagram_cuts(frow, flen, MAX_DATAGRAM)  # first output frame of every datagram
+        d_start = fpos[cuts].tolist()
+        d_end = d_start[1:] + [int(fend[-1])]
+        d_row = frow[cuts].tolist()
+        vl = veh.tolist()
+        pl = prow.tolist()
+        peer = self.peers.peer
+        return [(vl[r], peer[pl[r]], data[a:b]) for r, a, b in zip(d_row, d_start, d_end, strict=True)]
 
     def message_now(self, i: int, name: str) -> Any:
         """A pymavlink message ``name`` describing aircraft ``i`` now (REQUEST_MESSAGE and tests)."""
@@ -319,6 +369,46 @@ class AutopilotCore:
             self.fleet.apply_setpoint(i, SP_RATE, v, frames.yaw_rate_to_heading_rate(yr))
             return []
         return self._reject(i, "rejected_setpoints", f"Setpoint rejected: frame {frame} mask {mask}")
+
+    def accept_setpoints(self, idx: np.ndarray, fields: dict[str, np.ndarray], valid: np.ndarray) -> np.ndarray:
+        """Vectorised :meth:`handle_message` for SET_POSITION_TARGET_LOCAL_NED rows that it would accept
+        silently: forward speed + yaw rate setpoints (BODY_NED/BODY_FRD, mask 1479) addressed to the
+        aircraft, in GUIDED without faults, inside the speed and yaw-rate limits.
+
+        Args:
+            idx: [R] receiving aircraft, each at most once.
+            fields: decoded field arrays [R] (:class:`protocol.batch.BatchDecoder`).
+            valid: [R] frames that decoded with a correct CRC.
+
+        Returns:
+            [R] bool: rows applied here (exactly as :meth:`_h_setpoint` would). The other rows are
+            untouched and must go through :meth:`handle_message` (rejections, counters, warnings).
+        """
+        fl = self.fleet
+        s = fl.s
+        p = fl.params
+        ts = fields["target_system"].astype(np.int64)
+        tc = fields["target_component"].astype(np.int64)
+        cframe = fields["coordinate_frame"].astype(np.int64)
+        mask = fields["type_mask"].astype(np.int64)
+        vx = fields["vx"].astype(np.float64)
+        yr = fields["yaw_rate"].astype(np.float64)
+        lo, hi = p.col("AIRSPEED_MIN")[idx], p.col("AIRSPEED_MAX")[idx]
+        tol, rmax = p.col("GUID_SPD_TOL")[idx], p.col("GUID_RATE_MAX")[idx]
+        with np.errstate(invalid="ignore"):
+            ok = (np.asarray(valid, dtype=np.bool_) & ((ts == 0) | (ts == fl.ident.sysid[idx])) & ((tc == 0) | (tc == 1))
+                  & (s.mode[idx] == PlaneMode.GUIDED) & (s.faults[idx] == 0)
+                  & ((cframe == mav.MAV_FRAME_BODY_NED) | (cframe == mav.MAV_FRAME_BODY_FRD))
+                  & (mask == _MASK_SPEED_YAWRATE) & np.isfinite(vx) & np.isfinite(yr)
+                  & (vx >= lo - tol) & (vx <= hi + tol) & (np.abs(yr) <= rmax))
+        a = idx[ok]
+        if a.size:
+            s.sp_kind[a] = SP_RATE
+            s.v_sp[a] = np.minimum(np.maximum(vx[ok], lo[ok]), hi[ok])
+            s.r_sp[a] = frames.yaw_rate_to_heading_rate(yr[ok])
+            s.last_sp_t[a] = fl.t
+            fl.counters["accepted_setpoints"][a] += 1
+        return ok
 
     def _guided_command(self, i: int, msg: Any, cmd: int, p: list[float], z: float, cframe: int) -> int:
         """ArduPlane GUIDED_CHANGE_SPEED / _ALTITUDE / _HEADING; returns the MAV_RESULT."""

@@ -27,11 +27,18 @@ or as a subprocess: ``fwswarm vehicles --count 9 --base-port 14600 --clock realt
 from __future__ import annotations
 
 import logging
+import os
+import select
+import socket
 import threading
 import time
 from collections.abc import Callable, Hashable
 from typing import Any
 
+import numpy as np
+from fastcrc.crc16 import mcrf4xx
+
+from protocol.batch import BatchEncoder
 from protocol.codec import Parser
 from protocol.signing import SigningConfig
 from protocol.udp import UdpMux
@@ -67,6 +74,14 @@ class VehicleSim:
         self._now = wall_clock
         self._mux: UdpMux | None = None
         self._parsers: list[Parser] = []
+        self._eps: list[Any] = []
+        self._rx: list[socket.socket] = []
+        self._epoll: Any = None
+        self._fd_index: dict[int, int] = {}
+        self._sp_layout = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
+        self._sp_extra = bytes([self._sp_layout.crc_extra])
+        self._pending: list[tuple[int, bytes, Hashable, int]] = []
+        self._pending_idx: set[int] = set()
         self._stop = threading.Event()
         self._frame_sent = -1
         self._rt_start: float | None = None
@@ -81,7 +96,7 @@ class VehicleSim:
         Raises:
             PortInUseError: if a ``host:port`` is taken (nothing stays bound).
         """
-        _raise_fd_limit(self.config.count + 64)
+        _raise_fd_limit(2 * self.config.count + 64)
         mux = UdpMux()
         cfg = self.config
         ports = [cfg.base_port + i if cfg.base_port else 0 for i in range(cfg.count)]
@@ -92,16 +107,59 @@ class VehicleSim:
             raise
         self._mux = mux
         self.ports = [mux[i].address[1] for i in range(cfg.count)]
-        self._parsers = [Parser(self.signing) for _ in range(cfg.count)]
+        self._eps = [mux[i] for i in range(cfg.count)]
+        try:
+            # Receive side: one duplicate of every endpoint's socket (the mux keeps owning the
+            # originals) in our own epoll; one recvfrom per readable socket and poll (level-triggered),
+            # instead of draining every socket until EAGAIN.
+            self._epoll = select.epoll()
+            for i, ep in enumerate(self._eps):
+                rx = socket.socket(fileno=os.dup(ep.fileno()))
+                self._rx.append(rx)
+                self._epoll.register(rx.fileno(), select.EPOLLIN)
+                self._fd_index[rx.fileno()] = i
+        except BaseException:
+            self._close_rx()
+            mux.close()
+            raise
+        self._parsers = [Parser(self.signing, fast=True) for _ in range(cfg.count)]
         log.info("%d autopilots on %s:%d..%d (%s clock)", cfg.count, cfg.host, self.ports[0], self.ports[-1],
                  cfg.clock)
 
     def close(self) -> None:
         """Close every socket (idempotent) and log the counters."""
         if self._mux is not None:
+            self._close_rx()
             self._mux.close()
             self._mux = None
+            self._eps = []
             log.info("counters at t=%.2f s: %s", self.core.fleet.t, self.stats())
+
+    def _close_rx(self) -> None:
+        if self._epoll is not None:
+            self._epoll.close()
+            self._epoll = None
+        for rx in self._rx:
+            rx.close()
+        self._rx = []
+        self._fd_index = {}
+
+    def _poll(self, timeout: float) -> list[tuple[int, bytes, Hashable]]:
+        """Wait up to ``timeout`` s for data; then one datagram from every readable endpoint."""
+        if self._epoll is None:
+            return []
+        events = self._epoll.poll(max(timeout, 0.0))
+        out: list[tuple[int, bytes, Hashable]] = []
+        rx = self._rx
+        index = self._fd_index
+        for fd, _ in events:
+            i = index[fd]
+            try:
+                data, addr = rx[i].recvfrom(65535)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                continue
+            out.append((i, data, addr))
+        return out
 
     def __enter__(self) -> VehicleSim:
         if self._mux is None:
@@ -204,10 +262,80 @@ class VehicleSim:
 
     # ------------------------------------------------------------------ input
     def _pump(self, timeout: float) -> None:
+        """Receive and handle everything that arrives within ``timeout`` s.
+
+        Datagrams that are exactly one unsigned SET_POSITION_TARGET_LOCAL_NED frame from a known
+        peer are collected (at most one per aircraft) and handled together by
+        :meth:`_flush_setpoints`; any other datagram first flushes that batch, so every aircraft
+        sees its messages in arrival order.
+        """
         if self._mux is None:
             return
-        for idx, data, addr in self._mux.poll(timeout):
+        batching = self.signing is None
+        rows = self.core.peers.rows
+        active = self.core.peers.active
+        pending = self._pending
+        pidx = self._pending_idx
+        for idx, data, addr in self._poll(timeout):
+            if idx in pidx:  # keep this aircraft's arrival order
+                self._flush_setpoints()
+            if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
+                    and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
+                row = rows.get((idx, addr))
+                if row is not None and active[row]:
+                    pending.append((idx, data, addr, row))
+                    pidx.add(idx)
+                    continue
             self.feed(idx, data, addr)
+        if pending:
+            self._flush_setpoints()
+
+    def _flush_setpoints(self) -> None:
+        """Handle the collected setpoint datagrams: the ones with a correct CRC that
+        :meth:`AutopilotCore.accept_setpoints` accepts are accounted here exactly as :meth:`feed`
+        would; the rest go through :meth:`feed` (which counts and answers them)."""
+        items = list(self._pending)
+        self._pending.clear()  # in place: _pump holds a reference
+        self._pending_idx.clear()
+        core = self.core
+        now = self._now()
+        lay = self._sp_layout
+        plen_full = lay.payload_len
+        pad = bytes(plen_full)
+        extra = self._sp_extra
+        crc16 = mcrf4xx
+        payloads = []
+        good = []
+        for i, data, addr, row in items:
+            plen = data[1]
+            if crc16(extra, crc16(data[1 : 10 + plen], 0xFFFF)) == (data[10 + plen] | (data[11 + plen] << 8)):
+                payloads.append(data[10 : 10 + plen] + pad[plen:])
+                good.append((i, data, addr, row))
+            else:
+                self.feed(i, data, addr)  # counts the bad CRC
+        if not good:
+            return
+        rec = np.frombuffer(b"".join(payloads), dtype=lay.dtype)
+        fields = {name: rec[name] for name in lay.wire_fields}
+        idx = np.fromiter((it[0] for it in good), dtype=np.int64, count=len(good))
+        ok = core.accept_setpoints(idx, fields, np.ones(len(good), dtype=np.bool_)).tolist()
+        tbs = fields["time_boot_ms"].tolist()
+        last_heard = core.peers.last_heard
+        note = self.clock.note_fields
+        parsers = self._parsers
+        rest = []
+        for k, (i, data, addr, row) in enumerate(good):
+            if not ok[k]:
+                rest.append((i, data, addr))
+                continue
+            self.datagrams_in += 1
+            st = parsers[i].stats
+            st.ok += 1
+            st.bytes_in += len(data)
+            last_heard[row] = now
+            note(i, addr, True, tbs[k])
+        for i, data, addr in rest:
+            self.feed(i, data, addr)
 
     def feed(self, i: int, data: bytes, addr: Hashable) -> None:
         """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets)."""
@@ -240,9 +368,9 @@ class VehicleSim:
                 self._send(i, data, core.peers.peer[r])
 
     def _send(self, i: int, data: bytes, addr: Any) -> None:
-        if self._mux is not None:
+        if self._eps:
             self.datagrams_out += 1
-            self._mux[i].send_to(data, addr)
+            self._eps[i].send_to(data, addr)
 
     # ------------------------------------------------------------------ introspection
     @property

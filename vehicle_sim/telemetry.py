@@ -30,7 +30,7 @@ from numba import njit
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
-from protocol.batch import BatchEncoder
+from protocol.batch import BatchEncoder, EncodedBatch
 from protocol.codec import Encoder
 from protocol.signing import SigningConfig
 from swarm.neighbors import neighbor_lists
@@ -242,7 +242,7 @@ def traffic_fields(fleet: Fleet, heard: np.ndarray) -> dict[str, Any]:
             "altitude_type": mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, "altitude": frames.metres_to_mm(o.alt0 + s.alt[heard]),
             "heading": frames.yaw_to_cdeg(frames.heading_to_yaw(s.phi[heard])),
             "hor_velocity": np.rint(speed * 100.0).astype(np.int64), "ver_velocity": 0,
-            "callsign": [fleet.ident.callsign[j] for j in heard.tolist()], "emitter_type": mav.ADSB_EMITTER_TYPE_UAV,
+            "callsign": fleet.callsigns[heard], "emitter_type": mav.ADSB_EMITTER_TYPE_UAV,
             "tslc": 0, "flags": _ADSB_FLAGS, "squawk": 0}
 
 
@@ -289,25 +289,33 @@ class Transmitter:
         Returns:
             R frames.
         """
+        return self.encode_batch(name, fields, owner).packets()
+
+    def encode_batch(self, name: str, fields: dict[str, Any], owner: np.ndarray) -> EncodedBatch:
+        """Like :meth:`encode_rows`, but return the frames back to back (:class:`EncodedBatch`)."""
         owner = np.asarray(owner, dtype=np.int64)
         r = owner.size
         if r == 0:
-            return []
+            return EncodedBatch(b"", np.zeros(1, dtype=np.int64))
         if self.signing is None:
-            order = np.argsort(owner, kind="stable")
-            so = owner[order]
-            first = np.r_[True, so[1:] != so[:-1]]
-            starts = np.flatnonzero(first)
-            rank_sorted = np.arange(r) - np.repeat(starts, np.diff(np.r_[starts, r]))
-            rank = np.empty(r, dtype=np.int64)
-            rank[order] = rank_sorted
-            seq = (self.seq[owner] + rank) & 0xFF
-            uniq, counts = np.unique(owner, return_counts=True)
-            self.seq[uniq] = (self.seq[uniq] + counts) & 0xFF
+            if r == 1 or bool(np.all(owner[1:] > owner[:-1])):  # one row per owner (the common case)
+                seq = self.seq[owner] & 0xFF
+                self.seq[owner] = (self.seq[owner] + 1) & 0xFF
+            else:
+                order = np.argsort(owner, kind="stable")
+                so = owner[order]
+                first = np.r_[True, so[1:] != so[:-1]]
+                starts = np.flatnonzero(first)
+                rank_sorted = np.arange(r) - np.repeat(starts, np.diff(np.r_[starts, r]))
+                rank = np.empty(r, dtype=np.int64)
+                rank[order] = rank_sorted
+                seq = (self.seq[owner] + rank) & 0xFF
+                uniq, counts = np.unique(owner, return_counts=True)
+                self.seq[uniq] = (self.seq[uniq] + counts) & 0xFF
             be = self._batch.get(name)
             if be is None:
                 be = self._batch[name] = BatchEncoder(name)
-            return be.encode(fields, sysid=self.sysid[owner], compid=1, seq=seq, n=r).packets()
+            return be.encode(fields, sysid=self.sysid[owner], compid=1, seq=seq, n=r)
         cls = getattr(mav, f"MAVLink_{name.lower()}_message")
         cols: dict[str, Any] = {
             k: (v if isinstance(v, list) else np.broadcast_to(np.asarray(v), (r,) + np.shape(v)[1:]))
@@ -316,7 +324,9 @@ class Transmitter:
         for row in range(r):
             kw = {k: (v[row] if isinstance(v, list) else v[row].tolist()) for k, v in cols.items()}
             out.append(self.encode_one(int(owner[row]), cls(**kw)))
-        return out
+        offsets = np.zeros(r + 1, dtype=np.int64)
+        np.cumsum([len(b) for b in out], out=offsets[1:])
+        return EncodedBatch(b"".join(out), offsets)
 
 
 class PeerTable:

@@ -73,7 +73,7 @@ class ParamTable:
         return name in self.index
 
 
-def make_param_table(limits: AirframeLimits, *, adsb_radius: float = 10.0, adsb_max: int = 25,
+def make_param_table(limits: AirframeLimits, *, adsb_radius: float = 5.0, adsb_max: int = 25,
                      sp_timeout: float = 1.0, tau_v: float = 0.05, rate: float = 10.0) -> ParamTable:
     """Build the parameter table.
 
