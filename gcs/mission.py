@@ -57,6 +57,22 @@ class TimeConfig:
     log_every: int = 2
     """Log a record every this many integration steps."""
 
+    def __post_init__(self) -> None:
+        for key in ("dt", "t_end", "control_period", "tau_v"):
+            val = getattr(self, key)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (val > 0 and math.isfinite(val)):
+                raise ValueError(f"time.{key}: must be a positive number, got {val!r}")
+        if self.command not in ("accel", "setpoint"):
+            raise ValueError(f"time.command: must be 'accel' or 'setpoint', got {self.command!r}")
+        ratio = self.control_period / self.dt
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"time.control_period: must be a positive multiple of dt={self.dt}, "
+                             f"got {self.control_period}")
+        if isinstance(self.log_every, bool) or not isinstance(self.log_every, int) or self.log_every < 1:
+            raise ValueError(f"time.log_every: must be an integer >= 1, got {self.log_every!r}")
+        if self.t_end < self.dt:
+            raise ValueError(f"time.t_end: must be at least dt={self.dt}, got {self.t_end}")
+
 
 @dataclass(frozen=True, kw_only=True)
 class ObstacleConfig:
@@ -240,7 +256,10 @@ def _simple_dc(src: str, where: str, cls: type[Any], sec: dict[str, Any], tuple_
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:
-        raise _err(src, where, str(exc)) from exc
+        msg = str(exc)
+        if msg.startswith(f"{where}."):
+            raise MissionError(f"{src}: {msg}") from exc
+        raise _err(src, where, msg) from exc
 
 
 def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
@@ -316,17 +335,6 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         area[key] = xs
 
     tcfg = _simple_dc(src, "time", TimeConfig, _section(src, data, "time"))
-    for key in ("dt", "t_end", "control_period", "tau_v"):
-        _num(src, f"time.{key}", getattr(tcfg, key), positive=True)
-    if tcfg.command not in ("accel", "setpoint"):
-        raise _err(src, "time.command", f"must be 'accel' or 'setpoint', got {tcfg.command!r}")
-    ratio = tcfg.control_period / tcfg.dt
-    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-        raise _err(src, "time.control_period", f"must be a positive multiple of dt={tcfg.dt}, got {tcfg.control_period}")
-    if tcfg.log_every < 1:
-        raise _err(src, "time.log_every", f"must be >= 1, got {tcfg.log_every}")
-    if tcfg.t_end < tcfg.dt:
-        raise _err(src, "time.t_end", f"must be at least dt={tcfg.dt}, got {tcfg.t_end}")
 
     osec = _section(src, data, "obstacles")
     _check_keys(src, "obstacles", osec, {"circles", "random"})
