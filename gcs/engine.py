@@ -131,6 +131,9 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
     vel = np.empty((n, 2))
     dead_now = np.zeros(n, dtype=np.bool_)
     rebuild = 5
+    # pairs farther than this cannot set a new minimum separation or collide (the minimum is
+    # tracked exactly below 2 m; larger values are reported as 2 m)
+    near2 = max(2.0, d_coll) ** 2
     skin = 2.0 * lim[1] * dt * rebuild
     for k in range(k0, k1):
         t = k * dt
@@ -241,7 +244,10 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                     continue
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
-                d = math.sqrt(dx * dx + dy * dy)
+                d2 = dx * dx + dy * dy
+                if d2 >= near2:
+                    continue
+                d = math.sqrt(d2)
                 if d < acc[_A_MIN_SEP]:
                     acc[_A_MIN_SEP] = d
                 if d < d_coll:

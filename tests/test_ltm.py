@@ -68,6 +68,6 @@ def test_binary_fast_path_matches_angular_intervals():
         t, *_ = ltm_eval([0, 0], heading, occ, rad, r_ltm=10.0)
         blocked = np.zeros(5, dtype=bool)
         ltm_rays_s(heading, fov0, rx, ry)
-        for (x, y), r in zip(occ, rad):
+        for (x, y), r in zip(occ, rad, strict=True):
             ltm_block_binary_s(x, y, r, rx, ry, blocked)
         assert list(t == 0) == list(blocked)
