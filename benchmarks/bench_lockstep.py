@@ -6,7 +6,7 @@ SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_BODY_NED, mask 1479) echoing the frame'
 After a warm-up the simulator runs a fixed number of sim seconds; reported:
 
 * real-time factor (sim seconds per wall second), ms of wall per frame;
-* MAVLink messages per wall second out of the sim (counted by the controller) and into it;
+* MAVLink messages per wall second out of the sim and into it (the sim's counters), controller answers;
 * CPU seconds of the sim process and of the controller process during the measurement, peak RSS of both;
 * the *ratio to beat*: the same traffic (one sim second of the datagrams actually exchanged, recorded
   after the measurement) packed and parsed message by message with plain pymavlink
@@ -14,8 +14,8 @@ After a warm-up the simulator runs a fixed number of sim seconds; reported:
   into the sim side (encode telemetry + decode setpoints) and the controller side (decode telemetry +
   encode setpoints), and as a fraction of the measured wall time per sim second.
 
-The controller does not check CRCs (trusted loopback) and only walks frame headers to find
-``time_boot_ms`` (GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE / SYSTEM_TIME).
+The controller does not check CRCs (trusted loopback) and only walks frame headers up to the first
+``time_boot_ms`` (GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE / SYSTEM_TIME) of each datagram.
 
 Example::
 
@@ -63,7 +63,7 @@ def _controller_main() -> int:
     seq = 0
     hb = bytes.fromhex("fd09000000fabf000000") + bytes([0, 0, 0, 0, 18, 8, 0, 0, 3])  # HEARTBEAT payload
     hb += struct.pack("<H", crc16.mcrf4xx(bytes([50]), crc16.mcrf4xx(hb[1:], 0xFFFF)))
-    counters = {"rx_datagrams": 0, "rx_msgs": 0, "tx_msgs": 0}
+    counters = {"rx_datagrams": 0, "tx_msgs": 0}
     pad = bytes(64)
     sendto = sock.sendto
     recv = sock.recvfrom
@@ -104,17 +104,15 @@ def _controller_main() -> int:
             k = index.get(addr)
             if k is None:
                 continue
-            pos, n, tb, nmsg = 0, len(d), -1, 0
-            while pos + 12 <= n and d[pos] == 0xFD:
+            pos, n, tb = 0, len(d), -1
+            while pos + 12 <= n and d[pos] == 0xFD:  # walk the frames up to the first time_boot_ms
                 plen = d[pos + 1]
-                mid = d[pos + 7] | (d[pos + 8] << 8) | (d[pos + 9] << 16)
-                off = _TIME_OFFSET.get(mid)
+                off = _TIME_OFFSET.get(d[pos + 7] | (d[pos + 8] << 8) | (d[pos + 9] << 16))
                 if off is not None:
                     p = d[pos + 10 : pos + 10 + plen] + pad
                     tb = int.from_bytes(p[off : off + 4], "little")
-                nmsg += 1
+                    break
                 pos += plen + 12 + (13 if d[pos + 2] & 1 else 0)
-            counters["rx_msgs"] += nmsg
             if tb > last[k]:
                 last[k] = tb
                 payload = sp_pack(tb, 0.0, 0.0, 0.0, 0.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1479, d[5], 1, 8)
@@ -248,7 +246,8 @@ def run_one(n: int, sim_seconds: float, warmup: float, baseline: bool, profile: 
         res: dict[str, Any] = {
             "n": n, "frames": frames, "sim_s": frames / sim.config.rate, "wall_s": w1 - w0,
             "rtf": frames / sim.config.rate / (w1 - w0), "ms_per_frame": (w1 - w0) / frames * 1e3,
-            "msgs_out_per_s": (c1["rx_msgs"] - c0["rx_msgs"]) / (w1 - w0),
+            "msgs_out_per_s": (s1["messages_out"] - s0["messages_out"]) / (w1 - w0),
+            "ctl_answers_per_s": (c1["tx_msgs"] - c0["tx_msgs"]) / (w1 - w0),
             "msgs_in_per_s": (s1["ok"] - s0["ok"]) / (w1 - w0),
             "dgrams_out_per_s": (s1["datagrams_out"] - s0["datagrams_out"]) / (w1 - w0),
             "dgrams_in_per_s": (s1["datagrams_in"] - s0["datagrams_in"]) / (w1 - w0),

@@ -180,6 +180,9 @@ def _as_column(layout: MessageLayout, name: str, code: str, alen: int, value: An
         return arr
     a = np.asarray(value)
     shape = (n, alen) if alen else (n,)
+    if a.ndim == 0 and n:
+        # a scalar: check it once, the structured assignment broadcasts it to every row
+        return _as_column(layout, name, code, alen, a.reshape(1), 1).reshape(())
     try:
         a = np.broadcast_to(a, shape)
     except ValueError:
@@ -190,8 +193,8 @@ def _as_column(layout: MessageLayout, name: str, code: str, alen: int, value: An
             raise EncodeError(layout.name, name, f"dtype {a.dtype} is not numeric")
         with np.errstate(over="ignore", invalid="ignore"):
             out = a.astype(base)
-        bad = np.isinf(out) & np.isfinite(a.astype(np.float64))
-        if bad.any():
+        inf = np.isinf(out)
+        if inf.any() and (bad := inf & np.isfinite(a.astype(np.float64))).any():
             k = np.argwhere(bad)[0]
             raise EncodeError(layout.name, name, f"value {a[tuple(k)]!r} at {tuple(int(x) for x in k)} "
                                                  f"overflows {base}")
@@ -279,27 +282,48 @@ class BatchEncoder:
             rec[name] = _as_column(lay, name, code, alen, value, n)
         L = lay.payload_len
         payload = rec.view(np.uint8).reshape(n, L)
-        nz = payload != 0
-        plen = np.where(nz.any(axis=1), L - np.argmax(nz[:, ::-1], axis=1), 1).astype(np.int64)
-        frame = np.zeros((n, L + 12), dtype=np.uint8)
-        frame[:, 0] = 0xFD
-        frame[:, 1] = plen
-        frame[:, 4] = _ids("seq", seq, n)
-        frame[:, 5] = _ids("sysid", sysid, n)
-        frame[:, 6] = _ids("compid", compid, n)
-        frame[:, 7] = lay.msgid & 0xFF
-        frame[:, 8] = (lay.msgid >> 8) & 0xFF
-        frame[:, 9] = lay.msgid >> 16
-        frame[:, 10 : 10 + L] = payload
-        crc = x25_crc_rows(self._table, frame, plen + 9, lay.crc_extra, start=1)
-        rows = np.arange(n)
-        frame[rows, 10 + plen] = (crc & 0xFF).astype(np.uint8)
-        frame[rows, 11 + plen] = (crc >> 8).astype(np.uint8)
-        flen = plen + 12
-        mask = np.arange(L + 12)[None, :] < flen[:, None]
-        offsets = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(flen, out=offsets[1:])
-        return EncodedBatch(buffer=frame[mask].tobytes(), offsets=offsets)
+        buf, offsets = _pack_frames(payload, _ids("seq", seq, n), _ids("sysid", sysid, n), _ids("compid", compid, n),
+                                    lay.msgid, lay.crc_extra, self._table)
+        return EncodedBatch(buffer=buf.tobytes(), offsets=offsets)
+
+
+@njit(cache=True)
+def _pack_frames(payload: np.ndarray, seq: np.ndarray, sysid: np.ndarray, compid: np.ndarray, msgid: int,
+                 crc_extra: int, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Steps 2-5 of the module docstring in one compiled pass: truncate, header, CRC, pack."""
+    n, L = payload.shape
+    plen = np.empty(n, dtype=np.int64)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    for r in range(n):
+        k = L
+        while k > 1 and payload[r, k - 1] == 0:
+            k -= 1
+        plen[r] = k
+        offsets[r + 1] = offsets[r] + k + 12
+    out = np.empty(offsets[n], dtype=np.uint8)
+    extra = np.uint16(crc_extra)
+    for r in range(n):
+        o = offsets[r]
+        k = plen[r]
+        out[o] = 0xFD
+        out[o + 1] = k
+        out[o + 2] = 0
+        out[o + 3] = 0
+        out[o + 4] = seq[r]
+        out[o + 5] = sysid[r]
+        out[o + 6] = compid[r]
+        out[o + 7] = msgid & 0xFF
+        out[o + 8] = (msgid >> 8) & 0xFF
+        out[o + 9] = (msgid >> 16) & 0xFF
+        for j in range(k):
+            out[o + 10 + j] = payload[r, j]
+        crc = np.uint16(0xFFFF)
+        for j in range(1, 10 + k):
+            crc = (crc >> np.uint16(8)) ^ table[(crc ^ np.uint16(out[o + j])) & np.uint16(0xFF)]
+        crc = (crc >> np.uint16(8)) ^ table[(crc ^ extra) & np.uint16(0xFF)]
+        out[o + 10 + k] = crc & 0xFF
+        out[o + 11 + k] = crc >> 8
+    return out, offsets
 
 
 class BatchDecoder:

@@ -121,6 +121,8 @@ class AutopilotCore:
         self.peers = PeerTable(config.count, config.rate)
         self.tx = Transmitter(self.fleet.ident.sysid, signing)
         self.frame = 0
+        self.frames_out = 0
+        """MAVLink frames in the telemetry datagrams built so far (a frame sent to two peers counts twice)."""
         self._outbox: list[tuple[int, Any]] = []
         self._last_warn = np.full(config.count, -math.inf)
         self._warned_mode = np.zeros(config.count, dtype=np.bool_)
@@ -267,6 +269,7 @@ class AutopilotCore:
         goff = np.concatenate(offs)
         glen = np.diff(np.r_[goff, b0])
         total = int(count.sum())
+        self.frames_out += total
         # global frame index of every output frame, rows' frames contiguous and in order
         fidx = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)
         frow = np.repeat(rr, count)

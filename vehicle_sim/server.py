@@ -88,6 +88,8 @@ class VehicleSim:
         self.ports: list[int] = []
         self.datagrams_in = 0
         self.datagrams_out = 0
+        self.messages_out = 0
+        """MAVLink frames sent as replies and broadcasts (telemetry frames: ``core.frames_out``)."""
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
@@ -351,6 +353,7 @@ class VehicleSim:
             self.clock.note(i, addr, msg)
             for r in replies:
                 self._send(i, core.tx.encode_one(i, r), addr)
+                self.messages_out += 1
             if new and self._frame_sent == core.frame:
                 row = core.peers.rows[(i, addr)]
                 for j, peer, dg in core.telemetry_due(rows=[row]):
@@ -366,6 +369,7 @@ class VehicleSim:
             data = core.tx.encode_one(i, msg)
             for r in rows:
                 self._send(i, data, core.peers.peer[r])
+                self.messages_out += 1
 
     def _send(self, i: int, data: bytes, addr: Any) -> None:
         if self._eps:
@@ -394,6 +398,7 @@ class VehicleSim:
         out.update(self.core.counters())
         out["datagrams_in"] = self.datagrams_in
         out["datagrams_out"] = self.datagrams_out
+        out["messages_out"] = self.messages_out + self.core.frames_out
         out["controllers_silenced"] = self.clock.silenced
         return out
 
