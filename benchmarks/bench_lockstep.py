@@ -257,20 +257,21 @@ def run_one(n: int, sim_seconds: float, warmup: float, baseline: bool, profile: 
         if baseline:
             out_rec: list[tuple[int, bytes]] = []
             in_rec: list[bytes] = []
-            orig_send, orig_feed = sim._send, sim.feed
+            orig_send, orig_poll = sim._send, sim._poll
 
             def rec_send(i: int, data: bytes, addr: Any) -> None:
                 out_rec.append((i, data))
                 orig_send(i, data, addr)
 
-            def rec_feed(i: int, data: bytes, addr: Any) -> None:
-                in_rec.append(data)
-                orig_feed(i, data, addr)
+            def rec_poll(timeout: float) -> list[tuple[int, bytes, Any]]:
+                got = orig_poll(timeout)
+                in_rec.extend(d for _, d, _ in got)
+                return got
 
             sim._send = rec_send  # type: ignore[method-assign]
-            sim.feed = rec_feed  # type: ignore[method-assign]
+            sim._poll = rec_poll  # type: ignore[method-assign]
             sim.run_for(1.0)
-            sim._send, sim.feed = orig_send, orig_feed  # type: ignore[method-assign]
+            sim._send, sim._poll = orig_send, orig_poll  # type: ignore[method-assign]
             cost = _pymavlink_cost(out_rec, in_rec)
             res["pymavlink"] = cost
             res["pm_sim_side_s"] = cost["enc_out"] + cost["dec_in"]
