@@ -59,7 +59,9 @@ _LTMC, _FOV0, _LNORM, _C4, _URMAX, _CSIGN, _ALLOBS, _TLA, _KAPP, _MU, _MO, _SFLO
 _RMATE, _MUNIT = 26, 27  # mate radius, aircraft gain
 _GWK, _GWR, _GWV = 28, 29, 30  # give-way gain, radius, speed
 _LACPA = 31  # look-ahead mode: 1 closest point of approach, 0 endpoint
-_NPARAM = 32
+_NSCALAR = 32
+_SELTAB = 32  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
+_NPARAM = _SELTAB + 3 * 32
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
 N_DIAG = 8
@@ -100,6 +102,14 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_GWR] = p.give_way_radius
     v[_GWV] = p.give_way_speed
     v[_LACPA] = 1.0 if p.lookahead_mode == "cpa" else 0.0
+    # In binary mode the selection depends only on which of the 5 sectors are clear, so it
+    # is tabulated once here with the same ltm_select_s the continuous mode calls per UAV.
+    t = np.empty(5)
+    for code in range(32):
+        for k in range(5):
+            t[k] = 1.0 if (code >> k) & 1 else 0.0
+        kstar, pprime, inb = ltm_select_s(t, v[_FOV0], False)
+        v[_SELTAB + 3 * code: _SELTAB + 3 * code + 3] = (kstar, pprime, 1.0 if inb else 0.0)
     return v
 
 
@@ -119,13 +129,15 @@ def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, r_cut_s: fl
     eps = prm[_EPS]
     norm = math.sqrt(zx * zx + zy * zy)
     de = dist_eff if dist_eff > 0.0 else 0.0
-    s = _sig(de, eps)
+    k = math.sqrt(1.0 + eps * de * de)
+    s = (k - 1.0) / eps
     if s < prm[_SFLOOR]:
         s = prm[_SFLOOR]
-        de = math.sqrt(((eps * s + 1.0) ** 2 - 1.0) / eps)
+        k = eps * s + 1.0
+        de = math.sqrt((k * k - 1.0) / eps)
     g = psi_o_grad_scale_s(s, r_cut_s)  # <= 0
-    # sigma_eps of the effective vector (direction of z, length de)
-    scale = de / (norm * math.sqrt(1.0 + eps * de * de))
+    # sigma_eps of the effective vector (direction of z, length de) = z de / (|z| k)
+    scale = de / (norm * k)
     return -c2 * g * zx * scale, -c2 * g * zy * scale
 
 
@@ -157,6 +169,11 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     air_gain = prm[_MUNIT]
     gw_k = prm[_GWK]
     gw_r2 = prm[_GWR] * prm[_GWR]
+    inv_ra_s = 1.0 / prm[_RA_S]
+    eta = prm[_ETA]
+    w1_mode = int(prm[_W1])
+    kappa = prm[_KAPPA]
+    u_r_max2 = prm[_URMAX] * prm[_URMAX]
     n_obs_c = obs_c.shape[0]
     max_occ = 8
     for t in range(t_lo, t_hi):
@@ -193,6 +210,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         uy = 0.0
         cx2 = 0.0  # obstacle pushes per unit C2
         cy2 = 0.0
+        all_blocked = False
         if not continuous:
             ltm_rays_s(hdg, fov0, ray_x, ray_y)
             for k in range(5):
@@ -215,8 +233,9 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
                     half[n_occ] = math.asin(min(1.0, r_uav / dist))
                     n_occ += 1
-                else:
+                elif not all_blocked:
                     ltm_block_binary_s(-zx, -zy, min(r_uav, dist), ray_x, ray_y, blocked)
+                    all_blocked = blocked[0] and blocked[1] and blocked[2] and blocked[3] and blocked[4]
                 if not mate and dist < dmin:
                     dmin = dist
             if gw_k > 0.0 and not mate and d0sq < gw_r2:
@@ -331,10 +350,16 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         # ---------------- LTM result: P, C1, C2 --------------------------------------------------
         if continuous:
             ltm_sectors_s(rel, half, n_occ, fov0, continuous, tsec)
+            kstar, pprime, in_b = ltm_select_s(tsec, fov0, continuous)
         else:
+            code = 0
             for k in range(5):
-                tsec[k] = 0.0 if blocked[k] else 1.0
-        kstar, pprime, in_b = ltm_select_s(tsec, fov0, continuous)
+                if not blocked[k]:
+                    code |= 1 << k
+            base = _SELTAB + 3 * code
+            kstar = int(prm[base])
+            pprime = prm[base + 1]
+            in_b = prm[base + 2] > 0.5
         delta = prm[_DB] if in_b else prm[_DM]
         if prm[_LNORM] > 0.5:
             lam = math.exp(-delta * (r_ltm - dmin))
@@ -353,10 +378,12 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             zx = qx - q[j, 0]
             zy = qy - q[j, 1]
             if mem_pot[e] > 0.0:
-                z = math.sqrt(zx * zx + zy * zy)
-                s = _sig(z, eps)
-                f = c1 * bump_s(s / prm[_RA_S], prm[_ETA]) * w1_s(s, mem_ds[e], int(prm[_W1]), prm[_KAPPA])
-                g = f / math.sqrt(1.0 + eps * z * z)
+                kz = math.sqrt(1.0 + eps * (zx * zx + zy * zy))
+                sz = (kz - 1.0) / eps
+                x = sz * inv_ra_s
+                rho = 1.0 if x < eta else bump_s(x, eta)
+                f = c1 * rho * w1_s(sz, mem_ds[e], w1_mode, kappa)
+                g = f / kz
                 ux -= g * zx
                 uy -= g * zy
             a = mem_adj[e]
@@ -366,15 +393,16 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         # ---------------- structure (reference) force, capped -----------------------------------
         hx = qx - qr[0] - slot[i, 0]
         hy = qy - qr[1] - slot[i, 1]
-        hn = math.sqrt(hx * hx + hy * hy)
-        s = _sig(hn, eps)
-        g = s / math.sqrt(1.0 + eps * hn * hn)
+        hn2 = hx * hx + hy * hy
+        kh = math.sqrt(1.0 + eps * hn2)
+        g = (kh - 1.0) / (eps * kh)  # ||qhat||_s / sqrt(1 + eps ||qhat||^2)
         gx = g * hx
         gy = g * hy
-        gm = g * hn
-        if gm > prm[_URMAX]:
-            gx *= prm[_URMAX] / gm
-            gy *= prm[_URMAX] / gm
+        gm2 = g * g * hn2
+        if gm2 > u_r_max2:
+            c = prm[_URMAX] / math.sqrt(gm2)
+            gx *= c
+            gy *= c
         ux -= gx
         uy -= gy
         # ---------------- damping toward the reference velocity ---------------------------------

@@ -130,14 +130,14 @@ def ltm_block_binary_s(fx: float, fy: float, radius: float, ray_x: np.ndarray, r
     boundary cases and costs a few multiply-adds instead of atan2 + asin.
     """
     hit_prev = False
+    c_prev = 0.0
     for k in range(N_SECTORS + 1):
         proj = fx * ray_x[k] + fy * ray_y[k]
-        perp = fx * ray_y[k] - fy * ray_x[k]
-        hit = proj > 0.0 and abs(perp) <= radius
-        if k > 0:
-            inside = (ray_x[k - 1] * fy - ray_y[k - 1] * fx) >= 0.0 and (fx * ray_y[k] - fy * ray_x[k]) > 0.0
-            if inside or hit or hit_prev:
-                blocked[k - 1] = True
+        cr = ray_x[k] * fy - ray_y[k] * fx  # > 0: f lies counter-clockwise of edge ray k
+        hit = proj > 0.0 and abs(cr) <= radius
+        if k > 0 and (hit or hit_prev or (c_prev >= 0.0 and cr < 0.0)):
+            blocked[k - 1] = True
+        c_prev = cr
         hit_prev = hit
 
 
