@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
                 "setting": {f"{sec}.{key}": v for sec, key, v in combo}, "label": label,
                 "gamma_mean": g_mean, "gamma_worst": g_worst, "healthy_mean": h_mean, "healthy_worst": h_worst,
                 "N_u_mean": nu_mean, "N_u_worst": nu_worst, "T_o_mean": to_mean,
-                "T_o_nan": sum(1 for d in docs if d["T_o"] is None), "P_u_mean": pu_mean,
+                "T_o_nan": sum(1 for d in docs if d["T_o"] is None or (isinstance(d["T_o"], float) and math.isnan(d["T_o"]))), "P_u_mean": pu_mean,
                 "min_sep_mean": sep_mean, "min_sep_worst": sep_worst, "reached_b_mean": rb_mean,
                 "reached_b_worst": rb_worst, "e_final_max_mean": ef_mean, "e_final_max_worst": ef_worst,
                 "per_seed": [{"seed": s, "gamma": d["gamma"], "N_u": d["N_u"], "T_o": d["T_o"], "P_u": d["P_u"],
@@ -158,9 +158,10 @@ def run(args: argparse.Namespace) -> int:
     write_json(out / "sweep.json", doc)
     (out / "sweep.md").write_text(_markdown(doc), encoding="utf-8")
     table = Table(title=f"sweep - {m0.name} ({m0.method}), seeds {seeds[0]}..{seeds[-1]}")
-    for col in ("setting", "gamma mean", "gamma worst", "N_u mean", "T_o NaN", "in B, formation", "P_u m",
+    table.add_column("setting", overflow="fold", min_width=24)
+    for col in ( "gamma mean", "gamma worst", "N_u mean", "T_o NaN", "in B, formation", "P_u m",
                 "min sep m"):
-        table.add_column(col, justify="left" if col == "setting" else "right")
+        table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["label"], _pct(r["gamma_mean"]), _pct(r["gamma_worst"]), f"{r['N_u_mean']:.1f}",
                       f"{r['T_o_nan']}/{len(seeds)}", _pct(r["reached_b_mean"]), f"{r['P_u_mean']:.1f}",
