@@ -39,6 +39,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="override the mission's method")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=V1,V2",
                    help="grid axis, e.g. baseline.c1_alpha=1,10,30 (repeatable)")
+    p.add_argument("--zip", dest="zips", action="append", default=[], metavar="SECTION.KEY=V1,V2",
+                   help="axis that varies together with the other --zip axes (same number of values), "
+                        "e.g. --zip time.dt=0.05,0.025 --zip time.control_period=0.05,0.025")
     p.add_argument("--seeds", type=int, default=3, help="number of seeds K (default 3)")
     p.add_argument("--seed", type=int, default=None, help="first seed S (default: the mission's)")
     p.add_argument("--out", default=None, help="output directory")
@@ -100,9 +103,17 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         axes = [parse_set(s) for s in args.sets]
+        zips = [parse_set(s) for s in args.zips]
         if args.seeds < 1:
             raise ValueError(f"--seeds: must be >= 1, got {args.seeds}")
-        combos = list(itertools.product(*[[(sec, key, v) for v in vals] for sec, key, vals in axes]))
+        grid = [[((sec, key, v),) for v in vals] for sec, key, vals in axes]
+        if zips:
+            n = len(zips[0][2])
+            if any(len(z[2]) != n for z in zips):
+                raise ValueError("--zip axes need the same number of values")
+            grid.append([tuple((sec, key, vals[i]) for sec, key, vals in zips) for i in range(n)])
+        combos = [tuple(x for part in c for x in part) for c in itertools.product(*grid)]
+        axes = axes + zips
         missions = []
         for combo in combos:
             m = m0
@@ -146,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
                 "setting": {f"{sec}.{key}": v for sec, key, v in combo}, "label": label,
                 "gamma_mean": g_mean, "gamma_worst": g_worst, "healthy_mean": h_mean, "healthy_worst": h_worst,
                 "N_u_mean": nu_mean, "N_u_worst": nu_worst, "T_o_mean": to_mean,
-                "T_o_nan": sum(1 for d in docs if d["T_o"] is None or (isinstance(d["T_o"], float) and math.isnan(d["T_o"]))), "P_u_mean": pu_mean,
+                "T_o_nan": sum(1 for d in docs if _is_nan(d["T_o"])), "P_u_mean": pu_mean,
                 "min_sep_mean": sep_mean, "min_sep_worst": sep_worst, "reached_b_mean": rb_mean,
                 "reached_b_worst": rb_worst, "e_final_max_mean": ef_mean, "e_final_max_worst": ef_worst,
                 "per_seed": [{"seed": s, "gamma": d["gamma"], "N_u": d["N_u"], "T_o": d["T_o"], "P_u": d["P_u"],
@@ -169,6 +180,10 @@ def run(args: argparse.Namespace) -> int:
     console.print(table)
     console.print(f"written to [bold]{out}[/bold]: sweep.md, sweep.json; best: {rows[0]['label']}")
     return 0
+
+
+def _is_nan(x: Any) -> bool:
+    return x is None or (isinstance(x, float) and math.isnan(x))
 
 
 def _nz(x: float) -> float:
