@@ -42,6 +42,7 @@ from typing import Any
 _SP_FMT = struct.Struct("<IfffffffffffHBBB")  # SET_POSITION_TARGET_LOCAL_NED wire order
 _SP_MSGID = 84
 _SP_CRC_EXTRA = 143
+_PER_SOCKET = 720  # aircraft per controller socket
 _TIME_OFFSET = {33: 0, 32: 0, 30: 0, 2: 8}  # msgid -> offset of time_boot_ms in the payload
 
 
@@ -52,26 +53,32 @@ def _controller_main() -> int:
     from fastcrc import crc16
 
     ports = json.loads(sys.stdin.readline())
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
-    sock.bind(("127.0.0.1", 0))
-    sock.setblocking(False)
+    # one socket per _PER_SOCKET aircraft (like one socket per group controller): a lockstep frame is a
+    # burst of one datagram per aircraft, and one socket's receive buffer (rmem_max) holds ~4 MiB
+    socks = []
+    for _ in range(0, len(ports), _PER_SOCKET):
+        sk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sk.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        sk.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+        sk.bind(("127.0.0.1", 0))
+        sk.setblocking(False)
+        socks.append(sk)
     addrs = [("127.0.0.1", int(p)) for p in ports]
     index = {a: k for k, a in enumerate(addrs)}
     last = [-1] * len(addrs)
-    seq = 0
+    seqbox = [0]
     hb = bytes.fromhex("fd09000000fabf000000") + bytes([0, 0, 0, 0, 18, 8, 0, 0, 3])  # HEARTBEAT payload
     hb += struct.pack("<H", crc16.mcrf4xx(bytes([50]), crc16.mcrf4xx(hb[1:], 0xFFFF)))
     counters = {"rx_datagrams": 0, "tx_msgs": 0}
     pad = bytes(64)
-    sendto = sock.sendto
-    recv = sock.recvfrom
     sp_pack = _SP_FMT.pack
     mcrf = crc16.mcrf4xx
     extra = bytes([_SP_CRC_EXTRA])
-    for a in addrs:
-        sendto(hb, a)
+    def heartbeats() -> None:
+        for k, a in enumerate(addrs):
+            socks[k // _PER_SOCKET].sendto(hb, a)
+
+    heartbeats()
     last_hb = time.monotonic()
     stdin = sys.stdin.fileno()
 
@@ -82,19 +89,28 @@ def _controller_main() -> int:
         sys.stdout.flush()
 
     while True:
-        r, _, _ = select.select([sock, stdin], [], [], 0.5)
+        r, _, _ = select.select([*socks, stdin], [], [], 0.5)
         now = time.monotonic()
         if now - last_hb > 1.0:
-            for a in addrs:
-                sendto(hb, a)
+            heartbeats()
             last_hb = now
         if stdin in r:
             cmd = sys.stdin.readline().strip()
             report()
             if cmd in ("stop", ""):
                 return 0
-        if sock not in r:
-            continue
+        for sock in r:
+            if sock is not stdin:
+                _answer(sock, counters, index, last, addrs, pad, sp_pack, mcrf, extra, seqbox)
+
+
+def _answer(sock: socket.socket, counters: dict[str, int], index: dict[Any, int], last: list[int],
+            addrs: list[tuple[str, int]], pad: bytes, sp_pack: Any, mcrf: Any, extra: bytes, seqbox: list[int]) -> None:
+    """Drain one controller socket, answering each aircraft's frame once."""
+    recv = sock.recvfrom
+    sendto = sock.sendto
+    seq = seqbox[0]
+    try:
         while True:
             try:
                 d, addr = recv(65535)
@@ -123,6 +139,8 @@ def _controller_main() -> int:
                 crc = mcrf(extra, mcrf(body[1:], 0xFFFF))
                 sendto(body + struct.pack("<H", crc), addrs[k])
                 counters["tx_msgs"] += 1
+    finally:
+        seqbox[0] = seq
 
 
 class _Controller:
@@ -246,7 +264,7 @@ def run_one(n: int, sim_seconds: float, warmup: float, baseline: bool, profile: 
         res: dict[str, Any] = {
             "n": n, "frames": frames, "sim_s": frames / sim.config.rate, "wall_s": w1 - w0,
             "rtf": frames / sim.config.rate / (w1 - w0), "ms_per_frame": (w1 - w0) / frames * 1e3,
-            "msgs_out_per_s": (s1["messages_out"] - s0["messages_out"]) / (w1 - w0),
+            "msgs_out_per_s": (s1.get("messages_out", 0) - s0.get("messages_out", 0)) / (w1 - w0),
             "ctl_answers_per_s": (c1["tx_msgs"] - c0["tx_msgs"]) / (w1 - w0),
             "msgs_in_per_s": (s1["ok"] - s0["ok"]) / (w1 - w0),
             "dgrams_out_per_s": (s1["datagrams_out"] - s0["datagrams_out"]) / (w1 - w0),
