@@ -66,23 +66,32 @@ def parse_set(text: str) -> tuple[str, str, list[Any]]:
     return section, key, values
 
 
-def apply_setting(mission: Any, section: str, key: str, value: Any) -> Any:
-    """Return ``mission`` with ``section.key = value`` (validated by the section's dataclass).
+def apply_setting(mission: Any, settings: tuple[tuple[str, str, Any], ...]) -> Any:
+    """Return ``mission`` with every ``(section, key, value)`` applied.
+
+    All keys of one section are replaced together, so coupled values (dt with the control
+    period) are validated as a whole by the section's dataclass.
 
     Raises:
         ValueError: unknown key or invalid value, naming ``section.key``.
     """
-    obj = getattr(mission, section)
-    names = {f.name for f in dataclasses.fields(obj)}
-    if key not in names:
-        raise ValueError(f"{section}.{key}: unknown parameter (known: {', '.join(sorted(names))})")
-    if isinstance(value, str) and value.lower() in ("inf", ".inf"):
-        value = math.inf
-    try:
-        new = dataclasses.replace(obj, **{key: value})
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{section}.{key}={value!r}: {exc}") from exc
-    return dataclasses.replace(mission, **{section: new})
+    by_section: dict[str, dict[str, Any]] = {}
+    for section, key, value in settings:
+        obj = getattr(mission, section)
+        names = {f.name for f in dataclasses.fields(obj)}
+        if key not in names:
+            raise ValueError(f"{section}.{key}: unknown parameter (known: {', '.join(sorted(names))})")
+        if isinstance(value, str) and value.lower() in ("inf", ".inf"):
+            value = math.inf
+        by_section.setdefault(section, {})[key] = value
+    for section, values in by_section.items():
+        label = ", ".join(f"{section}.{k}={v!r}" for k, v in values.items())
+        try:
+            new = dataclasses.replace(getattr(mission, section), **values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{label}: {exc}") from exc
+        mission = dataclasses.replace(mission, **{section: new})
+    return mission
 
 
 def _stat(values: list[Any], worst: str) -> tuple[float, float]:
@@ -114,12 +123,7 @@ def run(args: argparse.Namespace) -> int:
             grid.append([tuple((sec, key, vals[i]) for sec, key, vals in zips) for i in range(n)])
         combos = [tuple(x for part in c for x in part) for c in itertools.product(*grid)]
         axes = axes + zips
-        missions = []
-        for combo in combos:
-            m = m0
-            for sec, key, v in combo:
-                m = apply_setting(m, sec, key, v)
-            missions.append(m)
+        missions = [apply_setting(m0, combo) for combo in combos]
     except ValueError as exc:
         sys.stderr.write(f"fwswarm sweep: {exc}\n")
         return 2
