@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         zips = [parse_set(s) for s in args.zips]
         if args.seeds < 1:
             raise ValueError(f"--seeds: must be >= 1, got {args.seeds}")
-        grid = [[((sec, key, v),) for v in vals] for sec, key, vals in axes]
+        grid: list[list[tuple[tuple[str, str, Any], ...]]] = [[((sec, key, v),) for v in vals] for sec, key, vals in axes]
         if zips:
             n = len(zips[0][2])
             if any(len(z[2]) != n for z in zips):
