@@ -17,17 +17,19 @@ from pathlib import Path
 
 __all__ = ["configure_jit_cache", "jit_source_hash"]
 
-_JIT_PACKAGES = ("swarm", "vehicle_sim", "gcs")
+_JIT_PACKAGES = ("protocol", "swarm", "vehicle_sim", "gcs")
 
 
 def jit_source_hash() -> str:
-    """SHA-256 (first 16 hex digits) over the Python sources of the compiled packages."""
+    """SHA-256 (first 16 hex digits) over the sources that hold compiled code (import numba)."""
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
     for pkg in _JIT_PACKAGES:
         for path in sorted((root / pkg).glob("*.py")):
-            h.update(path.name.encode())
-            h.update(path.read_bytes())
+            data = path.read_bytes()
+            if b"numba" in data:
+                h.update(f"{pkg}/{path.name}".encode())
+                h.update(data)
     return h.hexdigest()[:16]
 
 
