@@ -7,6 +7,6 @@ method: ltm
 structure: {a: 8, b: 10, block_size: [3, 3], spacing: [1.5, 1.5]}
 reference: {start_centre: [25.0, -5.0], velocity: [0.24, 0.32]}
 areas: {A: [0, 50, -30, 20], B: [90, 140, 90, 140]}
-time: {dt: 0.025, t_end: 375.0, control_period: 0.025, command: accel, log_every: 4}
+time: {dt: 0.05, t_end: 375.0, control_period: 0.05, command: accel, log_every: 2}
 obstacles:
   random: {count: 6, radius: [1.0, 3.0], arc: [45.0, 105.0], lateral: [-15.0, 15.0], min_gap: 8.0}
