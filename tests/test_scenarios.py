@@ -76,11 +76,17 @@ def test_olfati_baseline_runs_on_same_airframe():
     assert np.all(np.isnan(r.f("P")))  # no LTM diagnostics for the baseline
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
-def test_scenario_b_survival_guard(seed):
-    """Guards the survival figure reached in docs/reproducing-the-paper.md from regressing."""
-    r = run_mission(load_mission(MISSIONS / "paper-b-obstacles.yaml").with_seed(seed))
-    assert r.alive_final.mean() >= SURVIVAL_FLOOR_B
+def test_scenario_b_survival_guard():
+    """Guards the survival figure reached in docs/reproducing-the-paper.md from regressing.
+
+    Measured with the mission defaults: seeds 1..5 lose 2, 0, 0, 0, 0 of 360 UAVs (20 seeds:
+    mean 99.64 %, worst 97.78 %). Outcomes are chaotic at the level of single near misses,
+    so the guard allows one seed at 98 % but not a general drop.
+    """
+    m = load_mission(MISSIONS / "paper-b-obstacles.yaml")
+    gammas = [run_mission(m.with_seed(seed)).alive_final.mean() for seed in (1, 2, 3, 4, 5)]
+    assert min(gammas) >= SURVIVAL_FLOOR_B, gammas
+    assert np.mean(gammas) >= SURVIVAL_MEAN_FLOOR_B, gammas
 
 
 def test_scenario_c_healthy_uavs_survive():
@@ -96,5 +102,6 @@ def test_scenario_c_healthy_uavs_survive():
     np.testing.assert_allclose(np.cos(r.f("phi")[k, failed & r.alive_final]), 1.0, atol=1e-6)
 
 
-SURVIVAL_FLOOR_B = 0.99
+SURVIVAL_FLOOR_B = 0.98
+SURVIVAL_MEAN_FLOOR_B = 0.995
 SURVIVAL_FLOOR_C = 0.99
