@@ -24,9 +24,9 @@ from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
 from vehicle_sim.airframe import (
-    accel_to_unicycle_s,
+    accel_to_unicycle_cs_s,
     breakdown_command_s,
-    integrate_s,
+    integrate_cs_s,
     saturate_s,
     track_setpoint_s,
 )
@@ -130,6 +130,11 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
     qg = np.empty(2)
     vel = np.empty((n, 2))
     dead_now = np.zeros(n, dtype=np.bool_)
+    cph = np.empty(n)  # cos / sin of the current headings, kept up to date by the integrator
+    sph = np.empty(n)
+    for i in range(n):
+        cph[i] = math.cos(phi[i])
+        sph[i] = math.sin(phi[i])
     rebuild = 5
     # pairs farther than this cannot set a new minimum separation or collide (the minimum is
     # tracked exactly below 2 m; larger values are reported as 2 m)
@@ -157,8 +162,8 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
             qr[1] = cfg[_C_QR0Y] + pr[1] * t
             m = 0
             for i in range(n):
-                vel[i, 0] = v[i] * math.cos(phi[i])
-                vel[i, 1] = v[i] * math.sin(phi[i])
+                vel[i, 0] = v[i] * cph[i]
+                vel[i, 1] = v[i] * sph[i]
                 if alive[i] and not failed[i]:
                     m += 1
             ctrl = np.empty(m, dtype=np.int64)
@@ -179,7 +184,7 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                         diag[t2, c] = np.nan
             for t2 in range(m):
                 i = ctrl[t2]
-                nvc, npc = accel_to_unicycle_s(u[t2, 0], u[t2, 1], phi[i], v[i])
+                nvc, npc = accel_to_unicycle_cs_s(u[t2, 0], u[t2, 1], cph[i], sph[i], v[i])
                 cmd_raw[i, 0] = nvc
                 cmd_raw[i, 1] = npc
                 cmd_raw[i, 2] = u[t2, 0]
@@ -218,7 +223,7 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
             nva, npa = saturate_s(nvc, npc, v[i], dt, lim)
             x0 = pos[i, 0]
             y0 = pos[i, 1]
-            x1, y1, p1, v1 = integrate_s(x0, y0, phi[i], v[i], nva, npa, dt, lim)
+            x1, y1, p1, v1, cph[i], sph[i] = integrate_cs_s(x0, y0, phi[i], v[i], nva, npa, dt, lim)
             pos[i, 0] = x1
             pos[i, 1] = y1
             phi[i] = p1

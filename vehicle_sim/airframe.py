@@ -35,6 +35,8 @@ __all__ = [
     "make_fleet",
     "limits_array",
     "accel_to_unicycle_s",
+    "accel_to_unicycle_cs_s",
+    "integrate_cs_s",
     "saturate_s",
     "integrate_s",
     "track_setpoint_s",
@@ -90,11 +92,15 @@ def wrap_angle_s(a: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def accel_to_unicycle_cs_s(ux: float, uy: float, c: float, s: float, v: float) -> tuple[float, float]:
+    """Conversion (50) with c = cos(phi), s = sin(phi) given: u (m/s^2) -> (n_v_cmd, n_psi_cmd)."""
+    return c * ux + s * uy, (-s * ux + c * uy) / v
+
+
+@njit(cache=True, inline="always")
 def accel_to_unicycle_s(ux: float, uy: float, phi: float, v: float) -> tuple[float, float]:
     """Conversion (50): Cartesian acceleration u (m/s^2) -> (n_v_cmd m/s^2, n_psi_cmd rad/s)."""
-    c = math.cos(phi)
-    s = math.sin(phi)
-    return c * ux + s * uy, (-s * ux + c * uy) / v
+    return accel_to_unicycle_cs_s(ux, uy, math.cos(phi), math.sin(phi), v)
 
 
 @njit(cache=True, inline="always")
@@ -131,16 +137,26 @@ def saturate_s(n_v_cmd: float, n_psi_cmd: float, v: float, dt: float, lim: np.nd
 
 
 @njit(cache=True, inline="always")
-def integrate_s(x: float, y: float, phi: float, v: float, n_v: float, n_psi: float, dt: float,
-                lim: np.ndarray) -> tuple[float, float, float, float]:
-    """One semi-implicit Euler step of (45) with applied (saturated) inputs."""
+def integrate_cs_s(x: float, y: float, phi: float, v: float, n_v: float, n_psi: float, dt: float,
+                   lim: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """:func:`integrate_s` that also returns cos and sin of the new heading (for reuse)."""
     v2 = v + n_v * dt
     if v2 < lim[0]:
         v2 = lim[0]
     elif v2 > lim[1]:
         v2 = lim[1]
     phi2 = wrap_angle_s(phi + n_psi * dt)
-    return x + v2 * math.cos(phi2) * dt, y + v2 * math.sin(phi2) * dt, phi2, v2
+    c = math.cos(phi2)
+    s = math.sin(phi2)
+    return x + v2 * c * dt, y + v2 * s * dt, phi2, v2, c, s
+
+
+@njit(cache=True, inline="always")
+def integrate_s(x: float, y: float, phi: float, v: float, n_v: float, n_psi: float, dt: float,
+                lim: np.ndarray) -> tuple[float, float, float, float]:
+    """One semi-implicit Euler step of (45) with applied (saturated) inputs."""
+    x2, y2, phi2, v2, _, _ = integrate_cs_s(x, y, phi, v, n_v, n_psi, dt, lim)
+    return x2, y2, phi2, v2
 
 
 @njit(cache=True, inline="always")
