@@ -25,7 +25,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``vehicles`` subcommand to ``subparsers`` (``func=run``)."""
     p = subparsers.add_parser("vehicles", help="run N simulated fixed-wing autopilots (MAVLink 2 over UDP)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--count", type=int, required=True, help="number of aircraft N")
+    p.add_argument("--count", type=int, default=None, help="number of aircraft N (required without --mission)")
+    p.add_argument("--mission", default=None,
+                   help="take N, networks (one per group), dt, limits, seeded initial state, obstacles and "
+                        "breakdown from this mission YAML")
     p.add_argument("--base-port", type=int, default=14600, help="aircraft i listens on base-port + i (0 = any)")
     p.add_argument("--networks", default=None,
                    help="MAVLink networks: K (groups of K consecutive aircraft) or ranges '0-8,9-17'")
@@ -57,6 +60,10 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     Raises:
         ValueError: for invalid values (with the reason).
     """
+    if args.mission is not None:
+        return _config_from_mission(args)
+    if args.count is None:
+        raise ValueError("--count is required without --mission")
     breakdown = []
     for item in args.breakdown:
         i, _, t = item.partition(":")
@@ -70,6 +77,30 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
                      signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, breakdown=tuple(breakdown),
                      obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network)
+
+
+def _config_from_mission(args: argparse.Namespace) -> SimConfig:
+    # The mission layer lives in gcs/; imported here, at the CLI edge, only when asked for.
+    from gcs.mission import MissionError, load_mission
+    from gcs.vehicles_from_mission import sim_config_from_mission
+
+    try:
+        m = load_mission(args.mission)
+    except MissionError as exc:
+        raise ValueError(str(exc)) from exc
+    if args.count is not None and args.count != m.n_uav:
+        raise ValueError(f"--count {args.count} disagrees with the mission's {m.n_uav} aircraft")
+    extra_obstacles = []
+    for item in args.obstacle:
+        x, y, r = (float(v) for v in item.split(","))
+        extra_obstacles.append(Obstacle(x, y, r))
+    cfg: SimConfig = sim_config_from_mission(
+        m, host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock, speedup=args.speedup,
+        signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
+        wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network)
+    if extra_obstacles or args.breakdown:
+        raise ValueError("--obstacle and --breakdown come from the mission when --mission is given")
+    return cfg
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,48 @@
+"""Build the simulated autopilots' configuration from a mission (``fwswarm vehicles --mission``).
+
+The same seeded initial state, obstacles, breakdown and airframe limits as the in-process
+runner, so a MAVLink run starts from exactly what ``fwswarm sim`` flies. One MAVLink network
+per group (the group's aircraft get system ids 1..9 inside it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from gcs.mission import Mission, generate_obstacles
+from gcs.sim import initial_state
+
+__all__ = ["sim_config_from_mission"]
+
+
+def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
+    """A :class:`vehicle_sim.config.SimConfig` for mission ``m``.
+
+    Args:
+        m: the mission (its seed fixes initial state and obstacles).
+        overrides: any SimConfig field (host, base_port, rate, clock, signing_passphrase, ...).
+
+    Returns:
+        The SimConfig: count = N, networks = consecutive groups, dt = mission dt, airframe
+        limits, collision sizes, initial positions/headings/speeds, obstacles and breakdown.
+    """
+    from vehicle_sim.config import Obstacle, SimConfig
+
+    s = m.structure
+    pos, phi, v = initial_state(m)
+    sizes = np.bincount(s.group)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    networks = ",".join(f"{a}-{b - 1}" for a, b in zip(starts[:-1], starts[1:], strict=True))
+    breakdown: tuple[tuple[int, float], ...] = ()
+    if math.isfinite(m.breakdown.t):
+        failed = np.flatnonzero(np.isin(s.group, m.failed_groups()))
+        breakdown = tuple((int(i), float(m.breakdown.t)) for i in failed)
+    obstacles = tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in generate_obstacles(m))
+    base = SimConfig(count=s.n_uav, networks=networks, dt=m.time.dt, seed=m.seed, limits=m.airframe,
+                     initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
+                     r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v)
+    return dataclasses.replace(base, **overrides)

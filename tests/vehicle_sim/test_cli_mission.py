@@ -1,0 +1,40 @@
+"""``fwswarm vehicles --mission``: the autopilots start from the mission's seeded state."""
+
+from pathlib import Path
+
+import numpy as np
+
+from gcs.cli import main
+from gcs.mission import load_mission
+from gcs.sim import initial_state
+from gcs.vehicles_from_mission import sim_config_from_mission
+from vehicle_sim.config import parse_networks
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+
+
+def test_config_matches_the_in_process_start():
+    m = load_mission(MISSIONS / "paper-c-breakdown.yaml")
+    cfg = sim_config_from_mission(m, base_port=0)
+    pos, phi, v = initial_state(m)
+    assert cfg.count == 360 and cfg.dt == m.time.dt
+    np.testing.assert_array_equal(cfg.initial_pos, pos)
+    np.testing.assert_array_equal(cfg.initial_phi, phi)
+    nets = parse_networks(cfg.networks, cfg.count)
+    assert len(nets) == 40 and all(len(r) == 9 for r in nets)
+    failed = {i for i, _ in cfg.breakdown}
+    assert len(failed) == 36 and all(t == 150.0 for _, t in cfg.breakdown)
+    assert failed == set(np.flatnonzero(np.isin(m.structure.group, m.failed_groups())).tolist())
+    b = sim_config_from_mission(load_mission(MISSIONS / "paper-b-obstacles.yaml"), base_port=0)
+    assert len(b.obstacles) == 6
+
+
+def test_cli_runs_a_mission_briefly_and_rejects_bad_input(tmp_path, capsys):
+    assert main(["vehicles", "--mission", str(MISSIONS / "paper-b-obstacles.yaml"), "--base-port", "0",
+                 "--duration", "0.3"]) == 0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("time: {dt: -1}\n")
+    assert main(["vehicles", "--mission", str(bad), "--base-port", "0", "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "time.dt" in err and err.count("\n") == 1
+    assert main(["vehicles", "--base-port", "0", "--duration", "0.1"]) == 2
