@@ -59,8 +59,9 @@ _LTMC, _FOV0, _LNORM, _C4, _URMAX, _CSIGN, _ALLOBS, _TLA, _KAPP, _MU, _MO, _SFLO
 _RMATE, _MUNIT = 26, 27  # mate radius, aircraft gain
 _GWK, _GWR, _GWV = 28, 29, 30  # give-way gain, radius, speed
 _LACPA = 31  # look-ahead mode: 1 closest point of approach, 0 endpoint
-_NSCALAR = 32
-_SELTAB = 32  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
+_SLK, _SLE = 32, 33  # slide gain, slide error threshold
+_NSCALAR = 34
+_SELTAB = 34  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
 _NPARAM = _SELTAB + 3 * 32
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
@@ -102,6 +103,8 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_GWR] = p.give_way_radius
     v[_GWV] = p.give_way_speed
     v[_LACPA] = 1.0 if p.lookahead_mode == "cpa" else 0.0
+    v[_SLK] = p.slide_gain
+    v[_SLE] = p.slide_error
     # In binary mode the selection depends only on which of the 5 sectors are clear, so it
     # is tabulated once here with the same ltm_select_s the continuous mode calls per UAV.
     t = np.empty(5)
@@ -210,6 +213,8 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         uy = 0.0
         cx2 = 0.0  # obstacle pushes per unit C2
         cy2 = 0.0
+        ox = 0.0  # obstacle pushes with a constant gain (part of ux, uy; kept for the slide term)
+        oy = 0.0
         all_blocked = False
         if not continuous:
             ltm_rays_s(hdg, fov0, ray_x, ray_y)
@@ -290,6 +295,8 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                 fx, fy = _obstacle_push(wx, wy, deff, air_gain, cut_s, prm)
                 ux += fx
                 uy += fy
+                ox += fx
+                oy += fy
             else:
                 fx, fy = _obstacle_push(wx, wy, deff, 1.0, cut_s, prm)
                 cx2 += fx
@@ -370,6 +377,8 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         c2 = 1.0 + prm[_TAU2] / max(pp, prm[_PMIN])
         ux += c2 * cx2
         uy += c2 * cy2
+        ox += c2 * cx2
+        oy += c2 * cy2
         # ---------------- alpha potential and consensus over group members ----------------------
         for e in range(mem_ptr[i], mem_ptr[i + 1]):
             j = mem_idx[e]
@@ -405,6 +414,18 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             gy *= c
         ux -= gx
         uy -= gy
+        if prm[_SLK] > 0.0 and hn2 > prm[_SLE] * prm[_SLE]:
+            frn = math.sqrt(gx * gx + gy * gy)
+            if frn > 0.0:
+                opp = (ox * gx + oy * gy) / frn  # > 0: obstacle push opposes the pull -g
+                if opp > 0.0:
+                    tlx = gy / frn  # left normal of the pull direction (-gx, -gy)
+                    tly = -gx / frn
+                    lat = ox * tlx + oy * tly
+                    side = -1.0 if lat < 0.0 else 1.0
+                    mag = prm[_SLK] * min(opp, frn)
+                    ux += side * mag * tlx
+                    uy += side * mag * tly
         # ---------------- damping toward the reference velocity ---------------------------------
         ux -= prm[_C4] * (px - pr[0])
         uy -= prm[_C4] * (py - pr[1])

@@ -107,6 +107,14 @@ class LawParams:
     """Range (m) of the give-way term (smooth bump fall-off)."""
     give_way_speed: float = 0.1
     """Formation-relative speed (m/s) above which an aircraft counts as moving through."""
+    slide_gain: float = 0.0
+    """Local-minimum escape (dimensionless): when a UAV farther than ``slide_error`` from its slot
+    is held back by the obstacle set (obstacle push opposing the structure force), add a sideways
+    acceleration of slide_gain x the opposed magnitude (at most the structure force), on the side
+    the obstacle push already leans to (left on a tie), so it slides around the blocker instead of
+    sitting in the equilibrium. 0 disables (literal law)."""
+    slide_error: float = 1.0
+    """Slot error (m) above which the slide term may act."""
     lookahead_tau: float = 1.5
     """(ii) look-ahead horizon (s): obstacle terms are evaluated at a predicted relative
     position when that is closer; 0 disables."""
@@ -133,8 +141,9 @@ class LawParams:
         _check_choice("lookahead_mode", self.lookahead_mode, ("cpa", "endpoint"))
         for name in ("eps", "eta", "r_alpha", "r_o", "r_ltm", "p_min", "d_single", "kappa", "s_floor"):
             _check_positive(name, getattr(self, name))
-        for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius", "aircraft_gain", "give_way_gain",
-                     "give_way_radius", "give_way_speed",
+        for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius",
+                     "aircraft_gain", "give_way_gain",
+                     "give_way_radius", "give_way_speed", "slide_gain", "slide_error",
                      "body_margin_uav", "body_margin_obstacle"):
             _check_nonnegative(name, getattr(self, name))
         if self.eta >= 1.0:

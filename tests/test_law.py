@@ -32,7 +32,6 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
     c2 = 1 + prm.tau2 / max(pp, prm.p_min)
     u = np.zeros(2)
     ra_s = kn.sigma_norm(prm.r_alpha, eps)
-    ro_s = kn.sigma_norm(prm.r_o, eps)
     for e in range(ml.ptr[i], ml.ptr[i + 1]):
         j = ml.idx[e]
         z = q[i] - q[j]

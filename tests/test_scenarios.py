@@ -7,7 +7,6 @@ Each full run costs about 2-4 s of compiled simulation on the 2-core CI machine.
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from gcs.mission import load_mission, mission_from_mapping
 from gcs.sim import run_mission
