@@ -41,6 +41,8 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
                                                          prm.kappa) * kn.sigma_grad(z, eps)
         u += ml.adj[e] * (p[j] - p[i])
 
+    obs_push = np.zeros(2)
+
     def push(z, dist_eff, gain, cut):
         s = max(kn.sigma_norm(max(dist_eff, 0.0), eps), prm.s_floor)
         de = kn.sigma_norm_inverse(s, eps)
@@ -62,7 +64,9 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
         if np.linalg.norm(z) >= limit:
             continue
         m = prm.body_margin_uav
-        u += push(z, np.linalg.norm(z) - m, prm.aircraft_gain or c2, limit - m)
+        f = push(z, np.linalg.norm(z) - m, prm.aircraft_gain or c2, limit - m)
+        u += f
+        obs_push += f
         d0 = np.linalg.norm(z0)
         if d0 < limit:
             closing = -(z0 @ rv) / d0
@@ -80,7 +84,9 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
         v, d = (v1, d1) if d1 < d0 else (v0, d0)
         if d >= prm.r_o:
             continue
-        u += push(v, d - prm.body_margin_obstacle, c2, prm.r_o - prm.body_margin_obstacle)
+        f = push(v, d - prm.body_margin_obstacle, c2, prm.r_o - prm.body_margin_obstacle)
+        u += f
+        obs_push += f
         if d0 < prm.r_o:
             closing = -(v0 @ p[i]) / np.linalg.norm(v0)
             if closing > 0:
@@ -88,6 +94,14 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
     qhat = q[i] - qr - slot[i]
     g = kn.psi_r_grad(qhat, eps, prm.u_r_max)
     u -= g
+    pull = -g
+    if prm.slide_gain > 0 and qhat @ qhat > prm.slide_error**2 and np.linalg.norm(pull) > 0:
+        pn = np.linalg.norm(pull)
+        opp = -(obs_push @ pull) / pn
+        if opp > 0:
+            left = np.array([-pull[1], pull[0]]) / pn
+            side = -1.0 if obs_push @ left < 0 else 1.0
+            u += side * prm.slide_gain * min(opp, pn) * left
     u -= prm.c4 * (p[i] - pr)
     return u, pp, c1, c2, inb
 
@@ -111,7 +125,8 @@ def _scenario(seed, jitter, with_obstacle):
               aircraft_gain=0.0),
     LawParams(w1_mode="literal", body_margin_uav=0.2, mate_radius=0.8),
     LawParams(body_margin_uav=0.4, body_margin_obstacle=0.2, aircraft_gain=0.0),
-    LawParams(lookahead_mode="endpoint"),
+    LawParams(lookahead_mode="cpa"),
+    LawParams(slide_gain=1.5, slide_error=0.3, aircraft_gain=0.0),
 ])
 def test_kernel_matches_reference(seed, params):
     s, q, p, hdg, obs = _scenario(seed, 0.6, seed % 2 == 0)
