@@ -164,6 +164,9 @@ class Mission:
     airframe: AirframeLimits = field(default_factory=AirframeLimits)
     law: LawParams = field(default_factory=LawParams)
     baseline: OlfatiParams = field(default_factory=OlfatiParams)
+    signing_passphrase_env: str | None = None
+    """Name of the environment variable holding the MAVLink 2 signing passphrase (the mission
+    names where the secret is, never the secret); None = unsigned links."""
     source: str = "<mapping>"
 
     @property
@@ -272,7 +275,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if not isinstance(data, dict):
         raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
     allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "baseline"}
+               "breakdown", "initial", "metrics", "airframe", "law", "baseline", "mavlink"}
     _check_keys(src, "", data, allowed)
     name = data.get("name", Path(src).stem)
     if not isinstance(name, str) or not name:
@@ -390,6 +393,11 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         base = params_from_mapping(OlfatiParams, _section(src, data, "baseline"), "baseline")
     except ValueError as exc:
         raise MissionError(f"{src}: {exc}") from exc
+    mv = _section(src, data, "mavlink")
+    _check_keys(src, "mavlink", mv, {"signing_passphrase_env"})
+    sign_env = mv.get("signing_passphrase_env")
+    if sign_env is not None and (not isinstance(sign_env, str) or not sign_env.strip()):
+        raise _err(src, "mavlink.signing_passphrase_env", f"must be an environment variable name, got {sign_env!r}")
     desc = data.get("description", "")
     if not isinstance(desc, str):
         raise _err(src, "description", "must be a string")
@@ -397,7 +405,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         name=name, description=desc, seed=seed, method=method, structure=structure,
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
-        metrics=mcfg, airframe=air, law=law, baseline=base, source=src,
+        metrics=mcfg, airframe=air, law=law, baseline=base, signing_passphrase_env=sign_env, source=src,
     )
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -28,7 +29,11 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
 
     Returns:
         The SimConfig: count = N, networks = consecutive groups, dt = mission dt, airframe
-        limits, collision sizes, initial positions/headings/speeds, obstacles and breakdown.
+        limits, collision sizes, initial positions/headings/speeds, obstacles, breakdown and,
+        when the mission names ``mavlink.signing_passphrase_env``, signing with that passphrase.
+
+    Raises:
+        ValueError: the mission asks for signing but the named environment variable is unset.
     """
     from vehicle_sim.config import Obstacle, SimConfig
 
@@ -42,7 +47,14 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
         failed = np.flatnonzero(np.isin(s.group, m.failed_groups()))
         breakdown = tuple((int(i), float(m.breakdown.t)) for i in failed)
     obstacles = tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in generate_obstacles(m))
-    base = SimConfig(count=s.n_uav, networks=networks, dt=m.time.dt, seed=m.seed, limits=m.airframe,
+    passphrase = None
+    if m.signing_passphrase_env:
+        passphrase = os.environ.get(m.signing_passphrase_env)
+        if not passphrase:
+            raise ValueError(f"{m.source}: mavlink.signing_passphrase_env: environment variable "
+                             f"{m.signing_passphrase_env} is not set")
+    base = SimConfig(count=s.n_uav, signing_passphrase=passphrase, networks=networks, dt=m.time.dt, seed=m.seed,
+                     limits=m.airframe,
                      initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
                      r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v)
     return dataclasses.replace(base, **overrides)

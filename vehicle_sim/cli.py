@@ -94,10 +94,12 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
     for item in args.obstacle:
         x, y, r = (float(v) for v in item.split(","))
         extra_obstacles.append(Obstacle(x, y, r))
-    cfg: SimConfig = sim_config_from_mission(
-        m, host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock, speedup=args.speedup,
-        signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
-        wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network)
+    overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
+                     speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
+                     wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network)
+    if args.signing_passphrase is not None:  # the CLI overrides the mission's signing setting
+        overrides["signing_passphrase"] = args.signing_passphrase
+    cfg: SimConfig = sim_config_from_mission(m, **overrides)
     if extra_obstacles or args.breakdown:
         raise ValueError("--obstacle and --breakdown come from the mission when --mission is given")
     return cfg

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gcs.cli import main
 from gcs.mission import load_mission
@@ -38,3 +39,16 @@ def test_cli_runs_a_mission_briefly_and_rejects_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "time.dt" in err and err.count("\n") == 1
     assert main(["vehicles", "--base-port", "0", "--duration", "0.1"]) == 2
+
+
+def test_mission_turns_signing_on_from_a_named_environment_variable(tmp_path, monkeypatch):
+    src = (MISSIONS / "paper-a-free.yaml").read_text()
+    path = tmp_path / "signed.yaml"
+    path.write_text(src + "\nmavlink: {signing_passphrase_env: FWSWARM_TEST_KEY}\n")
+    m = load_mission(path)
+    monkeypatch.delenv("FWSWARM_TEST_KEY", raising=False)
+    with pytest.raises(ValueError, match="FWSWARM_TEST_KEY is not set"):
+        sim_config_from_mission(m)
+    monkeypatch.setenv("FWSWARM_TEST_KEY", "correct horse")
+    assert sim_config_from_mission(m).signing_passphrase == "correct horse"
+    assert sim_config_from_mission(load_mission(MISSIONS / "paper-a-free.yaml")).signing_passphrase is None
