@@ -123,10 +123,11 @@ class LawParams:
     "endpoint": Part 6's q + tau p, used when closer than now (switches discontinuously)."""
     k_app: float = 5.0
     """(iii) approach damping gain (1/s) on closing speed to obstacle-set members; 0 disables."""
-    body_margin_uav: float = 0.0
+    body_margin_uav: float = 0.2
     """Body size in the aircraft-aircraft obstacle term (m): the potential is shifted so that it is
-    singular at this distance (set it to the collision distance 2 r_uav) and still vanishes at r_o.
-    0 is the literal point model."""
+    singular at this distance and still vanishes at r_o. 0 is the literal point model; 0.2 (one
+    body radius) measured best over 20 layouts (docs/reproducing-the-paper.md); 0.4 (the full
+    collision distance) was worse."""
     body_margin_obstacle: float = 0.0
     """Same for physical obstacles (m, from the obstacle surface; r_uav puts the barrier at contact)."""
     s_floor: float = 1e-3
