@@ -78,9 +78,9 @@ def test_olfati_baseline_runs_on_same_airframe():
 def test_scenario_b_survival_guard():
     """Guards the survival figure reached in docs/reproducing-the-paper.md from regressing.
 
-    Measured with the mission defaults: seeds 1..5 lose 2, 0, 0, 0, 0 of 360 UAVs (20 seeds:
-    mean 99.64 %, worst 97.78 %). Outcomes are chaotic at the level of single near misses,
-    so the guard allows one seed at 98 % but not a general drop.
+    Measured with the mission defaults: seeds 1..5 lose no UAV (20 seeds: mean 99.8 %, worst
+    98.3 %). Outcomes are chaotic at the level of single near misses, so the guard allows one
+    seed at 98 % but not a general drop.
     """
     m = load_mission(MISSIONS / "paper-b-obstacles.yaml")
     gammas = [run_mission(m.with_seed(seed)).alive_final.mean() for seed in (1, 2, 3, 4, 5)]
