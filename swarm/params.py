@@ -233,17 +233,17 @@ class OlfatiParams:
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+        raise ValueError(f"{name}: must be one of {', '.join(choices)}; got {value!r}")
 
 
 def _check_positive(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
 
 
 def _check_nonnegative(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and not math.isnan(value) and value >= 0):
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
+        raise ValueError(f"{name}: must be >= 0, got {value!r}")
 
 
 def params_from_mapping(cls: type[Any], data: dict[str, Any], where: str) -> Any:
@@ -268,6 +268,10 @@ def params_from_mapping(cls: type[Any], data: dict[str, Any], where: str) -> Any
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: {exc}") from exc
+        msg = str(exc)
+        head = msg.split(":", 1)[0]
+        if head in names:  # "<field>: reason" -> "law.<field>: reason"
+            raise ValueError(f"{where}.{msg}") from exc
+        raise ValueError(f"{where}: {msg}") from exc
 
 
