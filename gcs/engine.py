@@ -140,6 +140,9 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
     # tracked exactly below 2 m; larger values are reported as 2 m)
     near2 = max(2.0, d_coll) ** 2
     skin = 2.0 * lim[1] * dt * rebuild
+    near_skin2 = (max(2.0, d_coll) + skin) ** 2
+    cl_ptr = np.zeros(n + 1, dtype=np.int64)
+    cl_idx = np.empty(nb_idx.shape[0], dtype=np.int64)
     for k in range(k0, k1):
         t = k * dt
         # (1) breakdown injection
@@ -156,6 +159,19 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
             if cnt < 0:
                 acc[_A_NB_NEEDED] = -cnt
                 return k
+            # short pair list (j > i, within the collision-check range + skin) for step (5)
+            mp = 0
+            for i in range(n):
+                cl_ptr[i] = mp
+                for e in range(nb_ptr[i], nb_ptr[i + 1]):
+                    j = nb_idx[e]
+                    if j > i:
+                        dx = pos[j, 0] - pos[i, 0]
+                        dy = pos[j, 1] - pos[i, 1]
+                        if dx * dx + dy * dy < near_skin2:
+                            cl_idx[mp] = j
+                            mp += 1
+            cl_ptr[n] = mp
         # (3) controllers on control steps
         if k % ctrl_every == 0:
             qr[0] = cfg[_C_QR0X] + pr[0] * t
@@ -238,14 +254,14 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 kc = abs(cmd_raw[i, 1]) / v1
                 if kc > acc[_A_KCMD_MAX]:
                     acc[_A_KCMD_MAX] = kc
-        # (5) collisions (pairs from the pre-step lists; positions after the step)
+        # (5) collisions (pairs from the pre-step short list; positions after the step)
         t_after = t + dt
         for i in range(n):
             if not alive[i]:
                 continue
-            for e in range(nb_ptr[i], nb_ptr[i + 1]):
-                j = nb_idx[e]
-                if j <= i or not alive[j]:
+            for e in range(cl_ptr[i], cl_ptr[i + 1]):
+                j = cl_idx[e]
+                if not alive[j]:
                     continue
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
