@@ -172,10 +172,6 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     air_gain = prm[_MUNIT]
     gw_k = prm[_GWK]
     gw_r2 = prm[_GWR] * prm[_GWR]
-    inv_ra_s = 1.0 / prm[_RA_S]
-    eta = prm[_ETA]
-    w1_mode = int(prm[_W1])
-    kappa = prm[_KAPPA]
     u_r_max2 = prm[_URMAX] * prm[_URMAX]
     n_obs_c = obs_c.shape[0]
     max_occ = 8
@@ -379,26 +375,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         uy += c2 * cy2
         ox += c2 * cx2
         oy += c2 * cy2
-        # ---------------- alpha potential and consensus over group members ----------------------
-        for e in range(mem_ptr[i], mem_ptr[i + 1]):
-            j = mem_idx[e]
-            if not alive[j] or failed[j]:
-                continue
-            zx = qx - q[j, 0]
-            zy = qy - q[j, 1]
-            if mem_pot[e] > 0.0:
-                kz = math.sqrt(1.0 + eps * (zx * zx + zy * zy))
-                sz = (kz - 1.0) / eps
-                x = sz * inv_ra_s
-                rho = 1.0 if x < eta else bump_s(x, eta)
-                f = c1 * rho * w1_s(sz, mem_ds[e], w1_mode, kappa)
-                g = f / kz
-                ux -= g * zx
-                uy -= g * zy
-            a = mem_adj[e]
-            if a != 0.0:
-                ux += prm[_CSIGN] * a * (p[j, 0] - px)
-                uy += prm[_CSIGN] * a * (p[j, 1] - py)
+        # (alpha potential and consensus over group members: pairwise, in _law41_members)
         # ---------------- structure (reference) force, capped -----------------------------------
         hx = qx - qr[0] - slot[i, 0]
         hy = qy - qr[1] - slot[i, 1]
@@ -442,6 +419,60 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
 
 
 @njit(cache=True)
+def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.ndarray, alive: np.ndarray,
+                   mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
+                   mem_ds: np.ndarray, prm: np.ndarray, u_out: np.ndarray, diag: np.ndarray) -> None:
+    """Add the in-group terms of (41) -- alpha potential (with each UAV's own C1) and
+    consensus -- to ``u_out``, visiting each member pair once.
+
+    The member lists are symmetric (j lists i when i lists j, with the same d_ij, a_ij and
+    potential flag), so for a pair of controlled UAVs the shared factor
+    rho(s/r_alpha_s) w1(s; d_ij) / sqrt(1 + eps ||z||^2) is computed once and applied with C1_i
+    to i and with C1_j (and the opposite sign) to j. A member that is not controlled in this
+    view only contributes to the controlled side.
+    """
+    m = q.shape[0]
+    tpos = np.full(m, -1, dtype=np.int64)
+    for t in range(ctrl.shape[0]):
+        tpos[ctrl[t]] = t
+    eps = prm[_EPS]
+    inv_ra_s = 1.0 / prm[_RA_S]
+    eta = prm[_ETA]
+    w1_mode = int(prm[_W1])
+    kappa = prm[_KAPPA]
+    csign = prm[_CSIGN]
+    for t in range(ctrl.shape[0]):
+        i = ctrl[t]
+        c1i = diag[t, DIAG_C1]
+        for e in range(mem_ptr[i], mem_ptr[i + 1]):
+            j = mem_idx[e]
+            tj = tpos[j]
+            if (tj >= 0 and j < i) or not alive[j] or failed[j]:
+                continue
+            zx = q[i, 0] - q[j, 0]
+            zy = q[i, 1] - q[j, 1]
+            fx = 0.0
+            fy = 0.0
+            if mem_pot[e] > 0.0:
+                kz = math.sqrt(1.0 + eps * (zx * zx + zy * zy))
+                sz = (kz - 1.0) / eps
+                x = sz * inv_ra_s
+                rho = 1.0 if x < eta else bump_s(x, eta)
+                g = rho * w1_s(sz, mem_ds[e], w1_mode, kappa) / kz
+                fx = g * zx
+                fy = g * zy
+            a = mem_adj[e] * csign
+            cx = a * (p[j, 0] - p[i, 0])
+            cy = a * (p[j, 1] - p[i, 1])
+            u_out[t, 0] += cx - c1i * fx
+            u_out[t, 1] += cy - c1i * fy
+            if tj >= 0:
+                c1j = diag[tj, DIAG_C1]
+                u_out[tj, 0] += c1j * fx - cx
+                u_out[tj, 1] += c1j * fy - cy
+
+
+@njit(cache=True)
 def law41_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.ndarray, group: np.ndarray,
                  failed: np.ndarray, alive: np.ndarray, slot: np.ndarray,
                  mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
@@ -452,8 +483,9 @@ def law41_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.nda
 
     Outputs ``u_out`` [K, 2] (m/s^2, ENU) and ``diag`` [K, N_DIAG] (P, C1, C2, inB, P', D,
     obstacle-set size, selected sector). See the module docstring for the view layout.
-    (Single-threaded on purpose: numba's parallel regions cost milliseconds per call on
-    the 2-core target machine, more than the whole step.)
+    Two passes: per UAV (LTM, gains, obstacle set, structure, damping), then per member pair.
+    (Single-threaded on purpose: numba's parallel regions cost more than they save here.)
     """
     _law41_range(0, ctrl.shape[0], ctrl, q, p, heading, group, failed, alive, slot, mem_ptr, mem_idx, mem_adj,
                  mem_pot, mem_ds, cand_ptr, cand_idx, obs_c, obs_r, qr, pr, prm, u_out, diag)
+    _law41_members(ctrl, q, p, failed, alive, mem_ptr, mem_idx, mem_adj, mem_pot, mem_ds, prm, u_out, diag)
