@@ -228,17 +228,19 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                 continue
             mate = group[j] == gi and not failed[j]
             if d0sq < ltm_reach_sq:
-                dist = math.sqrt(d0sq)
+                # square roots only where a distance is really needed
                 if continuous:
+                    dist = math.sqrt(d0sq)
                     b = math.atan2(-zy, -zx) - hdg
                     rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
                     half[n_occ] = math.asin(min(1.0, r_uav / dist))
                     n_occ += 1
                 elif not all_blocked:
-                    ltm_block_binary_s(-zx, -zy, min(r_uav, dist), ray_x, ray_y, blocked)
+                    rad = r_uav if d0sq >= r_uav * r_uav else math.sqrt(d0sq)
+                    ltm_block_binary_s(-zx, -zy, rad, ray_x, ray_y, blocked)
                     all_blocked = blocked[0] and blocked[1] and blocked[2] and blocked[3] and blocked[4]
-                if not mate and dist < dmin:
-                    dmin = dist
+                if not mate and d0sq < dmin * dmin:
+                    dmin = math.sqrt(d0sq)
             if gw_k > 0.0 and not mate and d0sq < gw_r2:
                 # give way: j moves through the formation with w = p_j - p^r; slide out of its path
                 wx = p[j, 0] - pr[0]
