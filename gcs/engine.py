@@ -99,6 +99,20 @@ class ACC:
     SIZE = 8
 
 
+@njit(cache=True, inline="always")
+def _record_event(events: np.ndarray, acc: np.ndarray, t: float, i: int, other: int, kind: int,
+                  distance: float) -> None:
+    """Append a collision event (t, i, j or -1 - obstacle, kind 0 uav / 1 obstacle, distance)."""
+    ne = int(acc[_A_N_EVENTS])
+    if ne < events.shape[0]:
+        events[ne, 0] = t
+        events[ne, 1] = i
+        events[ne, 2] = other
+        events[ne, 3] = kind
+        events[ne, 4] = distance
+    acc[_A_N_EVENTS] = ne + 1
+
+
 @njit(cache=True)
 def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.ndarray, os_prm: np.ndarray,
               pos: np.ndarray, phi: np.ndarray, v: np.ndarray, alive: np.ndarray, failed: np.ndarray,
@@ -272,14 +286,7 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 if d < acc[_A_MIN_SEP]:
                     acc[_A_MIN_SEP] = d
                 if d < d_coll:
-                    ne = int(acc[_A_N_EVENTS])
-                    if ne < events.shape[0]:
-                        events[ne, 0] = t_after
-                        events[ne, 1] = i
-                        events[ne, 2] = j
-                        events[ne, 3] = 0
-                        events[ne, 4] = d
-                    acc[_A_N_EVENTS] = ne + 1
+                    _record_event(events, acc, t_after, i, j, 0, d)
                     dead_now[i] = True
                     dead_now[j] = True
             for o in range(obs_c.shape[0]):
@@ -289,14 +296,7 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 if gap < acc[_A_MIN_OBS_GAP]:
                     acc[_A_MIN_OBS_GAP] = gap
                 if gap < r_coll:
-                    ne = int(acc[_A_N_EVENTS])
-                    if ne < events.shape[0]:
-                        events[ne, 0] = t_after
-                        events[ne, 1] = i
-                        events[ne, 2] = -1 - o
-                        events[ne, 3] = 1
-                        events[ne, 4] = gap
-                    acc[_A_N_EVENTS] = ne + 1
+                    _record_event(events, acc, t_after, i, -1 - o, 1, gap)
                     dead_now[i] = True
         for i in range(n):
             if dead_now[i]:

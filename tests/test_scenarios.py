@@ -78,8 +78,8 @@ def test_olfati_baseline_runs_on_same_airframe():
 def test_scenario_b_survival_guard():
     """Guards the survival figure reached in docs/reproducing-the-paper.md from regressing.
 
-    Measured with the mission defaults: seeds 1..5 lose no UAV (20 seeds: mean 99.8 %, worst
-    98.3 %). Outcomes are chaotic at the level of single near misses, so the guard allows one
+    Measured with the mission defaults: seeds 1..5 lose 2, 0, 4, 0, 0 UAVs (20 seeds: mean
+    99.7 %, worst 98.9 %). Outcomes are chaotic at the level of single near misses, so the guard allows one
     seed at 98 % but not a general drop.
     """
     m = load_mission(MISSIONS / "paper-b-obstacles.yaml")
