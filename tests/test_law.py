@@ -51,6 +51,20 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
 
     for j in others:
         mate = group[j] == group[i] and not failed[j]
+        z_gw = q[i] - q[j]
+        if prm.give_way_gain > 0 and not mate and np.linalg.norm(z_gw) < prm.give_way_radius:
+            w = p[j] - pr
+            wn = np.linalg.norm(w)
+            if wn > prm.give_way_speed:
+                w = w / wn
+                along = z_gw @ w
+                if along > -0.5:
+                    perp = z_gw - along * w
+                    if np.linalg.norm(perp) < 1e-6:
+                        perp = np.array([-w[1], w[0]])
+                    gain = prm.give_way_gain * min(1.0, wn / 0.4) * kn.bump(np.linalg.norm(z_gw) / prm.give_way_radius,
+                                                                           0.5)
+                    u += gain * perp / np.linalg.norm(perp)
         if mate and not prm.all_aircraft_obstacles:
             continue
         z0 = q[i] - q[j]
@@ -127,6 +141,7 @@ def _scenario(seed, jitter, with_obstacle):
     LawParams(body_margin_uav=0.4, body_margin_obstacle=0.2, aircraft_gain=0.0),
     LawParams(lookahead_mode="cpa"),
     LawParams(slide_gain=1.5, slide_error=0.3, aircraft_gain=0.0),
+    LawParams(give_way_gain=1.0, give_way_radius=3.0, give_way_speed=0.05),
 ])
 def test_kernel_matches_reference(seed, params):
     s, q, p, hdg, obs = _scenario(seed, 0.6, seed % 2 == 0)
