@@ -60,8 +60,9 @@ _RMATE, _MUNIT = 26, 27  # mate radius, aircraft gain
 _GWK, _GWR, _GWV = 28, 29, 30  # give-way gain, radius, speed
 _LACPA = 31  # look-ahead mode: 1 closest point of approach, 0 endpoint
 _SLK, _SLE = 32, 33  # slide gain, slide error threshold
-_NSCALAR = 34
-_SELTAB = 34  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
+_SLM = 34  # slide side: 0 from the obstacle push, 1 toward the LTM-selected sector
+_NSCALAR = 35
+_SELTAB = 35  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
 _NPARAM = _SELTAB + 3 * 32
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
@@ -105,6 +106,7 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_LACPA] = 1.0 if p.lookahead_mode == "cpa" else 0.0
     v[_SLK] = p.slide_gain
     v[_SLE] = p.slide_error
+    v[_SLM] = 1.0 if p.slide_side == "ltm" else 0.0
     # In binary mode the selection depends only on which of the 5 sectors are clear, so it
     # is tabulated once here with the same ltm_select_s the continuous mode calls per UAV.
     t = np.empty(5)
@@ -401,6 +403,10 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     tlx = gy / frn  # left normal of the pull direction (-gx, -gy)
                     tly = -gx / frn
                     lat = ox * tlx + oy * tly
+                    if prm[_SLM] > 0.5 and pprime > 0.0:
+                        # toward the brightest sector (the LTM's flyable direction)
+                        ang = hdg + fov0 + (kstar + 0.5) * (math.pi / 3.0)
+                        lat = math.cos(ang) * tlx + math.sin(ang) * tly
                     side = -1.0 if lat < 0.0 else 1.0
                     mag = prm[_SLK] * min(opp, frn)
                     ux += side * mag * tlx

@@ -115,6 +115,9 @@ class LawParams:
     sitting in the equilibrium. 0 disables (literal law)."""
     slide_error: float = 1.0
     """Slot error (m) above which the slide term may act."""
+    slide_side: str = "push"
+    """Side of the slide: "push" (where the obstacle push leans) or "ltm" (toward the LTM-selected
+    sector, the brightest flyable direction; falls back to "push" when every sector is dark)."""
     lookahead_tau: float = 1.5
     """(ii) look-ahead horizon (s): obstacle terms are evaluated at a predicted relative
     position when that is closer; 0 disables."""
@@ -140,6 +143,7 @@ class LawParams:
         _check_choice("neighbour_set", self.neighbour_set, NEIGHBOUR_SETS)
         _check_choice("d_mode", self.d_mode, D_MODES)
         _check_choice("lookahead_mode", self.lookahead_mode, ("cpa", "endpoint"))
+        _check_choice("slide_side", self.slide_side, ("push", "ltm"))
         for name in ("eps", "eta", "r_alpha", "r_o", "r_ltm", "p_min", "d_single", "kappa", "s_floor"):
             _check_positive(name, getattr(self, name))
         for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius",
