@@ -307,10 +307,15 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     ux += k_app * closing * zx / d0
                     uy += k_app * closing * zy / d0
         # ---------------- physical circles: LTM, distance factor, obstacle set ----------------------
+        # a circle farther than max(R_LTM, r_o + tau |p_i|) from its surface can affect nothing here
+        reach_c = max(r_ltm, r_o + tla * math.sqrt(px * px + py * py))
         for o in range(n_obs_c):
             cx = qx - obs_c[o, 0]
             cy = qy - obs_c[o, 1]
-            cn = math.sqrt(cx * cx + cy * cy)
+            cn2 = cx * cx + cy * cy
+            if cn2 >= (obs_r[o] + reach_c) ** 2:
+                continue
+            cn = math.sqrt(cn2)
             if cn <= 1e-9:
                 continue
             d0 = cn - obs_r[o]
