@@ -175,7 +175,9 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     n_log = n_steps // m.time.log_every
     log_t = np.zeros(n_log)
     log_qr = np.zeros((n_log, 2))
-    log_f = np.zeros((n_log, n, N_LOG_FIELDS), dtype=np.float32)
+    # preallocated *and touched* here, so the timed loop does not pay the first-touch page faults
+    log_f = np.empty((n_log, n, N_LOG_FIELDS), dtype=np.float32)
+    log_f.fill(0.0)
     cfg = _config_vector(m)
     lim = limits_array(m.airframe)
     law_prm = pack_law_params(m.law)
