@@ -146,14 +146,14 @@ def _phi_beta(z: float, d_b: float, h: float) -> float:
 
 sigma_norm_s = njit(cache=True, inline="always")(_sigma_norm)
 sigma_grad_scale_s = njit(cache=True, inline="always")(_sigma_grad_scale)
-bump_s = njit(cache=True)(_bump)
-w1_s = njit(cache=True)(_w1)
+bump_s = njit(cache=True, inline="always")(_bump)
+w1_s = njit(cache=True, inline="always")(_w1)
 psi_o_s = njit(cache=True)(_psi_o)
-psi_o_grad_scale_s = njit(cache=True)(_psi_o_grad_scale)
+psi_o_grad_scale_s = njit(cache=True, inline="always")(_psi_o_grad_scale)
 sigma1_s = njit(cache=True, inline="always")(_sigma1)
-phi_action_s = njit(cache=True)(_phi_action)
-phi_alpha_s = njit(cache=True)(_phi_alpha)
-phi_beta_s = njit(cache=True)(_phi_beta)
+phi_action_s = njit(cache=True, inline="always")(_phi_action)
+phi_alpha_s = njit(cache=True, inline="always")(_phi_alpha)
+phi_beta_s = njit(cache=True, inline="always")(_phi_beta)
 
 # --- numpy ufuncs (lazy DUFuncs: compiled on first call per dtype) -----------------------
 
