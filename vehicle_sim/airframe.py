@@ -37,6 +37,7 @@ __all__ = [
     "accel_to_unicycle_s",
     "accel_to_unicycle_cs_s",
     "integrate_cs_s",
+    "step_one_s",
     "saturate_s",
     "integrate_s",
     "track_setpoint_s",
@@ -201,18 +202,28 @@ class FleetState:
         return replace(self, **kwargs)
 
 
+@njit(cache=True, inline="always")
+def step_one_s(pos: np.ndarray, phi: np.ndarray, v: np.ndarray, i: int, n_v_cmd: float, n_psi_cmd: float,
+               dt: float, lim: np.ndarray) -> tuple[float, float]:
+    """Saturate and integrate aircraft ``i`` in place (rows of pos [N,2], phi [N], v [N]).
+
+    Returns:
+        The applied (n_v, n_psi).
+    """
+    n_v, n_psi = saturate_s(n_v_cmd, n_psi_cmd, v[i], dt, lim)
+    x, y, p2, v2 = integrate_s(pos[i, 0], pos[i, 1], phi[i], v[i], n_v, n_psi, dt, lim)
+    pos[i, 0] = x
+    pos[i, 1] = y
+    phi[i] = p2
+    v[i] = v2
+    return n_v, n_psi
+
+
 @njit(cache=True)
 def _step_inplace(pos: np.ndarray, phi: np.ndarray, v: np.ndarray, n_v_cmd: np.ndarray, n_psi_cmd: np.ndarray,
                   dt: float, lim: np.ndarray, n_v_out: np.ndarray, n_psi_out: np.ndarray) -> None:
     for i in range(pos.shape[0]):
-        n_v, n_psi = saturate_s(n_v_cmd[i], n_psi_cmd[i], v[i], dt, lim)
-        x, y, p2, v2 = integrate_s(pos[i, 0], pos[i, 1], phi[i], v[i], n_v, n_psi, dt, lim)
-        pos[i, 0] = x
-        pos[i, 1] = y
-        phi[i] = p2
-        v[i] = v2
-        n_v_out[i] = n_v
-        n_psi_out[i] = n_psi
+        n_v_out[i], n_psi_out[i] = step_one_s(pos, phi, v, i, n_v_cmd[i], n_psi_cmd[i], dt, lim)
 
 
 def make_fleet(limits: AirframeLimits, dt: float) -> tuple[

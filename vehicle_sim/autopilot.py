@@ -3,8 +3,8 @@
 Theory of operation
 -------------------
 All state is in arrays indexed by aircraft (:class:`FleetArrays`); :class:`Fleet` steps every
-aircraft at once with the airframe's compiled functions (``track_setpoint_s`` -> ``saturate_s`` ->
-``integrate_s``, ``breakdown_command_s``). Nothing here reads a clock or touches a socket: time is
+aircraft at once with the airframe's compiled functions (``track_setpoint_s`` -> ``step_one_s``
+(saturation + integration), ``breakdown_command_s``). Nothing here reads a clock or touches a socket: time is
 the ``t`` attribute advanced by :meth:`Fleet.step` (s of simulated time since boot).
 
 *Held setpoint.* Each aircraft holds one setpoint of one of two kinds:
@@ -45,9 +45,8 @@ from swarm.neighbors import neighbor_lists
 from .airframe import (
     G0,
     breakdown_command_s,
-    integrate_s,
     limits_array,
-    saturate_s,
+    step_one_s,
     track_setpoint_s,
     wrap_angle_s,
 )
@@ -191,14 +190,7 @@ def _advance(pos: np.ndarray, phi: np.ndarray, v: np.ndarray, alt: np.ndarray, a
             else:  # MANUAL, FBWA without a pilot: hold course and speed
                 r = 0.0
             nvc, npc = track_setpoint_s(vs, r, v[i], tau_v[i])
-        n_v, n_psi = saturate_s(nvc, npc, v[i], dt, lim)
-        x, y, p2, v2 = integrate_s(pos[i, 0], pos[i, 1], phi[i], v[i], n_v, n_psi, dt, lim)
-        pos[i, 0] = x
-        pos[i, 1] = y
-        phi[i] = p2
-        v[i] = v2
-        n_v_out[i] = n_v
-        n_psi_out[i] = n_psi
+        n_v_out[i], n_psi_out[i] = step_one_s(pos, phi, v, i, nvc, npc, dt, lim)
         da = alt_target[i] - alt[i]
         step = alt_rate[i] * dt
         if da > step:
