@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from swarm.detour import plan_detours
 from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
@@ -28,6 +29,7 @@ from vehicle_sim.airframe import (
     breakdown_command_s,
     integrate_cs_s,
     saturate_s,
+    stall_turn_s,
     track_setpoint_s,
 )
 
@@ -74,6 +76,8 @@ _C_SEARCH = 14
 _C_LOG_EVERY = 15
 _C_T_FAIL = 16
 _C_W_CLIP = 17
+_C_PLAN_EVERY = 18
+_C_STALL_TURN = 19
 _A_KTRAJ_MAX = 0
 _A_KCMD_MAX = 1
 _A_MIN_SEP = 2
@@ -88,8 +92,8 @@ class CFG:
     """Index names of the engine configuration vector (float64)."""
 
     DT, CTRL_EVERY, CMD_MODE, TAU_V, QR0X, QR0Y, PRX, PRY, METHOD, D_COLL, R_COLL, T0_CURV = range(12)
-    OCX, OCY, SEARCH, LOG_EVERY, T_FAIL, W_CLIP = range(12, 18)
-    SIZE = 18
+    OCX, OCY, SEARCH, LOG_EVERY, T_FAIL, W_CLIP, PLAN_EVERY, STALL_TURN = range(12, 20)
+    SIZE = 20
 
 
 class ACC:
@@ -121,8 +125,15 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
               mem_adj: np.ndarray, mem_pot: np.ndarray, mem_ds: np.ndarray,
               obs_c: np.ndarray, obs_r: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray,
               path: np.ndarray, acc: np.ndarray, events: np.ndarray,
-              log_t: np.ndarray, log_qr: np.ndarray, log_f: np.ndarray) -> int:
+              log_t: np.ndarray, log_qr: np.ndarray, log_f: np.ndarray, plan_prm: np.ndarray,
+              grp_centre: np.ndarray, plan_state: np.ndarray, grp_off: np.ndarray, slot_eff: np.ndarray,
+              log_off: np.ndarray) -> int:
     """Advance steps k0 .. k1 - 1 (time t = k dt at the start of step k).
+
+    ``slot_eff`` [N, 4] holds the slots law (41) steers to (offset m, velocity m/s): ``slot`` plus
+    the group-level detour offset ``grp_off`` [G, 4] of :func:`swarm.detour.plan_detours`, re-planned every
+    ``cfg[CFG.PLAN_EVERY]`` steps (0: never; ``slot_eff`` stays as the caller filled it);
+    ``log_off`` [R, G, 2] records the position part of ``grp_off`` with every log record.
 
     Returns:
         The next step index (k1 when done; smaller when ``nb_idx`` overflowed, in which case
@@ -149,6 +160,8 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
     for i in range(n):
         cph[i] = math.cos(phi[i])
         sph[i] = math.sin(phi[i])
+    plan_every = int(cfg[_C_PLAN_EVERY])
+    stall_turn = cfg[_C_STALL_TURN] > 0.5
     rebuild = 5
     # pairs farther than this cannot set a new minimum separation or collide (the minimum is
     # tracked exactly below 2 m; larger values are reported as 2 m)
@@ -203,7 +216,15 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                     ctrl[m] = i
                     m += 1
             if method == 0:
-                law41_kernel(ctrl, pos, vel, phi, group, failed, alive, slot, mem_ptr, mem_idx, mem_adj,
+                if plan_every > 0 and k % plan_every == 0:
+                    plan_detours(pos, vel, alive, failed, group, grp_centre, qr, pr, obs_c, obs_r, plan_prm, plan_state,
+                                 grp_off)
+                    for i in range(n):
+                        slot_eff[i, 0] = slot[i, 0] + grp_off[group[i], 0]
+                        slot_eff[i, 1] = slot[i, 1] + grp_off[group[i], 1]
+                        slot_eff[i, 2] = grp_off[group[i], 2]
+                        slot_eff[i, 3] = grp_off[group[i], 3]
+                law41_kernel(ctrl, pos, vel, phi, group, failed, alive, slot_eff, mem_ptr, mem_idx, mem_adj,
                              mem_pot, mem_ds, nb_ptr, nb_idx, obs_c, obs_r, qr, pr, law_prm, u, diag)
             else:
                 qg[0] = qr[0] + cfg[_C_OCX]
@@ -215,6 +236,8 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
             for t2 in range(m):
                 i = ctrl[t2]
                 nvc, npc = accel_to_unicycle_cs_s(u[t2, 0], u[t2, 1], cph[i], sph[i], v[i])
+                if stall_turn:
+                    npc = stall_turn_s(nvc, npc, v[i], dt, lim[0])
                 cmd_raw[i, 0] = nvc
                 cmd_raw[i, 1] = npc
                 cmd_raw[i, 2] = u[t2, 0]
@@ -308,6 +331,9 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 log_t[r] = t_after
                 log_qr[r, 0] = cfg[_C_QR0X] + pr[0] * t_after
                 log_qr[r, 1] = cfg[_C_QR0Y] + pr[1] * t_after
+                for g in range(grp_off.shape[0]):
+                    log_off[r, g, 0] = grp_off[g, 0]
+                    log_off[r, g, 1] = grp_off[g, 1]
                 for i in range(n):
                     log_f[r, i, _LX] = pos[i, 0]
                     log_f[r, i, _LY] = pos[i, 1]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from swarm.params import LawParams, OlfatiParams, params_from_mapping
+from swarm.params import LawParams, OlfatiParams, PlannerParams, params_from_mapping
 from swarm.structure import Structure, build_structure, middle_groups
 from vehicle_sim.airframe import AirframeLimits
 
@@ -56,6 +56,9 @@ class TimeConfig:
     """Autopilot speed-hold time constant (s) in "setpoint" mode."""
     log_every: int = 2
     """Log a record every this many integration steps."""
+    stall_turn: bool = False
+    """Conversion (50) for a fixed wing: deceleration that v_min does not allow is flown as a turn
+    (``vehicle_sim.airframe.stall_turn_s``), for both methods. False: the literal conversion."""
 
     def __post_init__(self) -> None:
         for key in ("dt", "t_end", "control_period", "tau_v"):
@@ -68,6 +71,8 @@ class TimeConfig:
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(f"time.control_period: must be a positive multiple of dt={self.dt}, "
                              f"got {self.control_period}")
+        if not isinstance(self.stall_turn, bool):
+            raise ValueError(f"time.stall_turn: must be true or false, got {self.stall_turn!r}")
         if isinstance(self.log_every, bool) or not isinstance(self.log_every, int) or self.log_every < 1:
             raise ValueError(f"time.log_every: must be an integer >= 1, got {self.log_every!r}")
         if self.t_end < self.dt:
@@ -163,6 +168,7 @@ class Mission:
     metrics: MetricConfig = field(default_factory=MetricConfig)
     airframe: AirframeLimits = field(default_factory=AirframeLimits)
     law: LawParams = field(default_factory=LawParams)
+    planner: PlannerParams = field(default_factory=PlannerParams)
     baseline: OlfatiParams = field(default_factory=OlfatiParams)
     signing_passphrase_env: str | None = None
     """Name of the environment variable holding the MAVLink 2 signing passphrase (the mission
@@ -275,7 +281,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if not isinstance(data, dict):
         raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
     allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "baseline", "mavlink"}
+               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "mavlink"}
     _check_keys(src, "", data, allowed)
     name = data.get("name", Path(src).stem)
     if not isinstance(name, str) or not name:
@@ -390,6 +396,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     air = _simple_dc(src, "airframe", AirframeLimits, _section(src, data, "airframe"))
     try:
         law = params_from_mapping(LawParams, _section(src, data, "law"), "law")
+        planner = params_from_mapping(PlannerParams, _section(src, data, "planner"), "planner")
         base = params_from_mapping(OlfatiParams, _section(src, data, "baseline"), "baseline")
     except ValueError as exc:
         raise MissionError(f"{src}: {exc}") from exc
@@ -405,7 +412,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         name=name, description=desc, seed=seed, method=method, structure=structure,
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
-        metrics=mcfg, airframe=air, law=law, baseline=base, signing_passphrase_env=sign_env, source=src,
+        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, signing_passphrase_env=sign_env, source=src,
     )
 
 

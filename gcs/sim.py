@@ -15,6 +15,7 @@ import numpy as np
 
 from gcs.engine import ACC, CFG, CMD_SETPOINT, LOG_FIELDS, METHOD_LTM, METHOD_OLFATI, N_LOG_FIELDS, run_steps
 from gcs.mission import Mission, generate_obstacles
+from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params
 from swarm.law import N_DIAG, pack_law_params
 from swarm.olfati import pack_olfati_params
 from swarm.params import sigma_norm_scalar
@@ -60,6 +61,8 @@ class SimResult:
         failed_groups: ids of the groups that broke down.
         t: [R] log times (s); qr: [R, 2] reference point q^r(t) (m).
         log: [R, N, F] float32 per-UAV records, fields :data:`gcs.engine.LOG_FIELDS`.
+        detour: [R, G, 2] float32 group slot offsets of the detour planner (m, ENU; zero when
+            no detour is planned).
         path: [N] full-rate path length (m).
         collisions: collision events in time order.
         k_traj_max, k_cmd_max: full-rate curvature maxima for t >= t0 (1/m).
@@ -76,6 +79,7 @@ class SimResult:
     t: np.ndarray
     qr: np.ndarray
     log: np.ndarray
+    detour: np.ndarray
     path: np.ndarray
     collisions: tuple[CollisionEvent, ...]
     k_traj_max: float
@@ -132,6 +136,10 @@ def _config_vector(m: Mission) -> np.ndarray:
     cfg[CFG.LOG_EVERY] = t.log_every
     cfg[CFG.T_FAIL] = m.breakdown.t if math.isfinite(m.breakdown.t) else 1e300
     cfg[CFG.W_CLIP] = m.airframe.w_max
+    cfg[CFG.STALL_TURN] = 1.0 if t.stall_turn else 0.0
+    if m.planner.enabled and m.method == "ltm":
+        ctrl_every = round(t.control_period / t.dt)
+        cfg[CFG.PLAN_EVERY] = ctrl_every * max(1, round(m.planner.period / t.control_period))
     return cfg
 
 
@@ -178,17 +186,25 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     # preallocated *and touched* here, so the timed loop does not pay the first-touch page faults
     log_f = np.empty((n_log, n, N_LOG_FIELDS), dtype=np.float32)
     log_f.fill(0.0)
+    log_off = np.zeros((n_log, s.n_groups, 2), dtype=np.float32)
     cfg = _config_vector(m)
     lim = limits_array(m.airframe)
     law_prm = pack_law_params(m.law)
     os_prm = pack_olfati_params(m.baseline)
     group = s.group.astype(np.int64)
     slot = np.ascontiguousarray(s.slot)
+    plan_prm = pack_planner_params(m.planner)
+    grp_centre = group_centres(group, slot, s.n_groups)
+    plan_state = np.zeros((s.n_groups, N_PLAN_STATE))
+    grp_off = np.zeros((s.n_groups, 4))
+    slot_eff = np.zeros((n, 4))
+    slot_eff[:, :2] = slot
 
     def call(k0: int, k1: int) -> int:
         return int(run_steps(k0, k1, cfg, lim, law_prm, os_prm, pos, phi, v, alive, failed, fail_mask, cmd,
                              cmd_raw, u, diag, group, slot, ml.ptr, ml.idx, ml.adj, ml.pot, mem_ds, obs_c, obs_r,
-                             nb_ptr, nb_idx, path, acc, events, log_t, log_qr, log_f))
+                             nb_ptr, nb_idx, path, acc, events, log_t, log_qr, log_f, plan_prm, grp_centre,
+                             plan_state, grp_off, slot_eff, log_off))
 
     call(0, 0)  # compile / load from cache outside the timed loop
     chunk = max(1, int(round(chunk_s / dt)))
@@ -216,7 +232,7 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     r = int(acc[ACC.N_LOG])
     return SimResult(
         mission=m, obstacles=obstacles, group=s.group.copy(), slot=s.slot.copy(), failed_groups=failed_groups,
-        t=log_t[:r], qr=log_qr[:r], log=log_f[:r], path=path, collisions=tuple(evs),
+        t=log_t[:r], qr=log_qr[:r], log=log_f[:r], detour=log_off[:r], path=path, collisions=tuple(evs),
         k_traj_max=float(acc[ACC.KTRAJ_MAX]), k_cmd_max=float(acc[ACC.KCMD_MAX]),
         min_separation=float(acc[ACC.MIN_SEP]), min_obstacle_gap=float(acc[ACC.MIN_OBS_GAP]),
         wall_time_s=wall, sim_time_s=n_steps * dt, n_steps=n_steps,

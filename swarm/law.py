@@ -19,7 +19,8 @@ Law (``algorithm.md`` 2.7 and Part 6) for controlled UAV i::
 
 View layout (all arrays indexed by view index 0..M-1):
     q [M, 2] m, p [M, 2] m/s, heading [M] rad (ENU), group [M] int, failed [M] bool,
-    alive [M] bool, slot [M, 2] m (used for controlled entries).
+    alive [M] bool, slot [M, 2] m (used for controlled entries), or [M, 4]: slot offset (m) and a
+    slot velocity (m/s) added to p^r in the damping term (the detour planner's moving slots).
     Member CSR (static, from :func:`swarm.structure.member_lists`): mem_ptr [M + 1],
     mem_idx [E] (view indices), mem_adj [E] (a_ij), mem_pot [E] (1: alpha potential acts),
     mem_ds [E] (sigma-norm of d_ij).
@@ -175,6 +176,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     gw_k = prm[_GWK]
     gw_r2 = prm[_GWR] * prm[_GWR]
     u_r_max2 = prm[_URMAX] * prm[_URMAX]
+    slot_vel = slot.shape[1] >= 4
     n_obs_c = obs_c.shape[0]
     max_occ = 8
     for t in range(t_lo, t_hi):
@@ -417,8 +419,12 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     ux += side * mag * tlx
                     uy += side * mag * tly
         # ---------------- damping toward the reference velocity ---------------------------------
-        ux -= prm[_C4] * (px - pr[0])
-        uy -= prm[_C4] * (py - pr[1])
+        if slot_vel:
+            ux -= prm[_C4] * (px - pr[0] - slot[i, 2])
+            uy -= prm[_C4] * (py - pr[1] - slot[i, 3])
+        else:
+            ux -= prm[_C4] * (px - pr[0])
+            uy -= prm[_C4] * (py - pr[1])
         u_out[t, 0] = ux
         u_out[t, 1] = uy
         diag[t, DIAG_P] = pp

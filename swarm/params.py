@@ -19,6 +19,7 @@ __all__ = [
     "NEIGHBOUR_SETS",
     "LawParams",
     "OlfatiParams",
+    "PlannerParams",
     "sigma_norm_scalar",
     "params_from_mapping",
 ]
@@ -56,7 +57,7 @@ class LawParams:
     """"pair": d_ij = slot distance ||o_i - o_j||; "single": d = d_single for all pairs."""
     d_single: float = 1.5
     """Desired distance (m) used when d_mode == "single"."""
-    w1_mode: str = "hybrid"
+    w1_mode: str = "plus"
     """"hybrid" (literal barrier below d, bounded attraction above), "plus" (sigma_1), "literal"."""
     kappa: float = 0.05
     """Clamp of the literal w1 denominator."""
@@ -233,6 +234,69 @@ class OlfatiParams:
             return float(value)
         c1 = getattr(self, name.replace("c2_", "c1_"))
         return 2.0 * math.sqrt(c1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlannerParams:
+    """Group-level detour planner (:mod:`swarm.detour`): a group whose way back to its slot
+    block is blocked by an obstacle gets a temporary slot offset that leads it around.
+    Not in the paper (``docs/reproducing-the-paper.md``, "Group-level detours")."""
+
+    enabled: bool = True
+    """False: slots are never shifted (the paper's law alone)."""
+    period: float = 1.0
+    """Planning period (s); rounded to a whole number of control periods."""
+    clearance: float = 3.0
+    """Distance (m) from an obstacle surface the group centre must keep on its planned path
+    (group half-width 1.5 m + obstacle-set radius r_o 1.2 m + 0.3 m)."""
+    min_error: float = 1.0
+    """Group centre error (m) below which no detour is planned."""
+    look: float = 8.0
+    """Longest planned leg (m)."""
+    plan_range: float = 15.0
+    """Obstacles whose surface is farther than this from the group centre are ignored (m)."""
+    angle_step_deg: float = 10.0
+    """Rotation step (deg) of the search for a free direction."""
+    release_s: float = 5.0
+    """Seconds the direct path must stay clear before the chosen side is forgotten."""
+    inside_gain: float = 0.8
+    """A group closer than ``clearance`` to an obstacle may plan along it or away, but not deeper
+    than this fraction of its current surface distance (0..1)."""
+    stuck_s: float = 10.0
+    """A group plans a detour only after its centre error has not shrunk by ``progress`` for this long (s)."""
+    progress: float = 0.5
+    """Error decrease (m) that counts as progress."""
+    offset_rate: float = 0.3
+    """Fastest change of a group's slot offset (m/s): the offset moves toward the plan, and back to
+    zero, at most this fast."""
+    avoid_failed: bool = True
+    """Broken-down aircraft are obstacles for the planner (at their current positions)."""
+    failed_radius: float = 0.2
+    """Radius (m) of a broken-down aircraft as a planner obstacle (its body radius)."""
+    give_way_clear: float = 3.5
+    """Give way: lateral distance (m) between a broken-down aircraft's track and the block centre
+    of a healthy group as it crosses the formation (group half-width 1.5 + r_o 1.2 + 0.8);
+    0 disables giving way."""
+    give_way_horizon: float = 40.0
+    """Look-ahead (s) of the give-way test."""
+    give_way_pitch: float = 4.5
+    """Closest lateral spacing (m) of block centres in a row that opens a lane (block width 3 m + 1.5 m)."""
+    detour_velocity: bool = False
+    """Also steer the damping term toward |p^r| along the planned leg."""
+
+    def __post_init__(self) -> None:
+        for name in ("period", "clearance", "look", "plan_range", "angle_step_deg", "offset_rate", "give_way_horizon",
+                     "give_way_pitch"):
+            _check_positive(name, getattr(self, name))
+        for name in ("min_error", "release_s", "stuck_s", "progress", "failed_radius", "give_way_clear"):
+            _check_nonnegative(name, getattr(self, name))
+        for name in ("enabled", "detour_velocity", "avoid_failed"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
+        if not 0.0 <= self.inside_gain <= 1.0:
+            raise ValueError(f"inside_gain: must be in [0, 1], got {self.inside_gain}")
+        if self.angle_step_deg > 90.0:
+            raise ValueError(f"angle_step_deg: must be at most 90, got {self.angle_step_deg}")
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:

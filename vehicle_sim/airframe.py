@@ -39,6 +39,7 @@ __all__ = [
     "integrate_cs_s",
     "step_one_s",
     "saturate_s",
+    "stall_turn_s",
     "integrate_s",
     "track_setpoint_s",
     "breakdown_command_s",
@@ -96,6 +97,26 @@ def wrap_angle_s(a: float) -> float:
 def accel_to_unicycle_cs_s(ux: float, uy: float, c: float, s: float, v: float) -> tuple[float, float]:
     """Conversion (50) with c = cos(phi), s = sin(phi) given: u (m/s^2) -> (n_v_cmd, n_psi_cmd)."""
     return c * ux + s * uy, (-s * ux + c * uy) / v
+
+
+@njit(cache=True, inline="always")
+def stall_turn_s(n_v_cmd: float, n_psi_cmd: float, v: float, dt: float, v_min: float) -> float:
+    """Turn instead of braking below v_min: returns the adjusted turn-rate command (rad/s).
+
+    A fixed wing cannot fly slower than v_min. When a command from (50) asks for more
+    deceleration than the speed margin allows within dt, the unmet part
+    ``max(0, -n_v_cmd - (v - v_min) / dt)`` (m/s^2) would be lost and an acceleration that
+    points backwards (an obstacle dead ahead, a group that must fall back) would only hold the
+    aircraft at v_min, never turning it. Here that unmet part is flown as a turn toward the
+    side of the command's lateral part (left when it is exactly zero): |n_psi| grows by
+    unmet / v. The airframe's turn-rate limit applies afterwards as usual.
+    """
+    unmet = -n_v_cmd - (v - v_min) / dt
+    if unmet <= 0.0:
+        return n_psi_cmd
+    if n_psi_cmd < 0.0:
+        return n_psi_cmd - unmet / v
+    return n_psi_cmd + unmet / v
 
 
 @njit(cache=True, inline="always")

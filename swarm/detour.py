@@ -1,0 +1,415 @@
+"""Group-level detour planner: a group whose way back to its slot block is blocked by an
+obstacle is given a temporary slot offset that leads it around (``docs/reproducing-the-paper.md``,
+"Group-level detours").
+
+Why: law (41) is a per-UAV potential field. When the structure force pulls a group straight
+at an obstacle (or at a channel between two obstacles narrower than the group plus its
+repulsion range), the obstacle repulsion and the capped structure force balance, and the
+group circles in that local minimum, splits across the obstacle or is carried along. The
+paper's LTM picks a brighter *direction* per UAV but the structure force still points at
+the slot. Here the group controller -- which knows its members and the obstacle map -- plans
+for the group as a whole: it shifts every member's slot by the same offset delta_g, so law
+(41) itself is unchanged (same kernel, same gains; only the slot targets move).
+
+Plan for group g, every ``period`` seconds (ENU metres throughout):
+
+0. Give way (see :func:`_give_way`): rows of blocks that a broken-down group will cross within
+   ``give_way_horizon`` seconds open a lane for it -- the groups in its way shift sideways
+   (and their row neighbours as far as needed) until it has passed. This takes precedence
+   over 1-5.
+   Only a group that is stuck plans a detour: its centre error has not shrunk by ``progress`` metres
+   for ``stuck_s`` seconds (and is above ``min_error``). Groups that the local law handles
+   are left alone.
+1. c = centroid of the group's live, healthy members; T = q^r(t) + B_g, the nominal centre
+   of its block (B_g = mean slot offset of its members).
+2. If |T - c| < ``min_error``, or the segment c -> T clears every obstacle circle inflated by
+   ``clearance`` (obstacles whose surface is within ``plan_range`` of c), delta_g = 0. With
+   ``avoid_failed``, every broken-down aircraft (uncontrolled, so it will not give way) is an
+   obstacle circle of radius ``failed_radius`` too, at its current position.
+3. Otherwise rotate the direction c -> T in steps of ``angle_step_deg`` (left, +, and right,
+   -) until a ray of length min(|T - c|, ``look``) from c clears every inflated circle; the
+   smaller rotation wins (left on a tie), and once a side is chosen it is kept until the
+   direct segment has been clear for ``release_s`` seconds (no side flipping at tangency).
+   The waypoint is W = c + min(|T - c|, look) u_rot and the planned offset is W - T; the
+   applied offset delta_g moves toward the planned one (zero when no detour) at most
+   ``offset_rate`` m/s, so slot targets never jump.
+4. A ray starting inside an inflated circle (the group is already close to the obstacle) is
+   blocked by it only if it would come closer to the surface than ``inside_gain`` x the current
+   distance: moving along the obstacle or away from it stays allowed.
+5. With ``detour_velocity``, while a detour is planned the slots also get a velocity offset, so the damping term of law
+   (41) steers toward |p^r| u_rot instead of p^r (otherwise a detour that points away from p^r
+   is fought by the damping and the group stalls at v_min).
+
+Everything here is a pure function of its array arguments (numba-compiled); the group
+state (side, clear time) lives in arrays the caller owns.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from swarm.params import PlannerParams
+
+__all__ = ["pack_planner_params", "plan_detours", "group_centres", "N_PLAN_STATE", "PLAN_NPARAM"]
+
+(_EN, _PERIOD, _CLEAR, _MINERR, _LOOK, _RANGE, _DTH, _RELEASE, _INSIDE, _STUCK, _PROGRESS, _VEL, _RATE, _AIR_R,
+ _GW_CLEAR, _GW_H, _GW_PITCH) = range(17)
+PLAN_NPARAM = 17
+"""Length of the packed planner parameter vector."""
+_S_SIDE, _S_CLEAR, _S_ERR_REF, _S_STALL = range(4)
+N_PLAN_STATE = 4
+"""Per-group planner state: side (0 none / +1 left / -1 right), seconds the direct path has been
+clear, reference error (m) and seconds since the error last shrank by ``progress``."""
+
+
+def pack_planner_params(p: PlannerParams) -> np.ndarray:
+    """Pack :class:`PlannerParams` into the float64 vector :func:`plan_detours` reads."""
+    v = np.zeros(PLAN_NPARAM)
+    v[_EN] = 1.0 if p.enabled else 0.0
+    v[_PERIOD] = p.period
+    v[_CLEAR] = p.clearance
+    v[_MINERR] = p.min_error
+    v[_LOOK] = p.look
+    v[_RANGE] = p.plan_range
+    v[_DTH] = math.radians(p.angle_step_deg)
+    v[_RELEASE] = p.release_s
+    v[_INSIDE] = p.inside_gain
+    v[_STUCK] = p.stuck_s
+    v[_PROGRESS] = p.progress
+    v[_VEL] = 1.0 if p.detour_velocity else 0.0
+    v[_RATE] = p.offset_rate
+    v[_AIR_R] = p.failed_radius if p.avoid_failed else -1.0
+    v[_GW_CLEAR] = p.give_way_clear
+    v[_GW_H] = p.give_way_horizon
+    v[_GW_PITCH] = p.give_way_pitch
+    return v
+
+
+def group_centres(group: np.ndarray, slot: np.ndarray, n_groups: int) -> np.ndarray:
+    """[G, 2] block centres B_g (m, ENU): mean slot offset of each group's members."""
+    out = np.zeros((n_groups, 2))
+    for g in range(n_groups):
+        mk = group == g
+        if mk.any():
+            out[g] = slot[mk].mean(axis=0)
+    return out
+
+
+@njit(cache=True, inline="always")
+def _ray_blocked(cx: float, cy: float, ux: float, uy: float, length: float, obs_c: np.ndarray,
+                 obs_r: np.ndarray, clearance: float, plan_range: float, inside_gain: float,
+                 air: np.ndarray, n_air: int, air_r: float) -> bool:
+    """True if the segment c -> c + length u comes within ``clearance`` of an obstacle surface.
+
+    Obstacles whose surface is farther than ``plan_range`` from c are not considered. A segment
+    starting inside an inflated circle is blocked by it only if it comes closer to the surface
+    than ``inside_gain`` x the current surface distance.
+    """
+    n_obs = obs_c.shape[0]
+    for o in range(n_obs + n_air):
+        if o < n_obs:
+            ox = obs_c[o, 0]
+            oy = obs_c[o, 1]
+            rad = obs_r[o]
+        else:
+            ox = air[o - n_obs, 0]
+            oy = air[o - n_obs, 1]
+            rad = air_r
+        wx = ox - cx
+        wy = oy - cy
+        w2 = wx * wx + wy * wy
+        ri = rad + clearance
+        reach = rad + plan_range
+        if w2 > reach * reach:
+            continue
+        proj = wx * ux + wy * uy
+        if w2 < ri * ri:
+            # inside the inflated circle: only a segment that gets deeper is blocked
+            if proj <= 0.0:
+                continue
+            ri = (math.sqrt(w2) - rad) * inside_gain + rad
+        tt = proj
+        if tt < 0.0:
+            tt = 0.0
+        elif tt > length:
+            tt = length
+        ex = wx - tt * ux
+        ey = wy - tt * uy
+        if ex * ex + ey * ey < ri * ri:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.ndarray, air: np.ndarray,
+              air_v: np.ndarray, air_g: np.ndarray, n_air: int, clear: float, horizon: float, pitch: float,
+              out: np.ndarray) -> None:
+    """Give-way slot shifts (m, ENU) into ``out`` [G, 2] (zero for groups that need none).
+
+    Broken-down aircraft fly on uncontrolled, so in the formation frame each broken-down group
+    sweeps through the formation at w = mean(p_failed) - p^r. The sweep runs along the block
+    axis closest to w ("longitudinal"); the block rows across it are handled one by one. A
+    broken-down group threatens a row when it will cross it within ``horizon`` s (or is crossing
+    it now); it then forbids the lateral interval of its members widened by ``clear``. The
+    healthy groups of the row that sit in a forbidden interval step out of it to the nearer side,
+    and the groups beyond them on that side move further out only as much as needed to keep
+    ``pitch`` metres between block centres -- a row opens a lane for the broken-down group to
+    pass and closes it behind.
+    """
+    n_groups = centre.shape[0]
+    for g in range(n_groups):
+        out[g, 0] = 0.0
+        out[g, 1] = 0.0
+    if n_air == 0:
+        return
+    wx = 0.0
+    wy = 0.0
+    for j in range(n_air):
+        wx += air_v[j, 0]
+        wy += air_v[j, 1]
+    wx = wx / n_air - pr[0]
+    wy = wy / n_air - pr[1]
+    ax = 1 if abs(wy) >= abs(wx) else 0  # longitudinal axis index
+    la = 1 - ax
+    w_ax = wy if ax == 1 else wx
+    if abs(w_ax) < 1e-6:
+        return
+    sgn = 1.0 if w_ax > 0.0 else -1.0
+    # extents of each broken-down group (world coordinates)
+    f_lo = np.full(n_groups, np.inf)
+    f_hi = np.full(n_groups, -np.inf)
+    l_lo = np.full(n_groups, np.inf)
+    l_hi = np.full(n_groups, -np.inf)
+    for j in range(n_air):
+        f = air_g[j]
+        f_lo[f] = min(f_lo[f], air[j, la])
+        f_hi[f] = max(f_hi[f], air[j, la])
+        l_lo[f] = min(l_lo[f], air[j, ax])
+        l_hi[f] = max(l_hi[f], air[j, ax])
+    done = np.zeros(n_groups, dtype=np.bool_)
+    members = np.empty(n_groups, dtype=np.int64)
+    lat = np.empty(n_groups)
+    iv_lo = np.empty(n_groups)
+    iv_hi = np.empty(n_groups)
+    for g0 in range(n_groups):
+        if done[g0] or not healthy[g0]:
+            continue
+        # the row of g0: healthy groups with the same longitudinal block coordinate
+        m = 0
+        for g in range(n_groups):
+            if healthy[g] and not done[g] and abs(centre[g, ax] - centre[g0, ax]) < 0.5:
+                done[g] = True
+                members[m] = g
+                lat[m] = qr[la] + centre[g, la]
+                m += 1
+        row_l = qr[ax] + centre[g0, ax]
+        # forbidden lateral intervals of the broken-down groups that cross this row
+        n_iv = 0
+        for f in range(n_groups):
+            if f_hi[f] < f_lo[f]:
+                continue
+            half = 0.5 * (l_hi[f] - l_lo[f])
+            d = (row_l - 0.5 * (l_lo[f] + l_hi[f])) * sgn  # > 0: the row is downstream of f
+            if d <= -(half + clear) or d >= half + clear + abs(w_ax) * horizon:
+                continue
+            iv_lo[n_iv] = f_lo[f] - clear
+            iv_hi[n_iv] = f_hi[f] + clear
+            n_iv += 1
+        if n_iv == 0:
+            continue
+        # merge the intervals (insertion sort by lower end, then sweep)
+        for i in range(1, n_iv):
+            lo = iv_lo[i]
+            hi = iv_hi[i]
+            k = i - 1
+            while k >= 0 and iv_lo[k] > lo:
+                iv_lo[k + 1] = iv_lo[k]
+                iv_hi[k + 1] = iv_hi[k]
+                k -= 1
+            iv_lo[k + 1] = lo
+            iv_hi[k + 1] = hi
+        n_m = 0
+        for i in range(n_iv):
+            if n_m > 0 and iv_lo[i] <= iv_hi[n_m - 1]:
+                iv_hi[n_m - 1] = max(iv_hi[n_m - 1], iv_hi[i])
+            else:
+                iv_lo[n_m] = iv_lo[i]
+                iv_hi[n_m] = iv_hi[i]
+                n_m += 1
+        # sort the row by lateral position
+        for i in range(1, m):
+            g = members[i]
+            x = lat[i]
+            k = i - 1
+            while k >= 0 and lat[k] > x:
+                members[k + 1] = members[k]
+                lat[k + 1] = lat[k]
+                k -= 1
+            members[k + 1] = g
+            lat[k + 1] = x
+        new = lat[:m].copy()
+        for i in range(n_m):
+            lo = iv_lo[i]
+            hi = iv_hi[i]
+            mid = 0.5 * (lo + hi)
+            edge = lo  # left side, outward from the interval
+            for k in range(m - 1, -1, -1):
+                if new[k] < mid:
+                    if new[k] > edge:
+                        new[k] = edge
+                    edge = new[k] - pitch
+            edge = hi
+            for k in range(m):
+                if new[k] >= mid:
+                    if new[k] < edge:
+                        new[k] = edge
+                    edge = new[k] + pitch
+        for k in range(m):
+            out[members[k], la] = new[k] - lat[k]
+
+
+@njit(cache=True)
+def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: np.ndarray,
+                 centre: np.ndarray, qr: np.ndarray, pr: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
+                 prm: np.ndarray, state: np.ndarray, offset: np.ndarray) -> None:
+    """One planning step for every group (see the module docstring).
+
+    Args:
+        pos: [N, 2] positions (m, ENU); vel: [N, 2] velocities (m/s, ENU); alive, failed: [N] bool;
+            group: [N] group ids.
+        centre: [G, 2] block centres B_g (m); qr, pr: [2] reference point q^r(t) (m) and velocity (m/s).
+        obs_c: [K, 2] obstacle centres (m); obs_r: [K] radii (m).
+        prm: packed :class:`PlannerParams`.
+        state: [G, N_PLAN_STATE] per-group planner state (updated in place).
+        offset: [G, 4] slot offsets delta_g (m, ENU) and slot velocity offsets (m/s), updated in place.
+    """
+    n_groups = centre.shape[0]
+    clearance = prm[_CLEAR]
+    plan_range = prm[_RANGE]
+    dth = prm[_DTH]
+    inside = prm[_INSIDE]
+    spd = math.sqrt(pr[0] * pr[0] + pr[1] * pr[1])
+    n_rot = int(math.pi / dth + 1e-9)
+    # broken-down aircraft fly uncontrolled: the planner treats them as (moving) obstacles
+    air_r = prm[_AIR_R]
+    air = np.empty((pos.shape[0], 2))
+    air_v = np.empty((pos.shape[0], 2))
+    air_g = np.empty(pos.shape[0], dtype=np.int64)
+    n_air = 0
+    for i in range(pos.shape[0]):
+        if alive[i] and failed[i]:
+            air[n_air, 0] = pos[i, 0]
+            air[n_air, 1] = pos[i, 1]
+            air_v[n_air, 0] = vel[i, 0]
+            air_v[n_air, 1] = vel[i, 1]
+            air_g[n_air] = group[i]
+            n_air += 1
+    n_air_obs = n_air if air_r >= 0.0 else 0
+    sx = np.zeros(n_groups)
+    sy = np.zeros(n_groups)
+    cnt = np.zeros(n_groups, dtype=np.int64)
+    for i in range(pos.shape[0]):
+        if alive[i] and not failed[i]:
+            g = group[i]
+            sx[g] += pos[i, 0]
+            sy[g] += pos[i, 1]
+            cnt[g] += 1
+    des = np.zeros((n_groups, 4))
+    gw = np.zeros((n_groups, 2))
+    if prm[_GW_CLEAR] > 0.0 and n_air > 0:
+        _give_way(centre, cnt > 0, qr, pr, air, air_v, air_g, n_air, prm[_GW_CLEAR], prm[_GW_H], prm[_GW_PITCH], gw)
+    for g in range(n_groups):
+        if cnt[g] == 0:
+            for c in range(N_PLAN_STATE):
+                state[g, c] = 0.0
+            continue
+        cx = sx[g] / cnt[g]
+        cy = sy[g] / cnt[g]
+        dx = qr[0] + centre[g, 0] - cx
+        dy = qr[1] + centre[g, 1] - cy
+        dist = math.sqrt(dx * dx + dy * dy)
+        if gw[g, 0] != 0.0 or gw[g, 1] != 0.0:
+                des[g, 0] = gw[g, 0]
+                des[g, 1] = gw[g, 1]
+                state[g, _S_SIDE] = 0.0
+                state[g, _S_STALL] = 0.0
+                state[g, _S_ERR_REF] = 1e300
+                continue
+        # progress watch: seconds since the error last shrank by `progress` metres
+        if dist < state[g, _S_ERR_REF] - prm[_PROGRESS] or dist < prm[_MINERR]:
+            state[g, _S_ERR_REF] = dist
+            state[g, _S_STALL] = 0.0
+        else:
+            state[g, _S_STALL] += prm[_PERIOD]
+        active = state[g, _S_SIDE] != 0.0
+        if not active and state[g, _S_STALL] < prm[_STUCK]:
+            continue
+        if dist < prm[_MINERR] or not _ray_blocked(cx, cy, dx / dist, dy / dist, dist, obs_c, obs_r,
+                                                    clearance, plan_range, inside,
+                                 air, n_air_obs, air_r):
+            state[g, _S_CLEAR] += prm[_PERIOD]
+            if state[g, _S_CLEAR] >= prm[_RELEASE]:
+                state[g, _S_SIDE] = 0.0
+            continue
+        state[g, _S_CLEAR] = 0.0
+        ux = dx / dist
+        uy = dy / dist
+        length = min(dist, prm[_LOOK])
+        side = state[g, _S_SIDE]
+        best_k = -1
+        best_s = 0.0
+        for k in range(1, n_rot + 1):
+            for s_try in (1.0, -1.0):
+                if side != 0.0 and s_try != side:
+                    continue
+                a = s_try * k * dth
+                ca = math.cos(a)
+                sa = math.sin(a)
+                rx = ca * ux - sa * uy
+                ry = sa * ux + ca * uy
+                if not _ray_blocked(cx, cy, rx, ry, length, obs_c, obs_r, clearance, plan_range, inside,
+                                 air, n_air_obs, air_r):
+                    best_k = k
+                    best_s = s_try
+                    break
+            if best_k > 0:
+                break
+        if best_k < 0 and side != 0.0:  # the kept side is closed: try the other one
+            for k in range(1, n_rot + 1):
+                a = -side * k * dth
+                ca = math.cos(a)
+                sa = math.sin(a)
+                rx = ca * ux - sa * uy
+                ry = sa * ux + ca * uy
+                if not _ray_blocked(cx, cy, rx, ry, length, obs_c, obs_r, clearance, plan_range, inside,
+                                 air, n_air_obs, air_r):
+                    best_k = k
+                    best_s = -side
+                    break
+        if best_k < 0:  # boxed in: no offset, the local law (41) alone
+            continue
+        state[g, _S_SIDE] = best_s
+        a = best_s * best_k * dth
+        ca = math.cos(a)
+        sa = math.sin(a)
+        wx = cx + length * (ca * ux - sa * uy)
+        wy = cy + length * (sa * ux + ca * uy)
+        des[g, 0] = wx - (qr[0] + centre[g, 0])
+        des[g, 1] = wy - (qr[1] + centre[g, 1])
+        if prm[_VEL] > 0.5:
+            des[g, 2] = spd * (ca * ux - sa * uy) - pr[0]
+            des[g, 3] = spd * (sa * ux + ca * uy) - pr[1]
+    # the offsets move toward the plan at a bounded rate (no jumps of the slot targets)
+    step = prm[_RATE] * prm[_PERIOD]
+    for g in range(n_groups):
+        ex = des[g, 0] - offset[g, 0]
+        ey = des[g, 1] - offset[g, 1]
+        en = math.sqrt(ex * ex + ey * ey)
+        f = 1.0 if en <= step else step / en
+        offset[g, 0] += f * ex
+        offset[g, 1] += f * ey
+        offset[g, 2] = des[g, 2]
+        offset[g, 3] = des[g, 3]
