@@ -56,8 +56,8 @@ from swarm.params import PlannerParams
 __all__ = ["pack_planner_params", "plan_detours", "group_centres", "N_PLAN_STATE", "PLAN_NPARAM"]
 
 (_EN, _PERIOD, _CLEAR, _MINERR, _LOOK, _RANGE, _DTH, _RELEASE, _INSIDE, _STUCK, _PROGRESS, _VEL, _RATE, _AIR_R,
- _GW_CLEAR, _GW_H, _GW_PITCH) = range(17)
-PLAN_NPARAM = 17
+ _GW_CLEAR, _GW_H, _GW_PITCH, _LAG) = range(18)
+PLAN_NPARAM = 18
 """Length of the packed planner parameter vector."""
 _S_SIDE, _S_CLEAR, _S_ERR_REF, _S_STALL = range(4)
 N_PLAN_STATE = 4
@@ -85,6 +85,7 @@ def pack_planner_params(p: PlannerParams) -> np.ndarray:
     v[_GW_CLEAR] = p.give_way_clear
     v[_GW_H] = p.give_way_horizon
     v[_GW_PITCH] = p.give_way_pitch
+    v[_LAG] = p.let_through_error
     return v
 
 
@@ -272,6 +273,75 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
 
 
 @njit(cache=True)
+def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: np.ndarray, centre: np.ndarray,
+                 cnt: np.ndarray, sx: np.ndarray, sy: np.ndarray, qr: np.ndarray, lag: float, clear: float,
+                 pitch: float, out: np.ndarray) -> None:
+    """Let a lagging group through: slot shifts (m, ENU) added to ``out`` [G, 2] for groups with none yet.
+
+    A healthy group whose centre is more than ``lag`` metres from its block ("lagging", e.g.
+    after a detour) must cross the formation to get back, and the groups in between block it
+    (their repulsion and its own cohesion balance its capped structure force). Every group
+    whose nominal block centre lies on the lagging group's way -- between its centre and its
+    block, less than its half-width + ``clear`` from the straight track -- steps aside, along
+    the block axis most across the track (into the reserved block beside it; at most
+    ``pitch`` metres), until the lagging group has passed.
+    """
+    n_groups = centre.shape[0]
+    shift = np.zeros((n_groups, 2))
+    best = np.zeros(n_groups)
+    for s in range(n_groups):
+        if cnt[s] == 0:
+            continue
+        cx = sx[s] / cnt[s]
+        cy = sy[s] / cnt[s]
+        ex = qr[0] + centre[s, 0] - cx
+        ey = qr[1] + centre[s, 1] - cy
+        ln = math.sqrt(ex * ex + ey * ey)
+        if ln < lag:
+            continue
+        ex /= ln
+        ey /= ln
+        nx = -ey
+        ny = ex
+        half = 0.0
+        for i in range(pos.shape[0]):
+            if group[i] == s and alive[i] and not failed[i]:
+                half = max(half, abs((pos[i, 0] - cx) * nx + (pos[i, 1] - cy) * ny))
+        # shift along the block axis most across the track
+        if abs(nx) >= abs(ny):
+            axx = 1.0 if nx > 0.0 else -1.0
+            axy = 0.0
+            across = abs(nx)
+        else:
+            axx = 0.0
+            axy = 1.0 if ny > 0.0 else -1.0
+            across = abs(ny)
+        for g in range(n_groups):
+            if g == s or cnt[g] == 0 or out[g, 0] != 0.0 or out[g, 1] != 0.0:
+                continue
+            bx = qr[0] + centre[g, 0] - cx
+            by = qr[1] + centre[g, 1] - cy
+            a = bx * ex + by * ey
+            if a <= 0.0 or a >= ln:
+                continue
+            b = bx * nx + by * ny
+            need = half + clear - abs(b)
+            if need <= 0.0:
+                continue
+            mag = min(need / across, pitch)
+            if mag <= best[g]:
+                continue
+            sgn = 1.0 if b >= 0.0 else -1.0  # away from the track (left side moves left)
+            best[g] = mag
+            shift[g, 0] = sgn * mag * axx
+            shift[g, 1] = sgn * mag * axy
+    for g in range(n_groups):
+        if best[g] > 0.0:
+            out[g, 0] = shift[g, 0]
+            out[g, 1] = shift[g, 1]
+
+
+@njit(cache=True)
 def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: np.ndarray,
                  centre: np.ndarray, qr: np.ndarray, pr: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
                  prm: np.ndarray, state: np.ndarray, offset: np.ndarray) -> None:
@@ -321,6 +391,8 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
     gw = np.zeros((n_groups, 2))
     if prm[_GW_CLEAR] > 0.0 and n_air > 0:
         _give_way(centre, cnt > 0, qr, pr, air, air_v, air_g, n_air, prm[_GW_CLEAR], prm[_GW_H], prm[_GW_PITCH], gw)
+    if prm[_LAG] > 0.0:
+        _let_through(pos, alive, failed, group, centre, cnt, sx, sy, qr, prm[_LAG], prm[_GW_CLEAR], prm[_GW_PITCH], gw)
     for g in range(n_groups):
         if cnt[g] == 0:
             for c in range(N_PLAN_STATE):
@@ -332,12 +404,12 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
         dy = qr[1] + centre[g, 1] - cy
         dist = math.sqrt(dx * dx + dy * dy)
         if gw[g, 0] != 0.0 or gw[g, 1] != 0.0:
-                des[g, 0] = gw[g, 0]
-                des[g, 1] = gw[g, 1]
-                state[g, _S_SIDE] = 0.0
-                state[g, _S_STALL] = 0.0
-                state[g, _S_ERR_REF] = 1e300
-                continue
+            des[g, 0] = gw[g, 0]
+            des[g, 1] = gw[g, 1]
+            state[g, _S_SIDE] = 0.0
+            state[g, _S_STALL] = 0.0
+            state[g, _S_ERR_REF] = 1e300
+            continue
         # progress watch: seconds since the error last shrank by `progress` metres
         if dist < state[g, _S_ERR_REF] - prm[_PROGRESS] or dist < prm[_MINERR]:
             state[g, _S_ERR_REF] = dist

@@ -281,6 +281,10 @@ class PlannerParams:
     """Look-ahead (s) of the give-way test."""
     give_way_pitch: float = 4.5
     """Closest lateral spacing (m) of block centres in a row that opens a lane (block width 3 m + 1.5 m)."""
+    let_through_error: float = 0.0
+    """A group farther than this (m) from its block is let through: the groups on its way step
+    aside until it has passed (:func:`swarm.detour._let_through`); 0 (default) disables. Over 40
+    layouts of scenario b it did not help robustly (docs/reproducing-the-paper.md)."""
     detour_velocity: bool = False
     """Also steer the damping term toward |p^r| along the planned leg."""
 
@@ -288,7 +292,8 @@ class PlannerParams:
         for name in ("period", "clearance", "look", "plan_range", "angle_step_deg", "offset_rate", "give_way_horizon",
                      "give_way_pitch"):
             _check_positive(name, getattr(self, name))
-        for name in ("min_error", "release_s", "stuck_s", "progress", "failed_radius", "give_way_clear"):
+        for name in ("min_error", "release_s", "stuck_s", "progress", "failed_radius", "give_way_clear",
+                     "let_through_error"):
             _check_nonnegative(name, getattr(self, name))
         for name in ("enabled", "detour_velocity", "avoid_failed"):
             if not isinstance(getattr(self, name), bool):
