@@ -190,6 +190,21 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     cut_mate_s = _sig(r_mate - margin, eps)
     margin_o = prm[_MO]
     cut_obs_s = _sig(r_o - margin_o, eps)
+    # An aircraft j can only enter the obstacle set if its look-ahead point gets within r_o:
+    # |z + th (p_i - p_j)| >= |z| - tla (|p_i| + |p_j|), so with the fastest speed in the view
+    # every candidate farther than far_i = r_o + tla (|p_i| + p_max) (plus a margin far above
+    # round-off) is skipped before anything else of it is loaded -- exactly what the tests
+    # below would conclude.
+    pmax2 = 0.0
+    for j in range(q.shape[0]):
+        if alive[j]:
+            pj2 = p[j, 0] * p[j, 0] + p[j, 1] * p[j, 1]
+            if pj2 > pmax2:
+                pmax2 = pj2
+    p_max = math.sqrt(pmax2)
+    reach_fixed = r_ltm + r_uav
+    if gw_k > 0.0 and prm[_GWR] > reach_fixed:
+        reach_fixed = prm[_GWR]
     rel = np.empty(max_occ)
     half = np.empty(max_occ)
     tsec = np.empty(5)
@@ -214,6 +229,9 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         ox = 0.0  # obstacle pushes with a constant gain (part of ux, uy; kept for the slide term)
         oy = 0.0
         all_blocked = False
+        far = r_o + (tla * (math.sqrt(px * px + py * py) + p_max) if tla > 0.0 else 0.0)
+        far = 1e-6 + 1.000001 * max(far, reach_fixed)
+        far_sq = far * far
         if not continuous:
             ltm_rays_s(hdg, fov0, ray_x, ray_y)
             for k in range(5):
@@ -226,7 +244,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             zx = qx - q[j, 0]
             zy = qy - q[j, 1]
             d0sq = zx * zx + zy * zy
-            if d0sq <= 0.0:
+            if d0sq <= 0.0 or d0sq >= far_sq:
                 continue
             mate = group[j] == gi and not failed[j]
             if d0sq < ltm_reach_sq:
