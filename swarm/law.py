@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from swarm.kernels import bump_s, psi_o_grad_scale_s, w1_mode_code, w1_s
-from swarm.ltm import fov_start, ltm_block_binary_s, ltm_rays_s, ltm_sectors_s, ltm_select_s
+from swarm.ltm import fov_start, ltm_block_mask_s, ltm_rays_s, ltm_sectors_s, ltm_select_s
 from swarm.params import LawParams
 
 __all__ = [
@@ -208,7 +208,6 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     rel = np.empty(max_occ)
     half = np.empty(max_occ)
     tsec = np.empty(5)
-    blocked = np.zeros(5, dtype=np.bool_)
     ray_x = np.empty(6)
     ray_y = np.empty(6)
     for t in range(t_lo, t_hi):
@@ -228,14 +227,12 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         cy2 = 0.0
         ox = 0.0  # obstacle pushes with a constant gain (part of ux, uy; kept for the slide term)
         oy = 0.0
-        all_blocked = False
+        blocked = 0  # bit k: sector k blocked (binary mode)
         far = r_o + (tla * (math.sqrt(px * px + py * py) + p_max) if tla > 0.0 else 0.0)
         far = 1e-6 + 1.000001 * max(far, reach_fixed)
         far_sq = far * far
         if not continuous:
             ltm_rays_s(hdg, fov0, ray_x, ray_y)
-            for k in range(5):
-                blocked[k] = False
         # ---------------- aircraft: LTM occluders, distance factor, give way, obstacle set ----------
         for e in range(cand_ptr[i], cand_ptr[i + 1]):
             j = cand_idx[e]
@@ -255,10 +252,9 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
                     half[n_occ] = math.asin(min(1.0, r_uav / dist))
                     n_occ += 1
-                elif not all_blocked:
+                elif blocked != 31:
                     rad = r_uav if d0sq >= r_uav * r_uav else math.sqrt(d0sq)
-                    ltm_block_binary_s(-zx, -zy, rad, ray_x, ray_y, blocked)
-                    all_blocked = blocked[0] and blocked[1] and blocked[2] and blocked[3] and blocked[4]
+                    blocked |= ltm_block_mask_s(-zx, -zy, rad, ray_x, ray_y)
                 if not mate and d0sq < dmin * dmin:
                     dmin = math.sqrt(d0sq)
             if gw_k > 0.0 and not mate and d0sq < gw_r2:
@@ -344,7 +340,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     half[n_occ] = math.asin(min(1.0, obs_r[o] / cn))
                     n_occ += 1
                 else:
-                    ltm_block_binary_s(-cx, -cy, min(obs_r[o], cn), ray_x, ray_y, blocked)
+                    blocked |= ltm_block_mask_s(-cx, -cy, min(obs_r[o], cn), ray_x, ray_y)
                 sd = d0 if d0 > 0.0 else 0.0
                 if sd < dmin:
                     dmin = sd
@@ -382,10 +378,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             ltm_sectors_s(rel, half, n_occ, fov0, continuous, tsec)
             kstar, pprime, in_b = ltm_select_s(tsec, fov0, continuous)
         else:
-            code = 0
-            for k in range(5):
-                if not blocked[k]:
-                    code |= 1 << k
+            code = 31 & ~blocked
             base = _SELTAB + 3 * code
             kstar = int(prm[base])
             pprime = prm[base + 1]

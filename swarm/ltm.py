@@ -21,7 +21,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ltm_sectors_s", "ltm_rays_s", "ltm_block_binary_s", "ltm_select_s", "ltm_eval", "N_SECTORS", "fov_start"]
+__all__ = ["ltm_sectors_s", "ltm_rays_s", "ltm_block_mask_s", "ltm_block_binary_s", "ltm_select_s", "ltm_eval",
+           "N_SECTORS", "fov_start"]
 
 N_SECTORS = 5
 _SECTOR = math.pi / 3.0
@@ -119,16 +120,17 @@ def ltm_rays_s(heading: float, fov0: float, ray_x: np.ndarray, ray_y: np.ndarray
 
 
 @njit(cache=True, inline="always")
-def ltm_block_binary_s(fx: float, fy: float, radius: float, ray_x: np.ndarray, ray_y: np.ndarray,
-                       blocked: np.ndarray) -> None:
-    """Binary-mode occlusion without trigonometry: mark the sectors a disk blocks.
+def ltm_block_mask_s(fx: float, fy: float, radius: float, ray_x: np.ndarray, ray_y: np.ndarray) -> int:
+    """Binary-mode occlusion without trigonometry: bit k set iff a disk blocks sector k.
 
     A disk (centre at f = occluder - UAV, world frame, m; radius ``radius`` < |f|) blocks
     sector k iff its centre lies inside the wedge between edge rays k and k+1, or it
     touches one of those rays (perpendicular distance <= radius, in front of the UAV).
     This equals the angular-interval test of :func:`ltm_sectors_s` up to measure-zero
-    boundary cases and costs a few multiply-adds instead of atan2 + asin.
+    boundary cases and costs a few multiply-adds instead of atan2 + asin. The predicates
+    are combined without branches (the caller ORs the masks of its occluders).
     """
+    mask = 0
     hit_prev = False
     c_prev = 0.0
     for k in range(N_SECTORS + 1):
@@ -136,9 +138,20 @@ def ltm_block_binary_s(fx: float, fy: float, radius: float, ray_x: np.ndarray, r
         cr = ray_x[k] * fy - ray_y[k] * fx  # > 0: f lies counter-clockwise of edge ray k
         hit = proj > 0.0 and abs(cr) <= radius
         if k > 0 and (hit or hit_prev or (c_prev >= 0.0 and cr < 0.0)):
-            blocked[k - 1] = True
+            mask |= 1 << (k - 1)
         c_prev = cr
         hit_prev = hit
+    return mask
+
+
+@njit(cache=True, inline="always")
+def ltm_block_binary_s(fx: float, fy: float, radius: float, ray_x: np.ndarray, ray_y: np.ndarray,
+                       blocked: np.ndarray) -> None:
+    """:func:`ltm_block_mask_s` into a bool array: set ``blocked[k]`` for every sector k the disk blocks."""
+    mask = ltm_block_mask_s(fx, fy, radius, ray_x, ray_y)
+    for k in range(N_SECTORS):
+        if (mask >> k) & 1:
+            blocked[k] = True
 
 
 @njit(cache=True)
