@@ -292,7 +292,13 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
             for o in range(obs_c.shape[0]):
                 dx = pos[i, 0] - obs_c[o, 0]
                 dy = pos[i, 1] - obs_c[o, 1]
-                gap = math.sqrt(dx * dx + dy * dy) - obs_r[o]
+                d2 = dx * dx + dy * dy
+                # no new minimum gap and no collision: skip the square root (the relative
+                # margin 1e-9 is far above the round-off of either side, so this is exact)
+                reach = max(acc[_A_MIN_OBS_GAP], r_coll) + obs_r[o]
+                if reach > 0.0 and d2 > reach * reach * (1.0 + 1e-9):
+                    continue
+                gap = math.sqrt(d2) - obs_r[o]
                 if gap < acc[_A_MIN_OBS_GAP]:
                     acc[_A_MIN_OBS_GAP] = gap
                 if gap < r_coll:
