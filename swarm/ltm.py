@@ -128,7 +128,8 @@ def ltm_block_mask_s(fx: float, fy: float, radius: float, ray_x: np.ndarray, ray
     touches one of those rays (perpendicular distance <= radius, in front of the UAV).
     This equals the angular-interval test of :func:`ltm_sectors_s` up to measure-zero
     boundary cases and costs a few multiply-adds instead of atan2 + asin. The predicates
-    are combined without branches (the caller ORs the masks of its occluders).
+    are combined without branches (they are unpredictable in the swarm; the caller ORs
+    the masks of its occluders).
     """
     mask = 0
     hit_prev = False
@@ -136,9 +137,9 @@ def ltm_block_mask_s(fx: float, fy: float, radius: float, ray_x: np.ndarray, ray
     for k in range(N_SECTORS + 1):
         proj = fx * ray_x[k] + fy * ray_y[k]
         cr = ray_x[k] * fy - ray_y[k] * fx  # > 0: f lies counter-clockwise of edge ray k
-        hit = proj > 0.0 and abs(cr) <= radius
-        if k > 0 and (hit or hit_prev or (c_prev >= 0.0 and cr < 0.0)):
-            mask |= 1 << (k - 1)
+        hit = (proj > 0.0) & (abs(cr) <= radius)
+        if k > 0:
+            mask |= int(hit | hit_prev | ((c_prev >= 0.0) & (cr < 0.0))) << (k - 1)
         c_prev = cr
         hit_prev = hit
     return mask
