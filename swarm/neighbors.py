@@ -88,10 +88,11 @@ def neighbor_lists(pos: np.ndarray, active: np.ndarray, radius: float, out_ptr: 
                         continue
                     dx = pos[j, 0] - xi
                     dy = pos[j, 1] - yi
-                    if dx * dx + dy * dy < r2:
-                        if k < cap:
-                            out_idx[k] = j
-                        k += 1
+                    # branch-free append (about half the tests fail, unpredictably): write
+                    # j at the end of the list, advance the end only if j is a neighbour
+                    if k < cap:
+                        out_idx[k] = j
+                    k += int(dx * dx + dy * dy < r2)
     out_ptr[n] = k
     if k > cap:
         return -k
