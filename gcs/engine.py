@@ -179,12 +179,11 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 cl_ptr[i] = mp
                 for e in range(nb_ptr[i], nb_ptr[i + 1]):
                     j = nb_idx[e]
-                    if j > i:
-                        dx = pos[j, 0] - pos[i, 0]
-                        dy = pos[j, 1] - pos[i, 1]
-                        if dx * dx + dy * dy < near_skin2:
-                            cl_idx[mp] = j
-                            mp += 1
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    # branch-free append (mp <= e < capacity): keep j only if j > i and near
+                    cl_idx[mp] = j
+                    mp += int((j > i) & (dx * dx + dy * dy < near_skin2))
             cl_ptr[n] = mp
         # (3) controllers on control steps
         if k % ctrl_every == 0:
