@@ -468,13 +468,22 @@ def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.nd
     for t in range(ctrl.shape[0]):
         i = ctrl[t]
         c1i = diag[t, DIAG_C1]
+        # i's own row and its running sums live in registers for the pass over its members
+        # (no member is i itself, so the j-side updates below never touch row t; same order
+        # of additions as accumulating in u_out directly)
+        qix = q[i, 0]
+        qiy = q[i, 1]
+        pix = p[i, 0]
+        piy = p[i, 1]
+        sux = u_out[t, 0]
+        suy = u_out[t, 1]
         for e in range(mem_ptr[i], mem_ptr[i + 1]):
             j = mem_idx[e]
             tj = tpos[j]
             if (tj >= 0 and j < i) or not alive[j] or failed[j]:
                 continue
-            zx = q[i, 0] - q[j, 0]
-            zy = q[i, 1] - q[j, 1]
+            zx = qix - q[j, 0]
+            zy = qiy - q[j, 1]
             fx = 0.0
             fy = 0.0
             if mem_pot[e] > 0.0:
@@ -486,14 +495,16 @@ def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.nd
                 fx = g * zx
                 fy = g * zy
             a = mem_adj[e] * csign
-            cx = a * (p[j, 0] - p[i, 0])
-            cy = a * (p[j, 1] - p[i, 1])
-            u_out[t, 0] += cx - c1i * fx
-            u_out[t, 1] += cy - c1i * fy
+            cx = a * (p[j, 0] - pix)
+            cy = a * (p[j, 1] - piy)
+            sux += cx - c1i * fx
+            suy += cy - c1i * fy
             if tj >= 0:
                 c1j = diag[tj, DIAG_C1]
                 u_out[tj, 0] += c1j * fx - cx
                 u_out[tj, 1] += c1j * fy - cy
+        u_out[t, 0] = sux
+        u_out[t, 1] = suy
 
 
 @njit(cache=True)
