@@ -205,6 +205,13 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     reach_fixed = r_ltm + r_uav
     if gw_k > 0.0 and prm[_GWR] > reach_fixed:
         reach_fixed = prm[_GWR]
+    # lambda of (41) for D = R_LTM, the same expressions as below
+    if prm[_LNORM] > 0.5:
+        lam_free_b = math.exp(-prm[_DB] * (r_ltm - r_ltm))
+        lam_free_m = math.exp(-prm[_DM] * (r_ltm - r_ltm))
+    else:
+        lam_free_b = math.exp(prm[_DB] * r_ltm)
+        lam_free_m = math.exp(prm[_DM] * r_ltm)
     rel = np.empty(max_occ)
     half = np.empty(max_occ)
     tsec = np.empty(5)
@@ -384,7 +391,9 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             pprime = prm[base + 1]
             in_b = prm[base + 2] > 0.5
         delta = prm[_DB] if in_b else prm[_DM]
-        if prm[_LNORM] > 0.5:
+        if dmin == r_ltm:  # nothing within R_LTM (most UAVs): the same exp, computed once
+            lam = lam_free_b if in_b else lam_free_m
+        elif prm[_LNORM] > 0.5:
             lam = math.exp(-delta * (r_ltm - dmin))
         else:
             lam = math.exp(delta * dmin)
