@@ -192,12 +192,11 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 cl_ptr[i] = mp
                 for e in range(nb_ptr[i], nb_ptr[i + 1]):
                     j = nb_idx[e]
-                    if j > i:
-                        dx = pos[j, 0] - pos[i, 0]
-                        dy = pos[j, 1] - pos[i, 1]
-                        if dx * dx + dy * dy < near_skin2:
-                            cl_idx[mp] = j
-                            mp += 1
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    # branch-free append (mp <= e < capacity): keep j only if j > i and near
+                    cl_idx[mp] = j
+                    mp += int((j > i) & (dx * dx + dy * dy < near_skin2))
             cl_ptr[n] = mp
         # (3) controllers on control steps
         if k % ctrl_every == 0:
@@ -315,7 +314,13 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
             for o in range(obs_c.shape[0]):
                 dx = pos[i, 0] - obs_c[o, 0]
                 dy = pos[i, 1] - obs_c[o, 1]
-                gap = math.sqrt(dx * dx + dy * dy) - obs_r[o]
+                d2 = dx * dx + dy * dy
+                # no new minimum gap and no collision: skip the square root (the relative
+                # margin 1e-9 is far above the round-off of either side, so this is exact)
+                reach = max(acc[_A_MIN_OBS_GAP], r_coll) + obs_r[o]
+                if reach > 0.0 and d2 > reach * reach * (1.0 + 1e-9):
+                    continue
+                gap = math.sqrt(d2) - obs_r[o]
                 if gap < acc[_A_MIN_OBS_GAP]:
                     acc[_A_MIN_OBS_GAP] = gap
                 if gap < r_coll:

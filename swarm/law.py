@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from swarm.kernels import bump_s, psi_o_grad_scale_s, w1_mode_code, w1_s
-from swarm.ltm import fov_start, ltm_block_binary_s, ltm_rays_s, ltm_sectors_s, ltm_select_s
+from swarm.ltm import fov_start, ltm_block_mask_s, ltm_rays_s, ltm_sectors_s, ltm_select_s
 from swarm.params import LawParams
 
 __all__ = [
@@ -192,10 +192,31 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
     cut_mate_s = _sig(r_mate - margin, eps)
     margin_o = prm[_MO]
     cut_obs_s = _sig(r_o - margin_o, eps)
+    # An aircraft j can only enter the obstacle set if its look-ahead point gets within r_o:
+    # |z + th (p_i - p_j)| >= |z| - tla (|p_i| + |p_j|), so with the fastest speed in the view
+    # every candidate farther than far_i = r_o + tla (|p_i| + p_max) (plus a margin far above
+    # round-off) is skipped before anything else of it is loaded -- exactly what the tests
+    # below would conclude.
+    pmax2 = 0.0
+    for j in range(q.shape[0]):
+        if alive[j]:
+            pj2 = p[j, 0] * p[j, 0] + p[j, 1] * p[j, 1]
+            if pj2 > pmax2:
+                pmax2 = pj2
+    p_max = math.sqrt(pmax2)
+    reach_fixed = r_ltm + r_uav
+    if gw_k > 0.0 and prm[_GWR] > reach_fixed:
+        reach_fixed = prm[_GWR]
+    # lambda of (41) for D = R_LTM, the same expressions as below
+    if prm[_LNORM] > 0.5:
+        lam_free_b = math.exp(-prm[_DB] * (r_ltm - r_ltm))
+        lam_free_m = math.exp(-prm[_DM] * (r_ltm - r_ltm))
+    else:
+        lam_free_b = math.exp(prm[_DB] * r_ltm)
+        lam_free_m = math.exp(prm[_DM] * r_ltm)
     rel = np.empty(max_occ)
     half = np.empty(max_occ)
     tsec = np.empty(5)
-    blocked = np.zeros(5, dtype=np.bool_)
     ray_x = np.empty(6)
     ray_y = np.empty(6)
     for t in range(t_lo, t_hi):
@@ -215,11 +236,12 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         cy2 = 0.0
         ox = 0.0  # obstacle pushes with a constant gain (part of ux, uy; kept for the slide term)
         oy = 0.0
-        all_blocked = False
+        blocked = 0  # bit k: sector k blocked (binary mode)
+        far = r_o + (tla * (math.sqrt(px * px + py * py) + p_max) if tla > 0.0 else 0.0)
+        far = 1e-6 + 1.000001 * max(far, reach_fixed)
+        far_sq = far * far
         if not continuous:
             ltm_rays_s(hdg, fov0, ray_x, ray_y)
-            for k in range(5):
-                blocked[k] = False
         # ---------------- aircraft: LTM occluders, distance factor, give way, obstacle set ----------
         for e in range(cand_ptr[i], cand_ptr[i + 1]):
             j = cand_idx[e]
@@ -228,7 +250,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             zx = qx - q[j, 0]
             zy = qy - q[j, 1]
             d0sq = zx * zx + zy * zy
-            if d0sq <= 0.0:
+            if d0sq <= 0.0 or d0sq >= far_sq:
                 continue
             mate = group[j] == gi and not failed[j]
             if d0sq < ltm_reach_sq:
@@ -239,10 +261,9 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     rel[n_occ] = b - 2.0 * math.pi * math.ceil((b - math.pi) / (2.0 * math.pi))
                     half[n_occ] = math.asin(min(1.0, r_uav / dist))
                     n_occ += 1
-                elif not all_blocked:
+                elif blocked != 31:
                     rad = r_uav if d0sq >= r_uav * r_uav else math.sqrt(d0sq)
-                    ltm_block_binary_s(-zx, -zy, rad, ray_x, ray_y, blocked)
-                    all_blocked = blocked[0] and blocked[1] and blocked[2] and blocked[3] and blocked[4]
+                    blocked |= ltm_block_mask_s(-zx, -zy, rad, ray_x, ray_y)
                 if not mate and d0sq < dmin * dmin:
                     dmin = math.sqrt(d0sq)
             if gw_k > 0.0 and not mate and d0sq < gw_r2:
@@ -328,7 +349,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     half[n_occ] = math.asin(min(1.0, obs_r[o] / cn))
                     n_occ += 1
                 else:
-                    ltm_block_binary_s(-cx, -cy, min(obs_r[o], cn), ray_x, ray_y, blocked)
+                    blocked |= ltm_block_mask_s(-cx, -cy, min(obs_r[o], cn), ray_x, ray_y)
                 sd = d0 if d0 > 0.0 else 0.0
                 if sd < dmin:
                     dmin = sd
@@ -366,16 +387,15 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
             ltm_sectors_s(rel, half, n_occ, fov0, continuous, tsec)
             kstar, pprime, in_b = ltm_select_s(tsec, fov0, continuous)
         else:
-            code = 0
-            for k in range(5):
-                if not blocked[k]:
-                    code |= 1 << k
+            code = 31 & ~blocked
             base = _SELTAB + 3 * code
             kstar = int(prm[base])
             pprime = prm[base + 1]
             in_b = prm[base + 2] > 0.5
         delta = prm[_DB] if in_b else prm[_DM]
-        if prm[_LNORM] > 0.5:
+        if dmin == r_ltm:  # nothing within R_LTM (most UAVs): the same exp, computed once
+            lam = lam_free_b if in_b else lam_free_m
+        elif prm[_LNORM] > 0.5:
             lam = math.exp(-delta * (r_ltm - dmin))
         else:
             lam = math.exp(delta * dmin)
@@ -463,13 +483,22 @@ def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.nd
     for t in range(ctrl.shape[0]):
         i = ctrl[t]
         c1i = diag[t, DIAG_C1]
+        # i's own row and its running sums live in registers for the pass over its members
+        # (no member is i itself, so the j-side updates below never touch row t; same order
+        # of additions as accumulating in u_out directly)
+        qix = q[i, 0]
+        qiy = q[i, 1]
+        pix = p[i, 0]
+        piy = p[i, 1]
+        sux = u_out[t, 0]
+        suy = u_out[t, 1]
         for e in range(mem_ptr[i], mem_ptr[i + 1]):
             j = mem_idx[e]
             tj = tpos[j]
             if (tj >= 0 and j < i) or not alive[j] or failed[j]:
                 continue
-            zx = q[i, 0] - q[j, 0]
-            zy = q[i, 1] - q[j, 1]
+            zx = qix - q[j, 0]
+            zy = qiy - q[j, 1]
             fx = 0.0
             fy = 0.0
             if mem_pot[e] > 0.0:
@@ -481,14 +510,16 @@ def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.nd
                 fx = g * zx
                 fy = g * zy
             a = mem_adj[e] * csign
-            cx = a * (p[j, 0] - p[i, 0])
-            cy = a * (p[j, 1] - p[i, 1])
-            u_out[t, 0] += cx - c1i * fx
-            u_out[t, 1] += cy - c1i * fy
+            cx = a * (p[j, 0] - pix)
+            cy = a * (p[j, 1] - piy)
+            sux += cx - c1i * fx
+            suy += cy - c1i * fy
             if tj >= 0:
                 c1j = diag[tj, DIAG_C1]
                 u_out[tj, 0] += c1j * fx - cx
                 u_out[tj, 1] += c1j * fy - cy
+        u_out[t, 0] = sux
+        u_out[t, 1] = suy
 
 
 @njit(cache=True)
