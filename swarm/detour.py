@@ -155,7 +155,8 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
     axis closest to w ("longitudinal"); the block rows across it are handled one by one. A
     broken-down group threatens a row when it will cross it within ``horizon`` s (or is crossing
     it now); it then forbids the lateral interval of its members widened by ``clear``. The
-    healthy groups of the row that sit in a forbidden interval step out of it to the nearer side,
+    healthy groups of the row that sit in a forbidden interval step out of it to the nearer side
+    (right, i.e. toward larger coordinates, on a tie),
     and the groups beyond them on that side move further out only as much as needed to keep
     ``pitch`` metres between block centres -- a row opens a lane for the broken-down group to
     pass and closes it behind.
@@ -410,11 +411,13 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
             state[g, _S_STALL] = 0.0
             state[g, _S_ERR_REF] = 1e300
             continue
-        # progress watch: seconds since the error last shrank by `progress` metres
+        # progress watch: seconds since the error last shrank by `progress` metres below the
+        # largest error seen since then (or was below min_error)
         if dist < state[g, _S_ERR_REF] - prm[_PROGRESS] or dist < prm[_MINERR]:
             state[g, _S_ERR_REF] = dist
             state[g, _S_STALL] = 0.0
         else:
+            state[g, _S_ERR_REF] = max(state[g, _S_ERR_REF], dist)
             state[g, _S_STALL] += prm[_PERIOD]
         active = state[g, _S_SIDE] != 0.0
         if not active and state[g, _S_STALL] < prm[_STUCK]:

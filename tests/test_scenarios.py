@@ -4,12 +4,15 @@ Each full run costs about 2-4 s of compiled simulation on the 2-core CI machine.
 """
 
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gcs.mission import load_mission, mission_from_mapping
 from gcs.sim import run_mission
+from swarm.metrics import reached_area_in_formation
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -78,9 +81,9 @@ def test_olfati_baseline_runs_on_same_airframe():
 def test_scenario_b_survival_guard():
     """Guards the survival figure reached in docs/reproducing-the-paper.md from regressing.
 
-    Measured with the mission defaults: seeds 1..5 lose 2, 0, 4, 0, 0 UAVs (20 seeds: mean
-    99.7 %, worst 98.9 %). Outcomes are chaotic at the level of single near misses, so the guard allows one
-    seed at 98 % but not a general drop.
+    Measured with the mission defaults: seeds 1..5 lose no UAV (20 seeds: 5 UAVs lost in all,
+    18 of 20 layouts at 100 %). Outcomes are chaotic at the level of single near misses, so the
+    guard allows one seed to lose a few UAVs but not a general drop.
     """
     m = load_mission(MISSIONS / "paper-b-obstacles.yaml")
     gammas = [run_mission(m.with_seed(seed)).alive_final.mean() for seed in (1, 2, 3, 4, 5)]
@@ -88,19 +91,34 @@ def test_scenario_b_survival_guard():
     assert np.mean(gammas) >= SURVIVAL_MEAN_FLOOR_B, gammas
 
 
-def test_scenario_c_healthy_uavs_survive():
-    m = load_mission(MISSIONS / "paper-c-breakdown.yaml")
+@pytest.mark.parametrize("seed", [1, 2])
+def test_scenario_c_every_healthy_uav_survives_and_reaches_b_in_formation(seed):
+    """The issue's goal for scenario c (measured: 10 of 10 seeds, every healthy UAV within 0.1 m
+    of its slot at T_end, thanks to the planner's give-way lanes)."""
+    m = load_mission(MISSIONS / "paper-c-breakdown.yaml").with_seed(seed)
     r = run_mission(m)
     failed = np.isin(r.group, r.failed_groups)
     assert failed.sum() == 36
-    healthy_alive = r.alive_final[~failed]
-    assert healthy_alive.mean() >= SURVIVAL_FLOOR_C
+    assert r.alive_final[~failed].all(), [e.as_dict() for e in r.collisions]
+    pos_end = np.stack([r.f("x")[-1], r.f("y")[-1]], axis=1)
+    count, frac = reached_area_in_formation(pos_end, r.qr[-1], r.slot, ~failed, m.area_b, 0.75)
+    assert count == (~failed).sum() == 324 and frac == 1.0
+    assert _slot_error(r)[-1, ~failed].max() < 0.5
     # broken-down aircraft fly east at v_min after the breakdown
     k = -1
     np.testing.assert_allclose(r.f("v")[k, failed & r.alive_final], 0.2, atol=1e-6)
     np.testing.assert_allclose(np.cos(r.f("phi")[k, failed & r.alive_final]), 1.0, atol=1e-6)
 
 
-SURVIVAL_FLOOR_B = 0.98
-SURVIVAL_MEAN_FLOOR_B = 0.995
-SURVIVAL_FLOOR_C = 0.99
+def test_scenario_c_without_planner_leaves_groups_behind():
+    """The same breakdown without the group-level planner: groups below the broken-down ones are
+    carried east with them (docs/reproducing-the-paper.md) -- the planner is what closes it."""
+    m = load_mission(MISSIONS / "paper-c-breakdown.yaml")
+    m = replace(m, planner=replace(m.planner, enabled=False))
+    r = run_mission(m)
+    failed = np.isin(r.group, r.failed_groups)
+    assert _slot_error(r)[-1, ~failed & r.alive_final].max() > 10.0
+
+
+SURVIVAL_FLOOR_B = 0.985
+SURVIVAL_MEAN_FLOOR_B = 0.997
