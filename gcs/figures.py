@@ -179,8 +179,33 @@ def plot_energy(path: Path, es: EnergySeries) -> None:
     plt.close(fig)
 
 
+def plot_planner(path: Path, t: np.ndarray, detour: np.ndarray) -> None:
+    """Group-level planner activity: groups with a slot offset and the largest offset (m) over t (s).
+
+    Args:
+        t: [R] s; detour: [R, G, 2] group slot offsets (m, ENU) of :mod:`swarm.detour`.
+    """
+    plt = _pyplot()
+    mag = np.hypot(detour[:, :, 0], detour[:, :, 1]) if detour.size else np.zeros((len(t), 0))
+    fig, ax = plt.subplots(figsize=(8, 4.0))
+    ax.plot(t, mag.max(axis=1) if mag.shape[1] else np.zeros(len(t)), color="C3", label="largest offset (m)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("slot offset (m)")
+    ax2 = ax.twinx()
+    ax2.plot(t, (mag > 0.05).sum(axis=1), color="C0", linewidth=1.0, label="groups shifted")
+    ax2.set_ylabel("groups with an offset")
+    ax.set_title("Group-level planner: give-way lanes and detours")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def write_figures(tr: Trajectory, ind: Indicators, es: EnergySeries, out: Path) -> dict[str, Path]:
-    """Write speed.png, position_error.png, paths.png and energy.png into ``out``.
+    """Write speed.png, position_error.png, paths.png, energy.png (and planner.png when the run
+    has planner offsets) into ``out``.
 
     Returns:
         {file name: path}.
@@ -208,4 +233,7 @@ def write_figures(tr: Trajectory, ind: Indicators, es: EnergySeries, out: Path) 
     title = f"{tr.name} ({tr.method}, seed {tr.seed}): {int(tr.alive_end.sum())}/{tr.n_uav} survived"
     plot_paths(files["paths.png"], pos, alive, tr.group, failed_any, tr.obstacles, cxy, tr.area_a, tr.area_b, title)
     plot_energy(files["energy.png"], es)
+    if tr.detour is not None and tr.method == "ltm":
+        files["planner.png"] = out / "planner.png"
+        plot_planner(files["planner.png"], tr.t, tr.detour)
     return files

@@ -73,6 +73,8 @@ class Trajectory:
         pr: [2] m/s; area_a, area_b: (x_min, x_max, y_min, y_max) m.
         scalars: k_traj_max, k_cmd_max, min_separation, min_obstacle_gap, wall_time_s, sim_time_s.
         tolerances: the metric settings of the run.
+        detour: [R, G, 2] group slot offsets of the planner (m, ENU), or None (files written
+            before the planner existed).
     """
 
     name: str
@@ -94,6 +96,7 @@ class Trajectory:
     area_b: tuple[float, float, float, float]
     scalars: dict[str, float]
     tolerances: Tolerances
+    detour: np.ndarray | None = None
 
     def f(self, name: str) -> np.ndarray:
         """Log field ``name`` as a [R, N] array."""
@@ -146,7 +149,7 @@ def trajectory_from_result(res: SimResult) -> Trajectory:
         scalars={"k_traj_max": res.k_traj_max, "k_cmd_max": res.k_cmd_max, "min_separation": res.min_separation,
                  "min_obstacle_gap": res.min_obstacle_gap, "wall_time_s": res.wall_time_s,
                  "sim_time_s": res.sim_time_s},
-        tolerances=tolerances_from(m.metrics),
+        tolerances=tolerances_from(m.metrics), detour=res.detour,
     )
 
 
@@ -252,13 +255,16 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
 
 def save_trajectory(tr: Trajectory, path: Path) -> None:
     """Write ``trajectory.npz`` (compressed); read it back with :func:`load_trajectory`."""
-    np.savez_compressed(
-        path, t=tr.t, qr=tr.qr, log=tr.log, fields=np.array(tr.fields), group=tr.group, slot=tr.slot,
+    arrays: dict[str, Any] = dict(
+        t=tr.t, qr=tr.qr, log=tr.log, fields=np.array(tr.fields), group=tr.group, slot=tr.slot,
         path=tr.path, alive_end=tr.alive_end, obstacles=tr.obstacles, failed_groups=tr.failed_groups,
         collisions=tr.collisions, pr=tr.pr, area_a=np.array(tr.area_a), area_b=np.array(tr.area_b),
         meta=np.array(json.dumps(json_safe({"name": tr.name, "method": tr.method, "seed": tr.seed,
                                             "scalars": tr.scalars, "tolerances": asdict(tr.tolerances)}))),
     )
+    if tr.detour is not None:
+        arrays["detour"] = tr.detour
+    np.savez_compressed(path, **arrays)
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
@@ -268,7 +274,8 @@ def load_trajectory(path: str | Path) -> Trajectory:
         The :class:`Trajectory`: ``t`` [R] (s), ``qr`` [R, 2] (m), ``log`` [R, N, F] float32 with
         ``fields`` (:data:`gcs.engine.LOG_FIELDS`), ``group`` [N], ``slot`` [N, 2] (m), ``path`` [N] (m),
         ``alive_end`` [N], ``obstacles`` [K, 3] (m), ``failed_groups``, ``collisions`` [C, 6], ``pr``,
-        areas, scalars (null values come back as NaN) and tolerances.
+        areas, scalars (null values come back as NaN), tolerances and ``detour`` [R, G, 2] (m; None
+        in files without it).
 
     Raises:
         ValueError: if the file lacks a required array.
@@ -291,6 +298,7 @@ def load_trajectory(path: str | Path) -> Trajectory:
             area_a=(float(a[0]), float(a[1]), float(a[2]), float(a[3])),
             area_b=(float(b[0]), float(b[1]), float(b[2]), float(b[3])),
             scalars=scalars, tolerances=Tolerances(**tol),
+            detour=z["detour"] if "detour" in z.files else None,
         )
 
 

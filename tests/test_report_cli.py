@@ -49,7 +49,8 @@ def sim_out(tiny_file: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[
 def test_sim_writes_metrics_trajectory_and_figures(sim_out: tuple[int, Path]) -> None:
     rc, out = sim_out
     assert rc == 0
-    for name in ("metrics.json", "trajectory.npz", "speed.png", "position_error.png", "paths.png", "energy.png"):
+    for name in ("metrics.json", "trajectory.npz", "speed.png", "position_error.png", "paths.png", "energy.png",
+                 "planner.png"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     doc = _strict_json(out / "metrics.json")
     for key in REQUIRED_KEYS:
@@ -70,6 +71,7 @@ def test_trajectory_roundtrip(sim_out: tuple[int, Path]) -> None:
     assert tr.obstacles.shape == (1, 3) and tr.path.shape == (18,)
     assert np.all(tr.path > 0)
     assert "x" in tr.fields and tr.f("alive").shape == (r, n)
+    assert tr.detour is not None and tr.detour.shape[0] == r and tr.detour.shape[2] == 2
 
 
 def test_sim_with_no_figures_and_method(tiny_file: Path, tmp_path: Path) -> None:
