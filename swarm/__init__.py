@@ -7,6 +7,7 @@ Modules:
     ltm        -- light transmission model (reference numpy implementation)
     neighbors  -- cell-list (spatial hash) neighbour search, O(N) per step
     law        -- control law (41) as a compiled kernel over an observation set
+    detour     -- group-level planner: slot offsets for give-way lanes and detours
     olfati     -- Olfati-Saber Algorithm 3 baseline kernel
     energy     -- energy terms of (51)
     metrics    -- Table I indicators

@@ -132,8 +132,10 @@ class LawParams:
     singular at this distance and still vanishes at r_o. 0 is the literal point model; 0.2 (one
     body radius) measured best over 20 layouts (docs/reproducing-the-paper.md); 0.4 (the full
     collision distance) was worse."""
-    body_margin_obstacle: float = 0.0
-    """Same for physical obstacles (m, from the obstacle surface; r_uav puts the barrier at contact)."""
+    body_margin_obstacle: float = 0.1
+    """Same for physical obstacles (m, from the obstacle surface; r_uav = 0.2 puts the barrier at
+    contact). 0.1 (half the body radius, as the aircraft barrier sits at half the collision
+    distance) measured best over 40 layouts; 0 is the literal surface barrier."""
     s_floor: float = 1e-3
     """Floor of the obstacle-term sigma distance, avoids division by zero at contact."""
 
