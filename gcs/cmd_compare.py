@@ -103,7 +103,11 @@ def aggregate(values: list[float | None], higher_is_better: bool) -> dict[str, A
 def _cell(agg: dict[str, Any], k: int, percent: bool) -> str:
     def f(x: float) -> str:
         if percent and math.isfinite(x):
-            return f"{100 * x:.1f}%"
+            for digits in (1, 2, 3):  # never print a value below 100 % as "100.0%"
+                txt = f"{100 * x:.{digits}f}%"
+                if x >= 1.0 or not txt.startswith("100."):
+                    return txt
+            return txt
         return fmt(x)
 
     if k == 1:

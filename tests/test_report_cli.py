@@ -125,3 +125,11 @@ def test_trajectory_from_result_alive_end_matches_collisions() -> None:
     tr = trajectory_from_result(res)
     assert tr.collisions.shape == (len(res.collisions), 6)
     assert np.array_equal(tr.alive_end, res.alive_final)
+
+
+def test_percent_cells_never_round_a_loss_up_to_100() -> None:
+    from gcs.cmd_compare import _cell
+
+    agg = {"mean": 0.99972, "worst": 0.99444, "best": 1.0, "n_nan": 0}
+    assert _cell(agg, 1, True) == "99.97%"
+    assert _cell(agg, 3, True) == "99.97% / 99.4% / 100.0%"
