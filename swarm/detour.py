@@ -144,6 +144,21 @@ def _ray_blocked(cx: float, cy: float, ux: float, uy: float, length: float, obs_
     return False
 
 
+@njit(cache=True, inline="always")
+def _sort_by_key(key: np.ndarray, other: np.ndarray, n: int) -> None:
+    """Insertion sort of key[:n] ascending, permuting other[:n] alongside (n is small: a row)."""
+    for i in range(1, n):
+        kv = key[i]
+        ov = other[i]
+        j = i - 1
+        while j >= 0 and key[j] > kv:
+            key[j + 1] = key[j]
+            other[j + 1] = other[j]
+            j -= 1
+        key[j + 1] = kv
+        other[j + 1] = ov
+
+
 @njit(cache=True)
 def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.ndarray, air: np.ndarray,
               air_v: np.ndarray, air_g: np.ndarray, n_air: int, clear: float, horizon: float, pitch: float,
@@ -223,16 +238,7 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
         if n_iv == 0:
             continue
         # merge the intervals (insertion sort by lower end, then sweep)
-        for i in range(1, n_iv):
-            lo = iv_lo[i]
-            hi = iv_hi[i]
-            k = i - 1
-            while k >= 0 and iv_lo[k] > lo:
-                iv_lo[k + 1] = iv_lo[k]
-                iv_hi[k + 1] = iv_hi[k]
-                k -= 1
-            iv_lo[k + 1] = lo
-            iv_hi[k + 1] = hi
+        _sort_by_key(iv_lo, iv_hi, n_iv)
         n_m = 0
         for i in range(n_iv):
             if n_m > 0 and iv_lo[i] <= iv_hi[n_m - 1]:
@@ -242,16 +248,7 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
                 iv_hi[n_m] = iv_hi[i]
                 n_m += 1
         # sort the row by lateral position
-        for i in range(1, m):
-            g = members[i]
-            x = lat[i]
-            k = i - 1
-            while k >= 0 and lat[k] > x:
-                members[k + 1] = members[k]
-                lat[k + 1] = lat[k]
-                k -= 1
-            members[k + 1] = g
-            lat[k + 1] = x
+        _sort_by_key(lat, members, m)
         new = lat[:m].copy()
         for i in range(n_m):
             lo = iv_lo[i]

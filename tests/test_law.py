@@ -106,7 +106,10 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
             if closing > 0:
                 u += prm.k_app * closing * v0 / np.linalg.norm(v0)
     qhat = q[i] - qr - slot[i]
-    g = kn.psi_r_grad(qhat, eps, prm.u_r_max)
+    g = kn.psi_r_grad(qhat, eps) + prm.slot_gain * qhat
+    gn = np.linalg.norm(g)
+    if gn > prm.u_r_max:
+        g = g * (prm.u_r_max / gn)
     u -= g
     pull = -g
     if prm.slide_gain > 0 and qhat @ qhat > prm.slide_error**2 and np.linalg.norm(pull) > 0:
@@ -142,6 +145,8 @@ def _scenario(seed, jitter, with_obstacle):
     LawParams(lookahead_mode="cpa"),
     LawParams(slide_gain=1.5, slide_error=0.3, aircraft_gain=0.0),
     LawParams(give_way_gain=1.0, give_way_radius=3.0, give_way_speed=0.05),
+    LawParams(slot_gain=0.3, w1_mode="hybrid"),
+    LawParams(slot_gain=0.1, u_r_max=math.inf),
 ])
 def test_kernel_matches_reference(seed, params):
     s, q, p, hdg, obs = _scenario(seed, 0.6, seed % 2 == 0)
