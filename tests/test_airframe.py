@@ -105,3 +105,17 @@ def test_limits_validation():
         AirframeLimits(v_min=1.0, v_max=0.5)
     with pytest.raises(ValueError, match="r_min"):
         AirframeLimits(r_min=-1)
+
+
+def test_stall_turn_turns_instead_of_braking_below_v_min():
+    from vehicle_sim.airframe import stall_turn_s
+
+    v_min, dt = 0.2, 0.05
+    # speed margin allows the deceleration: unchanged
+    assert stall_turn_s(-1.0, 0.3, 0.5, dt, v_min) == 0.3
+    # at v_min, a pure backward command (no lateral part) becomes a left turn of unmet / v
+    assert stall_turn_s(-0.3, 0.0, v_min, dt, v_min) == pytest.approx(0.3 / v_min)
+    # the turn goes to the side of the lateral part
+    assert stall_turn_s(-0.3, -0.1, v_min, dt, v_min) == pytest.approx(-0.1 - 0.3 / v_min)
+    # partly flyable: only the part beyond the margin (v - v_min) / dt = 1 m/s^2 turns
+    assert stall_turn_s(-1.5, 0.2, 0.25, dt, v_min) == pytest.approx(0.2 + 0.5 / 0.25)

@@ -131,3 +131,29 @@ def test_give_way_shifts_slots_only_while_a_broken_down_group_crosses():
     # offsets move at most offset_rate (0.3 m/s) x planning period (1 s) between plans
     step = np.abs(np.diff(r.detour, axis=0)).max()
     assert step <= 0.3 + 1e-6
+
+
+def test_let_through_moves_only_the_groups_on_the_lagging_groups_way():
+    from swarm.detour import _let_through
+
+    # block centres (q^r = 0): group 0 lags 12 m south of its block at (0, 0); group 1 sits on
+    # its way at (0, -6), group 2 beside the way at (9, -6), group 3 beyond the target at (0, 6)
+    centre = np.array([[0.0, 0.0], [0.0, -6.0], [9.0, -6.0], [0.0, 6.0]])
+    pos = np.array([[0.0, -12.0], [0.0, -6.0], [9.0, -6.0], [0.0, 6.0]])
+    group = np.arange(4)
+    alive = np.ones(4, dtype=bool)
+    failed = np.zeros(4, dtype=bool)
+    cnt = np.ones(4, dtype=np.int64)
+    out = np.zeros((4, 2))
+    _let_through(pos, alive, failed, group, centre, cnt, pos[:, 0].copy(), pos[:, 1].copy(), np.zeros(2),
+                 3.0, 3.5, 4.5, out)
+    # the lagging group's half-width is 0 here (one member), so group 1 steps 3.5 m across the
+    # track, along the x axis; nobody else moves
+    assert abs(out[1, 0]) == pytest.approx(3.5) and out[1, 1] == 0.0
+    np.testing.assert_allclose(out[[0, 2, 3]], 0.0)
+    # a group that is not lagging lets nothing happen
+    out[:] = 0.0
+    pos[0] = [0.0, -2.0]
+    _let_through(pos, alive, failed, group, centre, cnt, pos[:, 0].copy(), pos[:, 1].copy(), np.zeros(2),
+                 3.0, 3.5, 4.5, out)
+    np.testing.assert_allclose(out, 0.0)

@@ -33,14 +33,17 @@ def test_scenario_a_converges_to_reference_speed_and_slots():
     assert np.median(e[-1]) < 0.1
 
 
+_SMALL_DOC = {
+    "name": "small", "seed": 3,
+    "structure": {"a": 2, "b": 2, "block_size": [3, 3]},
+    "reference": {"start_centre": [0.0, 0.0], "velocity": [0.4, 0.0]},
+    "time": {"dt": 0.05, "t_end": 30.0, "log_every": 1},
+    "obstacles": {"circles": [{"centre": [8.0, 1.0], "radius": 1.0}]},
+}
+
+
 def _small(extra=None, **time):
-    doc = {
-        "name": "small", "seed": 3,
-        "structure": {"a": 2, "b": 2, "block_size": [3, 3]},
-        "reference": {"start_centre": [0.0, 0.0], "velocity": [0.4, 0.0]},
-        "time": {"dt": 0.05, "t_end": 30.0, "log_every": 1, **time},
-        "obstacles": {"circles": [{"centre": [8.0, 1.0], "radius": 1.0}]},
-    }
+    doc = {**_SMALL_DOC, "time": {**_SMALL_DOC["time"], **time}}
     doc.update(extra or {})
     return mission_from_mapping(doc, "small")
 
@@ -122,3 +125,10 @@ def test_scenario_c_without_planner_leaves_groups_behind():
 
 SURVIVAL_FLOOR_B = 0.985
 SURVIVAL_MEAN_FLOOR_B = 0.997
+
+
+def test_stall_turn_flag_changes_the_flight_only_when_set():
+    on = run_mission(_small(t_end=20.0, stall_turn=True))
+    off = run_mission(_small(t_end=20.0))
+    assert on.collisions == () and off.collisions == ()
+    assert not np.array_equal(on.log, off.log)
