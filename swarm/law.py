@@ -14,7 +14,7 @@ Law (``algorithm.md`` 2.7 and Part 6) for controlled UAV i::
           + sign * sum_j a_ij (p_j - p_i)
           - sum_{nu in N^o_i} C2_i (s_inu - r_o_s) / s_inu^3 sigma_eps(q_i - q^o_nu)
           + k_app * sum_{nu in N^o_i} max(0, closing speed) n_away
-          - cap(||qhat_i||_s sigma_eps(qhat_i) + k_slot qhat_i, u_r_max)
+          - cap(||qhat_i||_s sigma_eps(qhat_i) + k_slot f(|qhat_i|) qhat_i, u_r_max)
           - c4 (p_i - p^r)
 
 View layout (all arrays indexed by view index 0..M-1):
@@ -63,8 +63,9 @@ _LACPA = 31  # look-ahead mode: 1 closest point of approach, 0 endpoint
 _SLK, _SLE = 32, 33  # slide gain, slide error threshold
 _SLM = 34  # slide side: 0 from the obstacle push, 1 toward the LTM-selected sector
 _KLIN = 35  # linear slot-tracking gain added to the structure force
-_NSCALAR = 36
-_SELTAB = 36  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
+_KLINR2 = 36  # squared radius of the linear term's fade-out (inf: everywhere)
+_NSCALAR = 37
+_SELTAB = 37  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
 _NPARAM = _SELTAB + 3 * 32
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
@@ -110,6 +111,7 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_SLE] = p.slide_error
     v[_SLM] = 1.0 if p.slide_side == "ltm" else 0.0
     v[_KLIN] = p.slot_gain
+    v[_KLINR2] = p.slot_gain_radius ** 2 if math.isfinite(p.slot_gain_radius) else math.inf
     # In binary mode the selection depends only on which of the 5 sectors are clear, so it
     # is tabulated once here with the same ltm_select_s the continuous mode calls per UAV.
     t = np.empty(5)
@@ -416,7 +418,9 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         kh = math.sqrt(1.0 + eps * hn2)
         g = (kh - 1.0) / (eps * kh)  # ||qhat||_s / sqrt(1 + eps ||qhat||^2)
         if prm[_KLIN] > 0.0:
-            g += prm[_KLIN]
+            if hn2 < prm[_KLINR2]:
+                fx = 1.0 - hn2 / prm[_KLINR2]  # (1 - (|qhat| / radius)^2)^2: C^1 fade-out; 1 when radius = inf
+                g += prm[_KLIN] * fx * fx
         gx = g * hx
         gy = g * hy
         gm2 = g * g * hn2

@@ -119,10 +119,15 @@ class LawParams:
     slide_side: str = "push"
     """Side of the slide: "push" (where the obstacle push leans) or "ltm" (toward the LTM-selected
     sector, the brightest flyable direction; falls back to "push" when every sector is dark)."""
-    slot_gain: float = 0.0
-    """Linear slot-tracking gain k_slot (1/s^2) added to the structure force of (34) before the cap:
-    -cap(||qhat||_s sigma(qhat) + k_slot qhat). The literal force is cubic near the slot
-    (|qhat|^3 / 2), so the last tenths of a metre take minutes; 0 is the literal law."""
+    slot_gain: float = 0.2
+    """Linear slot-tracking gain k_slot (1/s^2) added to the structure force of (34) near the slot,
+    before the cap: -cap(||qhat||_s sigma(qhat) + k_slot f(|qhat|) qhat). The literal force is
+    cubic near the slot (|qhat|^3 / 2), so the last tenths of a metre take minutes and T_o is NaN
+    on every obstacle layout; 0 is the literal law (docs/reproducing-the-paper.md)."""
+    slot_gain_radius: float = 1.0
+    """The linear term fades out as f = (1 - (|qhat| / radius)^2)^2 and is zero beyond ``radius`` (m),
+    so it only speeds up the final approach and leaves avoidance (larger errors) to the literal
+    force; inf: everywhere."""
     lookahead_tau: float = 1.5
     """(ii) look-ahead horizon (s): obstacle terms are evaluated at a predicted relative
     position when that is closer; 0 disables."""
@@ -156,6 +161,7 @@ class LawParams:
         for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius",
                      "aircraft_gain", "give_way_gain",
                      "give_way_radius", "give_way_speed", "slide_gain", "slide_error", "slot_gain",
+                     "slot_gain_radius",
                      "body_margin_uav", "body_margin_obstacle"):
             _check_nonnegative(name, getattr(self, name))
         if self.eta >= 1.0:

@@ -106,7 +106,10 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
             if closing > 0:
                 u += prm.k_app * closing * v0 / np.linalg.norm(v0)
     qhat = q[i] - qr - slot[i]
-    g = kn.psi_r_grad(qhat, eps) + prm.slot_gain * qhat
+    fade = 1.0
+    if math.isfinite(prm.slot_gain_radius):
+        fade = max(0.0, 1.0 - float(qhat @ qhat) / prm.slot_gain_radius**2) ** 2
+    g = kn.psi_r_grad(qhat, eps) + prm.slot_gain * fade * qhat
     gn = np.linalg.norm(g)
     if gn > prm.u_r_max:
         g = g * (prm.u_r_max / gn)
@@ -147,6 +150,7 @@ def _scenario(seed, jitter, with_obstacle):
     LawParams(give_way_gain=1.0, give_way_radius=3.0, give_way_speed=0.05),
     LawParams(slot_gain=0.3, w1_mode="hybrid"),
     LawParams(slot_gain=0.1, u_r_max=math.inf),
+    LawParams(slot_gain=0.5, slot_gain_radius=0.4),
 ])
 def test_kernel_matches_reference(seed, params):
     s, q, p, hdg, obs = _scenario(seed, 0.6, seed % 2 == 0)
