@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from gcs.mission import load_mission, mission_from_mapping
+from gcs.report import compute_indicators, trajectory_from_result
 from gcs.sim import run_mission
 from swarm.metrics import reached_area_in_formation
 
@@ -31,6 +32,8 @@ def test_scenario_a_converges_to_reference_speed_and_slots():
     k_mid = int(0.5 * len(r.t))
     assert e[-1].max() < 0.15 and e[-1].max() < e[k_mid].max() + 1e-9 and e[-1].max() < 0.5 * e[0].max()
     assert np.median(e[-1]) < 0.1
+    t_o = compute_indicators(trajectory_from_result(r)).T_o
+    assert np.isfinite(t_o) and t_o < 40.0, t_o  # measured 17.3 s (102 s with the literal force)
 
 
 _SMALL_DOC = {
@@ -84,20 +87,25 @@ def test_olfati_baseline_runs_on_same_airframe():
 def test_scenario_b_survival_guard():
     """Guards the survival figure reached in docs/reproducing-the-paper.md from regressing.
 
-    Measured with the mission defaults: seeds 1..5 lose no UAV (20 seeds: 5 UAVs lost in all,
-    18 of 20 layouts at 100 %). Outcomes are chaotic at the level of single near misses, so the
-    guard allows one seed to lose a few UAVs but not a general drop.
+    Measured with the mission defaults: seeds 1..5 lose no UAV (20 seeds: none lost; seeds 21..40:
+    2 UAVs on one layout). Outcomes are chaotic at the level of single near misses, so the guard
+    allows one seed to lose a few UAVs but not a general drop.
     """
     m = load_mission(MISSIONS / "paper-b-obstacles.yaml")
-    gammas = [run_mission(m.with_seed(seed)).alive_final.mean() for seed in (1, 2, 3, 4, 5)]
+    runs = [run_mission(m.with_seed(seed)) for seed in (1, 2, 3, 4, 5)]
+    gammas = [r.alive_final.mean() for r in runs]
     assert min(gammas) >= SURVIVAL_FLOOR_B, gammas
     assert np.mean(gammas) >= SURVIVAL_MEAN_FLOOR_B, gammas
+    # T_o (algorithm.md 4.3) is finite after the obstacles on many layouts (measured: seeds 1, 4
+    # and 5 of these five, 16-33 s; NaN on all with the literal structure force)
+    t_o = [compute_indicators(trajectory_from_result(r)).T_o for r in runs]
+    assert sum(np.isfinite(t_o)) >= 2, t_o
 
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_scenario_c_every_healthy_uav_survives_and_reaches_b_in_formation(seed):
-    """The issue's goal for scenario c (measured: 10 of 10 seeds, every healthy UAV within 0.1 m
-    of its slot at T_end, thanks to the planner's give-way lanes)."""
+    """The issue's goal for scenario c (measured: 10 of 10 seeds, every healthy UAV on its slot at
+    T_end and T_o = 32.4 s, thanks to the planner's give-way lanes)."""
     m = load_mission(MISSIONS / "paper-c-breakdown.yaml").with_seed(seed)
     r = run_mission(m)
     failed = np.isin(r.group, r.failed_groups)
@@ -107,6 +115,8 @@ def test_scenario_c_every_healthy_uav_survives_and_reaches_b_in_formation(seed):
     count, frac = reached_area_in_formation(pos_end, r.qr[-1], r.slot, ~failed, m.area_b, 0.75)
     assert count == (~failed).sum() == 324 and frac == 1.0
     assert _slot_error(r)[-1, ~failed].max() < 0.5
+    t_o = compute_indicators(trajectory_from_result(r)).T_o
+    assert np.isfinite(t_o) and t_o < 60.0, t_o
     # broken-down aircraft fly east at v_min after the breakdown
     k = -1
     np.testing.assert_allclose(r.f("v")[k, failed & r.alive_final], 0.2, atol=1e-6)
