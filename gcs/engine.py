@@ -117,7 +117,7 @@ def _record_event(events: np.ndarray, acc: np.ndarray, t: float, i: int, other: 
     acc[_A_N_EVENTS] = ne + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.ndarray, os_prm: np.ndarray,
               pos: np.ndarray, phi: np.ndarray, v: np.ndarray, alive: np.ndarray, failed: np.ndarray,
               fail_mask: np.ndarray, cmd: np.ndarray, cmd_raw: np.ndarray, u: np.ndarray, diag: np.ndarray,

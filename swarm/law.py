@@ -128,7 +128,7 @@ def _sig(z: float, eps: float) -> float:
     return (math.sqrt(1.0 + eps * z * z) - 1.0) / eps
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, r_cut_s: float, prm: np.ndarray
                    ) -> tuple[float, float]:
     """-C2 grad psi_o for an obstacle-set member at vector z = q_i - q_o (|z| > 0).
@@ -151,7 +151,7 @@ def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, r_cut_s: fl
     return -c2 * g * zx * scale, -c2 * g * zy * scale
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.ndarray,
                  group: np.ndarray, failed: np.ndarray, alive: np.ndarray, slot: np.ndarray,
                  mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
@@ -465,7 +465,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         diag[t, DIAG_KSTAR] = kstar
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.ndarray, alive: np.ndarray,
                    mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
                    mem_ds: np.ndarray, prm: np.ndarray, u_out: np.ndarray, diag: np.ndarray) -> None:
@@ -530,7 +530,7 @@ def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.nd
         u_out[t, 1] = suy
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def law41_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, heading: np.ndarray, group: np.ndarray,
                  failed: np.ndarray, alive: np.ndarray, slot: np.ndarray,
                  mem_ptr: np.ndarray, mem_idx: np.ndarray, mem_adj: np.ndarray, mem_pot: np.ndarray,
