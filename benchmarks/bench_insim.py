@@ -35,12 +35,18 @@ from gcs.sim import run_mission  # noqa: E402
 from swarm.structure import scaled_structure  # noqa: E402
 
 
-def _median_run(mission, repeats: int):
+def _runs(mission, repeats: int):
+    """Wall times (s) of ``repeats`` runs of the main loop, and the last result."""
     walls = []
     res = None
     for _ in range(repeats):
         res = run_mission(mission)
         walls.append(res.wall_time_s)
+    return walls, res
+
+
+def _median_run(mission, repeats: int):
+    walls, res = _runs(mission, repeats)
     return statistics.median(walls), res
 
 
@@ -48,15 +54,16 @@ def bench_paper(repeats: int) -> None:
     m = load_mission(ROOT / "missions" / "paper-b-obstacles.yaml")
     rows = []
     for method in ("ltm", "olfati-saber"):
-        wall, res = _median_run(m.with_method(method), repeats)
+        walls, res = _runs(m.with_method(method), repeats)
+        wall = statistics.median(walls)
         uav_steps = m.n_uav * res.n_steps
-        rows.append((method, wall, res.sim_time_s / wall, uav_steps / wall, res.alive_final.mean()))
+        rows.append((method, wall, min(walls), res.sim_time_s / wall, uav_steps / wall, res.alive_final.mean()))
     print(f"paper scenario b: N = {m.n_uav}, {m.time.t_end:g} s simulated, dt = {m.time.dt} s, "
-          f"median of {repeats}")
-    print(f"{'method':<14}{'wall s':>9}{'sim s/wall s':>14}{'UAV-steps/s':>14}{'gamma':>8}")
-    for method, wall, rate, ups, gamma in rows:
-        print(f"{method:<14}{wall:>9.3f}{rate:>14.1f}{ups:>14.3e}{gamma:>8.3f}")
-    print(f"ratio wall ours / baseline = {rows[0][1] / rows[1][1]:.3f}")
+          f"median (and fastest) of {repeats}")
+    print(f"{'method':<14}{'wall s':>9}{'min s':>8}{'sim s/wall s':>14}{'UAV-steps/s':>14}{'gamma':>8}")
+    for method, wall, wmin, rate, ups, gamma in rows:
+        print(f"{method:<14}{wall:>9.3f}{wmin:>8.3f}{rate:>14.1f}{ups:>14.3e}{gamma:>8.3f}")
+    print(f"ratio wall ours / baseline = {rows[0][1] / rows[1][1]:.3f} (median), {rows[0][2] / rows[1][2]:.3f} (fastest)")
 
 
 def bench_scaling(repeats: int, t_end: float) -> None:
