@@ -92,6 +92,11 @@ def summary_table(doc: dict[str, Any], title: str) -> Table:
          f"min {fmt(doc['e_pos_avoid_min'])}, mean {fmt(doc['e_pos_avoid_mean'])}"),
         ("e_pos at T_end, max (m)", fmt(doc["e_pos_final_max"]), ""),
     ]
+    pl = doc.get("planner")
+    if pl:
+        rows.append(("planner: groups shifted", str(pl["groups_shifted_ever"]),
+                     f"at most {pl['groups_shifted_max']} at once, largest offset {fmt(pl['largest_offset_m'])} m, "
+                     f"active {fmt(pl['active_s'])} s"))
     if doc.get("failed_groups"):
         rows.append(("healthy survival", fmt(doc["healthy_survival"]), f"failed groups {doc['failed_groups']}"))
         rows.append(("reached B in formation", fmt(doc["reached_b"]),

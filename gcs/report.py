@@ -239,6 +239,8 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
     }
     for k, v in ind.as_dict().items():
         doc.setdefault(k, v)
+    if tr.detour is not None and tr.method == "ltm":
+        doc["planner"] = planner_summary(tr.t, tr.detour)
     doc["tolerances"] = asdict(tr.tolerances)
     doc["units"] = UNITS
     doc["notes"] = [
@@ -251,6 +253,26 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
         "e_pos_avoid_* are over per-UAV errors ||q - q^r - o|| with t in [t_enter, t_exit].",
     ]
     return doc
+
+
+def planner_summary(t: np.ndarray, detour: np.ndarray, shifted_m: float = 0.05) -> dict[str, float]:
+    """Activity of the group-level planner over a run.
+
+    Args:
+        t: [R] log times (s); detour: [R, G, 2] group slot offsets (m).
+        shifted_m: an offset larger than this (m) counts as a shifted group.
+
+    Returns:
+        ``groups_shifted_max`` (most groups shifted at once), ``groups_shifted_ever``,
+        ``largest_offset_m`` and ``active_s`` (seconds with at least one group shifted).
+    """
+    if detour.size == 0 or len(t) == 0:
+        return {"groups_shifted_max": 0, "groups_shifted_ever": 0, "largest_offset_m": 0.0, "active_s": 0.0}
+    mag = np.hypot(detour[:, :, 0], detour[:, :, 1])
+    shifted = mag > shifted_m
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return {"groups_shifted_max": int(shifted.sum(axis=1).max()), "groups_shifted_ever": int(shifted.any(axis=0).sum()),
+            "largest_offset_m": float(mag.max()), "active_s": float(shifted.any(axis=1).sum() * dt)}
 
 
 def save_trajectory(tr: Trajectory, path: Path) -> None:

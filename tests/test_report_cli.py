@@ -60,6 +60,7 @@ def test_sim_writes_metrics_trajectory_and_figures(sim_out: tuple[int, Path]) ->
     assert doc["sim_time_s"] == pytest.approx(20.0)
     assert 0.0 <= doc["gamma"] <= 1.0
     assert doc["T_o"] is None or doc["T_o"] >= 0.0
+    assert set(doc["planner"]) == {"groups_shifted_max", "groups_shifted_ever", "largest_offset_m", "active_s"}
 
 
 def test_trajectory_roundtrip(sim_out: tuple[int, Path]) -> None:
@@ -133,3 +134,15 @@ def test_percent_cells_never_round_a_loss_up_to_100() -> None:
     agg = {"mean": 0.99972, "worst": 0.99444, "best": 1.0, "n_nan": 0}
     assert _cell(agg, 1, True) == "99.97%"
     assert _cell(agg, 3, True) == "99.97% / 99.4% / 100.0%"
+
+
+def test_planner_summary_counts_shifted_groups() -> None:
+    from gcs.report import planner_summary
+
+    t = np.arange(5) * 0.1
+    det = np.zeros((5, 3, 2))
+    det[1:3, 0, 0] = 1.0
+    det[2, 2, 1] = -2.0
+    ps = planner_summary(t, det)
+    assert ps == {"groups_shifted_max": 2, "groups_shifted_ever": 2, "largest_offset_m": 2.0,
+                  "active_s": pytest.approx(0.2)}
