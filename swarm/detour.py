@@ -1,47 +1,44 @@
-"""Group-level detour planner: a group whose way back to its slot block is blocked by an
-obstacle is given a temporary slot offset that leads it around (``docs/reproducing-the-paper.md``,
-"Group-level detours").
+"""Group-level planner of the ground station: slot offsets that move whole groups out of the way
+of broken-down groups (give-way lanes) and around obstacles (detours)
+(``docs/reproducing-the-paper.md``, "The group-level planner").
 
-Why: law (41) is a per-UAV potential field. When the structure force pulls a group straight
-at an obstacle (or at a channel between two obstacles narrower than the group plus its
-repulsion range), the obstacle repulsion and the capped structure force balance, and the
-group circles in that local minimum, splits across the obstacle or is carried along. The
-paper's LTM picks a brighter *direction* per UAV but the structure force still points at
-the slot. Here the group controller -- which knows its members and the obstacle map -- plans
-for the group as a whole: it shifts every member's slot by the same offset delta_g, so law
-(41) itself is unchanged (same kernel, same gains; only the slot targets move).
+Why: law (41) is a per-UAV potential field. A group pressed by uncontrolled (broken-down)
+aircraft, or pulled by its structure force straight at an obstacle or a channel narrower than
+the group plus its repulsion range, sits in a local minimum: the repulsion and the capped
+structure force balance, and the group circles, splits or is carried along. The planner sees
+the whole formation and plans for groups: it shifts every member's slot by the same offset
+delta_g, so law (41) itself is unchanged (same kernel, same gains; only the slot targets move).
+The offsets move at most ``offset_rate`` m/s toward the plan (and back to zero), so slot
+targets never jump. ENU metres and seconds throughout.
 
-Plan for group g, every ``period`` seconds (ENU metres throughout):
+Every ``period`` seconds, for each group g (c = centroid of its live, healthy members; T =
+q^r(t) + B_g the nominal centre of its block, B_g = mean slot offset of its members):
 
-0. Give way (see :func:`_give_way`): rows of blocks that a broken-down group will cross within
-   ``give_way_horizon`` seconds open a lane for it -- the groups in its way shift sideways
-   (and their row neighbours as far as needed) until it has passed. This takes precedence
-   over 1-5.
-   Only a group that is stuck plans a detour: its centre error has not shrunk by ``progress`` metres
-   for ``stuck_s`` seconds (and is above ``min_error``). Groups that the local law handles
-   are left alone.
-1. c = centroid of the group's live, healthy members; T = q^r(t) + B_g, the nominal centre
-   of its block (B_g = mean slot offset of its members).
-2. If |T - c| < ``min_error``, or the segment c -> T clears every obstacle circle inflated by
-   ``clearance`` (obstacles whose surface is within ``plan_range`` of c), delta_g = 0. With
-   ``avoid_failed``, every broken-down aircraft (uncontrolled, so it will not give way) is an
-   obstacle circle of radius ``failed_radius`` too, at its current position.
+0. Give way (:func:`_give_way`): block rows that a broken-down group will cross within
+   ``give_way_horizon`` seconds open a lane for it -- the groups in its way shift sideways into
+   the reserved blocks (their row neighbours further out, as far as needed to keep
+   ``give_way_pitch``) until it has passed. Takes precedence over the detour.
+1. Detour, only for a *stuck* group: its error |T - c| has not shrunk by ``progress`` metres
+   below the largest error since the last progress for ``stuck_s`` seconds (and is above
+   ``min_error``). Groups that the local law handles are left alone.
+2. No detour if the segment c -> T clears every obstacle circle inflated by ``clearance``
+   (obstacles whose surface is within ``plan_range`` of c; with ``avoid_failed`` every
+   broken-down aircraft is a circle of radius ``failed_radius`` too).
 3. Otherwise rotate the direction c -> T in steps of ``angle_step_deg`` (left, +, and right,
-   -) until a ray of length min(|T - c|, ``look``) from c clears every inflated circle; the
-   smaller rotation wins (left on a tie), and once a side is chosen it is kept until the
-   direct segment has been clear for ``release_s`` seconds (no side flipping at tangency).
-   The waypoint is W = c + min(|T - c|, look) u_rot and the planned offset is W - T; the
-   applied offset delta_g moves toward the planned one (zero when no detour) at most
-   ``offset_rate`` m/s, so slot targets never jump.
+   -) until a ray of length min(|T - c|, ``look``) from c is clear; the smaller rotation wins
+   (left on a tie), and the side is kept until the direct segment has been clear for
+   ``release_s`` seconds (no flipping at tangency). The planned offset is W - T with
+   W = c + min(|T - c|, look) u_rot.
 4. A ray starting inside an inflated circle (the group is already close to the obstacle) is
-   blocked by it only if it would come closer to the surface than ``inside_gain`` x the current
+   blocked by it only if it comes closer to the surface than ``inside_gain`` x the current
    distance: moving along the obstacle or away from it stays allowed.
-5. With ``detour_velocity``, while a detour is planned the slots also get a velocity offset, so the damping term of law
-   (41) steers toward |p^r| u_rot instead of p^r (otherwise a detour that points away from p^r
-   is fought by the damping and the group stalls at v_min).
+5. Options, off by default (measured worse): ``detour_velocity`` also offsets the slot
+   velocity along the detour (the damping term then steers toward |p^r| u_rot);
+   ``let_through_error`` makes the groups on a lagging group's way step aside
+   (:func:`_let_through`).
 
-Everything here is a pure function of its array arguments (numba-compiled); the group
-state (side, clear time) lives in arrays the caller owns.
+Everything here is a pure function of its array arguments (numba-compiled); the per-group state
+(side, clear time, reference error, stall time) lives in arrays the caller owns.
 """
 
 from __future__ import annotations
