@@ -250,9 +250,9 @@ class OlfatiParams:
 
 @dataclass(frozen=True, kw_only=True)
 class PlannerParams:
-    """Group-level detour planner (:mod:`swarm.detour`): a group whose way back to its slot
-    block is blocked by an obstacle gets a temporary slot offset that leads it around.
-    Not in the paper (``docs/reproducing-the-paper.md``, "Group-level detours")."""
+    """Group-level planner of the ground station (:mod:`swarm.detour`): slot offsets for whole
+    groups -- give-way lanes for broken-down groups, detours around obstacles for stuck groups.
+    Not in the paper (``docs/reproducing-the-paper.md``, "The group-level planner")."""
 
     enabled: bool = True
     """False: slots are never shifted (the paper's law alone)."""
