@@ -142,6 +142,22 @@ def _ray_blocked(cx: float, cy: float, ux: float, uy: float, length: float, obs_
 
 
 @njit(cache=True, inline="always")
+def _first_free_rotation(sign: float, k_max: int, dth: float, cx: float, cy: float, ux: float, uy: float,
+                         length: float, obs_c: np.ndarray, obs_r: np.ndarray, clearance: float, plan_range: float,
+                         inside_gain: float, air: np.ndarray, n_air: int, air_r: float) -> int:
+    """Smallest k in 1..k_max such that the ray of ``length`` from c, rotated from u by sign k dth
+    (rad; + is left), is not blocked (:func:`_ray_blocked`); -1 if there is none."""
+    for k in range(1, k_max + 1):
+        a = sign * k * dth
+        ca = math.cos(a)
+        sa = math.sin(a)
+        if not _ray_blocked(cx, cy, ca * ux - sa * uy, sa * ux + ca * uy, length, obs_c, obs_r, clearance,
+                            plan_range, inside_gain, air, n_air, air_r):
+            return k
+    return -1
+
+
+@njit(cache=True, inline="always")
 def _sort_by_key(key: np.ndarray, other: np.ndarray, n: int) -> None:
     """Insertion sort of key[:n] ascending, permuting other[:n] alongside (n is small: a row)."""
     for i in range(1, n):
@@ -417,8 +433,7 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
         if not active and state[g, _S_STALL] < prm[_STUCK]:
             continue
         if dist < prm[_MINERR] or not _ray_blocked(cx, cy, dx / dist, dy / dist, dist, obs_c, obs_r,
-                                                    clearance, plan_range, inside,
-                                 air, n_air_obs, air_r):
+                                                    clearance, plan_range, inside, air, n_air_obs, air_r):
             state[g, _S_CLEAR] += prm[_PERIOD]
             if state[g, _S_CLEAR] >= prm[_RELEASE]:
                 state[g, _S_SIDE] = 0.0
@@ -428,36 +443,23 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
         uy = dy / dist
         length = min(dist, prm[_LOOK])
         side = state[g, _S_SIDE]
-        best_k = -1
-        best_s = 0.0
-        for k in range(1, n_rot + 1):
-            for s_try in (1.0, -1.0):
-                if side != 0.0 and s_try != side:
-                    continue
-                a = s_try * k * dth
-                ca = math.cos(a)
-                sa = math.sin(a)
-                rx = ca * ux - sa * uy
-                ry = sa * ux + ca * uy
-                if not _ray_blocked(cx, cy, rx, ry, length, obs_c, obs_r, clearance, plan_range, inside,
-                                 air, n_air_obs, air_r):
-                    best_k = k
-                    best_s = s_try
-                    break
-            if best_k > 0:
-                break
-        if best_k < 0 and side != 0.0:  # the kept side is closed: try the other one
-            for k in range(1, n_rot + 1):
-                a = -side * k * dth
-                ca = math.cos(a)
-                sa = math.sin(a)
-                rx = ca * ux - sa * uy
-                ry = sa * ux + ca * uy
-                if not _ray_blocked(cx, cy, rx, ry, length, obs_c, obs_r, clearance, plan_range, inside,
-                                 air, n_air_obs, air_r):
-                    best_k = k
-                    best_s = -side
-                    break
+        if side == 0.0:  # the smaller rotation wins, left on a tie
+            best_s = 1.0
+            best_k = _first_free_rotation(1.0, n_rot, dth, cx, cy, ux, uy, length, obs_c, obs_r, clearance,
+                                          plan_range, inside, air, n_air_obs, air_r)
+            k_right = _first_free_rotation(-1.0, best_k - 1 if best_k > 0 else n_rot, dth, cx, cy, ux, uy, length,
+                                           obs_c, obs_r, clearance, plan_range, inside, air, n_air_obs, air_r)
+            if k_right > 0:
+                best_k = k_right
+                best_s = -1.0
+        else:  # keep the side; only if it is closed, try the other one
+            best_s = side
+            best_k = _first_free_rotation(side, n_rot, dth, cx, cy, ux, uy, length, obs_c, obs_r, clearance,
+                                          plan_range, inside, air, n_air_obs, air_r)
+            if best_k < 0:
+                best_s = -side
+                best_k = _first_free_rotation(-side, n_rot, dth, cx, cy, ux, uy, length, obs_c, obs_r, clearance,
+                                              plan_range, inside, air, n_air_obs, air_r)
         if best_k < 0:  # boxed in: no offset, the local law (41) alone
             continue
         state[g, _S_SIDE] = best_s
