@@ -48,6 +48,7 @@ import math
 import numpy as np
 from numba import njit
 
+from swarm.ltm import sort_by_key_s
 from swarm.params import PlannerParams
 
 __all__ = ["pack_planner_params", "plan_detours", "group_centres", "N_PLAN_STATE", "PLAN_NPARAM"]
@@ -157,21 +158,6 @@ def _first_free_rotation(sign: float, k_max: int, dth: float, cx: float, cy: flo
     return -1
 
 
-@njit(cache=True, inline="always")
-def _sort_by_key(key: np.ndarray, other: np.ndarray, n: int) -> None:
-    """Insertion sort of key[:n] ascending, permuting other[:n] alongside (n is small: a row)."""
-    for i in range(1, n):
-        kv = key[i]
-        ov = other[i]
-        j = i - 1
-        while j >= 0 and key[j] > kv:
-            key[j + 1] = key[j]
-            other[j + 1] = other[j]
-            j -= 1
-        key[j + 1] = kv
-        other[j + 1] = ov
-
-
 @njit(cache=True)
 def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.ndarray, air: np.ndarray,
               air_v: np.ndarray, air_g: np.ndarray, n_air: int, clear: float, horizon: float, pitch: float,
@@ -251,7 +237,7 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
         if n_iv == 0:
             continue
         # merge the intervals (insertion sort by lower end, then sweep)
-        _sort_by_key(iv_lo, iv_hi, n_iv)
+        sort_by_key_s(iv_lo, iv_hi, n_iv)
         n_m = 0
         for i in range(n_iv):
             if n_m > 0 and iv_lo[i] <= iv_hi[n_m - 1]:
@@ -261,7 +247,7 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
                 iv_hi[n_m] = iv_hi[i]
                 n_m += 1
         # sort the row by lateral position
-        _sort_by_key(lat, members, m)
+        sort_by_key_s(lat, members, m)
         new = lat[:m].copy()
         for i in range(n_m):
             lo = iv_lo[i]

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["ltm_sectors_s", "ltm_rays_s", "ltm_block_mask_s", "ltm_block_binary_s", "ltm_select_s", "ltm_eval",
-           "N_SECTORS", "fov_start"]
+           "N_SECTORS", "fov_start", "sort_by_key_s"]
 
 N_SECTORS = 5
 _SECTOR = math.pi / 3.0
@@ -35,6 +35,22 @@ def fov_start(frame: str) -> float:
     if frame == "literal":
         return -math.pi / 3.0
     raise ValueError(f"unknown LTM frame {frame!r}; expected 'centred' or 'literal'")
+
+
+@njit(cache=True, inline="always")
+def sort_by_key_s(key: np.ndarray, other: np.ndarray, n: int) -> None:
+    """Insertion sort of key[:n] ascending, permuting other[:n] alongside (n is small: the
+    occluders of one sector, the groups of one row)."""
+    for i in range(1, n):
+        kv = key[i]
+        ov = other[i]
+        j = i - 1
+        while j >= 0 and key[j] > kv:
+            key[j + 1] = key[j]
+            other[j + 1] = other[j]
+            j -= 1
+        key[j + 1] = kv
+        other[j + 1] = ov
 
 
 @njit(cache=True)
@@ -77,16 +93,7 @@ def ltm_sectors_s(rel_bearing: np.ndarray, half_width: np.ndarray, n_occ: int, f
             out_t[k] = 1.0
             continue
         # union length of [lo, hi) intervals: insertion sort by lo, then merge
-        for p in range(1, m):
-            kl = lo_buf[p]
-            kh = hi_buf[p]
-            q = p - 1
-            while q >= 0 and lo_buf[q] > kl:
-                lo_buf[q + 1] = lo_buf[q]
-                hi_buf[q + 1] = hi_buf[q]
-                q -= 1
-            lo_buf[q + 1] = kl
-            hi_buf[q + 1] = kh
+        sort_by_key_s(lo_buf, hi_buf, m)
         covered = 0.0
         cur_lo = lo_buf[0]
         cur_hi = hi_buf[0]
