@@ -23,10 +23,9 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from gcs.cmd_sim import fmt, load_for_cli
+from gcs.cmd_sim import fmt, load_for_cli, percent_progress
 from swarm.metrics import MIXED_BASES_NOTE, format_improvement, improvement
 
 __all__ = ["add_parser", "run", "ROWS", "Row", "aggregate", "build_table", "render_markdown"]
@@ -191,8 +190,7 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     docs: dict[str, list[dict[str, Any]]] = {meth: [] for meth in METHODS}
     total = len(seeds) * len(METHODS) * m0.time.t_end
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                  TimeElapsedColumn(), console=console) as prog:
+    with percent_progress(console) as prog:
         task = prog.add_task("compare", total=total)
         done = 0.0
         for s in seeds:

@@ -69,6 +69,12 @@ def fmt(value: Any, digits: int = 3) -> str:
     return f"{f:.{digits}g}" if abs(f) < 1000 else f"{f:.0f}"
 
 
+def percent_progress(console: Console) -> Progress:
+    """The progress bar of the multi-run commands (compare, sweep): description, bar, percent, time."""
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                    TimeElapsedColumn(), console=console)
+
+
 def summary_table(doc: dict[str, Any], title: str) -> Table:
     """Rich table of the Table I indicators of one ``metrics.json`` document."""
     tab = Table(title=title, show_lines=False)

@@ -21,10 +21,9 @@ from typing import Any
 
 import yaml
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from gcs.cmd_sim import load_for_cli
+from gcs.cmd_sim import load_for_cli, percent_progress
 
 __all__ = ["add_parser", "run", "parse_set", "apply_setting"]
 
@@ -133,8 +132,7 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     rows: list[dict[str, Any]] = []
     total = len(missions) * len(seeds) * m0.time.t_end
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                  TimeElapsedColumn(), console=console) as prog:
+    with percent_progress(console) as prog:
         task = prog.add_task("sweep", total=total)
         done = 0.0
         for c, (combo, m) in enumerate(zip(combos, missions, strict=True)):

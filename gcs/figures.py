@@ -48,6 +48,13 @@ def _segments(x: np.ndarray, y: np.ndarray, valid: np.ndarray) -> list[np.ndarra
     return out
 
 
+def _save(plt: Any, fig: Any, path: Path) -> None:
+    """Lay out, write (PNG, 110 dpi) and close a figure."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot_speed(path: Path, t: np.ndarray, speed: np.ndarray, alive: np.ndarray, failed: np.ndarray,
                pr_norm: float, max_points: int = 800) -> None:
     """Fig. 7a: speed (m/s) of every UAV over time (s), |p^r| dashed; broken-down UAVs grey.
@@ -76,9 +83,7 @@ def plot_speed(path: Path, t: np.ndarray, speed: np.ndarray, alive: np.ndarray, 
     ax.set_ylabel("speed |p_i| (m/s)")
     ax.set_title("Speed of every UAV")
     ax.legend(loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_position_error(path: Path, t: np.ndarray, e_max: np.ndarray, e_mean: np.ndarray, e_median: np.ndarray,
@@ -103,9 +108,7 @@ def plot_position_error(path: Path, t: np.ndarray, e_max: np.ndarray, e_mean: np
     ax.set_ylabel("||q - q^r - o|| (m)")
     ax.set_title("Formation position error (healthy, alive UAVs)")
     ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_paths(path: Path, pos: np.ndarray, alive: np.ndarray, group: np.ndarray, failed_any: np.ndarray,
@@ -157,9 +160,7 @@ def plot_paths(path: Path, pos: np.ndarray, alive: np.ndarray, group: np.ndarray
     ax.set_title(title)
     if cxy.size or fsegs:
         ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_energy(path: Path, es: EnergySeries) -> None:
@@ -174,9 +175,7 @@ def plot_energy(path: Path, es: EnergySeries) -> None:
     ax.set_ylabel("energy (51), C-free")
     ax.set_title("Energy terms (alive, healthy UAVs)")
     ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_planner(path: Path, t: np.ndarray, detour: np.ndarray) -> None:
@@ -198,9 +197,7 @@ def plot_planner(path: Path, t: np.ndarray, detour: np.ndarray) -> None:
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
     ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def write_figures(tr: Trajectory, ind: Indicators, es: EnergySeries, out: Path) -> dict[str, Path]:
