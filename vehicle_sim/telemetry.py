@@ -40,9 +40,12 @@ from .autopilot import Fault, Fleet, PlaneMode
 __all__ = ["STREAMS", "STREAM_PARAM", "DATA_STREAM_GROUPS", "PeerTable", "Transmitter", "build_fields",
            "traffic_lists", "base_mode", "SENSORS"]
 
-#: Streamed messages, in the order they are put into a frame.
-STREAMS: tuple[str, ...] = ("HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED",
-                            "ATTITUDE", "VFR_HUD", "SYSTEM_TIME", "ADSB_VEHICLE")
+#: Streamed messages, in the order they are put into a frame. Traffic (ADSB_VEHICLE) comes before the
+#: messages that carry ``time_boot_ms``, so that for a peer the last of those it receives in a frame ends
+#: the aircraft's frame: a lockstep controller knows that frame k of aircraft i is complete when i's
+#: LOCAL_POSITION_NED (or GLOBAL_POSITION_INT, ATTITUDE, SYSTEM_TIME) of frame k has arrived.
+STREAMS: tuple[str, ...] = ("HEARTBEAT", "SYS_STATUS", "ADSB_VEHICLE", "VFR_HUD", "GLOBAL_POSITION_INT",
+                            "LOCAL_POSITION_NED", "ATTITUDE", "SYSTEM_TIME")
 #: Parameter giving each stream's default rate (Hz); HEARTBEAT is fixed at 1 Hz.
 STREAM_PARAM: dict[str, str | None] = {
     "HEARTBEAT": None, "SYS_STATUS": "SR0_EXT_STAT", "GLOBAL_POSITION_INT": "SR0_POSITION",
@@ -50,7 +53,8 @@ STREAM_PARAM: dict[str, str | None] = {
     "SYSTEM_TIME": "SR0_EXTRA3", "ADSB_VEHICLE": "SR0_ADSB"}
 #: MAV_DATA_STREAM id -> streams it sets (ArduPilot groups restricted to what we send; 0 = ALL).
 DATA_STREAM_GROUPS: dict[int, tuple[str, ...]] = {
-    mav.MAV_DATA_STREAM_ALL: STREAMS[1:], mav.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS",),
+    mav.MAV_DATA_STREAM_ALL: tuple(n for n in STREAMS if n != "HEARTBEAT"),
+    mav.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS",),
     mav.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
     mav.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",), mav.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
     mav.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME",)}
