@@ -78,6 +78,8 @@ class Encoder:
         component_id: our component id, 0..255 (1 = MAV_COMP_ID_AUTOPILOT1, 190 = MISSIONPLANNER).
         signing: sign outgoing frames with this config (``sign_outgoing`` must be True), or ``None``.
         wall_clock: Unix-time clock, read once if ``signing.initial_timestamp`` is ``None`` (s).
+        dialect: a pymavlink-generated dialect module (default ``common``; e.g.
+            :mod:`protocol.dialects.fwswarm` for the ground-station/controller link).
 
     Raises:
         InvalidArgumentError: if an id is out of range.
@@ -90,12 +92,13 @@ class Encoder:
         signing: SigningConfig | None = None,
         *,
         wall_clock: Callable[[], float] = time.time,
+        dialect: Any = None,
     ) -> None:
         if not 1 <= system_id <= 255:
             raise InvalidArgumentError(f"system_id must be 1..255, got {system_id}")
         if not 0 <= component_id <= 255:
             raise InvalidArgumentError(f"component_id must be 0..255, got {component_id}")
-        self._mav = _mav.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._mav = (dialect or _mav).MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         apply_signing(self._mav, signing, wall_clock)
         self.system_id = system_id
         self.component_id = component_id
@@ -208,6 +211,8 @@ class Parser:
             :class:`protocol.fastpath.FastMessage` for them (ignored when ``signing`` is set).
         max_errors: cap on the number of error objects kept in :attr:`last_errors` per feed.
         wall_clock: Unix-time clock, read once if ``signing.initial_timestamp`` is ``None`` (s).
+        dialect: a pymavlink-generated dialect module (default ``common``); messages of other
+            dialects count as ``unknown_msgid``.
     """
 
     def __init__(
@@ -217,13 +222,15 @@ class Parser:
         fast: bool = False,
         max_errors: int = 64,
         wall_clock: Callable[[], float] = time.time,
+        dialect: Any = None,
     ) -> None:
-        self._mav = _mav.MAVLink(None)
+        self._dialect = dialect or _mav
+        self._mav = self._dialect.MAVLink(None)
         self._mav.robust_parsing = False
         apply_signing(self._mav, signing, wall_clock)
         self.signing = signing
         self._fast = FastDecoder() if (fast and signing is None) else None
-        self._map = _mav.mavlink_map
+        self._map = self._dialect.mavlink_map
         self._buf = b""
         self._max_errors = max_errors
         self._truncated_seen = False
@@ -369,7 +376,7 @@ class Parser:
             try:
                 out.append(self._mav.decode(bytearray(view[i : i + flen])))
                 st.ok += 1
-            except _mav.MAVError as exc:
+            except self._dialect.MAVError as exc:
                 text = str(exc.message)
                 if "signature" in text:
                     if signed:

@@ -1,0 +1,143 @@
+"""Command adapters: a speed + turn-rate setpoint -> what a given autopilot accepts (sans-I/O).
+
+The group controller turns u of (41) into a forward-speed setpoint ``v_sp`` (m/s) and a turn-rate setpoint
+``r_sp`` (rad/s, ENU, counter-clockwise positive) exactly as the in-process engine does (conversion (50),
+then ``v_sp = clip(v + n_v tau_v)``, ``r_sp = clip(n_psi, +-w_max)``). An adapter sends that pair:
+
+* ``speed_yawrate`` (:data:`FWSWARM_ADAPTER_SPEED_YAWRATE`): SET_POSITION_TARGET_LOCAL_NED in
+  MAV_FRAME_BODY_NED with type_mask 1479: ``vx = v_sp``, ``yaw_rate = -r_sp`` (NED), echoing the frame's
+  time_boot_ms. What fwswarm's simulated autopilot flies best (its inner loop tracks both directly).
+* ``velocity``: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED with type_mask 3527: the velocity
+  vector ``v_sp (cos chi, sin chi)`` (ENU) sent as NED, with the course ``chi = phi + r_sp tau_chi``, so
+  that an autopilot whose course loop is ``r = wrap(chi - phi) / tau_chi`` (GUID_CRS_TAU, read from the
+  vehicle at bring-up) turns at ``r_sp``.
+* ``arduplane``: the only guided inputs real ArduPlane takes (``mavlink.md`` 2.1), COMMAND_INT
+  MAV_CMD_GUIDED_CHANGE_HEADING (param1 0 = course over ground, param2 the course in degrees [0, 360),
+  param3 the lateral-acceleration limit, m/s^2) and MAV_CMD_GUIDED_CHANGE_SPEED (param1 0 = airspeed,
+  param2 m/s, param3 the acceleration limit, m/s^2). The heading target leads the current course by
+  ``r_sp T_lead`` and the lateral limit is ``max(a_min, gain v |r_sp|)``: ArduPlane banks toward the target
+  with a bank cap atan(param3 / g), so the turn rate follows ``r_sp`` while the limit, not the heading error,
+  binds. Measured against ArduPlane SITL's responses (see docs/protocol.md).
+
+:func:`adapter_from_identity` picks one from the autopilot's HEARTBEAT and AUTOPILOT_VERSION.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mav
+
+from protocol.dialects import fwswarm as fwd
+
+__all__ = ["Adapter", "SpeedYawRate", "VelocityVector", "ArduPlaneGuided", "ADAPTER_NAMES", "make_adapter",
+           "adapter_from_identity", "MASK_SPEED_YAWRATE", "MASK_VELOCITY"]
+
+MASK_SPEED_YAWRATE = 1479
+"""POSITION_TARGET_TYPEMASK: use vx and yaw_rate only."""
+MASK_VELOCITY = 3527
+"""POSITION_TARGET_TYPEMASK: use vx, vy, vz only."""
+
+
+class Adapter:
+    """Base: ``commands(ms, sysid, phi, v_sp, r_sp, tau_chi) -> [messages]`` for one aircraft and frame."""
+
+    name = ""
+    code = 0
+
+    def commands(self, ms: int, sysid: int, phi: float, v_sp: float, r_sp: float, tau_chi: float) -> list[Any]:
+        """Messages that command forward speed ``v_sp`` (m/s) and turn rate ``r_sp`` (rad/s ENU) at frame ``ms``."""
+        raise NotImplementedError
+
+
+class SpeedYawRate(Adapter):
+    """SET_POSITION_TARGET_LOCAL_NED, BODY_NED, mask 1479."""
+
+    name = "speed_yawrate"
+    code = fwd.FWSWARM_ADAPTER_SPEED_YAWRATE
+
+    def commands(self, ms: int, sysid: int, phi: float, v_sp: float, r_sp: float, tau_chi: float) -> list[Any]:
+        return [mav.MAVLink_set_position_target_local_ned_message(
+            ms, sysid, 1, mav.MAV_FRAME_BODY_NED, MASK_SPEED_YAWRATE, 0.0, 0.0, 0.0, v_sp, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, -r_sp)]
+
+
+class VelocityVector(Adapter):
+    """SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED, mask 3527."""
+
+    name = "velocity"
+    code = fwd.FWSWARM_ADAPTER_VELOCITY
+
+    def commands(self, ms: int, sysid: int, phi: float, v_sp: float, r_sp: float, tau_chi: float) -> list[Any]:
+        chi = phi + r_sp * tau_chi
+        ve, vn = v_sp * math.cos(chi), v_sp * math.sin(chi)
+        return [mav.MAVLink_set_position_target_local_ned_message(
+            ms, sysid, 1, mav.MAV_FRAME_LOCAL_NED, MASK_VELOCITY, 0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]
+
+
+@dataclass
+class ArduPlaneGuided(Adapter):
+    """COMMAND_INT GUIDED_CHANGE_HEADING + GUIDED_CHANGE_SPEED.
+
+    Attributes:
+        t_lead: seconds of turn the heading target leads the course by (s).
+        gain: lateral-acceleration limit per unit of v |r_sp| (ArduPlane reaches 57-74 % of the turn rate
+            its bank cap implies, so the limit asks for more).
+        a_min: smallest lateral limit sent (m/s^2); ArduPlane raises 0 to 0.05.
+        accel: speed-change acceleration limit sent with GUIDED_CHANGE_SPEED (m/s^2; 0 = autopilot default).
+    """
+
+    t_lead: float = 1.0
+    gain: float = 1.6
+    a_min: float = 0.2
+    accel: float = 0.0
+    name = "arduplane"
+    code = fwd.FWSWARM_ADAPTER_ARDUPLANE
+
+    def commands(self, ms: int, sysid: int, phi: float, v_sp: float, r_sp: float, tau_chi: float) -> list[Any]:
+        chi = phi + r_sp * self.t_lead
+        yaw_deg = math.degrees(math.pi / 2.0 - chi) % 360.0
+        if yaw_deg >= 360.0:
+            yaw_deg = 0.0
+        lat = max(self.a_min, self.gain * v_sp * abs(r_sp))
+        return [
+            mav.MAVLink_command_int_message(sysid, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 0,
+                                            0.0, yaw_deg, lat, 0.0, 0, 0, 0.0),
+            mav.MAVLink_command_int_message(sysid, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0,
+                                            0.0, v_sp, self.accel, 0.0, 0, 0, 0.0),
+        ]
+
+
+ADAPTER_NAMES = {"speed_yawrate": SpeedYawRate, "velocity": VelocityVector, "arduplane": ArduPlaneGuided}
+"""Adapter name -> class."""
+
+
+def make_adapter(name: str) -> Adapter:
+    """A new adapter by name (see :data:`ADAPTER_NAMES`).
+
+    Raises:
+        ValueError: for an unknown name.
+    """
+    try:
+        return ADAPTER_NAMES[name]()
+    except KeyError:
+        raise ValueError(f"unknown adapter {name!r}; one of {sorted(ADAPTER_NAMES)}") from None
+
+
+def adapter_from_identity(autopilot: int, mav_type: int, vendor_id: int | None, product_id: int | None) -> str:
+    """Adapter name for an autopilot, from its HEARTBEAT (``autopilot``, ``type``) and AUTOPILOT_VERSION.
+
+    fwswarm's simulated autopilot (fwswarm profile) -> ``speed_yawrate``; ArduPilot (ArduPlane, or
+    fwswarm's ``arduplane`` profile) -> ``arduplane``; anything else -> ``velocity`` (the most widely
+    accepted setpoint; PX4 fixed wing needs a position setpoint and is not supported yet).
+    """
+    from protocol.identity import autopilot_profile
+
+    profile = autopilot_profile(autopilot, mav_type, vendor_id, product_id)
+    if profile == "fwswarm":
+        return "speed_yawrate"
+    if profile == "arduplane":
+        return "arduplane"
+    return "velocity"

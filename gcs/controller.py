@@ -1,0 +1,659 @@
+"""A group controller (sans-I/O): law (41) for one group's aircraft, fed by MAVLink, answering in MAVLink.
+
+Theory of operation
+-------------------
+A :class:`GroupController` is what a companion computer of one group would run. It knows what such a
+computer can know, and nothing else:
+
+* from the ground station (the ``gcs`` link, dialect :mod:`protocol.dialects.fwswarm`): its members and
+  their slots (FWSWARM_SLOT), the reference q^r (FWSWARM_ROUTE), the obstacles (an exclusion-circle fence
+  uploaded through the mission protocol, MAV_MISSION_TYPE_FENCE), and per tick frame the planner's slot
+  offset and the aircraft states the ground station concluded (FWSWARM_TICK, FWSWARM_NOTICE);
+* from its members (the vehicle link, common dialect): their own position and velocity
+  (LOCAL_POSITION_NED, float32 metres and m/s) and the traffic each of them hears (ADSB_VEHICLE: lat/lon
+  degE7, heading in cdeg, speed in cm/s; the receiver's ADSB_LIST_RADIUS / ADSB_LIST_MAX bound the list).
+  Those quantisations and limits are the observation model, not errors.
+
+Per frame k (time_boot_ms ``ms``): a member's frame is complete when its LOCAL_POSITION_NED of frame k has
+arrived (the simulator sends an aircraft's traffic before its time-carrying messages, so the ADSB reports
+received since the member's previous position message are its traffic of frame k). The controller computes
+frame k when every member it waits for is complete and, on a tick frame, the ground station's tick for k
+has arrived (lockstep: that makes every message of the ground station take effect at a defined frame). It
+then builds the *view* of the law kernel -- members first (in block order), then the traffic sorted by ICAO
+address --, calls the same compiled kernel as the in-process engine (:func:`swarm.law.law41_kernel`, or
+:func:`swarm.olfati.olfati_kernel`), converts u by (50) and sends each member a setpoint through its
+adapter (:mod:`gcs.adapters`), echoing ``ms`` so that the lockstep simulator knows the frame was answered.
+Broken-down and lost members are answered too (a hold setpoint the autopilot ignores), so that they never
+hold the simulator's clock.
+
+Bring-up (per member, each step checked and retried): wait for its HEARTBEAT, ask AUTOPILOT_VERSION (the
+adapter is chosen from it, unless the mission names one), set the stream intervals (LOCAL_POSITION_NED and
+ADSB_VEHICLE at the control rate, the rest off), switch to GUIDED, arm, and set GUID_SP_TIMEOUT where the
+autopilot has it.
+
+Nothing here reads a clock or a socket: ``now`` (wall seconds, for retries and timeouts only) is an
+argument, and the methods return ``(destination, message)`` pairs for the host (:mod:`gcs.controller_host`)
+to encode and send. Destinations are ``"gcs"``, a peer address on the ground-station socket, or a member
+index.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from collections.abc import Hashable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from gcs.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_adapter
+from gcs.ctlparams import ParamTable
+from gcs.mission import Mission
+from protocol import frames
+from protocol.dialects import fwswarm as fwd
+from protocol.mission_xfer import MissionReceiver, items_to_fence_circles
+from swarm.law import N_DIAG, law41_kernel, pack_law_params
+from swarm.olfati import olfati_kernel, pack_olfati_params
+from swarm.params import sigma_norm_scalar
+from swarm.structure import block_edges
+
+__all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group"]
+
+log = logging.getLogger(__name__)
+
+CONTROLLER_COMPONENT = mav.MAV_COMP_ID_ONBOARD_COMPUTER
+"""Component id of every group controller (191)."""
+VEHICLE_LINK_SYSID = 250
+"""System id a controller uses on its members' network."""
+
+_STEP_TIMEOUT = 0.5  # wall s before a bring-up step is re-sent
+_STEP_RETRIES = 20
+_HEARTBEAT_PERIOD = 1.0  # wall s
+_STATUS_PERIOD = 0.2  # wall s
+
+
+def gcs_sysid_of_group(group: int) -> int:
+    """System id of group ``group``'s controller on the ground-station network (1..254)."""
+    if not 0 <= group < 254:
+        raise ValueError(f"group id {group} does not fit a MAVLink system id (0..253)")
+    return group + 1
+
+
+@dataclass
+class Member:
+    """One member aircraft as the controller knows it.
+
+    Attributes:
+        index: member index inside the block (row-major).
+        aircraft: global index (events name aircraft by it).
+        sysid: system id on its network; icao: 24-bit address.
+        slot: [2] slot offset from q^r (m, ENU).
+        heard: a HEARTBEAT has arrived; autopilot, mav_type: from it.
+        vendor_id, product_id: from AUTOPILOT_VERSION (None until known).
+        adapter: the command adapter (None until chosen).
+        up: bring-up finished.
+        step: index of the bring-up step in progress.
+        frame_ms: time_boot_ms of the last LOCAL_POSITION_NED (-1: none yet).
+        x, y, vx, vy: last position (m, ENU) and velocity (m/s, ENU).
+        traffic_rx: ADSB reports received since the last position message.
+        traffic: the traffic of the member's last complete frame.
+        state: FWSWARM_AIRCRAFT_* as the ground station last said (effective now).
+        system_status: MAV_STATE from the last HEARTBEAT.
+        silent: missed a frame deadline; not waited for until it reports again.
+    """
+
+    index: int
+    aircraft: int
+    sysid: int
+    icao: int
+    slot: tuple[float, float]
+    heard: bool = False
+    autopilot: int = -1
+    mav_type: int = -1
+    vendor_id: int | None = None
+    product_id: int | None = None
+    adapter: Adapter | None = None
+    up: bool = False
+    step: int = 0
+    sent_at: float = -math.inf
+    tries: int = 0
+    param_ok: bool = False
+    crs_tau: float = 0.5
+    frame_ms: int = -1
+    x: float = math.nan
+    y: float = math.nan
+    vx: float = 0.0
+    vy: float = 0.0
+    traffic_rx: list[tuple[int, int, int, int, int]] = field(default_factory=list)
+    traffic: list[tuple[int, int, int, int, int]] = field(default_factory=list)
+    state: int = fwd.FWSWARM_AIRCRAFT_OK
+    system_status: int = 0
+    silent: bool = False
+
+
+_BRINGUP = ("heartbeat", "version", "interval_pos", "interval_adsb", "interval_off", "mode", "arm", "param",
+            "crs_tau")
+
+
+class GroupController:
+    """The controller of group ``group``.
+
+    Args:
+        group: group id.
+        mission: the mission (gains, limits, control rate, method; a companion computer's configuration).
+        rate: control rate (Hz) = the simulator's telemetry frame rate.
+        lockstep: wait for every member's frame and the ground station's tick before computing (True), or
+            compute on every new frame with what has arrived (False, real time).
+        frame_timeout: wall seconds a frame may wait for missing members or the tick before it is computed
+            with what is there (and counted late).
+        tick_every: frames between two ground-station ticks (the ground station's setting).
+        adapter: adapter name from :data:`gcs.adapters.ADAPTER_NAMES` or "auto".
+    """
+
+    def __init__(self, group: int, mission: Mission, *, rate: float, lockstep: bool = True,
+                 frame_timeout: float = 2.0, tick_every: int = 1, adapter: str = "auto") -> None:
+        if adapter != "auto" and adapter not in ADAPTER_NAMES:
+            raise ValueError(f"adapter {adapter!r} is not 'auto' or one of {sorted(ADAPTER_NAMES)}")
+        self.group = group
+        self.mission = mission
+        self.rate = rate
+        self.lockstep = lockstep
+        self.frame_timeout = frame_timeout
+        self.tick_every = max(1, tick_every)
+        self.adapter_choice = adapter
+        self.sysid = gcs_sysid_of_group(group)
+        self.params = ParamTable(mission)
+        self._prm_version = -1
+        self._law_prm = pack_law_params(mission.law)
+        self._os_prm = pack_olfati_params(mission.baseline)
+        self.members: list[Member | None] = []
+        self.n_members = 0
+        self.block_shape = (0, 0)
+        self.route: tuple[int, float, float, float, float] | None = None
+        self.origin: frames.MissionOrigin | None = None
+        self.fence = MissionReceiver(self.sysid, CONTROLLER_COMPONENT)
+        self.obstacles = np.zeros((0, 3))
+        self._fence_version = 0
+        self.offset = np.zeros(4)
+        self._ticks: dict[int, Any] = {}
+        self._notices: dict[int, Any] = {}
+        self._icao_state: dict[int, int] = {}
+        self.last_ms = -1
+        self._frame_wait_start: float | None = None
+        self._last_hb = -math.inf
+        self._last_status = -math.inf
+        self.frames = 0
+        self.late_frames = 0
+        self.compute_us = 0
+        self.compute_us_max = 0
+        self.rejected = 0
+        self.n_traffic = 0
+        self.n_controlled = 0
+        self._mem_lists: tuple[np.ndarray, ...] | None = None
+        self._hold_ms = -1
+
+    # ------------------------------------------------------------------ state
+    @property
+    def assigned(self) -> bool:
+        """Every member's slot, the route and the fence are known."""
+        return (self.n_members > 0 and all(m is not None for m in self.members) and self.route is not None
+                and self._fence_version > 0)
+
+    @property
+    def flying(self) -> bool:
+        """Assigned and every member brought up."""
+        return self.assigned and all(m is not None and m.up for m in self.members)
+
+    def state(self) -> int:
+        """FWSWARM_CONTROLLER_STATE."""
+        if not self.assigned:
+            return fwd.FWSWARM_CONTROLLER_WAITING
+        if not self.flying:
+            return fwd.FWSWARM_CONTROLLER_BRINGUP
+        if self.late_frames or any(m is not None and m.silent for m in self.members):
+            return fwd.FWSWARM_CONTROLLER_DEGRADED
+        return fwd.FWSWARM_CONTROLLER_FLYING
+
+    def _members(self) -> list[Member]:
+        return [m for m in self.members if m is not None]
+
+    # ------------------------------------------------------------------ ground-station link
+    def on_gcs_message(self, msg: Any, peer: Hashable, now: float) -> list[tuple[Any, Any]]:
+        """Handle a message received on the ground-station socket from ``peer``; returns replies."""
+        name = msg.get_type()
+        out: list[tuple[Any, Any]] = []
+        if name == "FWSWARM_SLOT":
+            if int(msg.target_system) == self.sysid and int(msg.group_id) == self.group:
+                self._on_slot(msg)
+        elif name == "FWSWARM_ROUTE":
+            if int(msg.target_system) == self.sysid:
+                self.route = (int(msg.t0_ms), float(msg.q0_x), float(msg.q0_y), float(msg.v_x), float(msg.v_y))
+                self.origin = frames.MissionOrigin(float(msg.origin_lat), float(msg.origin_lon), float(msg.origin_alt))
+        elif name == "FWSWARM_TICK":
+            if int(msg.target_system) == self.sysid and int(msg.effective_ms) > self.last_ms:
+                self._ticks[int(msg.effective_ms)] = msg
+        elif name == "FWSWARM_NOTICE":
+            if int(msg.target_system) == self.sysid:
+                self._notices[int(msg.seq)] = msg
+        elif name.startswith("MISSION_"):
+            if name == "MISSION_REQUEST_INT":
+                replies = self.fence.item_for(msg)
+            else:
+                replies = self.fence.handle(msg, now)
+            out += [(peer, r) for r in replies]
+            v = self.fence.version.get(mav.MAV_MISSION_TYPE_FENCE, 0)
+            if v != self._fence_version:
+                self._fence_version = v
+                self.obstacles = items_to_fence_circles(self.fence.lists.get(mav.MAV_MISSION_TYPE_FENCE, []))
+        elif name.startswith("PARAM_"):
+            out += [(peer, r) for r in self.params.handle(msg, self.sysid, CONTROLLER_COMPONENT)]
+        return out
+
+    def _on_slot(self, msg: Any) -> None:
+        n = int(msg.n_members)
+        if n != self.n_members:
+            self.n_members = n
+            self.members = [None] * n
+            self.block_shape = (int(msg.block_rows), int(msg.block_cols))
+            self._mem_lists = None
+        k = int(msg.member)
+        if not 0 <= k < n:
+            log.warning("group %d: FWSWARM_SLOT member %d outside 0..%d ignored", self.group, k, n - 1)
+            return
+        old = self.members[k]
+        slot = (float(msg.slot_x), float(msg.slot_y))
+        if old is not None and old.icao == int(msg.icao) and old.slot == slot:
+            return
+        self.members[k] = Member(index=k, aircraft=int(msg.aircraft), sysid=int(msg.sysid), icao=int(msg.icao),
+                                 slot=slot)
+        self._mem_lists = None
+
+    # ------------------------------------------------------------------ vehicle link
+    def on_vehicle_message(self, k: int, msg: Any, now: float) -> list[tuple[Any, Any]]:
+        """Handle a message from member ``k``'s link; returns replies (``(k, msg)`` pairs)."""
+        if not 0 <= k < len(self.members):
+            return []
+        m = self.members[k]
+        if m is None or msg.get_srcSystem() != m.sysid or msg.get_srcComponent() != 1:
+            return []
+        name = msg.get_type()
+        if name == "LOCAL_POSITION_NED":
+            ms = int(msg.time_boot_ms)
+            if ms > m.frame_ms:
+                m.frame_ms = ms
+                m.x, m.y = float(msg.y), float(msg.x)
+                m.vx, m.vy = float(msg.vy), float(msg.vx)
+                m.traffic, m.traffic_rx = m.traffic_rx, []
+                m.silent = False
+            return []
+        if name == "ADSB_VEHICLE":
+            m.traffic_rx.append((int(msg.ICAO_address), int(msg.lat), int(msg.lon), int(msg.heading),
+                                 int(msg.hor_velocity)))
+            return []
+        if name == "HEARTBEAT":
+            m.heard = True
+            m.autopilot, m.mav_type = int(msg.autopilot), int(msg.type)
+            m.system_status = int(msg.system_status)
+        elif name == "AUTOPILOT_VERSION":
+            m.vendor_id, m.product_id = int(msg.vendor_id), int(msg.product_id)
+        elif name == "COMMAND_ACK" and m.up and int(msg.result) not in (mav.MAV_RESULT_ACCEPTED,
+                                                                          mav.MAV_RESULT_IN_PROGRESS):
+            self.rejected += 1
+        return self._bringup(m, now, reply=msg)
+
+    # ------------------------------------------------------------------ bring-up
+    def _bringup(self, m: Member, now: float, reply: Any = None) -> list[tuple[Any, Any]]:
+        """Advance member ``m``'s bring-up with ``reply`` (or on a timer); returns messages to send."""
+        out: list[tuple[Any, Any]] = []
+        while not m.up:
+            step = _BRINGUP[m.step]
+            done = reply is not None and self._step_done(m, step, reply)
+            if done:
+                reply = None
+                m.step += 1
+                m.tries = 0
+                m.sent_at = -math.inf
+                if m.step == len(_BRINGUP):
+                    m.up = True
+                    log.info("group %d: member %d (aircraft %d) up, adapter %s", self.group, m.index, m.aircraft,
+                             m.adapter.name if m.adapter else "?")
+                    break
+                continue
+            if now - m.sent_at < _STEP_TIMEOUT:
+                break
+            if m.tries >= _STEP_RETRIES and step in ("version", "param", "crs_tau", "interval_off"):
+                # optional steps: the autopilot does not answer them
+                log.info("group %d: member %d did not answer %s; going on", self.group, m.index, step)
+                m.step += 1
+                m.tries = 0
+                m.sent_at = -math.inf
+                if m.step == len(_BRINGUP):
+                    m.up = True
+                    break
+                continue
+            m.tries += 1
+            m.sent_at = now
+            out += [(m.index, x) for x in self._step_messages(m, step)]
+            break
+        return out
+
+    def _choose_adapter(self, m: Member) -> None:
+        name = self.adapter_choice
+        if name == "auto":
+            name = adapter_from_identity(m.autopilot, m.mav_type, m.vendor_id, m.product_id)
+        m.adapter = make_adapter(name)
+
+    def _step_messages(self, m: Member, step: str) -> list[Any]:
+        ts, tc = m.sysid, 1
+        conf = min(m.tries - 1, 255)
+        if step == "heartbeat":
+            return [self._heartbeat()]
+        if step == "version":
+            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_REQUEST_MESSAGE, conf,
+                                                     mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)]
+        if step in ("interval_pos", "interval_adsb"):
+            msgid = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED if step == "interval_pos" else mav.MAVLINK_MSG_ID_ADSB_VEHICLE
+            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid,
+                                                     1e6 / self.rate, 0, 0, 0, 0, 0)]
+        if step == "interval_off":
+            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid, -1.0,
+                                                     0, 0, 0, 0, 0)
+                    for msgid in (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav.MAVLINK_MSG_ID_ATTITUDE,
+                                  mav.MAVLINK_MSG_ID_VFR_HUD)]
+        if step == "mode":
+            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_DO_SET_MODE, conf,
+                                                     mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15, 0, 0, 0, 0, 0)]
+        if step == "arm":
+            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_COMPONENT_ARM_DISARM, conf, 1, 0, 0, 0, 0,
+                                                     0, 0)]
+        if step == "param":
+            return [mav.MAVLink_param_set_message(ts, tc, b"GUID_SP_TIMEOUT", float(self.params.sp_timeout),
+                                                  mav.MAV_PARAM_TYPE_REAL32)]
+        if step == "crs_tau":
+            return [mav.MAVLink_param_request_read_message(ts, tc, b"GUID_CRS_TAU", -1)]
+        raise AssertionError(step)
+
+    def _step_done(self, m: Member, step: str, reply: Any) -> bool:
+        name = reply.get_type()
+        if step == "heartbeat":
+            return name == "HEARTBEAT"
+        if step == "version":
+            if name == "AUTOPILOT_VERSION" or (name == "COMMAND_ACK" and int(reply.command) == mav.MAV_CMD_REQUEST_MESSAGE
+                                              and int(reply.result) != mav.MAV_RESULT_ACCEPTED):
+                self._choose_adapter(m)
+                return True
+            return False
+        if step in ("interval_pos", "interval_adsb", "interval_off", "mode", "arm"):
+            cmd = {"mode": mav.MAV_CMD_DO_SET_MODE, "arm": mav.MAV_CMD_COMPONENT_ARM_DISARM}.get(
+                step, mav.MAV_CMD_SET_MESSAGE_INTERVAL)
+            if name != "COMMAND_ACK" or int(reply.command) != cmd:
+                return False
+            if int(reply.result) == mav.MAV_RESULT_ACCEPTED:
+                return True
+            if step == "interval_off":
+                return True  # a stream the autopilot does not have
+            log.warning("group %d: member %d answered %s with result %d; retrying", self.group, m.index, step,
+                        int(reply.result))
+            return False
+        if step in ("param", "crs_tau"):
+            pid = "GUID_SP_TIMEOUT" if step == "param" else "GUID_CRS_TAU"
+            if name == "PARAM_VALUE" and str(reply.param_id).rstrip("\x00") == pid:
+                if step == "crs_tau":
+                    m.crs_tau = float(reply.param_value)
+                m.param_ok = True
+                return True
+            return False
+        return False
+
+    # ------------------------------------------------------------------ frames
+    def _apply_ground_station(self, ms: int) -> bool:
+        """Apply the tick and notices effective at frame ``ms``; False if the tick is still missing."""
+        frame = int(round(ms * self.rate / 1000.0))
+        tick = None
+        if frame % self.tick_every == 0:
+            tick = self._ticks.pop(ms, None)
+            if tick is None:
+                return False
+            if sum(1 for s in self._notices if s <= int(tick.notices)) < int(tick.notices):
+                self._ticks[ms] = tick
+                return False
+            self.offset[:] = (tick.off_x, tick.off_y, tick.off_vx, tick.off_vy)
+        for s in sorted(self._notices):
+            n = self._notices[s]
+            if int(n.effective_ms) <= ms:
+                self._icao_state[int(n.icao)] = int(n.state)
+                del self._notices[s]
+        for old in [t for t in self._ticks if t < ms]:
+            del self._ticks[old]
+        for m in self._members():
+            m.state = self._icao_state.get(m.icao, fwd.FWSWARM_AIRCRAFT_OK)
+        return True
+
+    def pending_frame(self) -> int:
+        """time_boot_ms of the newest frame any member has reported and that was not computed (-1: none)."""
+        ms = max((m.frame_ms for m in self._members()), default=-1)
+        return ms if ms > self.last_ms else -1
+
+    def ready(self, now: float) -> int:
+        """The frame (time_boot_ms) to compute now, or -1.
+
+        Lockstep: every awaited member has reported the newest frame and its tick is here, or the frame
+        waited ``frame_timeout`` s (then it is computed with what has arrived and counted late).
+        Real time: as soon as a new frame is reported by every awaited member, or half a frame period
+        after the first member reported it.
+        """
+        if not self.flying:
+            return -1
+        ms = self.pending_frame()
+        if ms < 0:
+            return -1
+        waiting = [m for m in self._members() if m.frame_ms < ms and not m.silent
+                   and m.state != fwd.FWSWARM_AIRCRAFT_LOST]
+        if self._frame_wait_start is None or self._hold_ms != ms:
+            self._frame_wait_start, self._hold_ms = now, ms
+        timeout = self.frame_timeout if self.lockstep else 0.5 / self.rate
+        late = now - self._frame_wait_start >= timeout
+        if waiting and not late:
+            return -1
+        if not self._tick_ready(ms) and not late:
+            return -1
+        if late:
+            self.late_frames += 1
+            for m in waiting:
+                m.silent = True
+            log.warning("group %d: frame %d ms computed late (waiting for %d members%s)", self.group, ms,
+                        len(waiting), "" if self._tick_ready(ms) else " and the tick")
+        return ms
+
+    def _tick_ready(self, ms: int) -> bool:
+        frame = int(round(ms * self.rate / 1000.0))
+        if frame % self.tick_every != 0:
+            return True
+        tick = self._ticks.get(ms)
+        return tick is not None and sum(1 for s in self._notices if s <= int(tick.notices)) >= int(tick.notices)
+
+    def compute(self, ms: int, now: float) -> list[tuple[Any, Any]]:
+        """Evaluate the law for frame ``ms`` and return one command per member (``(k, msg)`` pairs)."""
+        t0 = time.perf_counter()
+        self._apply_ground_station(ms)
+        self.last_ms = ms
+        self._frame_wait_start = None
+        if self._prm_version != self.params.version:
+            self._law_prm = pack_law_params(self.params.law)
+            self._os_prm = pack_olfati_params(self.params.baseline)
+            self._prm_version = self.params.version
+        members = self._members()
+        n = len(members)
+        # the view: members (block order), then traffic sorted by ICAO address
+        own = {m.icao for m in members}
+        traffic: dict[int, tuple[int, int, int, int, int]] = {}
+        for m in members:
+            for rep in m.traffic:
+                if rep[0] not in own and rep[0] not in traffic:
+                    traffic[rep[0]] = rep
+        keys = sorted(k for k in traffic if self._icao_state.get(k, 0) != fwd.FWSWARM_AIRCRAFT_LOST)
+        mv = n + len(keys)
+        q = np.empty((mv, 2))
+        p = np.empty((mv, 2))
+        heading = np.empty(mv)
+        group = np.full(mv, -1, dtype=np.int64)
+        failed = np.zeros(mv, dtype=np.bool_)
+        alive = np.ones(mv, dtype=np.bool_)
+        slot = np.zeros((mv, 4))
+        for k, m in enumerate(members):
+            q[k] = (m.x, m.y)
+            p[k] = (m.vx, m.vy)
+            heading[k] = math.atan2(m.vy, m.vx)
+            group[k] = self.group
+            failed[k] = m.state == fwd.FWSWARM_AIRCRAFT_BROKEN
+            alive[k] = m.state != fwd.FWSWARM_AIRCRAFT_LOST and math.isfinite(m.x)
+            slot[k, 0] = m.slot[0] + self.offset[0]
+            slot[k, 1] = m.slot[1] + self.offset[1]
+            slot[k, 2] = self.offset[2]
+            slot[k, 3] = self.offset[3]
+        if keys and self.origin is not None:
+            rows = np.array([traffic[k] for k in keys], dtype=np.int64)
+            q[n:] = frames.latlon_e7_to_enu(rows[:, 1], rows[:, 2], self.origin)
+            heading[n:] = frames.yaw_to_heading(frames.cdeg_to_yaw(rows[:, 3]))
+            speed = rows[:, 4] / 100.0
+            p[n:, 0] = speed * np.cos(heading[n:])
+            p[n:, 1] = speed * np.sin(heading[n:])
+            failed[n:] = [self._icao_state.get(k, 0) == fwd.FWSWARM_AIRCRAFT_BROKEN for k in keys]
+        self.n_traffic = len(keys)
+        ctrl = np.array([k for k in range(n) if alive[k] and not failed[k]], dtype=np.int64)
+        self.n_controlled = int(ctrl.size)
+        u = np.zeros((max(1, ctrl.size), 2))
+        if ctrl.size:
+            assert self.route is not None
+            t0_ms, q0x, q0y, vx, vy = self.route
+            t = (ms - t0_ms) / 1000.0
+            qr = np.array([q0x + vx * t, q0y + vy * t])
+            pr = np.array([vx, vy])
+            cand_ptr = np.zeros(mv + 1, dtype=np.int64)
+            cand_idx = np.empty(max(1, mv * mv), dtype=np.int64)
+            e = 0
+            for i in range(mv):
+                cand_ptr[i] = e
+                if i < n:
+                    for j in range(mv):
+                        if j != i:
+                            cand_idx[e] = j
+                            e += 1
+            cand_ptr[mv] = e
+            obs_c = np.ascontiguousarray(self.obstacles[:, :2])
+            obs_r = np.ascontiguousarray(self.obstacles[:, 2])
+            if self.mission.method == "ltm":
+                mp, mi, ma, mpot, mds = self._member_lists(n)
+                diag = np.zeros((ctrl.size, N_DIAG))
+                law41_kernel(ctrl, q, p, heading, group, failed, alive, slot, mp, mi, ma, mpot, mds, cand_ptr,
+                             cand_idx, obs_c, obs_r, qr, pr, self._law_prm, u, diag)
+            else:
+                cx, cy = self.mission.structure.centre
+                qg = np.array([qr[0] + cx, qr[1] + cy])
+                olfati_kernel(ctrl, q, p, alive, cand_ptr, cand_idx, obs_c, obs_r, qg, pr, self._os_prm, u)
+        out: list[tuple[Any, Any]] = []
+        uk = {int(k): u[t] for t, k in enumerate(ctrl.tolist())}
+        lim = self.mission.airframe
+        tau_v = self.mission.time.tau_v
+        stall = self.mission.time.stall_turn
+        dt = self.mission.time.dt
+        for k, m in enumerate(members):
+            assert m.adapter is not None
+            v = math.hypot(m.vx, m.vy)
+            phi = heading[k]
+            if k in uk and v > 0.0:
+                ux, uy = float(uk[k][0]), float(uk[k][1])
+                c, s = math.cos(phi), math.sin(phi)
+                nvc = c * ux + s * uy
+                npc = (-s * ux + c * uy) / v
+                if stall:
+                    unmet = -nvc - (v - lim.v_min) / dt
+                    if unmet > 0.0:
+                        npc = npc - unmet / v if npc < 0.0 else npc + unmet / v
+                v_sp = min(max(v + nvc * tau_v, lim.v_min), lim.v_max)
+                r_sp = min(max(npc, -lim.w_max), lim.w_max)
+            else:  # broken down, lost, or not heard: a hold command that answers the frame
+                v_sp = min(max(v, lim.v_min), lim.v_max)
+                r_sp = 0.0
+            for msg in m.adapter.commands(ms, m.sysid, phi, v_sp, r_sp, m.crs_tau):
+                out.append((k, msg))
+        self.frames += 1
+        us = int((time.perf_counter() - t0) * 1e6)
+        self.compute_us = us
+        self.compute_us_max = max(self.compute_us_max, us)
+        return out
+
+    def _member_lists(self, n: int) -> tuple[np.ndarray, ...]:
+        """In-group lists of (16) and (42) over view indices 0..n-1 (as :func:`swarm.structure.member_lists`)."""
+        if self._mem_lists is None:
+            law = self.params.law
+            members = self._members()
+            rows, cols = self.block_shape
+            edges = set(block_edges(rows, cols))
+            ptr = np.zeros(n + 1, dtype=np.int64)
+            idx: list[int] = []
+            adj: list[float] = []
+            pot: list[float] = []
+            dd: list[float] = []
+            for i, mi in enumerate(members):
+                for j, mj in enumerate(members):
+                    if j == i:
+                        continue
+                    dist = float(np.linalg.norm(np.subtract(mi.slot, mj.slot)))
+                    a, b = sorted((mi.index, mj.index))
+                    is_edge = (a, b) in edges
+                    in_na = dist < law.r_alpha
+                    if not (in_na or is_edge):
+                        continue
+                    idx.append(j)
+                    adj.append(1.0 if is_edge else 0.0)
+                    pot.append(1.0 if (is_edge if law.neighbour_set == "edges" else in_na) else 0.0)
+                    dd.append(dist if law.d_mode == "pair" else float(law.d_single))
+                ptr[i + 1] = len(idx)
+            ds = np.array([sigma_norm_scalar(d, law.eps) for d in dd], dtype=float)
+            self._mem_lists = (ptr, np.asarray(idx, dtype=np.int64), np.asarray(adj, dtype=float),
+                               np.asarray(pot, dtype=float), ds)
+        return self._mem_lists
+
+    # ------------------------------------------------------------------ timers
+    def poll(self, now: float) -> list[tuple[Any, Any]]:
+        """Periodic work: heartbeats, status, bring-up retries, fence retries."""
+        out: list[tuple[Any, Any]] = []
+        if now - self._last_hb >= _HEARTBEAT_PERIOD:
+            self._last_hb = now
+            hb = self._heartbeat()
+            out.append(("gcs", hb))
+            for m in self._members():
+                out.append((m.index, hb))
+        if now - self._last_status >= _STATUS_PERIOD:
+            self._last_status = now
+            out.append(("gcs", self.status_message()))
+        if self.assigned:
+            for m in self._members():
+                if not m.up:
+                    out += self._bringup(m, now)
+        out += [("gcs", r) for r in self.fence.poll(now)]
+        return out
+
+    def _heartbeat(self) -> Any:
+        state = mav.MAV_STATE_ACTIVE if self.flying else mav.MAV_STATE_STANDBY
+        return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                                             state, 3)
+
+    def status_message(self) -> Any:
+        """This controller's FWSWARM_GROUP_STATUS."""
+        first = next((m for m in self._members() if m.adapter is not None), None)
+        return fwd.MAVLink_fwswarm_group_status_message(
+            max(self.last_ms, 0), self.group, self.state(), 1 if self.assigned else 0, self.n_members,
+            self.n_controlled, first.adapter.code if first and first.adapter else 0, min(self.n_traffic, 65535),
+            self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
+            min(self.rejected, 65535))
+
+
+def replace_law(mission: Mission, **changes: Any) -> Mission:
+    """``mission`` with some :class:`swarm.params.LawParams` fields replaced (tests, parameters)."""
+    return dataclasses.replace(mission, law=dataclasses.replace(mission.law, **changes))

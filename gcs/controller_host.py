@@ -1,0 +1,296 @@
+"""``fwswarm controller``: host K group controllers in one process (the thin I/O around
+:class:`gcs.controller.GroupController`).
+
+The ground station writes an *assignment file* (JSON) and starts one or more controller processes on it::
+
+    {"gcs": "udpout:127.0.0.1:PORT",          # the ground station's controller socket
+     "rate": 20.0, "lockstep": true, "tick_every": 1, "adapter": "auto", "frame_timeout": 2.0,
+     "groups": {"0": ["udpout:127.0.0.1:14600", ...], "1": [...]}}   # member links, in block order
+
+Each hosted controller has its own sockets -- one towards the ground station, one (UDP) or one per member
+(TCP) towards its aircraft -- its own MAVLink encoders and parsers and its own state; controllers in one
+process share nothing but the event loop (``selectors``). The loop: read every readable socket, hand the
+messages to their controller, compute every controller whose frame is ready, send, and run the timers
+(heartbeats, status, retries) every 20 ms. SIGINT and SIGTERM stop it; so does the death of the parent
+process (the ground station), checked every second.
+
+Exit status: 0 after SIGTERM or a parent exit, 130 after SIGINT, 2 for invalid arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import selectors
+import signal
+import socket
+import sys
+import time
+from collections.abc import Hashable
+from pathlib import Path
+from typing import Any
+
+from gcs.controller import CONTROLLER_COMPONENT, VEHICLE_LINK_SYSID, GroupController
+from protocol.codec import Encoder, Parser
+from protocol.connstr import Connection, parse_connection
+from protocol.dialects import fwswarm as fwd
+
+__all__ = ["add_parser", "run", "ControllerHost", "HostedController"]
+
+log = logging.getLogger(__name__)
+
+_TIMER_PERIOD = 0.02  # wall s
+
+
+class HostedController:
+    """One :class:`GroupController` with its sockets, encoders and parsers."""
+
+    def __init__(self, ctl: GroupController, gcs: Connection, links: list[Connection]) -> None:
+        self.ctl = ctl
+        self.gcs_addr = gcs.address
+        self.gcs_sock = _udp_socket("127.0.0.1" if gcs.host in ("127.0.0.1", "localhost") else "0.0.0.0")
+        self.gcs_enc = Encoder(ctl.sysid, CONTROLLER_COMPONENT, dialect=fwd)
+        self.gcs_parser = Parser(fast=True, dialect=fwd)
+        self.veh_enc = Encoder(VEHICLE_LINK_SYSID, CONTROLLER_COMPONENT)
+        self.links = links
+        self.udp_sock: socket.socket | None = None
+        self.udp_addr: dict[tuple[str, int], int] = {}
+        self.udp_parser = Parser(fast=True)
+        self.tcp: dict[int, tuple[socket.socket, Parser]] = {}
+        self.in_socks: dict[int, tuple[socket.socket, Parser]] = {}
+        self.member_addr: dict[int, tuple[str, int]] = {}
+        self.sysid_member: dict[int, int] = {}
+        self.msgs_in = 0
+        self.msgs_out = 0
+        for k, c in enumerate(links):
+            if c.kind == "udpout":
+                if self.udp_sock is None:
+                    self.udp_sock = _udp_socket("127.0.0.1" if c.host in ("127.0.0.1", "localhost") else "0.0.0.0")
+                self.udp_addr[(socket.gethostbyname(c.host), c.port)] = k
+                self.member_addr[k] = (socket.gethostbyname(c.host), c.port)
+            elif c.kind == "tcp":
+                s = socket.create_connection(c.address, timeout=5.0)
+                s.setblocking(False)
+                self.tcp[k] = (s, Parser(fast=True))
+            else:  # udpin: listen; the member is whoever sends with its sysid
+                s = _udp_socket(c.host, c.port)
+                self.in_socks[k] = (s, Parser(fast=True))
+
+    def sockets(self) -> list[tuple[socket.socket, str, int]]:
+        """``(socket, role, member)`` of every socket (role ``gcs``, ``udp``, ``tcp``, ``udpin``)."""
+        out = [(self.gcs_sock, "gcs", -1)]
+        if self.udp_sock is not None:
+            out.append((self.udp_sock, "udp", -1))
+        out += [(s, "tcp", k) for k, (s, _) in self.tcp.items()]
+        out += [(s, "udpin", k) for k, (s, _) in self.in_socks.items()]
+        return out
+
+    def send(self, dest: Any, msg: Any) -> None:
+        """Encode and send ``msg`` to ``"gcs"``, a peer address on the ground-station socket, or member k."""
+        try:
+            if dest == "gcs" or isinstance(dest, tuple):
+                data = self.gcs_enc.encode(msg)
+                self.gcs_sock.sendto(data, self.gcs_addr if dest == "gcs" else dest)
+            else:
+                data = self.veh_enc.encode(msg)
+                k = int(dest)
+                if k in self.member_addr and self.udp_sock is not None:
+                    self.udp_sock.sendto(data, self.member_addr[k])
+                elif k in self.tcp:
+                    self.tcp[k][0].sendall(data)
+                elif k in self.in_socks and k in self.member_addr:
+                    self.in_socks[k][0].sendto(data, self.member_addr[k])
+                else:
+                    return
+            self.msgs_out += 1
+        except OSError as exc:  # a peer went away: the monitor sees it; keep flying the others
+            log.debug("group %d: send to %s failed: %s", self.ctl.group, dest, exc)
+
+    def read(self, sock: socket.socket, role: str, k: int, now: float) -> None:
+        """Drain ``sock`` and feed its messages to the controller."""
+        ctl = self.ctl
+        while True:
+            try:
+                if role == "tcp":
+                    data = sock.recv(65536)
+                    if not data:
+                        log.warning("group %d: member %d closed its TCP link", ctl.group, k)
+                        return
+                    addr: Hashable = None
+                else:
+                    data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                log.debug("group %d: receive error on %s: %s", ctl.group, role, exc)
+                return
+            if role == "gcs":
+                for msg in self.gcs_parser.feed(data):
+                    self.msgs_in += 1
+                    for dest, r in ctl.on_gcs_message(msg, addr, now):
+                        self.send(dest, r)
+                continue
+            if role == "udp":
+                assert isinstance(addr, tuple)
+                member = self.udp_addr.get((addr[0], addr[1]))
+                if member is None:
+                    continue
+                msgs = self.udp_parser.feed(data)
+            elif role == "tcp":
+                member = k
+                msgs = self.tcp[k][1].feed(data, datagram=False)
+            else:
+                member = k
+                assert isinstance(addr, tuple)
+                self.member_addr[k] = (addr[0], addr[1])
+                msgs = self.in_socks[k][1].feed(data)
+            for msg in msgs:
+                self.msgs_in += 1
+                for dest, r in ctl.on_vehicle_message(member, msg, now):
+                    self.send(dest, r)
+
+    def step(self, now: float) -> None:
+        """Compute the controller's frame if it is ready."""
+        ms = self.ctl.ready(now)
+        if ms >= 0:
+            for dest, msg in self.ctl.compute(ms, now):
+                self.send(dest, msg)
+
+    def timers(self, now: float) -> None:
+        """Heartbeats, status, bring-up retries."""
+        for dest, msg in self.ctl.poll(now):
+            self.send(dest, msg)
+
+    def close(self) -> None:
+        """Close every socket."""
+        for s, _, _ in self.sockets():
+            s.close()
+
+
+def _udp_socket(host: str, port: int = 0) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
+        try:
+            s.setsockopt(socket.SOL_SOCKET, opt, 4 << 20)
+        except OSError:
+            pass
+    s.bind((host, port))
+    s.setblocking(False)
+    return s
+
+
+class ControllerHost:
+    """The event loop over K hosted controllers.
+
+    Args:
+        controllers: the controllers with their sockets.
+        parent_pid: stop when this process is no longer our parent (None: never).
+    """
+
+    def __init__(self, controllers: list[HostedController], parent_pid: int | None = None) -> None:
+        self.controllers = controllers
+        self.parent_pid = parent_pid
+        self._stop = False
+        self.stop_reason = ""
+
+    def stop(self, reason: str) -> None:
+        """Ask :meth:`run` to return."""
+        self._stop = True
+        self.stop_reason = reason
+
+    def run(self) -> None:
+        """Serve until :meth:`stop`."""
+        sel = selectors.DefaultSelector()
+        for h in self.controllers:
+            for s, role, k in h.sockets():
+                sel.register(s, selectors.EVENT_READ, (h, role, k))
+        last_timer = 0.0
+        last_parent = time.monotonic()
+        try:
+            while not self._stop:
+                now = time.monotonic()
+                timeout = max(0.0, _TIMER_PERIOD - (now - last_timer))
+                events = sel.select(timeout)
+                now = time.monotonic()
+                touched: list[HostedController] = []
+                for key, _ in events:
+                    h, role, k = key.data
+                    h.read(key.fileobj, role, k, now)
+                    if h not in touched:
+                        touched.append(h)
+                for h in touched:
+                    h.step(now)
+                if now - last_timer >= _TIMER_PERIOD:
+                    last_timer = now
+                    for h in self.controllers:
+                        h.timers(now)
+                        h.step(now)  # frames that became ready by timeout
+                if self.parent_pid is not None and now - last_parent > 1.0:
+                    last_parent = now
+                    if os.getppid() != self.parent_pid:
+                        self.stop("the ground station (parent process) exited")
+        finally:
+            sel.close()
+            for h in self.controllers:
+                h.close()
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``fwswarm controller``."""
+    p = subparsers.add_parser("controller", help="host group controllers (started by the ground station)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("mission", help="mission YAML file (gains, limits, method)")
+    p.add_argument("--assign", required=True, help="assignment JSON written by the ground station")
+    p.add_argument("--groups", default=None, help="comma-separated group ids to host (default: all in the file)")
+    p.add_argument("--parent-pid", type=int, default=None, help="exit when this process is no longer the parent")
+    p.set_defaults(func=run)
+
+
+def build_controllers(mission: Any, assign: dict[str, Any], groups: list[int]) -> list[HostedController]:
+    """The hosted controllers for ``groups`` from an assignment mapping.
+
+    Raises:
+        ValueError: for an assignment that names no such group or has a bad connection string.
+    """
+    gcs = parse_connection(assign["gcs"])
+    out = []
+    for g in groups:
+        links = assign["groups"].get(str(g))
+        if links is None:
+            raise ValueError(f"assignment has no group {g}")
+        ctl = GroupController(g, mission, rate=float(assign.get("rate", 20.0)),
+                              lockstep=bool(assign.get("lockstep", True)),
+                              frame_timeout=float(assign.get("frame_timeout", 2.0)),
+                              tick_every=int(assign.get("tick_every", 1)), adapter=str(assign.get("adapter", "auto")))
+        out.append(HostedController(ctl, gcs, [parse_connection(c) for c in links]))
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """``fwswarm controller``: returns the exit status."""
+    from gcs.mission import MissionError, load_mission
+
+    try:
+        mission = load_mission(args.mission)
+        assign = json.loads(Path(args.assign).read_text())
+        groups = ([int(g) for g in args.groups.split(",")] if args.groups
+                  else sorted(int(g) for g in assign["groups"]))
+        hosted = build_controllers(mission, assign, groups)
+    except (MissionError, ValueError, KeyError, OSError) as exc:
+        sys.stderr.write(f"fwswarm controller: {exc}\n")
+        return 2
+    host = ControllerHost(hosted, args.parent_pid)
+    status = {"code": 0}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        status["code"] = 130 if signum == signal.SIGINT else 0
+        host.stop(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    log.info("hosting %d group controllers: %s", len(hosted), groups)
+    host.run()
+    log.info("controllers %s stopped (%s)", groups, host.stop_reason)
+    return status["code"]

@@ -1,0 +1,511 @@
+"""The ground station (sans-I/O): assignment, per-frame monitoring, breakdown detection, the group-level
+planner, ticks for the group controllers, events, and the run record.
+
+Theory of operation
+-------------------
+*Assignment.* Vehicle ``i`` of the mission flies slot ``i`` of the structure (group ``group[i]``, block
+member ``local[i]``). Its MAVLink identity (system id on its network, ICAO address) comes from what it
+reports: the system id of its HEARTBEAT and the ``uid`` of its AUTOPILOT_VERSION (fwswarm's autopilots put
+their ICAO address there). Each group controller gets FWSWARM_SLOT for every member and FWSWARM_ROUTE,
+repeated until its FWSWARM_GROUP_STATUS says ``assigned``, and the obstacles as an exclusion fence
+(mission protocol, MAV_MISSION_TYPE_FENCE, :mod:`protocol.mission_xfer`).
+
+*Frames.* Every vehicle streams LOCAL_POSITION_NED at the frame rate to the ground station (and its
+HEARTBEAT at 1 Hz, in the same datagram, before the position). The station keeps a ring of the last
+frames; frame ``f`` is *closed* when every vehicle it waits for has reported it (or after
+``frame_timeout`` wall seconds: the missing ones are marked silent, and lost after ``lost_after`` simulated
+seconds). Closing frame f is where everything happens, from data of frames <= f only, which is what makes
+a lockstep run deterministic:
+
+1. the aircraft states: a HEARTBEAT with MAV_STATE_EMERGENCY while still moving is a breakdown;
+   MAV_STATE_FLIGHT_TERMINATION (or EMERGENCY and stopped) is a lost aircraft (collided); silence is a lost
+   link; each change is an event and a FWSWARM_NOTICE to every live controller, effective at frame f+1;
+2. the controllers: one whose FWSWARM_GROUP_STATUS lags frame f by more than ``controller_timeout``
+   simulated seconds (or whose process the host saw exit) is lost -- an event, and its members, now
+   uncontrolled, become obstacles (BROKEN) for everyone else;
+3. the planner (:func:`swarm.detour.plan_detours`) every ``planner.period`` from the positions of frame f;
+4. FWSWARM_TICK for frame f+1 to every live controller (the slot offset of its group and the number of
+   notices so far): a controller computes frame f+1 only with it, so offsets and notices take effect at a
+   defined frame;
+5. the record: frame f's positions (every ``log_every`` frames, as ``fwswarm sim`` logs) and the full-rate
+   path length and curvature.
+
+Everything here is a function of the messages fed in and of ``now`` (wall seconds, for timeouts only).
+The host (:mod:`gcs.station_host`) owns sockets, processes, files and the dashboard.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from gcs.controller import CONTROLLER_COMPONENT, gcs_sysid_of_group
+from gcs.mission import Mission, generate_obstacles
+from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
+from protocol.dialects import fwswarm as fwd
+from protocol.frames import MissionOrigin
+from protocol.mission_xfer import MissionSender, fence_circles_to_items
+from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params, plan_detours
+
+__all__ = ["GroundStation", "StationConfig", "FRAME_RING"]
+
+log = logging.getLogger(__name__)
+
+FRAME_RING = 16
+"""Frames of telemetry the station buffers while it waits to close the oldest one."""
+_ASSIGN_PERIOD = 0.5  # wall s between repeats of the assignment
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """Settings of the ground station.
+
+    Attributes:
+        rate: telemetry frame rate = control rate (Hz).
+        lockstep: the simulator runs lockstep (the station waits for every vehicle's frame).
+        tick_every: frames between ticks (1: every frame).
+        frame_timeout: wall seconds a frame may wait for missing vehicles before it is closed without them.
+        lost_after: simulated seconds of silence after which a vehicle is lost.
+        controller_timeout: simulated seconds a controller's status may lag before it is lost.
+        origin: geodetic origin of the local ENU plane.
+        adapter: adapter override passed to the controllers ("auto" = from the autopilot's identity).
+    """
+
+    rate: float = 20.0
+    lockstep: bool = True
+    tick_every: int = 1
+    frame_timeout: float = 3.0
+    lost_after: float = 1.0
+    controller_timeout: float = 1.0
+    origin: MissionOrigin = field(default_factory=lambda: MissionOrigin(47.397742, 8.545594, 488.0))
+    adapter: str = "auto"
+
+
+class GroundStation:
+    """The ground station of one mission.
+
+    Args:
+        mission: the mission.
+        config: station settings.
+        obstacles: [K, 3] obstacle circles (m); default: the mission's (seeded).
+    """
+
+    def __init__(self, mission: Mission, config: StationConfig, obstacles: np.ndarray | None = None) -> None:
+        self.m = mission
+        self.cfg = config
+        s = mission.structure
+        self.n = s.n_uav
+        self.n_groups = s.n_groups
+        self.group = s.group.astype(np.int64)
+        self.local = s.local.astype(np.int64)
+        self.slot = np.ascontiguousarray(s.slot, dtype=float)
+        self.obstacles = generate_obstacles(mission) if obstacles is None else np.asarray(obstacles, float)
+        self.sysid = np.zeros(self.n, dtype=np.int64)
+        self.icao = np.full(self.n, -1, dtype=np.int64)
+        self.known = np.zeros(self.n, dtype=bool)
+        n, ring = self.n, FRAME_RING
+        self._pos = np.full((ring, n, 4), np.nan)
+        self._have = np.zeros((ring, n), dtype=bool)
+        self._status_at = np.zeros((ring, n), dtype=np.int64)
+        self._ring_frame = np.full(ring, -1, dtype=np.int64)
+        self._hb_status = np.zeros(n, dtype=np.int64)
+        self.last_frame = np.full(n, -1, dtype=np.int64)
+        self.state = np.zeros(n, dtype=np.int8)
+        self.silent = np.zeros(n, dtype=bool)
+        self.closed = -1
+        self._open_since: float | None = None
+        self.pos = np.full((n, 2), np.nan)
+        self.vel = np.zeros((n, 2))
+        # controllers
+        self.ctl_status: dict[int, Any] = {}
+        self.ctl_last_ms = np.full(self.n_groups, -1, dtype=np.int64)
+        self.ctl_lost = np.zeros(self.n_groups, dtype=bool)
+        self.ctl_exited = np.zeros(self.n_groups, dtype=bool)
+        self.ctl_addr: dict[int, Any] = {}
+        self.ctl_assigned = np.zeros(self.n_groups, dtype=bool)
+        self._fence: dict[int, MissionSender] = {}
+        self._last_assign = -math.inf
+        self._notices: list[list[Any]] = [[] for _ in range(self.n_groups)]
+        self._pending_notices: dict[int, list[Any]] = {}
+        self._started_ticks = False
+        # planner
+        self.planner_on = mission.planner.enabled and mission.method == "ltm"
+        self._plan_prm = pack_planner_params(mission.planner)
+        self._plan_state = np.zeros((self.n_groups, N_PLAN_STATE))
+        self.offset = np.zeros((self.n_groups, 4))
+        self._centre = group_centres(self.group, self.slot, self.n_groups)
+        self._plan_every = max(1, round(mission.planner.period * config.rate))
+        self._shifted = np.zeros(self.n_groups, dtype=bool)
+        # record
+        self.log_every = max(1, round(mission.time.log_every * mission.time.dt * config.rate))
+        self.rec_t: list[float] = []
+        self.rec_pos: list[np.ndarray] = []
+        self.rec_state: list[np.ndarray] = []
+        self.rec_off: list[np.ndarray] = []
+        self.path = np.zeros(n)
+        self._prev_pos: np.ndarray | None = None
+        self._prev_phi: np.ndarray | None = None
+        self.k_traj_max = 0.0
+        self.min_sep = math.inf
+        self.lost_events: list[dict[str, object]] = []
+        self.events: list[EventRecord] = []
+        self._new_events: list[EventRecord] = []
+        self.first_failed_t = math.inf
+
+    # ------------------------------------------------------------------ time
+    def frame_ms(self, f: int) -> int:
+        """time_boot_ms of frame ``f``."""
+        return int(round(f * 1000.0 / self.cfg.rate))
+
+    def ms_frame(self, ms: int) -> int:
+        """Frame number of a time_boot_ms."""
+        return int(round(ms * self.cfg.rate / 1000.0))
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time of the last closed frame (s)."""
+        return max(self.closed, 0) / self.cfg.rate
+
+    # ------------------------------------------------------------------ events
+    def event(self, kind: str, who: int, detail: str, t: float | None = None) -> None:
+        """Record an event (time: the last closed frame, unless given)."""
+        ev = EventRecord(self.sim_time if t is None else t, kind, int(who), detail)
+        self.events.append(ev)
+        self._new_events.append(ev)
+        log.info("t=%.2f %s %d: %s", ev.t, kind, who, detail)
+
+    def drain_events(self) -> list[EventRecord]:
+        """Events recorded since the last call (for events.jsonl)."""
+        out, self._new_events = self._new_events, []
+        return out
+
+    # ------------------------------------------------------------------ vehicles
+    def identify(self, i: int, sysid: int, icao: int) -> None:
+        """Vehicle ``i`` has system id ``sysid`` and ICAO address ``icao`` (from its HEARTBEAT / AUTOPILOT_VERSION)."""
+        self.sysid[i] = sysid
+        self.icao[i] = icao
+        self.known[i] = True
+
+    def on_vehicle_message(self, i: int, msg: Any) -> None:
+        """A message from vehicle ``i``."""
+        name = msg.get_type()
+        if name == "LOCAL_POSITION_NED":
+            f = self.ms_frame(int(msg.time_boot_ms))
+            if f <= self.closed or f <= self.last_frame[i]:
+                return
+            r = f % FRAME_RING
+            if self._ring_frame[r] != f:
+                if self._ring_frame[r] > self.closed:
+                    log.warning("frame ring overrun: frame %d not closed when %d arrived", self._ring_frame[r], f)
+                self._ring_frame[r] = f
+                self._have[r] = False
+            self._pos[r, i] = (float(msg.y), float(msg.x), float(msg.vy), float(msg.vx))
+            self._have[r, i] = True
+            self._status_at[r, i] = self._hb_status[i]
+            self.last_frame[i] = f
+            if self.silent[i]:
+                self.silent[i] = False
+        elif name == "HEARTBEAT":
+            self._hb_status[i] = int(msg.system_status)
+
+    def waiting_for(self, f: int) -> np.ndarray:
+        """[N] bool: vehicles whose frame ``f`` has not arrived and that the station waits for."""
+        r = f % FRAME_RING
+        have = self._have[r] if self._ring_frame[r] == f else np.zeros(self.n, dtype=bool)
+        return self.known & ~have & ~self.silent & (self.state != AIRCRAFT_LOST)
+
+    # ------------------------------------------------------------------ controllers
+    def on_controller_message(self, g: int, msg: Any, peer: Any, now: float) -> list[Any]:
+        """A message from group ``g``'s controller at ``peer``; returns replies (to that controller)."""
+        self.ctl_addr[g] = peer
+        name = msg.get_type()
+        if name == "FWSWARM_GROUP_STATUS":
+            self.ctl_status[g] = msg
+            self.ctl_assigned[g] = bool(msg.assigned)
+            ms = int(msg.time_boot_ms)
+            if ms > self.ctl_last_ms[g]:
+                self.ctl_last_ms[g] = ms
+            if self.ctl_lost[g] and not self.ctl_exited[g] and ms >= self.frame_ms(max(self.closed, 0)) - 500:
+                self.ctl_lost[g] = False
+                self.event("controller_back", g, "status received again")
+            return []
+        if name.startswith("MISSION_") and g in self._fence:
+            return self._fence[g].handle(msg, now)
+        return []
+
+    def controller_exited(self, g: int, how: str) -> None:
+        """The host saw group ``g``'s controller process exit."""
+        if not self.ctl_exited[g]:
+            self.ctl_exited[g] = True
+            self._controller_lost(g, f"process exited ({how})")
+
+    def _controller_lost(self, g: int, why: str) -> None:
+        if self.ctl_lost[g]:
+            return
+        self.ctl_lost[g] = True
+        self.event("controller_lost", g, why)
+        for i in np.flatnonzero((self.group == g) & (self.state == AIRCRAFT_OK)).tolist():
+            self._set_state(i, AIRCRAFT_BROKEN, "uncontrolled (its controller is lost)", kind="info")
+
+    def assignment_messages(self, g: int, now: float) -> list[Any]:
+        """FWSWARM_SLOT x members + FWSWARM_ROUTE (+ the fence upload) for group ``g``, until it is assigned."""
+        if self.ctl_assigned[g]:
+            return []
+        sysid = gcs_sysid_of_group(g)
+        out: list[Any] = []
+        members = np.flatnonzero(self.group == g)
+        if not self.known[members].all():
+            return []
+        rows, cols = (int(v) for v in self.m.structure.block_shape[g])
+        for i in members.tolist():
+            out.append(fwd.MAVLink_fwswarm_slot_message(
+                sysid, CONTROLLER_COMPONENT, g, int(self.local[i]), len(members), rows, cols, int(self.sysid[i]),
+                int(self.icao[i]), i, float(self.slot[i, 0]), float(self.slot[i, 1])))
+        o = self.cfg.origin
+        out.append(fwd.MAVLink_fwswarm_route_message(sysid, CONTROLLER_COMPONENT, 0, float(self.m.qr0[0]),
+                                                     float(self.m.qr0[1]), float(self.m.pr[0]), float(self.m.pr[1]),
+                                                     o.lat0, o.lon0, o.alt0))
+        fence = self._fence.get(g)
+        if fence is None:
+            fence = self._fence[g] = MissionSender(fence_circles_to_items(self.obstacles), sysid, CONTROLLER_COMPONENT,
+                                                   mav.MAV_MISSION_TYPE_FENCE)
+            out += fence.start(now)
+        elif fence.done and not fence.ok:
+            log.warning("group %d: fence upload failed (%s); retrying", g, fence.error)
+            out += fence.start(now)
+        return out
+
+    def poll(self, now: float) -> dict[int, list[Any]]:
+        """Periodic work: assignment repeats, fence retries. Returns group -> messages."""
+        out: dict[int, list[Any]] = {}
+        if now - self._last_assign >= _ASSIGN_PERIOD:
+            self._last_assign = now
+            for g in range(self.n_groups):
+                msgs = self.assignment_messages(g, now)
+                if msgs:
+                    out.setdefault(g, []).extend(msgs)
+        for g, fence in self._fence.items():
+            r = fence.poll(now)
+            if r:
+                out.setdefault(g, []).extend(r)
+        return out
+
+    def first_ticks(self) -> dict[int, list[Any]]:
+        """The tick of frame 0 (sent once every controller is assigned)."""
+        if self._started_ticks or not self.ctl_assigned.all():
+            return {}
+        self._started_ticks = True
+        return self._ticks(0)
+
+    def _ticks(self, f: int) -> dict[int, list[Any]]:
+        ms = self.frame_ms(f)
+        out: dict[int, list[Any]] = {}
+        for g in range(self.n_groups):
+            if self.ctl_lost[g]:
+                continue
+            sysid = gcs_sysid_of_group(g)
+            msgs = list(self._pending_notices.pop(g, []))
+            off = self.offset[g]
+            msgs.append(fwd.MAVLink_fwswarm_tick_message(sysid, CONTROLLER_COMPONENT, ms, g, len(self._notices[g]),
+                                                         float(off[0]), float(off[1]), float(off[2]),
+                                                         float(off[3])))
+            out[g] = msgs
+        return out
+
+    # ------------------------------------------------------------------ aircraft states
+    def _set_state(self, i: int, new: int, why: str, kind: str) -> None:
+        if self.state[i] == new:
+            return
+        self.state[i] = new
+        if new == AIRCRAFT_BROKEN and kind == "breakdown":
+            self.first_failed_t = min(self.first_failed_t, self.sim_time)
+        if new == AIRCRAFT_LOST:
+            self.lost_events.append({"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why})
+        self.event(kind, i, why)
+        code = {AIRCRAFT_OK: fwd.FWSWARM_AIRCRAFT_OK, AIRCRAFT_BROKEN: fwd.FWSWARM_AIRCRAFT_BROKEN,
+                AIRCRAFT_LOST: fwd.FWSWARM_AIRCRAFT_LOST}[new]
+        eff = self.frame_ms(self.closed + 1)
+        for g in range(self.n_groups):
+            seq = len(self._notices[g]) + 1
+            msg = fwd.MAVLink_fwswarm_notice_message(gcs_sysid_of_group(g), CONTROLLER_COMPONENT, eff, seq,
+                                                     int(max(self.icao[i], 0)), int(i), code)
+            self._notices[g].append(msg)
+            self._pending_notices.setdefault(g, []).append(msg)
+
+    # ------------------------------------------------------------------ closing frames
+    def closable(self, now: float) -> int:
+        """The next frame to close now, or -1 (see the module docstring)."""
+        f = self.closed + 1
+        r = f % FRAME_RING
+        if self._ring_frame[r] != f or not self.known.all():
+            if self.last_frame.max(initial=-1) < f:
+                self._open_since = None
+                return -1
+        waiting = self.waiting_for(f)
+        if not waiting.any():
+            return f
+        if self._open_since is None:
+            self._open_since = now
+            return -1
+        if now - self._open_since < self.cfg.frame_timeout:
+            return -1
+        ids = np.flatnonzero(waiting)
+        log.warning("frame %d closed without %d vehicles (first: %d)", f, ids.size, int(ids[0]))
+        self.silent[ids] = True
+        return f
+
+    def close_frame(self, f: int) -> dict[int, list[Any]]:
+        """Close frame ``f`` (see the module docstring); returns group -> messages (notices, tick f+1)."""
+        self._open_since = None
+        r = f % FRAME_RING
+        valid = self._have[r] & (self._ring_frame[r] == f)
+        d = self._pos[r]
+        self.closed = f
+        t = f / self.cfg.rate
+        new_pos = np.where(valid[:, None], d[:, :2], self.pos)
+        if self._prev_pos is not None:
+            step = np.hypot(*(new_pos - self._prev_pos).T)
+            self.path += np.where(np.isfinite(step), step, 0.0)
+        self.pos = new_pos
+        self.vel = np.where(valid[:, None], d[:, 2:], self.vel)
+        speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
+        phi = np.arctan2(self.vel[:, 1], self.vel[:, 0])
+        healthy = self.state == AIRCRAFT_OK
+        if self._prev_phi is not None and t >= self.m.metrics.t0_curv:
+            dphi = np.angle(np.exp(1j * (phi - self._prev_phi))) * self.cfg.rate
+            with np.errstate(invalid="ignore", divide="ignore"):
+                k = np.abs(dphi) / speed
+            k = k[healthy & np.isfinite(k) & (speed > 0)]
+            if k.size:
+                self.k_traj_max = max(self.k_traj_max, float(k.max()))
+        self._prev_pos, self._prev_phi = new_pos.copy(), phi
+        # (1) aircraft states from what they report, as of this frame
+        st = np.where(valid, self._status_at[r], -1)
+        for i in np.flatnonzero(valid & (self.state != AIRCRAFT_LOST)).tolist():
+            s = int(st[i])
+            if s == mav.MAV_STATE_FLIGHT_TERMINATION or (s == mav.MAV_STATE_EMERGENCY and speed[i] < 1e-6):
+                self._set_state(i, AIRCRAFT_LOST, "reports flight termination (collided)", kind="vehicle_lost")
+            elif s == mav.MAV_STATE_EMERGENCY and self.state[i] == AIRCRAFT_OK:
+                self._set_state(i, AIRCRAFT_BROKEN, "reports an emergency and no longer obeys", kind="breakdown")
+        silent_long = (self.known & (self.state != AIRCRAFT_LOST)
+                       & (f - self.last_frame > self.cfg.lost_after * self.cfg.rate))
+        for i in np.flatnonzero(silent_long).tolist():
+            self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
+        # (2) controllers
+        if self._started_ticks:
+            lag = self.frame_ms(f) - self.ctl_last_ms
+            for g in np.flatnonzero((lag > self.cfg.controller_timeout * 1000.0) & ~self.ctl_lost).tolist():
+                self._controller_lost(g, f"no status for {lag[g] / 1000.0:.2f} s")
+        # (3) planner, from the positions of frame f, for frame f + 1
+        if self.planner_on and (f + 1) % self._plan_every == 0:
+            self._plan(t)
+        # (5) record
+        if f > 0 and f % self.log_every == 0:
+            self.rec_t.append(t)
+            self.rec_pos.append(np.concatenate([self.pos, self.vel], axis=1).astype(np.float32))
+            self.rec_state.append(self.state.copy())
+            self.rec_off.append(self.offset[:, :2].astype(np.float32))
+        ok = np.isfinite(self.pos[:, 0]) & (self.state != AIRCRAFT_LOST)
+        if ok.sum() > 1 and f % max(1, self.log_every) == 0:
+            self.min_sep = min(self.min_sep, _min_distance(self.pos[ok]))
+        # (4) ticks
+        if (f + 1) % max(1, self.cfg.tick_every) == 0 and self._started_ticks:
+            return self._ticks(f + 1)
+        return {}
+
+    def _plan(self, t: float) -> None:
+        alive = np.isfinite(self.pos[:, 0]) & (self.state != AIRCRAFT_LOST)
+        failed = self.state == AIRCRAFT_BROKEN
+        qr = np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * (t + 1.0 / self.cfg.rate)
+        pr = np.asarray(self.m.pr, dtype=float)
+        pos = np.where(np.isfinite(self.pos), self.pos, 0.0)
+        plan_detours(np.ascontiguousarray(pos), np.ascontiguousarray(self.vel), alive, failed, self.group,
+                     self._centre, qr, pr, np.ascontiguousarray(self.obstacles[:, :2]),
+                     np.ascontiguousarray(self.obstacles[:, 2]), self._plan_prm, self._plan_state, self.offset)
+        shifted = np.hypot(self.offset[:, 0], self.offset[:, 1]) > 0.05
+        for g in np.flatnonzero(shifted != self._shifted).tolist():
+            if shifted[g]:
+                self.event("planner", g, f"slot offset ({self.offset[g, 0]:+.2f}, {self.offset[g, 1]:+.2f}) m")
+            else:
+                self.event("planner", g, "back on its block")
+        self._shifted = shifted
+
+    # ------------------------------------------------------------------ monitor
+    def group_statuses(self, loss: np.ndarray | None = None) -> tuple[GroupStatus, ...]:
+        """One :class:`GroupStatus` per group, from the last closed frame.
+
+        Args:
+            loss: [G] link loss fraction per group (from the host's sequence accounting), or None.
+        """
+        t = self.sim_time
+        qr = np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * t
+        target = qr + self.slot + self.offset[self.group, :2]
+        err = np.hypot(*(self.pos - target).T)
+        speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
+        live = np.isfinite(self.pos[:, 0]) & (self.state != AIRCRAFT_LOST)
+        sep = _nearest_distances(self.pos, live)
+        out = []
+        now_ms = self.frame_ms(max(self.closed, 0))
+        for g in range(self.n_groups):
+            mem = self.group == g
+            alive = mem & (self.state == AIRCRAFT_OK) & live
+            n_alive = int(alive.sum())
+            n_broken = int((mem & (self.state == AIRCRAFT_BROKEN)).sum())
+            n_lost = int((mem & (self.state == AIRCRAFT_LOST)).sum())
+            age = (now_ms - self.ctl_last_ms[g]) / 1000.0 if self.ctl_last_ms[g] >= 0 else math.inf
+            ll = float(loss[g]) if loss is not None else 0.0
+            if self.ctl_lost[g]:
+                state = "lost"
+            elif not self._started_ticks:
+                state = "waiting"
+            elif n_alive == 0:
+                state = "broken"
+            elif n_broken or n_lost or ll > 0.05:
+                state = "degraded"
+            else:
+                state = "ok"
+            e = err[alive]
+            v = speed[alive]
+            out.append(GroupStatus(
+                group=g, state=state, size=int(mem.sum()), alive=n_alive, broken=n_broken, lost=n_lost,
+                formation_error_mean=float(e.mean()) if e.size else math.nan,
+                formation_error_max=float(e.max()) if e.size else math.nan,
+                speed_spread=float(v.max() - v.min()) if v.size else math.nan,
+                min_separation=float(sep[alive].min()) if n_alive else math.nan, controller_age=age, link_loss=ll))
+        return tuple(out)
+
+    def snapshot(self, *, wall_time: float, realtime_factor: float, msgs_in_per_s: float, msgs_out_per_s: float,
+                 loss: float, group_loss: np.ndarray | None = None, clock: str = "lockstep",
+                 max_events: int = 50) -> SwarmSnapshot:
+        """The dashboard's view of the swarm now."""
+        return SwarmSnapshot(
+            mission=self.m.name, method=self.m.method, clock=clock, sim_time=self.sim_time, t_end=self.m.time.t_end,
+            wall_time=wall_time, realtime_factor=realtime_factor, msgs_in_per_s=msgs_in_per_s,
+            msgs_out_per_s=msgs_out_per_s, loss=loss, groups=self.group_statuses(group_loss), pos=self.pos.copy(),
+            group=self.group, state=self.state.copy(), obstacles=self.obstacles, area_a=self.m.area_a,
+            area_b=self.m.area_b, events=tuple(self.events[-max_events:]))
+
+
+def _min_distance(p: np.ndarray) -> float:
+    """Smallest pairwise distance of points [M, 2] (m)."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(p).query(p, k=2)
+    return float(d[:, 1].min())
+
+
+def _nearest_distances(pos: np.ndarray, live: np.ndarray) -> np.ndarray:
+    """[N] distance from each live aircraft to the nearest other live one (inf where none)."""
+    from scipy.spatial import cKDTree
+
+    out = np.full(pos.shape[0], math.inf)
+    idx = np.flatnonzero(live)
+    if idx.size > 1:
+        d, _ = cKDTree(pos[idx]).query(pos[idx], k=2)
+        out[idx] = d[:, 1]
+    return out

@@ -1,0 +1,615 @@
+"""``fwswarm gcs``: the ground station process -- sockets, controller processes, logs and the dashboard
+around :class:`gcs.station.GroundStation`.
+
+``fwswarm gcs MISSION --vehicles CONN...`` flies the mission with vehicles that are already running
+(connection strings as MAVProxy's ``--master``; ``udpout:HOST:P1-P2`` is a range of ports, one vehicle
+each). Vehicle ``k`` of the list flies mission slot ``k``. The station:
+
+1. opens one UDP socket per vehicle network (a group's aircraft are one MAVLink network) and one for the
+   controllers; greets every vehicle (HEARTBEAT), learns its system id and ICAO address (HEARTBEAT,
+   AUTOPILOT_VERSION) and sets its streams (LOCAL_POSITION_NED at the frame rate; ADSB, ATTITUDE, VFR_HUD
+   and GLOBAL_POSITION_INT off on this link);
+2. writes the controllers' assignment file and starts ``fwswarm controller`` processes (``--groups-per-process``
+   groups each; default: as many processes as cores);
+3. runs the event loop: telemetry into the station, frames closed, ticks and notices out, a tlog per network
+   (``tlog/net-GG.tlog`` with everything the station sent and received on that network, and
+   ``tlog/controllers.tlog``), ``events.jsonl`` line by line, the dashboard;
+4. at ``t_end`` (or on SIGINT / SIGTERM) stops the controllers and writes ``metrics.json``,
+   ``trajectory.npz`` and the figures from the telemetry it received.
+
+Exit status: 0 the mission ran to its end; 1 a controller process died or the vehicles went silent; 2
+invalid input (nothing started); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import selectors
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from gcs.station import GroundStation, StationConfig
+from protocol.codec import Encoder, Parser
+from protocol.connstr import Connection, parse_connection
+from protocol.dialects import fwswarm as fwd
+from protocol.tlog import TlogWriter
+
+__all__ = ["add_parser", "run", "expand_vehicle_args", "StationHost", "write_outputs"]
+
+log = logging.getLogger(__name__)
+
+GCS_SYSID = 255
+GCS_COMPID = mav.MAV_COMP_ID_MISSIONPLANNER
+_SNAPSHOT_PERIOD = 0.25  # wall s
+_HELLO_PERIOD = 0.5  # wall s between greetings of a vehicle not yet identified
+
+
+def expand_vehicle_args(items: Sequence[str]) -> list[Connection]:
+    """Connection strings, with ``KIND:HOST:P1-P2`` expanded to one per port.
+
+    Raises:
+        ValueError: a malformed item (named).
+    """
+    out: list[Connection] = []
+    for item in items:
+        for part in str(item).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            head, _, ports = part.rpartition(":")
+            if "-" in ports:
+                lo_s, _, hi_s = ports.partition("-")
+                try:
+                    lo, hi = int(lo_s), int(hi_s)
+                except ValueError:
+                    raise ValueError(f"--vehicles {part!r}: port range must be P1-P2") from None
+                if not 0 < lo <= hi < 65536:
+                    raise ValueError(f"--vehicles {part!r}: bad port range")
+                out += [parse_connection(f"{head}:{p}") for p in range(lo, hi + 1)]
+            else:
+                out.append(parse_connection(part))
+    return out
+
+
+def _write_datagram(tlog: TlogWriter | None, data: bytes, t_us: int) -> None:
+    """Append every MAVLink frame of a datagram to a tlog (one record each)."""
+    if tlog is None:
+        return
+    i, n = 0, len(data)
+    while i < n:
+        if data[i] == 0xFD and i + 1 < n:
+            flen = data[i + 1] + 12 + (13 if i + 2 < n and data[i + 2] & 1 else 0)
+        elif data[i] == 0xFE and i + 1 < n:
+            flen = data[i + 1] + 8
+        else:
+            return
+        if i + flen > n:
+            return
+        tlog.write(data[i:i + flen], t_us)
+        i += flen
+
+
+class _Seq:
+    """Packet-loss accounting from MAVLink sequence numbers, per source (system, component)."""
+
+    def __init__(self) -> None:
+        self.last: dict[tuple[int, int], int] = {}
+        self.received = 0
+        self.lost = 0
+
+    def note(self, msg: Any) -> None:
+        key = (msg.get_srcSystem(), msg.get_srcComponent())
+        seq = msg.get_seq()
+        prev = self.last.get(key)
+        self.last[key] = seq
+        self.received += 1
+        if prev is not None:
+            gap = (seq - prev - 1) & 0xFF
+            if gap < 128:
+                self.lost += gap
+
+    @property
+    def loss(self) -> float:
+        total = self.received + self.lost
+        return self.lost / total if total else 0.0
+
+
+class StationHost:
+    """The ground station's sockets, processes and files.
+
+    Args:
+        station: the sans-I/O station.
+        vehicles: one connection per mission aircraft (UDP ``udpout`` only here).
+        out_dir: output folder (tlog/, events.jsonl are written while flying).
+        clock: ``lockstep`` or ``realtime`` (for the dashboard and the controllers).
+    """
+
+    def __init__(self, station: GroundStation, vehicles: list[Connection], out_dir: Path, clock: str) -> None:
+        self.st = station
+        self.clock = clock
+        self.out = out_dir
+        n = station.n
+        if len(vehicles) != n:
+            raise ValueError(f"{len(vehicles)} vehicle connections for a mission of {n} aircraft")
+        bad = [str(c) for c in vehicles if c.kind != "udpout"]
+        if bad:
+            raise ValueError(f"only udpout vehicle links are supported by the ground station so far: {bad[0]}")
+        self.vehicles = vehicles
+        self.n_groups = station.n_groups
+        self.net_socks: list[socket.socket] = []
+        self.addr_vehicle: dict[tuple[str, int], int] = {}
+        self.net_socks = [_udp_socket() for _ in range(self.n_groups)]
+        for i, c in enumerate(vehicles):
+            self.addr_vehicle[(socket.gethostbyname(c.host), c.port)] = i
+        self.vaddr = [(socket.gethostbyname(c.host), c.port) for c in vehicles]
+        self.ctl_sock = _udp_socket()
+        self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
+        self.vparsers = [Parser(fast=True) for _ in range(self.n_groups)]
+        self.cparser = Parser(fast=True, dialect=fwd)
+        self.seq = [_Seq() for _ in range(self.n_groups)]
+        self.cseq = _Seq()
+        (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
+        self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False) for g in range(self.n_groups)]
+        self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False)
+        self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")  # noqa: SIM115
+        self.procs: list[tuple[subprocess.Popen[bytes], list[int], Path]] = []
+        self.msgs_in = 0
+        self.msgs_out = 0
+        self._hello_at = np.full(n, -math.inf)
+        self._greeted = np.zeros(n, dtype=bool)
+        self._stream_ok = np.zeros(n, dtype=bool)
+        self.started_wall = time.monotonic()
+        self.exit_reason = ""
+        self.failed_children: list[str] = []
+
+    # ------------------------------------------------------------------ send
+    def _now_us(self) -> int:
+        return int(time.time() * 1e6)
+
+    def send_vehicle(self, i: int, msg: Any) -> None:
+        """Send ``msg`` to vehicle ``i`` over its network's socket."""
+        g = int(self.st.group[i])
+        data = self.enc.encode(msg)
+        try:
+            self.net_socks[g].sendto(data, self.vaddr[i])
+        except OSError as exc:
+            log.debug("send to vehicle %d failed: %s", i, exc)
+            return
+        self.msgs_out += 1
+        _write_datagram(self.tlogs[g], data, self._now_us())
+
+    def send_controller(self, g: int, msg: Any) -> None:
+        """Send ``msg`` to group ``g``'s controller (once its address is known)."""
+        addr = self.st.ctl_addr.get(g)
+        if addr is None:
+            return
+        data = self.enc.encode(msg)
+        try:
+            self.ctl_sock.sendto(data, addr)
+        except OSError as exc:
+            log.debug("send to controller %d failed: %s", g, exc)
+            return
+        self.msgs_out += 1
+        _write_datagram(self.ctl_tlog, data, self._now_us())
+
+    def _send_groups(self, msgs: dict[int, list[Any]]) -> None:
+        for g, lst in msgs.items():
+            for m in lst:
+                self.send_controller(g, m)
+
+    # ------------------------------------------------------------------ vehicles
+    def _greet(self, now: float) -> None:
+        """HEARTBEAT + the identity and stream requests to vehicles not yet set up."""
+        st = self.st
+        hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE, 3)
+        due = np.flatnonzero(~(st.known & self._stream_ok) & (now - self._hello_at >= _HELLO_PERIOD))
+        for i in due.tolist():
+            self._hello_at[i] = now
+            self.send_vehicle(i, hb)
+            if not st.known[i] and st.sysid[i] > 0:
+                self.send_vehicle(i, mav.MAVLink_command_long_message(
+                    int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                    0, 0, 0, 0, 0, 0))
+            if st.known[i] and not self._stream_ok[i]:
+                self._streams(i)
+
+    def _streams(self, i: int) -> None:
+        sysid = int(self.st.sysid[i])
+        rate = self.st.cfg.rate
+        for msgid, interval in ((mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / rate),
+                                (mav.MAVLINK_MSG_ID_ADSB_VEHICLE, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
+                                (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1.0)):
+            self.send_vehicle(i, mav.MAVLink_command_long_message(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
+                                                                  interval, 0, 0, 0, 0, 0))
+
+    def _on_vehicle(self, g: int, data: bytes, addr: tuple[str, int]) -> None:
+        i = self.addr_vehicle.get((addr[0], addr[1]))
+        if i is None:
+            return
+        _write_datagram(self.tlogs[g], data, self._now_us())
+        st = self.st
+        for msg in self.vparsers[g].feed(data):
+            self.msgs_in += 1
+            self.seq[g].note(msg)
+            name = msg.get_type()
+            if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
+                st.sysid[i] = msg.get_srcSystem()
+                self._hello_at[i] = -math.inf
+            elif name == "AUTOPILOT_VERSION" and not st.known[i]:
+                st.identify(i, msg.get_srcSystem(), int(msg.uid) & 0xFFFFFF)
+                self._streams(i)
+            elif (name == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_SET_MESSAGE_INTERVAL
+                  and int(msg.result) == mav.MAV_RESULT_ACCEPTED):
+                self._stream_ok[i] = True
+            st.on_vehicle_message(i, msg)
+
+    def _on_controller(self, data: bytes, addr: tuple[str, int], now: float) -> None:
+        _write_datagram(self.ctl_tlog, data, self._now_us())
+        for msg in self.cparser.feed(data):
+            self.msgs_in += 1
+            self.cseq.note(msg)
+            g = msg.get_srcSystem() - 1
+            if msg.get_srcComponent() != mav.MAV_COMP_ID_ONBOARD_COMPUTER or not 0 <= g < self.n_groups:
+                continue
+            for r in self.st.on_controller_message(g, msg, addr, now):
+                self.send_controller(g, r)
+
+    # ------------------------------------------------------------------ controllers
+    def start_controllers(self, mission_path: str, groups_per_process: int, adapter: str, lockstep: bool,
+                          frame_timeout: float) -> None:
+        """Write the assignment file and start the controller processes."""
+        port = self.ctl_sock.getsockname()[1]
+        links: dict[str, list[str]] = {}
+        for g in range(self.n_groups):
+            links[str(g)] = [str(self.vehicles[i]) for i in np.flatnonzero(self.st.group == g).tolist()]
+        assign = {"gcs": f"udpout:127.0.0.1:{port}", "rate": self.st.cfg.rate, "lockstep": lockstep,
+                  "tick_every": self.st.cfg.tick_every, "adapter": adapter, "frame_timeout": frame_timeout,
+                  "groups": links}
+        path = self.out / "assignment.json"
+        path.write_text(json.dumps(assign, indent=1))
+        (self.out / "logs").mkdir(exist_ok=True)
+        groups = list(range(self.n_groups))
+        k = max(1, groups_per_process)
+        exe = _fwswarm_command()
+        for c in range(0, len(groups), k):
+            chunk = groups[c:c + k]
+            logf = self.out / "logs" / f"controller-{chunk[0]:02d}-{chunk[-1]:02d}.log"
+            cmd = [*exe, "controller", mission_path, "--assign", str(path), "--groups", ",".join(map(str, chunk)),
+                   "--parent-pid", str(os.getpid())]
+            with open(logf, "wb") as lf:
+                p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
+            self.procs.append((p, chunk, logf))
+        log.info("started %d controller processes for %d groups", len(self.procs), len(groups))
+
+    def check_children(self) -> None:
+        """Notice controller processes that exited."""
+        for p, chunk, logf in self.procs:
+            code = p.poll()
+            if code is None or all(self.st.ctl_exited[g] for g in chunk):
+                continue
+            how = f"exit status {code}" if code >= 0 else f"killed by {signal.Signals(-code).name}"
+            tail = _tail(logf)
+            self.failed_children.append(f"controller groups {chunk[0]}-{chunk[-1]}: {how}")
+            for g in chunk:
+                self.st.controller_exited(g, how + (f"; last log: {tail}" if tail else ""))
+
+    def stop_controllers(self, timeout: float = 1.5) -> None:
+        """SIGTERM every controller process, then SIGKILL what is left after ``timeout`` s."""
+        for p, _, _ in self.procs:
+            if p.poll() is None:
+                p.terminate()
+        deadline = time.monotonic() + timeout
+        for p, _, _ in self.procs:
+            left = deadline - time.monotonic()
+            try:
+                p.wait(max(left, 0.01))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    # ------------------------------------------------------------------ loop
+    def run(self, reporter: Any, stop: dict[str, bool]) -> str:
+        """Fly until the mission ends or ``stop['now']``; returns ``"end"``, ``"interrupted"`` or a failure."""
+        st = self.st
+        sel = selectors.DefaultSelector()
+        for g, s in enumerate(self.net_socks):
+            sel.register(s, selectors.EVENT_READ, g)
+        sel.register(self.ctl_sock, selectors.EVENT_READ, -1)
+        end_frame = int(round(st.m.time.t_end * st.cfg.rate))
+        last_snap = -math.inf
+        last_children = time.monotonic()
+        last_timer = -math.inf
+        rate_t, rate_sim, rate_in, rate_out = time.monotonic(), 0.0, 0, 0
+        rtf = in_s = out_s = 0.0
+        last_progress = time.monotonic()
+        last_closed = -1
+        try:
+            while True:
+                if stop.get("now"):
+                    return "interrupted"
+                now = time.monotonic()
+                for key, _ in sel.select(0.01):
+                    sock = key.fileobj
+                    for _ in range(4096):
+                        try:
+                            data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
+                        except (BlockingIOError, InterruptedError):
+                            break
+                        except OSError:
+                            break
+                        if key.data >= 0:
+                            self._on_vehicle(key.data, data, addr)
+                        else:
+                            self._on_controller(data, addr, now)
+                now = time.monotonic()
+                while True:
+                    f = st.closable(now)
+                    if f < 0:
+                        break
+                    self._send_groups(st.close_frame(f))
+                    if f >= end_frame:
+                        return "end"
+                if now - last_timer >= 0.02:
+                    last_timer = now
+                    self._greet(now)
+                    self._send_groups(st.poll(now))
+                    self._send_groups(st.first_ticks())
+                for ev in st.drain_events():
+                    self.events_f.write(json.dumps(ev.as_dict()) + "\n")
+                    self.events_f.flush()
+                if now - last_children >= 0.25:
+                    last_children = now
+                    self.check_children()
+                    if st.closed > last_closed:
+                        last_closed, last_progress = st.closed, now
+                    elif st._started_ticks and now - last_progress > 30.0:
+                        return "the vehicles sent no frame for 30 s"
+                if now - last_snap >= _SNAPSHOT_PERIOD:
+                    last_snap = now
+                    dt = now - rate_t
+                    if dt >= 1.0:
+                        rtf = (st.sim_time - rate_sim) / dt
+                        in_s, out_s = (self.msgs_in - rate_in) / dt, (self.msgs_out - rate_out) / dt
+                        rate_t, rate_sim, rate_in, rate_out = now, st.sim_time, self.msgs_in, self.msgs_out
+                    reporter.update(st.snapshot(
+                        wall_time=now - self.started_wall, realtime_factor=rtf, msgs_in_per_s=in_s,
+                        msgs_out_per_s=out_s, loss=self.loss(), group_loss=np.array([s.loss for s in self.seq]),
+                        clock=self.clock))
+        finally:
+            sel.close()
+
+    def loss(self) -> float:
+        """Overall packet loss fraction on every link the station hears."""
+        rx = sum(s.received for s in self.seq) + self.cseq.received
+        lost = sum(s.lost for s in self.seq) + self.cseq.lost
+        return lost / (rx + lost) if rx + lost else 0.0
+
+    def close(self) -> None:
+        """Close sockets and logs (idempotent)."""
+        for s in [*self.net_socks, self.ctl_sock]:
+            s.close()
+        self.net_socks = []
+        for t in [*self.tlogs, self.ctl_tlog]:
+            t.close()
+        self.tlogs = []
+        if not self.events_f.closed:
+            self.events_f.close()
+
+    def process_stats(self) -> dict[str, Any]:
+        """CPU seconds and message counts of this process and its controller children."""
+        import resource
+
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        rc = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return {"gcs": {"cpu_s": ru.ru_utime + ru.ru_stime, "messages_in": self.msgs_in, "messages_out": self.msgs_out},
+                "controllers": {"cpu_s": rc.ru_utime + rc.ru_stime, "processes": len(self.procs)}}
+
+
+def _udp_socket() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
+        try:
+            s.setsockopt(socket.SOL_SOCKET, opt, 8 << 20)
+        except OSError:
+            pass
+    s.bind(("127.0.0.1", 0))
+    s.setblocking(False)
+    return s
+
+
+def _tail(path: Path, lines: int = 3) -> str:
+    try:
+        text = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(text[-lines:])
+
+
+def _fwswarm_command() -> list[str]:
+    """How to start a fwswarm subcommand with the running interpreter."""
+    return [sys.executable, "-m", "gcs.cli"]
+
+
+def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: bool,
+                  extra: dict[str, Any]) -> dict[str, Any]:
+    """metrics.json, trajectory.npz (and the figures) from what the station recorded.
+
+    The trajectory has ``fwswarm sim``'s layout (:data:`gcs.engine.LOG_FIELDS`); fields the ground station
+    cannot observe (commands, LTM gains) are NaN. ``alive`` / ``failed`` are the station's own conclusions.
+    """
+    from gcs.engine import LOG_FIELDS
+    from gcs.report import Trajectory, compute_indicators, metrics_dict, save_trajectory, tolerances_from, write_json
+    from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST
+
+    m = st.m
+    r = len(st.rec_t)
+    f_idx = {name: k for k, name in enumerate(LOG_FIELDS)}
+    logarr = np.full((r, st.n, len(LOG_FIELDS)), np.nan, dtype=np.float32)
+    if r:
+        rec = np.stack(st.rec_pos)
+        state = np.stack(st.rec_state)
+        logarr[:, :, f_idx["x"]] = rec[:, :, 0]
+        logarr[:, :, f_idx["y"]] = rec[:, :, 1]
+        logarr[:, :, f_idx["phi"]] = np.arctan2(rec[:, :, 3], rec[:, :, 2])
+        logarr[:, :, f_idx["v"]] = np.hypot(rec[:, :, 2], rec[:, :, 3])
+        phi = np.unwrap(np.arctan2(rec[:, :, 3], rec[:, :, 2]).astype(float), axis=0)
+        t_arr = np.asarray(st.rec_t)
+        if r > 1:
+            logarr[1:, :, f_idx["n_psi"]] = np.diff(phi, axis=0) / np.diff(t_arr)[:, None]
+        logarr[:, :, f_idx["alive"]] = (state != AIRCRAFT_LOST).astype(np.float32)
+        ever_failed = np.maximum.accumulate(state == AIRCRAFT_BROKEN, axis=0)
+        logarr[:, :, f_idx["failed"]] = ever_failed.astype(np.float32)
+    t = np.asarray(st.rec_t, dtype=float)
+    qr = np.asarray(m.qr0, dtype=float)[None, :] + np.asarray(m.pr, dtype=float)[None, :] * t[:, None]
+    failed_groups = np.unique(st.group[st.state == AIRCRAFT_BROKEN]) if r else np.zeros(0, dtype=np.int64)
+    coll = np.array([[e["t"], e["i"], 0, -1, -1, 0.0] for e in st.lost_events], dtype=float).reshape(-1, 6)
+    tr = Trajectory(
+        name=m.name, method=m.method, seed=m.seed, t=t, qr=qr, log=logarr, fields=tuple(LOG_FIELDS), group=st.group,
+        slot=st.slot, path=st.path, alive_end=st.state != AIRCRAFT_LOST, obstacles=st.obstacles,
+        failed_groups=failed_groups, collisions=coll, pr=np.asarray(m.pr, dtype=float), area_a=m.area_a,
+        area_b=m.area_b,
+        scalars={"k_traj_max": st.k_traj_max, "k_cmd_max": math.nan, "min_separation": st.min_sep,
+                 "min_obstacle_gap": math.nan, "wall_time_s": wall_time_s, "sim_time_s": st.sim_time},
+        tolerances=tolerances_from(m.metrics),
+        detour=np.stack(st.rec_off) if st.rec_off else np.zeros((0, st.n_groups, 2), dtype=np.float32))
+    ind = compute_indicators(tr)
+    doc = metrics_dict(tr, ind, st.lost_events)
+    doc["transport"] = "mavlink"
+    doc.update(extra)
+    write_json(out / "metrics.json", doc)
+    save_trajectory(tr, out / "trajectory.npz")
+    if figures and r > 1:
+        from gcs import figures as fig
+        from swarm.energy import energy_series
+        from swarm.structure import member_lists
+
+        ml = member_lists(m.structure, m.law.d_mode, m.law.d_single, m.law.neighbour_set, m.law.r_alpha)
+        es = energy_series(tr.t, tr.pos, tr.vel, tr.qr, tr.pr, tr.f("alive") > 0.5, tr.f("failed") > 0.5, tr.group,
+                           tr.slot, ml, tr.obstacles, m.law, every_s=1.0)
+        fig.write_figures(tr, ind, es, out)
+    return doc
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``fwswarm gcs``."""
+    p = subparsers.add_parser("gcs", help="ground station + group controllers against running vehicles",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_station_arguments(p)
+    p.add_argument("--vehicles", nargs="+", required=True, metavar="CONN",
+                   help="one connection per mission aircraft, in mission order (udpout:HOST:PORT, or "
+                        "udpout:HOST:P1-P2 for a range)")
+    p.set_defaults(func=run)
+
+
+def add_station_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments shared by ``fwswarm gcs`` and ``fwswarm run``."""
+    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
+                   help="how the vehicles' clock runs (the ground station and controllers adapt)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="telemetry and control rate in Hz (default: 1 / the mission's control_period)")
+    p.add_argument("--groups-per-process", type=int, default=None,
+                   help="group controllers per controller process (default: spread over as many processes as cores)")
+    p.add_argument("--adapter", default=None, choices=("auto", "speed_yawrate", "velocity", "arduplane"),
+                   help="command adapter (default: the mission's mavlink.adapter, else auto)")
+    p.add_argument("--no-dashboard", action="store_true", help="plain log lines and a progress line instead")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-mavlink-seed<N>)")
+
+
+def default_out(m: Any) -> Path:
+    """``runs/<mission>-mavlink-seed<N>``."""
+    import re
+
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
+    return Path("runs") / f"{safe}-{m.method}-mavlink-seed{m.seed}"
+
+
+def run(args: argparse.Namespace) -> int:
+    """``fwswarm gcs``: returns the exit status."""
+    from gcs.mission import MissionError, load_mission
+
+    try:
+        m = load_mission(args.mission)
+        vehicles = expand_vehicle_args(args.vehicles)
+    except (MissionError, ValueError) as exc:
+        sys.stderr.write(f"fwswarm gcs: {exc}\n")
+        return 2
+    out = Path(args.out) if args.out else default_out(m)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        sys.stderr.write(f"fwswarm gcs: cannot create {out}: {exc}\n")
+        return 2
+    return fly(m, args, vehicles, out)
+
+
+def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
+    """Run the ground station and its controllers; returns the exit status."""
+    rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
+    cfg = StationConfig(rate=rate, lockstep=args.clock == "lockstep")
+    st = GroundStation(m, cfg)
+    try:
+        host = StationHost(st, vehicles, out, args.clock)
+    except (ValueError, OSError) as exc:
+        sys.stderr.write(f"fwswarm gcs: {exc}\n")
+        return 2
+    cores = os.cpu_count() or 1
+    gpp = args.groups_per_process or max(1, math.ceil(st.n_groups / cores))
+    adapter = args.adapter or getattr(m, "mavlink_adapter", "auto") or "auto"
+    stop = {"now": False}
+    old = {}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["now"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        old[sig] = signal.signal(sig, on_signal)
+    from gcs.dashboard import make_reporter
+
+    reporter = make_reporter(not args.no_dashboard)
+    wall0 = time.monotonic()
+    outcome = "interrupted"
+    try:
+        host.start_controllers(args.mission, gpp, adapter, cfg.lockstep, frame_timeout=2.0 if cfg.lockstep else 0.5)
+        outcome = host.run(reporter, stop)
+    finally:
+        wall = time.monotonic() - wall0
+        host.stop_controllers()
+        host.check_children()
+        for ev in st.drain_events():
+            host.events_f.write(json.dumps(ev.as_dict()) + "\n")
+        host.close()
+        reporter.close()
+        extra = {"process": host.process_stats(), "outcome": outcome, "clock": args.clock, "rate_hz": rate,
+                 "controller_failures": host.failed_children}
+        try:
+            write_outputs(st, out, wall_time_s=wall, figures=not args.no_figures, extra=extra)
+        except Exception:  # keep the logs that were written; say what failed
+            log.exception("writing the outputs failed")
+            outcome = outcome if outcome != "end" else "output writing failed"
+        for sig, h in old.items():
+            signal.signal(sig, h)
+    if outcome == "interrupted":
+        sys.stderr.write(f"fwswarm gcs: interrupted at t={st.sim_time:.2f} s; outputs in {out}\n")
+        return 130
+    if outcome != "end":
+        sys.stderr.write(f"fwswarm gcs: {outcome}\n")
+        return 1
+    if host.failed_children:
+        sys.stderr.write("fwswarm gcs: " + "; ".join(host.failed_children) + "\n")
+        return 1
+    return 0
