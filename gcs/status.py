@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EVENT_KINDS", "GROUP_STATES", "AIRCRAFT_STATES", "AIRCRAFT_OK", "AIRCRAFT_BROKEN", "AIRCRAFT_LOST", "EventRecord", "GroupStatus", "SwarmSnapshot"]
+__all__ = ["EVENT_KINDS", "GROUP_STATES", "AIRCRAFT_STATES", "AIRCRAFT_OK", "AIRCRAFT_BROKEN", "AIRCRAFT_LOST", "EventRecord",
+           "GroupStatus", "SwarmSnapshot"]
 
 EVENT_KINDS: tuple[str, ...] = ("breakdown", "vehicle_lost", "vehicle_back", "controller_lost", "controller_back",
                                 "collision", "planner", "link_degraded", "link_ok", "group_joined", "info")
