@@ -126,6 +126,13 @@ def _pct(x: float, width: int) -> str:
     return (_num(100.0 * x, width - 1, 1) + "%") if width > 1 else "%"
 
 
+def _plain(x: float, digits: int = 2, pct: bool = False) -> str:
+    """``x`` with ``digits`` decimals (a percentage of a fraction if ``pct``), '-' for NaN."""
+    if math.isnan(x):
+        return "-"
+    return f"{100 * x:.{digits}f}%" if pct else f"{x:.{digits}f}"
+
+
 def _rate(x: float) -> str:
     """Messages per second, short (``850``, ``20.1k``, ``1.2M``)."""
     if math.isnan(x):
@@ -181,9 +188,9 @@ def progress_line(snap: SwarmSnapshot) -> str:
     gc = _group_counts(snap.groups)
     ok, broken, lost = _counts(snap)
     pct = "-" if math.isnan(frac) else f"{100 * frac:.0f}%"
-    return (f"[{_bar(frac, 20)}] {pct} t={snap.sim_time:.1f}/{snap.t_end:.1f} s rtf {_num(snap.realtime_factor, 1)} "
+    return (f"[{_bar(frac, 20)}] {pct} t={snap.sim_time:.1f}/{snap.t_end:.1f} s rtf {_plain(snap.realtime_factor)} "
             f"wall {snap.wall_time:.1f} s msg/s in {_rate(snap.msgs_in_per_s)} out {_rate(snap.msgs_out_per_s)} "
-            f"loss {_pct(snap.loss, 2).strip()} | groups {gc['ok']} ok {gc['degraded']} degraded {gc['broken']} broken "
+            f"loss {_plain(snap.loss, 1, pct=True)} | groups {gc['ok']} ok {gc['degraded']} degraded {gc['broken']} broken "
             f"{gc['lost']} lost {gc['waiting']} waiting | aircraft {ok} ok {broken} broken {lost} lost")
 
 
@@ -195,9 +202,9 @@ def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
     ok, broken, lost = _counts(snap)
     head = "interrupted" if interrupted else "finished"
     return (f"{snap.mission} ({snap.method}, {snap.clock}) {head} at t={snap.sim_time:.1f}/{snap.t_end:.1f} s after "
-            f"{snap.wall_time:.1f} s wall (rtf {_num(snap.realtime_factor, 1)}); groups {gc['ok']} ok, {gc['degraded']} "
+            f"{snap.wall_time:.1f} s wall (rtf {_plain(snap.realtime_factor)}); groups {gc['ok']} ok, {gc['degraded']} "
             f"degraded, {gc['broken']} broken, {gc['lost']} lost; aircraft {ok} ok, {broken} broken, {lost} lost; "
-            f"loss {_pct(snap.loss, 2).strip()}")
+            f"loss {_plain(snap.loss, 1, pct=True)}")
 
 
 # ------------------------------------------------------------------------------------------ lines
@@ -283,11 +290,12 @@ def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
         n = int(round(f * room))
         a.add(" ").add("━" * n, "green").add("━" * (room - n), "grey30").add(" " + pct)
     b = _LineBuilder()
-    b.add("rtf ", _DIM).add(_num(snap.realtime_factor, 6, 2).strip() + "x", _BOLD)
+    rtf = snap.realtime_factor
+    b.add("rtf ", _DIM).add(_plain(rtf) + ("x" if math.isfinite(rtf) else ""), _BOLD)
     b.add("  wall ", _DIM).add(f"{snap.wall_time:.1f} s", _BOLD)
     b.add("  msg/s in ", _DIM).add(_rate(snap.msgs_in_per_s), _BOLD).add(" out ", _DIM).add(_rate(snap.msgs_out_per_s), _BOLD)
     loss_style = "green" if snap.loss < 0.01 else ("yellow" if snap.loss < 0.05 else "bold red")
-    b.add("  loss ", _DIM).add(_pct(snap.loss, 6).strip(), "grey62" if math.isnan(snap.loss) else loss_style)
+    b.add("  loss ", _DIM).add(_plain(snap.loss, 1, pct=True), "grey62" if math.isnan(snap.loss) else loss_style)
     ok, broken, lost = _counts(snap)
     n = len(snap.state)
     tail = _LineBuilder().add("  aircraft ", _DIM).add(f"{ok}/{n}", "green" if ok == n else "yellow")
@@ -376,7 +384,8 @@ def _groups_compact(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
     lines: list[Line] = [_groups_title(groups, width)]
     if height <= 1:
         return _block(lines, width, height)
-    grid_rows = max(1, min(height - 3, math.ceil(len(groups) / max(1, (width + 1) // (len(str(len(groups))) + 2)))))
+    per_row = max(1, (width + 1) // (len(str(max((g.group for g in groups), default=0))) + 2))
+    grid_rows = max(1, min(height - 7, math.ceil(len(groups) / per_row)))  # keep room for the worst few groups
     lines += _group_grid(groups, width, grid_rows)
     lines.append(_LineBuilder().add("O", "green").add(" ok ", _DIM).add("D", "yellow").add(" degraded ", _DIM)
                  .add("B", "red").add(" broken ", _DIM).add("L", "bold red").add(" lost ", _DIM)
@@ -678,7 +687,7 @@ class Dashboard:
         finally:
             if self._started:
                 self._live.stop()
-            self.console.print(summary_line(self._latest, interrupted), markup=False, highlight=False)
+            self.console.print(summary_line(self._latest, interrupted), markup=False, highlight=False, soft_wrap=True)
 
 
 class PlainReporter:
