@@ -49,6 +49,7 @@ synthetic snapshots (:func:`demo_snapshot`).
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 import time
@@ -66,7 +67,7 @@ from rich.style import Style
 
 from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
 
-__all__ = ["render", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
+__all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
            "demo_snapshot", "GROUP_PALETTE", "STATE_LETTER"]
 
 GROUP_PALETTE: tuple[str, ...] = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#e377c2",
@@ -255,7 +256,7 @@ def _hjoin(left: list[Line], right: list[Line], gap: int = 1) -> list[Line]:
     return [[*a, sep, *b] for a, b in zip(left, right, strict=True)]
 
 
-class _Screen:
+class Screen:
     """The rendered screen: lines of segments, each exactly ``width`` cells."""
 
     def __init__(self, lines: list[Line], width: int) -> None:
@@ -573,7 +574,7 @@ def _events(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
 
 
 # ------------------------------------------------------------------------------------------ screen
-def render(snapshot: SwarmSnapshot, width: int, height: int) -> _Screen:
+def render(snapshot: SwarmSnapshot, width: int, height: int) -> Screen:
     """Lay out the whole dashboard for a ``width`` x ``height`` terminal.
 
     Args:
@@ -592,13 +593,13 @@ def render(snapshot: SwarmSnapshot, width: int, height: int) -> _Screen:
     lines = _header(snapshot, width)[:height]
     rest = height - len(lines)
     if rest <= 0:
-        return _Screen(lines, width)
+        return Screen(lines, width)
     if width < _TINY[0] or height < _TINY[1]:
         gc = _group_counts(snapshot.groups)
         lines.append(_text(" ".join(f"{STATE_LETTER[k]}{v}" for k, v in gc.items()) + f" of {len(snapshot.groups)} groups",
                            width))
         lines += _events(snapshot, width, height - len(lines))
-        return _Screen(lines[:height], width)
+        return Screen(lines[:height], width)
     compact = width < _COMPACT_MIN[0] or height < _COMPACT_MIN[1]
     if compact:
         ev_h = max(3, min(10, rest // 4))
@@ -613,14 +614,17 @@ def render(snapshot: SwarmSnapshot, width: int, height: int) -> _Screen:
     right = _map(snapshot, width - left_w - 2, mid_h)
     lines += _hjoin(left, right, 2)
     lines += _events(snapshot, width, ev_h)
-    return _Screen(lines, width)
+    return Screen(lines, width)
 
 
 # ------------------------------------------------------------------------------------------ reporters
 class Dashboard:
     """Live terminal dashboard (rich ``Live``), rendering at most ``refresh_per_second`` frames per second.
 
-    Use as a context manager, or call :meth:`update` (starts the display) and :meth:`close`.
+    Use as a context manager, or call :meth:`update` (starts the display) and :meth:`close`. While it is
+    live on a terminal, ``sys.stdout``/``sys.stderr`` and the root logger's stream handlers on them
+    (e.g. from ``logging.basicConfig``) print above the display instead of through it; all are restored
+    on close. The last frame stays on the terminal, shortened so that it and the summary line fit.
 
     Args:
         console: where to draw (default: a new stdout console).
@@ -643,6 +647,7 @@ class Dashboard:
         self._last_draw = -math.inf
         self._latest: SwarmSnapshot | None = None
         self._drawn: SwarmSnapshot | None = None
+        self._handlers: list[tuple[logging.StreamHandler[TextIO], TextIO]] = []
         self.frames = 0
         """Frames rendered so far."""
 
@@ -655,13 +660,22 @@ class Dashboard:
         self.close(interrupted=exc_type is not None and issubclass(exc_type, KeyboardInterrupt))
 
     def _start(self) -> None:
-        if not self._started and not self._closed:
-            self._live.start(refresh=False)
-            self._started = True
+        if self._started or self._closed:
+            return
+        before = {id(sys.stdout): "stdout", id(sys.stderr): "stderr"}
+        self._live.start(refresh=False)
+        self._started = True
+        proxies = {"stdout": sys.stdout, "stderr": sys.stderr}
+        for h in logging.getLogger().handlers:  # point them at Live's proxies, which print above the display
+            if type(h) is logging.StreamHandler and id(h.stream) in before:
+                proxy = proxies[before[id(h.stream)]]
+                if id(proxy) not in before:
+                    self._handlers.append((h, h.stream))
+                    h.setStream(proxy)
 
-    def _draw(self, snap: SwarmSnapshot) -> None:
+    def _draw(self, snap: SwarmSnapshot, reserve: int = 0) -> None:
         width, height = self.console.size
-        self._live.update(render(snap, width, height), refresh=True)
+        self._live.update(render(snap, width, max(1, height - reserve)), refresh=True)
         self._drawn = snap
         self.frames += 1
 
@@ -681,13 +695,18 @@ class Dashboard:
         if self._closed:
             return
         self._closed = True
+        summary = summary_line(self._latest, interrupted)
         try:
-            if self._started and self._latest is not None and self._latest is not self._drawn:
-                self._draw(self._latest)
+            if self._started and self._latest is not None and (self.console.is_terminal or self._latest is not self._drawn):
+                # the final frame leaves room for the summary and the shell prompt below it
+                self._draw(self._latest, reserve=1 + math.ceil(cell_len(summary) / max(self.console.width, 1)))
         finally:
+            for h, stream in self._handlers:
+                h.setStream(stream)
+            self._handlers.clear()
             if self._started:
                 self._live.stop()
-            self.console.print(summary_line(self._latest, interrupted), markup=False, highlight=False, soft_wrap=True)
+            self.console.print(summary, markup=False, highlight=False, soft_wrap=True)
 
 
 class PlainReporter:

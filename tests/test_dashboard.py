@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import logging
 import math
 import re
+import sys
 
 import numpy as np
 import pytest
@@ -320,6 +322,24 @@ def test_dashboard_on_a_terminal_restores_the_cursor_even_when_interrupted() -> 
     assert "interrupted at t=170.0/375.0 s" in text.splitlines()[-1]
     d.update(_snapshot())  # after close: ignored
     d.close()
+
+
+def test_dashboard_prints_root_log_lines_above_the_display(monkeypatch: pytest.MonkeyPatch) -> None:
+    out, err = io.StringIO(), io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    handler = logging.StreamHandler(err)  # as logging.basicConfig(stream=sys.stderr) leaves it
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        con = Console(file=out, width=100, height=30, force_terminal=True)
+        with Dashboard(con, clock=_Clock()) as d:
+            d.update(_snapshot())
+            logging.getLogger("gcs.test").warning("controller 3 silent [red]")
+            assert handler.stream is not err
+    finally:
+        root.removeHandler(handler)
+    assert handler.stream is err and sys.stderr is err  # restored
+    assert "controller 3 silent [red]" in out.getvalue() and err.getvalue() == ""
 
 
 def test_make_reporter_picks_by_terminal() -> None:
