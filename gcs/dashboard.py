@@ -109,7 +109,7 @@ Line = list[Segment]
 # ------------------------------------------------------------------------------------------ formatting
 def _num(x: float, width: int, digits: int = 2) -> str:
     """``x`` right-aligned in ``width`` cells, dropping decimals before overflowing; '-' for NaN."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
+    if math.isnan(x):
         return "-".rjust(width)
     if math.isinf(x):
         return ("inf" if x > 0 else "-inf").rjust(width)
@@ -343,6 +343,7 @@ def _group_grid(groups: tuple[GroupStatus, ...], width: int, rows: int) -> list[
             b.add(f"{g.group:>{idw}d}{STATE_LETTER.get(g.state, '?')}", _CELL_STYLE.get(g.state)).add(" ")
         lines.append(b.segs)
     if len(shown) < len(groups):
+        lines = lines or [[]]
         lines[-1].append(Segment(f"+{len(groups) - len(shown)}", _BOLD))
     return lines
 

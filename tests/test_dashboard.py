@@ -175,9 +175,9 @@ def test_more_groups_than_fit_are_summarised() -> None:
 
 
 @pytest.mark.parametrize(("width", "height"), [(1, 1), (20, 5), (40, 10), (49, 30), (60, 12), (80, 24), (100, 30),
-                                               (111, 33), (112, 34), (130, 45), (200, 60), (300, 90)])
+                                               (50, 12), (111, 33), (112, 34), (130, 45), (200, 60), (300, 90)])
 def test_any_size_fits(width: int, height: int) -> None:
-    for snap in (_snapshot(), _empty(), demo_snapshot(0.0)):
+    for snap in (_snapshot(), _empty(), demo_snapshot(0.0), demo_snapshot(200.0, factor=2)):
         lines, _ = _print(snap, width, height)
         _fits(lines, width, height)
 
