@@ -20,6 +20,9 @@ _SUBCOMMANDS = {
     "compare": "gcs.cmd_compare",
     "sweep": "gcs.cmd_sweep",
     "vehicles": "vehicle_sim.cli",
+    "run": "gcs.cmd_run",
+    "gcs": "gcs.station_host",
+    "controller": "gcs.controller_host",
 }
 
 

@@ -73,7 +73,8 @@ VEHICLE_LINK_SYSID = 250
 _STEP_TIMEOUT = 0.5  # wall s before a bring-up step is re-sent
 _STEP_RETRIES = 20
 _HEARTBEAT_PERIOD = 1.0  # wall s
-_STATUS_PERIOD = 0.2  # wall s
+_STATUS_PERIOD = 0.2  # wall s (before flying, and as a keep-alive)
+_STATUS_SIM_PERIOD = 0.25  # simulated s between two status messages while flying
 
 
 def gcs_sysid_of_group(group: int) -> int:
@@ -585,6 +586,8 @@ class GroupController:
         us = int((time.perf_counter() - t0) * 1e6)
         self.compute_us = us
         self.compute_us_max = max(self.compute_us_max, us)
+        if int(round(ms * self.rate / 1000.0)) % max(1, round(self.rate * _STATUS_SIM_PERIOD)) == 0:
+            out.append(("gcs", self.status_message()))
         return out
 
     def _member_lists(self, n: int) -> tuple[np.ndarray, ...]:

@@ -340,6 +340,8 @@ class GroundStation:
     # ------------------------------------------------------------------ closing frames
     def closable(self, now: float) -> int:
         """The next frame to close now, or -1 (see the module docstring)."""
+        if not self._started_ticks:  # frames are closed only once every controller has its tick 0
+            return -1
         f = self.closed + 1
         r = f % FRAME_RING
         if self._ring_frame[r] != f or not self.known.all():
@@ -398,7 +400,7 @@ class GroundStation:
             self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
         # (2) controllers
         if self._started_ticks:
-            lag = self.frame_ms(f) - self.ctl_last_ms
+            lag = self.frame_ms(f) - np.maximum(self.ctl_last_ms, 0)
             for g in np.flatnonzero((lag > self.cfg.controller_timeout * 1000.0) & ~self.ctl_lost).tolist():
                 self._controller_lost(g, f"no status for {lag[g] / 1000.0:.2f} s")
         # (3) planner, from the positions of frame f, for frame f + 1

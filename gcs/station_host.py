@@ -174,6 +174,8 @@ class StationHost:
         self.started_wall = time.monotonic()
         self.exit_reason = ""
         self.failed_children: list[str] = []
+        self.stopping = False
+        """Set when the station itself stops the controllers (their exit is then not a failure)."""
 
     # ------------------------------------------------------------------ send
     def _now_us(self) -> int:
@@ -215,7 +217,10 @@ class StationHost:
         """HEARTBEAT + the identity and stream requests to vehicles not yet set up."""
         st = self.st
         hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE, 3)
-        due = np.flatnonzero(~(st.known & self._stream_ok) & (now - self._hello_at >= _HELLO_PERIOD))
+        # every vehicle gets a HEARTBEAT once a second (autopilots stop streaming to a silent peer), the ones
+        # not yet identified and set up every _HELLO_PERIOD with the requests
+        due = np.flatnonzero((~(st.known & self._stream_ok) & (now - self._hello_at >= _HELLO_PERIOD))
+                             | (now - self._hello_at >= 1.0))
         for i in due.tolist():
             self._hello_at[i] = now
             self.send_vehicle(i, hb)
@@ -298,7 +303,7 @@ class StationHost:
         """Notice controller processes that exited."""
         for p, chunk, logf in self.procs:
             code = p.poll()
-            if code is None or all(self.st.ctl_exited[g] for g in chunk):
+            if code is None or self.stopping or all(self.st.ctl_exited[g] for g in chunk):
                 continue
             how = f"exit status {code}" if code >= 0 else f"killed by {signal.Signals(-code).name}"
             tail = _tail(logf)
@@ -308,6 +313,8 @@ class StationHost:
 
     def stop_controllers(self, timeout: float = 1.5) -> None:
         """SIGTERM every controller process, then SIGKILL what is left after ``timeout`` s."""
+        self.check_children()  # a controller that died before this is still a failure
+        self.stopping = True
         for p, _, _ in self.procs:
             if p.poll() is None:
                 p.terminate()

@@ -1,0 +1,209 @@
+"""``fwswarm run MISSION``: fly a mission over MAVLink -- simulated autopilots, group-controller processes
+and the ground station with its dashboard, all on loopback, started and stopped here.
+
+Processes: ``fwswarm vehicles --mission`` (every aircraft a MAVLink 2 UDP endpoint), then ``fwswarm gcs``
+against them, which starts the ``fwswarm controller`` processes. Outputs in ``--out`` (default
+``runs/<mission>-<method>-mavlink-seed<N>``): ``metrics.json`` (``fwswarm sim``'s keys plus ``transport``,
+per-process CPU and message counts), ``trajectory.npz``, ``events.jsonl``, ``sim_truth.json`` (the
+simulator's ground truth: collisions, breakdowns), ``tlog/`` (one tlog per network), ``logs/`` (every
+process's log) and the figures.
+
+Exit status: 0 the mission ran to its end; 1 a process failed (which one and how is printed, with its
+last log lines); 2 invalid input (nothing started); 130 interrupted (Ctrl-C stops everything within 2 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``fwswarm run``."""
+    from gcs.station_host import add_station_arguments
+
+    p = subparsers.add_parser("run", help="fly a mission over MAVLink: vehicles, controllers, ground station",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_station_arguments(p)
+    p.add_argument("--speedup", type=float, default=1.0, help="real-time factor of the realtime clock")
+    p.add_argument("--base-port", type=int, default=0,
+                   help="first UDP port of the vehicles (default 0: ports chosen by the system)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
+    p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="control method")
+    p.set_defaults(func=run)
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").strip().splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def _how(code: int) -> str:
+    return f"exit status {code}" if code >= 0 else f"killed by {signal.Signals(-code).name}"
+
+
+def run(args: argparse.Namespace) -> int:
+    """``fwswarm run``: returns the exit status."""
+    from gcs.cmd_sim import load_for_cli
+    from gcs.station_host import default_out
+
+    m = load_for_cli(args.mission, args.method, args.seed)
+    if m is None:
+        return 2
+    if args.speedup <= 0 or not math.isfinite(args.speedup):
+        sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")
+        return 2
+    out = Path(args.out) if args.out else default_out(m)
+    if out.exists() and not out.is_dir():
+        sys.stderr.write(f"fwswarm run: --out {out} exists and is not a directory\n")
+        return 2
+    try:
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        sys.stderr.write(f"fwswarm run: cannot write to {out}: {exc}\n")
+        return 2
+    rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
+    exe = [sys.executable, "-m", "gcs.cli"]
+    ports_file = out / "logs" / "vehicle-ports.json"
+    if ports_file.exists():
+        ports_file.unlink()
+    t_end = m.time.t_end
+    # the mission as flown (seed and method applied) for every child
+    mission_file = out / "mission.yaml"
+    _write_mission(args.mission, mission_file, m.seed, m.method)
+    vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
+            "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
+            str(m.n_uav), "--start-timeout", "300", "--duration", f"{t_end + 2.0 / rate:.6f}",
+            "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json")]
+    vlog = out / "logs" / "vehicles.log"
+    glog = out / "logs" / "gcs.log"
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    interrupted = {"flag": False}
+
+    def on_sigint(signum: int, _frame: Any) -> None:
+        interrupted["flag"] = True
+
+    old = signal.signal(signal.SIGINT, on_sigint)
+    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    code = 1
+    try:
+        with open(vlog, "wb") as lf:
+            procs["vehicles"] = subprocess.Popen(vcmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
+        ports = _wait_ports(ports_file, procs["vehicles"], interrupted)
+        if ports is None:
+            if interrupted["flag"]:
+                return 130
+            p = procs["vehicles"]
+            sys.stderr.write(f"fwswarm run: the vehicle simulator failed to start ({_how(p.poll() or 0)}):\n"
+                             f"{_tail(vlog)}\n")
+            return 1
+        gcmd = [*exe, "gcs", str(mission_file), "--vehicles", f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}",
+                "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out)]
+        if len(ports) != ports[-1] - ports[0] + 1:
+            gcmd = [*gcmd[:5], *[f"udpout:127.0.0.1:{p}" for p in ports], *gcmd[6:]]
+        for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter)):
+            if val is not None:
+                gcmd += [flag, str(val)]
+        for flag in ("no_dashboard", "no_figures"):
+            if getattr(args, flag):
+                gcmd.append("--" + flag.replace("_", "-"))
+        with open(glog, "wb") as lf:
+            procs["gcs"] = subprocess.Popen(gcmd, stderr=lf, stdin=subprocess.DEVNULL)
+        code = _supervise(procs, vlog, glog, interrupted)
+        return code
+    finally:
+        _stop_all(procs, 2.0 if interrupted["flag"] else 5.0)
+        signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGTERM, old_term)
+        if interrupted["flag"]:
+            sys.stderr.write(f"fwswarm run: interrupted; logs and partial outputs in {out}\n")
+
+
+def _write_mission(src: str, dst: Path, seed: int, method: str) -> None:
+    import yaml
+
+    data = yaml.safe_load(Path(src).read_text(encoding="utf-8"))
+    data["seed"] = seed
+    data["method"] = method
+    dst.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+
+
+def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],
+                timeout: float = 120.0) -> list[int] | None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not interrupted["flag"]:
+        if path.exists():
+            try:
+                return [int(p) for p in json.loads(path.read_text())["ports"]]
+            except (ValueError, KeyError):
+                pass
+        if proc.poll() is not None:
+            return None
+        time.sleep(0.05)
+    return None
+
+
+def _supervise(procs: dict[str, subprocess.Popen[bytes]], vlog: Path, glog: Path, interrupted: dict[str, bool]) -> int:
+    """Wait for the ground station; report a child that dies. Returns the exit status."""
+    v, g = procs["vehicles"], procs["gcs"]
+    while True:
+        if interrupted["flag"]:
+            return 130
+        gc = g.poll()
+        if gc is not None:
+            if gc == 0:
+                return 0
+            if gc == 130:
+                return 130
+            sys.stderr.write(f"fwswarm run: the ground station failed ({_how(gc)}); last log lines:\n{_tail(glog)}\n")
+            return 1
+        vc = v.poll()
+        if vc is not None:
+            # the simulator ends on its own after t_end; give the ground station time to finish
+            try:
+                gc = g.wait(10.0)
+            except subprocess.TimeoutExpired:
+                gc = None
+            if gc == 0:
+                return 0
+            sys.stderr.write(f"fwswarm run: the vehicle simulator exited ({_how(vc)}) before the ground station "
+                             f"finished; last log lines:\n{_tail(vlog)}\n")
+            return 1
+        time.sleep(0.1)
+
+
+def _stop_all(procs: dict[str, subprocess.Popen[bytes]], grace: float) -> None:
+    """SIGINT the ground station (it writes its outputs), SIGTERM the simulator; SIGKILL after ``grace`` s."""
+    g = procs.get("gcs")
+    if g is not None and g.poll() is None:
+        g.send_signal(signal.SIGINT)
+    v = procs.get("vehicles")
+    if v is not None and v.poll() is None:
+        if g is not None:
+            try:
+                g.wait(grace)
+            except subprocess.TimeoutExpired:
+                pass
+        v.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    for p in procs.values():
+        try:
+            p.wait(max(0.05, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
