@@ -1,19 +1,35 @@
 """``fwswarm vehicles``: run N simulated autopilots in one process.
 
 Example: ``fwswarm vehicles --count 360 --networks 9 --base-port 14600 --clock lockstep``.
-Exit status: 0 normal end, 2 invalid arguments or a UDP port in use (one line naming host:port).
+Aircraft i is MAVLink system (network, sysid) on UDP base-port + i; connect a ground station with
+e.g. ``mavproxy.py --master=udpout:127.0.0.1:14600``.
+
+Clocks: ``lockstep`` (default) free-runs only while controllers hold it (a controller is a peer
+whose setpoint an aircraft accepted; the next frame starts when every live controller answered the
+current one, see docs/protocol.md "Clocks"); while no controller holds it, it paces itself to real
+time times --speedup, so a ground station alone sees a real-time aircraft. ``realtime`` always
+paces to real time times --speedup.
+
+Exit status: 0 normal end (--duration reached or SIGTERM), 130 Ctrl-C (SIGINT), 2 invalid arguments
+or a UDP port in use (one line naming host:port). --truth is written at every exit after the start.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import os
+import signal
 import sys
+import tempfile
+from pathlib import Path
+from types import FrameType
 from typing import Any
 
 from protocol.errors import PortInUseError
 
-from .config import Obstacle, SimConfig
+from .config import Obstacle, SimConfig, parse_networks
 from .server import VehicleSim
 
 __all__ = ["add_parser", "run", "config_from_args"]
@@ -35,8 +51,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="address to bind")
     p.add_argument("--dt", type=float, default=0.05, help="physics step (s)")
     p.add_argument("--rate", type=float, default=10.0, help="telemetry frame rate (Hz)")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--speedup", type=float, default=1.0, help="real-time factor (realtime clock)")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: free-run while controllers answer every frame, real time x speedup while "
+                        "none does; realtime: always real time x speedup (default lockstep)")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="real-time factor (realtime clock, and lockstep while no controller holds it)")
     p.add_argument("--duration", type=float, default=None, help="sim seconds to run (default: forever)")
     p.add_argument("--signing-passphrase", default=None, help="MAVLink 2 signing key = SHA-256(passphrase)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial conditions")
@@ -50,6 +69,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="circular obstacle, ENU centre and radius in m (repeatable)")
     p.add_argument("--adsb-own-network", action="store_true",
                    help="also report aircraft of the receiver's own network as ADSB traffic")
+    p.add_argument("--truth", default=None, metavar="PATH",
+                   help="at exit (end, --duration, SIGINT, SIGTERM) write the ground truth as JSON: t_end, "
+                        "collisions, breakdowns (global aircraft indices)")
     p.set_defaults(func=run)
     return p
 
@@ -64,19 +86,38 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         return _config_from_mission(args)
     if args.count is None:
         raise ValueError("--count is required without --mission")
-    breakdown = []
-    for item in args.breakdown:
-        i, _, t = item.partition(":")
-        breakdown.append((int(i), float(t)))
-    obstacles = []
-    for item in args.obstacle:
-        x, y, r = (float(v) for v in item.split(","))
-        obstacles.append(Obstacle(x, y, r))
+    breakdown = [_parse_breakdown(item) for item in args.breakdown]
+    obstacles = [_parse_obstacle(item) for item in args.obstacle]
     return SimConfig(count=args.count, host=args.host, base_port=args.base_port, networks=args.networks,
                      dt=args.dt, rate=args.rate, clock=args.clock, speedup=args.speedup, seed=args.seed,
                      signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, breakdown=tuple(breakdown),
                      obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network)
+
+
+def _parse_obstacle(item: str) -> Obstacle:
+    """``--obstacle X,Y,R`` (m) -> :class:`Obstacle`."""
+    parts = item.split(",")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        x, y, r = (float(v) for v in parts)
+        return Obstacle(x, y, r)
+    except ValueError:
+        raise ValueError(f"--obstacle {item!r}: expected X,Y,R (ENU centre and radius in m, finite, "
+                         f"R > 0), e.g. --obstacle 30,0,2") from None
+
+
+def _parse_breakdown(item: str) -> tuple[int, float]:
+    """``--breakdown I:T`` -> (aircraft index, sim time s)."""
+    i, sep, t = item.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(i), float(t)
+    except ValueError:
+        raise ValueError(f"--breakdown {item!r}: expected I:T (aircraft index, sim time in s), "
+                         f"e.g. --breakdown 3:20") from None
 
 
 def _config_from_mission(args: argparse.Namespace) -> SimConfig:
@@ -90,10 +131,7 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
         raise ValueError(str(exc)) from exc
     if args.count is not None and args.count != m.n_uav:
         raise ValueError(f"--count {args.count} disagrees with the mission's {m.n_uav} aircraft")
-    extra_obstacles = []
-    for item in args.obstacle:
-        x, y, r = (float(v) for v in item.split(","))
-        extra_obstacles.append(Obstacle(x, y, r))
+    extra_obstacles = [_parse_obstacle(item) for item in args.obstacle]
     overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
                      speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network)
@@ -105,13 +143,69 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
     return cfg
 
 
+def startup_line(config: SimConfig, ports: list[int]) -> str:
+    """The one line printed at start: aircraft, ports, networks, clock and how to connect."""
+    nets = parse_networks(config.networks, config.count)
+    sizes = {len(r) for r in nets}
+    if len(nets) == 1:
+        net = f"1 network (sysids 1-{len(nets[0])})"
+    elif len(sizes) == 1:
+        net = f"{len(nets)} networks of {sizes.pop()} (sysids 1-{len(nets[0])} in each)"
+    else:
+        net = f"{len(nets)} networks ({','.join(f'{r.start}-{r.stop - 1}' for r in nets)})"
+    contiguous = ports == list(range(ports[0], ports[0] + len(ports)))
+    where = (f"UDP {config.host}:{ports[0]}" + (f"-{ports[-1]}" if len(ports) > 1 else "")
+             + (" (aircraft i on port " + f"{ports[0]}+i)" if contiguous and len(ports) > 1 else ""))
+    x = f"{config.speedup:g}"
+    if config.clock == "lockstep":
+        clock = (f"clock lockstep (real time x{x} while no controller holds it, free-running while "
+                 f"controllers answer every frame"
+                 + (f", frame 0 held for {config.wait_controllers} controlled aircraft" if config.wait_controllers
+                    else "") + ")")
+    else:
+        clock = f"clock realtime x{x}"
+    return (f"fwswarm vehicles: {config.count} aircraft, {where}, {net}, {clock}; "
+            f"connect: mavproxy.py --master=udpout:{config.host}:{ports[0]}")
+
+
+def write_truth(path: Path, truth: dict[str, Any]) -> None:
+    """Write ``truth`` as JSON to ``path`` atomically (a temporary file in the same folder, renamed)."""
+    data = json.dumps(truth, indent=1, allow_nan=False) + "\n"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _check_truth_path(path: Path) -> str | None:
+    """Why ``--truth`` cannot be written there (None if it can)."""
+    if path.is_dir():
+        return f"--truth {path}: is a directory"
+    parent = path.parent
+    if not parent.is_dir():
+        return f"--truth {path}: folder {parent} does not exist"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"--truth {path}: folder {parent} is not writable"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the simulator; returns the exit status."""
+    """Run the simulator; returns the exit status (0 end or SIGTERM, 130 SIGINT, 2 bad input)."""
     try:
         config = config_from_args(args)
     except ValueError as exc:
         sys.stderr.write(f"fwswarm vehicles: invalid arguments: {exc}\n")
         return 2
+    truth_path = Path(args.truth) if getattr(args, "truth", None) else None
+    if truth_path is not None:
+        why = _check_truth_path(truth_path)
+        if why:
+            sys.stderr.write(f"fwswarm vehicles: {why}\n")
+            return 2
     sim = VehicleSim(config)
     try:
         sim.open()
@@ -121,12 +215,47 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         sys.stderr.write(f"fwswarm vehicles: cannot bind {config.host}: {exc}\n")
         return 2
+    got: list[int] = []
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        if got and signum == signal.SIGINT:  # a second Ctrl-C while stopping: stop now
+            raise KeyboardInterrupt
+        got.append(signum)
+        sim.stop()
+
+    previous = _install(on_signal)
+    status = 0
     try:
+        sys.stderr.write(startup_line(config, sim.ports) + "\n")
+        sys.stderr.flush()
         sim.run(duration=args.duration)
     except KeyboardInterrupt:
-        log.info("interrupted")
+        got.append(signal.SIGINT)
     finally:
         sim.close()
-        log.warning("vehicles: t=%.2f s, %d collisions, counters %s", sim.core.fleet.t, len(sim.collisions),
-                    sim.stats())
-    return 0
+        _restore(previous)
+        if truth_path is not None:
+            write_truth(truth_path, sim.ground_truth())
+        why = f"stopped by {signal.Signals(got[0]).name}" if got else "ended"
+        status = (130 if got[0] == signal.SIGINT else 0) if got else 0
+        sys.stderr.write(f"fwswarm vehicles: {why} at t={sim.core.fleet.t:.2f} s, {len(sim.collisions)} collisions, "
+                         f"{len(sim.breakdowns)} breakdowns" + (f"; truth in {truth_path}" if truth_path else "")
+                         + "\n")
+        log.info("counters at exit: %s", sim.stats())
+    return status
+
+
+def _install(handler: Any) -> dict[int, Any]:
+    """Install ``handler`` for SIGINT and SIGTERM (main thread only); return the previous handlers."""
+    prev: dict[int, Any] = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            prev[sig] = signal.signal(sig, handler)
+    except ValueError:  # not the main thread: leave the process's handlers alone
+        pass
+    return prev
+
+
+def _restore(prev: dict[int, Any]) -> None:
+    for sig, h in prev.items():
+        signal.signal(sig, h)

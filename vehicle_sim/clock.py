@@ -1,19 +1,35 @@
 """Lockstep clock bookkeeping (sans-I/O): which controlling peers hold the simulated clock.
 
-Theory of operation
--------------------
-A *controlling peer* of aircraft ``i`` is an address that has sent ``i`` a setpoint
-(:func:`vehicle_sim.core.is_setpoint`: SET_POSITION_TARGET_LOCAL_NED or a GUIDED_CHANGE_* command).
-Plain ground stations never become controllers and never hold the clock.
+The clock's contract
+--------------------
+Frame ``k``'s telemetry goes out with ``time_boot_ms = round(k * 1000 / rate)``.
+
+A *controlling peer* (controller) of aircraft ``i`` is an address whose setpoint aircraft ``i``
+*accepted*: a SET_POSITION_TARGET_LOCAL_NED or a GUIDED_CHANGE_* command
+(:func:`vehicle_sim.core.is_setpoint`) that the autopilot applied (it counts it in
+``fleet.counters["accepted_setpoints"]``). A setpoint the autopilot rejects (NaN, a wrong frame or
+type mask, not in GUIDED, a DENIED or FAILED command) never makes its sender a controller, and
+plain ground stations (HEARTBEAT, parameters, missions, ...) never hold the clock.
 
 Frame ``k`` is *answered* by a controller when, after frame ``k``'s telemetry went out, it sends
 aircraft ``i`` either a message whose ``time_boot_ms`` equals frame ``k``'s time_boot_ms (e.g.
 SET_POSITION_TARGET_LOCAL_NED echoing it) or a setpoint without a ``time_boot_ms`` field
-(COMMAND_INT). A message carrying a *different* time_boot_ms does not answer (it is late).
+(COMMAND_INT). A message carrying a *different* time_boot_ms does not answer (it is late). Once a
+peer is a controller, its answers count whether or not the autopilot applies them (a broken-down
+aircraft ignores setpoints, but its controller is still in step).
 
-The simulator advances to frame ``k + 1`` when every *live* controller has answered frame ``k``. A
-controller that has not answered within the wall-clock timeout is marked silent and stops holding
-the clock; it becomes live again with its next answer. All times are passed in (seconds).
+The simulator (:class:`vehicle_sim.server.VehicleSim`) then runs as follows:
+
+* **while at least one live controller exists**, it advances to frame ``k + 1`` as soon as every
+  live controller has answered frame ``k`` (free-running: as fast as the controllers answer);
+* a controller that has not answered within the wall-clock ``timeout`` is marked *silent* and stops
+  holding the clock; it becomes live again with its next answer;
+* **while no live controller exists** (nobody, or only ground stations), frames are paced to wall
+  time: one frame every ``1 / (rate * speedup)`` s, as the ``realtime`` clock does;
+* ``wait_controllers = K`` additionally holds frame 0 until ``K`` aircraft have a controller (or
+  ``start_timeout`` passes).
+
+All times here are passed in (seconds); this module never reads a clock.
 """
 
 from __future__ import annotations
@@ -58,17 +74,26 @@ class LockstepClock:
         """Frame ``frame`` (time_boot_ms ``frame_ms``) has been sent at wall time ``now``."""
         self.frame, self.frame_ms, self.started_at = frame, frame_ms, now
 
-    def note(self, i: int, peer: Hashable, msg: Any) -> bool:
-        """Account a valid message from ``peer`` to aircraft ``i``; return True if it answers the frame."""
-        return self.note_fields(i, peer, is_setpoint(msg), getattr(msg, "time_boot_ms", None))
+    def note(self, i: int, peer: Hashable, msg: Any, accepted: bool | None = None) -> bool:
+        """Account a valid message from ``peer`` to aircraft ``i``; return True if it answers the frame.
 
-    def note_fields(self, i: int, peer: Hashable, setpoint: bool, time_boot_ms: int | None) -> bool:
-        """:meth:`note` for a message already classified: is it a setpoint, and its ``time_boot_ms``
-        (``None`` if the message has no such field)."""
+        Args:
+            accepted: whether the autopilot applied the setpoint ``msg`` (``None``: treat every
+                setpoint as accepted, for callers that do not know).
+        """
+        setpoint = is_setpoint(msg)
+        return self.note_fields(i, peer, setpoint, getattr(msg, "time_boot_ms", None),
+                                setpoint if accepted is None else accepted)
+
+    def note_fields(self, i: int, peer: Hashable, setpoint: bool, time_boot_ms: int | None,
+                    accepted: bool = True) -> bool:
+        """:meth:`note` for a message already classified: is it a setpoint, its ``time_boot_ms``
+        (``None`` if the message has no such field) and did the autopilot apply it (only an applied
+        setpoint makes a new controller)."""
         key = (i, peer)
         c = self._ctl.get(key)
         if c is None:
-            if not setpoint:
+            if not (setpoint and accepted):
                 return False
             c = self._ctl[key] = _Controller()
             log.info("aircraft %d: %s is a controlling peer", i, peer)
@@ -102,6 +127,11 @@ class LockstepClock:
                             i, peer, self.timeout, self.frame)
         self.silenced += n
         return n
+
+    def holding(self) -> bool:
+        """True while at least one live controller exists (the clock free-runs on their answers;
+        otherwise the simulator paces frames to wall time)."""
+        return any(c.live for c in self._ctl.values())
 
     def controlled(self) -> int:
         """Number of aircraft with at least one live controller."""

@@ -7,11 +7,19 @@ sends telemetry to every peer heard within ``peer_timeout`` seconds (wall clock)
 One frame (:meth:`VehicleSim.step_frame`)::
 
     send frame k telemetry (time_boot_ms = k * 1000 / rate) and queued broadcasts
-    lockstep: receive and handle input until every live controller answered frame k
-              (see vehicle_sim.clock) or the wall-clock timeout marks the missing ones silent;
+    lockstep: while a live controller exists (see vehicle_sim.clock): receive and handle input
+              until every live controller answered frame k or the wall-clock timeout marks the
+              missing ones silent (free-running); while none exists: receive and handle input
+              until one frame period (divided by speedup) of wall time has passed (paced);
               frame 0 is additionally held until ``wait_controllers`` aircraft have a controller
     realtime: receive and handle input until the wall-clock time of frame k + 1 (scaled by speedup)
     physics: substeps of dt (collisions every substep), then k += 1
+
+Input is read one datagram per readable endpoint per poll (level-triggered epoll); an endpoint
+still readable at the next poll (a burst, a flood) is drained up to ``_BURST`` datagrams at once, so
+a flood on one port delays nobody by more than the time to parse it. :meth:`stop` (e.g. from a
+SIGINT/SIGTERM handler) ends the current wait within ``_STOP_POLL`` s; the interrupted frame is
+not stepped.
 
 Running in the background (for tests and the ground station)::
 
@@ -43,7 +51,7 @@ from protocol.codec import Parser
 from protocol.signing import SigningConfig
 from protocol.udp import UdpMux
 
-from .autopilot import CollisionEvent
+from .autopilot import CollisionEvent, Fault
 from .clock import LockstepClock
 from .config import SimConfig
 from .core import AutopilotCore
@@ -51,6 +59,13 @@ from .core import AutopilotCore
 __all__ = ["VehicleSim"]
 
 log = logging.getLogger(__name__)
+
+_BURST = 256
+"""Datagrams read at once from an endpoint that stayed readable since the previous poll."""
+_STOP_POLL = 0.1
+"""Longest single wait (s) between two checks of :meth:`VehicleSim.stop`."""
+_PACE_MAX_LAG = 0.25
+"""A paced lockstep frame this late (s) restarts the pacing schedule instead of catching up."""
 
 
 class VehicleSim:
@@ -85,6 +100,11 @@ class VehicleSim:
         self._stop = threading.Event()
         self._frame_sent = -1
         self._rt_start: float | None = None
+        self._paced_until: float | None = None
+        self._hot: set[int] = set()
+        self._broken: set[int] = set()
+        self.breakdowns: list[tuple[int, float]] = []
+        """``(aircraft, sim time s)`` at which the simulator started each breakdown, in order."""
         self.ports: list[int] = []
         self.datagrams_in = 0
         self.datagrams_out = 0
@@ -154,13 +174,20 @@ class VehicleSim:
         out: list[tuple[int, bytes, Hashable]] = []
         rx = self._rx
         index = self._fd_index
+        hot = self._hot
+        now_hot: set[int] = set()
         for fd, _ in events:
             i = index[fd]
-            try:
-                data, addr = rx[i].recvfrom(65535)
-            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
-                continue
-            out.append((i, data, addr))
+            n = _BURST if i in hot else 1
+            now_hot.add(i)
+            sock = rx[i]
+            for _ in range(n):
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                    break
+                out.append((i, data, addr))
+        self._hot = now_hot
         return out
 
     def __enter__(self) -> VehicleSim:
@@ -202,19 +229,46 @@ class VehicleSim:
             self.step_frame()
 
     def step_frame(self) -> None:
-        """Send the current frame, wait for answers (lockstep) or for the frame time (realtime), step."""
+        """Send the current frame, wait for answers (lockstep) or for the frame time (realtime), step.
+
+        If :meth:`stop` is called during the wait, the frame is not stepped."""
         if self._mux is None:
             raise RuntimeError("VehicleSim.open() has not been called")
         core = self.core
         now = self._now()
         core.peers.expire(now, self.config.peer_timeout)
-        self._send_frame(now)
+        if self._frame_sent != core.frame:  # a frame interrupted by stop() is not sent twice
+            self._send_frame(now)
         if self.config.clock == "lockstep":
             self._wait_lockstep()
         else:
             self._wait_realtime()
+        if self._stop.is_set():
+            return
+        t0 = core.fleet.t
         core.step_frame()
+        self._note_breakdowns(t0)
         self._flush_outbox()
+
+    def _note_breakdowns(self, t0: float) -> None:
+        """Record breakdowns that started during the frame that began at sim time ``t0``: the first
+        substep time ``t`` with ``breakdown_t <= t`` (the fleet's own test, same float sums)."""
+        s = self.core.fleet.s
+        new = np.flatnonzero((s.faults & int(Fault.BREAKDOWN)) != 0)
+        if new.size == len(self._broken):
+            return
+        cfg = self.config
+        for i in new.tolist():
+            if i in self._broken:
+                continue
+            self._broken.add(i)
+            bt, t, start = float(s.breakdown_t[i]), t0, None
+            for _ in range(cfg.substeps):
+                if bt <= t + 1e-12:
+                    start = t
+                    break
+                t += cfg.dt
+            self.breakdowns.append((i, self.core.fleet.t if start is None else start))
 
     def _send_frame(self, now: float) -> None:
         core = self.core
@@ -230,35 +284,60 @@ class VehicleSim:
 
     def _wait_lockstep(self) -> None:
         cfg = self.config
+        clock = self.clock
+        stop = self._stop
         hold_start = self.core.frame == 0 and cfg.wait_controllers > 0
         start_deadline = self._now() + cfg.start_timeout
         self._pump(0.0)
-        while True:
+        while not stop.is_set():
             now = self._now()
             if hold_start:
-                if self.clock.controlled() >= cfg.wait_controllers and self.clock.ready():
+                if clock.controlled() >= cfg.wait_controllers and clock.ready():
+                    self._paced_until = None
                     return
                 if now >= start_deadline:
                     log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
-                                self.clock.controlled(), cfg.start_timeout)
-                    return
+                                clock.controlled(), cfg.start_timeout)
+                    hold_start = False
+                    continue
                 self._pump(min(0.05, start_deadline - now))
                 continue
-            if self.clock.ready():
+            if clock.holding():  # free-running on the controllers' answers
+                self._paced_until = None
+                if clock.ready():
+                    return
+                if now >= clock.deadline():
+                    clock.expire(now)
+                    if clock.holding():
+                        return
+                    continue  # the last live controller fell silent: pace this frame
+                self._pump(min(clock.deadline() - now, _STOP_POLL))
+                continue
+            until = self._pace_deadline(now)  # nobody holds the clock: real time x speedup
+            if now >= until:
+                self._paced_until = until
                 return
-            if now >= self.clock.deadline():
-                self.clock.expire(now)
-                return
-            self._pump(self.clock.deadline() - now)
+            self._pump(min(until - now, _STOP_POLL))
+
+    def _pace_deadline(self, now: float) -> float:
+        """Wall time at which a paced lockstep frame ends: one period (/ speedup) after the previous
+        paced frame ended, or after this frame was sent when that is unknown or too long ago."""
+        step = self.config.frame_period / self.config.speedup
+        prev = self._paced_until
+        if prev is None or prev + step < now - _PACE_MAX_LAG:
+            prev = self.clock.started_at
+            self._paced_until = prev
+            return prev + step
+        return prev + step
 
     def _wait_realtime(self) -> None:
         cfg = self.config
         if self._rt_start is None:
             self._rt_start = self._now() - self.core.frame * cfg.frame_period / cfg.speedup
         deadline = self._rt_start + (self.core.frame + 1) * cfg.frame_period / cfg.speedup
-        while True:
+        while not self._stop.is_set():
             left = deadline - self._now()
-            self._pump(max(left, 0.0))
+            self._pump(min(max(left, 0.0), _STOP_POLL))
             if left <= 0:
                 return
 
@@ -344,13 +423,15 @@ class VehicleSim:
         self.datagrams_in += 1
         core = self.core
         now = self._now()
+        accepted = core.fleet.counters["accepted_setpoints"]  # a setpoint applied counts here
         for msg in self._parsers[i].feed(data):
             if not core.target_ok(i, msg):
                 core.handle_message(i, msg, addr, now)  # counts the drop
                 continue
             _, new = core.peers.touch(i, addr, now, core.frame)
+            before = int(accepted[i])
             replies = core.handle_message(i, msg, addr, now)
-            self.clock.note(i, addr, msg)
+            self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
             for r in replies:
                 self._send(i, core.tx.encode_one(i, r), addr)
                 self.messages_out += 1
@@ -381,6 +462,22 @@ class VehicleSim:
     def collisions(self) -> list[CollisionEvent]:
         """Collision events so far."""
         return self.core.fleet.collisions
+
+    def ground_truth(self) -> dict[str, Any]:
+        """What happened so far, by global aircraft index (JSON-ready)::
+
+            {"t_end": s, "collisions": [{"t": s, "i": idx, "j": idx | None, "obstacle": idx | None,
+             "kind": "aircraft" | "obstacle", "distance": m}], "breakdowns": [{"i": idx, "t": s}]}
+
+        Breakdown times are when the simulator started the breakdown (a physics substep time).
+        """
+        coll = []
+        for e in self.collisions:
+            is_ac = e.kind == "aircraft"
+            coll.append({"t": float(e.t), "i": int(e.i), "j": int(e.j) if is_ac else None,
+                         "obstacle": None if is_ac else int(e.j), "kind": e.kind, "distance": float(e.distance)})
+        return {"t_end": float(self.core.fleet.t), "collisions": coll,
+                "breakdowns": [{"i": int(i), "t": float(t)} for i, t in self.breakdowns]}
 
     def endpoint_stats(self, i: int) -> dict[str, int]:
         """Decode counters of aircraft ``i``'s endpoint (bad CRC, garbage, truncated, unsigned, ...)."""

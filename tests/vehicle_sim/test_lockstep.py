@@ -46,11 +46,12 @@ def test_lockstep_deterministic_and_held_by_controller():
 
 
 def test_silent_controller_times_out_and_gcs_does_not_hold(sim_factory):
-    sim = sim_factory(clock="lockstep", lockstep_timeout=0.2, sp_timeout=0.5)
+    sim = sim_factory(clock="lockstep", lockstep_timeout=0.2, sp_timeout=0.5, speedup=10.0)
     gcs = connect(sim.ports[0])  # plain GCS: heartbeats only, never holds the clock
-    t0 = sim.core.fleet.t
+    t0, w0 = sim.core.fleet.t, time.monotonic()
     time.sleep(0.5)
-    assert sim.core.fleet.t - t0 > 5.0  # free-running
+    ran, wall = sim.core.fleet.t - t0, time.monotonic() - w0
+    assert 0.3 * 10 * wall < ran <= 10 * wall + 0.2  # paced to real time x speedup, not free-running
     # a controller that sends one setpoint and then goes quiet holds the clock only for the timeout
     gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
                                                0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)

@@ -1,0 +1,188 @@
+"""The simulator's clock as a user meets it (issue 8): paced to real time while nobody holds the
+lockstep clock, rejected setpoints never make a controller, a flood delays no ground station, and
+an idle ``fwswarm vehicles`` process uses a few percent of a core. Real UDP on loopback."""
+
+from __future__ import annotations
+
+import os
+import select
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from protocol.codec import Encoder
+from vehicle_sim.testing import EchoController, connect, wait_msg
+
+mav = mavutil.mavlink
+
+
+def _running(sim, frames: int = 3) -> None:
+    """Wait until the simulator has stepped ``frames`` frames (the first one loads the compiled kernels)."""
+    deadline = time.monotonic() + 30
+    while sim.core.frame < frames and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sim.core.frame >= frames
+
+
+def _advance(sim, wall_s: float) -> tuple[float, float]:
+    """Sim seconds and wall seconds elapsed over about ``wall_s`` of wall time."""
+    t0, w0 = sim.core.fleet.t, time.monotonic()
+    time.sleep(wall_s)
+    return sim.core.fleet.t - t0, time.monotonic() - w0
+
+
+def test_lockstep_with_only_a_gcs_paces_to_real_time(sim_factory):
+    sim = sim_factory(clock="lockstep", count=3)
+    gcs = connect(sim.ports[0])
+    _running(sim)
+    ran, wall = _advance(sim, 1.5)
+    # not the 44x of a free-running clock; never ahead of the wall clock by more than one frame
+    assert 0.5 * wall < ran <= wall + 0.1 + 1e-9
+    assert sim.clock.controller_keys() == []
+    gcs.close()
+
+
+def test_lockstep_speedup_paces_to_real_time_times_speedup(sim_factory):
+    sim = sim_factory(clock="lockstep", speedup=8.0)
+    _running(sim)
+    ran, wall = _advance(sim, 1.0)
+    assert 0.5 * 8 * wall < ran <= 8 * wall + 0.1 + 1e-9
+
+
+def _rejected_setpoints(gcs, sim) -> None:
+    """Send aircraft 0 every kind of setpoint the autopilot must reject, echoing the current frame."""
+    ms = sim.core.time_boot_ms
+    nan = float("nan")
+    gcs.mav.set_position_target_local_ned_send(ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
+                                               0, 0, 0, nan, 0, 0, 0, 0, 0, 0, 0)  # NaN speed
+    gcs.mav.set_position_target_local_ned_send(ms, 1, 1, mav.MAV_FRAME_LOCAL_OFFSET_NED, 1479,
+                                               0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)  # wrong frame
+    gcs.mav.set_position_target_local_ned_send(ms, 1, 1, mav.MAV_FRAME_BODY_NED, 0,
+                                               0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)  # wrong mask
+    gcs.mav.set_position_target_local_ned_send(ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
+                                               0, 0, 0, 50.0, 0, 0, 0, 0, 0, 0, 0)  # speed out of range
+    gcs.mav.command_int_send(1, 1, 0, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 99, 0.5, 0, 0, 0, 0, 0)  # bad type
+
+
+def test_rejected_setpoints_do_not_hold_the_clock(sim_factory):
+    sim = sim_factory(clock="lockstep", lockstep_timeout=1.0)
+    gcs = connect(sim.ports[0])
+    _running(sim)
+    rejected0 = int(sim.core.fleet.counters["rejected_setpoints"][0])
+    t0, w0 = sim.core.fleet.t, time.monotonic()
+    for _ in range(6):  # one burst of bad setpoints every 0.25 s for 1.5 s
+        _rejected_setpoints(gcs, sim)
+        ack = wait_msg(gcs, "COMMAND_ACK", timeout=2, cond=lambda a: a.command == mav.MAV_CMD_GUIDED_CHANGE_SPEED)
+        assert ack.result == mav.MAV_RESULT_DENIED
+        time.sleep(0.25)
+    ran, wall = sim.core.fleet.t - t0, time.monotonic() - w0
+    assert int(sim.core.fleet.counters["rejected_setpoints"][0]) > rejected0  # they reached the autopilot
+    assert sim.clock.controller_keys() == [] and sim.clock.silenced == 0
+    assert ran > 0.5 * wall  # no 1 s stall per bad setpoint (0.24x real time before the fix)
+
+    # not in GUIDED: a setpoint that would be valid there is ignored, and does not hold either
+    gcs.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 12,
+                              0, 0, 0, 0, 0)
+    assert wait_msg(gcs, "COMMAND_ACK", cond=lambda a: a.command == mav.MAV_CMD_DO_SET_MODE).result == 0
+    gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
+                                                0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)
+    time.sleep(0.3)
+    assert sim.clock.controller_keys() == []
+    assert int(sim.core.fleet.counters["setpoints_not_guided"][0]) >= 1
+
+    # control: back in GUIDED the same setpoint is accepted and its sender becomes a controller
+    gcs.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15,
+                              0, 0, 0, 0, 0)
+    wait_msg(gcs, "COMMAND_ACK", cond=lambda a: a.command == mav.MAV_CMD_DO_SET_MODE)
+    gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
+                                               0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)
+    deadline = time.monotonic() + 3
+    while not sim.clock.controller_keys() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert len(sim.clock.controller_keys()) == 1
+    gcs.close()
+
+
+def _flood(port: int, n: int = 20000) -> None:
+    """``n`` malformed datagrams (MAVLink 2 magic, garbage after it) to 127.0.0.1:port."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    junk = bytes([0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0]) + os.urandom(40)
+    for _ in range(n):
+        try:
+            s.sendto(junk, ("127.0.0.1", port))
+        except BlockingIOError:  # pragma: no cover - the local send buffer is full
+            time.sleep(0.001)
+    s.close()
+
+
+def _answer_time(port: int, timeout: float = 5.0, every: float = 0.1) -> float:
+    """Wall seconds from a new ground station's first HEARTBEAT to the first datagram back.
+
+    The station repeats its HEARTBEAT every ``every`` s: right after a burst the kernel's receive
+    buffer of the port may still be full and drop it, which no simulator can prevent."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    hb = Encoder(254, 190).encode(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID,
+                                                                0, 0, 0, 4))
+    t0 = time.monotonic()
+    try:
+        while time.monotonic() - t0 < timeout:
+            s.sendto(hb, ("127.0.0.1", port))
+            r, _, _ = select.select([s], [], [], every)
+            if r:
+                return time.monotonic() - t0
+        raise TimeoutError(f"no answer from 127.0.0.1:{port} within {timeout} s")
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize("clock, held", [("lockstep", False), ("lockstep", True), ("realtime", False)],
+                         ids=["lockstep-paced", "lockstep-held-by-controller", "realtime"])
+def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
+    sim = sim_factory(clock=clock, count=2, lockstep_timeout=1.0)
+    _running(sim)  # a burst into a running simulator (not into one still loading its kernels)
+    ctl = EchoController(sim.ports).start() if held else None
+    try:
+        if held:
+            deadline = time.monotonic() + 5
+            while sim.clock.controlled() < 2 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert sim.clock.controlled() == 2
+        _flood(sim.ports[0])
+        dt = _answer_time(sim.ports[0])
+        assert dt < 0.5, f"GCS answered after {dt:.2f} s"
+        assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
+    finally:
+        if ctl is not None:
+            ctl.stop()
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_idle_simulator_uses_a_few_percent_of_a_core():
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "vehicles", "--count", "9", "--base-port", "0"],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline() if proc.stderr else ""
+        assert "9 aircraft" in line and "lockstep" in line and "udpout:127.0.0.1:" in line
+        port = int(line.rsplit(":", 1)[1])
+        gcs = connect(port)  # one ground station attached, nobody controlling
+        c0, w0 = _cpu_seconds(proc.pid), time.monotonic()
+        t_end = w0 + 3.0
+        while time.monotonic() < t_end:
+            gcs.recv_match(blocking=True, timeout=0.2)
+        share = (_cpu_seconds(proc.pid) - c0) / (time.monotonic() - w0)
+        gcs.close()
+        assert share < 0.15, f"idle simulator used {100 * share:.0f} % of a core"
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=10) == 0
