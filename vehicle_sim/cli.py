@@ -153,9 +153,12 @@ def startup_line(config: SimConfig, ports: list[int]) -> str:
         net = f"{len(nets)} networks of {sizes.pop()} (sysids 1-{len(nets[0])} in each)"
     else:
         net = f"{len(nets)} networks ({','.join(f'{r.start}-{r.stop - 1}' for r in nets)})"
-    contiguous = ports == list(range(ports[0], ports[0] + len(ports)))
-    where = (f"UDP {config.host}:{ports[0]}" + (f"-{ports[-1]}" if len(ports) > 1 else "")
-             + (" (aircraft i on port " + f"{ports[0]}+i)" if contiguous and len(ports) > 1 else ""))
+    if len(ports) == 1:
+        where = f"UDP {config.host}:{ports[0]}"
+    elif ports == list(range(ports[0], ports[0] + len(ports))):
+        where = f"UDP {config.host}:{ports[0]}-{ports[-1]} (aircraft i on port {ports[0]}+i)"
+    else:
+        where = f"UDP {config.host}, OS-assigned ports (aircraft 0 on {ports[0]}, {len(ports) - 1} more)"
     x = f"{config.speedup:g}"
     if config.clock == "lockstep":
         clock = (f"clock lockstep (real time x{x} while no controller holds it, free-running while "

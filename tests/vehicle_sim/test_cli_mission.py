@@ -33,6 +33,7 @@ def test_config_matches_the_in_process_start():
 def test_cli_runs_a_mission_briefly_and_rejects_bad_input(tmp_path, capsys):
     assert main(["vehicles", "--mission", str(MISSIONS / "paper-b-obstacles.yaml"), "--base-port", "0",
                  "--duration", "0.3"]) == 0
+    capsys.readouterr()
     bad = tmp_path / "bad.yaml"
     bad.write_text("time: {dt: -1}\n")
     assert main(["vehicles", "--mission", str(bad), "--base-port", "0", "--duration", "0.1"]) == 2

@@ -186,3 +186,17 @@ def test_idle_simulator_uses_a_few_percent_of_a_core():
     finally:
         proc.terminate()
         assert proc.wait(timeout=10) == 0
+
+
+def test_clock_rule_only_an_accepted_setpoint_makes_a_controller() -> None:
+    from vehicle_sim.clock import LockstepClock
+
+    clk = LockstepClock(1.0)
+    clk.begin_frame(0, 0, 10.0)
+    assert not clk.note_fields(0, "gcs", True, 0, accepted=False)  # rejected: no controller
+    assert clk.controller_keys() == [] and not clk.holding()
+    assert clk.note_fields(0, "ctl", True, 0, accepted=True)
+    clk.begin_frame(1, 100, 10.1)
+    assert not clk.ready() and clk.holding()
+    # once a controller, its echo answers even when the autopilot ignores it (e.g. a broken-down aircraft)
+    assert clk.note_fields(0, "ctl", True, 100, accepted=False) and clk.ready()

@@ -1,0 +1,97 @@
+"""``fwswarm vehicles`` as a process: the startup line, SIGINT/SIGTERM, --truth, bad arguments."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.cli import main
+from vehicle_sim.config import Obstacle, SimConfig
+from vehicle_sim.server import VehicleSim
+
+
+def _start(*args: str) -> tuple[subprocess.Popen[str], str]:
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "vehicles", "--base-port", "0", *args],
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    return proc, proc.stderr.readline()
+
+
+def _wait_sim_time(truth_probe: subprocess.Popen[str], wall_s: float) -> None:
+    time.sleep(wall_s)
+    assert truth_probe.poll() is None, "simulator exited early"
+
+
+@pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 0), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
+def test_signal_stops_cleanly_and_writes_truth(tmp_path: Path, sig: signal.Signals, status: int) -> None:
+    truth = tmp_path / "truth.json"
+    proc, line = _start("--count", "3", "--clock", "realtime", "--speedup", "20", "--breakdown", "1:0.3",
+                        "--truth", str(truth))
+    try:
+        assert line.startswith("fwswarm vehicles: 3 aircraft, UDP 127.0.0.1")
+        assert "clock realtime x20" in line and "mavproxy.py --master=udpout:127.0.0.1:" in line
+        _wait_sim_time(proc, 1.5)  # >= 0.3 s of sim time even on a slow machine
+        proc.send_signal(sig)
+        assert proc.wait(timeout=10) == status
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = proc.stderr.read() if proc.stderr else ""
+    assert "Traceback" not in err
+    assert f"stopped by {sig.name}" in err
+    doc = json.loads(truth.read_text())
+    assert set(doc) == {"t_end", "collisions", "breakdowns"}
+    assert doc["t_end"] > 0.3
+    assert doc["breakdowns"] == [{"i": 1, "t": pytest.approx(0.3, abs=1e-9)}]
+    assert not [p for p in tmp_path.iterdir() if p.name != "truth.json"]  # no temporary file left
+
+
+def test_duration_end_writes_truth_and_lockstep_startup_line(tmp_path: Path) -> None:
+    truth = tmp_path / "truth.json"
+    proc, line = _start("--count", "2", "--speedup", "50", "--duration", "2", "--truth", str(truth))
+    assert "clock lockstep (real time x50 while no controller holds it" in line
+    assert proc.wait(timeout=30) == 0
+    assert json.loads(truth.read_text())["t_end"] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--obstacle", "1,2"], "--obstacle '1,2': expected X,Y,R"),
+    (["--obstacle", "a,b,c"], "--obstacle 'a,b,c': expected X,Y,R"),
+    (["--obstacle", "0,0,-1"], "--obstacle '0,0,-1': expected X,Y,R"),
+    (["--breakdown", "3"], "--breakdown '3': expected I:T"),
+])
+def test_bad_arguments_name_the_option_and_form(argv: list[str], needle: str,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["vehicles", "--count", "4", "--base-port", "0", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+
+
+def test_truth_in_a_missing_folder_is_refused_before_starting(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["vehicles", "--count", "1", "--base-port", "0", "--truth", str(tmp_path / "no" / "t.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--truth" in err and "does not exist" in err and len(err.splitlines()) == 1
+
+
+def test_ground_truth_lists_aircraft_and_obstacle_collisions_by_global_index() -> None:
+    pos = np.array([[0.0, 0.0], [0.1, 0.0], [20.0, 0.0], [40.0, 0.0]])
+    cfg = SimConfig(count=4, base_port=0, networks="2", clock="realtime", speedup=100.0, initial_pos=pos,
+                    initial_phi=np.zeros(4), obstacles=(Obstacle(40.0, 0.0, 1.0),), breakdown=((2, 0.1),))
+    sim = VehicleSim(cfg)
+    with sim:
+        sim.run_for(frames=3)
+    doc = sim.ground_truth()
+    json.dumps(doc, allow_nan=False)
+    kinds = {(c["kind"], c["i"], c["j"], c["obstacle"]) for c in doc["collisions"]}
+    assert ("aircraft", 0, 1, None) in kinds and ("obstacle", 3, None, 0) in kinds
+    assert doc["breakdowns"] == [{"i": 2, "t": pytest.approx(0.1, abs=1e-9)}]
+    assert doc["t_end"] == pytest.approx(0.3)
