@@ -112,10 +112,11 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"fwswarm run: the vehicle simulator failed to start ({_how(p.poll() or 0)}):\n"
                              f"{_tail(vlog)}\n")
             return 1
-        gcmd = [*exe, "gcs", str(mission_file), "--vehicles", f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}",
-                "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out)]
-        if len(ports) != ports[-1] - ports[0] + 1:
-            gcmd = [*gcmd[:5], *[f"udpout:127.0.0.1:{p}" for p in ports], *gcmd[6:]]
+        contiguous = ports == list(range(ports[0], ports[0] + len(ports)))
+        links = ([f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}"] if contiguous
+                 else [f"udpout:127.0.0.1:{p}" for p in ports])
+        gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
+                "--vehicles", *links]
         for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter)):
             if val is not None:
                 gcmd += [flag, str(val)]

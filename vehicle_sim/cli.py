@@ -69,6 +69,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="circular obstacle, ENU centre and radius in m (repeatable)")
     p.add_argument("--adsb-own-network", action="store_true",
                    help="also report aircraft of the receiver's own network as ADSB traffic")
+    p.add_argument("--start-timeout", type=float, default=10.0,
+                   help="lockstep: wall seconds to hold frame 0 for --wait-controllers before starting anyway")
+    p.add_argument("--ports-file", default=None, metavar="PATH",
+                   help="once every port is bound, write {\"ports\": [...]} (aircraft order) to PATH (for --base-port 0)")
     p.add_argument("--truth", default=None, metavar="PATH",
                    help="at exit (end, --duration, SIGINT, SIGTERM) write the ground truth as JSON: t_end, "
                         "collisions, breakdowns (global aircraft indices)")
@@ -91,7 +95,8 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     return SimConfig(count=args.count, host=args.host, base_port=args.base_port, networks=args.networks,
                      dt=args.dt, rate=args.rate, clock=args.clock, speedup=args.speedup, seed=args.seed,
                      signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
-                     wait_controllers=args.wait_controllers, breakdown=tuple(breakdown),
+                     wait_controllers=args.wait_controllers, start_timeout=args.start_timeout,
+                     breakdown=tuple(breakdown),
                      obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network)
 
 
@@ -134,7 +139,8 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
     extra_obstacles = [_parse_obstacle(item) for item in args.obstacle]
     overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
                      speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
-                     wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network)
+                     wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network,
+                     start_timeout=args.start_timeout)
     if args.signing_passphrase is not None:  # the CLI overrides the mission's signing setting
         overrides["signing_passphrase"] = args.signing_passphrase
     cfg: SimConfig = sim_config_from_mission(m, **overrides)
@@ -218,6 +224,11 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         sys.stderr.write(f"fwswarm vehicles: cannot bind {config.host}: {exc}\n")
         return 2
+    if getattr(args, "ports_file", None):
+        ports_path = Path(args.ports_file)
+        tmp = ports_path.with_name(ports_path.name + ".tmp")
+        tmp.write_text(json.dumps({"ports": sim.ports, "host": config.host}))
+        os.replace(tmp, ports_path)
     got: list[int] = []
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
