@@ -12,12 +12,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EVENT_KINDS", "GROUP_STATES", "AIRCRAFT_STATES", "AIRCRAFT_OK", "AIRCRAFT_BROKEN", "AIRCRAFT_LOST", "EventRecord",
-           "GroupStatus", "SwarmSnapshot"]
+__all__ = ["EVENT_KINDS", "GROUP_EVENT_KINDS", "GROUP_STATES", "AIRCRAFT_STATES", "AIRCRAFT_OK", "AIRCRAFT_BROKEN",
+           "AIRCRAFT_LOST", "EventRecord", "GroupStatus", "SwarmSnapshot"]
 
 EVENT_KINDS: tuple[str, ...] = ("breakdown", "vehicle_lost", "vehicle_back", "controller_lost", "controller_back",
                                 "collision", "planner", "link_degraded", "link_ok", "group_joined", "info")
 """The ``kind`` values of :class:`EventRecord` (and of ``events.jsonl``)."""
+
+GROUP_EVENT_KINDS: frozenset[str] = frozenset({"controller_lost", "controller_back", "planner", "group_joined",
+                                               "link_degraded", "link_ok"})
+"""Event kinds whose :attr:`EventRecord.who` is a group id; in the other kinds it is an aircraft's global
+index (``-1``: swarm-wide, any kind). The dashboard and the log lines name the subject accordingly
+(``group 7``, ``aircraft 157``, ``swarm``)."""
 
 GROUP_STATES: tuple[str, ...] = ("waiting", "ok", "degraded", "broken", "lost")
 """Group states: ``waiting`` (not flying yet / joining later), ``ok``, ``degraded`` (a member lost or
