@@ -65,7 +65,15 @@ from rich.measure import Measurement
 from rich.segment import Segment
 from rich.style import Style
 
-from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
+from gcs.status import (
+    AIRCRAFT_BROKEN,
+    AIRCRAFT_LOST,
+    AIRCRAFT_OK,
+    GROUP_EVENT_KINDS,
+    EventRecord,
+    GroupStatus,
+    SwarmSnapshot,
+)
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
            "demo_snapshot", "GROUP_PALETTE", "STATE_LETTER"]
@@ -85,8 +93,6 @@ _SEVERITY = {"lost": 4, "broken": 3, "degraded": 2, "ok": 1, "waiting": 0}
 _EVENT_STYLE = {"breakdown": "red", "vehicle_lost": "red", "vehicle_back": "green", "controller_lost": "bold red",
                 "controller_back": "green", "collision": "bold red", "planner": "cyan", "link_degraded": "yellow",
                 "link_ok": "green", "group_joined": "blue", "info": "grey62"}
-_GROUP_EVENTS = frozenset({"controller_lost", "controller_back", "planner", "group_joined", "link_degraded", "link_ok"})
-"""Event kinds whose ``who`` is a group id (the others name an aircraft); ``who = -1`` is the swarm."""
 
 # map pixel codes: 0 empty, 1..12 group palette, then these
 _PX_LOST, _PX_OBST, _PX_AREA_A, _PX_AREA_B = 13, 14, 15, 16
@@ -169,7 +175,7 @@ def _group_counts(groups: Iterable[GroupStatus]) -> dict[str, int]:
 def _subject(ev: EventRecord) -> str:
     if ev.who < 0:
         return "swarm"
-    return f"group {ev.who}" if ev.kind in _GROUP_EVENTS else f"aircraft {ev.who}"
+    return f"group {ev.who}" if ev.kind in GROUP_EVENT_KINDS else f"aircraft {ev.who}"
 
 
 def event_line(ev: EventRecord) -> str:
