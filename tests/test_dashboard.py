@@ -359,3 +359,30 @@ def test_demo_runs_plain(capsys: pytest.CaptureFixture[str]) -> None:
     assert dash.main(["--demo", "--seconds", "0.2", "--speed", "300", "--plain"]) == 0
     err = capsys.readouterr().err
     assert "t=40.00 s breakdown aircraft 157" in err and "finished at t=" in err
+
+
+@pytest.mark.parametrize("factor", [1, 2])
+def test_palette_tells_neighbouring_groups_apart(factor: int) -> None:
+    from swarm.structure import scaled_structure
+
+    st = scaled_structure(factor)
+    centre = np.array([st.slot[st.group == g].mean(axis=0) for g in range(st.n_groups)])
+    dist = np.linalg.norm(centre[:, None] - centre[None, :], axis=-1)
+    colour = np.arange(st.n_groups) % len(GROUP_PALETTE)  # what the map draws (group id modulo the palette)
+    near = (dist < 2.5 * 3 * 1.5) & ~np.eye(st.n_groups, dtype=bool)  # diagonal and same-row/column neighbours
+    assert near.sum() > 2 * st.n_groups
+    assert not np.any(near & (colour[:, None] == colour[None, :]))
+
+
+def test_map_view_follows_far_aircraft() -> None:
+    pos = np.array([[-400.0, 600.0], [115.0, 115.0]])
+    snap = _empty(pos=pos, group=np.array([4, 5]), state=np.array([AIRCRAFT_OK] * 2, dtype=np.int8))
+    px, _, s = dash._raster(snap, 40, 15)
+    assert np.count_nonzero(px == 5) == 1 and np.count_nonzero(px == 6) == 1  # both drawn (palette index + 1)
+    assert s >= (600.0 - 90.0) / 30  # north-south extent over 2 x 15 pixel rows
+
+
+def test_event_subjects() -> None:
+    assert event_line(EventRecord(1.0, "controller_lost", 7, "silent")) == "t=1.00 s controller_lost group 7: silent"
+    assert event_line(EventRecord(2.5, "collision", 12, "with 13")) == "t=2.50 s collision aircraft 12: with 13"
+    assert event_line(EventRecord(0.0, "info", -1, "start")) == "t=0.00 s info swarm: start"
