@@ -39,11 +39,13 @@ one pixel), areas A (grey) and B (gold) outlined and labelled. The view is the b
 known aircraft, the obstacles and area B (and area A while no aircraft has been heard), widened to
 the map's aspect ratio with north up.
 
-:class:`Dashboard` wraps :class:`rich.live.Live` (``auto_refresh=False``; :meth:`Dashboard.update`
-renders at most ``refresh_per_second`` times per second of wall time); :class:`PlainReporter` writes
-one line per new event and a progress line every few seconds to a stream, for ``--no-dashboard`` and
-non-terminals; :func:`make_reporter` picks one. ``python -m gcs.dashboard --demo`` animates
-synthetic snapshots (:func:`demo_snapshot`).
+:class:`Dashboard` wraps :class:`rich.live.Live` (``auto_refresh=False``, no alternate screen by
+default; :meth:`Dashboard.update` renders at most ``refresh_per_second`` times per second of wall time,
+in the caller's thread, at the console's current size); log lines and prints during the live display
+appear above it; on close (also on ``KeyboardInterrupt``) the last frame stays, the cursor is restored
+and a summary line follows. :class:`PlainReporter` writes one line per new event and a progress line
+every few seconds to a stream, for ``--no-dashboard`` and non-terminals; :func:`make_reporter` picks
+one. ``python -m gcs.dashboard --demo`` animates synthetic snapshots (:func:`demo_snapshot`).
 """
 
 from __future__ import annotations
