@@ -31,7 +31,7 @@ Screen layout (top to bottom)::
   counts the ones left out. The map is bigger and the event list longer.
 * Below 50x12 only the header, a one-line group summary and the events are shown.
 
-The map is drawn with half-block characters (two square "pixels" per terminal cell, cells being
+The map (:mod:`gcs.dashboard_map`) is drawn with half-block characters (two square "pixels" per terminal cell, cells being
 about twice as high as wide): aircraft coloured by group (a 12-colour palette indexed by group id,
 so neighbouring groups of the checkerboard structure differ), lost aircraft dark grey at their last
 known position, broken-down aircraft as a red ``x``, obstacles as filled light-grey circles (at least
@@ -45,7 +45,7 @@ in the caller's thread, at the console's current size); log lines and prints dur
 appear above it; on close (also on ``KeyboardInterrupt``) the last frame stays, the cursor is restored
 and a summary line follows. :class:`PlainReporter` writes one line per new event and a progress line
 every few seconds to a stream, for ``--no-dashboard`` and non-terminals; :func:`make_reporter` picks
-one. ``python -m gcs.dashboard --demo`` animates synthetic snapshots (:func:`demo_snapshot`).
+one. ``python -m gcs.dashboard --demo`` animates synthetic snapshots (:mod:`gcs.dashboard_demo`).
 """
 
 from __future__ import annotations
@@ -67,6 +67,8 @@ from rich.measure import Measurement
 from rich.segment import Segment
 from rich.style import Style
 
+from gcs.dashboard_demo import demo_snapshot
+from gcs.dashboard_map import PX_AREA_A, PX_AREA_B, PX_COLOUR, PX_LOST, PX_OBSTACLE, Line, fit_view, map_lines
 from gcs.status import (
     AIRCRAFT_BROKEN,
     AIRCRAFT_LOST,
@@ -78,11 +80,7 @@ from gcs.status import (
 )
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
-           "demo_snapshot", "GROUP_PALETTE", "STATE_LETTER"]
-
-GROUP_PALETTE: tuple[str, ...] = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#e377c2",
-                                  "#bcbd22", "#8c564b", "#aec7e8", "#ffbb78", "#98df8a", "#c5b0d5")
-"""Map colours of the groups (group id modulo 12; no red, grey or gold, which mark states and areas)."""
+           "demo_snapshot", "STATE_LETTER"]
 
 STATE_LETTER: dict[str, str] = {"waiting": "W", "ok": "O", "degraded": "D", "broken": "B", "lost": "L"}
 """One-letter group states of the compact grid."""
@@ -96,23 +94,11 @@ _EVENT_STYLE = {"breakdown": "red", "vehicle_lost": "red", "vehicle_back": "gree
                 "controller_back": "green", "collision": "bold red", "planner": "cyan", "link_degraded": "yellow",
                 "link_ok": "green", "group_joined": "blue", "info": "grey62"}
 
-# map pixel codes: 0 empty, 1..12 group palette, then these
-_PX_LOST, _PX_OBST, _PX_AREA_A, _PX_AREA_B = 13, 14, 15, 16
-_N_PX = 17
-_PX_COLOR = (None, *GROUP_PALETTE, "#585858", "#c6c6c6", "#8a8a8a", "#ffd700")
-# cell marks drawn over the pixels
-_MK_BROKEN, _MK_A, _MK_B = 1, 2, 3
-_MARK_CHAR = {_MK_BROKEN: ("x", Style(color="red", bold=True)), _MK_A: ("A", Style(color="#8a8a8a", bold=True)),
-              _MK_B: ("B", Style(color="#ffd700", bold=True))}
-
 _COMPACT_MIN = (112, 34)  # below this width or height: the compact layout
 _TINY = (50, 12)  # below this: no map, no grid
 _DIM = Style(color="grey62")
 _BOLD = Style(bold=True)
 _TITLE = Style(bold=True, color="bright_white")
-
-Line = list[Segment]
-
 
 # ------------------------------------------------------------------------------------------ formatting
 def _num(x: float, width: int, digits: int = 2) -> str:
@@ -429,135 +415,15 @@ def _groups_full(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
 
 
 # ------------------------------------------------------------------------------------------ map
-def _view(snap: SwarmSnapshot, w_px: int, h_px: int) -> tuple[float, float, float]:
-    """(x0, y_top, metres per pixel) of a north-up view fitting what matters into w_px x h_px pixels."""
-    pos = np.asarray(snap.pos, dtype=float).reshape(-1, 2)
-    known = pos[np.isfinite(pos).all(axis=1)]
-    xs: list[float] = [snap.area_b[0], snap.area_b[1]]
-    ys: list[float] = [snap.area_b[2], snap.area_b[3]]
-    if len(known):
-        xs += [float(known[:, 0].min()), float(known[:, 0].max())]
-        ys += [float(known[:, 1].min()), float(known[:, 1].max())]
-    else:
-        xs += [snap.area_a[0], snap.area_a[1]]
-        ys += [snap.area_a[2], snap.area_a[3]]
-    obs = np.asarray(snap.obstacles, dtype=float).reshape(-1, 3)
-    obs = obs[np.isfinite(obs).all(axis=1)]
-    if len(obs):
-        xs += [float((obs[:, 0] - obs[:, 2]).min()), float((obs[:, 0] + obs[:, 2]).max())]
-        ys += [float((obs[:, 1] - obs[:, 2]).min()), float((obs[:, 1] + obs[:, 2]).max())]
-    x_lo, x_hi, y_lo, y_hi = min(xs), max(xs), min(ys), max(ys)
-    span_x, span_y = max(x_hi - x_lo, 1.0), max(y_hi - y_lo, 1.0)
-    s = max(span_x / max(w_px - 2, 1), span_y / max(h_px - 2, 1))  # one pixel of margin each side
-    cx, cy = 0.5 * (x_lo + x_hi), 0.5 * (y_lo + y_hi)
-    return cx - 0.5 * w_px * s, cy + 0.5 * h_px * s, s
-
-
-def _raster(snap: SwarmSnapshot, w: int, h: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """Pixel codes [2h, w], cell marks [h, w] and metres per pixel of the map."""
-    h_px = 2 * h
-    x0, y_top, s = _view(snap, w, h_px)
-    px = np.zeros((h_px, w), dtype=np.int16)
-    mark = np.zeros((h, w), dtype=np.int8)
-
-    def col(x: float) -> int:
-        return int(math.floor((x - x0) / s))
-
-    def row(y: float) -> int:
-        return int(math.floor((y_top - y) / s))
-
-    for area, code, label in ((snap.area_a, _PX_AREA_A, _MK_A), (snap.area_b, _PX_AREA_B, _MK_B)):
-        c0, c1, r0, r1 = col(area[0]), col(area[1]), row(area[3]), row(area[2])
-        cc0, cc1, rr0, rr1 = max(c0, 0), min(c1, w - 1), max(r0, 0), min(r1, h_px - 1)
-        if cc0 > cc1 or rr0 > rr1:
-            continue
-        for r in (r0, r1):
-            if 0 <= r < h_px:
-                px[r, cc0:cc1 + 1] = code
-        for c in (c0, c1):
-            if 0 <= c < w:
-                px[rr0:rr1 + 1, c] = code
-        lr, lc = (rr0 + 1) // 2, cc0 + 1
-        if 0 <= lr < h and 0 <= lc < w:
-            mark[lr, lc] = label
-    obs = np.asarray(snap.obstacles, dtype=float).reshape(-1, 3)
-    for ox, oy, rad in obs[np.isfinite(obs).all(axis=1)]:
-        c0, c1 = max(col(ox - rad), 0), min(col(ox + rad), w - 1)
-        r0, r1 = max(row(oy + rad), 0), min(row(oy - rad), h_px - 1)
-        if c0 <= c1 and r0 <= r1:
-            cx = x0 + (np.arange(c0, c1 + 1) + 0.5) * s
-            cy = y_top - (np.arange(r0, r1 + 1) + 0.5) * s
-            inside = (cx[None, :] - ox) ** 2 + (cy[:, None] - oy) ** 2 <= rad * rad
-            px[r0:r1 + 1, c0:c1 + 1][inside] = _PX_OBST
-        c, r = col(ox), row(oy)
-        if 0 <= c < w and 0 <= r < h_px:
-            px[r, c] = _PX_OBST
-    pos = np.asarray(snap.pos, dtype=float).reshape(-1, 2)
-    if len(pos):
-        with np.errstate(invalid="ignore"):
-            cc = np.floor((pos[:, 0] - x0) / s)
-            rr = np.floor((y_top - pos[:, 1]) / s)
-        ok = np.isfinite(cc) & np.isfinite(rr) & (cc >= 0) & (cc < w) & (rr >= 0) & (rr < h_px)
-        cc, rr = cc[ok].astype(np.int64), rr[ok].astype(np.int64)
-        state = np.asarray(snap.state)[ok]
-        grp = np.asarray(snap.group)[ok].astype(np.int64)
-        colour = np.where(state == AIRCRAFT_LOST, _PX_LOST, 1 + grp % len(GROUP_PALETTE)).astype(np.int16)
-        alive = state != AIRCRAFT_BROKEN
-        lost_first = np.argsort(state[alive] != AIRCRAFT_LOST, kind="stable")  # flying aircraft drawn over lost ones
-        px[rr[alive][lost_first], cc[alive][lost_first]] = colour[alive][lost_first]
-        mark[rr[~alive] // 2, cc[~alive]] = _MK_BROKEN
-    return px, mark, s
-
-
-def _map_lines(snap: SwarmSnapshot, w: int, h: int) -> list[Line]:
-    """``h`` lines of ``w`` half-block cells."""
-    px, mark, _ = _raster(snap, w, h)
-    code = px[0::2].astype(np.int32) * _N_PX + px[1::2]
-    code = np.where(mark > 0, _N_PX * _N_PX + mark.astype(np.int32), code)
-    styles: dict[int, tuple[str, Style | None]] = {}
-
-    def look(c: int) -> tuple[str, Style | None]:
-        got = styles.get(c)
-        if got is None:
-            if c >= _N_PX * _N_PX:
-                got = _MARK_CHAR[c - _N_PX * _N_PX]
-            else:
-                top, bot = _PX_COLOR[c // _N_PX], _PX_COLOR[c % _N_PX]
-                if top is None and bot is None:
-                    got = (" ", None)
-                elif top == bot or bot is None:
-                    got = ("█" if top == bot else "▀", Style(color=top))
-                elif top is None:
-                    got = ("▄", Style(color=bot))
-                else:
-                    got = ("▀", Style(color=top, bgcolor=bot))
-            styles[c] = got
-        return got
-
-    lines: list[Line] = []
-    for r in range(h):
-        row = code[r]
-        cuts = np.flatnonzero(np.diff(row)) + 1
-        starts = np.concatenate(([0], cuts)).tolist()
-        ends = np.concatenate((cuts, [w])).tolist()
-        vals = row[starts].tolist() if w else []
-        line: Line = []
-        for a, b, v in zip(starts, ends, vals, strict=True):
-            ch, st = look(v)
-            line.append(Segment(ch * (b - a), st))
-        lines.append(line)
-    return lines
-
-
 def _map(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
     if width < 4 or height < 2:
         return _block([], width, height)
     h = height - 1
-    body = _map_lines(snap, width, h)
-    _, _, s = _view(snap, width, 2 * h)
-    legend = [("█", _PX_COLOR[_PX_OBST], " obstacle ", " obst "), ("x", "bold red", " broken ", " brk "),
-              ("█", _PX_COLOR[_PX_LOST], " lost ", " lost "), ("A", _PX_COLOR[_PX_AREA_A], " start ", " "),
-              ("B", _PX_COLOR[_PX_AREA_B], " target", "")]
+    body = map_lines(snap, width, h)
+    _, _, s = fit_view(snap, width, 2 * h)
+    legend = [("█", PX_COLOUR[PX_OBSTACLE], " obstacle ", " obst "), ("x", "bold red", " broken ", " brk "),
+              ("█", PX_COLOUR[PX_LOST], " lost ", " lost "), ("A", PX_COLOUR[PX_AREA_A], " start ", " "),
+              ("B", PX_COLOUR[PX_AREA_B], " target", "")]
     title = _LineBuilder().add("map ", _TITLE)
     short = width - title.width < sum(1 + len(lg) for _, _, lg, _ in legend)
     for ch, c, lg, sh in legend:
@@ -795,75 +661,6 @@ def make_reporter(enabled: bool, console: Console | None = None, stream: TextIO 
 
 
 # ------------------------------------------------------------------------------------------ demo
-def demo_snapshot(sim_time: float, seed: int = 0, factor: int = 1, wall_time: float | None = None) -> SwarmSnapshot:
-    """A synthetic snapshot of the paper mission at ``sim_time`` (for the demo, tests and benchmarks).
-
-    The swarm (``swarm.structure.scaled_structure(factor)``, 360 factor^2 aircraft) flies from area A to
-    B at 0.4 m/s with some seeded jitter; group 7 loses its controller at 60 s, aircraft 157 breaks down
-    at 40 s, group 12 has a lossy link, and the groups in the last block row wait until 5 s.
-
-    Args:
-        sim_time: simulated time (s), 0..375.
-        seed: jitter seed.
-        factor: structure scale (1: 360 aircraft in 40 groups).
-        wall_time: wall seconds to report (default: sim_time / 1.05).
-    """
-    from swarm.structure import scaled_structure
-
-    st = scaled_structure(factor)
-    rng = np.random.default_rng(seed)
-    n = st.n_uav
-    t = float(sim_time)
-    start = np.array([25.0, -5.0]) - st.centre
-    vel = np.array([0.24, 0.32])
-    pos = st.slot + start + vel * t + rng.normal(0.0, 0.15, (n, 2))
-    state = np.zeros(n, dtype=np.int8)
-    n_groups = st.n_groups
-    late = set(range(n_groups - n_groups // 8, n_groups)) if t < 5.0 else set()
-    for g in late:
-        pos[st.group == g] = np.nan
-    if t >= 40.0 and n > 157:
-        state[157] = AIRCRAFT_BROKEN
-        pos[157] = st.slot[157] + start + vel * 40.0
-    if t >= 60.0 and n_groups > 7:
-        state[st.group == 7] = AIRCRAFT_LOST
-    obstacles = np.array([[62.0, 40.0, 2.5], [75.0, 62.0, 1.5], [55.0, 70.0, 3.0], [88.0, 55.0, 2.0],
-                          [70.0, 85.0, 1.2], [100.0, 75.0, 2.8]])
-    groups = []
-    for g in range(n_groups):
-        m = st.group == g
-        size = int(m.sum())
-        broken = int((state[m] == AIRCRAFT_BROKEN).sum())
-        lost = int((state[m] == AIRCRAFT_LOST).sum())
-        alive = size - broken - lost
-        loss = 0.12 if g == 12 else 0.002 * (g % 3)
-        if g in late:
-            gs = GroupStatus(g, "waiting", size, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"),
-                             math.inf, 0.0)
-        else:
-            state_name = "lost" if lost == size else ("broken" if broken == size else
-                                                      ("degraded" if (broken or lost or loss > 0.05) else "ok"))
-            err = float(np.abs(rng.normal(0.2, 0.1)))
-            gs = GroupStatus(g, state_name, size, alive, broken, lost, err, err * 2.2, float(rng.uniform(0.0, 0.3)),
-                             float(rng.uniform(1.2, 1.6)), (t - 60.0) if state_name == "lost" else float(rng.uniform(0, 0.2)),
-                             loss)
-        groups.append(gs)
-    events: list[EventRecord] = [EventRecord(0.0, "info", -1, f"mission started, {n} aircraft in {n_groups} groups")]
-    if t >= 5.0:
-        events.append(EventRecord(5.0, "group_joined", n_groups - 1, "late groups joined"))
-    events += [EventRecord(k, "link_degraded", 12, "sequence gaps: 12% lost") for k in (20.0,) if t >= k]
-    events += [EventRecord(40.0, "breakdown", 157, "motor failure, gliding down")] if t >= 40.0 else []
-    events += [EventRecord(60.0, "controller_lost", 7, "no heartbeat for 3.0 s")] if t >= 60.0 else []
-    events += [EventRecord(k, "planner", 20 + int(k) % 10, f"group shifted {1.5 + k % 3:.1f} m around obstacle")
-               for k in np.arange(90.0, min(t, 300.0), 15.0)]
-    return SwarmSnapshot(
-        mission="paper-b-obstacles", method="ltm", clock="lockstep", sim_time=t, t_end=375.0,
-        wall_time=t / 1.05 if wall_time is None else wall_time, realtime_factor=1.05 if t > 0 else float("nan"),
-        msgs_in_per_s=20134.0 * factor * factor, msgs_out_per_s=7210.0 * factor * factor, loss=0.003,
-        groups=tuple(groups), pos=pos, group=st.group.copy(), state=state, obstacles=obstacles,
-        area_a=(0.0, 50.0, -30.0, 20.0), area_b=(90.0, 140.0, 90.0, 140.0), events=tuple(events[-40:]))
-
-
 def _demo(seconds: float, speed: float, plain: bool) -> int:
     console = Console()
     reporter = make_reporter(not plain, console)

@@ -16,23 +16,24 @@ from rich.console import Console
 from rich.segment import Segment
 
 from gcs import dashboard as dash
+from gcs import dashboard_map as dmap
 from gcs.dashboard import (
-    GROUP_PALETTE,
     STATE_LETTER,
     Dashboard,
     PlainReporter,
-    demo_snapshot,
     event_line,
     make_reporter,
     progress_line,
     render,
 )
+from gcs.dashboard_demo import demo_snapshot
+from gcs.dashboard_map import GROUP_PALETTE, PX_COLOUR
 from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
 
 SIZES = [(80, 24), (200, 60)]
 STATES = ("ok", "degraded", "broken", "lost", "waiting")
-OBST_COLOUR = dash._PX_COLOR[dash._PX_OBST]
-LOST_COLOUR = dash._PX_COLOR[dash._PX_LOST]
+OBST_COLOUR = PX_COLOUR[dmap.PX_OBSTACLE]
+LOST_COLOUR = PX_COLOUR[dmap.PX_LOST]
 
 
 def _group(g: int, state: str) -> GroupStatus:
@@ -214,9 +215,9 @@ def test_map_view_is_north_up_square_and_places_aircraft() -> None:
     snap = _empty(pos=pos, group=np.array([0, 1, 2]), state=np.array([AIRCRAFT_OK] * 3, dtype=np.int8),
                   obstacles=np.array([[60.0, 60.0, 2.0]]))
     w, h = 60, 20
-    px, mark, s = dash._raster(snap, w, h)
+    px, mark, s = dmap.rasterize(snap, w, h)
     assert px.shape == (2 * h, w) and mark.shape == (h, w)
-    rows_b, cols_b = np.nonzero(px == dash._PX_AREA_B)
+    rows_b, cols_b = np.nonzero(px == dmap.PX_AREA_B)
     # area B is 50 m x 50 m: as many pixels wide as high (square pixels)
     assert abs((cols_b.max() - cols_b.min()) - (rows_b.max() - rows_b.min())) <= 1
     r0, c0 = np.argwhere(px == 1)[0]
@@ -226,8 +227,8 @@ def test_map_view_is_north_up_square_and_places_aircraft() -> None:
     assert r1 < r0 and c1 == c0  # north is up
     assert c2 < c0 and r2 == r0  # west is left
     assert abs((c0 - c2) * s - 20.0) <= s  # 20 m apart
-    assert np.count_nonzero(px == dash._PX_OBST) >= 1
-    orr, occ = np.argwhere(px == dash._PX_OBST).mean(axis=0)
+    assert np.count_nonzero(px == dmap.PX_OBSTACLE) >= 1
+    orr, occ = np.argwhere(px == dmap.PX_OBSTACLE).mean(axis=0)
     assert abs((occ - c0) * s - (60.0 - 115.0)) <= 2 * s and abs((orr - r0) * s - (115.0 - 60.0)) <= 2 * s
 
 
@@ -235,9 +236,9 @@ def test_map_marks_broken_and_lost() -> None:
     pos = np.array([[10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
     snap = _empty(pos=pos, group=np.array([0, 0, 0]),
                   state=np.array([AIRCRAFT_OK, AIRCRAFT_BROKEN, AIRCRAFT_LOST], dtype=np.int8))
-    px, mark, _ = dash._raster(snap, 60, 20)
-    assert np.count_nonzero(mark == dash._MK_BROKEN) == 1
-    assert np.count_nonzero(px == dash._PX_LOST) == 1 and np.count_nonzero(px == 1) == 1
+    px, mark, _ = dmap.rasterize(snap, 60, 20)
+    assert np.count_nonzero(mark == dmap.MARK_BROKEN) == 1
+    assert np.count_nonzero(px == dmap.PX_LOST) == 1 and np.count_nonzero(px == 1) == 1
 
 
 # ------------------------------------------------------------------------------------------ plain reporter
@@ -377,7 +378,7 @@ def test_palette_tells_neighbouring_groups_apart(factor: int) -> None:
 def test_map_view_follows_far_aircraft() -> None:
     pos = np.array([[-400.0, 600.0], [115.0, 115.0]])
     snap = _empty(pos=pos, group=np.array([4, 5]), state=np.array([AIRCRAFT_OK] * 2, dtype=np.int8))
-    px, _, s = dash._raster(snap, 40, 15)
+    px, _, s = dmap.rasterize(snap, 40, 15)
     assert np.count_nonzero(px == 5) == 1 and np.count_nonzero(px == 6) == 1  # both drawn (palette index + 1)
     assert s >= (600.0 - 90.0) / 30  # north-south extent over 2 x 15 pixel rows
 
