@@ -31,13 +31,13 @@ Screen layout (top to bottom)::
   counts the ones left out. The map is bigger and the event list longer.
 * Below 50x12 only the header, a one-line group summary and the events are shown.
 
-The map (:mod:`gcs.dashboard_map`) is drawn with half-block characters (two square "pixels" per terminal cell, cells being
-about twice as high as wide): aircraft coloured by group (a 12-colour palette indexed by group id,
-so neighbouring groups of the checkerboard structure differ), lost aircraft dark grey at their last
-known position, broken-down aircraft as a red ``x``, obstacles as filled light-grey circles (at least
-one pixel), areas A (grey) and B (gold) outlined and labelled. The view is the bounding box of the
-known aircraft, the obstacles and area B (and area A while no aircraft has been heard), widened to
-the map's aspect ratio with north up.
+The map (:mod:`gcs.dashboard_map`) is drawn with half-block characters (two square "pixels" per
+terminal cell, cells being about twice as high as wide): aircraft coloured by group (a 12-colour
+palette indexed by group id, so neighbouring groups of the checkerboard structure differ), lost
+aircraft dark grey at their last known position, broken-down aircraft as a red ``x``, obstacles as
+filled light-grey circles (at least one pixel), areas A (grey) and B (gold) outlined and labelled.
+The view is the bounding box of the known aircraft, the obstacles and area B (and area A while no
+aircraft has been heard), widened to the map's aspect ratio with north up.
 
 :class:`Dashboard` wraps :class:`rich.live.Live` (``auto_refresh=False``, no alternate screen by
 default; :meth:`Dashboard.update` renders at most ``refresh_per_second`` times per second of wall time,
