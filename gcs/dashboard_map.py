@@ -44,7 +44,8 @@ Line = list[Segment]
 
 def fit_view(snap: SwarmSnapshot, w_px: int, h_px: int) -> tuple[float, float, float]:
     """The north-up view: the bounding box of the known aircraft, the obstacles and area B (and area A while
-    no aircraft has been heard), centred in ``w_px`` x ``h_px`` square pixels with one pixel of margin.
+    no aircraft has been heard), centred in ``w_px`` x ``h_px`` square pixels with one pixel of margin, at
+    a round scale (1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6, 8 x 10^k m per pixel) with the centre on the pixel grid.
 
     Returns:
         (x0, y_top, s): west edge x (m), north edge y (m), metres per pixel.
@@ -66,9 +67,20 @@ def fit_view(snap: SwarmSnapshot, w_px: int, h_px: int) -> tuple[float, float, f
         ys += [float((obs[:, 1] - obs[:, 2]).min()), float((obs[:, 1] + obs[:, 2]).max())]
     x_lo, x_hi, y_lo, y_hi = min(xs), max(xs), min(ys), max(ys)
     span_x, span_y = max(x_hi - x_lo, 1.0), max(y_hi - y_lo, 1.0)
-    s = max(span_x / max(w_px - 2, 1), span_y / max(h_px - 2, 1))  # one pixel of margin each side
-    cx, cy = 0.5 * (x_lo + x_hi), 0.5 * (y_lo + y_hi)
+    s = _nice_ceil(max(span_x / max(w_px - 2, 1), span_y / max(h_px - 2, 1)))  # >= 1 pixel of margin each side
+    # a round scale and a centre on the pixel grid: the picture only changes when the swarm really moves
+    cx, cy = round(0.5 * (x_lo + x_hi) / s) * s, round(0.5 * (y_lo + y_hi) / s) * s
     return cx - 0.5 * w_px * s, cy + 0.5 * h_px * s, s
+
+
+_NICE = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+
+
+def _nice_ceil(x: float) -> float:
+    """The smallest 1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 times a power of ten that is >= ``x`` (> 0)."""
+    e = math.floor(math.log10(x))
+    m = x / 10.0 ** e
+    return next(v for v in _NICE if v >= m * (1 - 1e-12)) * 10.0 ** e
 
 
 def rasterize(snap: SwarmSnapshot, w: int, h: int) -> tuple[np.ndarray, np.ndarray, float]:

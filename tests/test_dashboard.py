@@ -232,6 +232,16 @@ def test_map_view_is_north_up_square_and_places_aircraft() -> None:
     assert abs((occ - c0) * s - (60.0 - 115.0)) <= 2 * s and abs((orr - r0) * s - (115.0 - 60.0)) <= 2 * s
 
 
+def test_map_view_is_round_and_steady() -> None:
+    snap = _snapshot()
+    x0, y_top, s = dmap.fit_view(snap, 100, 80)
+    assert s in (1.25, 1.5, 2.0, 2.5, 3.0)  # a round scale: 200 m over ~100 pixels
+    assert abs(x0 / s - round(x0 / s)) < 1e-9 and abs(y_top / s - round(y_top / s)) < 1e-9  # on the pixel grid
+    jitter = np.random.default_rng(0).normal(0.0, 0.05, snap.pos.shape)
+    assert dmap.fit_view(dataclasses.replace(snap, pos=snap.pos + jitter), 100, 80) == (x0, y_top, s)
+    assert [dmap._nice_ceil(v) for v in (0.7, 1.0, 1.3, 7.1, 123.0)] == [0.8, 1.0, 1.5, 8.0, 125.0]
+
+
 def test_map_marks_broken_and_lost() -> None:
     pos = np.array([[10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
     snap = _empty(pos=pos, group=np.array([0, 0, 0]),
