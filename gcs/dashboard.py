@@ -51,6 +51,7 @@ one. ``python -m gcs.dashboard --demo`` animates synthetic snapshots (:mod:`gcs.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import sys
@@ -662,18 +663,23 @@ def make_reporter(enabled: bool, console: Console | None = None, stream: TextIO 
 
 # ------------------------------------------------------------------------------------------ demo
 def _demo(seconds: float, speed: float, plain: bool) -> int:
-    console = Console()
-    reporter = make_reporter(not plain, console)
+    """Feed the reporter synthetic snapshots at ~50 updates per wall second (it draws 4 of them)."""
+    if not (seconds > 0 and speed > 0):
+        raise ValueError(f"--seconds and --speed must be positive, got {seconds} and {speed}")
+    reporter = make_reporter(not plain, Console())
     t0 = time.monotonic()
-    with reporter:
-        while True:
-            wall = time.monotonic() - t0
-            t = min(wall * speed, 375.0)
-            reporter.update(demo_snapshot(t, wall_time=wall))
-            if wall >= seconds or t >= 375.0:
-                break
-            time.sleep(0.02)
-    return 0
+    try:
+        with reporter:
+            while True:
+                wall = time.monotonic() - t0
+                t = min(wall * speed, 375.0)
+                snap = demo_snapshot(t, wall_time=wall)
+                reporter.update(dataclasses.replace(snap, realtime_factor=speed if t > 0 else math.nan))
+                if wall >= seconds or t >= 375.0:
+                    return 0
+                time.sleep(0.02)
+    except KeyboardInterrupt:
+        return 130
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -686,7 +692,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not args.demo:
         ap.error("nothing to do: pass --demo")
-    return _demo(args.seconds, args.speed, args.plain)
+    try:
+        return _demo(args.seconds, args.speed, args.plain)
+    except ValueError as exc:
+        ap.error(str(exc))
+    return 2
 
 
 if __name__ == "__main__":
