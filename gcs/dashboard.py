@@ -161,6 +161,14 @@ def _group_counts(groups: Iterable[GroupStatus]) -> dict[str, int]:
     return out
 
 
+_CONTROL = {c: " " for c in (*range(32), 127)}
+
+
+def _clean(text: str) -> str:
+    """``text`` with control characters (newlines, tabs, escapes) as spaces: one line, no terminal codes."""
+    return text.translate(_CONTROL)
+
+
 def _subject(ev: EventRecord) -> str:
     if ev.who < 0:
         return "swarm"
@@ -169,7 +177,7 @@ def _subject(ev: EventRecord) -> str:
 
 def event_line(ev: EventRecord) -> str:
     """One event as a log line: ``t=12.35 s breakdown aircraft 157: motor failure``."""
-    return f"t={ev.t:.2f} s {ev.kind} {_subject(ev)}: {ev.detail}"
+    return f"t={ev.t:.2f} s {_clean(ev.kind)} {_subject(ev)}: {_clean(ev.detail)}"
 
 
 def _bar(frac: float, width: int) -> str:
@@ -197,7 +205,8 @@ def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
     gc = _group_counts(snap.groups)
     ok, broken, lost = _counts(snap)
     head = "interrupted" if interrupted else "finished"
-    return (f"{snap.mission} ({snap.method}, {snap.clock}) {head} at t={snap.sim_time:.1f}/{snap.t_end:.1f} s after "
+    return (f"{_clean(snap.mission)} ({_clean(snap.method)}, {_clean(snap.clock)}) {head} at "
+            f"t={snap.sim_time:.1f}/{snap.t_end:.1f} s after "
             f"{snap.wall_time:.1f} s wall (rtf {_plain(snap.realtime_factor)}); groups {gc['ok']} ok, {gc['degraded']} "
             f"degraded, {gc['broken']} broken, {gc['lost']} lost; aircraft {ok} ok, {broken} broken, {lost} lost; "
             f"loss {_plain(snap.loss, 1, pct=True)}")
@@ -277,7 +286,8 @@ class Screen:
 def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
     frac = snap.sim_time / snap.t_end if snap.t_end > 0 else float("nan")
     a = _LineBuilder()
-    a.add(snap.mission, _TITLE).add(" · ", _DIM).add(snap.method, "bold cyan").add(" · ", _DIM).add(snap.clock, "cyan")
+    a.add(_clean(snap.mission), _TITLE).add(" · ", _DIM).add(_clean(snap.method), "bold cyan").add(" · ", _DIM)
+    a.add(_clean(snap.clock), "cyan")
     a.add(" · ", _DIM).add("sim ", _DIM).add(f"{snap.sim_time:.1f}", _BOLD).add(f"/{snap.t_end:.1f} s", None)
     pct = "  -" if math.isnan(frac) else f"{100 * min(max(frac, 0.0), 1.0):3.0f}%"
     room = width - a.width - len(pct) - 2
@@ -408,7 +418,8 @@ def _groups_full(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
         picked = {g.group for g in worst}
         rest = [g for g in groups if g.group not in picked][:shown - len(worst)]
         lines += [_full_row(g) for g in worst] + [_full_row(g) for g in rest]
-        hidden = [g for g in groups if g.group not in picked and g not in rest]
+        picked |= {g.group for g in rest}
+        hidden = [g for g in groups if g.group not in picked]
         gc = _group_counts(hidden)
         more = ", ".join(f"{v} {k}" for k, v in gc.items() if v)
         lines.append(_text(f"… {len(hidden)} more groups ({more})", width, _DIM))
@@ -443,8 +454,8 @@ def _events(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
     if not snap.events and height > 1:
         lines.append(_text("none yet", width, _DIM))
     for ev in evs:
-        b = _LineBuilder().add(f"{ev.t:9.2f} s ", _DIM).add(f"{ev.kind:<15s}", _EVENT_STYLE.get(ev.kind))
-        b.add(f" {_subject(ev)}", _BOLD).add(f": {ev.detail}")
+        b = _LineBuilder().add(f"{ev.t:9.2f} s ", _DIM).add(f"{_clean(ev.kind):<15s}", _EVENT_STYLE.get(ev.kind))
+        b.add(f" {_subject(ev)}", _BOLD).add(f": {_clean(ev.detail)}")
         lines.append(b.segs)
     return _block(lines, width, height)
 
@@ -472,8 +483,8 @@ def render(snapshot: SwarmSnapshot, width: int, height: int) -> Screen:
         return Screen(lines, width)
     if width < _TINY[0] or height < _TINY[1]:
         gc = _group_counts(snapshot.groups)
-        lines.append(_text(" ".join(f"{STATE_LETTER[k]}{v}" for k, v in gc.items()) + f" of {len(snapshot.groups)} groups",
-                           width))
+        counts = " ".join(f"{STATE_LETTER.get(k, '?')}{v}" for k, v in gc.items())
+        lines.append(_text(f"{counts} of {len(snapshot.groups)} groups", width))
         lines += _events(snapshot, width, height - len(lines))
         return Screen(lines[:height], width)
     compact = width < _COMPACT_MIN[0] or height < _COMPACT_MIN[1]

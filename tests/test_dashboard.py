@@ -204,6 +204,18 @@ def test_edge_cases_render(width: int, height: int) -> None:
     assert any(s.text == "A" for s in segs)  # with nothing heard the view still shows area A
 
 
+@pytest.mark.parametrize(("width", "height"), [(40, 10), *SIZES])
+def test_odd_strings_and_states_stay_on_their_lines(width: int, height: int) -> None:
+    groups = (*_snapshot().groups[:-1], dataclasses.replace(_group(39, "ok"), state="exploded"))
+    snap = _snapshot(mission="two\nlines\tand\x1b[2Jescape", groups=groups,
+                     events=(EventRecord(1.0, "mystery", 5, "line one\nline two\r"),))
+    lines, _ = _print(snap, width, height)
+    _fits(lines, width, height)
+    assert lines[0].startswith("two lines and [2Jescape")
+    assert "line one line two" in "\n".join(lines) or width < 50
+    assert "\x1b" not in progress_line(snap) + event_line(snap.events[0])
+
+
 def test_render_rejects_bad_size() -> None:
     with pytest.raises(ValueError, match="0x24"):
         render(_empty(), 0, 24)
