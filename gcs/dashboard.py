@@ -31,24 +31,27 @@ Screen layout (top to bottom)::
   counts the ones left out. The map is bigger and the event list longer.
 * Below 50x12 only the header, a one-line group summary and the events are shown.
 
-The map is drawn with half-block characters (two square "pixels" per terminal cell, cells being
-about twice as high as wide): aircraft coloured by group (a 12-colour palette indexed by group id,
-so neighbouring groups of the checkerboard structure differ), lost aircraft dark grey at their last
-known position, broken-down aircraft as a red ``x``, obstacles as filled light-grey circles (at least
-one pixel), areas A (grey) and B (gold) outlined and labelled. The view is the bounding box of the
-known aircraft, the obstacles and area B (and area A while no aircraft has been heard), widened to
-the map's aspect ratio with north up.
+The map (:mod:`gcs.dashboard_map`) is drawn with half-block characters (two square "pixels" per
+terminal cell, cells being about twice as high as wide): aircraft coloured by group (a 12-colour
+palette indexed by group id, so neighbouring groups of the checkerboard structure differ), lost
+aircraft dark grey at their last known position, broken-down aircraft as a red ``x``, obstacles as
+filled light-grey circles (at least one pixel), areas A (grey) and B (gold) outlined and labelled.
+The view is the bounding box of the known aircraft, the obstacles and area B (and area A while no
+aircraft has been heard), widened to the map's aspect ratio with north up.
 
-:class:`Dashboard` wraps :class:`rich.live.Live` (``auto_refresh=False``; :meth:`Dashboard.update`
-renders at most ``refresh_per_second`` times per second of wall time); :class:`PlainReporter` writes
-one line per new event and a progress line every few seconds to a stream, for ``--no-dashboard`` and
-non-terminals; :func:`make_reporter` picks one. ``python -m gcs.dashboard --demo`` animates
-synthetic snapshots (:func:`demo_snapshot`).
+:class:`Dashboard` wraps :class:`rich.live.Live` (``auto_refresh=False``, no alternate screen by
+default; :meth:`Dashboard.update` renders at most ``refresh_per_second`` times per second of wall time,
+in the caller's thread, at the console's current size); log lines and prints during the live display
+appear above it; on close (also on ``KeyboardInterrupt``) the last frame stays, the cursor is restored
+and a summary line follows. :class:`PlainReporter` writes one line per new event and a progress line
+every few seconds to a stream, for ``--no-dashboard`` and non-terminals; :func:`make_reporter` picks
+one. ``python -m gcs.dashboard --demo`` animates synthetic snapshots (:mod:`gcs.dashboard_demo`).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import sys
@@ -65,14 +68,20 @@ from rich.measure import Measurement
 from rich.segment import Segment
 from rich.style import Style
 
-from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
+from gcs.dashboard_demo import demo_snapshot
+from gcs.dashboard_map import PX_AREA_A, PX_AREA_B, PX_COLOUR, PX_LOST, PX_OBSTACLE, Line, fit_view, map_lines
+from gcs.status import (
+    AIRCRAFT_BROKEN,
+    AIRCRAFT_LOST,
+    AIRCRAFT_OK,
+    GROUP_EVENT_KINDS,
+    EventRecord,
+    GroupStatus,
+    SwarmSnapshot,
+)
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
-           "demo_snapshot", "GROUP_PALETTE", "STATE_LETTER"]
-
-GROUP_PALETTE: tuple[str, ...] = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#e377c2",
-                                  "#bcbd22", "#8c564b", "#aec7e8", "#ffbb78", "#98df8a", "#c5b0d5")
-"""Map colours of the groups (group id modulo 12; no red, grey or gold, which mark states and areas)."""
+           "demo_snapshot", "STATE_LETTER"]
 
 STATE_LETTER: dict[str, str] = {"waiting": "W", "ok": "O", "degraded": "D", "broken": "B", "lost": "L"}
 """One-letter group states of the compact grid."""
@@ -85,26 +94,12 @@ _SEVERITY = {"lost": 4, "broken": 3, "degraded": 2, "ok": 1, "waiting": 0}
 _EVENT_STYLE = {"breakdown": "red", "vehicle_lost": "red", "vehicle_back": "green", "controller_lost": "bold red",
                 "controller_back": "green", "collision": "bold red", "planner": "cyan", "link_degraded": "yellow",
                 "link_ok": "green", "group_joined": "blue", "info": "grey62"}
-_GROUP_EVENTS = frozenset({"controller_lost", "controller_back", "planner", "group_joined", "link_degraded", "link_ok"})
-"""Event kinds whose ``who`` is a group id (the others name an aircraft); ``who = -1`` is the swarm."""
-
-# map pixel codes: 0 empty, 1..12 group palette, then these
-_PX_LOST, _PX_OBST, _PX_AREA_A, _PX_AREA_B = 13, 14, 15, 16
-_N_PX = 17
-_PX_COLOR = (None, *GROUP_PALETTE, "#585858", "#c6c6c6", "#8a8a8a", "#ffd700")
-# cell marks drawn over the pixels
-_MK_BROKEN, _MK_A, _MK_B = 1, 2, 3
-_MARK_CHAR = {_MK_BROKEN: ("x", Style(color="red", bold=True)), _MK_A: ("A", Style(color="#8a8a8a", bold=True)),
-              _MK_B: ("B", Style(color="#ffd700", bold=True))}
 
 _COMPACT_MIN = (112, 34)  # below this width or height: the compact layout
 _TINY = (50, 12)  # below this: no map, no grid
 _DIM = Style(color="grey62")
 _BOLD = Style(bold=True)
 _TITLE = Style(bold=True, color="bright_white")
-
-Line = list[Segment]
-
 
 # ------------------------------------------------------------------------------------------ formatting
 def _num(x: float, width: int, digits: int = 2) -> str:
@@ -166,15 +161,23 @@ def _group_counts(groups: Iterable[GroupStatus]) -> dict[str, int]:
     return out
 
 
+_CONTROL = {c: " " for c in (*range(32), 127)}
+
+
+def _clean(text: str) -> str:
+    """``text`` with control characters (newlines, tabs, escapes) as spaces: one line, no terminal codes."""
+    return text.translate(_CONTROL)
+
+
 def _subject(ev: EventRecord) -> str:
     if ev.who < 0:
         return "swarm"
-    return f"group {ev.who}" if ev.kind in _GROUP_EVENTS else f"aircraft {ev.who}"
+    return f"group {ev.who}" if ev.kind in GROUP_EVENT_KINDS else f"aircraft {ev.who}"
 
 
 def event_line(ev: EventRecord) -> str:
     """One event as a log line: ``t=12.35 s breakdown aircraft 157: motor failure``."""
-    return f"t={ev.t:.2f} s {ev.kind} {_subject(ev)}: {ev.detail}"
+    return f"t={ev.t:.2f} s {_clean(ev.kind)} {_subject(ev)}: {_clean(ev.detail)}"
 
 
 def _bar(frac: float, width: int) -> str:
@@ -202,7 +205,8 @@ def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
     gc = _group_counts(snap.groups)
     ok, broken, lost = _counts(snap)
     head = "interrupted" if interrupted else "finished"
-    return (f"{snap.mission} ({snap.method}, {snap.clock}) {head} at t={snap.sim_time:.1f}/{snap.t_end:.1f} s after "
+    return (f"{_clean(snap.mission)} ({_clean(snap.method)}, {_clean(snap.clock)}) {head} at "
+            f"t={snap.sim_time:.1f}/{snap.t_end:.1f} s after "
             f"{snap.wall_time:.1f} s wall (rtf {_plain(snap.realtime_factor)}); groups {gc['ok']} ok, {gc['degraded']} "
             f"degraded, {gc['broken']} broken, {gc['lost']} lost; aircraft {ok} ok, {broken} broken, {lost} lost; "
             f"loss {_plain(snap.loss, 1, pct=True)}")
@@ -282,7 +286,8 @@ class Screen:
 def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
     frac = snap.sim_time / snap.t_end if snap.t_end > 0 else float("nan")
     a = _LineBuilder()
-    a.add(snap.mission, _TITLE).add(" · ", _DIM).add(snap.method, "bold cyan").add(" · ", _DIM).add(snap.clock, "cyan")
+    a.add(_clean(snap.mission), _TITLE).add(" · ", _DIM).add(_clean(snap.method), "bold cyan").add(" · ", _DIM)
+    a.add(_clean(snap.clock), "cyan")
     a.add(" · ", _DIM).add("sim ", _DIM).add(f"{snap.sim_time:.1f}", _BOLD).add(f"/{snap.t_end:.1f} s", None)
     pct = "  -" if math.isnan(frac) else f"{100 * min(max(frac, 0.0), 1.0):3.0f}%"
     room = width - a.width - len(pct) - 2
@@ -413,7 +418,8 @@ def _groups_full(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
         picked = {g.group for g in worst}
         rest = [g for g in groups if g.group not in picked][:shown - len(worst)]
         lines += [_full_row(g) for g in worst] + [_full_row(g) for g in rest]
-        hidden = [g for g in groups if g.group not in picked and g not in rest]
+        picked |= {g.group for g in rest}
+        hidden = [g for g in groups if g.group not in picked]
         gc = _group_counts(hidden)
         more = ", ".join(f"{v} {k}" for k, v in gc.items() if v)
         lines.append(_text(f"… {len(hidden)} more groups ({more})", width, _DIM))
@@ -421,135 +427,15 @@ def _groups_full(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
 
 
 # ------------------------------------------------------------------------------------------ map
-def _view(snap: SwarmSnapshot, w_px: int, h_px: int) -> tuple[float, float, float]:
-    """(x0, y_top, metres per pixel) of a north-up view fitting what matters into w_px x h_px pixels."""
-    pos = np.asarray(snap.pos, dtype=float).reshape(-1, 2)
-    known = pos[np.isfinite(pos).all(axis=1)]
-    xs: list[float] = [snap.area_b[0], snap.area_b[1]]
-    ys: list[float] = [snap.area_b[2], snap.area_b[3]]
-    if len(known):
-        xs += [float(known[:, 0].min()), float(known[:, 0].max())]
-        ys += [float(known[:, 1].min()), float(known[:, 1].max())]
-    else:
-        xs += [snap.area_a[0], snap.area_a[1]]
-        ys += [snap.area_a[2], snap.area_a[3]]
-    obs = np.asarray(snap.obstacles, dtype=float).reshape(-1, 3)
-    obs = obs[np.isfinite(obs).all(axis=1)]
-    if len(obs):
-        xs += [float((obs[:, 0] - obs[:, 2]).min()), float((obs[:, 0] + obs[:, 2]).max())]
-        ys += [float((obs[:, 1] - obs[:, 2]).min()), float((obs[:, 1] + obs[:, 2]).max())]
-    x_lo, x_hi, y_lo, y_hi = min(xs), max(xs), min(ys), max(ys)
-    span_x, span_y = max(x_hi - x_lo, 1.0), max(y_hi - y_lo, 1.0)
-    s = max(span_x / max(w_px - 2, 1), span_y / max(h_px - 2, 1))  # one pixel of margin each side
-    cx, cy = 0.5 * (x_lo + x_hi), 0.5 * (y_lo + y_hi)
-    return cx - 0.5 * w_px * s, cy + 0.5 * h_px * s, s
-
-
-def _raster(snap: SwarmSnapshot, w: int, h: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """Pixel codes [2h, w], cell marks [h, w] and metres per pixel of the map."""
-    h_px = 2 * h
-    x0, y_top, s = _view(snap, w, h_px)
-    px = np.zeros((h_px, w), dtype=np.int16)
-    mark = np.zeros((h, w), dtype=np.int8)
-
-    def col(x: float) -> int:
-        return int(math.floor((x - x0) / s))
-
-    def row(y: float) -> int:
-        return int(math.floor((y_top - y) / s))
-
-    for area, code, label in ((snap.area_a, _PX_AREA_A, _MK_A), (snap.area_b, _PX_AREA_B, _MK_B)):
-        c0, c1, r0, r1 = col(area[0]), col(area[1]), row(area[3]), row(area[2])
-        cc0, cc1, rr0, rr1 = max(c0, 0), min(c1, w - 1), max(r0, 0), min(r1, h_px - 1)
-        if cc0 > cc1 or rr0 > rr1:
-            continue
-        for r in (r0, r1):
-            if 0 <= r < h_px:
-                px[r, cc0:cc1 + 1] = code
-        for c in (c0, c1):
-            if 0 <= c < w:
-                px[rr0:rr1 + 1, c] = code
-        lr, lc = (rr0 + 1) // 2, cc0 + 1
-        if 0 <= lr < h and 0 <= lc < w:
-            mark[lr, lc] = label
-    obs = np.asarray(snap.obstacles, dtype=float).reshape(-1, 3)
-    for ox, oy, rad in obs[np.isfinite(obs).all(axis=1)]:
-        c0, c1 = max(col(ox - rad), 0), min(col(ox + rad), w - 1)
-        r0, r1 = max(row(oy + rad), 0), min(row(oy - rad), h_px - 1)
-        if c0 <= c1 and r0 <= r1:
-            cx = x0 + (np.arange(c0, c1 + 1) + 0.5) * s
-            cy = y_top - (np.arange(r0, r1 + 1) + 0.5) * s
-            inside = (cx[None, :] - ox) ** 2 + (cy[:, None] - oy) ** 2 <= rad * rad
-            px[r0:r1 + 1, c0:c1 + 1][inside] = _PX_OBST
-        c, r = col(ox), row(oy)
-        if 0 <= c < w and 0 <= r < h_px:
-            px[r, c] = _PX_OBST
-    pos = np.asarray(snap.pos, dtype=float).reshape(-1, 2)
-    if len(pos):
-        with np.errstate(invalid="ignore"):
-            cc = np.floor((pos[:, 0] - x0) / s)
-            rr = np.floor((y_top - pos[:, 1]) / s)
-        ok = np.isfinite(cc) & np.isfinite(rr) & (cc >= 0) & (cc < w) & (rr >= 0) & (rr < h_px)
-        cc, rr = cc[ok].astype(np.int64), rr[ok].astype(np.int64)
-        state = np.asarray(snap.state)[ok]
-        grp = np.asarray(snap.group)[ok].astype(np.int64)
-        colour = np.where(state == AIRCRAFT_LOST, _PX_LOST, 1 + grp % len(GROUP_PALETTE)).astype(np.int16)
-        alive = state != AIRCRAFT_BROKEN
-        lost_first = np.argsort(state[alive] != AIRCRAFT_LOST, kind="stable")  # flying aircraft drawn over lost ones
-        px[rr[alive][lost_first], cc[alive][lost_first]] = colour[alive][lost_first]
-        mark[rr[~alive] // 2, cc[~alive]] = _MK_BROKEN
-    return px, mark, s
-
-
-def _map_lines(snap: SwarmSnapshot, w: int, h: int) -> list[Line]:
-    """``h`` lines of ``w`` half-block cells."""
-    px, mark, _ = _raster(snap, w, h)
-    code = px[0::2].astype(np.int32) * _N_PX + px[1::2]
-    code = np.where(mark > 0, _N_PX * _N_PX + mark.astype(np.int32), code)
-    styles: dict[int, tuple[str, Style | None]] = {}
-
-    def look(c: int) -> tuple[str, Style | None]:
-        got = styles.get(c)
-        if got is None:
-            if c >= _N_PX * _N_PX:
-                got = _MARK_CHAR[c - _N_PX * _N_PX]
-            else:
-                top, bot = _PX_COLOR[c // _N_PX], _PX_COLOR[c % _N_PX]
-                if top is None and bot is None:
-                    got = (" ", None)
-                elif top == bot or bot is None:
-                    got = ("█" if top == bot else "▀", Style(color=top))
-                elif top is None:
-                    got = ("▄", Style(color=bot))
-                else:
-                    got = ("▀", Style(color=top, bgcolor=bot))
-            styles[c] = got
-        return got
-
-    lines: list[Line] = []
-    for r in range(h):
-        row = code[r]
-        cuts = np.flatnonzero(np.diff(row)) + 1
-        starts = np.concatenate(([0], cuts)).tolist()
-        ends = np.concatenate((cuts, [w])).tolist()
-        vals = row[starts].tolist() if w else []
-        line: Line = []
-        for a, b, v in zip(starts, ends, vals, strict=True):
-            ch, st = look(v)
-            line.append(Segment(ch * (b - a), st))
-        lines.append(line)
-    return lines
-
-
 def _map(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
     if width < 4 or height < 2:
         return _block([], width, height)
     h = height - 1
-    body = _map_lines(snap, width, h)
-    _, _, s = _view(snap, width, 2 * h)
-    legend = [("█", _PX_COLOR[_PX_OBST], " obstacle ", " obst "), ("x", "bold red", " broken ", " brk "),
-              ("█", _PX_COLOR[_PX_LOST], " lost ", " lost "), ("A", _PX_COLOR[_PX_AREA_A], " start ", " "),
-              ("B", _PX_COLOR[_PX_AREA_B], " target", "")]
+    body = map_lines(snap, width, h)
+    _, _, s = fit_view(snap, width, 2 * h)
+    legend = [("█", PX_COLOUR[PX_OBSTACLE], " obstacle ", " obst "), ("x", "bold red", " broken ", " brk "),
+              ("█", PX_COLOUR[PX_LOST], " lost ", " lost "), ("A", PX_COLOUR[PX_AREA_A], " start ", " "),
+              ("B", PX_COLOUR[PX_AREA_B], " target", "")]
     title = _LineBuilder().add("map ", _TITLE)
     short = width - title.width < sum(1 + len(lg) for _, _, lg, _ in legend)
     for ch, c, lg, sh in legend:
@@ -568,8 +454,8 @@ def _events(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
     if not snap.events and height > 1:
         lines.append(_text("none yet", width, _DIM))
     for ev in evs:
-        b = _LineBuilder().add(f"{ev.t:9.2f} s ", _DIM).add(f"{ev.kind:<15s}", _EVENT_STYLE.get(ev.kind))
-        b.add(f" {_subject(ev)}", _BOLD).add(f": {ev.detail}")
+        b = _LineBuilder().add(f"{ev.t:9.2f} s ", _DIM).add(f"{_clean(ev.kind):<15s}", _EVENT_STYLE.get(ev.kind))
+        b.add(f" {_subject(ev)}", _BOLD).add(f": {_clean(ev.detail)}")
         lines.append(b.segs)
     return _block(lines, width, height)
 
@@ -597,8 +483,8 @@ def render(snapshot: SwarmSnapshot, width: int, height: int) -> Screen:
         return Screen(lines, width)
     if width < _TINY[0] or height < _TINY[1]:
         gc = _group_counts(snapshot.groups)
-        lines.append(_text(" ".join(f"{STATE_LETTER[k]}{v}" for k, v in gc.items()) + f" of {len(snapshot.groups)} groups",
-                           width))
+        counts = " ".join(f"{STATE_LETTER.get(k, '?')}{v}" for k, v in gc.items())
+        lines.append(_text(f"{counts} of {len(snapshot.groups)} groups", width))
         lines += _events(snapshot, width, height - len(lines))
         return Screen(lines[:height], width)
     compact = width < _COMPACT_MIN[0] or height < _COMPACT_MIN[1]
@@ -787,88 +673,24 @@ def make_reporter(enabled: bool, console: Console | None = None, stream: TextIO 
 
 
 # ------------------------------------------------------------------------------------------ demo
-def demo_snapshot(sim_time: float, seed: int = 0, factor: int = 1, wall_time: float | None = None) -> SwarmSnapshot:
-    """A synthetic snapshot of the paper mission at ``sim_time`` (for the demo, tests and benchmarks).
-
-    The swarm (``swarm.structure.scaled_structure(factor)``, 360 factor^2 aircraft) flies from area A to
-    B at 0.4 m/s with some seeded jitter; group 7 loses its controller at 60 s, aircraft 157 breaks down
-    at 40 s, group 12 has a lossy link, and the groups in the last block row wait until 5 s.
-
-    Args:
-        sim_time: simulated time (s), 0..375.
-        seed: jitter seed.
-        factor: structure scale (1: 360 aircraft in 40 groups).
-        wall_time: wall seconds to report (default: sim_time / 1.05).
-    """
-    from swarm.structure import scaled_structure
-
-    st = scaled_structure(factor)
-    rng = np.random.default_rng(seed)
-    n = st.n_uav
-    t = float(sim_time)
-    start = np.array([25.0, -5.0]) - st.centre
-    vel = np.array([0.24, 0.32])
-    pos = st.slot + start + vel * t + rng.normal(0.0, 0.15, (n, 2))
-    state = np.zeros(n, dtype=np.int8)
-    n_groups = st.n_groups
-    late = set(range(n_groups - n_groups // 8, n_groups)) if t < 5.0 else set()
-    for g in late:
-        pos[st.group == g] = np.nan
-    if t >= 40.0 and n > 157:
-        state[157] = AIRCRAFT_BROKEN
-        pos[157] = st.slot[157] + start + vel * 40.0
-    if t >= 60.0 and n_groups > 7:
-        state[st.group == 7] = AIRCRAFT_LOST
-    obstacles = np.array([[62.0, 40.0, 2.5], [75.0, 62.0, 1.5], [55.0, 70.0, 3.0], [88.0, 55.0, 2.0],
-                          [70.0, 85.0, 1.2], [100.0, 75.0, 2.8]])
-    groups = []
-    for g in range(n_groups):
-        m = st.group == g
-        size = int(m.sum())
-        broken = int((state[m] == AIRCRAFT_BROKEN).sum())
-        lost = int((state[m] == AIRCRAFT_LOST).sum())
-        alive = size - broken - lost
-        loss = 0.12 if g == 12 else 0.002 * (g % 3)
-        if g in late:
-            gs = GroupStatus(g, "waiting", size, 0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"),
-                             math.inf, 0.0)
-        else:
-            state_name = "lost" if lost == size else ("broken" if broken == size else
-                                                      ("degraded" if (broken or lost or loss > 0.05) else "ok"))
-            err = float(np.abs(rng.normal(0.2, 0.1)))
-            gs = GroupStatus(g, state_name, size, alive, broken, lost, err, err * 2.2, float(rng.uniform(0.0, 0.3)),
-                             float(rng.uniform(1.2, 1.6)), (t - 60.0) if state_name == "lost" else float(rng.uniform(0, 0.2)),
-                             loss)
-        groups.append(gs)
-    events: list[EventRecord] = [EventRecord(0.0, "info", -1, f"mission started, {n} aircraft in {n_groups} groups")]
-    if t >= 5.0:
-        events.append(EventRecord(5.0, "group_joined", n_groups - 1, "late groups joined"))
-    events += [EventRecord(k, "link_degraded", 12, "sequence gaps: 12% lost") for k in (20.0,) if t >= k]
-    events += [EventRecord(40.0, "breakdown", 157, "motor failure, gliding down")] if t >= 40.0 else []
-    events += [EventRecord(60.0, "controller_lost", 7, "no heartbeat for 3.0 s")] if t >= 60.0 else []
-    events += [EventRecord(k, "planner", 20 + int(k) % 10, f"group shifted {1.5 + k % 3:.1f} m around obstacle")
-               for k in np.arange(90.0, min(t, 300.0), 15.0)]
-    return SwarmSnapshot(
-        mission="paper-b-obstacles", method="ltm", clock="lockstep", sim_time=t, t_end=375.0,
-        wall_time=t / 1.05 if wall_time is None else wall_time, realtime_factor=1.05 if t > 0 else float("nan"),
-        msgs_in_per_s=20134.0 * factor * factor, msgs_out_per_s=7210.0 * factor * factor, loss=0.003,
-        groups=tuple(groups), pos=pos, group=st.group.copy(), state=state, obstacles=obstacles,
-        area_a=(0.0, 50.0, -30.0, 20.0), area_b=(90.0, 140.0, 90.0, 140.0), events=tuple(events[-40:]))
-
-
 def _demo(seconds: float, speed: float, plain: bool) -> int:
-    console = Console()
-    reporter = make_reporter(not plain, console)
+    """Feed the reporter synthetic snapshots at ~50 updates per wall second (it draws 4 of them)."""
+    if not (seconds > 0 and speed > 0):
+        raise ValueError(f"--seconds and --speed must be positive, got {seconds} and {speed}")
+    reporter = make_reporter(not plain, Console())
     t0 = time.monotonic()
-    with reporter:
-        while True:
-            wall = time.monotonic() - t0
-            t = min(wall * speed, 375.0)
-            reporter.update(demo_snapshot(t, wall_time=wall))
-            if wall >= seconds or t >= 375.0:
-                break
-            time.sleep(0.02)
-    return 0
+    try:
+        with reporter:
+            while True:
+                wall = time.monotonic() - t0
+                t = min(wall * speed, 375.0)
+                snap = demo_snapshot(t, wall_time=wall)
+                reporter.update(dataclasses.replace(snap, realtime_factor=speed if t > 0 else math.nan))
+                if wall >= seconds or t >= 375.0:
+                    return 0
+                time.sleep(0.02)
+    except KeyboardInterrupt:
+        return 130
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -881,7 +703,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not args.demo:
         ap.error("nothing to do: pass --demo")
-    return _demo(args.seconds, args.speed, args.plain)
+    try:
+        return _demo(args.seconds, args.speed, args.plain)
+    except ValueError as exc:
+        ap.error(str(exc))
+    return 2
 
 
 if __name__ == "__main__":

@@ -16,23 +16,24 @@ from rich.console import Console
 from rich.segment import Segment
 
 from gcs import dashboard as dash
+from gcs import dashboard_map as dmap
 from gcs.dashboard import (
-    GROUP_PALETTE,
     STATE_LETTER,
     Dashboard,
     PlainReporter,
-    demo_snapshot,
     event_line,
     make_reporter,
     progress_line,
     render,
 )
+from gcs.dashboard_demo import demo_snapshot
+from gcs.dashboard_map import GROUP_PALETTE, PX_COLOUR
 from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
 
 SIZES = [(80, 24), (200, 60)]
 STATES = ("ok", "degraded", "broken", "lost", "waiting")
-OBST_COLOUR = dash._PX_COLOR[dash._PX_OBST]
-LOST_COLOUR = dash._PX_COLOR[dash._PX_LOST]
+OBST_COLOUR = PX_COLOUR[dmap.PX_OBSTACLE]
+LOST_COLOUR = PX_COLOUR[dmap.PX_LOST]
 
 
 def _group(g: int, state: str) -> GroupStatus:
@@ -203,6 +204,18 @@ def test_edge_cases_render(width: int, height: int) -> None:
     assert any(s.text == "A" for s in segs)  # with nothing heard the view still shows area A
 
 
+@pytest.mark.parametrize(("width", "height"), [(40, 10), *SIZES])
+def test_odd_strings_and_states_stay_on_their_lines(width: int, height: int) -> None:
+    groups = (*_snapshot().groups[:-1], dataclasses.replace(_group(39, "ok"), state="exploded"))
+    snap = _snapshot(mission="two\nlines\tand\x1b[2Jescape", groups=groups,
+                     events=(EventRecord(1.0, "mystery", 5, "line one\nline two\r"),))
+    lines, _ = _print(snap, width, height)
+    _fits(lines, width, height)
+    assert lines[0].startswith("two lines and [2Jescape")
+    assert "line one line two" in "\n".join(lines) or width < 50
+    assert "\x1b" not in progress_line(snap) + event_line(snap.events[0])
+
+
 def test_render_rejects_bad_size() -> None:
     with pytest.raises(ValueError, match="0x24"):
         render(_empty(), 0, 24)
@@ -214,9 +227,9 @@ def test_map_view_is_north_up_square_and_places_aircraft() -> None:
     snap = _empty(pos=pos, group=np.array([0, 1, 2]), state=np.array([AIRCRAFT_OK] * 3, dtype=np.int8),
                   obstacles=np.array([[60.0, 60.0, 2.0]]))
     w, h = 60, 20
-    px, mark, s = dash._raster(snap, w, h)
+    px, mark, s = dmap.rasterize(snap, w, h)
     assert px.shape == (2 * h, w) and mark.shape == (h, w)
-    rows_b, cols_b = np.nonzero(px == dash._PX_AREA_B)
+    rows_b, cols_b = np.nonzero(px == dmap.PX_AREA_B)
     # area B is 50 m x 50 m: as many pixels wide as high (square pixels)
     assert abs((cols_b.max() - cols_b.min()) - (rows_b.max() - rows_b.min())) <= 1
     r0, c0 = np.argwhere(px == 1)[0]
@@ -226,18 +239,28 @@ def test_map_view_is_north_up_square_and_places_aircraft() -> None:
     assert r1 < r0 and c1 == c0  # north is up
     assert c2 < c0 and r2 == r0  # west is left
     assert abs((c0 - c2) * s - 20.0) <= s  # 20 m apart
-    assert np.count_nonzero(px == dash._PX_OBST) >= 1
-    orr, occ = np.argwhere(px == dash._PX_OBST).mean(axis=0)
+    assert np.count_nonzero(px == dmap.PX_OBSTACLE) >= 1
+    orr, occ = np.argwhere(px == dmap.PX_OBSTACLE).mean(axis=0)
     assert abs((occ - c0) * s - (60.0 - 115.0)) <= 2 * s and abs((orr - r0) * s - (115.0 - 60.0)) <= 2 * s
+
+
+def test_map_view_is_round_and_steady() -> None:
+    snap = _snapshot()
+    x0, y_top, s = dmap.fit_view(snap, 100, 80)
+    assert s in (1.25, 1.5, 2.0, 2.5, 3.0)  # a round scale: 200 m over ~100 pixels
+    assert abs(x0 / s - round(x0 / s)) < 1e-9 and abs(y_top / s - round(y_top / s)) < 1e-9  # on the pixel grid
+    jitter = np.random.default_rng(0).normal(0.0, 0.05, snap.pos.shape)
+    assert dmap.fit_view(dataclasses.replace(snap, pos=snap.pos + jitter), 100, 80) == (x0, y_top, s)
+    assert [dmap._nice_ceil(v) for v in (0.7, 1.0, 1.3, 7.1, 123.0)] == [0.8, 1.0, 1.5, 8.0, 125.0]
 
 
 def test_map_marks_broken_and_lost() -> None:
     pos = np.array([[10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
     snap = _empty(pos=pos, group=np.array([0, 0, 0]),
                   state=np.array([AIRCRAFT_OK, AIRCRAFT_BROKEN, AIRCRAFT_LOST], dtype=np.int8))
-    px, mark, _ = dash._raster(snap, 60, 20)
-    assert np.count_nonzero(mark == dash._MK_BROKEN) == 1
-    assert np.count_nonzero(px == dash._PX_LOST) == 1 and np.count_nonzero(px == 1) == 1
+    px, mark, _ = dmap.rasterize(snap, 60, 20)
+    assert np.count_nonzero(mark == dmap.MARK_BROKEN) == 1
+    assert np.count_nonzero(px == dmap.PX_LOST) == 1 and np.count_nonzero(px == 1) == 1
 
 
 # ------------------------------------------------------------------------------------------ plain reporter
@@ -359,3 +382,30 @@ def test_demo_runs_plain(capsys: pytest.CaptureFixture[str]) -> None:
     assert dash.main(["--demo", "--seconds", "0.2", "--speed", "300", "--plain"]) == 0
     err = capsys.readouterr().err
     assert "t=40.00 s breakdown aircraft 157" in err and "finished at t=" in err
+
+
+@pytest.mark.parametrize("factor", [1, 2])
+def test_palette_tells_neighbouring_groups_apart(factor: int) -> None:
+    from swarm.structure import scaled_structure
+
+    st = scaled_structure(factor)
+    centre = np.array([st.slot[st.group == g].mean(axis=0) for g in range(st.n_groups)])
+    dist = np.linalg.norm(centre[:, None] - centre[None, :], axis=-1)
+    colour = np.arange(st.n_groups) % len(GROUP_PALETTE)  # what the map draws (group id modulo the palette)
+    near = (dist < 2.5 * 3 * 1.5) & ~np.eye(st.n_groups, dtype=bool)  # diagonal and same-row/column neighbours
+    assert near.sum() > 2 * st.n_groups
+    assert not np.any(near & (colour[:, None] == colour[None, :]))
+
+
+def test_map_view_follows_far_aircraft() -> None:
+    pos = np.array([[-400.0, 600.0], [115.0, 115.0]])
+    snap = _empty(pos=pos, group=np.array([4, 5]), state=np.array([AIRCRAFT_OK] * 2, dtype=np.int8))
+    px, _, s = dmap.rasterize(snap, 40, 15)
+    assert np.count_nonzero(px == 5) == 1 and np.count_nonzero(px == 6) == 1  # both drawn (palette index + 1)
+    assert s >= (600.0 - 90.0) / 30  # north-south extent over 2 x 15 pixel rows
+
+
+def test_event_subjects() -> None:
+    assert event_line(EventRecord(1.0, "controller_lost", 7, "silent")) == "t=1.00 s controller_lost group 7: silent"
+    assert event_line(EventRecord(2.5, "collision", 12, "with 13")) == "t=2.50 s collision aircraft 12: with 13"
+    assert event_line(EventRecord(0.0, "info", -1, "start")) == "t=0.00 s info swarm: start"
