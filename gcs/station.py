@@ -68,7 +68,8 @@ class StationConfig:
     Attributes:
         rate: telemetry frame rate = control rate (Hz).
         lockstep: the simulator runs lockstep (the station waits for every vehicle's frame).
-        tick_every: frames between ticks (1: every frame).
+        tick_every: frames between ticks (5 at 20 Hz: a tick every 0.25 s). Everything the station tells the
+            controllers takes effect at the next tick frame; between ticks the controllers do not wait for it.
         frame_timeout: wall seconds a frame may wait for missing vehicles before it is closed without them.
         lost_after: simulated seconds of silence after which a vehicle is lost.
         controller_timeout: simulated seconds a controller's status may lag before it is lost.
@@ -78,7 +79,7 @@ class StationConfig:
 
     rate: float = 20.0
     lockstep: bool = True
-    tick_every: int = 1
+    tick_every: int = 5
     frame_timeout: float = 3.0
     lost_after: float = 1.0
     controller_timeout: float = 1.0
@@ -177,7 +178,7 @@ class GroundStation:
         ev = EventRecord(self.sim_time if t is None else t, kind, int(who), detail)
         self.events.append(ev)
         self._new_events.append(ev)
-        log.info("t=%.2f %s %d: %s", ev.t, kind, who, detail)
+        log.debug("t=%.2f %s %d: %s", ev.t, kind, who, detail)
 
     def drain_events(self) -> list[EventRecord]:
         """Events recorded since the last call (for events.jsonl)."""
@@ -329,13 +330,18 @@ class GroundStation:
         self.event(kind, i, why)
         code = {AIRCRAFT_OK: fwd.FWSWARM_AIRCRAFT_OK, AIRCRAFT_BROKEN: fwd.FWSWARM_AIRCRAFT_BROKEN,
                 AIRCRAFT_LOST: fwd.FWSWARM_AIRCRAFT_LOST}[new]
-        eff = self.frame_ms(self.closed + 1)
+        eff = self.frame_ms(self.next_tick_frame())
         for g in range(self.n_groups):
             seq = len(self._notices[g]) + 1
             msg = fwd.MAVLink_fwswarm_notice_message(gcs_sysid_of_group(g), CONTROLLER_COMPONENT, eff, seq,
                                                      int(max(self.icao[i], 0)), int(i), code)
             self._notices[g].append(msg)
             self._pending_notices.setdefault(g, []).append(msg)
+
+    def next_tick_frame(self) -> int:
+        """The first tick frame after the last closed one (where a notice sent now takes effect)."""
+        k = max(1, self.cfg.tick_every)
+        return (self.closed // k + 1) * k
 
     # ------------------------------------------------------------------ closing frames
     def closable(self, now: float) -> int:

@@ -162,8 +162,8 @@ class StationHost:
         self.seq = [_Seq() for _ in range(self.n_groups)]
         self.cseq = _Seq()
         (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
-        self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False) for g in range(self.n_groups)]
-        self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False)
+        self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False, buffered=True) for g in range(self.n_groups)]
+        self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False, buffered=True)
         self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")  # noqa: SIM115
         self.procs: list[tuple[subprocess.Popen[bytes], list[int], Path]] = []
         self.msgs_in = 0
@@ -379,6 +379,8 @@ class StationHost:
                     self.events_f.flush()
                 if now - last_children >= 0.25:
                     last_children = now
+                    for tl in [*self.tlogs, self.ctl_tlog]:
+                        tl.flush()
                     self.check_children()
                     if st.closed > last_closed:
                         last_closed, last_progress = st.closed, now
@@ -600,7 +602,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         for ev in st.drain_events():
             host.events_f.write(json.dumps(ev.as_dict()) + "\n")
         host.close()
-        reporter.close()
+        reporter.close(interrupted=outcome == "interrupted")
         extra = {"process": host.process_stats(), "outcome": outcome, "clock": args.clock, "rate_hz": rate,
                  "controller_failures": host.failed_children}
         try:

@@ -45,15 +45,18 @@ class TlogWriter:
         path: file path (``.tlog`` so that pymavlink tools recognise it).
         append: append to an existing file (default) instead of truncating it.
         fsync: ``os.fsync`` after every record (durable but slow).
+        buffered: keep records in a user-space buffer until :meth:`flush` / :meth:`close` (one system call
+            per ~8 KiB instead of per record; a process killed with SIGKILL loses the unflushed tail).
 
     Raises:
         OSError: if the file cannot be opened.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, append: bool = True, fsync: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, append: bool = True, fsync: bool = False,
+                 buffered: bool = False) -> None:
         self.path = Path(path)
         self._fsync = fsync
-        self._f: Any = open(self.path, "ab" if append else "wb", buffering=0)  # noqa: SIM115
+        self._f: Any = open(self.path, "ab" if append else "wb", buffering=-1 if buffered else 0)  # noqa: SIM115
         self.records = 0
 
     def write(self, packet: bytes, t_unix_us: int) -> None:
@@ -80,7 +83,7 @@ class TlogWriter:
         self.records += 1
 
     def flush(self) -> None:
-        """Flush to the OS (records are unbuffered already; this fsyncs when ``fsync=True``)."""
+        """Hand buffered records to the OS (unbuffered writers have none); fsyncs when ``fsync=True``."""
         if self._f is not None:
             self._f.flush()
             if self._fsync:
