@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -159,6 +158,18 @@ def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str
     return None
 
 
+def _gcs_result(gc: int, glog: Path) -> int:
+    """Exit status of the run from the ground station's, with its own report when it is not 0."""
+    if gc in (0, 130):
+        return gc
+    if gc == 1:  # the ground station ran, but something it supervised failed (it says what)
+        lines = [ln for ln in _tail(glog, 40).splitlines() if ln.startswith("fwswarm gcs:")]
+        sys.stderr.write("fwswarm run: " + ("\n".join(lines) or "the ground station reported a failure") + "\n")
+        return 1
+    sys.stderr.write(f"fwswarm run: the ground station failed ({_how(gc)}); last log lines:\n{_tail(glog)}\n")
+    return 1
+
+
 def _supervise(procs: dict[str, subprocess.Popen[bytes]], vlog: Path, glog: Path, interrupted: dict[str, bool]) -> int:
     """Wait for the ground station; report a child that dies. Returns the exit status."""
     v, g = procs["vehicles"], procs["gcs"]
@@ -167,21 +178,16 @@ def _supervise(procs: dict[str, subprocess.Popen[bytes]], vlog: Path, glog: Path
             return 130
         gc = g.poll()
         if gc is not None:
-            if gc == 0:
-                return 0
-            if gc == 130:
-                return 130
-            sys.stderr.write(f"fwswarm run: the ground station failed ({_how(gc)}); last log lines:\n{_tail(glog)}\n")
-            return 1
+            return _gcs_result(gc, glog)
         vc = v.poll()
         if vc is not None:
-            # the simulator ends on its own after t_end; give the ground station time to finish
+            # the simulator ends on its own just after t_end; give the ground station time to finish
             try:
-                gc = g.wait(10.0)
+                gc = g.wait(30.0)
             except subprocess.TimeoutExpired:
                 gc = None
-            if gc == 0:
-                return 0
+            if vc == 0 and gc is not None:
+                return _gcs_result(gc, glog)
             sys.stderr.write(f"fwswarm run: the vehicle simulator exited ({_how(vc)}) before the ground station "
                              f"finished; last log lines:\n{_tail(vlog)}\n")
             return 1

@@ -92,11 +92,11 @@ class ParamTable:
             self.sp_timeout = float(value)
             self.version += 1
             return True
-        obj = self.law if section == "law" else self.baseline
+        obj: Any = self.law if section == "law" else self.baseline
         old = getattr(obj, name)
         new: Any = bool(value) if isinstance(old, bool) else (int(round(value)) if isinstance(old, int) else float(value))
         try:
-            obj2 = dataclasses.replace(obj, **{name: new})
+            obj2: Any = dataclasses.replace(obj, **{name: new})
         except (ValueError, TypeError):
             return False
         if section == "law":

@@ -117,6 +117,7 @@ class GroundStation:
         self._hb_status = np.zeros(n, dtype=np.int64)
         self.last_frame = np.full(n, -1, dtype=np.int64)
         self.state = np.zeros(n, dtype=np.int8)
+        self._failsafe = np.zeros(n, dtype=bool)
         self.silent = np.zeros(n, dtype=bool)
         self.closed = -1
         self._open_since: float | None = None
@@ -350,6 +351,13 @@ class GroundStation:
             return -1
         f = self.closed + 1
         r = f % FRAME_RING
+        if not self.cfg.lockstep and self._ring_frame[r] != f:
+            # real time: frames that went by while the station was busy are skipped, not waited for
+            newer = self._ring_frame[self._ring_frame > self.closed]
+            if newer.size and newer.min() > f:
+                self.closed = int(newer.min()) - 1
+                f = self.closed + 1
+                r = f % FRAME_RING
         if self._ring_frame[r] != f or not self.known.all():
             if self.last_frame.max(initial=-1) < f:
                 self._open_since = None
@@ -400,6 +408,10 @@ class GroundStation:
                 self._set_state(i, AIRCRAFT_LOST, "reports flight termination (collided)", kind="vehicle_lost")
             elif s == mav.MAV_STATE_EMERGENCY and self.state[i] == AIRCRAFT_OK:
                 self._set_state(i, AIRCRAFT_BROKEN, "reports an emergency and no longer obeys", kind="breakdown")
+        crit = valid & (st == mav.MAV_STATE_CRITICAL) & ~self._failsafe
+        for i in np.flatnonzero(crit).tolist():
+            self.event("failsafe", i, "reports MAV_STATE_CRITICAL (autopilot failsafe: no setpoints)")
+        self._failsafe |= crit
         silent_long = (self.known & (self.state != AIRCRAFT_LOST)
                        & (f - self.last_frame > self.cfg.lost_after * self.cfg.rate))
         for i in np.flatnonzero(silent_long).tolist():

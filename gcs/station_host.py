@@ -162,9 +162,10 @@ class StationHost:
         self.seq = [_Seq() for _ in range(self.n_groups)]
         self.cseq = _Seq()
         (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
-        self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False, buffered=True) for g in range(self.n_groups)]
+        self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False, buffered=True)
+                      for g in range(self.n_groups)]
         self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False, buffered=True)
-        self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")  # noqa: SIM115
+        self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")
         self.procs: list[tuple[subprocess.Popen[bytes], list[int], Path]] = []
         self.msgs_in = 0
         self.msgs_out = 0
@@ -569,7 +570,8 @@ def run(args: argparse.Namespace) -> int:
 def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
     """Run the ground station and its controllers; returns the exit status."""
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
-    cfg = StationConfig(rate=rate, lockstep=args.clock == "lockstep")
+    lockstep = args.clock == "lockstep"
+    cfg = StationConfig(rate=rate, lockstep=lockstep, frame_timeout=3.0 if lockstep else 2.0 / rate)
     st = GroundStation(m, cfg)
     try:
         host = StationHost(st, vehicles, out, args.clock)

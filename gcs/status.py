@@ -16,7 +16,7 @@ __all__ = ["EVENT_KINDS", "GROUP_EVENT_KINDS", "GROUP_STATES", "AIRCRAFT_STATES"
            "AIRCRAFT_LOST", "EventRecord", "GroupStatus", "SwarmSnapshot"]
 
 EVENT_KINDS: tuple[str, ...] = ("breakdown", "vehicle_lost", "vehicle_back", "controller_lost", "controller_back",
-                                "collision", "planner", "link_degraded", "link_ok", "group_joined", "info")
+                                "collision", "planner", "link_degraded", "link_ok", "group_joined", "failsafe", "info")
 """The ``kind`` values of :class:`EventRecord` (and of ``events.jsonl``)."""
 
 GROUP_EVENT_KINDS: frozenset[str] = frozenset({"controller_lost", "controller_back", "planner", "group_joined",

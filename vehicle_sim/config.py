@@ -58,7 +58,7 @@ class SimConfig:
         speedup: real-time factor (realtime clock only).
         lockstep_timeout: wall-clock seconds a controller may take to answer a frame before it is
             marked silent (it stops holding the clock until it answers again).
-        wait_controllers: lockstep only -- hold frame 0 until this many aircraft have a controlling
+        wait_controllers: hold frame 0 (either clock) until this many aircraft have a controlling
             peer (0 = start at once). Makes runs deterministic from the first frame.
         start_timeout: wall-clock seconds to wait for ``wait_controllers`` before starting anyway.
         peer_timeout: wall-clock seconds after which a silent peer stops receiving telemetry.

@@ -242,6 +242,8 @@ class VehicleSim:
         if self.config.clock == "lockstep":
             self._wait_lockstep()
         else:
+            if core.frame == 0 and self.config.wait_controllers > 0:
+                self._hold_start()  # real time starts once the controllers have taken over
             self._wait_realtime()
         if self._stop.is_set():
             return
@@ -318,6 +320,21 @@ class VehicleSim:
                 self._paced_until = until
                 return
             self._pump(min(until - now, _STOP_POLL))
+
+    def _hold_start(self) -> None:
+        """Hold frame 0 until ``wait_controllers`` aircraft have a controller that answered it (or
+        ``start_timeout`` wall seconds passed); the real-time clock starts after it."""
+        cfg = self.config
+        deadline = self._now() + cfg.start_timeout
+        while not self._stop.is_set():
+            now = self._now()
+            if self.clock.controlled() >= cfg.wait_controllers:
+                return
+            if now >= deadline:
+                log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
+                            self.clock.controlled(), cfg.start_timeout)
+                return
+            self._pump(min(0.05, deadline - now))
 
     def _pace_deadline(self, now: float) -> float:
         """Wall time at which a paced lockstep frame ends: one period (/ speedup) after the previous

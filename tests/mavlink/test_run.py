@@ -1,0 +1,256 @@
+"""End to end: ``fwswarm run`` with real processes (vehicle simulator, group controllers, ground station)
+exchanging real MAVLink 2 over UDP on loopback.
+
+Every run is bounded in wall time, and every test checks that no process of the run is left behind.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.report import load_trajectory
+
+HERE = Path(__file__).parent
+MINI = HERE / "mini.yaml"
+RUN_LIMIT = 150.0  # wall s for one run
+
+
+def _run(tmp: Path, *extra: str, mission: Path = MINI, timeout: float = RUN_LIMIT) -> subprocess.CompletedProcess[str]:
+    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(tmp),
+           *extra]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
+    _assert_nothing_left(tmp)
+    return proc
+
+
+def _children_of(out: Path) -> list[str]:
+    """Command lines of processes still running for the run in ``out``."""
+    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
+    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
+
+
+def _assert_nothing_left(out: Path) -> None:
+    deadline = time.monotonic() + 3.0
+    while _children_of(out) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = _children_of(out)
+    assert not left, f"processes left running: {left}"
+
+
+def _events(out: Path) -> list[dict[str, object]]:
+    return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines() if line.strip()]
+
+
+def _read_tlog(path: Path) -> list[object]:
+    """Every message of a tlog, with pymavlink's own reader (what mavlogdump.py uses)."""
+    from pymavlink import mavutil
+
+    os.environ.setdefault("MAVLINK20", "1")
+    mlog = mavutil.mavlink_connection(str(path), dialect="common")
+    out = []
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        out.append(m)
+    return out
+
+
+@pytest.fixture(scope="module")
+def mini_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    out = tmp_path_factory.mktemp("mini-run")
+    return out, _run(out)
+
+
+def test_reduced_mission_reaches_b_in_formation(mini_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, proc = mini_run
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["transport"] == "mavlink"
+    assert m["gamma"] == 1.0 and m["n_uav"] == 18
+    assert m["reached_b"] == 1.0
+    assert m["T_o"] is not None and m["T_o"] < 20.0, m["T_o"]
+    assert m["e_pos_final_max"] < 0.1
+    assert m["process"]["controllers"]["processes"] >= 1 and m["process"]["gcs"]["messages_in"] > 1000
+    tr = load_trajectory(out / "trajectory.npz")
+    assert tr.log.shape[1] == 18 and abs(float(tr.t[-1]) - 50.0) < 1e-6
+    truth = json.loads((out / "sim_truth.json").read_text())
+    assert truth["collisions"] == [] and truth["breakdowns"] == []
+    assert abs(truth["t_end"] - 50.0) < 0.5
+
+
+def test_mavlink_run_follows_the_in_process_run(mini_run: tuple[Path, subprocess.CompletedProcess[str]],
+                                                 tmp_path: Path) -> None:
+    """The same controller kernel, observations through MAVLink's quantisation: the paths stay within
+    a few centimetres of ``fwswarm sim`` with speed + turn-rate setpoints."""
+    out, proc = mini_run
+    assert proc.returncode == 0
+    sim = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(MINI), "--no-figures", "--out",
+                          str(tmp_path / "sim")], capture_output=True, text=True, timeout=120)
+    assert sim.returncode == 0, sim.stderr
+    a = load_trajectory(tmp_path / "sim" / "trajectory.npz")
+    b = load_trajectory(out / "trajectory.npz")
+    assert np.allclose(a.t, b.t)
+    d = np.hypot(*(a.pos - b.pos).transpose(2, 0, 1))
+    assert float(np.max(d)) < 0.25, float(np.max(d))
+    assert float(np.max(d[-1])) < 0.05
+
+
+def test_outputs_are_readable(mini_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, _ = mini_run
+    tlogs = sorted((out / "tlog").glob("*.tlog"))
+    assert [p.name for p in tlogs] == ["controllers.tlog", "net-00.tlog", "net-01.tlog"]
+    msgs = _read_tlog(out / "tlog" / "net-01.tlog")
+    names = {m.get_type() for m in msgs}
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "COMMAND_LONG", "COMMAND_ACK"} <= names
+    srcs = {m.get_srcSystem() for m in msgs if m.get_type() == "LOCAL_POSITION_NED"}
+    assert srcs == set(range(1, 10))
+    for ev in _events(out):
+        assert set(ev) == {"t", "kind", "who", "detail"}
+
+
+def test_lockstep_is_deterministic(mini_run: tuple[Path, subprocess.CompletedProcess[str]], tmp_path: Path) -> None:
+    out, proc = mini_run
+    assert proc.returncode == 0
+    again = _run(tmp_path)
+    assert again.returncode == 0, again.stderr[-2000:]
+    a = load_trajectory(out / "trajectory.npz")
+    b = load_trajectory(tmp_path / "trajectory.npz")
+    assert np.array_equal(a.log, b.log, equal_nan=True)
+    assert _events(out) == _events(tmp_path)
+
+
+def _mission_with(tmp: Path, extra: str, t_end: float | None = None) -> Path:
+    text = MINI.read_text()
+    if t_end is not None:
+        text = text.replace("t_end: 50.0", f"t_end: {t_end}")
+    path = tmp / "mission.yaml"
+    path.write_text(text + extra)
+    return path
+
+
+def test_breakdown_is_detected_within_a_second(tmp_path: Path) -> None:
+    mission = _mission_with(tmp_path, "breakdown: {t: 8.0, groups: [1]}\n", t_end=20.0)
+    out = tmp_path / "out"
+    proc = _run(out, mission=mission)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    truth = json.loads((out / "sim_truth.json").read_text())
+    broken = {b["i"]: b["t"] for b in truth["breakdowns"]}
+    assert sorted(broken) == list(range(9, 18))
+    seen = {e["who"]: e["t"] for e in _events(out) if e["kind"] == "breakdown"}
+    assert sorted(seen) == sorted(broken)
+    for i, t in seen.items():
+        assert 0.0 <= t - broken[i] <= 1.0 + 1e-6, (i, t, broken[i])
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["failed_groups"] == [1]
+
+
+def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path) -> None:
+    mission = _mission_with(tmp_path, "", t_end=30.0)
+    out = tmp_path / "out"
+    # real time at 4x: the flight lasts long enough (7.5 s of wall time) to kill a controller in it
+    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
+           "--groups-per-process", "1", "--clock", "realtime", "--speedup", "4"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        victim = _wait_flying_controller(out, group=1, timeout=60.0)
+        os.kill(victim, signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=RUN_LIMIT)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    _assert_nothing_left(out)
+    assert proc.returncode == 1, stderr[-2000:]
+    assert "controller" in stderr and "SIGKILL" in stderr
+    ev = _events(out)
+    lost = [e for e in ev if e["kind"] == "controller_lost"]
+    assert [e["who"] for e in lost] == [1]
+    failsafe = {e["who"]: e["t"] for e in ev if e["kind"] == "failsafe"}
+    assert sorted(failsafe) == list(range(9, 18)), ev
+    # the autopilots fail safe GUID_SP_TIMEOUT (1 s) after the last setpoint, i.e. after the kill
+    t_kill = min(failsafe.values()) - 1.0
+    assert lost[0]["t"] - t_kill <= 1.0 + 0.1, (lost[0], t_kill)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["outcome"] == "end" and m["sim_time_s"] >= 29.9
+    # the other group flew on under control
+    assert not any(e["who"] < 9 for e in ev if e["kind"] in ("failsafe", "breakdown", "vehicle_lost"))
+
+
+def _wait_flying_controller(out: Path, group: int, timeout: float) -> int:
+    """PID of the controller process hosting ``group`` once the run has flown a few simulated seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if _sim_time_seen(out) >= 5.0:
+            res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
+            for ln in res.stdout.splitlines():
+                if str(out) in ln and " controller " in ln and f"--groups {group} " in ln + " ":
+                    return int(ln.split()[0])
+        time.sleep(0.05)
+    raise AssertionError(f"the run in {out} did not start flying within {timeout} s")
+
+
+def _sim_time_seen(out: Path) -> float:
+    """Latest frame (s) a controller reported to the ground station, from the controllers' tlog."""
+    from protocol.codec import Parser
+    from protocol.dialects import fwswarm as fwd
+    from protocol.tlog import read_tlog
+
+    path = out / "tlog" / "controllers.tlog"
+    if not path.exists():
+        return -1.0
+    t = -1.0
+    for _, msg in read_tlog(path, Parser(dialect=fwd)):
+        if msg.get_type() == "FWSWARM_GROUP_STATUS":
+            t = max(t, msg.time_boot_ms / 1000.0)
+    return t
+
+
+def test_ctrl_c_stops_everything_and_leaves_readable_logs(tmp_path: Path) -> None:
+    mission = _mission_with(tmp_path, "", t_end=600.0)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _wait_flying_controller(out, group=0, timeout=60.0)
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
+        _, stderr = proc.communicate(timeout=10.0)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr[-2000:]
+    assert took < 2.0 + 0.5, took
+    assert "Traceback" not in stderr
+    _assert_nothing_left(out)
+    for tlog in (out / "tlog").glob("*.tlog"):
+        msgs = _read_tlog(tlog)
+        assert msgs, tlog
+    truth = json.loads((out / "sim_truth.json").read_text())
+    assert truth["t_end"] > 4.0
+    for line in (out / "events.jsonl").read_text().splitlines():
+        json.loads(line)
+
+
+@pytest.mark.parametrize("adapter", ["velocity"])
+def test_other_adapters_fly(tmp_path: Path, adapter: str) -> None:
+    mission = _mission_with(tmp_path, "", t_end=30.0)
+    out = tmp_path / "out"
+    proc = _run(out, "--adapter", adapter, mission=mission)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["gamma"] == 1.0
+    assert m["e_pos_final_max"] < 0.5, m["e_pos_final_max"]
+    assert math.isfinite(m["P_u"])
