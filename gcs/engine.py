@@ -3,46 +3,62 @@ by function calls (the fast transport of ``architecture.md``).
 
 Theory of operation: :func:`run_steps` advances the whole swarm from step ``k0`` to ``k1``
 inside one compiled loop, so a 7 500-step paper run costs a handful of Python calls. Each
-step: (1) breakdown injection, (2) O(N) neighbour lists over the live aircraft, (3) on a
-control step, the controllers (law (41) or Olfati-Saber) for every live, healthy UAV at
-once -- the same sans-I/O kernels a MAVLink group controller calls -- converted by (50)
-and held until the next control step either as overloads ("accel") or as forward-speed +
-turn-rate setpoints tracked by the autopilot inner loop ("setpoint"), (4) saturation and
-integration by the airframe, (5) collision checks at every integration step, (6) full-rate
-accumulators (path length, curvature maxima, minimum separation) and (7) a log record
-every ``log_every`` steps.
+step: (1) O(N) neighbour lists over the live aircraft, (2) on a control step, the controllers
+(law (41) or Olfati-Saber) for every live, healthy UAV at once -- the same sans-I/O kernels a
+MAVLink group controller calls -- converted by (50) and held until the next control step either
+as overloads ("accel", ``SP_ACCEL``) or as forward-speed + turn-rate setpoints tracked by the
+autopilot inner loop ("setpoint", ``SP_RATE``), (3) the one vehicle model
+(:func:`vehicle_sim.model.fleet_step`: setpoint tracking, breakdown, saturation, integration,
+collisions -- the step the simulated autopilots run too), (4) curvature maxima and (5) a log
+record every ``log_every`` steps.
+
+Everything crosses the compiled boundary as typed bundles (NamedTuples of arrays and scalars
+whose layouts are declared once, :mod:`vehicle_sim.layout`): the fleet's :class:`VehicleState`,
+:class:`FleetParams`, pair work, collision log and stats, and the engine's own
+:class:`EngineConfig`, :class:`Swarm`, :class:`Control`, :class:`EngineAcc` and :class:`LogBuffers`.
+The log record's fields are the fields of :class:`LogIndex` (written by :func:`_write_log`).
 """
 
 from __future__ import annotations
 
-import math
+from typing import Annotated, NamedTuple
 
 import numpy as np
 from numba import njit
 
+from swarm.airframe import LIM_V_MAX, LIM_V_MIN, accel_to_unicycle_cs_s, stall_turn_s
 from swarm.detour import plan_detours
 from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
-from vehicle_sim.airframe import (
-    accel_to_unicycle_cs_s,
-    breakdown_command_s,
-    integrate_cs_s,
-    saturate_s,
-    stall_turn_s,
-    track_setpoint_s,
+from vehicle_sim.layout import Field
+from vehicle_sim.model import (
+    REBUILD,
+    CollisionLog,
+    FleetParams,
+    FleetStats,
+    PairWork,
+    VehicleState,
+    apply_breakdowns,
+    fleet_step,
+    prepare_pairs,
 )
 
 __all__ = [
     "run_steps",
-    "CFG",
+    "EngineConfig",
+    "Swarm",
+    "Control",
+    "EngineAcc",
+    "LogBuffers",
+    "LogIndex",
+    "LOG",
     "LOG_FIELDS",
     "N_LOG_FIELDS",
     "METHOD_LTM",
     "METHOD_OLFATI",
     "CMD_ACCEL",
     "CMD_SETPOINT",
-    "ACC",
 ]
 
 METHOD_LTM = 0
@@ -50,311 +66,274 @@ METHOD_OLFATI = 1
 CMD_ACCEL = 0
 CMD_SETPOINT = 1
 
-LOG_FIELDS = ("x", "y", "phi", "v", "ux", "uy", "n_v_cmd", "n_psi_cmd", "n_v", "n_psi",
-              "P", "C1", "C2", "inB", "alive", "failed")
+
+class LogIndex(NamedTuple):
+    """Per-UAV fields of one log record (float32), in this order; values are their column indices."""
+
+    x: int
+    y: int
+    phi: int
+    v: int
+    ux: int
+    uy: int
+    n_v_cmd: int
+    n_psi_cmd: int
+    n_v: int
+    n_psi: int
+    P: int
+    C1: int
+    C2: int
+    inB: int
+    alive: int
+    failed: int
+
+
+LOG = LogIndex(*range(len(LogIndex._fields)))
+"""Column of every log field (compile-time constants in the kernels)."""
+LOG_FIELDS: tuple[str, ...] = LogIndex._fields
 """Per-UAV fields of one log record (float32), in this order."""
 N_LOG_FIELDS = len(LOG_FIELDS)
-(_LX, _LY, _LPHI, _LV, _LUX, _LUY, _LNVC, _LNPC, _LNV, _LNP, _LP, _LC1, _LC2, _LINB, _LALIVE,
- _LFAILED) = range(N_LOG_FIELDS)
+
+_N = "N"
 
 
-_C_DT = 0
-_C_CTRL_EVERY = 1
-_C_CMD_MODE = 2
-_C_TAU_V = 3
-_C_QR0X = 4
-_C_QR0Y = 5
-_C_PRX = 6
-_C_PRY = 7
-_C_METHOD = 8
-_C_D_COLL = 9
-_C_R_COLL = 10
-_C_T0_CURV = 11
-_C_OCX = 12
-_C_OCY = 13
-_C_SEARCH = 14
-_C_LOG_EVERY = 15
-_C_T_FAIL = 16
-_C_W_CLIP = 17
-_C_PLAN_EVERY = 18
-_C_STALL_TURN = 19
-_A_KTRAJ_MAX = 0
-_A_KCMD_MAX = 1
-_A_MIN_SEP = 2
-_A_MIN_OBS_GAP = 3
-_A_N_EVENTS = 4
-_A_N_LOG = 5
-_A_FAILED_APPLIED = 6
-_A_NB_NEEDED = 7
+class EngineConfig(NamedTuple):
+    """Scalar configuration of the engine loop (the fleet's own is :class:`FleetParams`)."""
+
+    dt: float
+    """integration step (s)"""
+    ctrl_every: int
+    """steps per control period"""
+    cmd_mode: int
+    """CMD_ACCEL or CMD_SETPOINT"""
+    tau_v: float
+    """speed-hold time constant of the setpoint mode (s)"""
+    qr0_x: float
+    """reference point q^r(0), east (m)"""
+    qr0_y: float
+    """reference point q^r(0), north (m)"""
+    pr_x: float
+    """reference velocity p^r, east (m/s)"""
+    pr_y: float
+    """reference velocity p^r, north (m/s)"""
+    method: int
+    """METHOD_LTM or METHOD_OLFATI"""
+    t0_curv: float
+    """curvature maxima are taken for t >= t0_curv (s)"""
+    oc_x: float
+    """structure centre offset, east (m) (Olfati-Saber goal)"""
+    oc_y: float
+    """structure centre offset, north (m)"""
+    search: float
+    """controller neighbour search radius (m)"""
+    log_every: int
+    """steps per log record"""
+    w_clip: float
+    """turn-rate setpoint clip of the setpoint mode (rad/s)"""
+    plan_every: int
+    """steps between detour re-plans (0: never)"""
+    stall_turn: bool
+    """fly the unmet deceleration as a turn (swarm.airframe.stall_turn_s)"""
 
 
-class CFG:
-    """Index names of the engine configuration vector (float64)."""
+class Swarm(NamedTuple):
+    """Formation structure (constant during a run)."""
 
-    DT, CTRL_EVERY, CMD_MODE, TAU_V, QR0X, QR0Y, PRX, PRY, METHOD, D_COLL, R_COLL, T0_CURV = range(12)
-    OCX, OCY, SEARCH, LOG_EVERY, T_FAIL, W_CLIP, PLAN_EVERY, STALL_TURN = range(12, 20)
-    SIZE = 20
+    group: Annotated[np.ndarray, Field((_N,), np.int64, 0, "group id")]
+    slot: Annotated[np.ndarray, Field((_N, 2), doc="slot offset (m)")]
+    mem_ptr: Annotated[np.ndarray, Field(("N1",), np.int64, 0, "member lists (CSR)")]
+    mem_idx: Annotated[np.ndarray, Field(("M",), np.int64, 0)]
+    mem_adj: Annotated[np.ndarray, Field(("M",))]
+    mem_pot: Annotated[np.ndarray, Field(("M",))]
+    mem_ds: Annotated[np.ndarray, Field(("M",), doc="sigma-norm desired distances")]
+    grp_centre: Annotated[np.ndarray, Field(("G", 2), doc="group slot centres (m)")]
 
 
-class ACC:
-    """Index names of the accumulator vector (float64)."""
+class Control(NamedTuple):
+    """Controller outputs and work arrays."""
 
-    KTRAJ_MAX, KCMD_MAX, MIN_SEP, MIN_OBS_GAP, N_EVENTS, N_LOG, FAILED_APPLIED, NB_NEEDED = range(8)
-    SIZE = 8
+    nv_cmd: Annotated[np.ndarray, Field((_N,), doc="(50) tangential acceleration command (m/s^2)")]
+    npsi_cmd: Annotated[np.ndarray, Field((_N,), doc="(50) turn-rate command (rad/s)")]
+    u_cmd: Annotated[np.ndarray, Field((_N, 2), doc="law output u (m/s^2, ENU)")]
+    diag_cmd: Annotated[np.ndarray, Field((_N, N_DIAG), doc="law diagnostics per UAV")]
+    u: Annotated[np.ndarray, Field((_N, 2), doc="kernel output, by controlled-UAV order")]
+    diag: Annotated[np.ndarray, Field((_N, N_DIAG), doc="kernel diagnostics, by controlled-UAV order")]
+    nb_ptr: Annotated[np.ndarray, Field(("N1",), np.int64, 0, "controller neighbour lists (CSR)")]
+    nb_idx: Annotated[np.ndarray, Field(("C",), np.int64, 0)]
+    plan_state: Annotated[np.ndarray, Field(("G", "P"), doc="detour planner state")]
+    grp_off: Annotated[np.ndarray, Field(("G", 4), doc="group detour offsets (m, m/s)")]
+    slot_eff: Annotated[np.ndarray, Field((_N, 4), doc="slots law (41) steers to (m, m/s)")]
+
+
+class EngineAcc(NamedTuple):
+    """Engine accumulators."""
+
+    k_traj_max: Annotated[np.ndarray, Field((1,), doc="max flown curvature |n_psi|/v (1/m)")]
+    k_cmd_max: Annotated[np.ndarray, Field((1,), doc="max commanded curvature |n_psi_cmd|/v (1/m)")]
+    n_log: Annotated[np.ndarray, Field((1,), np.int64, 0, "log records written")]
+    nb_needed: Annotated[np.ndarray, Field((1,), np.int64, 0, "neighbour capacity needed after overflow")]
+
+
+class LogBuffers(NamedTuple):
+    """Log records."""
+
+    t: Annotated[np.ndarray, Field(("R",), doc="time (s)")]
+    qr: Annotated[np.ndarray, Field(("R", 2), doc="reference point (m)")]
+    f: Annotated[np.ndarray, Field(("R", _N, N_LOG_FIELDS), np.float32, 0.0, "fields LOG_FIELDS")]
+    off: Annotated[np.ndarray, Field(("R", "G", 2), np.float32, 0.0, "group detour offsets (m)")]
 
 
 @njit(cache=True, inline="always")
-def _record_event(events: np.ndarray, acc: np.ndarray, t: float, i: int, other: int, kind: int,
-                  distance: float) -> None:
-    """Append a collision event (t, i, j or -1 - obstacle, kind 0 uav / 1 obstacle, distance)."""
-    ne = int(acc[_A_N_EVENTS])
-    if ne < events.shape[0]:
-        events[ne, 0] = t
-        events[ne, 1] = i
-        events[ne, 2] = other
-        events[ne, 3] = kind
-        events[ne, 4] = distance
-    acc[_A_N_EVENTS] = ne + 1
+def _write_log(r: int, i: int, s: VehicleState, c: Control, lg: LogBuffers) -> None:
+    """Log record ``r`` of UAV ``i``: one line per field of :class:`LogIndex`."""
+    f = lg.f
+    f[r, i, LOG.x] = s.pos[i, 0]
+    f[r, i, LOG.y] = s.pos[i, 1]
+    f[r, i, LOG.phi] = s.phi[i]
+    f[r, i, LOG.v] = s.v[i]
+    f[r, i, LOG.ux] = c.u_cmd[i, 0]
+    f[r, i, LOG.uy] = c.u_cmd[i, 1]
+    f[r, i, LOG.n_v_cmd] = c.nv_cmd[i]
+    f[r, i, LOG.n_psi_cmd] = c.npsi_cmd[i]
+    f[r, i, LOG.n_v] = s.n_v[i]
+    f[r, i, LOG.n_psi] = s.n_psi[i]
+    f[r, i, LOG.P] = c.diag_cmd[i, 0]
+    f[r, i, LOG.C1] = c.diag_cmd[i, 1]
+    f[r, i, LOG.C2] = c.diag_cmd[i, 2]
+    f[r, i, LOG.inB] = c.diag_cmd[i, 3]
+    f[r, i, LOG.alive] = 1.0 if s.alive[i] else 0.0
+    f[r, i, LOG.failed] = 1.0 if s.failed[i] else 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.ndarray, os_prm: np.ndarray,
-              pos: np.ndarray, phi: np.ndarray, v: np.ndarray, alive: np.ndarray, failed: np.ndarray,
-              fail_mask: np.ndarray, cmd: np.ndarray, cmd_raw: np.ndarray, u: np.ndarray, diag: np.ndarray,
-              group: np.ndarray, slot: np.ndarray, mem_ptr: np.ndarray, mem_idx: np.ndarray,
-              mem_adj: np.ndarray, mem_pot: np.ndarray, mem_ds: np.ndarray,
-              obs_c: np.ndarray, obs_r: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray,
-              path: np.ndarray, acc: np.ndarray, events: np.ndarray,
-              log_t: np.ndarray, log_qr: np.ndarray, log_f: np.ndarray, plan_prm: np.ndarray,
-              grp_centre: np.ndarray, plan_state: np.ndarray, grp_off: np.ndarray, slot_eff: np.ndarray,
-              log_off: np.ndarray) -> int:
+def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetParams, pw: PairWork,
+              ev: CollisionLog, st: FleetStats, sw: Swarm, c: Control, acc: EngineAcc, lg: LogBuffers,
+              obs_c: np.ndarray, obs_r: np.ndarray, law_prm: np.ndarray, os_prm: np.ndarray,
+              plan_prm: np.ndarray) -> int:
     """Advance steps k0 .. k1 - 1 (time t = k dt at the start of step k).
 
-    ``slot_eff`` [N, 4] holds the slots law (41) steers to (offset m, velocity m/s): ``slot`` plus
-    the group-level detour offset ``grp_off`` [G, 4] of :func:`swarm.detour.plan_detours`, re-planned every
-    ``cfg[CFG.PLAN_EVERY]`` steps (0: never; ``slot_eff`` stays as the caller filled it);
-    ``log_off`` [R, G, 2] records the position part of ``grp_off`` with every log record.
+    ``c.slot_eff`` [N, 4] holds the slots law (41) steers to (offset m, velocity m/s): ``sw.slot`` plus
+    the group-level detour offset ``c.grp_off`` [G, 4] of :func:`swarm.detour.plan_detours`, re-planned
+    every ``cfg.plan_every`` steps (0: never; ``slot_eff`` stays as the caller filled it);
+    ``lg.off`` [R, G, 2] records the position part of ``grp_off`` with every log record.
 
     Returns:
-        The next step index (k1 when done; smaller when ``nb_idx`` overflowed, in which case
-        ``acc[ACC.NB_NEEDED]`` holds the needed capacity and the caller grows it and resumes).
+        The next step index (k1 when done; smaller when a neighbour buffer overflowed before that
+        step started: ``acc.nb_needed`` (controller lists) or ``pw.needed`` (collision pairs) holds
+        the needed capacity and the caller grows it and resumes).
     """
-    n = pos.shape[0]
-    dt = cfg[_C_DT]
-    ctrl_every = int(cfg[_C_CTRL_EVERY])
-    log_every = int(cfg[_C_LOG_EVERY])
-    method = int(cfg[_C_METHOD])
-    cmd_mode = int(cfg[_C_CMD_MODE])
-    tau_v = cfg[_C_TAU_V]
-    d_coll = cfg[_C_D_COLL]
-    r_coll = cfg[_C_R_COLL]
+    n = s.pos.shape[0]
+    dt = cfg.dt
+    ctrl_every = cfg.ctrl_every
     qr = np.empty(2)
     pr = np.empty(2)
-    pr[0] = cfg[_C_PRX]
-    pr[1] = cfg[_C_PRY]
+    pr[0] = cfg.pr_x
+    pr[1] = cfg.pr_y
     qg = np.empty(2)
     vel = np.empty((n, 2))
-    dead_now = np.zeros(n, dtype=np.bool_)
-    cph = np.empty(n)  # cos / sin of the current headings, kept up to date by the integrator
-    sph = np.empty(n)
-    for i in range(n):
-        cph[i] = math.cos(phi[i])
-        sph[i] = math.sin(phi[i])
-    plan_every = int(cfg[_C_PLAN_EVERY])
-    stall_turn = cfg[_C_STALL_TURN] > 0.5
-    rebuild = 5
-    # pairs farther than this cannot set a new minimum separation or collide (the minimum is
-    # tracked exactly below 2 m; larger values are reported as 2 m)
-    near2 = max(2.0, d_coll) ** 2
-    skin = 2.0 * lim[1] * dt * rebuild
-    near_skin2 = (max(2.0, d_coll) + skin) ** 2
-    cl_ptr = np.zeros(n + 1, dtype=np.int64)
-    cl_idx = np.empty(nb_idx.shape[0], dtype=np.int64)
+    v_min = fp.lim[0, LIM_V_MIN]
+    v_max = fp.lim[0, LIM_V_MAX]
+    skin = 2.0 * v_max * dt * REBUILD
     for k in range(k0, k1):
         t = k * dt
-        # (1) breakdown injection
-        if acc[_A_FAILED_APPLIED] < 0.5 and t >= cfg[_C_T_FAIL] - 1e-9:
-            for i in range(n):
-                if fail_mask[i]:
-                    failed[i] = True
-            acc[_A_FAILED_APPLIED] = 1.0
-        # (2) Verlet neighbour lists over live aircraft: radius + skin, rebuilt every
-        # `rebuild` steps (pairs cannot close more than the skin in between, and every
-        # user filters by true distance, so results equal a rebuild at every step)
-        if k == k0 or (k % rebuild) == 0:
-            cnt = neighbor_lists(pos, alive, cfg[_C_SEARCH] + skin, nb_ptr, nb_idx)
+        apply_breakdowns(s, t)  # before the controllers, so they see it
+        # (1) Verlet neighbour lists over live aircraft: radius + skin, rebuilt every REBUILD
+        # steps (pairs cannot close more than the skin in between, and every user filters by
+        # true distance, so results equal a rebuild at every step)
+        if k == k0 or (k % REBUILD) == 0:
+            cnt = neighbor_lists(s.pos, s.alive, cfg.search + skin, c.nb_ptr, c.nb_idx)
             if cnt < 0:
-                acc[_A_NB_NEEDED] = -cnt
+                acc.nb_needed[0] = -cnt
                 return k
-            # short pair list (j > i, within the collision-check range + skin) for step (5)
-            mp = 0
-            for i in range(n):
-                cl_ptr[i] = mp
-                for e in range(nb_ptr[i], nb_ptr[i + 1]):
-                    j = nb_idx[e]
-                    dx = pos[j, 0] - pos[i, 0]
-                    dy = pos[j, 1] - pos[i, 1]
-                    # branch-free append (mp <= e < capacity): keep j only if j > i and near
-                    cl_idx[mp] = j
-                    mp += int((j > i) & (dx * dx + dy * dy < near_skin2))
-            cl_ptr[n] = mp
-        # (3) controllers on control steps
+        if prepare_pairs(s, fp, pw) < 0:
+            return k
+        # (2) controllers on control steps
         if k % ctrl_every == 0:
-            qr[0] = cfg[_C_QR0X] + pr[0] * t
-            qr[1] = cfg[_C_QR0Y] + pr[1] * t
+            qr[0] = cfg.qr0_x + pr[0] * t
+            qr[1] = cfg.qr0_y + pr[1] * t
             m = 0
             for i in range(n):
-                vel[i, 0] = v[i] * cph[i]
-                vel[i, 1] = v[i] * sph[i]
-                if alive[i] and not failed[i]:
+                vel[i, 0] = s.v[i] * s.cph[i]
+                vel[i, 1] = s.v[i] * s.sph[i]
+                if s.alive[i] and not s.failed[i]:
                     m += 1
             ctrl = np.empty(m, dtype=np.int64)
             m = 0
             for i in range(n):
-                if alive[i] and not failed[i]:
+                if s.alive[i] and not s.failed[i]:
                     ctrl[m] = i
                     m += 1
-            if method == 0:
-                if plan_every > 0 and k % plan_every == 0:
-                    plan_detours(pos, vel, alive, failed, group, grp_centre, qr, pr, obs_c, obs_r, plan_prm, plan_state,
-                                 grp_off)
+            if cfg.method == METHOD_LTM:
+                if cfg.plan_every > 0 and k % cfg.plan_every == 0:
+                    plan_detours(s.pos, vel, s.alive, s.failed, sw.group, sw.grp_centre, qr, pr, obs_c, obs_r,
+                                 plan_prm, c.plan_state, c.grp_off)
                     for i in range(n):
-                        slot_eff[i, 0] = slot[i, 0] + grp_off[group[i], 0]
-                        slot_eff[i, 1] = slot[i, 1] + grp_off[group[i], 1]
-                        slot_eff[i, 2] = grp_off[group[i], 2]
-                        slot_eff[i, 3] = grp_off[group[i], 3]
-                law41_kernel(ctrl, pos, vel, phi, group, failed, alive, slot_eff, mem_ptr, mem_idx, mem_adj,
-                             mem_pot, mem_ds, nb_ptr, nb_idx, obs_c, obs_r, qr, pr, law_prm, u, diag)
+                        g = sw.group[i]
+                        c.slot_eff[i, 0] = sw.slot[i, 0] + c.grp_off[g, 0]
+                        c.slot_eff[i, 1] = sw.slot[i, 1] + c.grp_off[g, 1]
+                        c.slot_eff[i, 2] = c.grp_off[g, 2]
+                        c.slot_eff[i, 3] = c.grp_off[g, 3]
+                law41_kernel(ctrl, s.pos, vel, s.phi, sw.group, s.failed, s.alive, c.slot_eff, sw.mem_ptr,
+                             sw.mem_idx, sw.mem_adj, sw.mem_pot, sw.mem_ds, c.nb_ptr, c.nb_idx, obs_c, obs_r, qr,
+                             pr, law_prm, c.u, c.diag)
             else:
-                qg[0] = qr[0] + cfg[_C_OCX]
-                qg[1] = qr[1] + cfg[_C_OCY]
-                olfati_kernel(ctrl, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, qg, pr, os_prm, u)
+                qg[0] = qr[0] + cfg.oc_x
+                qg[1] = qr[1] + cfg.oc_y
+                olfati_kernel(ctrl, s.pos, vel, s.alive, c.nb_ptr, c.nb_idx, obs_c, obs_r, qg, pr, os_prm, c.u)
                 for t2 in range(m):
-                    for c in range(N_DIAG):
-                        diag[t2, c] = np.nan
+                    for q in range(N_DIAG):
+                        c.diag[t2, q] = np.nan
             for t2 in range(m):
                 i = ctrl[t2]
-                nvc, npc = accel_to_unicycle_cs_s(u[t2, 0], u[t2, 1], cph[i], sph[i], v[i])
-                if stall_turn:
-                    npc = stall_turn_s(nvc, npc, v[i], dt, lim[0])
-                cmd_raw[i, 0] = nvc
-                cmd_raw[i, 1] = npc
-                cmd_raw[i, 2] = u[t2, 0]
-                cmd_raw[i, 3] = u[t2, 1]
-                for c in range(N_DIAG):
-                    cmd_raw[i, 4 + c] = diag[t2, c]
-                if cmd_mode == 0:
-                    cmd[i, 0] = nvc
-                    cmd[i, 1] = npc
-                else:
-                    vsp = v[i] + nvc * tau_v
-                    if vsp < lim[0]:
-                        vsp = lim[0]
-                    elif vsp > lim[1]:
-                        vsp = lim[1]
+                nvc, npc = accel_to_unicycle_cs_s(c.u[t2, 0], c.u[t2, 1], s.cph[i], s.sph[i], s.v[i])
+                if cfg.stall_turn:
+                    npc = stall_turn_s(nvc, npc, s.v[i], dt, v_min)
+                c.nv_cmd[i] = nvc
+                c.npsi_cmd[i] = npc
+                c.u_cmd[i, 0] = c.u[t2, 0]
+                c.u_cmd[i, 1] = c.u[t2, 1]
+                for q in range(N_DIAG):
+                    c.diag_cmd[i, q] = c.diag[t2, q]
+                if cfg.cmd_mode == CMD_ACCEL:  # SP_ACCEL: overloads held
+                    s.nv_sp[i] = nvc
+                    s.r_sp[i] = npc
+                else:  # SP_RATE: forward speed + turn rate
+                    vsp = s.v[i] + nvc * cfg.tau_v
+                    if vsp < v_min:
+                        vsp = v_min
+                    elif vsp > v_max:
+                        vsp = v_max
                     rsp = npc
-                    wc = cfg[_C_W_CLIP]
-                    if rsp > wc:
-                        rsp = wc
-                    elif rsp < -wc:
-                        rsp = -wc
-                    cmd[i, 0] = vsp
-                    cmd[i, 1] = rsp
-        # (4) saturation + integration
-        for i in range(n):
-            dead_now[i] = False
-            if not alive[i]:
-                continue
-            if failed[i]:
-                nvc, npc = breakdown_command_s(phi[i], v[i], dt, lim)
-            elif cmd_mode == 0:
-                nvc = cmd[i, 0]
-                npc = cmd[i, 1]
-            else:
-                nvc, npc = track_setpoint_s(cmd[i, 0], cmd[i, 1], v[i], tau_v)
-            nva, npa = saturate_s(nvc, npc, v[i], dt, lim)
-            x0 = pos[i, 0]
-            y0 = pos[i, 1]
-            x1, y1, p1, v1, cph[i], sph[i] = integrate_cs_s(x0, y0, phi[i], v[i], nva, npa, dt, lim)
-            pos[i, 0] = x1
-            pos[i, 1] = y1
-            phi[i] = p1
-            v[i] = v1
-            path[i] += math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)
-            cmd_raw[i, 12] = nva
-            cmd_raw[i, 13] = npa
-            if not failed[i] and t + dt >= cfg[_C_T0_CURV]:
-                kt = abs(npa) / v1
-                if kt > acc[_A_KTRAJ_MAX]:
-                    acc[_A_KTRAJ_MAX] = kt
-                kc = abs(cmd_raw[i, 1]) / v1
-                if kc > acc[_A_KCMD_MAX]:
-                    acc[_A_KCMD_MAX] = kc
-        # (5) collisions (pairs from the pre-step short list; positions after the step)
+                    if rsp > cfg.w_clip:
+                        rsp = cfg.w_clip
+                    elif rsp < -cfg.w_clip:
+                        rsp = -cfg.w_clip
+                    s.v_sp[i] = vsp
+                    s.r_sp[i] = rsp
+        # (3) the vehicle model: tracking, breakdown, saturation, integration, collisions
+        fleet_step(t, s, fp, pw, ev, st)
         t_after = t + dt
-        for i in range(n):
-            if not alive[i]:
-                continue
-            for e in range(cl_ptr[i], cl_ptr[i + 1]):
-                j = cl_idx[e]
-                if not alive[j]:
-                    continue
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                d2 = dx * dx + dy * dy
-                if d2 >= near2:
-                    continue
-                d = math.sqrt(d2)
-                if d < acc[_A_MIN_SEP]:
-                    acc[_A_MIN_SEP] = d
-                if d < d_coll:
-                    _record_event(events, acc, t_after, i, j, 0, d)
-                    dead_now[i] = True
-                    dead_now[j] = True
-            for o in range(obs_c.shape[0]):
-                dx = pos[i, 0] - obs_c[o, 0]
-                dy = pos[i, 1] - obs_c[o, 1]
-                d2 = dx * dx + dy * dy
-                # no new minimum gap and no collision: skip the square root (the relative
-                # margin 1e-9 is far above the round-off of either side, so this is exact)
-                reach = max(acc[_A_MIN_OBS_GAP], r_coll) + obs_r[o]
-                if reach > 0.0 and d2 > reach * reach * (1.0 + 1e-9):
-                    continue
-                gap = math.sqrt(d2) - obs_r[o]
-                if gap < acc[_A_MIN_OBS_GAP]:
-                    acc[_A_MIN_OBS_GAP] = gap
-                if gap < r_coll:
-                    _record_event(events, acc, t_after, i, -1 - o, 1, gap)
-                    dead_now[i] = True
-        for i in range(n):
-            if dead_now[i]:
-                alive[i] = False
-        # (7) log record after the step
-        if (k + 1) % log_every == 0:
-            r = int(acc[_A_N_LOG])
-            if r < log_t.shape[0]:
-                log_t[r] = t_after
-                log_qr[r, 0] = cfg[_C_QR0X] + pr[0] * t_after
-                log_qr[r, 1] = cfg[_C_QR0Y] + pr[1] * t_after
-                for g in range(grp_off.shape[0]):
-                    log_off[r, g, 0] = grp_off[g, 0]
-                    log_off[r, g, 1] = grp_off[g, 1]
+        # (4) curvature maxima of the aircraft that flew their command
+        if t_after >= cfg.t0_curv:
+            for i in range(n):
+                if s.flew_healthy[i]:
+                    kt = abs(s.n_psi[i]) / s.v[i]
+                    if kt > acc.k_traj_max[0]:
+                        acc.k_traj_max[0] = kt
+                    kc = abs(c.npsi_cmd[i]) / s.v[i]
+                    if kc > acc.k_cmd_max[0]:
+                        acc.k_cmd_max[0] = kc
+        # (5) log record after the step
+        if (k + 1) % cfg.log_every == 0:
+            r = acc.n_log[0]
+            if r < lg.t.shape[0]:
+                lg.t[r] = t_after
+                lg.qr[r, 0] = cfg.qr0_x + pr[0] * t_after
+                lg.qr[r, 1] = cfg.qr0_y + pr[1] * t_after
+                for g in range(c.grp_off.shape[0]):
+                    lg.off[r, g, 0] = c.grp_off[g, 0]
+                    lg.off[r, g, 1] = c.grp_off[g, 1]
                 for i in range(n):
-                    log_f[r, i, _LX] = pos[i, 0]
-                    log_f[r, i, _LY] = pos[i, 1]
-                    log_f[r, i, _LPHI] = phi[i]
-                    log_f[r, i, _LV] = v[i]
-                    log_f[r, i, _LUX] = cmd_raw[i, 2]
-                    log_f[r, i, _LUY] = cmd_raw[i, 3]
-                    log_f[r, i, _LNVC] = cmd_raw[i, 0]
-                    log_f[r, i, _LNPC] = cmd_raw[i, 1]
-                    log_f[r, i, _LNV] = cmd_raw[i, 12]
-                    log_f[r, i, _LNP] = cmd_raw[i, 13]
-                    log_f[r, i, _LP] = cmd_raw[i, 4]
-                    log_f[r, i, _LC1] = cmd_raw[i, 5]
-                    log_f[r, i, _LC2] = cmd_raw[i, 6]
-                    log_f[r, i, _LINB] = cmd_raw[i, 7]
-                    log_f[r, i, _LALIVE] = 1.0 if alive[i] else 0.0
-                    log_f[r, i, _LFAILED] = 1.0 if failed[i] else 0.0
-                acc[_A_N_LOG] = r + 1
+                    _write_log(r, i, s, c, lg)
+                acc.n_log[0] = r + 1
     return k1

@@ -13,41 +13,45 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcs.engine import ACC, CFG, CMD_SETPOINT, LOG_FIELDS, METHOD_LTM, METHOD_OLFATI, N_LOG_FIELDS, run_steps
+from gcs.engine import (
+    CMD_ACCEL,
+    CMD_SETPOINT,
+    LOG_FIELDS,
+    METHOD_LTM,
+    METHOD_OLFATI,
+    Control,
+    EngineAcc,
+    EngineConfig,
+    LogBuffers,
+    Swarm,
+    run_steps,
+)
 from gcs.mission import Mission, generate_obstacles
+from swarm.airframe import limits_array
 from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params
-from swarm.law import N_DIAG, pack_law_params
+from swarm.law import pack_law_params
 from swarm.olfati import pack_olfati_params
 from swarm.params import sigma_norm_scalar
 from swarm.structure import member_lists
-from vehicle_sim.airframe import limits_array
+from vehicle_sim.layout import allocate
+from vehicle_sim.model import (
+    SP_ACCEL,
+    SP_RATE,
+    CollisionEvent,
+    FleetParams,
+    apply_breakdowns,
+    drain_collisions,
+    grow_pair_work,
+    new_collision_log,
+    new_pair_work,
+    new_state,
+    new_stats,
+)
 
 __all__ = ["SimResult", "CollisionEvent", "run_mission", "initial_state"]
+"""``CollisionEvent`` is :class:`vehicle_sim.model.CollisionEvent`, re-exported."""
 
 ProgressFn = Callable[[float, float], None]
-
-
-@dataclass(frozen=True)
-class CollisionEvent:
-    """One collision: at time ``t`` (s) UAV ``i`` hit UAV ``j`` (kind "uav") or obstacle
-    ``obstacle`` (kind "obstacle"); ``distance`` is the centre distance or surface gap (m)."""
-
-    t: float
-    i: int
-    kind: str
-    j: int | None = None
-    obstacle: int | None = None
-    distance: float = 0.0
-
-    def as_dict(self) -> dict[str, object]:
-        """JSON-ready form."""
-        d: dict[str, object] = {"t": round(self.t, 6), "i": self.i, "kind": self.kind,
-                                "distance": round(self.distance, 6)}
-        if self.j is not None:
-            d["j"] = self.j
-        if self.obstacle is not None:
-            d["obstacle"] = self.obstacle
-        return d
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,7 @@ class SimResult:
     @property
     def alive_final(self) -> np.ndarray:
         """[N] bool: UAVs that never collided."""
-        lost = {e.i for e in self.collisions} | {e.j for e in self.collisions if e.j is not None}
+        lost = {e.i for e in self.collisions} | {e.j for e in self.collisions if e.kind == "aircraft"}
         out = np.ones(self.group.shape[0], dtype=bool)
         out[list(lost)] = False
         return out
@@ -117,30 +121,20 @@ def initial_state(m: Mission) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return pos, phi, v
 
 
-def _config_vector(m: Mission) -> np.ndarray:
+def _config_vector(m: Mission) -> EngineConfig:
     t = m.time
-    cfg = np.zeros(CFG.SIZE)
-    cfg[CFG.DT] = t.dt
-    cfg[CFG.CTRL_EVERY] = round(t.control_period / t.dt)
-    cfg[CFG.CMD_MODE] = CMD_SETPOINT if t.command == "setpoint" else 0
-    cfg[CFG.TAU_V] = t.tau_v
-    cfg[CFG.QR0X], cfg[CFG.QR0Y] = m.qr0
-    cfg[CFG.PRX], cfg[CFG.PRY] = m.pr
-    cfg[CFG.METHOD] = METHOD_LTM if m.method == "ltm" else METHOD_OLFATI
-    cfg[CFG.D_COLL] = m.metrics.d_coll
-    cfg[CFG.R_COLL] = m.metrics.r_uav
-    cfg[CFG.T0_CURV] = m.metrics.t0_curv
-    cfg[CFG.OCX], cfg[CFG.OCY] = m.structure.centre
+    ctrl_every = round(t.control_period / t.dt)
     search = m.law.search_radius(m.airframe.v_max)
-    cfg[CFG.SEARCH] = max(search, m.baseline.r, m.metrics.d_coll * 1.5)
-    cfg[CFG.LOG_EVERY] = t.log_every
-    cfg[CFG.T_FAIL] = m.breakdown.t if math.isfinite(m.breakdown.t) else 1e300
-    cfg[CFG.W_CLIP] = m.airframe.w_max
-    cfg[CFG.STALL_TURN] = 1.0 if t.stall_turn else 0.0
+    plan_every = 0
     if m.planner.enabled and m.method == "ltm":
-        ctrl_every = round(t.control_period / t.dt)
-        cfg[CFG.PLAN_EVERY] = ctrl_every * max(1, round(m.planner.period / t.control_period))
-    return cfg
+        plan_every = ctrl_every * max(1, round(m.planner.period / t.control_period))
+    return EngineConfig(
+        dt=t.dt, ctrl_every=ctrl_every, cmd_mode=CMD_SETPOINT if t.command == "setpoint" else CMD_ACCEL,
+        tau_v=t.tau_v, qr0_x=float(m.qr0[0]), qr0_y=float(m.qr0[1]), pr_x=float(m.pr[0]), pr_y=float(m.pr[1]),
+        method=METHOD_LTM if m.method == "ltm" else METHOD_OLFATI, t0_curv=m.metrics.t0_curv,
+        oc_x=float(m.structure.centre[0]), oc_y=float(m.structure.centre[1]),
+        search=max(search, m.baseline.r, m.metrics.d_coll * 1.5), log_every=t.log_every, w_clip=m.airframe.w_max,
+        plan_every=plan_every, stall_turn=bool(t.stall_turn))
 
 
 def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float = 5.0) -> SimResult:
@@ -156,6 +150,7 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     """
     s = m.structure
     n = s.n_uav
+    g = s.n_groups
     dt = m.time.dt
     n_steps = int(round(m.time.t_end / dt))
     ml = member_lists(s, m.law.d_mode, m.law.d_single, m.law.neighbour_set, m.law.r_alpha)
@@ -166,74 +161,62 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     failed_groups = m.failed_groups() if math.isfinite(m.breakdown.t) else np.zeros(0, dtype=np.int64)
     fail_mask = np.isin(s.group, failed_groups)
     pos, phi, v = initial_state(m)
-    alive = np.ones(n, dtype=np.bool_)
-    failed = np.zeros(n, dtype=np.bool_)
-    cmd = np.zeros((n, 2))
-    cmd[:, 0] = v if m.time.command == "setpoint" else 0.0
-    cmd_raw = np.zeros((n, 14))
-    u = np.zeros((n, 2))
-    diag = np.zeros((n, N_DIAG))
-    nb_ptr = np.zeros(n + 1, dtype=np.int64)
-    nb_idx = np.zeros(64 * n, dtype=np.int64)
-    path = np.zeros(n)
-    acc = np.zeros(ACC.SIZE)
-    acc[ACC.MIN_SEP] = np.inf
-    acc[ACC.MIN_OBS_GAP] = np.inf
-    events = np.zeros((2 * n + 16, 5))
-    n_log = n_steps // m.time.log_every
-    log_t = np.zeros(n_log)
-    log_qr = np.zeros((n_log, 2))
-    # preallocated *and touched* here, so the timed loop does not pay the first-touch page faults
-    log_f = np.empty((n_log, n, N_LOG_FIELDS), dtype=np.float32)
-    log_f.fill(0.0)
-    log_off = np.zeros((n_log, s.n_groups, 2), dtype=np.float32)
-    cfg = _config_vector(m)
-    lim = limits_array(m.airframe)
-    law_prm = pack_law_params(m.law)
-    os_prm = pack_olfati_params(m.baseline)
+    setpoint = m.time.command == "setpoint"
+    vs = new_state(n, pos=pos, phi=phi, v=v, v_sp=v, sp_kind=np.full(n, SP_RATE if setpoint else SP_ACCEL),
+                   breakdown_t=np.where(fail_mask, m.breakdown.t, math.inf))
+    fp = allocate(FleetParams, {"N": n, "K": obs_r.shape[0]}, dt=dt, d_coll=m.metrics.d_coll,
+                  r_coll=m.metrics.r_uav, lim=np.tile(limits_array(m.airframe), (n, 1)),
+                  tau_v=np.full(n, m.time.tau_v), obs_c=obs_c, obs_r=obs_r)
+    pw = new_pair_work(n)
+    ev = new_collision_log(2 * n + 16)
+    st = new_stats()
     group = s.group.astype(np.int64)
     slot = np.ascontiguousarray(s.slot)
-    plan_prm = pack_planner_params(m.planner)
-    grp_centre = group_centres(group, slot, s.n_groups)
-    plan_state = np.zeros((s.n_groups, N_PLAN_STATE))
-    grp_off = np.zeros((s.n_groups, 4))
+    sw = allocate(Swarm, {"N": n, "N1": n + 1, "M": ml.idx.shape[0], "G": g}, group=group, slot=slot,
+                  mem_ptr=ml.ptr, mem_idx=ml.idx, mem_adj=ml.adj, mem_pot=ml.pot, mem_ds=mem_ds,
+                  grp_centre=group_centres(group, slot, g))
     slot_eff = np.zeros((n, 4))
     slot_eff[:, :2] = slot
+    c = allocate(Control, {"N": n, "N1": n + 1, "C": 64 * n, "G": g, "P": N_PLAN_STATE}, slot_eff=slot_eff)
+    acc = allocate(EngineAcc, {})
+    n_log = n_steps // m.time.log_every
+    # preallocated *and touched* here (np.full), so the timed loop does not pay the first-touch page faults
+    lg = allocate(LogBuffers, {"R": n_log, "N": n, "G": g})
+    cfg = _config_vector(m)
+    law_prm = pack_law_params(m.law)
+    os_prm = pack_olfati_params(m.baseline)
+    plan_prm = pack_planner_params(m.planner)
+    apply_breakdowns(vs, 0.0)
 
     def call(k0: int, k1: int) -> int:
-        return int(run_steps(k0, k1, cfg, lim, law_prm, os_prm, pos, phi, v, alive, failed, fail_mask, cmd,
-                             cmd_raw, u, diag, group, slot, ml.ptr, ml.idx, ml.adj, ml.pot, mem_ds, obs_c, obs_r,
-                             nb_ptr, nb_idx, path, acc, events, log_t, log_qr, log_f, plan_prm, grp_centre,
-                             plan_state, grp_off, slot_eff, log_off))
+        return int(run_steps(k0, k1, cfg, vs, fp, pw, ev, st, sw, c, acc, lg, obs_c, obs_r, law_prm, os_prm,
+                             plan_prm))
 
     call(0, 0)  # compile / load from cache outside the timed loop
     chunk = max(1, int(round(chunk_s / dt)))
     k = 0
     wall = 0.0
+    evs: list[CollisionEvent] = []
     while k < n_steps:
         k_end = min(n_steps, k + chunk)
         t0 = time.perf_counter()
         k_next = call(k, k_end)
         wall += time.perf_counter() - t0
+        evs += drain_collisions(ev)
         if k_next < k_end:
-            nb_idx = np.zeros(int(acc[ACC.NB_NEEDED] * 1.5) + 16, dtype=np.int64)
+            if acc.nb_needed[0] > 0:
+                c = c._replace(nb_idx=np.zeros(int(acc.nb_needed[0] * 1.5) + 16, dtype=np.int64))
+                acc.nb_needed[0] = 0
+            if pw.needed[0] > 0:
+                pw = grow_pair_work(pw)
         k = k_next
         if progress is not None:
             progress(k * dt, n_steps * dt)
-    ne = min(int(acc[ACC.N_EVENTS]), events.shape[0])
-    evs = []
-    for row in events[:ne]:
-        if int(row[3]) == 0:
-            evs.append(CollisionEvent(t=float(row[0]), i=int(row[1]), kind="uav", j=int(row[2]),
-                                      distance=float(row[4])))
-        else:
-            evs.append(CollisionEvent(t=float(row[0]), i=int(row[1]), kind="obstacle", obstacle=int(-row[2] - 1),
-                                      distance=float(row[4])))
-    r = int(acc[ACC.N_LOG])
+    r = int(acc.n_log[0])
     return SimResult(
         mission=m, obstacles=obstacles, group=s.group.copy(), slot=s.slot.copy(), failed_groups=failed_groups,
-        t=log_t[:r], qr=log_qr[:r], log=log_f[:r], detour=log_off[:r], path=path, collisions=tuple(evs),
-        k_traj_max=float(acc[ACC.KTRAJ_MAX]), k_cmd_max=float(acc[ACC.KCMD_MAX]),
-        min_separation=float(acc[ACC.MIN_SEP]), min_obstacle_gap=float(acc[ACC.MIN_OBS_GAP]),
+        t=lg.t[:r], qr=lg.qr[:r], log=lg.f[:r], detour=lg.off[:r], path=vs.path, collisions=tuple(evs),
+        k_traj_max=float(acc.k_traj_max[0]), k_cmd_max=float(acc.k_cmd_max[0]),
+        min_separation=float(st.min_sep[0]), min_obstacle_gap=float(st.min_obs_gap[0]),
         wall_time_s=wall, sim_time_s=n_steps * dt, n_steps=n_steps,
     )

@@ -2,66 +2,72 @@
 
 Theory of operation
 -------------------
-All state is in arrays indexed by aircraft (:class:`FleetArrays`); :class:`Fleet` steps every
-aircraft at once with the airframe's compiled functions (``track_setpoint_s`` -> ``step_one_s``
-(saturation + integration), ``breakdown_command_s``). Nothing here reads a clock or touches a socket: time is
-the ``t`` attribute advanced by :meth:`Fleet.step` (s of simulated time since boot).
+All state is one :class:`vehicle_sim.model.VehicleState` bundle (arrays indexed by aircraft);
+:meth:`Fleet.step` runs the one compiled vehicle model (:func:`vehicle_sim.model.fleet_step`) that
+``fwswarm sim`` runs too: setpoint tracking, breakdown, saturation (12)-(13), integration (45),
+collisions. Nothing here reads a clock or touches a socket: time is the ``t`` attribute advanced
+by :meth:`Fleet.step` (s of simulated time since boot).
 
-*Held setpoint.* Each aircraft holds one setpoint of one of two kinds:
+*Held setpoint.* Each aircraft holds one setpoint (``sp_kind``, :mod:`vehicle_sim.model`):
 
 * ``SP_RATE`` -- forward speed ``v_sp`` (m/s) and turn rate ``r_sp`` (rad/s, ENU, counter-clockwise
   positive), e.g. from SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_BODY_NED (mask 1479);
 * ``SP_COURSE`` -- forward speed and a course ``chi_sp`` (rad, ENU) tracked by the turn-rate
-  controller ``r = wrap(chi_sp - phi) / GUID_CRS_TAU``, capped at ``r_cap`` (rad/s; from the
-  GUIDED_CHANGE_HEADING lateral-acceleration limit) -- from a NED velocity vector (mask 3527) or
-  GUIDED_CHANGE_HEADING.
+  controller ``r = wrap(chi_sp - phi) / GUID_CRS_TAU``, capped at ``a_lat / v`` (``a_lat``:
+  the GUIDED_CHANGE_HEADING lateral-acceleration limit, m/s^2) -- from a NED velocity vector
+  (mask 3527) or GUIDED_CHANGE_HEADING;
+* ``SP_LOITER`` -- a clockwise circle about a point (LOITER, AUTO, RTL, the setpoint failsafe).
 
 The airframe then saturates the turn rate to ``min(w_max, v / TURN_RADIUS_MIN, n_max g / v)`` and the
 speed to [AIRSPEED_MIN, AIRSPEED_MAX] (the per-aircraft limits row is built from the parameters).
 
 *Modes* (ArduPlane custom modes): GUIDED flies the held setpoint; LOITER and AUTO (the mission is
-always empty) circle clockwise at the minimum radius; RTL tracks the course to home (and so circles
-around it); MANUAL and FBWA have no pilot, so they hold course and speed.
+always empty) circle clockwise about a point a minimum turn radius to the right of where the mode
+was entered, at that radius; RTL circles about home at the minimum turn radius; MANUAL and FBWA
+have no pilot, so they hold course and speed.
 
-*Faults* (:class:`Fault`, a bitmask per aircraft): SETPOINT_TIMEOUT (GUIDED failsafe, recovers when
-setpoints resume), BREAKDOWN (from a scheduled time the aircraft ignores commands and flies east at
-v_min) and COLLIDED (the aircraft stops where it hit; it remains an obstacle for the others).
+*Faults*: SETPOINT_TIMEOUT (``faults`` bit; GUIDED failsafe, recovers when setpoints resume);
+breakdown (``failed``: from a scheduled time the aircraft ignores commands and flies east at
+v_min, MAV_STATE_EMERGENCY); collision (``alive`` false: the aircraft is removed -- it stops,
+is no longer sensed, is in nobody's traffic list, and reports MAV_STATE_FLIGHT_TERMINATION with
+zero ground speed). :meth:`Fleet.fault_bits` gives all three as :class:`Fault` bits.
 
-Message handling lives in :mod:`vehicle_sim.handlers`, telemetry in :mod:`vehicle_sim.telemetry`.
+Message handling lives in :mod:`vehicle_sim.core`, telemetry in :mod:`vehicle_sim.telemetry`.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 
 import numpy as np
-from numba import njit
 
-from swarm.neighbors import neighbor_lists
-
-from .airframe import (
-    G0,
-    breakdown_command_s,
-    limits_array,
-    step_one_s,
-    track_setpoint_s,
-    wrap_angle_s,
-)
+from .airframe import G0, limits_array
 from .config import Identity, SimConfig, make_identity
+from .layout import allocate
+from .model import (
+    SP_COURSE,
+    SP_LOITER,
+    SP_RATE,
+    CollisionEvent,
+    FleetParams,
+    VehicleState,
+    apply_breakdowns,
+    drain_collisions,
+    fleet_step,
+    grow_pair_work,
+    new_collision_log,
+    new_pair_work,
+    new_state,
+    new_stats,
+)
 from .vparams import ParamStore, make_param_table
 
-__all__ = ["Fault", "PlaneMode", "SP_RATE", "SP_COURSE", "CollisionEvent", "FleetArrays", "Fleet",
+__all__ = ["Fault", "PlaneMode", "SP_RATE", "SP_COURSE", "SP_LOITER", "CollisionEvent", "Fleet",
            "SUPPORTED_MODES"]
 
 log = logging.getLogger(__name__)
-
-SP_RATE = 1
-"""Held-setpoint kind: forward speed + turn rate."""
-SP_COURSE = 2
-"""Held-setpoint kind: forward speed + course."""
 
 
 class PlaneMode(IntEnum):
@@ -79,7 +85,8 @@ SUPPORTED_MODES = frozenset(int(m) for m in PlaneMode)
 
 
 class Fault(IntFlag):
-    """Per-aircraft fault/failsafe bits (``FleetArrays.faults``)."""
+    """Per-aircraft fault/failsafe bits (:meth:`Fleet.fault_bits`; ``VehicleState.faults`` holds only
+    SETPOINT_TIMEOUT, breakdown and collision are ``failed`` and ``not alive``)."""
 
     NONE = 0
     SETPOINT_TIMEOUT = 1
@@ -87,117 +94,7 @@ class Fault(IntFlag):
     BREAKDOWN = 2
     """Broken down: ignores commands, flies east at v_min."""
     COLLIDED = 4
-    """Hit another aircraft or an obstacle; stopped."""
-
-
-@dataclass(frozen=True)
-class CollisionEvent:
-    """One collision.
-
-    Attributes:
-        t: sim time (s).
-        i: aircraft index.
-        j: the other aircraft's index (kind ``"aircraft"``) or the obstacle's index (``"obstacle"``).
-        kind: ``"aircraft"`` or ``"obstacle"``.
-        distance: centre distance (aircraft) or surface distance (obstacle) at detection (m).
-    """
-
-    t: float
-    i: int
-    j: int
-    kind: str
-    distance: float
-
-
-@dataclass
-class FleetArrays:
-    """Mutable state of N aircraft (all arrays have leading dimension N).
-
-    Attributes:
-        pos: [N, 2] ENU position (m).
-        phi: [N] heading (rad, CCW from east).
-        v: [N] forward speed (m/s).
-        alt: [N] altitude above the origin (m, ENU up).
-        alt_target: [N] altitude target (m).
-        alt_rate: [N] climb-rate limit towards alt_target (m/s).
-        home: [N, 2] home position (m, the start position).
-        mode: [N] ArduPlane custom mode.
-        armed: [N] bool.
-        faults: [N] :class:`Fault` bits.
-        sp_kind: [N] SP_RATE or SP_COURSE.
-        v_sp: [N] held forward-speed setpoint (m/s).
-        r_sp: [N] held turn-rate setpoint (rad/s, ENU CCW).
-        chi_sp: [N] held course (rad, ENU).
-        r_cap: [N] cap on the course controller's turn rate (rad/s, inf = none).
-        last_sp_t: [N] sim time of the last accepted setpoint (s), NaN if none since entering GUIDED.
-        breakdown_t: [N] sim time the breakdown starts (s), inf if never.
-        n_v: [N] last applied tangential acceleration (m/s^2).
-        n_psi: [N] last applied heading rate (rad/s, ENU CCW).
-    """
-
-    pos: np.ndarray
-    phi: np.ndarray
-    v: np.ndarray
-    alt: np.ndarray
-    alt_target: np.ndarray
-    alt_rate: np.ndarray
-    home: np.ndarray
-    mode: np.ndarray
-    armed: np.ndarray
-    faults: np.ndarray
-    sp_kind: np.ndarray
-    v_sp: np.ndarray
-    r_sp: np.ndarray
-    chi_sp: np.ndarray
-    r_cap: np.ndarray
-    last_sp_t: np.ndarray
-    breakdown_t: np.ndarray
-    n_v: np.ndarray
-    n_psi: np.ndarray
-
-
-@njit(cache=True)
-def _advance(pos: np.ndarray, phi: np.ndarray, v: np.ndarray, alt: np.ndarray, alt_target: np.ndarray,
-             alt_rate: np.ndarray, home: np.ndarray, mode: np.ndarray, faults: np.ndarray,
-             sp_kind: np.ndarray, v_sp: np.ndarray, r_sp: np.ndarray, chi_sp: np.ndarray,
-             r_cap: np.ndarray, lims: np.ndarray, tau_v: np.ndarray, tau_chi: np.ndarray, dt: float,
-             n_v_out: np.ndarray, n_psi_out: np.ndarray) -> None:
-    for i in range(pos.shape[0]):
-        if faults[i] & 4:  # COLLIDED: stopped
-            n_v_out[i] = 0.0
-            n_psi_out[i] = 0.0
-            continue
-        lim = lims[i]
-        if faults[i] & 2:  # BREAKDOWN
-            nvc, npc = breakdown_command_s(phi[i], v[i], dt, lim)
-        else:
-            m = mode[i]
-            vs = v_sp[i]
-            if m == 15:  # GUIDED
-                if sp_kind[i] == 1:
-                    r = r_sp[i]
-                else:
-                    r = wrap_angle_s(chi_sp[i] - phi[i]) / tau_chi[i]
-                    if r > r_cap[i]:
-                        r = r_cap[i]
-                    elif r < -r_cap[i]:
-                        r = -r_cap[i]
-            elif m == 12 or m == 10:  # LOITER, AUTO (empty mission): clockwise at minimum radius
-                r = -v[i] / lim[2]
-            elif m == 11:  # RTL: course to home
-                chi = math.atan2(home[i, 1] - pos[i, 1], home[i, 0] - pos[i, 0])
-                r = wrap_angle_s(chi - phi[i]) / tau_chi[i]
-            else:  # MANUAL, FBWA without a pilot: hold course and speed
-                r = 0.0
-            nvc, npc = track_setpoint_s(vs, r, v[i], tau_v[i])
-        n_v_out[i], n_psi_out[i] = step_one_s(pos, phi, v, i, nvc, npc, dt, lim)
-        da = alt_target[i] - alt[i]
-        step = alt_rate[i] * dt
-        if da > step:
-            da = step
-        elif da < -step:
-            da = -step
-        alt[i] += da
+    """Hit another aircraft or an obstacle; removed (stopped, not sensed)."""
 
 
 class Fleet:
@@ -210,7 +107,7 @@ class Fleet:
         config: the configuration.
         ident: identity arrays (network, sysid, ICAO, callsign).
         params: per-aircraft parameters.
-        s: the state arrays.
+        s: the state (:class:`vehicle_sim.model.VehicleState`).
         t: sim time since boot (s).
         collisions: every collision so far, in detection order.
         counters: per-aircraft int64 [N] counters by name (``rejected_setpoints``,
@@ -227,9 +124,6 @@ class Fleet:
         self.params = ParamStore(make_param_table(
             config.limits, adsb_radius=config.adsb_radius, adsb_max=config.adsb_max,
             sp_timeout=config.sp_timeout, tau_v=config.tau_v, rate=config.rate), n)
-        self._base_lim = limits_array(config.limits)
-        self._lims = np.tile(self._base_lim, (n, 1))
-        self._lims_version = -1
         rng = np.random.default_rng(config.seed)
         lim = config.limits
         if config.initial_pos is not None:
@@ -248,30 +142,35 @@ class Fleet:
                else np.full(n, config.altitude))
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(phi)) and np.all(np.isfinite(alt))):
             raise ValueError("initial positions, headings and altitudes must be finite")
+        if config.initial_mode not in SUPPORTED_MODES:
+            raise ValueError(f"initial_mode {config.initial_mode} is not one of {sorted(SUPPORTED_MODES)}")
         bt = np.full(n, math.inf)
         for i, tb in config.breakdown:
             bt[i] = min(bt[i], tb)
-        self.s = FleetArrays(
-            pos=pos, phi=phi.copy(), v=v, alt=alt, alt_target=alt.copy(), alt_rate=np.full(n, 2.0),
-            home=pos.copy(), mode=np.full(n, config.initial_mode, dtype=np.int64),
-            armed=np.full(n, config.initial_armed, dtype=np.bool_), faults=np.zeros(n, dtype=np.int64),
-            sp_kind=np.full(n, SP_COURSE, dtype=np.int64), v_sp=v.copy(), r_sp=np.zeros(n),
-            chi_sp=phi.copy(), r_cap=np.full(n, math.inf), last_sp_t=np.full(n, math.nan),
-            breakdown_t=bt, n_v=np.zeros(n), n_psi=np.zeros(n))
-        if config.initial_mode not in SUPPORTED_MODES:
-            raise ValueError(f"initial_mode {config.initial_mode} is not one of {sorted(SUPPORTED_MODES)}")
+        self.s: VehicleState = new_state(
+            n, pos=pos, phi=phi, v=v, alt=alt, alt_target=alt, home=pos, breakdown_t=bt, chi_sp=phi,
+            mode=np.full(n, config.initial_mode), armed=np.full(n, config.initial_armed))
         self.t = 0.0
         self.collisions: list[CollisionEvent] = []
-        self._collided_pairs: set[tuple[int, int]] = set()
-        self._ob = (np.array([[o.x, o.y, o.r] for o in config.obstacles], dtype=np.float64)
-                    if config.obstacles else np.zeros((0, 3)))
-        self._nb_ptr = np.zeros(n + 1, dtype=np.int64)
-        self._nb_idx = np.empty(max(16, 4 * n), dtype=np.int64)
+        ob = (np.array([[o.x, o.y, o.r] for o in config.obstacles], dtype=np.float64)
+              if config.obstacles else np.zeros((0, 3)))
+        self._fp = allocate(FleetParams, {"N": n, "K": ob.shape[0]}, dt=float(config.dt), d_coll=float(config.d_coll),
+                            r_coll=float(config.r_uav), lim=np.tile(limits_array(lim), (n, 1)),
+                            obs_c=ob[:, :2], obs_r=ob[:, 2])
+        self._fp_version = -1
+        self._pw = new_pair_work(n)
+        self._ev = new_collision_log(2 * n + 16)
+        self._st = new_stats()
+        self._announced_bd = np.zeros(n, dtype=np.bool_)
         self.counters: dict[str, np.ndarray] = {
             k: np.zeros(n, dtype=np.int64)
             for k in ("rejected_setpoints", "setpoints_not_guided", "wrong_target", "ignored_broken",
                       "accepted_setpoints")}
         self._events: list[tuple[int, int, str]] = []
+        for i in range(n):
+            self._enter_mode(i, int(config.initial_mode))
+        apply_breakdowns(self.s, 0.0)
+        self._announce_breakdowns()
 
     # ------------------------------------------------------------------ events
     def announce(self, i: int, severity: int, text: str) -> None:
@@ -287,13 +186,52 @@ class Fleet:
     # ------------------------------------------------------------------ limits / modes
     def limits_rows(self) -> np.ndarray:
         """[N, 6] per-aircraft limits for the compiled functions, from the airframe and parameters."""
-        if self._lims_version != self.params.version:
-            p = self.params
-            self._lims[:, 0] = p.col("AIRSPEED_MIN")
-            self._lims[:, 1] = p.col("AIRSPEED_MAX")
-            self._lims[:, 2] = p.col("TURN_RADIUS_MIN")
-            self._lims_version = p.version
-        return self._lims
+        self._sync_params()
+        return self._fp.lim
+
+    def _sync_params(self) -> None:
+        if self._fp_version == self.params.version:
+            return
+        p = self.params
+        fp = self._fp
+        fp.lim[:, 0] = p.col("AIRSPEED_MIN")
+        fp.lim[:, 1] = p.col("AIRSPEED_MAX")
+        fp.lim[:, 2] = p.col("TURN_RADIUS_MIN")
+        fp.tau_v[:] = p.col("GUID_SPD_TAU")
+        fp.tau_chi[:] = p.col("GUID_CRS_TAU")
+        self._fp_version = p.version
+
+    def out_of_control(self, i: int) -> bool:
+        """True when aircraft ``i`` has broken down or collided (it takes no commands)."""
+        return bool(self.s.failed[i] or not self.s.alive[i])
+
+    def fault_bits(self) -> np.ndarray:
+        """[N] :class:`Fault` bits: the failsafe bit plus BREAKDOWN (failed) and COLLIDED (not alive)."""
+        s = self.s
+        return s.faults | np.where(s.failed, int(Fault.BREAKDOWN), 0) | np.where(s.alive, 0, int(Fault.COLLIDED))
+
+    def loiter_here(self, i: int, radius: float) -> None:
+        """Hold a clockwise loiter of ``radius`` (m) that passes through the current position and heading."""
+        s = self.s
+        s.sp_kind[i] = SP_LOITER
+        s.tgt[i, 0] = s.pos[i, 0] + radius * math.sin(s.phi[i])
+        s.tgt[i, 1] = s.pos[i, 1] - radius * math.cos(s.phi[i])
+        s.tgt_r[i] = radius
+
+    def _enter_mode(self, i: int, mode: int) -> None:
+        s = self.s
+        s.mode[i] = mode
+        s.sp_kind[i] = SP_COURSE
+        s.v_sp[i] = s.v[i]
+        s.chi_sp[i] = s.phi[i]
+        s.a_lat[i] = math.inf
+        r_min = self.params.get(i, "TURN_RADIUS_MIN")
+        if mode in (PlaneMode.LOITER, PlaneMode.AUTO):
+            self.loiter_here(i, r_min)
+        elif mode == PlaneMode.RTL:
+            s.sp_kind[i] = SP_LOITER
+            s.tgt[i] = s.home[i]
+            s.tgt_r[i] = r_min
 
     def set_mode(self, i: int, mode: int) -> bool:
         """Switch aircraft ``i`` to ``mode``; re-entering a mode resets its hold. Returns False if unsupported.
@@ -304,16 +242,12 @@ class Fleet:
         if mode not in SUPPORTED_MODES:
             return False
         s = self.s
-        s.mode[i] = mode
-        s.sp_kind[i] = SP_COURSE
-        s.v_sp[i] = s.v[i]
-        s.chi_sp[i] = s.phi[i]
-        s.r_cap[i] = math.inf
+        self._enter_mode(i, mode)
         s.last_sp_t[i] = math.nan
         s.faults[i] &= ~int(Fault.SETPOINT_TIMEOUT)
         return True
 
-    def apply_setpoint(self, i: int, kind: int, v_sp: float, value: float, r_cap: float = math.inf) -> None:
+    def apply_setpoint(self, i: int, kind: int, v_sp: float, value: float, a_lat: float = math.inf) -> None:
         """Hold a validated setpoint (GUIDED only; the caller checks mode and ranges).
 
         Args:
@@ -321,7 +255,7 @@ class Fleet:
             kind: SP_RATE (``value`` = turn rate rad/s ENU CCW) or SP_COURSE (``value`` = course rad ENU).
             v_sp: forward speed (m/s), already inside [AIRSPEED_MIN, AIRSPEED_MAX].
             value: turn rate or course.
-            r_cap: course-controller turn-rate cap (rad/s).
+            a_lat: course-controller lateral-acceleration cap (m/s^2): turn rate <= a_lat / v.
         """
         s = self.s
         s.sp_kind[i] = kind
@@ -330,7 +264,7 @@ class Fleet:
             s.r_sp[i] = value
         else:
             s.chi_sp[i] = value
-            s.r_cap[i] = r_cap
+            s.a_lat[i] = a_lat
         self.touch_setpoint(i)
 
     def touch_setpoint(self, i: int) -> None:
@@ -344,7 +278,8 @@ class Fleet:
 
     # ------------------------------------------------------------------ physics
     def step(self, dt: float) -> None:
-        """Advance every aircraft by ``dt`` seconds: faults, physics, collisions.
+        """Advance every aircraft by ``dt`` seconds: failsafe, then the vehicle model (breakdown,
+        tracking, airframe, collisions).
 
         Args:
             dt: step (s), > 0.
@@ -354,102 +289,75 @@ class Fleet:
         """
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
-        s = self.s
-        self._check_faults()
-        p = self.params
-        _advance(s.pos, s.phi, s.v, s.alt, s.alt_target, s.alt_rate, s.home, s.mode, s.faults, s.sp_kind,
-                 s.v_sp, s.r_sp, s.chi_sp, s.r_cap, self.limits_rows(), p.col("GUID_SPD_TAU").copy(),
-                 p.col("GUID_CRS_TAU").copy(), float(dt), s.n_v, s.n_psi)
+        self._check_timeouts()
+        self._sync_params()
+        if dt != self._fp.dt:
+            self._fp = self._fp._replace(dt=float(dt))
+        while fleet_step(self.t, self.s, self._fp, self._pw, self._ev, self._st) < 0:
+            self._pw = grow_pair_work(self._pw)
         self.t += dt
-        self._detect_collisions()
+        self._announce_breakdowns()
+        for ev in drain_collisions(self._ev):
+            self.collisions.append(ev)
+            if ev.kind == "aircraft":
+                log.warning("t=%.3f collision between aircraft %d and %d (%.3f m)", ev.t, ev.i, ev.j, ev.distance)
+                self.announce(ev.i, 0, "Collision with aircraft, terminated")
+                self.announce(ev.j, 0, "Collision with aircraft, terminated")
+            else:
+                log.warning("t=%.3f aircraft %d hit obstacle %d (surface distance %.3f m)", ev.t, ev.i, ev.j,
+                            ev.distance)
+                self.announce(ev.i, 0, f"Collision with obstacle {ev.j}, terminated")
 
-    def _check_faults(self) -> None:
+    def _announce_breakdowns(self) -> None:
+        new = np.flatnonzero(self.s.failed & ~self._announced_bd)
+        for i in new.tolist():
+            self._announced_bd[i] = True
+            self.announce(i, 0, "Breakdown: ignoring commands, flying east")
+
+    def _check_timeouts(self) -> None:
         s = self.s
         t = self.t
-        new_bd = np.flatnonzero((s.breakdown_t <= t + 1e-12) & ((s.faults & Fault.BREAKDOWN) == 0))
-        for i in new_bd.tolist():
-            s.faults[i] |= int(Fault.BREAKDOWN)
-            self.announce(i, 0, "Breakdown: ignoring commands, flying east")
         timeout = self.params.col("GUID_SP_TIMEOUT")
         with np.errstate(invalid="ignore"):
             late = t - s.last_sp_t > timeout
-        fs = np.flatnonzero((s.mode == PlaneMode.GUIDED) & (timeout > 0) & late & (s.faults == 0))
+        fs = np.flatnonzero((s.mode == PlaneMode.GUIDED) & (timeout > 0) & late & (s.faults == 0) & s.alive
+                            & ~s.failed)
         if fs.size:
             action = self.params.col("GUID_FS_ACTION")
             for i in fs.tolist():
                 s.faults[i] |= int(Fault.SETPOINT_TIMEOUT)
                 s.v_sp[i] = s.v[i]
                 if action[i] == 1:
-                    s.sp_kind[i] = SP_RATE
-                    s.r_sp[i] = -s.v[i] / self.limits_rows()[i, 2]
+                    self.loiter_here(i, self.params.get(i, "TURN_RADIUS_MIN"))
                     what = "loitering"
                 else:
                     s.sp_kind[i] = SP_COURSE
                     s.chi_sp[i] = s.phi[i]
-                    s.r_cap[i] = math.inf
+                    s.a_lat[i] = math.inf
                     what = "holding course and speed"
                 self.announce(i, 2, f"Failsafe: no setpoint {timeout[i]:g}s, {what}")
 
-    def _detect_collisions(self) -> None:
-        s = self.s
-        cfg = self.config
-        n = self.n
-        newly: list[int] = []
-        if cfg.d_coll > 0 and n > 1:
-            active = np.ones(n, dtype=np.bool_)
-            k = neighbor_lists(s.pos, active, float(cfg.d_coll), self._nb_ptr, self._nb_idx)
-            if k < 0:
-                self._nb_idx = np.empty(-k * 2, dtype=np.int64)
-                k = neighbor_lists(s.pos, active, float(cfg.d_coll), self._nb_ptr, self._nb_idx)
-            if k > 0:
-                ptr, idx = self._nb_ptr, self._nb_idx
-                for i in np.flatnonzero(np.diff(ptr)).tolist():
-                    for j in idx[ptr[i]:ptr[i + 1]].tolist():
-                        if j <= i or (i, j) in self._collided_pairs:
-                            continue
-                        if s.faults[i] & Fault.COLLIDED and s.faults[j] & Fault.COLLIDED:
-                            continue
-                        self._collided_pairs.add((i, j))
-                        d = float(np.hypot(*(s.pos[i] - s.pos[j])))
-                        self.collisions.append(CollisionEvent(self.t, i, j, "aircraft", d))
-                        log.warning("t=%.3f collision between aircraft %d and %d (%.3f m)", self.t, i, j, d)
-                        newly += [i, j]
-        if self._ob.shape[0]:
-            dist = np.hypot(s.pos[:, None, 0] - self._ob[None, :, 0], s.pos[:, None, 1] - self._ob[None, :, 1])
-            surf = dist - self._ob[None, :, 2]
-            hit_i, hit_k = np.nonzero((surf < cfg.r_uav) & ((s.faults & Fault.COLLIDED) == 0)[:, None])
-            for i, k in zip(hit_i.tolist(), hit_k.tolist(), strict=True):
-                if s.faults[i] & Fault.COLLIDED:
-                    continue
-                self.collisions.append(CollisionEvent(self.t, i, k, "obstacle", float(surf[i, k])))
-                log.warning("t=%.3f aircraft %d hit obstacle %d (surface distance %.3f m)",
-                            self.t, i, k, surf[i, k])
-                s.faults[i] |= int(Fault.COLLIDED)
-                self.announce(i, 0, f"Collision with obstacle {k}, stopped")
-        for i in newly:
-            if not s.faults[i] & Fault.COLLIDED:
-                s.faults[i] |= int(Fault.COLLIDED)
-                self.announce(i, 0, "Collision with aircraft, stopped")
-
     # ------------------------------------------------------------------ derived state
     def mav_state(self) -> np.ndarray:
-        """[N] MAV_STATE: EMERGENCY (6) if collided or broken down, CRITICAL (5) in failsafe,
-        ACTIVE (4) when armed, else STANDBY (3)."""
+        """[N] MAV_STATE: FLIGHT_TERMINATION (8) if collided, EMERGENCY (6) if broken down, CRITICAL (5)
+        in failsafe, ACTIVE (4) when armed, else STANDBY (3)."""
         s = self.s
         out = np.where(s.armed, 4, 3)
         out = np.where(s.faults & Fault.SETPOINT_TIMEOUT, 5, out)
-        return np.where(s.faults & (Fault.BREAKDOWN | Fault.COLLIDED), 6, out)
+        out = np.where(s.failed, 6, out)
+        return np.where(s.alive, out, 8)
 
     def ground_velocity(self) -> np.ndarray:
         """[N, 2] ENU velocity (m/s); zero for collided aircraft."""
         s = self.s
-        vel = s.v[:, None] * np.stack([np.cos(s.phi), np.sin(s.phi)], axis=1)
-        vel[(s.faults & Fault.COLLIDED) != 0] = 0.0
+        vel = s.v[:, None] * np.stack([s.cph, s.sph], axis=1)
+        vel[~s.alive] = 0.0
         return vel
 
     def roll(self) -> np.ndarray:
-        """[N] coordinated-turn bank angle (rad, NED/FRD: right wing down positive) = atan(v * yaw_rate / g)."""
-        return np.arctan(self.s.v * (-self.s.n_psi) / G0)
+        """[N] coordinated-turn bank angle (rad, NED/FRD: right wing down positive) = atan(v * yaw_rate / g);
+        zero for collided aircraft."""
+        return np.where(self.s.alive, np.arctan(self.s.v * (-self.s.n_psi) / G0), 0.0)
 
     def counter_totals(self) -> dict[str, int]:
         """Sum of every per-aircraft counter, plus the number of collisions."""

@@ -31,7 +31,7 @@ from pymavlink.dialects.v20 import common as mav
 from protocol import frames
 from protocol.signing import SigningConfig
 
-from .autopilot import SP_COURSE, SP_RATE, Fault, Fleet, PlaneMode
+from .autopilot import SP_COURSE, SP_RATE, Fleet, PlaneMode
 from .config import SimConfig
 from .telemetry import (
     DATA_STREAM_GROUPS,
@@ -327,8 +327,7 @@ class AutopilotCore:
 
     def _guided_gate(self, i: int) -> str | None:
         """Why aircraft ``i`` cannot take a setpoint now (None if it can)."""
-        f = int(self.fleet.s.faults[i])
-        if f & (Fault.BREAKDOWN | Fault.COLLIDED):
+        if self.fleet.out_of_control(i):
             return "broken"
         if self.fleet.s.mode[i] != PlaneMode.GUIDED:
             return "mode"
@@ -400,7 +399,7 @@ class AutopilotCore:
         tol, rmax = p.col("GUID_SPD_TOL")[idx], p.col("GUID_RATE_MAX")[idx]
         with np.errstate(invalid="ignore"):
             ok = (np.asarray(valid, dtype=np.bool_) & ((ts == 0) | (ts == fl.ident.sysid[idx])) & ((tc == 0) | (tc == 1))
-                  & (s.mode[idx] == PlaneMode.GUIDED) & (s.faults[idx] == 0)
+                  & (s.mode[idx] == PlaneMode.GUIDED) & (s.faults[idx] == 0) & s.alive[idx] & ~s.failed[idx]
                   & ((cframe == mav.MAV_FRAME_BODY_NED) | (cframe == mav.MAV_FRAME_BODY_FRD))
                   & (mask == _MASK_SPEED_YAWRATE) & np.isfinite(vx) & np.isfinite(yr)
                   & (vx >= lo - tol) & (vx <= hi + tol) & (np.abs(yr) <= rmax))
@@ -438,9 +437,9 @@ class AutopilotCore:
             if not (math.isfinite(p[1]) and 0.0 <= p[1] <= 360.0) or not math.isfinite(p[2]):
                 self._reject(i, "rejected_setpoints", f"Heading {p[1]:.4g} not in [0,360]")
                 return mav.MAV_RESULT_DENIED
-            cap = p[2] / max(float(s.v[i]), 1e-6) if p[2] > 0 else math.inf
+            a_lat = p[2] if p[2] > 0 else math.inf
             chi = frames.yaw_to_heading(math.radians(p[1]))
-            self.fleet.apply_setpoint(i, SP_COURSE, float(s.v_sp[i]), float(chi), cap)
+            self.fleet.apply_setpoint(i, SP_COURSE, float(s.v_sp[i]), float(chi), a_lat)
             return mav.MAV_RESULT_ACCEPTED
         else:  # CHANGE_ALTITUDE
             if not math.isfinite(z):
@@ -472,7 +471,7 @@ class AutopilotCore:
             result = self._guided_command(i, msg, cmd, p[:4], p[6], cframe)
         elif cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] == 1.0:
-                result = mav.MAV_RESULT_FAILED if fl.s.faults[i] & Fault.COLLIDED else mav.MAV_RESULT_ACCEPTED
+                result = mav.MAV_RESULT_FAILED if not fl.s.alive[i] else mav.MAV_RESULT_ACCEPTED
                 if result == mav.MAV_RESULT_ACCEPTED:
                     fl.s.armed[i] = True
             elif p[0] == 0.0:
@@ -483,7 +482,7 @@ class AutopilotCore:
         elif cmd == mav.MAV_CMD_DO_SET_MODE:
             if not (math.isfinite(p[0]) and int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
                 result = mav.MAV_RESULT_UNSUPPORTED
-            elif fl.s.faults[i] & (Fault.BREAKDOWN | Fault.COLLIDED) or not math.isfinite(p[1]):
+            elif fl.out_of_control(i) or not math.isfinite(p[1]):
                 result = mav.MAV_RESULT_FAILED
             else:
                 result = mav.MAV_RESULT_ACCEPTED if self._set_mode(i, int(p[1])) else mav.MAV_RESULT_FAILED
@@ -537,7 +536,7 @@ class AutopilotCore:
         """SET_MODE (deprecated): like ArduPilot, answered with COMMAND_ACK whose command is 11."""
         if not int(msg.base_mode) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             result = mav.MAV_RESULT_UNSUPPORTED
-        elif self.fleet.s.faults[i] & (Fault.BREAKDOWN | Fault.COLLIDED):
+        elif self.fleet.out_of_control(i):
             result = mav.MAV_RESULT_FAILED
         else:
             result = mav.MAV_RESULT_ACCEPTED if self._set_mode(i, int(msg.custom_mode)) else mav.MAV_RESULT_FAILED

@@ -35,7 +35,7 @@ from protocol.codec import Encoder
 from protocol.signing import SigningConfig
 from swarm.neighbors import neighbor_lists
 
-from .autopilot import Fault, Fleet, PlaneMode
+from .autopilot import Fleet, PlaneMode
 
 __all__ = ["STREAMS", "STREAM_PARAM", "DATA_STREAM_GROUPS", "PeerTable", "Transmitter", "build_fields",
            "traffic_lists", "base_mode", "SENSORS"]
@@ -108,7 +108,7 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
                 "base_mode": base_mode(s.mode[idx], s.armed[idx]), "custom_mode": s.mode[idx],
                 "system_status": fleet.mav_state()[idx], "mavlink_version": 3}
     if name == "SYS_STATUS":
-        broken = (s.faults[idx] & (Fault.BREAKDOWN | Fault.COLLIDED)) != 0
+        broken = s.failed[idx] | ~s.alive[idx]
         return {"onboard_control_sensors_present": SENSORS, "onboard_control_sensors_enabled": SENSORS,
                 "onboard_control_sensors_health": np.where(broken, SENSORS & ~_UNHEALTHY_WHEN_BROKEN, SENSORS),
                 "load": 100, "voltage_battery": 12600, "current_battery": -1, "battery_remaining": -1,
@@ -225,10 +225,11 @@ def traffic_lists(fleet: Fleet, recv: np.ndarray) -> tuple[np.ndarray, np.ndarra
     pos = fleet.s.pos
     ptr = np.zeros(fleet.n + 1, dtype=np.int64)
     nb = np.empty(max(16, 16 * fleet.n), dtype=np.int64)
-    k = neighbor_lists(pos, np.ones(fleet.n, dtype=np.bool_), rmax, ptr, nb)
+    alive = fleet.s.alive  # collided aircraft are removed: nobody hears them
+    k = neighbor_lists(pos, alive, rmax, ptr, nb)
     if k < 0:
         nb = np.empty(-k, dtype=np.int64)
-        k = neighbor_lists(pos, np.ones(fleet.n, dtype=np.bool_), rmax, ptr, nb)
+        k = neighbor_lists(pos, alive, rmax, ptr, nb)
     cap = int(min(k, int(kmax[recv].sum()) if recv.size else 0)) + 1
     out_idx = np.empty(cap, dtype=np.int64)
     m = _filter_traffic(pos, ptr, nb, recv, radius, kmax, fleet.ident.network,

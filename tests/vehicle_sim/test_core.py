@@ -146,7 +146,7 @@ def test_breakdown_flies_east_at_vmin():
     core, c = make(initial_phi=[2.0], breakdown=((0, 1.0),))
     run(core, 4.0, lambda: c.send(0, body_rate_setpoint(core.time_boot_ms, 1.0, 1.0)))
     s = core.fleet.s
-    assert s.faults[0] & Fault.BREAKDOWN
+    assert s.failed[0] and core.fleet.fault_bits()[0] & Fault.BREAKDOWN
     assert s.phi[0] == pytest.approx(0.0, abs=1e-6) and s.v[0] == pytest.approx(core.config.limits.v_min)
     assert core.fleet.counters["ignored_broken"][0] > 0
     assert core.message_now(0, "HEARTBEAT").system_status == mav.MAV_STATE_EMERGENCY
@@ -160,13 +160,14 @@ def test_collisions_aircraft_and_obstacle():
     ev = {(e.kind, e.i, e.j) for e in core.fleet.collisions}
     assert ("aircraft", 0, 1) in ev and ("obstacle", 2, 0) in ev
     s = core.fleet.s
-    assert all(s.faults[k] & Fault.COLLIDED for k in range(3))
+    assert not s.alive.any() and all(core.fleet.fault_bits() & Fault.COLLIDED)
     assert np.hypot(*(s.pos[0] - s.pos[1])) < 0.4 + 1.0 * core.config.dt * 2
     assert np.hypot(s.pos[2, 0] - 3.0, s.pos[2, 1] - 10.0) - 1.0 < 0.2
     frozen = s.pos.copy()
     run(core, 1.0)
     assert np.array_equal(frozen, s.pos)
-    assert core.message_now(0, "HEARTBEAT").system_status == mav.MAV_STATE_EMERGENCY
+    assert core.message_now(0, "HEARTBEAT").system_status == mav.MAV_STATE_FLIGHT_TERMINATION
+    assert np.all(core.fleet.ground_velocity() == 0.0)
 
 
 def test_adsb_traffic():
