@@ -25,6 +25,7 @@ from gcs.sim import SimResult
 from swarm.energy import EnergySeries, energy_series
 from swarm.metrics import Indicators, MetricInput, Tolerances, table1_indicators
 from swarm.structure import member_lists
+from vehicle_sim.model import CollisionEvent
 
 __all__ = [
     "Trajectory",
@@ -56,7 +57,7 @@ UNITS = {
 }
 """Units of the metrics (also written into ``metrics.json``)."""
 
-_COLL_KIND = {"uav": 0, "obstacle": 1}
+_COLL_KIND = {"aircraft": 0, "obstacle": 1}
 
 
 @dataclass(frozen=True)
@@ -138,8 +139,8 @@ def tolerances_from(mc: MetricConfig) -> Tolerances:
 def trajectory_from_result(res: SimResult) -> Trajectory:
     """View a :class:`SimResult` as a :class:`Trajectory` (arrays are shared, not copied)."""
     m = res.mission
-    coll = np.array([[e.t, e.i, _COLL_KIND[e.kind], -1 if e.j is None else e.j,
-                      -1 if e.obstacle is None else e.obstacle, e.distance] for e in res.collisions],
+    coll = np.array([[e.t, e.i, _COLL_KIND[e.kind], e.j if e.kind == "aircraft" else -1,
+                      e.j if e.kind == "obstacle" else -1, e.distance] for e in res.collisions],
                     dtype=float).reshape(-1, 6)
     return Trajectory(
         name=m.name, method=m.method, seed=m.seed, t=res.t, qr=res.qr, log=res.log, fields=tuple(res.fields),
@@ -216,14 +217,10 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
     if collisions is None:
         collisions = []
         for row in tr.collisions:
-            ev: dict[str, object] = {"t": round(float(row[0]), 6), "i": int(row[1]),
-                                     "kind": "uav" if int(row[2]) == 0 else "obstacle",
-                                     "distance": round(float(row[5]), 6)}
-            if int(row[3]) >= 0:
-                ev["j"] = int(row[3])
-            if int(row[4]) >= 0:
-                ev["obstacle"] = int(row[4])
-            collisions.append(ev)
+            air = int(row[2]) == 0
+            collisions.append(CollisionEvent(t=float(row[0]), i=int(row[1]), j=int(row[3] if air else row[4]),
+                                             kind="aircraft" if air else "obstacle",
+                                             distance=float(row[5])).as_dict())
     sc = tr.scalars
     wall = float(sc.get("wall_time_s", math.nan))
     sim = float(sc.get("sim_time_s", math.nan))
