@@ -62,6 +62,7 @@ from .model import (
     new_state,
     new_stats,
 )
+from .profiles import ARDUPLANE_RESPONSE
 from .vparams import ParamStore, make_param_table
 
 __all__ = ["Fault", "PlaneMode", "SP_RATE", "SP_COURSE", "SP_LOITER", "CollisionEvent", "Fleet",
@@ -124,6 +125,13 @@ class Fleet:
         self.params = ParamStore(make_param_table(
             config.limits, adsb_radius=config.adsb_radius, adsb_max=config.adsb_max,
             sp_timeout=config.sp_timeout, tau_v=config.tau_v, rate=config.rate), n)
+        for name, value in config.params:
+            for i in range(n):
+                why = self.params.set(i, name, float(value))
+                if why is not None:
+                    raise ValueError(f"SimConfig.params: {why}")
+        self.arduplane = config.profile == "arduplane"
+        """True for the arduplane profile (:mod:`vehicle_sim.profiles`)."""
         rng = np.random.default_rng(config.seed)
         lim = config.limits
         if config.initial_pos is not None:
@@ -197,8 +205,15 @@ class Fleet:
         fp.lim[:, 0] = p.col("AIRSPEED_MIN")
         fp.lim[:, 1] = p.col("AIRSPEED_MAX")
         fp.lim[:, 2] = p.col("TURN_RADIUS_MIN")
-        fp.tau_v[:] = p.col("GUID_SPD_TAU")
-        fp.tau_chi[:] = p.col("GUID_CRS_TAU")
+        if self.arduplane:
+            r = ARDUPLANE_RESPONSE
+            fp.tau_v[:] = r.speed_tau
+            fp.tau_chi[:] = r.loiter_tau
+            fp.tau_r[:] = r.tau_r
+            fp.bank_eff[:] = r.bank_eff
+        else:
+            fp.tau_v[:] = p.col("GUID_SPD_TAU")
+            fp.tau_chi[:] = p.col("GUID_CRS_TAU")
         self._fp_version = p.version
 
     def out_of_control(self, i: int) -> bool:
@@ -210,6 +225,37 @@ class Fleet:
         s = self.s
         return s.faults | np.where(s.failed, int(Fault.BREAKDOWN), 0) | np.where(s.alive, 0, int(Fault.COLLIDED))
 
+    def loiter_radius(self, i: int, radius: float | None = None) -> float:
+        """Radius (m) aircraft ``i`` flies for a loiter of ``radius`` (default WP_LOITER_RAD): about 1.2x,
+        like ArduPlane (96.7 m flown for WP_LOITER_RAD 80), never below TURN_RADIUS_MIN."""
+        p = self.params
+        r = p.get(i, "WP_LOITER_RAD") if radius is None or not radius > 0 else radius
+        return max(ARDUPLANE_RESPONSE.loiter_factor * r, p.get(i, "TURN_RADIUS_MIN"))
+
+    def loiter_about(self, i: int, centre: tuple[float, float], radius: float, clockwise: bool = True) -> None:
+        """Hold a loiter about ``centre`` (m, ENU) at ``radius`` (m, flown as given)."""
+        s = self.s
+        s.sp_kind[i] = SP_LOITER
+        s.tgt[i, 0], s.tgt[i, 1] = centre
+        s.tgt_r[i] = radius if clockwise else -radius
+        s.a_lat[i] = self._loiter_a_lat(i)
+
+    def _loiter_a_lat(self, i: int) -> float:
+        if not self.arduplane:
+            return math.inf
+        bank = math.radians(self.params.get(i, "ROLL_LIMIT_DEG"))
+        return G0 * math.tan(ARDUPLANE_RESPONSE.bank_eff * bank)
+
+    def hold_target(self, i: int) -> None:
+        """Record that aircraft ``i`` accepted a persistent guided target (GUIDED_CHANGE_*, DO_REPOSITION):
+        like ArduPlane it is held until replaced or GUIDED is re-entered, so the setpoint timer stops."""
+        s = self.s
+        self.counters["accepted_setpoints"][i] += 1
+        s.last_sp_t[i] = math.nan
+        if s.faults[i] & Fault.SETPOINT_TIMEOUT:
+            s.faults[i] &= ~int(Fault.SETPOINT_TIMEOUT)
+            self.announce(i, 6, "Setpoints resumed, failsafe cleared")
+
     def loiter_here(self, i: int, radius: float) -> None:
         """Hold a clockwise loiter of ``radius`` (m) that passes through the current position and heading."""
         s = self.s
@@ -217,21 +263,23 @@ class Fleet:
         s.tgt[i, 0] = s.pos[i, 0] + radius * math.sin(s.phi[i])
         s.tgt[i, 1] = s.pos[i, 1] - radius * math.cos(s.phi[i])
         s.tgt_r[i] = radius
+        s.a_lat[i] = self._loiter_a_lat(i)
 
     def _enter_mode(self, i: int, mode: int) -> None:
         s = self.s
         s.mode[i] = mode
         s.sp_kind[i] = SP_COURSE
         s.v_sp[i] = s.v[i]
+        s.v_up[i] = math.inf
+        s.v_down[i] = math.inf
         s.chi_sp[i] = s.phi[i]
         s.a_lat[i] = math.inf
-        r_min = self.params.get(i, "TURN_RADIUS_MIN")
+        s.err_sat[i] = 0.0
         if mode in (PlaneMode.LOITER, PlaneMode.AUTO):
-            self.loiter_here(i, r_min)
+            self.loiter_here(i, self.loiter_radius(i))
         elif mode == PlaneMode.RTL:
-            s.sp_kind[i] = SP_LOITER
-            s.tgt[i] = s.home[i]
-            s.tgt_r[i] = r_min
+            rtl = self.params.get(i, "RTL_RADIUS")
+            self.loiter_about(i, (float(s.home[i, 0]), float(s.home[i, 1])), self.loiter_radius(i, rtl))
 
     def set_mode(self, i: int, mode: int) -> bool:
         """Switch aircraft ``i`` to ``mode``; re-entering a mode resets its hold. Returns False if unsupported.
@@ -260,6 +308,7 @@ class Fleet:
         s = self.s
         s.sp_kind[i] = kind
         s.v_sp[i] = v_sp
+        s.err_sat[i] = 0.0
         if kind == SP_RATE:
             s.r_sp[i] = value
         else:

@@ -88,6 +88,11 @@ class SimConfig:
         icao_base: ICAO address of aircraft 0; aircraft i has ``icao_base + i`` (24 bit).
         signing_passphrase: enable MAVLink 2 signing with key SHA-256(passphrase), or ``None``.
         unix_time0: Unix time (s) reported at sim time 0 (SYSTEM_TIME); fixed for determinism.
+        profile: autopilot profile, ``"fwswarm"`` (default) or ``"arduplane"`` (accepts only what
+            ArduPlane accepts and responds like it; :mod:`vehicle_sim.profiles`).
+        params: ``(name, value)`` parameter values every aircraft starts with (ArduPlane names of the
+            parameter table, e.g. ``("WP_LOITER_RAD", 80.0)``); an unknown name or a refused value
+            is a ValueError.
     """
 
     count: int
@@ -125,6 +130,8 @@ class SimConfig:
     icao_base: int = 0xF10000
     signing_passphrase: str | None = None
     unix_time0: float = 1_767_225_600.0
+    profile: str = "fwswarm"
+    params: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -146,6 +153,8 @@ class SimConfig:
         for i, t in self.breakdown:
             if not 0 <= i < self.count or not math.isfinite(t):
                 raise ValueError(f"breakdown entry ({i}, {t}) names no aircraft or a non-finite time")
+        if self.profile not in ("fwswarm", "arduplane"):
+            raise ValueError(f"profile must be 'fwswarm' or 'arduplane', got {self.profile!r}")
         parse_networks(self.networks, self.count)  # validates
 
     @property

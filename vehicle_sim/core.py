@@ -33,6 +33,7 @@ from protocol.signing import SigningConfig
 
 from .autopilot import SP_COURSE, SP_RATE, Fleet, PlaneMode
 from .config import SimConfig
+from .profiles import ARDUPLANE_RESPONSE, heading_response, speed_slew
 from .telemetry import (
     DATA_STREAM_GROUPS,
     STREAM_INDEX,
@@ -347,6 +348,9 @@ class AutopilotCore:
                 self._warned_mode[i] = True
                 self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, "Setpoint ignored: not in GUIDED")
             return []
+        if self.fleet.arduplane:  # ArduPlane ignores these (no ACK, no text; frame 7 z aside)
+            self.fleet.counters["rejected_setpoints"][i] += 1
+            return []
         frame, mask = int(msg.coordinate_frame), int(msg.type_mask)
         if frame == mav.MAV_FRAME_LOCAL_NED and mask == _MASK_VELOCITY:
             vn, ve = float(msg.vx), float(msg.vy)
@@ -387,6 +391,8 @@ class AutopilotCore:
             untouched and must go through :meth:`handle_message` (rejections, counters, warnings).
         """
         fl = self.fleet
+        if fl.arduplane:  # nothing is accepted silently: _h_setpoint ignores and counts
+            return np.zeros(len(idx), dtype=np.bool_)
         s = fl.s
         p = fl.params
         ts = fields["target_system"].astype(np.int64)
@@ -413,45 +419,112 @@ class AutopilotCore:
         return ok
 
     def _guided_command(self, i: int, msg: Any, cmd: int, p: list[float], z: float, cframe: int) -> int:
-        """ArduPlane GUIDED_CHANGE_SPEED / _ALTITUDE / _HEADING; returns the MAV_RESULT."""
+        """ArduPlane GUIDED_CHANGE_SPEED / _ALTITUDE / _HEADING; returns the MAV_RESULT.
+
+        As ArduPlane (``GCS_Mavlink.cpp``): FAILED outside GUIDED; SPEED: param1 must be airspeed (else
+        DENIED), param2 inside [AIRSPEED_MIN, AIRSPEED_MAX] (else FAILED), param3 the acceleration;
+        HEADING: param1 course/heading (DEFAULT cancels: the current course is held), param2 in [0, 360)
+        (else DENIED), param3 the lateral-acceleration limit; ALTITUDE: a target at or below the ground
+        (relative altitude <= 0) or a non-altitude frame is DENIED, param3 the climb rate. Targets are
+        held until replaced or GUIDED is re-entered (no setpoint timeout). Every float may be anything:
+        NaN and inf are answered like any out-of-range value.
+        """
         gate = self._guided_gate(i)
         if gate is not None:
             self.fleet.counters["ignored_broken" if gate == "broken" else "setpoints_not_guided"][i] += 1
             return mav.MAV_RESULT_FAILED
-        s = self.fleet.s
+        fl = self.fleet
+        s = fl.s
+        ap = fl.arduplane
         if cmd == mav.MAV_CMD_GUIDED_CHANGE_SPEED:
-            if int(p[0]) != mav.SPEED_TYPE_AIRSPEED:
+            if not (math.isfinite(p[0]) and int(p[0]) == mav.SPEED_TYPE_AIRSPEED):
+                self._reject(i, "rejected_setpoints", "Speed type must be airspeed (0)")
                 return mav.MAV_RESULT_DENIED
-            lo, hi = self.fleet.params.get(i, "AIRSPEED_MIN"), self.fleet.params.get(i, "AIRSPEED_MAX")
+            lo, hi = fl.params.get(i, "AIRSPEED_MIN"), fl.params.get(i, "AIRSPEED_MAX")
             if not (math.isfinite(p[1]) and lo <= p[1] <= hi):
                 self._reject(i, "rejected_setpoints", f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]")
                 return mav.MAV_RESULT_FAILED
             s.v_sp[i] = p[1]
+            if ap:
+                s.v_up[i], s.v_down[i] = speed_slew(p[2])
+            else:
+                a = p[2] if math.isfinite(p[2]) and p[2] > 0 else math.inf
+                s.v_up[i] = s.v_down[i] = a
         elif cmd == mav.MAV_CMD_GUIDED_CHANGE_HEADING:
             htype = int(p[0]) if math.isfinite(p[0]) else -1
             if htype == mav.HEADING_TYPE_DEFAULT:
-                self.fleet.apply_setpoint(i, SP_COURSE, float(s.v_sp[i]), float(s.phi[i]))
+                chi, a_lat, err_sat = float(s.phi[i]), math.inf, 0.0
+                s.sp_kind[i], s.chi_sp[i], s.a_lat[i], s.err_sat[i] = SP_COURSE, chi, a_lat, err_sat
+                fl.hold_target(i)
                 return mav.MAV_RESULT_ACCEPTED
             if htype not in (mav.HEADING_TYPE_COURSE_OVER_GROUND, mav.HEADING_TYPE_HEADING):
+                self._reject(i, "rejected_setpoints", f"Heading type {p[0]:.3g} not 0, 1 or 4")
                 return mav.MAV_RESULT_DENIED
-            if not (math.isfinite(p[1]) and 0.0 <= p[1] <= 360.0) or not math.isfinite(p[2]):
-                self._reject(i, "rejected_setpoints", f"Heading {p[1]:.4g} not in [0,360]")
+            if not (math.isfinite(p[1]) and 0.0 <= p[1] < 360.0):
+                self._reject(i, "rejected_setpoints", f"Heading {p[1]:.4g} not in [0,360)")
                 return mav.MAV_RESULT_DENIED
-            a_lat = p[2] if p[2] > 0 else math.inf
-            chi = frames.yaw_to_heading(math.radians(p[1]))
-            self.fleet.apply_setpoint(i, SP_COURSE, float(s.v_sp[i]), float(chi), a_lat)
-            return mav.MAV_RESULT_ACCEPTED
+            chi = float(frames.yaw_to_heading(math.radians(p[1])))
+            if ap:
+                a_lat, err_sat = heading_response(p[2], fl.params.get(i, "ROLL_LIMIT_DEG"))
+            else:
+                a_lat, err_sat = (p[2] if math.isfinite(p[2]) and p[2] > 0 else math.inf), 0.0
+            s.sp_kind[i], s.chi_sp[i], s.a_lat[i], s.err_sat[i] = SP_COURSE, chi, a_lat, err_sat
         else:  # CHANGE_ALTITUDE
-            if not math.isfinite(z):
-                self._reject(i, "rejected_setpoints", "Altitude not finite")
+            rel_or_none = self._rel_alt(z, cframe)
+            if rel_or_none is None:
+                self._reject(i, "rejected_setpoints", f"Altitude frame {cframe} not supported")
                 return mav.MAV_RESULT_DENIED
-            if cframe in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT):
-                z = z - self.config.origin.alt0
-            elif cframe not in (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            rel = rel_or_none
+            if not (math.isfinite(rel) and rel > 0.0):
+                self._reject(i, "rejected_setpoints", f"Altitude {z:.4g} at or below the ground")
                 return mav.MAV_RESULT_DENIED
-            s.alt_target[i] = z
-            s.alt_rate[i] = p[2] if math.isfinite(p[2]) and p[2] > 0 else 2.0
-        self.fleet.touch_setpoint(i)
+            up = rel >= s.alt[i]
+            if math.isfinite(p[2]) and p[2] != 0.0:
+                rate = abs(p[2]) * (ARDUPLANE_RESPONSE.alt_creep if ap else 1.0)
+            else:
+                rate = fl.params.get(i, "TECS_CLMB_MAX" if up else "TECS_SINK_MAX")
+            s.alt_target[i] = rel
+            s.alt_rate[i] = rate
+        fl.hold_target(i)
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _rel_alt(self, z: float, cframe: int) -> float | None:
+        """Altitude above the origin (m) of a target ``z`` in MAV_FRAME ``cframe``; None for other frames."""
+        if cframe in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT):
+            return z - self.config.origin.alt0
+        if cframe in (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return z
+        return None
+
+    def _reposition(self, i: int, p: list[float], cframe: int, is_int: bool) -> int:
+        """MAV_CMD_DO_REPOSITION (MAVProxy ``guided LAT LON ALT``): loiter about the point, as ArduPlane.
+
+        Accepted in GUIDED, or from any mode when param2 has MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (1)
+        (the aircraft enters GUIDED), else FAILED; a bad latitude/longitude is DENIED. param3 > 0 is the
+        loiter radius (else WP_LOITER_RAD), param4 != 0 loiters counter-clockwise; the circle flown is
+        about 1.2x the radius (:meth:`Fleet.loiter_radius`). z sets the altitude target when it is above
+        the ground. The guided heading target is cleared; the speed target stays.
+        """
+        fl = self.fleet
+        if fl.out_of_control(i):
+            return mav.MAV_RESULT_FAILED
+        change = math.isfinite(p[1]) and int(p[1]) & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        if fl.s.mode[i] != PlaneMode.GUIDED and not change:
+            return mav.MAV_RESULT_FAILED
+        lat, lon = (p[4] * 1e-7, p[5] * 1e-7) if is_int else (p[4], p[5])
+        if not (math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90.0 and abs(lon) <= 180.0):
+            return mav.MAV_RESULT_DENIED
+        if fl.s.mode[i] != PlaneMode.GUIDED:
+            self._set_mode(i, int(PlaneMode.GUIDED))
+        xy = frames.latlon_e7_to_enu(np.array([round(lat * 1e7)]), np.array([round(lon * 1e7)]), self.config.origin)
+        xy = np.asarray(xy, dtype=float).reshape(-1)
+        radius = fl.loiter_radius(i, p[2] if math.isfinite(p[2]) else None)
+        fl.loiter_about(i, (float(xy[0]), float(xy[1])), radius, clockwise=not (math.isfinite(p[3]) and p[3] != 0))
+        rel = self._rel_alt(p[6], cframe)
+        if rel is not None and math.isfinite(rel) and rel > 0.0:
+            fl.s.alt_target[i] = rel
+            fl.s.alt_rate[i] = fl.params.get(i, "TECS_CLMB_MAX" if rel >= fl.s.alt[i] else "TECS_SINK_MAX")
+        fl.hold_target(i)
         return mav.MAV_RESULT_ACCEPTED
 
     # ------------------------------------------------------------------ commands
@@ -469,6 +542,8 @@ class AutopilotCore:
         extra: list[Any] = []
         if cmd in GUIDED_COMMANDS:
             result = self._guided_command(i, msg, cmd, p[:4], p[6], cframe)
+        elif cmd == mav.MAV_CMD_DO_REPOSITION:
+            result = self._reposition(i, p, cframe, msg.get_type() == "COMMAND_INT")
         elif cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] == 1.0:
                 result = mav.MAV_RESULT_FAILED if not fl.s.alive[i] else mav.MAV_RESULT_ACCEPTED

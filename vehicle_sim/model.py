@@ -30,14 +30,17 @@ Setpoint kinds (``sp_kind``; units m, s, rad, ENU, turn rates counter-clockwise 
   direct-overload model (``fwswarm sim`` with ``time.command: accel``).
 * ``SP_RATE`` -- forward speed ``v_sp`` + turn rate ``r_sp`` (autopilot inner loop: speed held
   with time constant ``tau_v``).
-* ``SP_COURSE`` -- forward speed + course ``chi_sp``: turn rate ``wrap(chi_sp - phi) / tau_chi``.
+* ``SP_COURSE`` -- forward speed + course ``chi_sp``: turn rate ``wrap(chi_sp - phi) / tau_chi``
+  (rate law), or with ``err_sat > 0`` the bank law of :func:`_bank_law_rate` (the arduplane profile).
 * ``SP_LOITER`` -- circle about ``tgt`` at radius ``|tgt_r|`` (clockwise when ``tgt_r > 0``):
   course from a vector field (straight in from far away, the tangent on the circle) plus the
   circle's feed-forward turn rate.
 * ``SP_POINT`` -- fly the course to ``tgt``.
 
 The course-type kinds (COURSE, LOITER, POINT) cap the turn rate at ``a_lat / v`` (a lateral
-acceleration limit, m/s^2; ``inf`` = none, the airframe limits still apply).
+acceleration limit, m/s^2; ``inf`` = none, the airframe limits still apply). Every kind but
+SP_ACCEL then passes the turn rate through a first-order lag ``tau_r`` (the roll-in of a real
+autopilot; 0 = none, the fwswarm profile and the engine).
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ from numba import njit
 from swarm.neighbors import neighbor_lists
 
 from .airframe import (
+    G0,
     LIM_V_MAX,
     breakdown_command_s,
     integrate_cs_s,
@@ -109,8 +113,11 @@ class VehicleState(NamedTuple):
     r_sp: Annotated[np.ndarray, Field((_N,), doc="SP_RATE / SP_ACCEL turn rate (rad/s, CCW)")]
     chi_sp: Annotated[np.ndarray, Field((_N,), doc="SP_COURSE course (rad, ENU)")]
     a_lat: Annotated[np.ndarray, Field((_N,), fill=math.inf, doc="lateral-acceleration cap (m/s^2)")]
+    err_sat: Annotated[np.ndarray, Field((_N,), doc="SP_COURSE bank law: course error (rad) at which the bank "
+                                                    "reaches its cap; 0: rate law")]
     tgt: Annotated[np.ndarray, Field((_N, 2), doc="SP_LOITER centre / SP_POINT point (m, ENU)")]
     tgt_r: Annotated[np.ndarray, Field((_N,), fill=1.0, doc="SP_LOITER radius (m; > 0 clockwise)")]
+    r_act: Annotated[np.ndarray, Field((_N,), doc="turn-rate command after the roll-in lag (rad/s, CCW)")]
     n_v: Annotated[np.ndarray, Field((_N,), doc="applied tangential acceleration, last step (m/s^2)")]
     n_psi: Annotated[np.ndarray, Field((_N,), doc="applied turn rate, last step (rad/s, CCW)")]
     path: Annotated[np.ndarray, Field((_N,), doc="path length flown (m)")]
@@ -134,6 +141,8 @@ class FleetParams(NamedTuple):
     lim: Annotated[np.ndarray, Field((_N, 6), doc="limits rows (swarm.airframe.limits_array)")]
     tau_v: Annotated[np.ndarray, Field((_N,), fill=0.05, doc="speed-hold time constant (s)")]
     tau_chi: Annotated[np.ndarray, Field((_N,), fill=0.5, doc="course-hold time constant (s)")]
+    tau_r: Annotated[np.ndarray, Field((_N,), doc="turn-rate lag (roll-in) time constant (s); 0: none")]
+    bank_eff: Annotated[np.ndarray, Field((_N,), fill=1.0, doc="bank law: turn rate = g tan(bank_eff bank) / v")]
     obs_c: Annotated[np.ndarray, Field(("K", 2), doc="obstacle centres (m)")]
     obs_r: Annotated[np.ndarray, Field(("K",), doc="obstacle radii (m)")]
 
@@ -327,6 +336,21 @@ def _course_rate(chi: float, phi: float, tau_chi: float, ff: float, a_lat: float
     return r
 
 
+@njit(cache=True, inline="always")
+def _bank_law_rate(err: float, err_sat: float, bank_eff: float, a_lat: float, v: float) -> float:
+    """Turn rate (rad/s) of a bank-angle course law: bank = cap clip(err / err_sat, -1, 1) with the
+    cap atan(a_lat / g), flown as g tan(bank_eff bank) / v (an autopilot that achieves less turn than
+    its bank implies)."""
+    cap = math.atan(a_lat / G0)
+    x = err / err_sat
+    if x > 1.0:
+        x = 1.0
+    elif x < -1.0:
+        x = -1.0
+    b = cap * x
+    return G0 * math.tan(bank_eff * b) / v
+
+
 @njit(cache=True, error_model="numpy")
 def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: CollisionLog,
                st: FleetStats) -> int:
@@ -373,7 +397,11 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
                 if kind == SP_RATE:
                     r = s.r_sp[i]
                 elif kind == SP_COURSE:
-                    r = _course_rate(s.chi_sp[i], s.phi[i], p.tau_chi[i], 0.0, s.a_lat[i], vi)
+                    if s.err_sat[i] > 0.0:
+                        r = _bank_law_rate(wrap_angle_s(s.chi_sp[i] - s.phi[i]), s.err_sat[i], p.bank_eff[i],
+                                           s.a_lat[i], vi)
+                    else:
+                        r = _course_rate(s.chi_sp[i], s.phi[i], p.tau_chi[i], 0.0, s.a_lat[i], vi)
                 elif kind == SP_LOITER:
                     dx = s.pos[i, 0] - s.tgt[i, 0]
                     dy = s.pos[i, 1] - s.tgt[i, 1]
@@ -387,6 +415,11 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
                 else:  # SP_POINT
                     chi = math.atan2(s.tgt[i, 1] - s.pos[i, 1], s.tgt[i, 0] - s.pos[i, 0])
                     r = _course_rate(chi, s.phi[i], p.tau_chi[i], 0.0, s.a_lat[i], vi)
+                if p.tau_r[i] > 0.0:  # roll-in lag of the turn-rate command
+                    s.r_act[i] += (r - s.r_act[i]) * min(1.0, dt / p.tau_r[i])
+                    r = s.r_act[i]
+                else:
+                    s.r_act[i] = r
                 nvc, npc = track_setpoint_s(s.v_tgt[i], r, vi, p.tau_v[i])
         nva, npa = saturate_s(nvc, npc, vi, dt, lim)
         x0 = s.pos[i, 0]

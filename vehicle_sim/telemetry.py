@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import common as mav
 from protocol import frames
 from protocol.batch import BatchEncoder, EncodedBatch
 from protocol.codec import Encoder
+from protocol.identity import ARDUPLANE_SITL_SW_VERSION, FWSWARM_PRODUCT_ID, FWSWARM_VENDOR_ID
 from protocol.signing import SigningConfig
 from swarm.neighbors import neighbor_lists
 
@@ -118,12 +119,19 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
         t_us = int(round((fleet.config.unix_time0 + time_boot_ms / 1000.0) * 1e6))
         return {"time_unix_usec": t_us, "time_boot_ms": time_boot_ms}
     if name == "AUTOPILOT_VERSION":
-        return {"capabilities": autopilot_capabilities(), "flight_sw_version": (0 << 24) | (1 << 16) | 255,
+        k = len(idx)
+        if fleet.arduplane:  # what the measured SITL ArduPlane reports (protocol.identity)
+            sw, vendor, product = ARDUPLANE_SITL_SW_VERSION, 0, 0
+            custom = np.tile(np.frombuffer(b"90700977", dtype=np.uint8), (k, 1))
+        else:
+            sw, vendor, product = (0 << 24) | (1 << 16) | 255, FWSWARM_VENDOR_ID, FWSWARM_PRODUCT_ID
+            custom = np.zeros((k, 8), dtype=np.uint8)
+        return {"capabilities": autopilot_capabilities(), "flight_sw_version": sw,
                 "middleware_sw_version": 0, "os_sw_version": 0, "board_version": 0,
-                "flight_custom_version": np.zeros((len(idx), 8), dtype=np.uint8),
-                "middleware_custom_version": np.zeros((len(idx), 8), dtype=np.uint8),
-                "os_custom_version": np.zeros((len(idx), 8), dtype=np.uint8), "vendor_id": 0,
-                "product_id": 0, "uid": fleet.ident.icao[idx]}
+                "flight_custom_version": custom,
+                "middleware_custom_version": np.zeros((k, 8), dtype=np.uint8),
+                "os_custom_version": np.zeros((k, 8), dtype=np.uint8), "vendor_id": vendor,
+                "product_id": product, "uid": fleet.ident.icao[idx]}
     if name == "HOME_POSITION":
         lat, lon = frames.enu_to_latlon_e7(s.home[idx], o)
         ned = frames.enu_to_ned(s.home[idx])

@@ -242,7 +242,7 @@ def test_fuzz_storm_is_counted_and_sim_survives(sim_factory):
     sim = sim_factory(count=N_AIRCRAFT, clock="realtime", sp_timeout=0.0,
                       initial_pos=np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [100.0, 100.0]]))
     n_params = len(sim.core.fleet.params.table)
-    assert n_params == 17  # param_read indices above assume the table size
+    assert n_params >= 17  # the param_read indices above are drawn from 0..16
     sysids = [int(s) for s in sim.core.fleet.ident.sysid]
     corpus = Corpus(20260101, sysids)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
