@@ -48,6 +48,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="aircraft I breaks down at sim time T s (repeatable)")
     p.add_argument("--obstacle", action="append", default=[], metavar="X,Y,R",
                    help="circular obstacle, ENU centre and radius in m (repeatable)")
+    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default="fwswarm",
+                   help="autopilot profile: fwswarm (setpoints + GUIDED_CHANGE_*) or arduplane (only what ArduPlane "
+                        "accepts, with its measured guided response)")
     p.add_argument("--adsb-own-network", action="store_true",
                    help="also report aircraft of the receiver's own network as ADSB traffic")
     p.set_defaults(func=run)
@@ -76,7 +79,8 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
                      dt=args.dt, rate=args.rate, clock=args.clock, speedup=args.speedup, seed=args.seed,
                      signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, breakdown=tuple(breakdown),
-                     obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network)
+                     obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network,
+                     profile=args.profile)
 
 
 def _config_from_mission(args: argparse.Namespace) -> SimConfig:
@@ -96,7 +100,8 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
         extra_obstacles.append(Obstacle(x, y, r))
     overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
                      speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
-                     wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network)
+                     wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network,
+                     profile=args.profile)
     if args.signing_passphrase is not None:  # the CLI overrides the mission's signing setting
         overrides["signing_passphrase"] = args.signing_passphrase
     cfg: SimConfig = sim_config_from_mission(m, **overrides)
