@@ -32,10 +32,11 @@ from pymavlink.dialects.v20 import common as mav
 from protocol import frames
 from protocol.batch import BatchEncoder, EncodedBatch
 from protocol.codec import Encoder
+from protocol.identity import ARDUPLANE_SITL_SW_VERSION, FWSWARM_PRODUCT_ID, FWSWARM_VENDOR_ID
 from protocol.signing import SigningConfig
 from swarm.neighbors import neighbor_lists
 
-from .autopilot import Fault, Fleet, PlaneMode
+from .autopilot import Fleet, PlaneMode
 
 __all__ = ["STREAMS", "STREAM_PARAM", "DATA_STREAM_GROUPS", "PeerTable", "Transmitter", "build_fields",
            "traffic_lists", "base_mode", "SENSORS"]
@@ -108,7 +109,7 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
                 "base_mode": base_mode(s.mode[idx], s.armed[idx]), "custom_mode": s.mode[idx],
                 "system_status": fleet.mav_state()[idx], "mavlink_version": 3}
     if name == "SYS_STATUS":
-        broken = (s.faults[idx] & (Fault.BREAKDOWN | Fault.COLLIDED)) != 0
+        broken = s.failed[idx] | ~s.alive[idx]
         return {"onboard_control_sensors_present": SENSORS, "onboard_control_sensors_enabled": SENSORS,
                 "onboard_control_sensors_health": np.where(broken, SENSORS & ~_UNHEALTHY_WHEN_BROKEN, SENSORS),
                 "load": 100, "voltage_battery": 12600, "current_battery": -1, "battery_remaining": -1,
@@ -118,12 +119,19 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
         t_us = int(round((fleet.config.unix_time0 + time_boot_ms / 1000.0) * 1e6))
         return {"time_unix_usec": t_us, "time_boot_ms": time_boot_ms}
     if name == "AUTOPILOT_VERSION":
-        return {"capabilities": autopilot_capabilities(), "flight_sw_version": (0 << 24) | (1 << 16) | 255,
+        k = len(idx)
+        if fleet.arduplane:  # what the measured SITL ArduPlane reports (protocol.identity)
+            sw, vendor, product = ARDUPLANE_SITL_SW_VERSION, 0, 0
+            custom = np.tile(np.frombuffer(b"90700977", dtype=np.uint8), (k, 1))
+        else:
+            sw, vendor, product = (0 << 24) | (1 << 16) | 255, FWSWARM_VENDOR_ID, FWSWARM_PRODUCT_ID
+            custom = np.zeros((k, 8), dtype=np.uint8)
+        return {"capabilities": autopilot_capabilities(), "flight_sw_version": sw,
                 "middleware_sw_version": 0, "os_sw_version": 0, "board_version": 0,
-                "flight_custom_version": np.zeros((len(idx), 8), dtype=np.uint8),
-                "middleware_custom_version": np.zeros((len(idx), 8), dtype=np.uint8),
-                "os_custom_version": np.zeros((len(idx), 8), dtype=np.uint8), "vendor_id": 0,
-                "product_id": 0, "uid": fleet.ident.icao[idx]}
+                "flight_custom_version": custom,
+                "middleware_custom_version": np.zeros((k, 8), dtype=np.uint8),
+                "os_custom_version": np.zeros((k, 8), dtype=np.uint8), "vendor_id": vendor,
+                "product_id": product, "uid": fleet.ident.icao[idx]}
     if name == "HOME_POSITION":
         lat, lon = frames.enu_to_latlon_e7(s.home[idx], o)
         ned = frames.enu_to_ned(s.home[idx])
@@ -225,10 +233,11 @@ def traffic_lists(fleet: Fleet, recv: np.ndarray) -> tuple[np.ndarray, np.ndarra
     pos = fleet.s.pos
     ptr = np.zeros(fleet.n + 1, dtype=np.int64)
     nb = np.empty(max(16, 16 * fleet.n), dtype=np.int64)
-    k = neighbor_lists(pos, np.ones(fleet.n, dtype=np.bool_), rmax, ptr, nb)
+    alive = fleet.s.alive  # collided aircraft are removed: nobody hears them
+    k = neighbor_lists(pos, alive, rmax, ptr, nb)
     if k < 0:
         nb = np.empty(-k, dtype=np.int64)
-        k = neighbor_lists(pos, np.ones(fleet.n, dtype=np.bool_), rmax, ptr, nb)
+        k = neighbor_lists(pos, alive, rmax, ptr, nb)
     cap = int(min(k, int(kmax[recv].sum()) if recv.size else 0)) + 1
     out_idx = np.empty(cap, dtype=np.int64)
     m = _filter_traffic(pos, ptr, nb, recv, radius, kmax, fleet.ident.network,
