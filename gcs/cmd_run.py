@@ -39,6 +39,7 @@ def add_parser(subparsers: Any) -> None:
                    help="first UDP port of the vehicles (default 0: ports chosen by the system)")
     p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="control method")
+    p.add_argument("--t-end", type=float, default=None, help="simulated seconds to fly (default: the mission's)")
     p.set_defaults(func=run)
 
 
@@ -77,17 +78,20 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm run: cannot write to {out}: {exc}\n")
         return 2
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
-    exe = [sys.executable, "-m", "gcs.cli"]
+    exe = [sys.executable, "-m", "gcs.cli", *(["-" + "v" * args.verbose] if getattr(args, "verbose", 0) else [])]
     ports_file = out / "logs" / "vehicle-ports.json"
     if ports_file.exists():
         ports_file.unlink()
-    t_end = m.time.t_end
-    # the mission as flown (seed and method applied) for every child
+    t_end = m.time.t_end if args.t_end is None else float(args.t_end)
+    if not (t_end > 0 and math.isfinite(t_end)):
+        sys.stderr.write(f"fwswarm run: --t-end must be a positive number of seconds, got {args.t_end}\n")
+        return 2
+    # the mission as flown (seed, method, t_end applied) for every child
     mission_file = out / "mission.yaml"
-    _write_mission(args.mission, mission_file, m.seed, m.method)
+    _write_mission(args.mission, mission_file, m.seed, m.method, t_end)
     vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
             "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
-            str(m.n_uav), "--start-timeout", "300", "--duration", f"{t_end + 2.0 / rate:.6f}",
+            str(m.n_uav), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{t_end + 2.0 / rate:.6f}",
             "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json")]
     vlog = out / "logs" / "vehicles.log"
     glog = out / "logs" / "gcs.log"
@@ -134,12 +138,13 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"fwswarm run: interrupted; logs and partial outputs in {out}\n")
 
 
-def _write_mission(src: str, dst: Path, seed: int, method: str) -> None:
+def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float) -> None:
     import yaml
 
     data = yaml.safe_load(Path(src).read_text(encoding="utf-8"))
     data["seed"] = seed
     data["method"] = method
+    data.setdefault("time", {})["t_end"] = t_end
     dst.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
 
 

@@ -323,6 +323,7 @@ class GroupController:
                     log.info("group %d: member %d (aircraft %d) up, adapter %s", self.group, m.index, m.aircraft,
                              m.adapter.name if m.adapter else "?")
                     break
+                log.debug("group %d: member %d: %s done", self.group, m.index, step)
                 continue
             if now - m.sent_at < _STEP_TIMEOUT:
                 break

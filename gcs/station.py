@@ -118,6 +118,10 @@ class GroundStation:
         self.last_frame = np.full(n, -1, dtype=np.int64)
         self.state = np.zeros(n, dtype=np.int8)
         self._failsafe = np.zeros(n, dtype=bool)
+        self.link_loss = np.zeros(self.n_groups)
+        """[G] recent share of the per-frame position reports that did not arrive (moving average, ~1 s)."""
+        self.reports_expected = 0
+        self.reports_missing = 0
         self.silent = np.zeros(n, dtype=bool)
         self.closed = -1
         self._open_since: float | None = None
@@ -167,6 +171,11 @@ class GroundStation:
     def ms_frame(self, ms: int) -> int:
         """Frame number of a time_boot_ms."""
         return int(round(ms * self.cfg.rate / 1000.0))
+
+    @property
+    def report_loss(self) -> float:
+        """Share of all per-frame position reports owed so far that did not arrive."""
+        return self.reports_missing / self.reports_expected if self.reports_expected else 0.0
 
     @property
     def sim_time(self) -> float:
@@ -400,6 +409,17 @@ class GroundStation:
             if k.size:
                 self.k_traj_max = max(self.k_traj_max, float(k.max()))
         self._prev_pos, self._prev_phi = new_pos.copy(), phi
+        # link quality: every vehicle that is not lost owes one position report per frame
+        owed = self.known & (self.state != AIRCRAFT_LOST)
+        miss = owed & ~valid
+        self.reports_expected += int(owed.sum())
+        self.reports_missing += int(miss.sum())
+        per_g = np.bincount(self.group[owed], minlength=self.n_groups)
+        miss_g = np.bincount(self.group[miss], minlength=self.n_groups)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            frac = np.where(per_g > 0, miss_g / np.maximum(per_g, 1), 0.0)
+        a = 1.0 / max(1.0, self.cfg.rate)
+        self.link_loss = (1.0 - a) * self.link_loss + a * frac
         # (1) aircraft states from what they report, as of this frame
         st = np.where(valid, self._status_at[r], -1)
         for i in np.flatnonzero(valid & (self.state != AIRCRAFT_LOST)).tolist():
@@ -455,13 +475,27 @@ class GroundStation:
                 self.event("planner", g, "back on its block")
         self._shifted = shifted
 
+    def controller_summary(self) -> dict[str, Any]:
+        """What the controllers last reported: frames computed, late frames, compute time (us), rejections."""
+        per = {}
+        for g, msg in sorted(self.ctl_status.items()):
+            per[str(g)] = {"frames": int(msg.frames), "late_frames": int(msg.late_frames),
+                           "compute_us_last": int(msg.compute_us), "compute_us_max": int(msg.compute_us_max),
+                           "rejected": int(msg.rejected), "adapter": int(msg.adapter), "traffic": int(msg.traffic)}
+        frames = [v["frames"] for v in per.values()]
+        return {"groups": per, "frames_total": int(sum(frames)),
+                "late_frames_total": int(sum(v["late_frames"] for v in per.values())),
+                "compute_us_max": max((v["compute_us_max"] for v in per.values()), default=0)}
+
     # ------------------------------------------------------------------ monitor
     def group_statuses(self, loss: np.ndarray | None = None) -> tuple[GroupStatus, ...]:
         """One :class:`GroupStatus` per group, from the last closed frame.
 
         Args:
-            loss: [G] link loss fraction per group (from the host's sequence accounting), or None.
+            loss: [G] link loss fraction per group; default :attr:`link_loss` (missing position reports).
         """
+        if loss is None:
+            loss = self.link_loss
         t = self.sim_time
         qr = np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * t
         target = qr + self.slot + self.offset[self.group, :2]

@@ -159,7 +159,6 @@ class StationHost:
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
         self.vparsers = [Parser(fast=True) for _ in range(self.n_groups)]
         self.cparser = Parser(fast=True, dialect=fwd)
-        self.seq = [_Seq() for _ in range(self.n_groups)]
         self.cseq = _Seq()
         (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
         self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False, buffered=True)
@@ -249,7 +248,6 @@ class StationHost:
         st = self.st
         for msg in self.vparsers[g].feed(data):
             self.msgs_in += 1
-            self.seq[g].note(msg)
             name = msg.get_type()
             if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
                 st.sysid[i] = msg.get_srcSystem()
@@ -257,6 +255,8 @@ class StationHost:
             elif name == "AUTOPILOT_VERSION" and not st.known[i]:
                 st.identify(i, msg.get_srcSystem(), int(msg.uid) & 0xFFFFFF)
                 self._streams(i)
+                if st.known.all():
+                    log.info("every vehicle identified after %.2f s", time.monotonic() - self.started_wall)
             elif (name == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_SET_MESSAGE_INTERVAL
                   and int(msg.result) == mav.MAV_RESULT_ACCEPTED):
                 self._stream_ok[i] = True
@@ -374,7 +374,10 @@ class StationHost:
                     last_timer = now
                     self._greet(now)
                     self._send_groups(st.poll(now))
-                    self._send_groups(st.first_ticks())
+                    first = st.first_ticks()
+                    if first:
+                        log.info("every controller assigned after %.2f s; tick 0 sent", now - self.started_wall)
+                    self._send_groups(first)
                 for ev in st.drain_events():
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
                     self.events_f.flush()
@@ -396,16 +399,16 @@ class StationHost:
                         rate_t, rate_sim, rate_in, rate_out = now, st.sim_time, self.msgs_in, self.msgs_out
                     reporter.update(st.snapshot(
                         wall_time=now - self.started_wall, realtime_factor=rtf, msgs_in_per_s=in_s,
-                        msgs_out_per_s=out_s, loss=self.loss(), group_loss=np.array([s.loss for s in self.seq]),
-                        clock=self.clock))
+                        msgs_out_per_s=out_s, loss=self.loss(), clock=self.clock))
         finally:
             sel.close()
 
     def loss(self) -> float:
-        """Overall packet loss fraction on every link the station hears."""
-        rx = sum(s.received for s in self.seq) + self.cseq.received
-        lost = sum(s.lost for s in self.seq) + self.cseq.lost
-        return lost / (rx + lost) if rx + lost else 0.0
+        """Overall loss: the larger of the vehicles' missing position reports and the controller link's
+        sequence gaps. (The simulated autopilots number packets per aircraft, not per link, so a peer sees
+        sequence gaps wherever the aircraft sent to its other peers: on vehicle links the station counts
+        the per-frame position reports that did not arrive instead.)"""
+        return max(self.st.report_loss, self.cseq.loss)
 
     def close(self) -> None:
         """Close sockets and logs (idempotent)."""
@@ -424,7 +427,10 @@ class StationHost:
 
         ru = resource.getrusage(resource.RUSAGE_SELF)
         rc = resource.getrusage(resource.RUSAGE_CHILDREN)
-        return {"gcs": {"cpu_s": ru.ru_utime + ru.ru_stime, "messages_in": self.msgs_in, "messages_out": self.msgs_out},
+        return {"gcs": {"cpu_s": ru.ru_utime + ru.ru_stime, "messages_in": self.msgs_in, "messages_out": self.msgs_out,
+                        "position_reports_missing": self.st.reports_missing,
+                        "position_reports_expected": self.st.reports_expected,
+                        "controller_link_seq_lost": self.cseq.lost},
                 "controllers": {"cpu_s": rc.ru_utime + rc.ru_stime, "processes": len(self.procs)}}
 
 
@@ -449,8 +455,10 @@ def _tail(path: Path, lines: int = 3) -> str:
 
 
 def _fwswarm_command() -> list[str]:
-    """How to start a fwswarm subcommand with the running interpreter."""
-    return [sys.executable, "-m", "gcs.cli"]
+    """How to start a fwswarm subcommand with the running interpreter (at this process's log level)."""
+    level = logging.getLogger().getEffectiveLevel()
+    verbose = ["-vv"] if level <= logging.DEBUG else (["-v"] if level <= logging.INFO else [])
+    return [sys.executable, "-m", "gcs.cli", *verbose]
 
 
 def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: bool,
@@ -571,7 +579,9 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
     """Run the ground station and its controllers; returns the exit status."""
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
     lockstep = args.clock == "lockstep"
-    cfg = StationConfig(rate=rate, lockstep=lockstep, frame_timeout=3.0 if lockstep else 2.0 / rate)
+    # lockstep: generous wall-clock timeouts (a loaded machine must not break the lockstep; a dead process
+    # is detected by its exit and its silence in simulated time, not by these)
+    cfg = StationConfig(rate=rate, lockstep=lockstep, frame_timeout=10.0 if lockstep else 2.0 / rate)
     st = GroundStation(m, cfg)
     try:
         host = StationHost(st, vehicles, out, args.clock)
@@ -595,7 +605,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
     wall0 = time.monotonic()
     outcome = "interrupted"
     try:
-        host.start_controllers(args.mission, gpp, adapter, cfg.lockstep, frame_timeout=2.0 if cfg.lockstep else 0.5)
+        host.start_controllers(args.mission, gpp, adapter, cfg.lockstep, frame_timeout=10.0 if cfg.lockstep else 0.5)
         outcome = host.run(reporter, stop)
     finally:
         wall = time.monotonic() - wall0
@@ -606,7 +616,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         host.close()
         reporter.close(interrupted=outcome == "interrupted")
         extra = {"process": host.process_stats(), "outcome": outcome, "clock": args.clock, "rate_hz": rate,
-                 "controller_failures": host.failed_children}
+                 "controller_failures": host.failed_children, "controllers": st.controller_summary()}
         try:
             write_outputs(st, out, wall_time_s=wall, figures=not args.no_figures, extra=extra)
         except Exception:  # keep the logs that were written; say what failed

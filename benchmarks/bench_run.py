@@ -1,0 +1,97 @@
+"""Benchmark of the MAVLink path: ``fwswarm run`` (vehicle simulator, controller processes, ground station).
+
+For each requested clock the harness runs ``fwswarm run MISSION --t-end T --no-dashboard --no-figures``
+``--repeats`` times, interleaved (lockstep, realtime, lockstep, ...), and prints per run: wall time of the
+flight (the ground station's loop, start-up excluded) and of the whole command, real-time factor, CPU
+seconds of the ground station and of the controller processes, messages per wall second in and out of the
+ground station, and the controllers' late frames and worst compute time per frame. Fastest and median
+per clock at the end. The in-process ``fwswarm sim`` of the same mission and T is timed alongside, as the
+baseline the ratio is given against.
+
+Example::
+
+    python benchmarks/bench_run.py missions/paper-b-obstacles.yaml --t-end 375 --repeats 3
+    python benchmarks/bench_run.py missions/paper-b-obstacles.yaml --t-end 60 --clocks lockstep,realtime
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def run_once(mission: str, clock: str, t_end: float, speedup: float, extra: list[str]) -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out"
+        cmd = [sys.executable, "-m", "gcs.cli", "run", mission, "--t-end", str(t_end), "--no-dashboard",
+               "--no-figures", "--out", str(out), "--clock", clock, "--speedup", str(speedup), *extra]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        total = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+        m = json.loads((out / "metrics.json").read_text())
+    p = m["process"]
+    wall = float(m["wall_time_s"])
+    ctl = m["controllers"]
+    return {"wall_s": wall, "total_s": total, "rtf": float(m["sim_time_s"]) / wall, "gcs_cpu_s": p["gcs"]["cpu_s"],
+            "controllers_cpu_s": p["controllers"]["cpu_s"], "msgs_in_per_s": p["gcs"]["messages_in"] / wall,
+            "msgs_out_per_s": p["gcs"]["messages_out"] / wall, "late_frames": ctl["late_frames_total"],
+            "compute_ms_max": ctl["compute_us_max"] / 1000.0, "gamma": float(m["gamma"])}
+
+
+def sim_once(mission: str, t_end: float) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "m.yaml"
+        import yaml
+
+        data = yaml.safe_load(Path(mission).read_text())
+        data.setdefault("time", {})["t_end"] = t_end
+        data["time"]["command"] = "setpoint"
+        cfg.write_text(yaml.safe_dump(data))
+        proc = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(cfg), "--no-figures", "--out",
+                               str(Path(tmp) / "o")], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(proc.stderr[-2000:])
+        return float(json.loads((Path(tmp) / "o" / "metrics.json").read_text())["wall_time_s"])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("mission")
+    ap.add_argument("--t-end", type=float, default=60.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--clocks", default="lockstep")
+    ap.add_argument("--speedup", type=float, default=2.5, help="speed-up of the realtime runs")
+    ap.add_argument("extra", nargs="*", help="more fwswarm run arguments (after --)")
+    a = ap.parse_args()
+    clocks = [c.strip() for c in a.clocks.split(",") if c.strip()]
+    print(f"# {platform.node()} {platform.processor() or platform.machine()} cores={os.cpu_count()} "
+          f"python={platform.python_version()} mission={a.mission} t_end={a.t_end}")
+    res: dict[str, list[dict[str, float]]] = {c: [] for c in clocks}
+    sims = []
+    for r in range(a.repeats):
+        for c in clocks:
+            row = run_once(a.mission, c, a.t_end, a.speedup, a.extra)
+            res[c].append(row)
+            print(f"run {r + 1} {c:9s} " + " ".join(f"{k}={v:.3g}" for k, v in row.items()), flush=True)
+        sims.append(sim_once(a.mission, a.t_end))
+        print(f"run {r + 1} in-process fwswarm sim (setpoint) main loop {sims[-1]:.3f} s", flush=True)
+    for c, rows in res.items():
+        walls = [x["wall_s"] for x in rows]
+        print(f"{c}: flight wall fastest {min(walls):.2f} s median {statistics.median(walls):.2f} s; rtf best "
+              f"{max(x['rtf'] for x in rows):.2f}; ratio to fwswarm sim (median) "
+              f"{statistics.median(walls) / statistics.median(sims):.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
