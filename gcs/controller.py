@@ -55,6 +55,7 @@ from gcs.ctlparams import ParamTable
 from gcs.mission import Mission
 from protocol import frames
 from protocol.dialects import fwswarm as fwd
+from protocol.ftp import ftp_nak
 from protocol.mission_xfer import MissionReceiver, items_to_fence_circles
 from swarm.law import N_DIAG, law41_kernel, pack_law_params
 from swarm.olfati import olfati_kernel, pack_olfati_params
@@ -226,6 +227,7 @@ class GroupController:
     def on_gcs_message(self, msg: Any, peer: Hashable, now: float) -> list[tuple[Any, Any]]:
         """Handle a message received on the ground-station socket from ``peer``; returns replies."""
         name = msg.get_type()
+        log.debug("group %d: %s from %s", self.group, name, peer)
         out: list[tuple[Any, Any]] = []
         if name == "FWSWARM_SLOT":
             if int(msg.target_system) == self.sysid and int(msg.group_id) == self.group:
@@ -252,6 +254,8 @@ class GroupController:
                 self.obstacles = items_to_fence_circles(self.fence.lists.get(mav.MAV_MISSION_TYPE_FENCE, []))
         elif name.startswith("PARAM_"):
             out += [(peer, r) for r in self.params.handle(msg, self.sysid, CONTROLLER_COMPONENT)]
+        elif name == "FILE_TRANSFER_PROTOCOL" and int(msg.target_system) in (0, self.sysid):
+            out.append((peer, ftp_nak(msg)))
         return out
 
     def _on_slot(self, msg: Any) -> None:

@@ -12,6 +12,7 @@ validation) is answered with the unchanged value; an accepted one takes effect a
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from typing import Any
 
@@ -20,6 +21,8 @@ from pymavlink.dialects.v20 import common as mav
 from gcs.mission import Mission
 
 __all__ = ["ParamTable", "param_names"]
+
+log = logging.getLogger(__name__)
 
 
 def _short(prefix: str, field: str) -> str:
@@ -128,6 +131,7 @@ class ParamTable:
             pid = str(msg.param_id).rstrip("\x00")
             if pid not in self.names:
                 return []
-            self.set(pid, float(msg.param_value))
+            ok = self.set(pid, float(msg.param_value))
+            log.info("PARAM_SET %s = %g %s", pid, float(msg.param_value), "accepted" if ok else "rejected")
             return [self._value_msg(pid)]
         return []

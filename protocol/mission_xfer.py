@@ -173,6 +173,7 @@ class MissionReceiver:
     lists: dict[int, list[MissionItem]] = field(default_factory=dict)
     version: dict[int, int] = field(default_factory=dict)
     _rx: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
+    _done: dict[int, tuple[tuple[int, int], int]] = field(default_factory=dict, repr=False)
 
     def handle(self, msg: Any, now: float) -> list[Any]:
         """Feed a received message addressed to us; returns the replies."""
@@ -195,6 +196,9 @@ class MissionReceiver:
         if name == "MISSION_ITEM_INT":
             st = self._rx.get(mtype)
             if st is None or st["src"] != src:
+                # the last item of a finished upload again: our MISSION_ACK was lost, send it again
+                if self._done.get(mtype) == (src, int(msg.seq)):
+                    return [self._ack(src, mav.MAV_MISSION_ACCEPTED, mtype)]
                 return []
             seq = int(msg.seq)
             want = len(st["items"])
@@ -204,6 +208,7 @@ class MissionReceiver:
             st["at"], st["tries"] = now, 0
             if len(st["items"]) == st["n"]:
                 del self._rx[mtype]
+                self._done[mtype] = (src, seq)
                 self._finish(mtype, st["items"])
                 return [self._ack(src, mav.MAV_MISSION_ACCEPTED, mtype)]
             return [self._request(src, len(st["items"]), mtype)]

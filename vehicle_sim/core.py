@@ -29,6 +29,7 @@ from numba import njit
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
+from protocol.ftp import ftp_nak
 from protocol.signing import SigningConfig
 
 from .autopilot import SP_COURSE, SP_RATE, Fleet, PlaneMode
@@ -57,9 +58,6 @@ GUIDED_COMMANDS = frozenset((mav.MAV_CMD_GUIDED_CHANGE_SPEED, mav.MAV_CMD_GUIDED
 """COMMAND_INT/LONG ids that count as setpoints (ArduPlane guided slew)."""
 _MASK_VELOCITY = 3527
 _MASK_SPEED_YAWRATE = 1479
-_FTP_NAK = 129
-_FTP_ERR_FILE_NOT_FOUND = 10
-_FTP_ERR_UNKNOWN_COMMAND = 7
 _MISSION_TYPES = (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY)
 _MAX_MISSION_ITEMS = 1000
 _TIME_STREAMS = [STREAM_INDEX[n] for n in ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE",
@@ -731,13 +729,7 @@ class AutopilotCore:
 
     def _h_ftp(self, i: int, msg: Any) -> list[Any]:
         """FILE_TRANSFER_PROTOCOL: NAK everything (MAVProxy then falls back to PARAM_REQUEST_LIST)."""
-        p = list(msg.payload)
-        seq = (p[0] | (p[1] << 8)) + 1
-        opcode = p[3]
-        err = _FTP_ERR_FILE_NOT_FOUND if opcode in (3, 4, 6, 7) else _FTP_ERR_UNKNOWN_COMMAND
-        out = [seq & 0xFF, (seq >> 8) & 0xFF, p[2], _FTP_NAK, 1, opcode, 0, 0, 0, 0, 0, 0, err]
-        out += [0] * (251 - len(out))
-        return [mav.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(), out)]
+        return [ftp_nak(msg)]
 
     def counters(self) -> dict[str, int]:
         """Fleet-wide totals of the autopilot counters."""
