@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         code = _supervise(procs, vlog, glog, interrupted)
         return code
     finally:
-        _stop_all(procs, 2.0 if interrupted["flag"] else 5.0)
+        _stop_all(procs, 1.8 if interrupted["flag"] else 5.0)
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)
         if interrupted["flag"]:
@@ -200,22 +200,24 @@ def _supervise(procs: dict[str, subprocess.Popen[bytes]], vlog: Path, glog: Path
 
 
 def _stop_all(procs: dict[str, subprocess.Popen[bytes]], grace: float) -> None:
-    """SIGINT the ground station (it writes its outputs), SIGTERM the simulator; SIGKILL after ``grace`` s."""
+    """Stop every child within ``grace`` seconds: SIGINT to the ground station (it writes its outputs and
+    stops its controllers), SIGTERM to the simulator (it writes its ground truth), SIGKILL to what is left."""
     g = procs.get("gcs")
+    v = procs.get("vehicles")
     if g is not None and g.poll() is None:
         g.send_signal(signal.SIGINT)
-    v = procs.get("vehicles")
     if v is not None and v.poll() is None:
-        if g is not None:
+        if g is not None and g.poll() is None and grace > 2.5:
+            # a normal end: let the station finish with the vehicles still answering
             try:
-                g.wait(grace)
+                g.wait(grace - 2.0)
             except subprocess.TimeoutExpired:
                 pass
         v.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + grace
+    deadline = time.monotonic() + min(grace, 2.0)
     for p in procs.values():
         try:
-            p.wait(max(0.05, deadline - time.monotonic()))
+            p.wait(max(0.01, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()

@@ -183,6 +183,7 @@ class GroupController:
         self.offset = np.zeros(4)
         self._ticks: dict[int, Any] = {}
         self._notices: dict[int, Any] = {}
+        self._notice_seqs: set[int] = set()
         self._icao_state: dict[int, int] = {}
         self.last_ms = -1
         self._frame_wait_start: float | None = None
@@ -240,8 +241,9 @@ class GroupController:
             if int(msg.target_system) == self.sysid and int(msg.effective_ms) > self.last_ms:
                 self._ticks[int(msg.effective_ms)] = msg
         elif name == "FWSWARM_NOTICE":
-            if int(msg.target_system) == self.sysid:
+            if int(msg.target_system) == self.sysid and int(msg.seq) not in self._notice_seqs:
                 self._notices[int(msg.seq)] = msg
+                self._notice_seqs.add(int(msg.seq))
         elif name.startswith("MISSION_"):
             if name == "MISSION_REQUEST_INT":
                 replies = self.fence.item_for(msg)
@@ -424,7 +426,7 @@ class GroupController:
             tick = self._ticks.pop(ms, None)
             if tick is None:
                 return False
-            if sum(1 for s in self._notices if s <= int(tick.notices)) < int(tick.notices):
+            if not self._notices_complete(int(tick.notices)):
                 self._ticks[ms] = tick
                 return False
             self.offset[:] = (tick.off_x, tick.off_y, tick.off_vx, tick.off_vy)
@@ -480,7 +482,11 @@ class GroupController:
         if frame % self.tick_every != 0:
             return True
         tick = self._ticks.get(ms)
-        return tick is not None and sum(1 for s in self._notices if s <= int(tick.notices)) >= int(tick.notices)
+        return tick is not None and self._notices_complete(int(tick.notices))
+
+    def _notices_complete(self, count: int) -> bool:
+        """Every notice 1..count has been received (applied or waiting for its frame)."""
+        return all(s in self._notice_seqs for s in range(1, count + 1))
 
     def compute(self, ms: int, now: float) -> list[tuple[Any, Any]]:
         """Evaluate the law for frame ``ms`` and return one command per member (``(k, msg)`` pairs)."""

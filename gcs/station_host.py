@@ -609,7 +609,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         outcome = host.run(reporter, stop)
     finally:
         wall = time.monotonic() - wall0
-        host.stop_controllers()
+        host.stop_controllers(0.5 if outcome == "interrupted" else 1.5)
         host.check_children()
         for ev in st.drain_events():
             host.events_f.write(json.dumps(ev.as_dict()) + "\n")
@@ -618,7 +618,8 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         extra = {"process": host.process_stats(), "outcome": outcome, "clock": args.clock, "rate_hz": rate,
                  "controller_failures": host.failed_children, "controllers": st.controller_summary()}
         try:
-            write_outputs(st, out, wall_time_s=wall, figures=not args.no_figures, extra=extra)
+            write_outputs(st, out, wall_time_s=wall, figures=not args.no_figures and outcome != "interrupted",
+                          extra=extra)
         except Exception:  # keep the logs that were written; say what failed
             log.exception("writing the outputs failed")
             outcome = outcome if outcome != "end" else "output writing failed"

@@ -51,7 +51,7 @@ from protocol.codec import Parser
 from protocol.signing import SigningConfig
 from protocol.udp import UdpMux
 
-from .autopilot import CollisionEvent, Fault
+from .autopilot import CollisionEvent
 from .clock import LockstepClock
 from .config import SimConfig
 from .core import AutopilotCore
@@ -256,7 +256,7 @@ class VehicleSim:
         """Record breakdowns that started during the frame that began at sim time ``t0``: the first
         substep time ``t`` with ``breakdown_t <= t`` (the fleet's own test, same float sums)."""
         s = self.core.fleet.s
-        new = np.flatnonzero((s.faults & int(Fault.BREAKDOWN)) != 0)
+        new = np.flatnonzero(s.failed)
         if new.size == len(self._broken):
             return
         cfg = self.config
