@@ -2,7 +2,8 @@
 
 Subcommands register themselves through ``add_parser(subparsers)`` / ``run(args) -> int``
 functions in their own modules, imported lazily so that ``fwswarm --help`` stays fast.
-Exit status: 0 success, 1 run failure, 2 invalid input (mission, arguments, ports).
+Exit status: 0 success, 1 run failure, 2 invalid input (mission, arguments, ports), 130 Ctrl-C
+(one line, no traceback).
 """
 
 from __future__ import annotations
@@ -35,14 +36,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fwswarm`` console script; returns the exit status."""
-    from gcs.jitcache import configure_jit_cache
+    command = "fwswarm"
+    try:
+        from gcs.jitcache import configure_jit_cache
 
-    configure_jit_cache()
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    level = logging.WARNING - 10 * min(args.verbose, 2)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
-    return int(args.func(args))
+        configure_jit_cache()
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = f"fwswarm {args.command}"
+        level = logging.WARNING - 10 * min(args.verbose, 2)
+        logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{command}: interrupted\n")
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

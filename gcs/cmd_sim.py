@@ -2,8 +2,12 @@
 
 Output directory (default ``runs/<mission-name>-<method>-seed<N>``): ``metrics.json``,
 ``trajectory.npz`` and, unless ``--no-figures``, ``speed.png``, ``position_error.png``,
-``paths.png``, ``energy.png`` (+ ``energy.npz``). Exit status 0 on success, 2 for an
-invalid or unreadable mission (one line on stderr naming the field).
+``paths.png``, ``energy.png`` (+ ``energy.npz``), written atomically as a set: a run into an
+existing folder replaces all of its outputs or, if interrupted, none of them.
+
+Exit status 0 on success, 2 for an invalid or unreadable mission or an unusable --out (one line on
+stderr naming the file or field, checked before flying), 130 on Ctrl-C (the folder keeps its
+previous outputs).
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-__all__ = ["add_parser", "run", "load_for_cli", "summary_table", "fmt"]
+__all__ = ["add_parser", "run", "load_for_cli", "summary_table", "fmt", "cli_console"]
 
 
 def add_parser(subparsers: Any) -> None:
@@ -112,26 +116,44 @@ def summary_table(doc: dict[str, Any], title: str) -> Table:
     return tab
 
 
+def cli_console() -> Console:
+    """The console of a command's tables and progress: the terminal's width, or wide enough for every
+    table when stdout is a pipe or a file (rich would cut it to 80 columns)."""
+    return Console() if sys.stdout.isatty() else Console(width=240)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``fwswarm sim``; returns the exit status."""
-    from gcs.report import default_run_dir, write_run
+    from gcs.report import check_output_dir, default_run_dir, write_run
     from gcs.sim import run_mission
 
     m = load_for_cli(args.mission, args.method, args.seed)
     if m is None:
         return 2
-    console = Console()
     out = Path(args.out) if args.out else default_run_dir(m)
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
-        task = prog.add_task(f"{m.name} {m.method} seed {m.seed}", total=m.time.t_end, t="")
+    why = check_output_dir(out, "--out" if args.out else "output folder")
+    if why:
+        sys.stderr.write(f"fwswarm sim: {why}\n")
+        return 2
+    console = cli_console()
+    try:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
+            task = prog.add_task(f"{m.name} {m.method} seed {m.seed}", total=m.time.t_end, t="")
 
-        def progress(t_sim: float, t_end: float) -> None:
-            prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
+            def progress(t_sim: float, t_end: float) -> None:
+                prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
 
-        res = run_mission(m, progress=progress)
-        prog.update(task, description="writing outputs")
-        outputs = write_run(res, out, figures=not args.no_figures)
+            res = run_mission(m, progress=progress)
+            wtask = prog.add_task("writing outputs", total=None, t="")
+
+            def writing(done: int, total: int, what: str) -> None:
+                prog.update(wtask, completed=done, total=total, t=f"{done}/{total} {what}")
+
+            outputs = write_run(res, out, figures=not args.no_figures, progress=writing)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"fwswarm sim: interrupted; {out} keeps its previous outputs\n")
+        return 130
     console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
     console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")
     return 0

@@ -8,6 +8,7 @@ over a time-subsampled copy of the log (at most ``max_points`` samples per UAV),
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,7 +20,8 @@ from swarm.metrics import Indicators, formation_errors
 if TYPE_CHECKING:
     from gcs.report import Trajectory
 
-__all__ = ["plot_speed", "plot_position_error", "plot_paths", "plot_energy", "write_figures", "subsample_rows"]
+__all__ = ["plot_speed", "plot_position_error", "plot_paths", "plot_energy", "plot_planner", "figure_names", "figure_jobs",
+           "write_figures", "subsample_rows"]
 
 
 def _pyplot() -> Any:
@@ -200,37 +202,72 @@ def plot_planner(path: Path, t: np.ndarray, detour: np.ndarray) -> None:
     _save(plt, fig, path)
 
 
-def write_figures(tr: Trajectory, ind: Indicators, es: EnergySeries, out: Path) -> dict[str, Path]:
-    """Write speed.png, position_error.png, paths.png, energy.png (and planner.png when the run
-    has planner offsets) into ``out``.
+def figure_names(tr: Trajectory) -> list[str]:
+    """File names of the figures :func:`figure_jobs` draws for ``tr``, in order."""
+    names = ["speed.png", "position_error.png", "paths.png", "energy.png"]
+    if tr.detour is not None and tr.method == "ltm":
+        names.append("planner.png")
+    return names
 
-    Returns:
-        {file name: path}.
-    """
+
+def figure_jobs(tr: Trajectory, ind: Indicators, es: EnergySeries) -> list[tuple[str, Callable[[Path], None]]]:
+    """The figures of a run as ``(file name, draw(path))`` jobs, cheapest data preparation first:
+    speed.png, position_error.png, paths.png, energy.png and planner.png (when the run has
+    planner offsets). Each job writes one PNG to the path it is given."""
     alive = tr.f("alive") > 0.5
     failed = tr.f("failed") > 0.5
     failed_any = np.asarray(failed.any(axis=0), dtype=bool)
     speed = tr.f("v")
     pos = tr.pos
     pr_norm = float(np.hypot(*tr.pr))
-    files = {name: out / name for name in ("speed.png", "position_error.png", "paths.png", "energy.png")}
-    plot_speed(files["speed.png"], tr.t, speed, alive, failed, pr_norm)
-    fe = formation_errors(pos, np.asarray(tr.qr, dtype=float), tr.slot, speed, pr_norm, alive & ~failed_any[None, :])
-    plot_position_error(files["position_error.png"], tr.t, fe["e_pos_max"], fe["e_pos_mean"], fe["e_pos_median"],
-                        tr.tolerances.e_tol, ind.t_exit, ind.t_conv)
-    lost = tr.collisions
-    cxy = np.zeros((0, 2))
-    if lost.shape[0]:
-        rec = np.clip(np.searchsorted(tr.t, lost[:, 0]), 0, len(tr.t) - 1)
-        ids = lost[:, 1].astype(np.int64)
-        cxy = pos[rec, ids]
-        uav = lost[:, 3] >= 0
-        if uav.any():
-            cxy = np.concatenate([cxy, pos[rec[uav], lost[uav, 3].astype(np.int64)]])
-    title = f"{tr.name} ({tr.method}, seed {tr.seed}): {int(tr.alive_end.sum())}/{tr.n_uav} survived"
-    plot_paths(files["paths.png"], pos, alive, tr.group, failed_any, tr.obstacles, cxy, tr.area_a, tr.area_b, title)
-    plot_energy(files["energy.png"], es)
-    if tr.detour is not None and tr.method == "ltm":
-        files["planner.png"] = out / "planner.png"
-        plot_planner(files["planner.png"], tr.t, tr.detour)
+
+    def speed_png(path: Path) -> None:
+        plot_speed(path, tr.t, speed, alive, failed, pr_norm)
+
+    def position_error_png(path: Path) -> None:
+        fe = formation_errors(pos, np.asarray(tr.qr, dtype=float), tr.slot, speed, pr_norm,
+                              alive & ~failed_any[None, :])
+        plot_position_error(path, tr.t, fe["e_pos_max"], fe["e_pos_mean"], fe["e_pos_median"], tr.tolerances.e_tol,
+                            ind.t_exit, ind.t_conv)
+
+    def paths_png(path: Path) -> None:
+        lost = tr.collisions
+        cxy = np.zeros((0, 2))
+        if lost.shape[0]:
+            rec = np.clip(np.searchsorted(tr.t, lost[:, 0]), 0, len(tr.t) - 1)
+            ids = lost[:, 1].astype(np.int64)
+            cxy = pos[rec, ids]
+            uav = lost[:, 3] >= 0
+            if uav.any():
+                cxy = np.concatenate([cxy, pos[rec[uav], lost[uav, 3].astype(np.int64)]])
+        title = f"{tr.name} ({tr.method}, seed {tr.seed}): {int(tr.alive_end.sum())}/{tr.n_uav} survived"
+        plot_paths(path, pos, alive, tr.group, failed_any, tr.obstacles, cxy, tr.area_a, tr.area_b, title)
+
+    def energy_png(path: Path) -> None:
+        plot_energy(path, es)
+
+    jobs: list[tuple[str, Callable[[Path], None]]] = [
+        ("speed.png", speed_png), ("position_error.png", position_error_png), ("paths.png", paths_png),
+        ("energy.png", energy_png)]
+    if "planner.png" in figure_names(tr) and tr.detour is not None:
+        detour = tr.detour
+
+        def planner_png(path: Path) -> None:
+            plot_planner(path, tr.t, detour)
+
+        jobs.append(("planner.png", planner_png))
+    return jobs
+
+
+def write_figures(tr: Trajectory, ind: Indicators, es: EnergySeries, out: Path) -> dict[str, Path]:
+    """Write the :func:`figure_jobs` figures into ``out`` (see :func:`gcs.report.write_run` for the
+    atomic, staged version).
+
+    Returns:
+        {file name: path}.
+    """
+    files = {}
+    for name, draw in figure_jobs(tr, ind, es):
+        files[name] = out / name
+        draw(files[name])
     return files

@@ -7,13 +7,28 @@ Theory of operation: a :class:`gcs.sim.SimResult` is first viewed as a
 run. :func:`metric_input` maps a Trajectory onto :class:`swarm.metrics.MetricInput`;
 :func:`metrics_dict` produces the JSON document whose NaN/inf values become ``null``.
 Nothing here prints; the CLI modules own the console.
+
+Atomic outputs: :func:`write_run` writes every file under a temporary name in the output folder
+(:class:`OutputStaging`), and only when all of them are complete renames them into place in one
+quick step, during which Ctrl-C is deferred; output files of an earlier run that this run does not
+produce are removed in the same step, so a folder never mixes two runs. An interruption before
+that step leaves the previous outputs untouched (the temporary files are removed); if the process
+dies during it (SIGKILL, power loss), the file ``INCOMPLETE`` says so. :func:`write_json` and
+:func:`atomic_write_text` replace single files the same way.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import re
+import secrets
+import signal
+import threading
+import zipfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -43,7 +58,22 @@ __all__ = [
     "load_trajectory",
     "default_run_dir",
     "write_run",
+    "OUTPUT_FILES",
+    "INCOMPLETE_MARKER",
+    "OutputStaging",
+    "atomic_write_text",
+    "check_output_dir",
 ]
+
+OUTPUT_FILES = ("metrics.json", "trajectory.npz", "energy.npz", "speed.png", "position_error.png", "paths.png",
+                "energy.png", "planner.png")
+"""Every file :func:`write_run` may write (a new run removes the ones it does not write)."""
+
+INCOMPLETE_MARKER = "INCOMPLETE"
+"""Present in an output folder only while (or if the process died while) its files were being replaced."""
+
+ProgressFn = Callable[[int, int, str], None]
+"""``progress(done, total, what)``: ``done`` of ``total`` output steps finished, ``what`` runs next."""
 
 REQUIRED_KEYS = ("n_uav", "method", "gamma", "N_u", "T_o", "T_p", "P_u", "k_u_traj", "k_u_cmd", "k_u_swarm",
                  "collisions", "sim_time_s", "wall_time_s")
@@ -200,8 +230,120 @@ def json_safe(obj: Any) -> Any:
 
 
 def write_json(path: Path, obj: Any) -> None:
-    """Write ``obj`` as strict JSON (``allow_nan=False`` after :func:`json_safe`)."""
-    path.write_text(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    """Write ``obj`` as strict JSON (``allow_nan=False`` after :func:`json_safe`), atomically."""
+    atomic_write_text(Path(path), json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def _tmp_name(path: Path) -> Path:
+    """A hidden temporary name next to ``path`` that keeps its suffix (matplotlib and numpy go by it)."""
+    return path.with_name(f".{path.stem}.tmp-{os.getpid()}-{secrets.token_hex(4)}{path.suffix}")
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Replace ``path`` by ``text`` (UTF-8): written to a temporary file in the same folder, then renamed,
+    so a reader (or an interruption) sees the old file or the new one, never a part."""
+    tmp = _tmp_name(Path(path))
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
+    """Why ``path`` cannot be an output folder, as one line naming ``option`` (None if it can).
+
+    It can when it is an existing writable folder, or when its nearest existing ancestor is a
+    writable folder (the missing folders are created when the outputs are written). Nothing is created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        return f"{option} {p}: exists and is not a folder"
+    probe = p
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{option} {p}: {probe} is not a folder"
+    if not os.access(probe, os.W_OK | os.X_OK):
+        return f"{option} {p}: {probe} is not writable"
+    return None
+
+
+@contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C (SIGINT) that arrives inside the block until its end (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+    prev = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, prev)
+        if got and callable(prev):
+            prev(signal.SIGINT, None)
+
+
+class OutputStaging:
+    """A set of output files written under temporary names in ``directory`` and put in place together.
+
+    Usage::
+
+        st = OutputStaging(out)
+        try:
+            write_something(st.path("metrics.json"))    # a temporary name in ``out``
+            files = st.commit(OUTPUT_FILES)             # rename all, remove stale outputs
+        finally:
+            st.discard()                                # no-op after commit
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        self._tmp: dict[str, Path] = {}
+
+    def path(self, name: str) -> Path:
+        """The temporary path to write final file ``name`` to (created folder, nothing written)."""
+        self.directory.mkdir(parents=True, exist_ok=True)
+        tmp = self._tmp.get(name)
+        if tmp is None:
+            tmp = self._tmp[name] = _tmp_name(self.directory / name)
+        return tmp
+
+    def commit(self, known: tuple[str, ...] = OUTPUT_FILES) -> dict[str, Path]:
+        """Rename every staged file to its final name and remove the files of ``known`` this set does not
+        contain; Ctrl-C is deferred meanwhile. Returns {file name: final path}.
+
+        Raises:
+            FileNotFoundError: if a staged file was never written.
+        """
+        missing = [n for n, t in self._tmp.items() if not t.is_file()]
+        if missing:
+            raise FileNotFoundError(f"{self.directory}: staged outputs not written: {', '.join(missing)}")
+        d = self.directory
+        marker = d / INCOMPLETE_MARKER
+        out: dict[str, Path] = {}
+        with _sigint_deferred():
+            atomic_write_text(marker, "fwswarm: this folder's files were being replaced when the process stopped; "
+                                      "they may mix two runs. Run again to rewrite it.\n")
+            for name in known:
+                if name not in self._tmp:
+                    (d / name).unlink(missing_ok=True)
+            for name, tmp in self._tmp.items():
+                os.replace(tmp, d / name)
+                out[name] = d / name
+            self._tmp.clear()
+            marker.unlink()
+        return out
+
+    def discard(self) -> None:
+        """Remove the staged files that were not committed."""
+        for tmp in self._tmp.values():
+            tmp.unlink(missing_ok=True)
+        self._tmp.clear()
 
 
 def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, object]] | None = None
@@ -275,8 +417,9 @@ def planner_summary(t: np.ndarray, detour: np.ndarray, shifted_m: float = 0.05) 
             "largest_offset_m": float(mag.max()), "active_s": float(shifted.any(axis=1).sum() * dt)}
 
 
-def save_trajectory(tr: Trajectory, path: Path) -> None:
-    """Write ``trajectory.npz`` (compressed); read it back with :func:`load_trajectory`."""
+def save_trajectory(tr: Trajectory, path: Path, compresslevel: int = 1) -> None:
+    """Write ``trajectory.npz`` (deflate level ``compresslevel``: 1 is 3x faster than numpy's default
+    6 for 2 % more bytes on scenario b); read it back with :func:`load_trajectory` (or ``np.load``)."""
     arrays: dict[str, Any] = dict(
         t=tr.t, qr=tr.qr, log=tr.log, fields=np.array(tr.fields), group=tr.group, slot=tr.slot,
         path=tr.path, alive_end=tr.alive_end, obstacles=tr.obstacles, failed_groups=tr.failed_groups,
@@ -286,7 +429,15 @@ def save_trajectory(tr: Trajectory, path: Path) -> None:
     )
     if tr.detour is not None:
         arrays["detour"] = tr.detour
-    np.savez_compressed(path, **arrays)
+    _savez(Path(path), arrays, compresslevel)
+
+
+def _savez(path: Path, arrays: dict[str, Any], compresslevel: int) -> None:
+    """``np.savez_compressed`` with a chosen deflate level (same file format, readable by ``np.load``)."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as z:
+        for key, val in arrays.items():
+            with z.open(f"{key}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(val), allow_pickle=False)
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
@@ -331,36 +482,70 @@ def default_run_dir(m: Mission, root: str | Path = "runs") -> Path:
 
 
 def write_run(res: SimResult, out_dir: str | Path, figures: bool = True, trajectory: bool = True,
-              energy_every_s: float = 1.0) -> RunOutputs:
-    """Write a run's outputs into ``out_dir`` (created if needed).
+              energy_every_s: float = 1.0, progress: ProgressFn | None = None) -> RunOutputs:
+    """Write a run's outputs into ``out_dir`` (created if needed), atomically as a set
+    (:class:`OutputStaging`: an interrupted write leaves the folder's previous outputs).
 
     Files: ``metrics.json``; ``trajectory.npz`` (if ``trajectory``); with ``figures`` also
-    ``speed.png``, ``position_error.png``, ``paths.png`` and ``energy.png`` (the energy
-    series is also stored as ``energy.npz``).
+    ``speed.png``, ``position_error.png``, ``paths.png``, ``energy.png`` and, for LTM runs with the
+    planner, ``planner.png`` (the energy series is also stored as ``energy.npz``). The trajectory is
+    compressed in a background thread (zlib releases the GIL) while the figures are drawn.
+
+    Args:
+        progress: called as ``progress(done, total, what)`` before each step and once at the end.
 
     Returns:
         :class:`RunOutputs`.
     """
+    from gcs import figures as fig
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    tr = trajectory_from_result(res)
-    ind = compute_indicators(tr)
-    doc = metrics_dict(tr, ind, [e.as_dict() for e in res.collisions])
-    files: dict[str, Path] = {}
-    if figures:
-        from gcs import figures as fig
+    tell: ProgressFn = progress or (lambda done, total, what: None)
+    st = OutputStaging(out)
+    saver: threading.Thread | None = None
+    failure: list[BaseException] = []
+    try:
+        tr = trajectory_from_result(res)
+        total = 2 + (1 + len(fig.figure_names(tr)) if figures else 0)
+        done = 0
+        tell(done, total, "metrics")
+        ind = compute_indicators(tr)
+        doc = metrics_dict(tr, ind, [e.as_dict() for e in res.collisions])
+        done += 1
+        if trajectory:
+            traj_tmp = st.path("trajectory.npz")
 
-        es = compute_energy(res, energy_every_s)
-        doc["energy_final"] = {"J_alpha": es.j_alpha[-1], "J_o": es.j_o[-1], "J_r": es.j_r[-1], "K": es.k[-1],
-                               "L": es.l[-1]} if es.t.size else {}
-        np.savez_compressed(out / "energy.npz", t=es.t, j_alpha=es.j_alpha, j_o=es.j_o, j_r=es.j_r, k=es.k,
-                            l=es.l, j_alpha_c=es.j_alpha_c, j_o_c=es.j_o_c)
-        files["energy.npz"] = out / "energy.npz"
-        files.update(fig.write_figures(tr, ind, es, out))
-    files["metrics.json"] = out / "metrics.json"
-    write_json(files["metrics.json"], doc)
-    if trajectory:
-        files["trajectory.npz"] = out / "trajectory.npz"
-        save_trajectory(tr, files["trajectory.npz"])
-    return RunOutputs(directory=out, files=files, metrics=doc, indicators=ind)
+            def save() -> None:
+                try:
+                    save_trajectory(tr, traj_tmp)
+                except BaseException as exc:  # re-raised in the caller's thread
+                    failure.append(exc)
 
+            saver = threading.Thread(target=save, name="save-trajectory", daemon=True)
+            saver.start()
+        if figures:
+            tell(done, total, "energy")
+            es = compute_energy(res, energy_every_s)
+            doc["energy_final"] = {"J_alpha": es.j_alpha[-1], "J_o": es.j_o[-1], "J_r": es.j_r[-1], "K": es.k[-1],
+                                   "L": es.l[-1]} if es.t.size else {}
+            _savez(st.path("energy.npz"), dict(t=es.t, j_alpha=es.j_alpha, j_o=es.j_o, j_r=es.j_r, k=es.k, l=es.l,
+                                               j_alpha_c=es.j_alpha_c, j_o_c=es.j_o_c), 6)
+            done += 1
+            for name, draw in fig.figure_jobs(tr, ind, es):
+                tell(done, total, name)
+                draw(st.path(name))
+                done += 1
+        write_json(st.path("metrics.json"), doc)
+        tell(done, total, "trajectory.npz" if trajectory else "metrics.json")
+        if saver is not None:
+            saver.join()
+            saver = None
+            if failure:
+                raise failure[0]
+        files = st.commit()
+        tell(total, total, "done")
+        return RunOutputs(directory=out, files=files, metrics=doc, indicators=ind)
+    finally:
+        if saver is not None:  # interrupted: let the writer finish before its file is removed
+            saver.join()
+        st.discard()
