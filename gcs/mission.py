@@ -427,12 +427,20 @@ def load_mission(path: str | Path) -> Mission:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise MissionError(f"{p}: cannot read mission: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise MissionError(f"{p}: not a mission YAML file: not UTF-8 text (byte {exc.start})") from exc
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "?"
-        raise MissionError(f"{p}: YAML syntax error at {where}: {getattr(exc, 'problem', exc)}") from exc
+        if isinstance(exc, yaml.reader.ReaderError):  # binary or control characters, no line/column mark
+            ch = exc.character
+            code = ord(ch) if isinstance(ch, str) and len(ch) == 1 else int(ch) if isinstance(ch, int) else 0
+            raise MissionError(f"{p}: not a mission YAML file: unacceptable character #x{code:04x} "
+                               f"at position {exc.position}") from exc
+        what = " ".join(str(getattr(exc, "problem", None) or exc).split())  # one line
+        raise MissionError(f"{p}: YAML syntax error at {where}: {what}") from exc
     return mission_from_mapping(data, str(p))
 
 
