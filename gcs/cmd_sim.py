@@ -124,7 +124,7 @@ def cli_console() -> Console:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``fwswarm sim``; returns the exit status."""
-    from gcs.report import check_output_dir, default_run_dir, write_run
+    from gcs.report import InterruptedAfterCommit, check_output_dir, default_run_dir, write_run
     from gcs.sim import run_mission
 
     m = load_for_cli(args.mission, args.method, args.seed)
@@ -151,8 +151,11 @@ def run(args: argparse.Namespace) -> int:
                 prog.update(wtask, completed=done, total=total, t=f"{done}/{total} {what}")
 
             outputs = write_run(res, out, figures=not args.no_figures, progress=writing)
+    except InterruptedAfterCommit:
+        sys.stderr.write(f"fwswarm sim: interrupted; this run's outputs were already complete in {out}\n")
+        return 130
     except KeyboardInterrupt:
-        sys.stderr.write(f"fwswarm sim: interrupted; {out} keeps its previous outputs\n")
+        sys.stderr.write(f"fwswarm sim: interrupted; the outputs in {out} were not changed\n")
         return 130
     console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
     console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")

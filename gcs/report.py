@@ -25,6 +25,7 @@ import os
 import re
 import secrets
 import signal
+import tempfile
 import threading
 import zipfile
 from collections.abc import Callable, Iterator
@@ -63,6 +64,7 @@ __all__ = [
     "OutputStaging",
     "atomic_write_text",
     "check_output_dir",
+    "InterruptedAfterCommit",
 ]
 
 OUTPUT_FILES = ("metrics.json", "trajectory.npz", "energy.npz", "speed.png", "position_error.png", "paths.png",
@@ -255,7 +257,8 @@ def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
     """Why ``path`` cannot be an output folder, as one line naming ``option`` (None if it can).
 
     It can when it is an existing writable folder, or when its nearest existing ancestor is a
-    writable folder (the missing folders are created when the outputs are written). Nothing is created.
+    writable folder (the missing folders are created when the outputs are written). Writability is
+    tested by creating and removing a temporary file there; nothing else is created.
     """
     p = Path(path)
     if p.exists() and not p.is_dir():
@@ -267,24 +270,39 @@ def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
         probe = probe.parent
     if not probe.is_dir():
         return f"{option} {p}: {probe} is not a folder"
-    if not os.access(probe, os.W_OK | os.X_OK):
-        return f"{option} {p}: {probe} is not writable"
+    try:  # a real probe: permissions, read-only file systems, /proc, root's exceptions
+        fd, tmp = tempfile.mkstemp(prefix=".fwswarm-probe-", dir=probe)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        return f"{option} {p}: cannot write in {probe}: {exc.strerror or exc}"
     return None
 
 
+class InterruptedAfterCommit(KeyboardInterrupt):
+    """Ctrl-C arrived while :meth:`OutputStaging.commit` was renaming; it was held until the new outputs
+    were complete and in place (``files``), then raised."""
+
+    def __init__(self, files: dict[str, Path]) -> None:
+        super().__init__("interrupted after the outputs were written")
+        self.files = files
+
+
 @contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C (SIGINT) that arrives inside the block until its end (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+def _sigint_deferred() -> Iterator[list[int]]:
+    """Hold a Ctrl-C (SIGINT) that arrives inside the block; yields the list of held signals. The
+    caller acts on them after the block (main thread only; elsewhere nothing is held)."""
     got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
     prev = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
     try:
-        yield
+        yield got
     finally:
         signal.signal(signal.SIGINT, prev)
-        if got and callable(prev):
+        if got and prev is not signal.default_int_handler and callable(prev):
+            got.clear()
             prev(signal.SIGINT, None)
 
 
@@ -326,7 +344,7 @@ class OutputStaging:
         d = self.directory
         marker = d / INCOMPLETE_MARKER
         out: dict[str, Path] = {}
-        with _sigint_deferred():
+        with _sigint_deferred() as held:
             atomic_write_text(marker, "fwswarm: this folder's files were being replaced when the process stopped; "
                                       "they may mix two runs. Run again to rewrite it.\n")
             for name in known:
@@ -337,6 +355,8 @@ class OutputStaging:
                 out[name] = d / name
             self._tmp.clear()
             marker.unlink()
+        if held:
+            raise InterruptedAfterCommit(out)
         return out
 
     def discard(self) -> None:
