@@ -167,8 +167,9 @@ def startup_line(config: SimConfig, ports: list[int]) -> str:
                     else "") + ")")
     else:
         clock = f"clock realtime x{x}"
+    reach = "127.0.0.1" if config.host in ("0.0.0.0", "") else config.host
     return (f"fwswarm vehicles: {config.count} aircraft, {where}, {net}, {clock}; "
-            f"connect: mavproxy.py --master=udpout:{config.host}:{ports[0]}")
+            f"connect: mavproxy.py --master=udpout:{reach}:{ports[0]}")
 
 
 def write_truth(path: Path, truth: dict[str, Any]) -> None:
@@ -238,9 +239,14 @@ def run(args: argparse.Namespace) -> int:
         sim.close()
         _restore(previous)
         if truth_path is not None:
-            write_truth(truth_path, sim.ground_truth())
+            try:
+                write_truth(truth_path, sim.ground_truth())
+            except OSError as exc:
+                sys.stderr.write(f"fwswarm vehicles: cannot write --truth {truth_path}: {exc.strerror or exc}\n")
+                status = 1
         why = f"stopped by {signal.Signals(got[0]).name}" if got else "ended"
-        status = (130 if got[0] == signal.SIGINT else 0) if got else 0
+        if got and status == 0:
+            status = 130 if got[0] == signal.SIGINT else 0
         sys.stderr.write(f"fwswarm vehicles: {why} at t={sim.core.fleet.t:.2f} s, {len(sim.collisions)} collisions, "
                          f"{len(sim.breakdowns)} breakdowns" + (f"; truth in {truth_path}" if truth_path else "")
                          + "\n")
