@@ -7,7 +7,8 @@ Flies the mission once, then writes its outputs repeatedly, interleaving
 * ``now``: :func:`gcs.report.write_run` (staged atomic set, trajectory at deflate level 1 in a
   thread while the figures are drawn).
 
-Prints fastest and median wall seconds of each and the trajectory.npz sizes. Example::
+Prints fastest and median wall seconds, median CPU seconds (all threads) and the trajectory.npz
+sizes. Example::
 
     nice -n 10 python benchmarks/bench_write_run.py missions/paper-b-obstacles.yaml --repeats 3
 """
@@ -61,19 +62,22 @@ def main(argv: list[str] | None = None) -> int:
 
     res = run_mission(load_mission(args.mission))
     times: dict[str, list[float]] = {"before": [], "now": []}
+    cpu: dict[str, list[float]] = {"before": [], "now": []}
     sizes: dict[str, int] = {}
     with tempfile.TemporaryDirectory(prefix="bench-write-") as tmp:
         _now(res, Path(tmp) / "warm")  # matplotlib import and font cache, kernels
         for k in range(args.repeats):
             for name, fn in (("before", _before), ("now", _now)) if k % 2 == 0 else (("now", _now), ("before", _before)):
                 out = Path(tmp) / f"{name}{k}"
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 fn(res, out)
                 times[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.process_time() - c0)
                 sizes[name] = (out / "trajectory.npz").stat().st_size
     for name, ts in times.items():
-        print(f"{name:7s} fastest {min(ts):6.2f} s  median {statistics.median(ts):6.2f} s  "
-              f"trajectory.npz {sizes[name] / 1e6:.1f} MB  ({len(ts)} runs)")
+        print(f"{name:7s} wall fastest {min(ts):6.2f} s  median {statistics.median(ts):6.2f} s  "
+              f"CPU median {statistics.median(cpu[name]):6.2f} s  trajectory.npz {sizes[name] / 1e6:.1f} MB  "
+              f"({len(ts)} runs)")
     return 0
 
 
