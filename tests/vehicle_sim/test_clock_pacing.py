@@ -16,6 +16,7 @@ import pytest
 from pymavlink import mavutil
 
 from protocol.codec import Encoder
+from vehicle_sim.server import _PACE_MAX_LAG
 from vehicle_sim.testing import EchoController, connect, wait_msg
 
 mav = mavutil.mavlink
@@ -41,8 +42,9 @@ def test_lockstep_with_only_a_gcs_paces_to_real_time(sim_factory):
     gcs = connect(sim.ports[0])
     _running(sim)
     ran, wall = _advance(sim, 1.5)
-    # not the 44x of a free-running clock; never ahead of the wall clock by more than one frame
-    assert 0.5 * wall < ran <= wall + 0.1 + 1e-9
+    # not the 44x of a free-running clock; never ahead of the wall clock by more than one frame plus
+    # the lag a paced clock may catch up (server._PACE_MAX_LAG)
+    assert 0.5 * wall < ran <= wall + _PACE_MAX_LAG + 0.1 + 1e-9
     assert sim.clock.controller_keys() == []
     gcs.close()
 
@@ -51,7 +53,7 @@ def test_lockstep_speedup_paces_to_real_time_times_speedup(sim_factory):
     sim = sim_factory(clock="lockstep", speedup=8.0)
     _running(sim)
     ran, wall = _advance(sim, 1.0)
-    assert 0.5 * 8 * wall < ran <= 8 * wall + 0.1 + 1e-9
+    assert 0.5 * 8 * wall < ran <= 8 * (wall + _PACE_MAX_LAG) + 0.1 + 1e-9
 
 
 def _rejected_setpoints(gcs, sim) -> None:
@@ -155,6 +157,7 @@ def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
             assert sim.clock.controlled() == 2
         _flood(sim.ports[0])
         dt = _answer_time(sim.ports[0])
+        print(f"{clock} held={held}: GCS answered after {dt * 1000:.0f} ms")
         assert dt < 0.5, f"GCS answered after {dt:.2f} s"
         assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
     finally:

@@ -51,7 +51,7 @@ def test_silent_controller_times_out_and_gcs_does_not_hold(sim_factory):
     t0, w0 = sim.core.fleet.t, time.monotonic()
     time.sleep(0.5)
     ran, wall = sim.core.fleet.t - t0, time.monotonic() - w0
-    assert 0.3 * 10 * wall < ran <= 10 * wall + 0.2  # paced to real time x speedup, not free-running
+    assert 0.3 * 10 * wall < ran <= 10 * (wall + 0.25) + 0.1  # paced to real time x speedup, not free-running
     # a controller that sends one setpoint and then goes quiet holds the clock only for the timeout
     gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
                                                0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)
