@@ -11,7 +11,8 @@ time times --speedup, so a ground station alone sees a real-time aircraft. ``rea
 paces to real time times --speedup.
 
 Exit status: 0 normal end (--duration reached or SIGTERM), 130 Ctrl-C (SIGINT), 2 invalid arguments
-or a UDP port in use (one line naming host:port). --truth is written at every exit after the start.
+or a UDP port in use (one line naming host:port), 1 if --truth cannot be written at exit. --truth is
+written at every exit after the start.
 """
 
 from __future__ import annotations

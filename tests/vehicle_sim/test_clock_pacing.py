@@ -157,7 +157,6 @@ def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
             assert sim.clock.controlled() == 2
         _flood(sim.ports[0])
         dt = _answer_time(sim.ports[0])
-        print(f"{clock} held={held}: GCS answered after {dt * 1000:.0f} ms")
         assert dt < 0.5, f"GCS answered after {dt:.2f} s"
         assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
     finally:
