@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 __all__ = ["main", "build_parser"]
@@ -35,7 +37,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``fwswarm`` console script; returns the exit status."""
+    """Entry point of the ``fwswarm`` console script; returns the exit status.
+
+    ``argv`` None means the process's own command line: after a Ctrl-C (status 130) further
+    SIGINTs are then ignored while the process exits."""
+    status = _main(argv)
+    if status == 130 and argv is None:
+        _quiet_exit_after_interrupt()
+    return status
+
+
+def _main(argv: Sequence[str] | None) -> int:
     command = "fwswarm"
     try:
         from gcs.jitcache import configure_jit_cache
@@ -50,6 +62,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write(f"{command}: interrupted\n")
         return 130
+
+
+def _quiet_exit_after_interrupt() -> None:
+    """After a Ctrl-C, ignore further ones while the process exits (no traceback from shutdown)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,8 +14,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 from rich.console import Console
@@ -116,6 +120,31 @@ def summary_table(doc: dict[str, Any], title: str) -> Table:
     return tab
 
 
+def _in_compiler(frame: FrameType | None) -> bool:
+    """True if ``frame`` or a caller of it runs numba's or llvmlite's Python code."""
+    sep = os.sep
+    while frame is not None:
+        name = frame.f_code.co_filename
+        if f"{sep}llvmlite{sep}" in name or f"{sep}numba{sep}" in name:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _install_signals(handlers: dict[signal.Signals, Any]) -> dict[signal.Signals, Any]:
+    """Install signal handlers (main thread only); return the previous ones."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, h) for sig, h in handlers.items()}
+
+
+def _restore_signals(previous: dict[signal.Signals, Any]) -> None:
+    if signal.SIGALRM in previous:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+    for sig, h in previous.items():
+        signal.signal(sig, h)
+
+
 def cli_console() -> Console:
     """The console of a command's tables and progress: the terminal's width, or wide enough for every
     table when stdout is a pipe or a file (rich would cut it to 80 columns)."""
@@ -136,18 +165,45 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm sim: {why}\n")
         return 2
     console = cli_console()
+    got: list[int] = []
+
+    def raise_when_safe(frame: FrameType | None) -> None:
+        # Inside numba's compiler or llvmlite an exception is dropped ("Exception ignored" from a
+        # ctypes callback) or leaves half-built objects whose __del__ prints a traceback: retry 50 ms
+        # later (SIGALRM) until the interrupted code is our own or a library's plain Python.
+        if _in_compiler(frame):
+            signal.setitimer(signal.ITIMER_REAL, 0.05)
+            return
+        raise KeyboardInterrupt
+
+    def on_sigint(signum: int, frame: FrameType | None) -> None:
+        got.append(signum)
+        raise_when_safe(frame)
+
+    def on_alarm(signum: int, frame: FrameType | None) -> None:
+        if got:
+            raise_when_safe(frame)
+
+    def checkpoint() -> None:
+        if got:  # belt and braces: a Ctrl-C that was swallowed anyway stops the run here
+            raise KeyboardInterrupt
+
+    previous = _install_signals({signal.SIGINT: on_sigint, signal.SIGALRM: on_alarm})
     try:
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                       TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
             task = prog.add_task(f"{m.name} {m.method} seed {m.seed}", total=m.time.t_end, t="")
 
             def progress(t_sim: float, t_end: float) -> None:
+                checkpoint()
                 prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
 
             res = run_mission(m, progress=progress)
             wtask = prog.add_task("writing outputs", total=None, t="")
 
             def writing(done: int, total: int, what: str) -> None:
+                if what != "done":
+                    checkpoint()
                 prog.update(wtask, completed=done, total=total, t=f"{done}/{total} {what}")
 
             outputs = write_run(res, out, figures=not args.no_figures, progress=writing)
@@ -157,6 +213,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         sys.stderr.write(f"fwswarm sim: interrupted; the outputs in {out} were not changed\n")
         return 130
+    finally:
+        _restore_signals(previous)
     console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
     console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")
     return 0

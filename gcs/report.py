@@ -301,9 +301,8 @@ def _sigint_deferred() -> Iterator[list[int]]:
         yield got
     finally:
         signal.signal(signal.SIGINT, prev)
-        if got and prev is not signal.default_int_handler and callable(prev):
+        if prev is signal.SIG_IGN:
             got.clear()
-            prev(signal.SIGINT, None)
 
 
 class OutputStaging:

@@ -92,28 +92,39 @@ def _interrupt(proc: subprocess.Popen[str], out: Path, when: tuple[str, float]) 
 
 def test_sigint_at_random_moments_never_leaves_a_mixed_or_truncated_folder(tiny_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    assert main(["sim", str(tiny_file), "--out", str(out), "--seed", "1"]) == 0
+    # a complete first run, timed: when does the writing start (the first temporary file)?
+    proc = _sim_process(tiny_file, out, 1)
+    t0 = time.monotonic()
+    writing_at = None
+    while proc.poll() is None:
+        if writing_at is None and out.is_dir() and any(p.name.startswith(".") for p in out.iterdir()):
+            writing_at = time.monotonic() - t0
+        time.sleep(0.002)
+    total = time.monotonic() - t0
+    assert proc.wait() == 0 and writing_at is not None
     assert _check_folder(out) == 1
     rng = random.Random(8)
-    moments = [("after", 0.2), ("writing", 1), ("writing", 3), ("writing", 6),
-               ("after", rng.uniform(1.0, 4.0)), ("after", rng.uniform(3.0, 8.0))]
+    moments = [("after", 0.2), ("after", 0.9 * writing_at), ("writing", 1), ("writing", 3), ("writing", 6),
+               ("after", rng.uniform(0.3, 1.0) * total), ("after", rng.uniform(0.3, 1.0) * total)]
     seeds = {1}
     outcomes = []
     for k, when in enumerate(moments):
         seed = 10 + k
         rc, err = _interrupt(_sim_process(tiny_file, out, seed), out, when)
         assert "Traceback" not in err, err
-        assert rc in (0, 130), (when, rc, err)
-        if rc == 130:
+        # 130, or killed by SIGINT (-2, which a shell reports as 130): CPython ends that way when the
+        # KeyboardInterrupt passed through code run by PyRun_* (e.g. during an import), even if caught later
+        assert rc in (0, 130, -signal.SIGINT), (when, rc, err)
+        if rc != 0:
             lines = [ln for ln in err.splitlines() if ln.strip()]
             assert len(lines) == 1 and "interrupted" in lines[0], err
         got = _check_folder(out)
         assert got in seeds | {seed}, (when, got)
-        if rc == 130 and "were not changed" in err:
+        if rc != 0 and "were not changed" in err:
             assert got in seeds  # the previous complete outputs, untouched
         seeds.add(got)
         outcomes.append((when, rc, got))
-    assert any(rc == 130 for _, rc, _ in outcomes), outcomes  # the test did interrupt runs
+    assert any(rc != 0 for _, rc, _ in outcomes), outcomes  # the test did interrupt runs
     # a complete run with fewer files replaces the whole set: no figure of an older run stays
     assert main(["sim", str(tiny_file), "--out", str(out), "--seed", "3", "--no-figures"]) == 0
     assert _check_folder(out) == 3 and not (out / "paths.png").exists()
