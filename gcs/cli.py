@@ -2,7 +2,8 @@
 
 Subcommands register themselves through ``add_parser(subparsers)`` / ``run(args) -> int``
 functions in their own modules, imported lazily so that ``fwswarm --help`` stays fast.
-Exit status: 0 success, 1 run failure, 2 invalid input (mission, arguments, ports).
+Exit status: 0 success, 1 run failure, 2 invalid input (mission, arguments, ports), 130 Ctrl-C
+(one line, no traceback).
 """
 
 from __future__ import annotations
@@ -10,7 +11,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 __all__ = ["main", "build_parser"]
@@ -37,15 +40,37 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``fwswarm`` console script; returns the exit status."""
-    from gcs.jitcache import configure_jit_cache
+    """Entry point of the ``fwswarm`` console script; returns the exit status.
 
-    configure_jit_cache()
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    level = logging.WARNING - 10 * min(args.verbose, 2)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
-    return int(args.func(args))
+    ``argv`` None means the process's own command line: after a Ctrl-C (status 130) further
+    SIGINTs are then ignored while the process exits."""
+    status = _main(argv)
+    if status == 130 and argv is None:
+        _quiet_exit_after_interrupt()
+    return status
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    command = "fwswarm"
+    try:
+        from gcs.jitcache import configure_jit_cache
+
+        configure_jit_cache()
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = f"fwswarm {args.command}"
+        level = logging.WARNING - 10 * min(args.verbose, 2)
+        logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{command}: interrupted\n")
+        return 130
+
+
+def _quiet_exit_after_interrupt() -> None:
+    """After a Ctrl-C, ignore further ones while the process exits (no traceback from shutdown)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 if __name__ == "__main__":  # pragma: no cover
