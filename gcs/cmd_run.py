@@ -57,6 +57,7 @@ def _how(code: int) -> str:
 def run(args: argparse.Namespace) -> int:
     """``fwswarm run``: returns the exit status."""
     from gcs.cmd_sim import load_for_cli
+    from gcs.report import check_output_dir
     from gcs.station_host import default_out
 
     m = load_for_cli(args.mission, args.method, args.seed)
@@ -66,16 +67,14 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")
         return 2
     out = Path(args.out) if args.out else default_out(m)
-    if out.exists() and not out.is_dir():
-        sys.stderr.write(f"fwswarm run: --out {out} exists and is not a directory\n")
+    why = check_output_dir(out)
+    if why:
+        sys.stderr.write(f"fwswarm run: {why}\n")
         return 2
     try:
         (out / "logs").mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
     except OSError as exc:
-        sys.stderr.write(f"fwswarm run: cannot write to {out}: {exc}\n")
+        sys.stderr.write(f"fwswarm run: --out {out}: {exc}\n")
         return 2
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
     exe = [sys.executable, "-m", "gcs.cli", *(["-" + "v" * args.verbose] if getattr(args, "verbose", 0) else [])]

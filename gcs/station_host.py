@@ -463,13 +463,22 @@ def _fwswarm_command() -> list[str]:
 
 def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: bool,
                   extra: dict[str, Any]) -> dict[str, Any]:
-    """metrics.json, trajectory.npz (and the figures) from what the station recorded.
+    """metrics.json, trajectory.npz (and the figures) from what the station recorded, put in place together
+    (:class:`gcs.report.OutputStaging`: an interrupted write leaves the folder's previous outputs).
 
     The trajectory has ``fwswarm sim``'s layout (:data:`gcs.engine.LOG_FIELDS`); fields the ground station
     cannot observe (commands, LTM gains) are NaN. ``alive`` / ``failed`` are the station's own conclusions.
     """
     from gcs.engine import LOG_FIELDS
-    from gcs.report import Trajectory, compute_indicators, metrics_dict, save_trajectory, tolerances_from, write_json
+    from gcs.report import (
+        OutputStaging,
+        Trajectory,
+        compute_indicators,
+        metrics_dict,
+        save_trajectory,
+        tolerances_from,
+        write_json,
+    )
     from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST
 
     m = st.m
@@ -507,17 +516,23 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
     doc = metrics_dict(tr, ind, st.lost_events)
     doc["transport"] = "mavlink"
     doc.update(extra)
-    write_json(out / "metrics.json", doc)
-    save_trajectory(tr, out / "trajectory.npz")
-    if figures and r > 1:
-        from gcs import figures as fig
-        from swarm.energy import energy_series
-        from swarm.structure import member_lists
+    staging = OutputStaging(out)
+    try:
+        save_trajectory(tr, staging.path("trajectory.npz"))
+        if figures and r > 1:
+            from gcs import figures as fig
+            from swarm.energy import energy_series
+            from swarm.structure import member_lists
 
-        ml = member_lists(m.structure, m.law.d_mode, m.law.d_single, m.law.neighbour_set, m.law.r_alpha)
-        es = energy_series(tr.t, tr.pos, tr.vel, tr.qr, tr.pr, tr.f("alive") > 0.5, tr.f("failed") > 0.5, tr.group,
-                           tr.slot, ml, tr.obstacles, m.law, every_s=1.0)
-        fig.write_figures(tr, ind, es, out)
+            ml = member_lists(m.structure, m.law.d_mode, m.law.d_single, m.law.neighbour_set, m.law.r_alpha)
+            es = energy_series(tr.t, tr.pos, tr.vel, tr.qr, tr.pr, tr.f("alive") > 0.5, tr.f("failed") > 0.5,
+                               tr.group, tr.slot, ml, tr.obstacles, m.law, every_s=1.0)
+            for name, draw in fig.figure_jobs(tr, ind, es):
+                draw(staging.path(name))
+        write_json(staging.path("metrics.json"), doc)
+        staging.commit()
+    finally:
+        staging.discard()
     return doc
 
 
@@ -566,11 +581,17 @@ def run(args: argparse.Namespace) -> int:
     except (MissionError, ValueError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
+    from gcs.report import check_output_dir
+
     out = Path(args.out) if args.out else default_out(m)
+    why = check_output_dir(out)
+    if why:
+        sys.stderr.write(f"fwswarm gcs: {why}\n")
+        return 2
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        sys.stderr.write(f"fwswarm gcs: cannot create {out}: {exc}\n")
+        sys.stderr.write(f"fwswarm gcs: --out {out}: {exc}\n")
         return 2
     return fly(m, args, vehicles, out)
 
