@@ -312,6 +312,28 @@ class GroupController:
             self.rejected += 1
         return self._bringup(m, now, reply=msg)
 
+    def on_member_traffic(self, k: int, traffic: list[tuple[int, int, int, int, int]],
+                          positions: list[tuple[int, int, tuple[float, ...]]]) -> None:
+        """The fast path of :meth:`on_vehicle_message` for a datagram of member ``k`` that held only
+        ADSB_VEHICLE and LOCAL_POSITION_NED (:func:`protocol.fastpath.scan_traffic_datagram`), in order:
+        the traffic rows came before the position messages in the datagram."""
+        if not 0 <= k < len(self.members):
+            return
+        m = self.members[k]
+        if m is None:
+            return
+        m.traffic_rx.extend(traffic)
+        for sysid, compid, (ms_f, x, y, _z, vx, vy, _vz) in positions:
+            if sysid != m.sysid or compid != 1:
+                continue
+            ms = int(ms_f)
+            if ms > m.frame_ms:
+                m.frame_ms = ms
+                m.x, m.y = float(y), float(x)
+                m.vx, m.vy = float(vy), float(vx)
+                m.traffic, m.traffic_rx = m.traffic_rx, []
+                m.silent = False
+
     # ------------------------------------------------------------------ bring-up
     def _bringup(self, m: Member, now: float, reply: Any = None) -> list[tuple[Any, Any]]:
         """Advance member ``m``'s bring-up with ``reply`` (or on a timer); returns messages to send."""
@@ -516,27 +538,24 @@ class GroupController:
         failed = np.zeros(mv, dtype=np.bool_)
         alive = np.ones(mv, dtype=np.bool_)
         slot = np.zeros((mv, 4))
-        for k, m in enumerate(members):
-            q[k] = (m.x, m.y)
-            p[k] = (m.vx, m.vy)
-            heading[k] = math.atan2(m.vy, m.vx)
-            group[k] = self.group
-            failed[k] = m.state == fwd.FWSWARM_AIRCRAFT_BROKEN
-            alive[k] = m.state != fwd.FWSWARM_AIRCRAFT_LOST and math.isfinite(m.x)
-            slot[k, 0] = m.slot[0] + self.offset[0]
-            slot[k, 1] = m.slot[1] + self.offset[1]
-            slot[k, 2] = self.offset[2]
-            slot[k, 3] = self.offset[3]
+        if n:
+            own_rows = np.array([(m.x, m.y, m.vx, m.vy, m.slot[0], m.slot[1]) for m in members], dtype=np.float64)
+            q[:n] = own_rows[:, 0:2]
+            p[:n] = own_rows[:, 2:4]
+            heading[:n] = np.arctan2(own_rows[:, 3], own_rows[:, 2])
+            group[:n] = self.group
+            states = [m.state for m in members]
+            failed[:n] = [st == fwd.FWSWARM_AIRCRAFT_BROKEN for st in states]
+            alive[:n] = np.isfinite(own_rows[:, 0]) & np.array([st != fwd.FWSWARM_AIRCRAFT_LOST for st in states])
+            slot[:n, :2] = own_rows[:, 4:6] + self.offset[:2]
+            slot[:n, 2:] = self.offset[2:]
         if keys and self.origin is not None:
             rows = np.array([traffic[k] for k in keys], dtype=np.int64)
-            q[n:] = frames.latlon_e7_to_enu(rows[:, 1], rows[:, 2], self.origin)
-            heading[n:] = frames.yaw_to_heading(frames.cdeg_to_yaw(rows[:, 3]))
-            speed = rows[:, 4] / 100.0
-            p[n:, 0] = speed * np.cos(heading[n:])
-            p[n:, 1] = speed * np.sin(heading[n:])
-            failed[n:] = [self._icao_state.get(k, 0) == fwd.FWSWARM_AIRCRAFT_BROKEN for k in keys]
+            q[n:], p[n:], heading[n:] = frames.adsb_rows_to_enu(rows, self.origin)
+            if self._icao_state:
+                failed[n:] = [self._icao_state.get(k, 0) == fwd.FWSWARM_AIRCRAFT_BROKEN for k in keys]
         self.n_traffic = len(keys)
-        ctrl = np.array([k for k in range(n) if alive[k] and not failed[k]], dtype=np.int64)
+        ctrl = np.flatnonzero(alive[:n] & ~failed[:n]).astype(np.int64)
         self.n_controlled = int(ctrl.size)
         u = np.zeros((max(1, ctrl.size), 2))
         if ctrl.size:
@@ -545,17 +564,7 @@ class GroupController:
             t = (ms - t0_ms) / 1000.0
             qr = np.array([q0x + vx * t, q0y + vy * t])
             pr = np.array([vx, vy])
-            cand_ptr = np.zeros(mv + 1, dtype=np.int64)
-            cand_idx = np.empty(max(1, mv * mv), dtype=np.int64)
-            e = 0
-            for i in range(mv):
-                cand_ptr[i] = e
-                if i < n:
-                    for j in range(mv):
-                        if j != i:
-                            cand_idx[e] = j
-                            e += 1
-            cand_ptr[mv] = e
+            cand_ptr, cand_idx = _all_candidates(n, mv)
             obs_c = np.ascontiguousarray(self.obstacles[:, :2])
             obs_r = np.ascontiguousarray(self.obstacles[:, 2])
             if self.mission.method == "ltm":
@@ -666,6 +675,18 @@ class GroupController:
             self.n_controlled, first.adapter.code if first and first.adapter else 0, min(self.n_traffic, 65535),
             self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
             min(self.rejected, 65535))
+
+
+def _all_candidates(n: int, mv: int) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate CSR over a view of ``mv`` entries whose first ``n`` are the controlled members: every
+    member gets every other view entry, in view order (the kernel filters by distance)."""
+    idx = np.tile(np.arange(mv, dtype=np.int64), (n, 1))
+    keep = idx != np.arange(n, dtype=np.int64)[:, None]
+    cand_idx = idx[keep]
+    ptr = np.zeros(mv + 1, dtype=np.int64)
+    ptr[1:n + 1] = np.arange(1, n + 1) * (mv - 1)
+    ptr[n + 1:] = n * (mv - 1)
+    return ptr, cand_idx if cand_idx.size else np.zeros(1, dtype=np.int64)
 
 
 def replace_law(mission: Mission, **changes: Any) -> Mission:

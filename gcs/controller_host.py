@@ -36,6 +36,7 @@ from gcs.controller import CONTROLLER_COMPONENT, VEHICLE_LINK_SYSID, GroupContro
 from protocol.codec import Encoder, Parser
 from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
+from protocol.fastpath import scan_traffic_datagram
 
 __all__ = ["add_parser", "run", "ControllerHost", "HostedController"]
 
@@ -136,6 +137,11 @@ class HostedController:
                 assert isinstance(addr, tuple)
                 member = self.udp_addr.get((addr[0], addr[1]))
                 if member is None:
+                    continue
+                traffic, positions, rest = scan_traffic_datagram(data)
+                if not rest:  # the per-frame telemetry: no message objects
+                    self.msgs_in += len(traffic) + len(positions)
+                    ctl.on_member_traffic(member, traffic, positions)
                     continue
                 msgs = self.udp_parser.feed(data)
             elif role == "tcp":

@@ -41,7 +41,7 @@ from .errors import (
     UnknownMessageError,
 )
 
-__all__ = ["FastMessage", "FastDecoder", "HOT_MESSAGES"]
+__all__ = ["FastMessage", "FastDecoder", "HOT_MESSAGES", "scan_traffic_datagram"]
 
 #: Names of the messages decoded on the fast path by default.
 HOT_MESSAGES: tuple[str, ...] = (
@@ -287,3 +287,60 @@ class FastDecoder:
             if "CRC" in text:
                 raise FrameError(f"bad CRC: {text}", 0) from exc
             raise FrameError(f"pymavlink rejected frame: {text}", 0) from exc
+
+
+_ADSB_HEAD = struct.Struct("<IiiiHH")  # ICAO_address, lat, lon, altitude, heading, hor_velocity
+_LPN = struct.Struct("<Iffffff")  # time_boot_ms, x, y, z, vx, vy, vz
+_ADSB_ID = int(_mav.MAVLINK_MSG_ID_ADSB_VEHICLE)
+_LPN_ID = int(_mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+_ADSB_EXTRA = bytes([_mav.MAVLink_adsb_vehicle_message.crc_extra])
+_LPN_EXTRA = bytes([_mav.MAVLink_local_position_ned_message.crc_extra])
+
+
+def scan_traffic_datagram(data: bytes) -> tuple[list[tuple[int, int, int, int, int]],
+                                                 list[tuple[int, int, tuple[float, ...]]], bool]:
+    """The two messages a group controller gets most of, straight from a datagram, without message objects.
+
+    Walks the unsigned MAVLink 2 frames of ``data``; for ADSB_VEHICLE and LOCAL_POSITION_NED with a correct
+    CRC it unpacks only the fields a controller uses. Anything else in the datagram (other messages,
+    MAVLink 1, signed frames, bad CRCs, garbage) makes the caller parse the whole datagram the normal way
+    instead (``rest`` is True), so that every frame is still accounted for exactly once.
+
+    Returns:
+        ``(traffic, positions, rest)``: traffic rows ``(icao, lat_e7, lon_e7, heading_cdeg, hor_velocity_cms)``
+        with the sender's system id dropped (the caller knows the link), positions
+        ``(sysid, compid, (time_boot_ms, x, y, z, vx, vy, vz))`` in NED metres and m/s, and ``rest``.
+    """
+    traffic: list[tuple[int, int, int, int, int]] = []
+    positions: list[tuple[int, int, tuple[float, ...]]] = []
+    i = 0
+    n = len(data)
+    crc = crc16.mcrf4xx
+    while i < n:
+        if data[i] != 0xFD or i + 12 > n or data[i + 2] != 0:
+            return [], [], True
+        plen = data[i + 1]
+        end = i + 12 + plen
+        if end > n:
+            return [], [], True
+        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        if msgid == _ADSB_ID:
+            extra = _ADSB_EXTRA
+        elif msgid == _LPN_ID:
+            extra = _LPN_EXTRA
+        else:
+            return [], [], True
+        if crc(extra, crc(data[i + 1:i + 10 + plen], 0xFFFF)) != (data[end - 2] | (data[end - 1] << 8)):
+            return [], [], True
+        payload = data[i + 10:i + 10 + plen]
+        if msgid == _ADSB_ID:
+            if plen < 20:
+                payload = payload + bytes(20 - plen)
+            icao, lat, lon, _, hdg, hv = _ADSB_HEAD.unpack_from(payload)
+            traffic.append((icao, lat, lon, hdg, hv))
+        else:
+            if plen < 28:
+                payload = payload + bytes(28 - plen)
+            positions.append((data[i + 5], data[i + 6], _LPN.unpack_from(payload)))
+        i = end
+    return traffic, positions, False

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from .errors import InvalidArgumentError
 
@@ -56,6 +57,7 @@ __all__ = [
     "cdeg_to_yaw",
     "velocity_to_cms",
     "cms_to_velocity",
+    "adsb_rows_to_enu",
     "metres_to_mm",
 ]
 
@@ -299,3 +301,44 @@ def metres_to_mm(alt_m: Any) -> np.ndarray:
     if c.size and (not np.all(np.isfinite(c)) or np.abs(c).max() > 2**31 - 1):
         raise InvalidArgumentError("altitude does not fit int32 mm (NaN or |alt| > 2147 km)")
     return c.astype(np.int32)
+
+
+@njit(cache=True)
+def _traffic_enu(rows: np.ndarray, lat0: float, lon0: float, m_n: float, m_e: float, q: np.ndarray,
+                 p: np.ndarray, heading: np.ndarray) -> None:
+    for k in range(rows.shape[0]):
+        lat = rows[k, 1] * 1e-7
+        lon = rows[k, 2] * 1e-7
+        dlon = (lon - lon0 + 180.0) % 360.0 - 180.0
+        q[k, 0] = dlon * m_e * math.cos(math.radians(lat))
+        q[k, 1] = (lat - lat0) * m_n
+        yaw = math.radians(rows[k, 3] / 100.0)
+        yaw = math.pi - (math.pi - yaw) % (2.0 * math.pi)
+        h = math.pi / 2.0 - yaw
+        h = math.pi - (math.pi - h) % (2.0 * math.pi)
+        heading[k] = h
+        v = rows[k, 4] / 100.0
+        p[k, 0] = v * math.cos(h)
+        p[k, 1] = v * math.sin(h)
+
+
+def adsb_rows_to_enu(rows: np.ndarray, origin: MissionOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ADSB_VEHICLE rows -> what a controller's view needs, compiled (the per-frame hot path).
+
+    Args:
+        rows: int64 [T, 5]: ICAO address, lat degE7, lon degE7, heading cdeg, horizontal speed cm/s.
+        origin: the mission origin.
+
+    Returns:
+        ``(q [T, 2] ENU m, p [T, 2] ENU m/s, heading [T] rad CCW from east)``: the same formulas as
+        :func:`latlon_e7_to_enu`, :func:`cdeg_to_yaw` and :func:`yaw_to_heading` (HDG_UNKNOWN is not
+        special-cased: fwswarm's autopilots always report a heading).
+    """
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    t = rows.shape[0]
+    q = np.empty((t, 2))
+    p = np.empty((t, 2))
+    heading = np.empty(t)
+    m_n, m_e = origin.metres_per_deg
+    _traffic_enu(rows, origin.lat0, origin.lon0, m_n, m_e, q, p, heading)
+    return q, p, heading
