@@ -21,10 +21,11 @@ by :meth:`Fleet.step` (s of simulated time since boot).
 The airframe then saturates the turn rate to ``min(w_max, v / TURN_RADIUS_MIN, n_max g / v)`` and the
 speed to [AIRSPEED_MIN, AIRSPEED_MAX] (the per-aircraft limits row is built from the parameters).
 
-*Modes* (ArduPlane custom modes): GUIDED flies the held setpoint; LOITER and AUTO (the mission is
-always empty) circle clockwise about a point a minimum turn radius to the right of where the mode
-was entered, at that radius; RTL circles about home at the minimum turn radius; MANUAL and FBWA
-have no pilot, so they hold course and speed.
+*Modes* (ArduPlane custom modes): GUIDED flies the held setpoint; LOITER circles clockwise about
+where the mode was entered, RTL about home (RTL_RADIUS, 0: WP_LOITER_RAD), both at about 1.2x the
+radius as ArduPlane flies it; CIRCLE turns right at a third of ROLL_LIMIT_DEG's bank; AUTO flies
+the uploaded waypoints (:mod:`vehicle_sim.core`); MANUAL and FBWA have no pilot, so they hold course
+and speed. A disarmed aircraft holds its course at AIRSPEED_MIN in every mode.
 
 *Faults*: SETPOINT_TIMEOUT (``faults`` bit; GUIDED failsafe, recovers when setpoints resume);
 breakdown (``failed``: from a scheduled time the aircraft ignores commands and flies east at
@@ -49,6 +50,7 @@ from .layout import allocate
 from .model import (
     SP_COURSE,
     SP_LOITER,
+    SP_POINT,
     SP_RATE,
     CollisionEvent,
     FleetParams,
@@ -65,7 +67,7 @@ from .model import (
 from .profiles import ARDUPLANE_RESPONSE
 from .vparams import ParamStore, make_param_table
 
-__all__ = ["Fault", "PlaneMode", "SP_RATE", "SP_COURSE", "SP_LOITER", "CollisionEvent", "Fleet",
+__all__ = ["Fault", "PlaneMode", "SP_RATE", "SP_COURSE", "SP_LOITER", "SP_POINT", "CollisionEvent", "Fleet",
            "SUPPORTED_MODES"]
 
 log = logging.getLogger(__name__)
@@ -75,6 +77,7 @@ class PlaneMode(IntEnum):
     """ArduPlane custom mode numbers (HEARTBEAT.custom_mode) that this autopilot flies."""
 
     MANUAL = 0
+    CIRCLE = 1
     FBWA = 5
     AUTO = 10
     RTL = 11
@@ -177,6 +180,8 @@ class Fleet:
         self._events: list[tuple[int, int, str]] = []
         for i in range(n):
             self._enter_mode(i, int(config.initial_mode))
+            if not self.s.armed[i]:
+                self._disarmed_hold(i)
         apply_breakdowns(self.s, 0.0)
         self._announce_breakdowns()
 
@@ -246,6 +251,22 @@ class Fleet:
         bank = math.radians(self.params.get(i, "ROLL_LIMIT_DEG"))
         return G0 * math.tan(ARDUPLANE_RESPONSE.bank_eff * bank)
 
+    def disarm(self, i: int) -> None:
+        """Disarm aircraft ``i``: throttle off; it holds its course at AIRSPEED_MIN (announced)."""
+        self.s.armed[i] = False
+        self._disarmed_hold(i)
+        self.announce(i, 4, "Disarmed: throttle off, holding course at AIRSPEED_MIN")
+
+    def _disarmed_hold(self, i: int) -> None:
+        s = self.s
+        s.sp_kind[i] = SP_COURSE
+        s.chi_sp[i] = s.phi[i]
+        s.a_lat[i] = math.inf
+        s.err_sat[i] = 0.0
+        s.v_sp[i] = self.params.get(i, "AIRSPEED_MIN")
+        s.v_up[i] = s.v_down[i] = math.inf
+        s.last_sp_t[i] = math.nan
+
     def hold_target(self, i: int) -> None:
         """Record that aircraft ``i`` accepted a persistent guided target (GUIDED_CHANGE_*, DO_REPOSITION):
         like ArduPlane it is held until replaced or GUIDED is re-entered, so the setpoint timer stops."""
@@ -275,7 +296,13 @@ class Fleet:
         s.chi_sp[i] = s.phi[i]
         s.a_lat[i] = math.inf
         s.err_sat[i] = 0.0
-        if mode in (PlaneMode.LOITER, PlaneMode.AUTO):
+        if mode == PlaneMode.LOITER:  # about the current position, as ArduPlane
+            self.loiter_about(i, (float(s.pos[i, 0]), float(s.pos[i, 1])), self.loiter_radius(i))
+        elif mode == PlaneMode.CIRCLE:  # ArduPlane: a gentle turn at a third of the roll limit, no centre
+            bank = math.radians(self.params.get(i, "ROLL_LIMIT_DEG")) / 3.0
+            s.sp_kind[i] = SP_RATE
+            s.r_sp[i] = -G0 * math.tan(bank) / max(float(s.v[i]), 1e-6)
+        elif mode == PlaneMode.AUTO:
             self.loiter_here(i, self.loiter_radius(i))
         elif mode == PlaneMode.RTL:
             rtl = self.params.get(i, "RTL_RADIUS")
@@ -291,6 +318,8 @@ class Fleet:
             return False
         s = self.s
         self._enter_mode(i, mode)
+        if not s.armed[i]:
+            self._disarmed_hold(i)
         s.last_sp_t[i] = math.nan
         s.faults[i] &= ~int(Fault.SETPOINT_TIMEOUT)
         return True

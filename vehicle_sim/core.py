@@ -31,8 +31,9 @@ from pymavlink.dialects.v20 import common as mav
 from protocol import frames
 from protocol.signing import SigningConfig
 
-from .autopilot import SP_COURSE, SP_RATE, Fleet, PlaneMode
+from .autopilot import SP_COURSE, SP_POINT, SP_RATE, Fleet, PlaneMode
 from .config import SimConfig
+from .missions import CMD_CHANGE_SPEED, CMD_LOITER_UNLIM, CMD_RTL, CMD_WAYPOINT, Item, MissionStore, home_item, item_xy
 from .profiles import ARDUPLANE_RESPONSE, heading_response, speed_slew
 from .telemetry import (
     DATA_STREAM_GROUPS,
@@ -55,6 +56,9 @@ MAX_DATAGRAM = 1400
 GUIDED_COMMANDS = frozenset((mav.MAV_CMD_GUIDED_CHANGE_SPEED, mav.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
                              mav.MAV_CMD_GUIDED_CHANGE_HEADING))
 """COMMAND_INT/LONG ids that count as setpoints (ArduPlane guided slew)."""
+_FORCE_DISARM = 21196.0
+_MODE_COMMANDS = {mav.MAV_CMD_NAV_LOITER_UNLIM: 12, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: 11, mav.MAV_CMD_MISSION_START: 10}
+"""COMMAND_INT/LONG that switch mode, as ArduPlane: LOITER, RTL, AUTO."""
 _MASK_VELOCITY = 3527
 _MASK_SPEED_YAWRATE = 1479
 _FTP_NAK = 129
@@ -127,7 +131,10 @@ class AutopilotCore:
         self._outbox: list[tuple[int, Any]] = []
         self._last_warn = np.full(config.count, -math.inf)
         self._warned_mode = np.zeros(config.count, dtype=np.bool_)
-        self._missions: dict[tuple[int, int], list[Any]] = {}
+        ob = np.array([[o.x, o.y, o.r] for o in config.obstacles], dtype=float).reshape(-1, 3)
+        self.store = MissionStore(config.count, ob, config.origin)
+        """Missions, fences (the mission's obstacles) and rally points of every aircraft."""
+        self._auto_on = np.zeros(config.count, dtype=np.bool_)
         self._upload: dict[int, tuple[int, int, list[Any]]] = {}
         self._unknown: set[str] = set()
         self.unhandled = np.zeros(config.count, dtype=np.int64)
@@ -161,6 +168,7 @@ class AutopilotCore:
         for _ in range(self.config.substeps):
             self.fleet.step(self.config.dt)
         self.frame += 1
+        self._frame_checks()
 
     # ------------------------------------------------------------------ entry points
     def target_ok(self, i: int, msg: Any) -> bool:
@@ -332,6 +340,8 @@ class AutopilotCore:
             return "broken"
         if self.fleet.s.mode[i] != PlaneMode.GUIDED:
             return "mode"
+        if not self.fleet.s.armed[i]:
+            return "disarmed"
         return None
 
     # ------------------------------------------------------------------ setpoints
@@ -342,11 +352,12 @@ class AutopilotCore:
         if gate == "broken":
             self.fleet.counters["ignored_broken"][i] += 1
             return []
-        if gate == "mode":
+        if gate in ("mode", "disarmed"):
             self.fleet.counters["setpoints_not_guided"][i] += 1
             if not self._warned_mode[i]:
                 self._warned_mode[i] = True
-                self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, "Setpoint ignored: not in GUIDED")
+                why = "not in GUIDED" if gate == "mode" else "disarmed"
+                self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, f"Setpoint ignored: {why}")
             return []
         if self.fleet.arduplane:  # ArduPlane ignores these (no ACK, no text; frame 7 z aside)
             self.fleet.counters["rejected_setpoints"][i] += 1
@@ -406,6 +417,7 @@ class AutopilotCore:
         with np.errstate(invalid="ignore"):
             ok = (np.asarray(valid, dtype=np.bool_) & ((ts == 0) | (ts == fl.ident.sysid[idx])) & ((tc == 0) | (tc == 1))
                   & (s.mode[idx] == PlaneMode.GUIDED) & (s.faults[idx] == 0) & s.alive[idx] & ~s.failed[idx]
+                  & s.armed[idx]
                   & ((cframe == mav.MAV_FRAME_BODY_NED) | (cframe == mav.MAV_FRAME_BODY_FRD))
                   & (mask == _MASK_SPEED_YAWRATE) & np.isfinite(vx) & np.isfinite(yr)
                   & (vx >= lo - tol) & (vx <= hi + tol) & (np.abs(yr) <= rmax))
@@ -488,6 +500,45 @@ class AutopilotCore:
         fl.hold_target(i)
         return mav.MAV_RESULT_ACCEPTED
 
+    def _arm_disarm(self, i: int, p: list[float]) -> int:
+        """MAV_CMD_COMPONENT_ARM_DISARM: arm (param1 1), disarm (0). The aircraft is always flying, so a
+        disarm is refused (FAILED, with a STATUSTEXT) unless forced with param2 = 21196, as ArduPlane does.
+        A disarmed aircraft takes no setpoints: throttle off, it holds its course at AIRSPEED_MIN (the paper's
+        airframe cannot glide down), and says so."""
+        fl = self.fleet
+        if p[0] == 1.0:
+            if not fl.s.alive[i]:
+                return mav.MAV_RESULT_FAILED
+            fl.s.armed[i] = True
+            return mav.MAV_RESULT_ACCEPTED
+        if p[0] != 0.0:
+            return mav.MAV_RESULT_DENIED
+        if not fl.s.armed[i]:
+            return mav.MAV_RESULT_ACCEPTED
+        if p[1] != _FORCE_DISARM and fl.s.alive[i]:
+            fl.announce(i, mav.MAV_SEVERITY_CRITICAL, "Disarm refused: in flight (force 21196)")
+            return mav.MAV_RESULT_FAILED
+        fl.disarm(i)
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _change_speed(self, i: int, p: list[float]) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED (MAVProxy ``setspeed``): in GUIDED or AUTO (else FAILED, as ArduPlane),
+        param1 0 airspeed / 1 groundspeed (the same here: no wind), param2 the speed, inside
+        [AIRSPEED_MIN, AIRSPEED_MAX] (else FAILED). The speed target slews like GUIDED_CHANGE_SPEED with
+        param3 = 0."""
+        fl = self.fleet
+        if fl.out_of_control(i) or fl.s.mode[i] not in (PlaneMode.GUIDED, PlaneMode.AUTO):
+            return mav.MAV_RESULT_FAILED
+        lo, hi = fl.params.get(i, "AIRSPEED_MIN"), fl.params.get(i, "AIRSPEED_MAX")
+        if not (p[0] in (0.0, 1.0) and math.isfinite(p[1]) and lo <= p[1] <= hi):
+            self._reject(i, "rejected_setpoints", f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]")
+            return mav.MAV_RESULT_FAILED
+        s = fl.s
+        s.v_sp[i] = p[1]
+        s.v_up[i], s.v_down[i] = speed_slew(0.0) if fl.arduplane else (math.inf, math.inf)
+        fl.counters["accepted_setpoints"][i] += 1
+        return mav.MAV_RESULT_ACCEPTED
+
     def _rel_alt(self, z: float, cframe: int) -> float | None:
         """Altitude above the origin (m) of a target ``z`` in MAV_FRAME ``cframe``; None for other frames."""
         if cframe in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT):
@@ -545,15 +596,17 @@ class AutopilotCore:
         elif cmd == mav.MAV_CMD_DO_REPOSITION:
             result = self._reposition(i, p, cframe, msg.get_type() == "COMMAND_INT")
         elif cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] == 1.0:
-                result = mav.MAV_RESULT_FAILED if not fl.s.alive[i] else mav.MAV_RESULT_ACCEPTED
-                if result == mav.MAV_RESULT_ACCEPTED:
-                    fl.s.armed[i] = True
-            elif p[0] == 0.0:
-                fl.s.armed[i] = False
-                result = mav.MAV_RESULT_ACCEPTED
+            result = self._arm_disarm(i, p)
+        elif cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
+            result = self._change_speed(i, p)
+        elif cmd in _MODE_COMMANDS:
+            if cmd == mav.MAV_CMD_MISSION_START and not (p[0] == 0.0 and p[1] == 0.0):
+                result = mav.MAV_RESULT_DENIED  # first/last item not supported, as ArduPlane
+            elif fl.out_of_control(i):
+                result = mav.MAV_RESULT_FAILED
             else:
-                result = mav.MAV_RESULT_DENIED
+                self._set_mode(i, int(_MODE_COMMANDS[cmd]))
+                result = mav.MAV_RESULT_ACCEPTED
         elif cmd == mav.MAV_CMD_DO_SET_MODE:
             if not (math.isfinite(p[0]) and int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
                 result = mav.MAV_RESULT_UNSUPPORTED
@@ -576,20 +629,25 @@ class AutopilotCore:
                 result = mav.MAV_RESULT_UNSUPPORTED if name is None else mav.MAV_RESULT_DENIED
             else:
                 hz = None if p[1] == 0 else (0.0 if p[1] < 0 else 1e6 / p[1])
-                self.peers.set_rate(self._row, [name], hz, self.frame)
+                if hz is not None and hz > 0:  # what is delivered: a whole number of frames apart
+                    hz = self.config.rate / self.peers.interval_frames(hz)
+                self.peers.set_rate(self._row, [name], hz, self.frame)  # GET_MESSAGE_INTERVAL reports it
                 result = mav.MAV_RESULT_ACCEPTED
         elif cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
             name = self._stream_name(p[0])
-            if name is None:
-                interval = 0
-            else:
-                hz = float(self.peers.hz(fl, np.array([self._row]))[0, STREAM_INDEX[name]])
-                interval = int(round(1e6 / hz)) if hz > 0 else -1
             result = mav.MAV_RESULT_ACCEPTED
-            extra.append(mav.MAVLink_message_interval_message(int(p[0]) if math.isfinite(p[0]) else 0, interval))
+            extra.append(mav.MAVLink_message_interval_message(0, 0) if name is None else self._interval_message(name))
         else:
             result = mav.MAV_RESULT_UNSUPPORTED
         return [self._ack(msg, cmd, result), *extra]
+
+    def _interval_message(self, name: str) -> Any:
+        """MESSAGE_INTERVAL with the interval stream ``name`` is delivered at to the current peer (-1: off)."""
+        hz = float(self.peers.hz(self.fleet, np.array([self._row]))[0, STREAM_INDEX[name]])
+        if hz > 0:
+            hz = self.config.rate / self.peers.interval_frames(min(hz, self.config.rate))
+        interval = min(int(round(1e6 / hz)), 2**31 - 1) if hz > 0 else -1  # int32 on the wire
+        return mav.MAVLink_message_interval_message(STREAM_MSGID[name], interval)
 
     @staticmethod
     def _requestable() -> dict[int, str]:
@@ -622,7 +680,9 @@ class AutopilotCore:
         names = DATA_STREAM_GROUPS.get(int(msg.req_stream_id))
         if names is not None:
             hz = float(msg.req_message_rate) if msg.start_stop else 0.0
-            self.peers.set_rate(self._row, names, min(hz, self.config.rate), self.frame)
+            if hz > 0:  # what is delivered: a whole number of frames apart, at most the frame rate
+                hz = self.config.rate / self.peers.interval_frames(min(hz, self.config.rate))
+            self.peers.set_rate(self._row, names, hz, self.frame)
         return []
 
     # ------------------------------------------------------------------ parameters
@@ -659,9 +719,17 @@ class AutopilotCore:
         return []
 
     # ------------------------------------------------------------------ missions
+    def _items_out(self, i: int, mtype: int) -> list[Item]:
+        """Items a download serves: for the mission, home at seq 0 then the uploaded seq 1.. (ArduPlane)."""
+        items = self.store.get(i, mtype)
+        if mtype != mav.MAV_MISSION_TYPE_MISSION:
+            return items
+        lat, lon = frames.enu_to_latlon_e7(self.fleet.s.home[i], self.config.origin)
+        return [home_item(int(lat), int(lon), self.config.origin.alt0), *items[1:]]
+
     def _h_mission_list(self, i: int, msg: Any) -> list[Any]:
         mtype = int(getattr(msg, "mission_type", 0))
-        n = len(self._missions.get((i, mtype), ()))
+        n = len(self._items_out(i, mtype)) if mtype in _MISSION_TYPES else 0
         return [mav.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), n, mtype)]
 
     def _mission_ack(self, msg: Any, result: int, mtype: int) -> Any:
@@ -669,24 +737,25 @@ class AutopilotCore:
 
     def _h_mission_request(self, i: int, msg: Any) -> list[Any]:
         mtype = int(getattr(msg, "mission_type", 0))
-        items = self._missions.get((i, mtype), [])
+        items = self._items_out(i, mtype) if mtype in _MISSION_TYPES else []
         seq = int(msg.seq)
         if not 0 <= seq < len(items):
             return [self._mission_ack(msg, mav.MAV_MISSION_INVALID_SEQUENCE, mtype)]
         it = items[seq]
+        current = int(mtype == mav.MAV_MISSION_TYPE_MISSION and seq == int(self.store.current[i]))
         return [mav.MAVLink_mission_item_int_message(
-            msg.get_srcSystem(), msg.get_srcComponent(), seq, it["frame"], it["command"], 0, it["autocontinue"],
-            it["param1"], it["param2"], it["param3"], it["param4"], it["x"], it["y"], it["z"], mtype)]
+            msg.get_srcSystem(), msg.get_srcComponent(), seq, it.frame, it.command, current, it.autocontinue,
+            it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mtype)]
 
     def _h_mission_clear(self, i: int, msg: Any) -> list[Any]:
         mtype = int(getattr(msg, "mission_type", 0))
         for t in _MISSION_TYPES if mtype == mav.MAV_MISSION_TYPE_ALL else (mtype,):
-            self._missions.pop((i, t), None)
+            self.store.put(i, t, [])
         return [self._mission_ack(msg, mav.MAV_MISSION_ACCEPTED, mtype)]
 
     def _h_mission_count(self, i: int, msg: Any) -> list[Any]:
-        """MISSION_COUNT starts an upload: items are requested one by one, then ACKed.
-        Items are stored and served back on download, but never flown (AUTO loiters)."""
+        """MISSION_COUNT starts an upload: items are requested one by one, then ACKed. The mission's seq 0
+        is home and not flown; AUTO flies seq 1.. (:mod:`vehicle_sim.missions`)."""
         mtype = int(getattr(msg, "mission_type", 0))
         n = int(msg.count)
         if mtype not in _MISSION_TYPES:
@@ -695,13 +764,22 @@ class AutopilotCore:
             self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, f"Mission too long: {n} > {_MAX_MISSION_ITEMS}")
             return [self._mission_ack(msg, mav.MAV_MISSION_NO_SPACE, mtype)]
         if n == 0:
-            self._missions.pop((i, mtype), None)
+            self.store.put(i, mtype, [])
             return [self._mission_ack(msg, mav.MAV_MISSION_ACCEPTED, mtype)]
         self._upload[i] = (mtype, n, [])
         return [mav.MAVLink_mission_request_int_message(msg.get_srcSystem(), msg.get_srcComponent(), 0, mtype)]
 
     def _h_mission_item(self, i: int, msg: Any) -> list[Any]:
         mtype = int(getattr(msg, "mission_type", 0))
+        x, y = msg.x, msg.y
+        if msg.get_type() == "MISSION_ITEM" and int(msg.frame) in (0, 3, 10):
+            x, y = int(round(x * 1e7)) if math.isfinite(x) else 0, int(round(y * 1e7)) if math.isfinite(y) else 0
+        if int(msg.current) == 2 and mtype == mav.MAV_MISSION_TYPE_MISSION:  # guided "goto" (MAVProxy guided)
+            p = [0.0, 0.0, 0.0, 0.0, float(x), float(y), float(msg.z)]
+            if self.fleet.s.mode[i] != PlaneMode.GUIDED:
+                return [self._mission_ack(msg, mav.MAV_MISSION_ERROR, mtype)]
+            ok = self._reposition(i, p, int(msg.frame), True) == mav.MAV_RESULT_ACCEPTED
+            return [self._mission_ack(msg, mav.MAV_MISSION_ACCEPTED if ok else mav.MAV_MISSION_ERROR, mtype)]
         up = self._upload.get(i)
         if up is None or up[0] != mtype:
             return [self._mission_ack(msg, mav.MAV_MISSION_DENIED, mtype)]
@@ -709,18 +787,91 @@ class AutopilotCore:
         if int(msg.seq) != len(items):
             return [mav.MAVLink_mission_request_int_message(msg.get_srcSystem(), msg.get_srcComponent(),
                                                             len(items), mtype)]
-        x, y = msg.x, msg.y
-        if msg.get_type() == "MISSION_ITEM" and int(msg.frame) in (0, 3, 10):
-            x, y = int(round(x * 1e7)), int(round(y * 1e7))
-        items.append({"frame": int(msg.frame), "command": int(msg.command), "autocontinue": int(msg.autocontinue),
-                      "param1": float(msg.param1), "param2": float(msg.param2), "param3": float(msg.param3),
-                      "param4": float(msg.param4), "x": int(x), "y": int(y), "z": float(msg.z)})
+        items.append(Item(int(msg.frame), int(msg.command), int(msg.autocontinue), float(msg.param1),
+                          float(msg.param2), float(msg.param3), float(msg.param4), int(x), int(y), float(msg.z)))
         if len(items) < n:
             return [mav.MAVLink_mission_request_int_message(msg.get_srcSystem(), msg.get_srcComponent(),
                                                             len(items), mtype)]
         del self._upload[i]
-        self._missions[(i, mtype)] = items
+        self.store.put(i, mtype, items)
         return [self._mission_ack(msg, mav.MAV_MISSION_ACCEPTED, mtype)]
+
+    # ------------------------------------------------------------------ AUTO and fence (every frame)
+    def _announce(self, i: int, msg: Any) -> None:
+        self._outbox.append((i, msg))
+
+    def _auto_start(self, i: int) -> None:
+        self.store.current[i] = 1
+        self._announce(i, mav.MAVLink_mission_current_message(1))
+        self._auto_item(i)
+
+    def _auto_item(self, i: int) -> None:
+        """Point aircraft ``i`` at its current AUTO item (skipping what it does not fly)."""
+        fl = self.fleet
+        items = self.store.flown(i)
+        while True:
+            seq = int(self.store.current[i])
+            if seq > len(items):
+                fl.announce(i, mav.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL")
+                self._set_mode(i, int(PlaneMode.RTL))
+                return
+            it = items[seq - 1]
+            if it.command in (CMD_WAYPOINT, CMD_LOITER_UNLIM):
+                x, y = item_xy(it, self.config.origin)
+                s = fl.s
+                if it.command == CMD_WAYPOINT:
+                    s.sp_kind[i] = SP_POINT
+                    s.tgt[i, 0], s.tgt[i, 1] = x, y
+                else:
+                    r = it.param3 if math.isfinite(it.param3) and it.param3 != 0 else None
+                    fl.loiter_about(i, (x, y), fl.loiter_radius(i, abs(r) if r else None),
+                                    clockwise=not (r is not None and r < 0))
+                rel = self._rel_alt(it.z, it.frame)
+                if rel is not None and math.isfinite(rel) and rel > 0:
+                    s.alt_target[i] = rel
+                return
+            if it.command == CMD_RTL:
+                self._set_mode(i, int(PlaneMode.RTL))
+                return
+            if it.command == CMD_CHANGE_SPEED:
+                self._change_speed(i, [it.param1, it.param2, it.param3, 0.0, 0.0, 0.0, 0.0])
+            self.store.current[i] = seq + 1
+            self._announce(i, mav.MAVLink_mission_current_message(seq + 1))
+
+    def _frame_checks(self) -> None:
+        """After each frame: AUTO waypoint progress and fence breaches."""
+        fl = self.fleet
+        s = fl.s
+        auto = np.flatnonzero((s.mode == PlaneMode.AUTO) & s.alive & ~s.failed)
+        for i in auto.tolist():
+            if not self._auto_on[i]:
+                self._auto_on[i] = True
+                self._auto_start(i)
+                continue
+            if s.sp_kind[i] == SP_POINT:
+                d = math.hypot(s.tgt[i, 0] - s.pos[i, 0], s.tgt[i, 1] - s.pos[i, 1])
+                if d <= fl.params.get(i, "WP_RADIUS"):
+                    seq = int(self.store.current[i])
+                    self._announce(i, mav.MAVLink_mission_item_reached_message(seq))
+                    fl.announce(i, mav.MAV_SEVERITY_INFO, f"Reached waypoint #{seq} dist {d:.1f}m")
+                    self.store.current[i] = seq + 1
+                    self._announce(i, mav.MAVLink_mission_current_message(seq + 1))
+                    self._auto_item(i)
+        self._auto_on &= s.mode == PlaneMode.AUTO
+        enabled = fl.params.col("FENCE_ENABLE") > 0.5
+        inside = self.store.inside_fence(s.pos, np.ones(fl.n, dtype=np.bool_)) & enabled  # a crash inside counts
+        changed = np.flatnonzero(inside != self.store.breached)
+        ms = self.time_boot_ms
+        for i in changed.tolist():
+            b = bool(inside[i])
+            self.store.breached[i] = b
+            if b:
+                self.store.breach_count[i] += 1
+                fl.announce(i, mav.MAV_SEVERITY_CRITICAL, "Fence breach: exclusion circle")
+                if fl.params.get(i, "FENCE_ACTION") == 1 and s.mode[i] != PlaneMode.RTL:
+                    self._set_mode(i, int(PlaneMode.RTL))
+            self._announce(i, mav.MAVLink_fence_status_message(
+                int(b), int(self.store.breach_count[i]), mav.FENCE_BREACH_BOUNDARY if b else mav.FENCE_BREACH_NONE, ms))
 
     # ------------------------------------------------------------------ misc
     def _h_timesync(self, i: int, msg: Any) -> list[Any]:

@@ -126,7 +126,7 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
         else:
             sw, vendor, product = (0 << 24) | (1 << 16) | 255, FWSWARM_VENDOR_ID, FWSWARM_PRODUCT_ID
             custom = np.zeros((k, 8), dtype=np.uint8)
-        return {"capabilities": autopilot_capabilities(), "flight_sw_version": sw,
+        return {"capabilities": autopilot_capabilities(fleet.arduplane), "flight_sw_version": sw,
                 "middleware_sw_version": 0, "os_sw_version": 0, "board_version": 0,
                 "flight_custom_version": custom,
                 "middleware_custom_version": np.zeros((k, 8), dtype=np.uint8),
@@ -165,12 +165,20 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
     raise ValueError(f"no builder for message {name!r}")
 
 
-def autopilot_capabilities() -> int:
-    """MAV_PROTOCOL_CAPABILITY bits advertised in AUTOPILOT_VERSION."""
-    return int(mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-               | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-               | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-               | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+def autopilot_capabilities(arduplane: bool = False) -> int:
+    """MAV_PROTOCOL_CAPABILITY bits advertised in AUTOPILOT_VERSION: only what the autopilot does.
+
+    MISSION_FLOAT/INT (both item forms), COMMAND_INT, MAVLINK2, MISSION_FENCE (the mission's obstacles,
+    exclusion circles), PARAM_ENCODE_C_CAST (float values of integer parameters); the fwswarm profile
+    also SET_POSITION_TARGET_LOCAL_NED (its setpoints), which the arduplane profile ignores. Not
+    advertised: FTP (NAKed), MISSION_RALLY (stored but never flown), SET_ATTITUDE_TARGET, TERRAIN.
+    """
+    caps = (mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+    if not arduplane:
+        caps |= mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    return int(caps)
 
 
 @njit(cache=True)

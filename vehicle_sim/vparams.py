@@ -117,6 +117,8 @@ def make_param_table(limits: AirframeLimits, *, adsb_radius: float = 5.0, adsb_m
         ParamSpec("WP_RADIUS", 2.0 * r0, 0.1 * r0, 1000.0 * r0, REAL32, "m", "AUTO waypoint acceptance radius"),
         ParamSpec("TECS_CLMB_MAX", 5.0, 0.1, 100.0, REAL32, "m/s", "climb rate of an altitude change at param3 = 0"),
         ParamSpec("TECS_SINK_MAX", 5.0, 0.1, 100.0, REAL32, "m/s", "sink rate of an altitude change at param3 = 0"),
+        ParamSpec("FENCE_ENABLE", 1, 0, 1, UINT8, "", "check the exclusion fences (the mission's obstacles)"),
+        ParamSpec("FENCE_ACTION", 0, 0, 1, UINT8, "", "on a fence breach: 0 report only, 1 RTL"),
         ParamSpec("SR0_EXT_STAT", 1.0, 0.0, fast, REAL32, "Hz", "default rate of SYS_STATUS"),
         ParamSpec("SR0_POSITION", fast, 0.0, fast, REAL32, "Hz",
                   "default rate of GLOBAL_POSITION_INT, LOCAL_POSITION_NED"),

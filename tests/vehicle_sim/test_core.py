@@ -203,7 +203,8 @@ def test_params_and_missions():
     assert core.fleet.params.get(0, "AIRSPEED_MIN") == pytest.approx(0.2)
     for mtype in (0, 1, 2):
         (cnt,) = c.send(0, mav.MAVLink_mission_request_list_message(1, 1, mtype))
-        assert cnt.count == 0 and cnt.mission_type == mtype and cnt.target_system == 255
+        # the mission starts with home at seq 0 (ArduPlane); no obstacles here, so no fence
+        assert cnt.count == (1 if mtype == 0 else 0) and cnt.mission_type == mtype and cnt.target_system == 255
     (ack,) = c.send(0, mav.MAVLink_mission_clear_all_message(1, 1, 255))
     assert ack.type == mav.MAV_MISSION_ACCEPTED
     (req,) = c.send(0, mav.MAVLink_mission_count_message(1, 1, 2, 1))

@@ -44,6 +44,8 @@ def test_heartbeat_mode_and_arm(sim_factory):
     m.mav.command_long_send(2, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 99, 0, 0, 0, 0, 0)
     assert wait_msg(m, "COMMAND_ACK").result == mav.MAV_RESULT_FAILED
     m.mav.command_long_send(2, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert wait_msg(m, "COMMAND_ACK").result == mav.MAV_RESULT_FAILED  # in flight: only a forced disarm
+    m.mav.command_long_send(2, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)
     assert wait_msg(m, "COMMAND_ACK").result == mav.MAV_RESULT_ACCEPTED
     wait_msg(m, "HEARTBEAT", cond=lambda h: not h.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
     m.mav.command_long_send(2, 1, 31337, 0, 0, 0, 0, 0, 0, 0, 0)
