@@ -41,6 +41,7 @@ from vehicle_sim.model import (
     VehicleState,
     apply_breakdowns,
     fleet_step,
+    pairs_from_lists,
     prepare_pairs,
 )
 
@@ -234,6 +235,7 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
     v_min = fp.lim[0, LIM_V_MIN]
     v_max = fp.lim[0, LIM_V_MAX]
     skin = 2.0 * v_max * dt * REBUILD
+    pairs_ok = cfg.search >= max(2.0, fp.d_coll)  # the controller lists cover the collision range
     for k in range(k0, k1):
         t = k * dt
         apply_breakdowns(s, t)  # before the controllers, so they see it
@@ -245,6 +247,11 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
             if cnt < 0:
                 acc.nb_needed[0] = -cnt
                 return k
+            if pairs_ok:  # collision pairs filtered from these lists (a superset), not searched again
+                if pw.cl_idx.shape[0] < c.nb_idx.shape[0]:
+                    pw.needed[0] = c.nb_idx.shape[0]
+                    return k
+                pairs_from_lists(s, fp, pw, c.nb_ptr, c.nb_idx)
         if prepare_pairs(s, fp, pw) < 0:
             return k
         # (2) controllers on control steps

@@ -164,10 +164,10 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     setpoint = m.time.command == "setpoint"
     vs = new_state(n, pos=pos, phi=phi, v=v, v_sp=v, sp_kind=np.full(n, SP_RATE if setpoint else SP_ACCEL),
                    breakdown_t=np.where(fail_mask, m.breakdown.t, math.inf))
-    fp = allocate(FleetParams, {"N": n, "K": obs_r.shape[0]}, dt=dt, d_coll=m.metrics.d_coll,
+    fp = allocate(FleetParams, {"N": n, "K": obs_r.shape[0]}, dt=dt, d_coll=m.metrics.d_coll, lim_uniform=True,
                   r_coll=m.metrics.r_uav, lim=np.tile(limits_array(m.airframe), (n, 1)),
                   tau_v=np.full(n, m.time.tau_v), obs_c=obs_c, obs_r=obs_r)
-    pw = new_pair_work(n)
+    pw = new_pair_work(n, 64 * n)  # filled from the controller lists (gcs.engine): same capacity
     ev = new_collision_log(2 * n + 16)
     st = new_stats()
     group = s.group.astype(np.int64)

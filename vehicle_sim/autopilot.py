@@ -59,6 +59,7 @@ from .model import (
     drain_collisions,
     fleet_step,
     grow_pair_work,
+    limits_uniform,
     new_collision_log,
     new_pair_work,
     new_state,
@@ -166,6 +167,7 @@ class Fleet:
         ob = (np.array([[o.x, o.y, o.r] for o in config.obstacles], dtype=np.float64)
               if config.obstacles else np.zeros((0, 3)))
         self._fp = allocate(FleetParams, {"N": n, "K": ob.shape[0]}, dt=float(config.dt), d_coll=float(config.d_coll),
+                            lim_uniform=True,
                             r_coll=float(config.r_uav), lim=np.tile(limits_array(lim), (n, 1)),
                             obs_c=ob[:, :2], obs_r=ob[:, 2])
         self._fp_version = -1
@@ -210,6 +212,7 @@ class Fleet:
         fp.lim[:, 0] = p.col("AIRSPEED_MIN")
         fp.lim[:, 1] = p.col("AIRSPEED_MAX")
         fp.lim[:, 2] = p.col("TURN_RADIUS_MIN")
+        self._fp = fp = fp._replace(lim_uniform=limits_uniform(fp.lim))
         if self.arduplane:
             r = ARDUPLANE_RESPONSE
             fp.tau_v[:] = r.speed_tau

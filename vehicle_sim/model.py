@@ -67,8 +67,8 @@ from .layout import Field, allocate
 
 __all__ = ["SP_ACCEL", "SP_RATE", "SP_COURSE", "SP_LOITER", "SP_POINT", "KIND_AIRCRAFT", "KIND_OBSTACLE",
            "REBUILD", "VehicleState", "FleetParams", "PairWork", "CollisionLog", "FleetStats", "CollisionEvent",
-           "fleet_step", "prepare_pairs", "apply_breakdowns", "new_state", "new_pair_work", "new_collision_log", "new_stats",
-           "drain_collisions", "grow_pair_work"]
+           "fleet_step", "prepare_pairs", "pairs_from_lists", "limits_uniform", "apply_breakdowns", "new_state",
+           "new_pair_work", "new_collision_log", "new_stats", "drain_collisions", "grow_pair_work"]
 
 SP_ACCEL = 0
 SP_RATE = 1
@@ -102,6 +102,8 @@ class VehicleState(NamedTuple):
     alive: Annotated[np.ndarray, Field((_N,), np.bool_, True, "not collided (collided aircraft are removed)")]
     failed: Annotated[np.ndarray, Field((_N,), np.bool_, False, "broken down (flies east at v_min)")]
     breakdown_t: Annotated[np.ndarray, Field((_N,), fill=math.inf, doc="time the breakdown starts (s)")]
+    bd_next: Annotated[np.ndarray, Field((1,), fill=-math.inf, doc="earliest breakdown_t not yet applied (s; "
+                                                               "-inf: not known yet)")]
     flew_healthy: Annotated[np.ndarray, Field((_N,), np.bool_, False,
                                               "flew its setpoint in the last step (alive, not failed)")]
     sp_kind: Annotated[np.ndarray, Field((_N,), np.int64, SP_COURSE, "setpoint kind SP_*")]
@@ -138,6 +140,8 @@ class FleetParams(NamedTuple):
     """aircraft-aircraft collision distance (m)"""
     r_coll: float
     """aircraft radius for obstacle collisions (m)"""
+    lim_uniform: bool
+    """every row of ``lim`` is the same (set by :func:`limits_uniform`; lets the step use row 0)"""
     lim: Annotated[np.ndarray, Field((_N, 6), doc="limits rows (swarm.airframe.limits_array)")]
     tau_v: Annotated[np.ndarray, Field((_N,), fill=0.05, doc="speed-hold time constant (s)")]
     tau_chi: Annotated[np.ndarray, Field((_N,), fill=0.5, doc="course-hold time constant (s)")]
@@ -198,6 +202,11 @@ class CollisionEvent:
         """JSON form: ``{"t", "i", "j", "kind", "distance"}`` (t and distance rounded to 1e-6)."""
         return {"t": round(self.t, 6), "i": self.i, "j": self.j, "kind": self.kind,
                 "distance": round(self.distance, 6)}
+
+
+def limits_uniform(lim: np.ndarray) -> bool:
+    """True when every row of a [N, 6] limits array equals the first (FleetParams.lim_uniform)."""
+    return bool((lim == lim[:1]).all())
 
 
 def new_state(n: int, **given: np.ndarray) -> VehicleState:
@@ -265,29 +274,62 @@ def _record(ev: CollisionLog, t: float, i: int, j: int, kind: int, distance: flo
 
 @njit(cache=True)
 def apply_breakdowns(s: VehicleState, t: float) -> int:
-    """Mark aircraft whose breakdown time is reached at time ``t`` (s) as failed; returns how many."""
+    """Mark aircraft whose breakdown time is reached at time ``t`` (s) as failed; returns how many.
+
+    O(1) until the earliest pending breakdown time (``bd_next``) is reached; assign ``bd_next[0] = -inf``
+    after changing ``breakdown_t``."""
+    if t < s.bd_next[0] - 1e-9:
+        return 0
     m = 0
+    nxt = math.inf
     for i in range(s.pos.shape[0]):
-        if not s.failed[i] and t >= s.breakdown_t[i] - 1e-9:
-            s.failed[i] = True
-            m += 1
+        if not s.failed[i]:
+            if t >= s.breakdown_t[i] - 1e-9:
+                s.failed[i] = True
+                m += 1
+            elif s.breakdown_t[i] < nxt:
+                nxt = s.breakdown_t[i]
+    s.bd_next[0] = nxt
     return m
 
 
 @njit(cache=True)
 def _rebuild_pairs(s: VehicleState, w: PairWork, reach: float) -> int:
     """Pairs (i, j > i) of live aircraft closer than ``reach`` (m), sorted by j; -needed on overflow."""
-    n = s.pos.shape[0]
     cnt = neighbor_lists(s.pos, s.alive, reach, w.nb_ptr, w.nb_idx)
     if cnt < 0:
         return cnt
+    return _filter_pairs(s, w, w.nb_ptr, w.nb_idx, reach * reach)
+
+
+@njit(cache=True)
+def pairs_from_lists(s: VehicleState, p: FleetParams, w: PairWork, nb_ptr: np.ndarray, nb_idx: np.ndarray) -> int:
+    """Rebuild the collision pair list from neighbour lists the caller already has (a superset: every live
+    pair closer than the collision range plus the skin must be in them, e.g. the engine's controller lists
+    built this step over live aircraft with a larger radius). Returns the pair count (0 capacity issues:
+    ``w.cl_idx`` must hold as many entries as ``nb_idx``)."""
+    vmax = 0.0
+    for i in range(s.pos.shape[0]):
+        if p.lim[i, LIM_V_MAX] > vmax:
+            vmax = p.lim[i, LIM_V_MAX]
+    reach = max(_NEAR, p.d_coll) + 2.0 * vmax * p.dt * REBUILD
+    w.since[0] = 0
+    return _filter_pairs(s, w, nb_ptr, nb_idx, reach * reach)
+
+
+@njit(cache=True)
+def _filter_pairs(s: VehicleState, w: PairWork, nb_ptr: np.ndarray, nb_idx: np.ndarray, reach2: float) -> int:
+    """Keep the pairs j > i closer than sqrt(reach2) of CSR lists, each i's run sorted by j."""
+    n = s.pos.shape[0]
     mp = 0
     for i in range(n):
         w.cl_ptr[i] = mp
         start = mp
-        for e in range(w.nb_ptr[i], w.nb_ptr[i + 1]):
-            j = w.nb_idx[e]
-            if j > i:
+        for e in range(nb_ptr[i], nb_ptr[i + 1]):
+            j = nb_idx[e]
+            dx = s.pos[j, 0] - s.pos[i, 0]
+            dy = s.pos[j, 1] - s.pos[i, 1]
+            if j > i and dx * dx + dy * dy < reach2:
                 # insertion into the sorted run cl_idx[start:mp]
                 q = mp
                 while q > start and w.cl_idx[q - 1] > j:
@@ -372,11 +414,13 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
     # (2) breakdowns due at the start of the step
     apply_breakdowns(s, t)
     # (3) setpoint tracking, saturation, integration
+    lim0 = p.lim[0]
+    uniform = p.lim_uniform  # one limits row for everyone (the engine): no per-aircraft row views
     for i in range(n):
         s.flew_healthy[i] = False
         if not s.alive[i]:  # removed: stays where it was hit (n_v, n_psi keep their last values)
             continue
-        lim = p.lim[i]
+        lim = lim0 if uniform else p.lim[i]
         vi = s.v[i]
         if s.failed[i]:
             nvc, npc = breakdown_command_s(s.phi[i], vi, dt, lim)
@@ -432,13 +476,14 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
         s.path[i] += math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)
         s.n_v[i] = nva
         s.n_psi[i] = npa
-        da = s.alt_target[i] - s.alt[i]
-        step = s.alt_rate[i] * dt
-        if da > step:
-            da = step
-        elif da < -step:
-            da = -step
-        s.alt[i] += da
+        if s.alt_target[i] != s.alt[i]:
+            da = s.alt_target[i] - s.alt[i]
+            step = s.alt_rate[i] * dt
+            if da > step:
+                da = step
+            elif da < -step:
+                da = -step
+            s.alt[i] += da
     # (4) collisions after the step; everyone involved is removed afterwards
     t_after = t + dt
     dead = np.zeros(n, dtype=np.bool_)

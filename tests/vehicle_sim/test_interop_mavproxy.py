@@ -173,3 +173,58 @@ def test_mavproxy_non_interactive_sees_vehicle(sim_factory, mavproxy, tmp_path):
     assert "fence breach" not in out.lower()  # SYS_STATUS reports the geofence healthy
     mp.kill()
     assert time.monotonic() - t0 < WALL_LIMIT
+
+
+def test_mavproxy_commands_steer_like_arduplane(sim_factory, mavproxy, tmp_path):
+    """``guided LAT LON ALT``, ``setspeed``, ``rtl``, ``loiter`` and an AUTO mission from ``wp load``, typed
+    into a real MAVProxy, steer the aircraft as ArduPlane would (speed-up 8, paper-scale airframe)."""
+    import numpy as np
+
+    t0 = time.monotonic()
+    sim = sim_factory(count=1, clock="realtime", speedup=8.0, sp_timeout=0.0, initial_pos=np.array([[0.0, 0.0]]),
+                      initial_phi=np.array([0.0]), initial_v=np.array([0.6]))
+    fl = sim.core.fleet
+    mp = MavProxy(sim.ports[0], tmp_path, interactive=True)
+    mavproxy.append(mp)
+    mp.wait_for(r"Received (\d+) parameters", 25)
+    radius = fl.loiter_radius(0)
+
+    lat, lon = frames.enu_to_latlon_e7(np.array([15.0, 10.0]), sim.config.origin)
+    mp.send(f"guided {lat * 1e-7:.7f} {lon * 1e-7:.7f} 100")
+
+    def loitering_at(x: float, y: float) -> bool:
+        return abs(float(np.hypot(fl.s.pos[0, 0] - x, fl.s.pos[0, 1] - y)) - radius) < 0.1 * radius
+
+    assert _wait(lambda: loitering_at(15.0, 10.0) and sim.core.fleet.t > 60.0, 15), mp.text()
+    rel = fl.s.pos[0] - np.array([15.0, 10.0])
+    vel = fl.ground_velocity()[0]
+    assert rel[0] * vel[1] - rel[1] * vel[0] < 0  # clockwise
+
+    mp.send("setspeed 0.9")
+    assert _wait(lambda: abs(float(fl.s.v[0]) - 0.9) < 1e-3, 8), mp.text()
+
+    mp.send("rtl")
+    assert _wait(lambda: int(fl.s.mode[0]) == 11, 5), mp.text()
+    assert _wait(lambda: loitering_at(0.0, 0.0), 15), mp.text()
+
+    mp.send("loiter")
+    assert _wait(lambda: int(fl.s.mode[0]) == 12, 5), mp.text()
+
+    # AUTO: two waypoints, flown in order, then RTL
+    wps = [(0.0, 0.0), (-10.0, 0.0), (-10.0, -10.0)]
+    lines = ["QGC WPL 110"]
+    for k, (x, y) in enumerate(wps):
+        la, lo = frames.enu_to_latlon_e7(np.array([x, y]), sim.config.origin)
+        lines.append(f"{k}\t{int(k == 0)}\t3\t16\t0\t0\t0\t0\t{la * 1e-7:.7f}\t{lo * 1e-7:.7f}\t100\t1")
+    (tmp_path / "two.txt").write_text("\n".join(lines) + "\n")
+    mark = mp.mark()
+    mp.send(f"wp load {tmp_path / 'two.txt'}")
+    mp.wait_for(r"(?i)sent all|loaded \d+ waypoints|Sent waypoint", 10, start=mark)
+    assert _wait(lambda: len(sim.core.store.flown(0)) == 2, 10), mp.text()
+    mp.send("auto")
+    assert _wait(lambda: int(sim.core.store.current[0]) >= 2, 20), mp.text()
+    assert _wait(lambda: int(fl.s.mode[0]) == 11, 20), mp.text()  # mission complete -> RTL
+    assert "Reached waypoint #1" in mp.text() and "Reached waypoint #2" in mp.text()
+    assert mp.text().index("Reached waypoint #1") < mp.text().index("Reached waypoint #2")
+    mp.kill()
+    assert time.monotonic() - t0 < 90.0
