@@ -265,7 +265,7 @@ class GroundStation:
 
     def assignment_messages(self, g: int, now: float) -> list[Any]:
         """FWSWARM_SLOT x members + FWSWARM_ROUTE (+ the fence upload) for group ``g``, until it is assigned."""
-        if self.ctl_assigned[g]:
+        if self.ctl_assigned[g] or g not in self.ctl_addr:  # nothing to send before the controller is heard
             return []
         sysid = gcs_sysid_of_group(g)
         out: list[Any] = []
@@ -378,7 +378,13 @@ class GroundStation:
             self._open_since = now
             return -1
         if now - self._open_since < self.cfg.frame_timeout:
+            if now - self._open_since > 1.0 and not getattr(self, "_told", False):
+                ids = np.flatnonzero(waiting)
+                log.info("frame %d waits for %d vehicles (first %d: last frame %d, ring %s)", f, ids.size, int(ids[0]),
+                         int(self.last_frame[ids[0]]), sorted(self._ring_frame.tolist()))
+                self._told = True
             return -1
+        self._told = False
         ids = np.flatnonzero(waiting)
         log.warning("frame %d closed without %d vehicles (first: %d)", f, ids.size, int(ids[0]))
         self.silent[ids] = True
