@@ -40,6 +40,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="control method")
     p.add_argument("--t-end", type=float, default=None, help="simulated seconds to fly (default: the mission's)")
+    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default="fwswarm",
+                   help="autopilot profile of the simulated vehicles (arduplane: only ArduPlane's guided commands)")
     p.set_defaults(func=run)
 
 
@@ -91,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
             "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
             str(m.n_uav), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{t_end + 2.0 / rate:.6f}",
-            "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json")]
+            "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile]
     vlog = out / "logs" / "vehicles.log"
     glog = out / "logs" / "gcs.log"
     procs: dict[str, subprocess.Popen[bytes]] = {}

@@ -254,3 +254,24 @@ def test_other_adapters_fly(tmp_path: Path, adapter: str) -> None:
     assert m["gamma"] == 1.0
     assert m["e_pos_final_max"] < 0.5, m["e_pos_final_max"]
     assert math.isfinite(m["P_u"])
+
+
+def test_arduplane_adapter_flies_the_arduplane_profile(tmp_path: Path) -> None:
+    """Against fwswarm's ``arduplane`` autopilot profile (only ArduPlane's GUIDED_CHANGE_HEADING / _SPEED, its
+    measured heading and speed response) the controllers pick the ArduPlane adapter by themselves, every
+    command is accepted, and the swarm flies along the route without a collision. (At the paper's scale
+    ArduPlane's seconds-long roll-in and speed lags cannot hold a 1.5 m formation; that needs the real
+    scale.)"""
+    mission = _mission_with(tmp_path, "", t_end=30.0)
+    out = tmp_path / "out"
+    proc = _run(out, "--profile", "arduplane", mission=mission)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["gamma"] == 1.0
+    groups = m["controllers"]["groups"]
+    assert [g["adapter"] for g in groups.values()] == [3, 3]  # FWSWARM_ADAPTER_ARDUPLANE
+    assert all(g["rejected"] == 0 for g in groups.values())
+    tr = load_trajectory(out / "trajectory.npz")
+    c = np.nanmean(tr.pos, axis=1)
+    route = tr.qr[-1] - tr.qr[0]
+    assert float((c[-1] - c[0]) @ route / (route @ route)) > 0.4
