@@ -206,23 +206,28 @@ class GroundStation:
         """A message from vehicle ``i``."""
         name = msg.get_type()
         if name == "LOCAL_POSITION_NED":
-            f = self.ms_frame(int(msg.time_boot_ms))
-            if f <= self.closed or f <= self.last_frame[i]:
-                return
-            r = f % FRAME_RING
-            if self._ring_frame[r] != f:
-                if self._ring_frame[r] > self.closed:
-                    log.warning("frame ring overrun: frame %d not closed when %d arrived", self._ring_frame[r], f)
-                self._ring_frame[r] = f
-                self._have[r] = False
-            self._pos[r, i] = (float(msg.y), float(msg.x), float(msg.vy), float(msg.vx))
-            self._have[r, i] = True
-            self._status_at[r, i] = self._hb_status[i]
-            self.last_frame[i] = f
-            if self.silent[i]:
-                self.silent[i] = False
+            self.on_vehicle_position(i, int(msg.time_boot_ms), float(msg.x), float(msg.y), float(msg.vx),
+                                     float(msg.vy))
         elif name == "HEARTBEAT":
             self._hb_status[i] = int(msg.system_status)
+
+    def on_vehicle_position(self, i: int, ms: int, x_ned: float, y_ned: float, vx_ned: float, vy_ned: float) -> None:
+        """Vehicle ``i``'s LOCAL_POSITION_NED of the frame at ``ms`` (NED metres and m/s, as sent)."""
+        f = self.ms_frame(ms)
+        if f <= self.closed or f <= self.last_frame[i]:
+            return
+        r = f % FRAME_RING
+        if self._ring_frame[r] != f:
+            if self._ring_frame[r] > self.closed:
+                log.warning("frame ring overrun: frame %d not closed when %d arrived", self._ring_frame[r], f)
+            self._ring_frame[r] = f
+            self._have[r] = False
+        self._pos[r, i] = (y_ned, x_ned, vy_ned, vx_ned)
+        self._have[r, i] = True
+        self._status_at[r, i] = self._hb_status[i]
+        self.last_frame[i] = f
+        if self.silent[i]:
+            self.silent[i] = False
 
     def waiting_for(self, f: int) -> np.ndarray:
         """[N] bool: vehicles whose frame ``f`` has not arrived and that the station waits for."""

@@ -45,6 +45,7 @@ from gcs.station import GroundStation, StationConfig
 from protocol.codec import Encoder, Parser
 from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
+from protocol.fastpath import scan_traffic_datagram
 from protocol.tlog import TlogWriter
 
 __all__ = ["add_parser", "run", "expand_vehicle_args", "StationHost", "write_outputs"]
@@ -246,6 +247,13 @@ class StationHost:
             return
         _write_datagram(self.tlogs[g], data, self._now_us())
         st = self.st
+        _, positions, rest = scan_traffic_datagram(data)
+        if not rest:  # the per-frame position report: no message objects
+            self.msgs_in += len(positions)
+            for sysid, compid, (ms, x, y, _z, vx, vy, _vz) in positions:
+                if compid == 1 and sysid == st.sysid[i]:
+                    st.on_vehicle_position(i, int(ms), x, y, vx, vy)
+            return
         for msg in self.vparsers[g].feed(data):
             self.msgs_in += 1
             name = msg.get_type()
@@ -635,6 +643,10 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         for ev in st.drain_events():
             host.events_f.write(json.dumps(ev.as_dict()) + "\n")
         host.close()
+        reporter.update(st.snapshot(wall_time=wall, realtime_factor=st.sim_time / wall if wall > 0 else 0.0,
+                                    msgs_in_per_s=host.msgs_in / wall if wall > 0 else 0.0,
+                                    msgs_out_per_s=host.msgs_out / wall if wall > 0 else 0.0, loss=host.loss(),
+                                    clock=args.clock))
         reporter.close(interrupted=outcome == "interrupted")
         extra = {"process": host.process_stats(), "outcome": outcome, "clock": args.clock, "rate_hz": rate,
                  "controller_failures": host.failed_children, "controllers": st.controller_summary()}
