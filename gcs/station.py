@@ -19,12 +19,14 @@ a lockstep run deterministic:
 
 1. the aircraft states: a HEARTBEAT with MAV_STATE_EMERGENCY while still moving is a breakdown;
    MAV_STATE_FLIGHT_TERMINATION (or EMERGENCY and stopped) is a lost aircraft (collided); silence is a lost
-   link; each change is an event and a FWSWARM_NOTICE to every live controller, effective at frame f+1;
-2. the controllers: one whose FWSWARM_GROUP_STATUS lags frame f by more than ``controller_timeout``
-   simulated seconds (or whose process the host saw exit) is lost -- an event, and its members, now
-   uncontrolled, become obstacles (BROKEN) for everyone else;
+   link; MAV_STATE_CRITICAL is the autopilot's failsafe (an event); each change of state is an event and
+   a FWSWARM_NOTICE to every controller, effective at the next tick frame;
+2. the controllers: one whose process the host saw exit, or whose FWSWARM_GROUP_STATUS lags frame f by
+   more than ``controller_timeout`` simulated seconds while it has also been silent for
+   ``controller_wall_timeout`` wall seconds, is lost -- an event, and its members, now uncontrolled,
+   become obstacles (BROKEN) for everyone else;
 3. the planner (:func:`swarm.detour.plan_detours`) every ``planner.period`` from the positions of frame f;
-4. FWSWARM_TICK for frame f+1 to every live controller (the slot offset of its group and the number of
+4. FWSWARM_TICK for frame f+1 (when it is a tick frame) to every controller (the slot offset of its group and the number of
    notices so far): a controller computes frame f+1 only with it, so offsets and notices take effect at a
    defined frame;
 5. the record: frame f's positions (every ``log_every`` frames, as ``fwswarm sim`` logs) and the full-rate
@@ -72,7 +74,8 @@ class StationConfig:
             controllers takes effect at the next tick frame; between ticks the controllers do not wait for it.
         frame_timeout: wall seconds a frame may wait for missing vehicles before it is closed without them.
         lost_after: simulated seconds of silence after which a vehicle is lost.
-        controller_timeout: simulated seconds a controller's status may lag before it is lost.
+        controller_timeout: simulated seconds a controller's status may lag before it is lost ...
+        controller_wall_timeout: ... if it has also been silent for this many wall seconds.
         origin: geodetic origin of the local ENU plane.
         adapter: adapter override passed to the controllers ("auto" = from the autopilot's identity).
     """
@@ -83,6 +86,7 @@ class StationConfig:
     frame_timeout: float = 3.0
     lost_after: float = 1.0
     controller_timeout: float = 1.0
+    controller_wall_timeout: float = 2.0
     origin: MissionOrigin = field(default_factory=lambda: MissionOrigin(47.397742, 8.545594, 488.0))
     adapter: str = "auto"
 
@@ -131,6 +135,7 @@ class GroundStation:
         self.ctl_status: dict[int, Any] = {}
         self.ctl_last_ms = np.full(self.n_groups, -1, dtype=np.int64)
         self.ctl_lost = np.zeros(self.n_groups, dtype=bool)
+        self.ctl_heard_wall = np.full(self.n_groups, math.inf)
         self.ctl_exited = np.zeros(self.n_groups, dtype=bool)
         self.ctl_addr: dict[int, Any] = {}
         self.ctl_assigned = np.zeros(self.n_groups, dtype=bool)
@@ -239,6 +244,7 @@ class GroundStation:
     def on_controller_message(self, g: int, msg: Any, peer: Any, now: float) -> list[Any]:
         """A message from group ``g``'s controller at ``peer``; returns replies (to that controller)."""
         self.ctl_addr[g] = peer
+        self.ctl_heard_wall[g] = now
         name = msg.get_type()
         if name == "FWSWARM_GROUP_STATUS":
             self.ctl_status[g] = msg
@@ -321,9 +327,7 @@ class GroundStation:
     def _ticks(self, f: int) -> dict[int, list[Any]]:
         ms = self.frame_ms(f)
         out: dict[int, list[Any]] = {}
-        for g in range(self.n_groups):
-            if self.ctl_lost[g]:
-                continue
+        for g in range(self.n_groups):  # lost controllers too: one that comes back must find its ticks
             sysid = gcs_sysid_of_group(g)
             msgs = list(self._pending_notices.pop(g, []))
             off = self.offset[g]
@@ -395,8 +399,10 @@ class GroundStation:
         self.silent[ids] = True
         return f
 
-    def close_frame(self, f: int) -> dict[int, list[Any]]:
-        """Close frame ``f`` (see the module docstring); returns group -> messages (notices, tick f+1)."""
+    def close_frame(self, f: int, now: float | None = None) -> dict[int, list[Any]]:
+        """Close frame ``f`` (see the module docstring); returns group -> messages (notices, tick f+1).
+
+        ``now`` (wall s) is only used to tell a silent controller from a late status message."""
         self._open_since = None
         r = f % FRAME_RING
         valid = self._have[r] & (self._ring_frame[r] == f)
@@ -448,10 +454,15 @@ class GroundStation:
         for i in np.flatnonzero(silent_long).tolist():
             self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
         # (2) controllers
-        if self._started_ticks:
+        # a controller is lost when its process exited (the host says so) or when it has been silent both in
+        # simulated time (its status lags this frame) and in wall time: status messages travel beside the
+        # telemetry, so a lag alone can be a message still on its way on a loaded machine
+        if self._started_ticks and now is not None:
             lag = self.frame_ms(f) - np.maximum(self.ctl_last_ms, 0)
-            for g in np.flatnonzero((lag > self.cfg.controller_timeout * 1000.0) & ~self.ctl_lost).tolist():
-                self._controller_lost(g, f"no status for {lag[g] / 1000.0:.2f} s")
+            quiet = now - self.ctl_heard_wall
+            bad = (lag > self.cfg.controller_timeout * 1000.0) & (quiet > self.cfg.controller_wall_timeout) & ~self.ctl_lost
+            for g in np.flatnonzero(bad).tolist():
+                self._controller_lost(g, f"no status for {lag[g] / 1000.0:.2f} s (simulated), {quiet[g]:.1f} s (wall)")
         # (3) planner, from the positions of frame f, for frame f + 1
         if self.planner_on and (f + 1) % self._plan_every == 0:
             self._plan(t)

@@ -375,7 +375,7 @@ class StationHost:
                     f = st.closable(now)
                     if f < 0:
                         break
-                    self._send_groups(st.close_frame(f))
+                    self._send_groups(st.close_frame(f, now))
                     if f >= end_frame:
                         return "end"
                 if now - last_timer >= 0.02:
