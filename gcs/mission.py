@@ -173,6 +173,9 @@ class Mission:
     signing_passphrase_env: str | None = None
     """Name of the environment variable holding the MAVLink 2 signing passphrase (the mission
     names where the secret is, never the secret); None = unsigned links."""
+    mavlink_adapter: str = "auto"
+    """``mavlink.adapter``: how the group controllers command the aircraft over MAVLink: ``auto`` (from
+    each autopilot's HEARTBEAT / AUTOPILOT_VERSION), ``speed_yawrate``, ``velocity`` or ``arduplane``."""
     source: str = "<mapping>"
 
     @property
@@ -401,7 +404,10 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     except ValueError as exc:
         raise MissionError(f"{src}: {exc}") from exc
     mv = _section(src, data, "mavlink")
-    _check_keys(src, "mavlink", mv, {"signing_passphrase_env"})
+    _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter"})
+    adapter = mv.get("adapter", "auto")
+    if adapter not in ("auto", "speed_yawrate", "velocity", "arduplane"):
+        raise _err(src, "mavlink.adapter", f"must be auto, speed_yawrate, velocity or arduplane, got {adapter!r}")
     sign_env = mv.get("signing_passphrase_env")
     if sign_env is not None and (not isinstance(sign_env, str) or not sign_env.strip()):
         raise _err(src, "mavlink.signing_passphrase_env", f"must be an environment variable name, got {sign_env!r}")
@@ -412,7 +418,8 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         name=name, description=desc, seed=seed, method=method, structure=structure,
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
-        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, signing_passphrase_env=sign_env, source=src,
+        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, signing_passphrase_env=sign_env,
+        mavlink_adapter=adapter, source=src,
     )
 
 

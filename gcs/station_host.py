@@ -619,7 +619,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         return 2
     cores = os.cpu_count() or 1
     gpp = args.groups_per_process or max(1, math.ceil(st.n_groups / cores))
-    adapter = args.adapter or getattr(m, "mavlink_adapter", "auto") or "auto"
+    adapter = args.adapter or m.mavlink_adapter
     stop = {"now": False}
     old = {}
 
