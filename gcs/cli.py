@@ -39,11 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fwswarm`` console script; returns the exit status.
 
-    ``argv`` None means the process's own command line: after a Ctrl-C (status 130) further
-    SIGINTs are then ignored while the process exits."""
+    ``argv`` None means the process's own command line: once the command has returned, SIGINTs are
+    ignored while the process exits (no traceback or signal death from interpreter shutdown)."""
     status = _main(argv)
-    if status == 130 and argv is None:
-        _quiet_exit_after_interrupt()
+    if argv is None:
+        _quiet_exit()
     return status
 
 
@@ -64,8 +64,8 @@ def _main(argv: Sequence[str] | None) -> int:
         return 130
 
 
-def _quiet_exit_after_interrupt() -> None:
-    """After a Ctrl-C, ignore further ones while the process exits (no traceback from shutdown)."""
+def _quiet_exit() -> None:
+    """Ignore Ctrl-C while the process exits."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 

@@ -166,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     console = cli_console()
     got: list[int] = []
+    committed: list[bool] = []
 
     def raise_when_safe(frame: FrameType | None) -> None:
         # Inside numba's compiler or llvmlite an exception is dropped ("Exception ignored" from a
@@ -202,16 +203,19 @@ def run(args: argparse.Namespace) -> int:
             wtask = prog.add_task("writing outputs", total=None, t="")
 
             def writing(done: int, total: int, what: str) -> None:
-                if what != "done":
+                if what == "done":
+                    committed.append(True)
+                else:
                     checkpoint()
                 prog.update(wtask, completed=done, total=total, t=f"{done}/{total} {what}")
 
             outputs = write_run(res, out, figures=not args.no_figures, progress=writing)
-    except InterruptedAfterCommit:
-        sys.stderr.write(f"fwswarm sim: interrupted; this run's outputs were already complete in {out}\n")
-        return 130
-    except KeyboardInterrupt:
-        sys.stderr.write(f"fwswarm sim: interrupted; the outputs in {out} were not changed\n")
+    except KeyboardInterrupt as exc:
+        if committed or isinstance(exc, InterruptedAfterCommit):
+            what = f"this run's outputs were already complete in {out}"
+        else:
+            what = f"the outputs in {out} were not changed"
+        sys.stderr.write(f"fwswarm sim: interrupted; {what}\n")
         return 130
     finally:
         _restore_signals(previous)

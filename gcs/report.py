@@ -258,7 +258,7 @@ def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
 
     It can when it is an existing writable folder, or when its nearest existing ancestor is a
     writable folder (the missing folders are created when the outputs are written). Writability is
-    tested by creating and removing a temporary file there; nothing else is created.
+    tested by creating an unnamed temporary file there; nothing is created.
     """
     p = Path(path)
     if p.exists() and not p.is_dir():
@@ -270,10 +270,9 @@ def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
         probe = probe.parent
     if not probe.is_dir():
         return f"{option} {p}: {probe} is not a folder"
-    try:  # a real probe: permissions, read-only file systems, /proc, root's exceptions
-        fd, tmp = tempfile.mkstemp(prefix=".fwswarm-probe-", dir=probe)
-        os.close(fd)
-        os.unlink(tmp)
+    try:  # a real probe (permissions, read-only file systems, /proc, root): an unnamed file (O_TMPFILE)
+        with tempfile.TemporaryFile(dir=probe):
+            pass
     except OSError as exc:
         return f"{option} {p}: cannot write in {probe}: {exc.strerror or exc}"
     return None
@@ -290,17 +289,23 @@ class InterruptedAfterCommit(KeyboardInterrupt):
 
 @contextmanager
 def _sigint_deferred() -> Iterator[list[int]]:
-    """Hold a Ctrl-C (SIGINT) that arrives inside the block; yields the list of held signals. The
-    caller acts on them after the block (main thread only; elsewhere nothing is held)."""
+    """Hold a Ctrl-C (SIGINT) that arrives inside the block; yields the list of held SIGINTs, which
+    the caller acts on after the block (main thread only; elsewhere nothing is held). SIGALRM is
+    held too (``fwswarm sim`` retries a Ctrl-C with it) and re-delivered 50 ms after the block."""
     got: list[int] = []
     if threading.current_thread() is not threading.main_thread():
         yield got
         return
+    alarms: list[int] = []
+    prev_alarm = signal.signal(signal.SIGALRM, lambda signum, frame: alarms.append(signum))
     prev = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
     try:
         yield got
     finally:
         signal.signal(signal.SIGINT, prev)
+        signal.signal(signal.SIGALRM, prev_alarm)
+        if alarms:
+            signal.setitimer(signal.ITIMER_REAL, 0.05)
         if prev is signal.SIG_IGN:
             got.clear()
 

@@ -115,10 +115,10 @@ def test_sigint_at_random_moments_never_leaves_a_mixed_or_truncated_folder(tiny_
         # 130, or killed by SIGINT (-2, which a shell reports as 130): CPython ends that way when the
         # KeyboardInterrupt passed through code run by PyRun_* (e.g. during an import), even if caught later
         assert rc in (0, 130, -signal.SIGINT), (when, rc, err)
-        if rc != 0:
-            lines = [ln for ln in err.splitlines() if ln.strip()]
-            assert len(lines) == 1 and "interrupted" in lines[0], err
         got = _check_folder(out)
+        if rc != 0 and not (rc == -signal.SIGINT and not err and got == seed):  # (or died while exiting)
+            lines = [ln for ln in err.splitlines() if ln.strip()]
+            assert len(lines) == 1 and "interrupted" in lines[0], (when, rc, err)
         assert got in seeds | {seed}, (when, got)
         if rc != 0 and "were not changed" in err:
             assert got in seeds  # the previous complete outputs, untouched
@@ -215,3 +215,28 @@ def test_fw_help_prints_only_the_help_lines() -> None:
     lines = r.stdout.splitlines()
     assert lines[0].startswith("fwswarm front door") and all(not ln.startswith("set ") for ln in lines)
     assert any("./fw test" in ln for ln in lines) and not any("#" in ln[:1] for ln in lines)
+
+
+def test_ctrl_c_during_the_renames_is_held_until_the_set_is_complete(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    import gcs.report as report
+
+    out = tmp_path / "o"
+    st = OutputStaging(out)
+    for n in ("metrics.json", "trajectory.npz", "paths.png"):
+        st.path(n).write_text(f"new {n}")
+    real_replace = os.replace
+    calls: list[str] = []
+
+    def replace_and_interrupt(src: str | Path, dst: str | Path) -> None:
+        real_replace(src, dst)
+        calls.append(str(dst))
+        if len(calls) == 2:  # after the marker and the first output: a real SIGINT to this process
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(report.os, "replace", replace_and_interrupt)
+    with pytest.raises(report.InterruptedAfterCommit) as info:
+        st.commit()
+    assert set(info.value.files) == {"metrics.json", "trajectory.npz", "paths.png"}
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "paths.png", "trajectory.npz"]
+    assert (out / "paths.png").read_text() == "new paths.png"
