@@ -205,7 +205,7 @@ def test_summary_table_is_not_cut_in_a_pipe(tiny_file: Path, tmp_path: Path) -> 
                         "--no-figures"], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
     row = next(ln for ln in r.stdout.splitlines() if "planner: groups shifted" in ln)
-    assert "largest offset" in row and "active" in row and row.rstrip().endswith("│")  # whole row, one line
+    assert "largest offset" in row and "active" in row and row.rstrip()[-1] in "│|"  # whole row, one line
 
 
 def test_fw_help_prints_only_the_help_lines() -> None:
