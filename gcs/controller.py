@@ -62,7 +62,7 @@ from swarm.olfati import olfati_kernel, pack_olfati_params
 from swarm.params import sigma_norm_scalar
 from swarm.structure import block_edges
 
-__all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group"]
+__all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up"]
 
 log = logging.getLogger(__name__)
 
@@ -675,6 +675,40 @@ class GroupController:
             self.n_controlled, first.adapter.code if first and first.adapter else 0, min(self.n_traffic, 65535),
             self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
             min(self.rejected, 65535))
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every compiled function a controller calls per frame, so that the
+    first frame is not seconds late: a lockstep simulator would mark a controller that takes longer than
+    its timeout silent and fly on without it."""
+    from swarm.law import N_DIAG as _nd
+
+    m = 3
+    q = np.zeros((m, 2))
+    q[:, 0] = (0.0, 1.5, 3.0)
+    p = np.zeros((m, 2))
+    p[:, 0] = 0.4
+    heading = np.zeros(m)
+    group = np.array([0, 0, -1], dtype=np.int64)
+    flags = np.zeros(m, dtype=np.bool_)
+    alive = np.ones(m, dtype=np.bool_)
+    slot = np.zeros((m, 4))
+    ctrl = np.array([0, 1], dtype=np.int64)
+    mp = np.array([0, 1, 2, 2], dtype=np.int64)
+    mi = np.array([1, 0], dtype=np.int64)
+    one = np.ones(2)
+    cp, ci = _all_candidates(2, m)
+    obs_c = np.array([[10.0, 10.0]])
+    obs_r = np.array([1.0])
+    qr = np.zeros(2)
+    pr = np.array([0.4, 0.0])
+    u = np.zeros((2, 2))
+    from swarm.params import LawParams, OlfatiParams
+
+    law41_kernel(ctrl, q, p, heading, group, flags, alive, slot, mp, mi, one, one, one, cp, ci, obs_c, obs_r, qr, pr,
+                 pack_law_params(LawParams()), u, np.zeros((2, _nd)))
+    olfati_kernel(ctrl, q, p, alive, cp, ci, obs_c, obs_r, qr, pr, pack_olfati_params(OlfatiParams()), u)
+    frames.adsb_rows_to_enu(np.zeros((1, 5), dtype=np.int64), frames.MissionOrigin(47.0, 8.0, 0.0))
 
 
 def _all_candidates(n: int, mv: int) -> tuple[np.ndarray, np.ndarray]:

@@ -32,7 +32,7 @@ from collections.abc import Hashable
 from pathlib import Path
 from typing import Any
 
-from gcs.controller import CONTROLLER_COMPONENT, VEHICLE_LINK_SYSID, GroupController
+from gcs.controller import CONTROLLER_COMPONENT, VEHICLE_LINK_SYSID, GroupController, warm_up
 from protocol.codec import Encoder, Parser
 from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
@@ -287,6 +287,7 @@ def run(args: argparse.Namespace) -> int:
     except (MissionError, ValueError, KeyError, OSError) as exc:
         sys.stderr.write(f"fwswarm controller: {exc}\n")
         return 2
+    warm_up()  # compiled kernels loaded before the first frame, not during it
     host = ControllerHost(hosted, args.parent_pid)
     status = {"code": 0}
 

@@ -151,6 +151,10 @@ class GroundStation:
         self.offset = np.zeros((self.n_groups, 4))
         self._centre = group_centres(self.group, self.slot, self.n_groups)
         self._plan_every = max(1, round(mission.planner.period * config.rate))
+        if self.planner_on:  # compile / load the planner now, not in the middle of a frame
+            plan_detours(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_),
+                         np.zeros(1, dtype=np.int64), np.zeros((1, 2)), np.zeros(2), np.zeros(2), np.zeros((0, 2)),
+                         np.zeros(0), self._plan_prm, np.zeros((1, N_PLAN_STATE)), np.zeros((1, 4)))
         self._shifted = np.zeros(self.n_groups, dtype=bool)
         # record
         self.log_every = max(1, round(mission.time.log_every * mission.time.dt * config.rate))
