@@ -24,8 +24,8 @@ speed to [AIRSPEED_MIN, AIRSPEED_MAX] (the per-aircraft limits row is built from
 *Modes* (ArduPlane custom modes): GUIDED flies the held setpoint; LOITER circles clockwise about
 where the mode was entered, RTL about home (RTL_RADIUS, 0: WP_LOITER_RAD), both at about 1.2x the
 radius as ArduPlane flies it; CIRCLE turns right at a third of ROLL_LIMIT_DEG's bank; AUTO flies
-the uploaded waypoints (:mod:`vehicle_sim.core`); MANUAL and FBWA have no pilot, so they hold course
-and speed. A disarmed aircraft holds its course at AIRSPEED_MIN in every mode.
+the uploaded waypoints (:mod:`vehicle_sim.core`); these four fly at AIRSPEED_CRUISE. MANUAL and FBWA
+have no pilot, so they hold course and speed. A disarmed aircraft holds its course at AIRSPEED_MIN in every mode.
 
 *Faults*: SETPOINT_TIMEOUT (``faults`` bit; GUIDED failsafe, recovers when setpoints resume);
 breakdown (``failed``: from a scheduled time the aircraft ignores commands and flies east at
@@ -299,6 +299,10 @@ class Fleet:
         s.chi_sp[i] = s.phi[i]
         s.a_lat[i] = math.inf
         s.err_sat[i] = 0.0
+        if mode in (PlaneMode.LOITER, PlaneMode.RTL, PlaneMode.AUTO, PlaneMode.CIRCLE):
+            s.v_sp[i] = self.params.get(i, "AIRSPEED_CRUISE")  # ArduPlane flies these at cruise speed
+            if self.arduplane:
+                s.v_up[i], s.v_down[i] = ARDUPLANE_RESPONSE.speed_up, ARDUPLANE_RESPONSE.speed_down
         if mode == PlaneMode.LOITER:  # about the current position, as ArduPlane
             self.loiter_about(i, (float(s.pos[i, 0]), float(s.pos[i, 1])), self.loiter_radius(i))
         elif mode == PlaneMode.CIRCLE:  # ArduPlane: a gentle turn at a third of the roll limit, no centre

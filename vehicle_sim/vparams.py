@@ -109,7 +109,7 @@ def make_param_table(limits: AirframeLimits, *, adsb_radius: float = 5.0, adsb_m
         ParamSpec("ADSB_LIST_RADIUS", adsb_radius, 0.0, 1e6, REAL32, "m", "traffic report radius"),
         ParamSpec("ADSB_LIST_MAX", adsb_max, 0, 100, INT32, "", "traffic reports per receiver per frame"),
         ParamSpec("AIRSPEED_CRUISE", 0.5 * (v0 + v1), v0, v1, REAL32, "m/s",
-                  "cruise speed: the speed entering LOITER/RTL/AUTO holds when faster or slower"),
+                  "speed flown in LOITER, RTL, AUTO and CIRCLE (GUIDED keeps its speed target)"),
         ParamSpec("ROLL_LIMIT_DEG", 65.0, 1.0, 89.0, REAL32, "deg", "bank limit (arduplane profile turn cap)"),
         ParamSpec("WP_LOITER_RAD", 4.0 * r0, r0, 1000.0 * r0, REAL32, "m",
                   "loiter radius (LOITER, DO_REPOSITION, end of AUTO); flown at about 1.2x, like ArduPlane"),

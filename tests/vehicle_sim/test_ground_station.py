@@ -146,6 +146,7 @@ def test_setspeed_reposition_rtl_loiter() -> None:
     assert core.fleet.s.mode[0] == PlaneMode.RTL
     fly(core, 90.0)
     assert np.hypot(*(core.fleet.s.pos[0] - core.fleet.s.home[0])) == pytest.approx(rad, rel=0.05)
+    assert core.fleet.s.v[0] == pytest.approx(core.fleet.params.get(0, "AIRSPEED_CRUISE"))  # RTL at cruise
     assert g.long(mav.MAV_CMD_NAV_LOITER_UNLIM) == mav.MAV_RESULT_ACCEPTED
     assert core.fleet.s.mode[0] == PlaneMode.LOITER
 
