@@ -248,9 +248,9 @@ _FLOATS = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
 @given(cmd=st.sampled_from(ACCEPTED_COMMANDS), p=st.lists(_FLOATS, min_size=7, max_size=7),
        use_int=st.booleans(), frame=st.integers(0, 255), xy=st.tuples(st.integers(-2**31, 2**31 - 1),
                                                                       st.integers(-2**31, 2**31 - 1)),
-       mode=st.sampled_from([int(m) for m in PlaneMode]))
-def test_every_command_is_acked_whatever_its_floats(cmd, p, use_int, frame, xy, mode) -> None:
-    core, g = make()
+       mode=st.sampled_from([int(m) for m in PlaneMode]), profile=st.sampled_from(["fwswarm", "arduplane"]))
+def test_every_command_is_acked_whatever_its_floats(cmd, p, use_int, frame, xy, mode, profile) -> None:
+    core, g = make(profile=profile)
     core.fleet.set_mode(0, mode)
     if use_int:
         res = g.cint(cmd, frame, p[0], p[1], p[2], p[3], xy[0], xy[1], p[6])
