@@ -93,6 +93,8 @@ class MissionStore:
                 self.items[(i, mav.MAV_MISSION_TYPE_FENCE)] = list(default)
         self._default_circles = np.asarray(fence, dtype=float).reshape(-1, 3)
         self._circles: dict[int, np.ndarray] = {}
+        self._custom = np.zeros(n, dtype=np.bool_)
+        """[N] aircraft whose fence was uploaded (the others share the default circles)."""
         self.current = np.ones(n, dtype=np.int64)
         """[N] seq of the mission item AUTO flies (1 = first after home)."""
         self.breached = np.zeros(n, dtype=np.bool_)
@@ -111,6 +113,7 @@ class MissionStore:
             self.items.pop((i, mtype), None)
         if mtype == mav.MAV_MISSION_TYPE_FENCE:
             self._circles.pop(i, None)
+            self._custom[i] = True
         if mtype == mav.MAV_MISSION_TYPE_MISSION:
             self.current[i] = 1
 
@@ -137,10 +140,12 @@ class MissionStore:
         """[N] bool: aircraft inside one of their exclusion circles."""
         n = pos.shape[0]
         out = np.zeros(n, dtype=np.bool_)
-        for i in range(n):
-            if not alive[i]:
-                continue
-            c = self.circles(i)
-            if c.shape[0]:
-                out[i] = bool((np.hypot(c[:, 0] - pos[i, 0], c[:, 1] - pos[i, 1]) < c[:, 2]).any())
-        return out
+        c = self._default_circles
+        if c.shape[0]:  # every aircraft with the default fence at once
+            d = np.hypot(pos[:, None, 0] - c[None, :, 0], pos[:, None, 1] - c[None, :, 1])
+            out = (d < c[None, :, 2]).any(axis=1) & ~self._custom
+        for i in np.flatnonzero(self._custom).tolist():
+            ci = self.circles(i)
+            if ci.shape[0]:
+                out[i] = bool((np.hypot(ci[:, 0] - pos[i, 0], ci[:, 1] - pos[i, 1]) < ci[:, 2]).any())
+        return out & alive
