@@ -295,7 +295,7 @@ def apply_breakdowns(s: VehicleState, t: float) -> int:
 
 @njit(cache=True)
 def _rebuild_pairs(s: VehicleState, w: PairWork, reach: float) -> int:
-    """Pairs (i, j > i) of live aircraft closer than ``reach`` (m), sorted by j; -needed on overflow."""
+    """Pairs (i, j > i) of live aircraft closer than ``reach`` (m); -needed on overflow."""
     cnt = neighbor_lists(s.pos, s.alive, reach, w.nb_ptr, w.nb_idx)
     if cnt < 0:
         return cnt
@@ -319,24 +319,18 @@ def pairs_from_lists(s: VehicleState, p: FleetParams, w: PairWork, nb_ptr: np.nd
 
 @njit(cache=True)
 def _filter_pairs(s: VehicleState, w: PairWork, nb_ptr: np.ndarray, nb_idx: np.ndarray, reach2: float) -> int:
-    """Keep the pairs j > i closer than sqrt(reach2) of CSR lists, each i's run sorted by j."""
+    """Keep the pairs j > i closer than sqrt(reach2) of CSR lists (in list order)."""
     n = s.pos.shape[0]
     mp = 0
     for i in range(n):
         w.cl_ptr[i] = mp
-        start = mp
         for e in range(nb_ptr[i], nb_ptr[i + 1]):
             j = nb_idx[e]
             dx = s.pos[j, 0] - s.pos[i, 0]
             dy = s.pos[j, 1] - s.pos[i, 1]
-            if j > i and dx * dx + dy * dy < reach2:
-                # insertion into the sorted run cl_idx[start:mp]
-                q = mp
-                while q > start and w.cl_idx[q - 1] > j:
-                    w.cl_idx[q] = w.cl_idx[q - 1]
-                    q -= 1
-                w.cl_idx[q] = j
-                mp += 1
+            # branch-free append (mp <= e < capacity): keep j only if j > i and near
+            w.cl_idx[mp] = j
+            mp += int((j > i) & (dx * dx + dy * dy < reach2))
     w.cl_ptr[n] = mp
     return mp
 
