@@ -56,6 +56,10 @@ class TimeConfig:
     """Autopilot speed-hold time constant (s) in "setpoint" mode."""
     log_every: int = 2
     """Log a record every this many integration steps."""
+    neighbour_margin: float = 0.0
+    """Extra reach (m) added to the engine's neighbour list. Every user of the list filters by
+    true distance, so this changes only which zero terms are visited and the order of the
+    sums: a pure round-off perturbation (used by ``fwswarm compare --perturb cell``)."""
     stall_turn: bool = False
     """Conversion (50) for a fixed wing: deceleration that v_min does not allow is flown as a turn
     (``vehicle_sim.airframe.stall_turn_s``), for both methods. False: the literal conversion."""
@@ -71,6 +75,9 @@ class TimeConfig:
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(f"time.control_period: must be a positive multiple of dt={self.dt}, "
                              f"got {self.control_period}")
+        nm = self.neighbour_margin
+        if isinstance(nm, bool) or not isinstance(nm, (int, float)) or not (nm >= 0 and math.isfinite(nm)):
+            raise ValueError(f"time.neighbour_margin: must be a non-negative number, got {nm!r}")
         if not isinstance(self.stall_turn, bool):
             raise ValueError(f"time.stall_turn: must be true or false, got {self.stall_turn!r}")
         if isinstance(self.log_every, bool) or not isinstance(self.log_every, int) or self.log_every < 1:
@@ -174,6 +181,10 @@ class Mission:
     """Name of the environment variable holding the MAVLink 2 signing passphrase (the mission
     names where the secret is, never the secret); None = unsigned links."""
     source: str = "<mapping>"
+    relabel: int = 0
+    """0: aircraft in the structure's order; k > 0: the per-aircraft arrays are permuted by the
+    seeded permutation :meth:`uav_order` (a relabelling: same layout, same initial state per
+    aircraft, different order in the arrays and sums). Set with :meth:`relabelled`."""
 
     @property
     def n_uav(self) -> int:
@@ -189,6 +200,39 @@ class Mission:
         if method not in ("ltm", "olfati-saber"):
             raise MissionError(f"{self.source}: method: must be 'ltm' or 'olfati-saber', got {method!r}")
         return replace(self, method=method)
+
+    def uav_order(self) -> np.ndarray:
+        """[N] structure index of the aircraft at each array position (identity when ``relabel == 0``)."""
+        n = self.n_uav
+        if self.relabel == 0:
+            return np.arange(n)
+        return np.random.default_rng(np.random.SeedSequence([self.relabel, 3])).permutation(n)
+
+    def relabelled(self, k: int) -> Mission:
+        """Same mission with the aircraft stored in the order of permutation ``k`` (0 = none).
+
+        The structure's per-aircraft arrays (slot, group, local, row, col) are permuted; the
+        initial state is drawn in structure order and permuted the same way, so aircraft
+        ``order[p]`` of the plain mission is aircraft ``p`` here.
+        """
+        if k < 0:
+            raise MissionError(f"{self.source}: relabel: must be >= 0, got {k}")
+        base = self if self.relabel == 0 else self._unpermuted()
+        if k == 0:
+            return base
+        m = replace(base, relabel=int(k))
+        order = m.uav_order()
+        s = base.structure
+        st = replace(s, slot=s.slot[order].copy(), group=s.group[order].copy(), local=s.local[order].copy(),
+                     row=s.row[order].copy(), col=s.col[order].copy())
+        return replace(m, structure=st)
+
+    def _unpermuted(self) -> Mission:
+        inv = np.argsort(self.uav_order())
+        s = self.structure
+        st = replace(s, slot=s.slot[inv].copy(), group=s.group[inv].copy(), local=s.local[inv].copy(),
+                     row=s.row[inv].copy(), col=s.col[inv].copy())
+        return replace(self, structure=st, relabel=0)
 
     def failed_groups(self) -> np.ndarray:
         """Group ids that break down (explicit plus the ``middle`` closest to the centre)."""

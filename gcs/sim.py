@@ -22,7 +22,7 @@ from swarm.params import sigma_norm_scalar
 from swarm.structure import member_lists
 from vehicle_sim.airframe import limits_array
 
-__all__ = ["SimResult", "CollisionEvent", "run_mission", "initial_state"]
+__all__ = ["SimResult", "CollisionEvent", "run_mission", "initial_state", "neighbour_reach"]
 
 ProgressFn = Callable[[float, float], None]
 
@@ -117,6 +117,13 @@ def initial_state(m: Mission) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return pos, phi, v
 
 
+def neighbour_reach(m: Mission) -> float:
+    """Reach (m) of the engine's neighbour list: the flying method's own reach, at least the
+    2 m within which the minimum separation is tracked, plus ``time.neighbour_margin``."""
+    own = m.law.search_radius(m.airframe.v_max) if m.method == "ltm" else m.baseline.search_radius()
+    return max(own, 2.0, m.metrics.d_coll * 1.5) + m.time.neighbour_margin
+
+
 def _config_vector(m: Mission) -> np.ndarray:
     t = m.time
     cfg = np.zeros(CFG.SIZE)
@@ -131,8 +138,7 @@ def _config_vector(m: Mission) -> np.ndarray:
     cfg[CFG.R_COLL] = m.metrics.r_uav
     cfg[CFG.T0_CURV] = m.metrics.t0_curv
     cfg[CFG.OCX], cfg[CFG.OCY] = m.structure.centre
-    search = m.law.search_radius(m.airframe.v_max)
-    cfg[CFG.SEARCH] = max(search, m.baseline.r, m.metrics.d_coll * 1.5)
+    cfg[CFG.SEARCH] = neighbour_reach(m)
     cfg[CFG.LOG_EVERY] = t.log_every
     cfg[CFG.T_FAIL] = m.breakdown.t if math.isfinite(m.breakdown.t) else 1e300
     cfg[CFG.W_CLIP] = m.airframe.w_max

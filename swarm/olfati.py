@@ -57,7 +57,7 @@ def _sig(z: float, eps: float) -> float:
     return (math.sqrt(1.0 + eps * z * z) - 1.0) / eps
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def olfati_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, alive: np.ndarray,
                   cand_ptr: np.ndarray, cand_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
                   q_gamma: np.ndarray, p_gamma: np.ndarray, prm: np.ndarray, u_out: np.ndarray) -> None:

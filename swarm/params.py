@@ -239,6 +239,11 @@ class OlfatiParams:
             if not 0.0 < v < 1.0:
                 raise ValueError(f"{name} must be in (0, 1), got {v}")
 
+    def search_radius(self) -> float:
+        """Radius (m) within which other aircraft enter Algorithm 3: the interaction range r
+        (obstacles are taken from the obstacle list, not from the neighbour list)."""
+        return float(self.r)
+
     def gain(self, name: str) -> float:
         """Return gain ``name`` with the c2 = 2 sqrt(c1) convention applied to None values."""
         value = getattr(self, name)
