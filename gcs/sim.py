@@ -109,11 +109,12 @@ def initial_state(m: Mission) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(np.random.SeedSequence([m.seed, 2]))
     n = m.n_uav
     ic = m.initial
-    pos = np.asarray(m.qr0) + m.structure.slot + rng.uniform(-ic.position_jitter, ic.position_jitter, (n, 2))
+    order = m.uav_order()  # draws in structure order, stored in the mission's (relabelled) order
+    pos = np.asarray(m.qr0) + m.structure.slot + rng.uniform(-ic.position_jitter, ic.position_jitter, (n, 2))[order]
     h0 = math.atan2(m.pr[1], m.pr[0])
     jit = math.radians(ic.heading_jitter_deg)
-    phi = h0 + rng.uniform(-jit, jit, n)
-    v = np.clip(rng.uniform(ic.speed[0], ic.speed[1], n), m.airframe.v_min, m.airframe.v_max)
+    phi = h0 + rng.uniform(-jit, jit, n)[order]
+    v = np.clip(rng.uniform(ic.speed[0], ic.speed[1], n)[order], m.airframe.v_min, m.airframe.v_max)
     return pos, phi, v
 
 
