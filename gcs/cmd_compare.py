@@ -15,6 +15,7 @@ improvement column compares the means with the formulas of ``algorithm.md`` 4.7.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from dataclasses import dataclass
@@ -22,10 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rich.console import Console
 from rich.table import Table
 
-from gcs.cmd_sim import fmt, load_for_cli, percent_progress
+from gcs.cmd_runs import add_parallel_arguments, run_specs, table_console
+from gcs.cmd_sim import fmt, load_for_cli
 from swarm.metrics import MIXED_BASES_NOTE, format_improvement, improvement
 
 __all__ = ["add_parser", "run", "ROWS", "Row", "aggregate", "build_table", "render_markdown"]
@@ -44,12 +45,14 @@ class Row:
     paper_baseline: str = ""
     paper_improvement: str = ""
     percent: bool = False
+    baseline_na: str = ""
+    """Non-empty: a flock cannot score this indicator; the baseline cell shows "n/a" and this reason."""
 
 
 ROWS = (
     Row("N_u", "N_u", True, "360", "337", "6.8%"),
     Row("gamma", "gamma", True, "100%", "97%", "3.0%", percent=True),
-    Row("T_o", "T_o (s)", False, "4.5", "NaN", "95%"),
+    Row("T_o", "T_o (s)", False, "4.5", "NaN", "95%", baseline_na="no slots to converge to"),
     Row("T_p", "T_p (s)", False, "15.3", "23.5", "53.6%"),
     Row("P_u", "P_u (m)", False, "152 (printed 'Km')", "164", "7.9%"),
     Row("k_u_traj", "k_u traj, max (1/m)", False, "12 (printed 'Km^-1')", "34", "88.9%"),
@@ -57,6 +60,8 @@ ROWS = (
     Row("k_u_cmd", "k_u cmd, max (1/m)", False),
     Row("k_u_cmd_p99", "k_u cmd, p99 (1/m)", False),
     Row("k_u_swarm", "k_u swarm (1/m)", False, "12 (printed 'Km^-1')", "34", "88.9%"),
+    Row("speed_consensus_final", "speed disagreement at T_end (m/s)", False),
+    Row("lattice_irregularity_final", "lattice irregularity at T_end (d = 1.5 m)", False),
 )
 """Rows of the table; the paper's numbers are read from the seed text's Table I."""
 
@@ -67,16 +72,47 @@ FORMULAS = (
 )
 
 
+PERTURBATIONS = {
+    "none": "the mission as it is",
+    "cell": "neighbour list reach +1 m (time.neighbour_margin = 1): only the order of the sums changes",
+    "relabel": "aircraft stored in a seeded permuted order (Mission.relabelled(1)): same layout, other array order",
+    "dt-half": "integration step dt / 2 (control period and log rate kept)",
+}
+"""Perturbations of ``--perturb`` that must not change a robust result."""
+
+
 def add_parser(subparsers: Any) -> None:
     """Register the ``compare`` subcommand (sets ``func=run``)."""
     p = subparsers.add_parser("compare", help="proposed method vs the Olfati-Saber baseline, Table I",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mission", help="mission YAML file")
     p.add_argument("--out", default=None, help="output directory (default runs/<mission>-compare-seed<S>-k<K>)")
-    p.add_argument("--seeds", type=int, default=1, help="number of seeds K (default 1)")
-    p.add_argument("--seed", type=int, default=None, help="first seed S (default: the mission's)")
+    p.add_argument("--seeds", default="1", metavar="K|A-B|A,B",
+                   help="K seeds from --seed (default 1), an inclusive range A-B (e.g. 101-200) or a list")
+    p.add_argument("--seed", type=int, default=None, help="first seed S for --seeds K (default: the mission's)")
     p.add_argument("--save-runs", action="store_true", help="also write each run's trajectory and figures")
+    p.add_argument("--intervals", action="store_true",
+                   help="held-out table: 95%% intervals (Wilson for rates, bootstrap over layouts for means), "
+                        "layouts with any loss, minimum-separation distribution (heldout.md / heldout.json)")
+    p.add_argument("--perturb", action="append", default=[], choices=sorted(PERTURBATIONS), metavar="NAME",
+                   help="also fly every run under this perturbation (repeatable): "
+                        + "; ".join(f"{k}: {v}" for k, v in PERTURBATIONS.items() if k != "none"))
+    add_parallel_arguments(p)
     p.set_defaults(func=run)
+
+
+def perturbed(m: Any, name: str) -> Any:
+    """The mission ``m`` under perturbation ``name`` (:data:`PERTURBATIONS`)."""
+    if name == "none":
+        return m
+    if name == "cell":
+        return dataclasses.replace(m, time=dataclasses.replace(m.time, neighbour_margin=m.time.neighbour_margin + 1.0))
+    if name == "relabel":
+        return m.relabelled(1)
+    if name == "dt-half":
+        t = m.time
+        return dataclasses.replace(m, time=dataclasses.replace(t, dt=t.dt / 2, log_every=t.log_every * 2))
+    raise ValueError(f"--perturb: unknown perturbation {name!r} (known: {', '.join(PERTURBATIONS)})")
 
 
 def _num(v: Any) -> float:
@@ -117,6 +153,14 @@ def _cell(agg: dict[str, Any], k: int, percent: bool) -> str:
     return text
 
 
+def improvement_text(prop_mean: float, base_mean: float, imp: float) -> str:
+    """The improvement cell; a ratio instead of a percentage when the two differ by more than 10x
+    (a k_u cmd maximum is one step's spike: -72 537 637 % says nothing, "7.3e+05x [34]" does)."""
+    if math.isfinite(imp) and abs(imp) > 10 and base_mean != 0:
+        return f"{prop_mean / base_mean:.3g}x [34]"
+    return format_improvement(imp)
+
+
 def build_table(docs: dict[str, list[dict[str, Any]]], seeds: list[int]) -> list[dict[str, Any]]:
     """Table rows from the per-run metrics documents ``docs[method]`` (one per seed, in order)."""
     rows = []
@@ -124,11 +168,13 @@ def build_table(docs: dict[str, list[dict[str, Any]]], seeds: list[int]) -> list
     for row in ROWS:
         prop = aggregate([d.get(row.key) for d in docs["ltm"]], row.higher_is_better)
         base = aggregate([d.get(row.key) for d in docs["olfati-saber"]], row.higher_is_better)
-        imp = improvement(prop["mean"], base["mean"], row.higher_is_better)
+        imp = math.nan if row.baseline_na else improvement(prop["mean"], base["mean"], row.higher_is_better)
         rows.append({
             "key": row.key, "label": row.label, "higher_is_better": row.higher_is_better,
-            "proposed": prop, "baseline": base, "improvement": imp, "improvement_text": format_improvement(imp),
-            "proposed_text": _cell(prop, k, row.percent), "baseline_text": _cell(base, k, row.percent),
+            "proposed": prop, "baseline": base, "improvement": imp,
+            "improvement_text": improvement_text(prop["mean"], base["mean"], imp),
+            "proposed_text": _cell(prop, k, row.percent),
+            "baseline_text": f"n/a ({row.baseline_na})" if row.baseline_na else _cell(base, k, row.percent),
             "paper": {"proposed": row.paper_proposed, "baseline": row.paper_baseline,
                       "improvement": row.paper_improvement},
         })
@@ -174,47 +220,168 @@ def _rich_table(title: str, rows: list[dict[str, Any]]) -> Table:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``fwswarm compare``; returns the exit status."""
-    from gcs.report import write_json, write_run
-    from gcs.sim import run_mission
+    """Run ``fwswarm compare``; returns the exit status (1 if a run failed, 2 for bad input)."""
+    from gcs.heldout import parse_seeds
+    from gcs.parallel import RunSpec
+    from gcs.report import write_json
 
     m0 = load_for_cli(args.mission, None, args.seed)
     if m0 is None:
         return 2
-    if args.seeds < 1:
-        sys.stderr.write(f"fwswarm: --seeds: must be >= 1, got {args.seeds}\n")
+    try:
+        seeds = parse_seeds(args.seeds, m0.seed)
+        perturbs = ["none"] + [p for p in dict.fromkeys(args.perturb) if p != "none"]
+        variants = {p: perturbed(m0, p) for p in perturbs}
+    except ValueError as exc:
+        sys.stderr.write(f"fwswarm compare: {exc}\n")
         return 2
-    seeds = [m0.seed + i for i in range(args.seeds)]
     out = Path(args.out) if args.out else Path("runs") / f"{m0.name}-compare-seed{seeds[0]}-k{len(seeds)}"
     out.mkdir(parents=True, exist_ok=True)
-    console = Console()
-    docs: dict[str, list[dict[str, Any]]] = {meth: [] for meth in METHODS}
-    total = len(seeds) * len(METHODS) * m0.time.t_end
-    with percent_progress(console) as prog:
-        task = prog.add_task("compare", total=total)
-        done = 0.0
-        for s in seeds:
-            for meth in METHODS:
-                m = m0.with_seed(s).with_method(meth)
-                prog.update(task, description=f"{meth} seed {s}")
-
-                def progress(t_sim: float, t_end: float, base: float = done) -> None:
-                    prog.update(task, completed=base + t_sim)
-
-                res = run_mission(m, progress=progress)
-                done += m.time.t_end
-                outs = write_run(res, out / f"{meth}-seed{s}", figures=args.save_runs, trajectory=args.save_runs)
-                docs[meth].append(outs.metrics)
-    rows = build_table(docs, seeds)
-    per_seed = [{"method": meth, "seed": s, **{k: v for k, v in d.items() if k != "collisions"}}
-                for meth in METHODS for s, d in zip(seeds, docs[meth], strict=True)]
-    doc = {"mission": m0.name, "source": m0.source, "seeds": seeds, "methods": {"proposed": "ltm",
-                                                                               "baseline": "olfati-saber"},
-           "rows": rows, "per_seed": per_seed, "improvement_formulas": FORMULAS, "note": MIXED_BASES_NOTE}
-    write_json(out / "table1.json", doc)
-    (out / "table1.md").write_text(render_markdown(m0.name, seeds, rows, docs), encoding="utf-8")
-    title = f"Table I - {m0.name}, N = {m0.n_uav}, seeds {seeds[0]}..{seeds[-1]}"
-    console.print(_rich_table(title, rows))
+    console = table_console()
+    keys = [(p, s, meth) for p in perturbs for s in seeds for meth in METHODS]
+    specs = [RunSpec(variants[p].with_seed(s).with_method(meth), "" if p == "none" else f"perturb {p}",
+                     str(out / ("" if p == "none" else p) / f"{meth}-seed{s}"), figures=args.save_runs,
+                     trajectory=args.save_runs) for p, s, meth in keys]
+    outcomes = run_specs(console, specs, args, "compare")
+    if outcomes is None:
+        return 2
+    by_key = dict(zip(keys, outcomes, strict=True))
+    n_failed = sum(1 for o in outcomes if not o.ok)
+    held: dict[str, Any] = {}
+    for p in perturbs:
+        ok_seeds = [s for s in seeds if all(by_key[(p, s, meth)].ok for meth in METHODS)]
+        failed = [{"method": by_key[(p, s, meth)].method, "seed": s, "error": by_key[(p, s, meth)].error}
+                  for s in seeds for meth in METHODS if not by_key[(p, s, meth)].ok]
+        if not ok_seeds:
+            console.print(f"[red]no seed flew with both methods[/red] under perturbation {p}")
+            continue
+        docs: dict[str, list[dict[str, Any]]] = {meth: [by_key[(p, s, meth)].metrics or {} for s in ok_seeds]
+                                                 for meth in METHODS}
+        rows = build_table(docs, ok_seeds)
+        per_seed = [{"method": meth, "seed": s, **{k: v for k, v in d.items() if k != "collisions"}}
+                    for meth in METHODS for s, d in zip(ok_seeds, docs[meth], strict=True)]
+        doc = {"mission": m0.name, "source": m0.source, "seeds": ok_seeds, "perturbation": p,
+               "perturbation_text": PERTURBATIONS[p], "failed_runs": failed,
+               "methods": {"proposed": "ltm", "baseline": "olfati-saber"},
+               "rows": rows, "per_seed": per_seed, "improvement_formulas": FORMULAS, "note": MIXED_BASES_NOTE}
+        stem = "table1" if p == "none" else f"table1-{p}"
+        write_json(out / f"{stem}.json", doc)
+        (out / f"{stem}.md").write_text(render_markdown(m0.name, ok_seeds, rows, docs), encoding="utf-8")
+        suffix = "" if p == "none" else f", perturbation {p}"
+        title = f"Table I - {m0.name}, N = {m0.n_uav}, seeds {_seed_text(ok_seeds)}{suffix}"
+        console.print(_rich_table(title, rows))
+        if args.intervals:
+            held[p] = heldout_section(docs, ok_seeds, PERTURBATIONS[p])
     console.print(FORMULAS)
-    console.print(f"written to [bold]{out}[/bold]: table1.md, table1.json, <method>-seed<S>/metrics.json")
+    written = "table1.md, table1.json, <method>-seed<S>/metrics.json"
+    if args.intervals and held:
+        hdoc = {"mission": m0.name, "source": m0.source, "seeds": seeds, "perturbations": held}
+        write_json(out / "heldout.json", hdoc)
+        (out / "heldout.md").write_text(render_heldout(m0.name, seeds, held), encoding="utf-8")
+        console.print(render_heldout(m0.name, seeds, held), markup=False, highlight=False)
+        written += ", heldout.md, heldout.json"
+    console.print(f"written to [bold]{out}[/bold]: {written}")
+    if n_failed:
+        console.print(f"[red]{n_failed} run(s) failed[/red]: see 'failed_runs' in table1*.json")
+        return 1
     return 0
+
+
+def _seed_text(seeds: list[int]) -> str:
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}..{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+HELDOUT_ROWS = (
+    ("gamma", "survival gamma", True, True),
+    ("N_u", "N_u", True, False),
+    ("T_o", "T_o (s)", False, False),
+    ("P_u", "P_u (m)", False, False),
+    ("T_p", "T_p (s)", False, False),
+    ("k_u_traj_p99", "k_u traj p99 (1/m)", False, False),
+    ("k_u_cmd_p99", "k_u cmd p99 (1/m)", False, False),
+    ("min_separation", "min separation (m)", True, False),
+    ("speed_consensus_final", "speed disagreement at T_end (m/s)", False, False),
+    ("lattice_irregularity_final", "lattice irregularity at T_end", False, False),
+)
+"""(key, label, higher is better, is a rate) of the held-out table."""
+
+
+def heldout_section(docs: dict[str, list[dict[str, Any]]], seeds: list[int], text: str) -> dict[str, Any]:
+    """Intervals of one perturbation: per method, every :data:`HELDOUT_ROWS` indicator (mean, 95 %
+    bootstrap interval over layouts, worst, best), survival over aircraft with its Wilson interval,
+    layouts with any loss (Wilson interval of the loss-free rate) and the minimum-separation distribution."""
+    from gcs.heldout import separation_distribution, summarise, wilson
+
+    sec: dict[str, Any] = {"text": text, "n_layouts": len(seeds), "methods": {}}
+    for meth in METHODS:
+        ds = docs[meth]
+        ind = {key: summarise([d.get(key) for d in ds], hib, seed=i)
+               for i, (key, _, hib, _) in enumerate(HELDOUT_ROWS)}
+        n_air = sum(int(d["n_uav"]) for d in ds)
+        n_alive = sum(int(round(float(d["gamma"]) * int(d["n_uav"]))) for d in ds)
+        lossy = [s for s, d in zip(seeds, ds, strict=True) if int(d.get("n_collisions", 0)) > 0]
+        sec["methods"][meth] = {
+            "indicators": ind,
+            "survival_aircraft": {"survived": n_alive, "n": n_air, "rate": n_alive / n_air if n_air else math.nan,
+                                  "wilson95": list(wilson(n_alive, n_air))},
+            "layouts_with_loss": {"count": len(lossy), "n": len(ds), "seeds": lossy,
+                                  "loss_free_wilson95": list(wilson(len(ds) - len(lossy), len(ds)))},
+            "aircraft_lost": {str(s): int(d["n_uav"]) - int(round(float(d["gamma"]) * int(d["n_uav"])))
+                              for s, d in zip(seeds, ds, strict=True) if int(d.get("n_collisions", 0)) > 0},
+            "min_separation": separation_distribution([d.get("min_separation") for d in ds]),
+        }
+        if meth == "olfati-saber":
+            sec["methods"][meth]["indicators"]["T_o"]["not_applicable"] = "a flock has no slots"
+    return sec
+
+
+def _ci(x: dict[str, Any], pct: bool = False) -> str:
+    def f(v: float) -> str:
+        return "NaN" if not math.isfinite(v) else (f"{100 * v:.2f}%" if pct else fmt(v))
+
+    text = f"{f(x['mean'])} [{f(x['ci'][0])}, {f(x['ci'][1])}] (worst {f(x['worst'])}, best {f(x['best'])})"
+    if x["n_nan"]:
+        text += f", NaN on {x['n_nan']}/{x['n']}"
+    return text
+
+
+def render_heldout(mission: str, seeds: list[int], held: dict[str, Any]) -> str:
+    """``heldout.md``: one table per perturbation, LTM and Olfati-Saber side by side."""
+    lines = [f"# Held-out Table I: {mission}, {len(seeds)} layouts (seeds {_seed_text(seeds)})", "",
+             "Cells: mean over layouts [95 % percentile bootstrap interval over layouts] (worst, best). "
+             "Survival over aircraft: rate [95 % Wilson interval] (aircraft of one layout are not independent; "
+             "the bootstrap interval of the per-layout mean is the layout-level one). NaN T_o: not converged.", ""]
+    for p, sec in held.items():
+        ms = sec["methods"]
+        lines += [f"## Perturbation: {p} ({sec['text']}), {sec['n_layouts']} layouts", "",
+                  "| indicator | this work (LTM) | [34] Olfati-Saber |", "|---|---|---|"]
+        for key, label, _, is_rate in HELDOUT_ROWS:
+            a = _ci(ms["ltm"]["indicators"][key], is_rate)
+            b = "n/a (a flock has no slots)" if key == "T_o" else _ci(ms["olfati-saber"]["indicators"][key], is_rate)
+            lines.append(f"| {label} | {a} | {b} |")
+        cells = []
+        for meth in METHODS:
+            sa = ms[meth]["survival_aircraft"]
+            cells.append(f"{sa['survived']}/{sa['n']} = {100 * sa['rate']:.3f}% "
+                         f"[{100 * sa['wilson95'][0]:.3f}%, {100 * sa['wilson95'][1]:.3f}%]")
+        lines.append(f"| survival over aircraft | {cells[0]} | {cells[1]} |")
+        cells = []
+        for meth in METHODS:
+            lw = ms[meth]["layouts_with_loss"]
+            lost = ms[meth]["aircraft_lost"]
+            worst = max(lost.values()) if lost else 0
+            cells.append(f"{lw['count']}/{lw['n']} (loss-free [{100 * lw['loss_free_wilson95'][0]:.1f}%, "
+                         f"{100 * lw['loss_free_wilson95'][1]:.1f}%]; most lost on one layout: {worst})")
+        lines.append(f"| layouts with any loss | {cells[0]} | {cells[1]} |")
+        cells = []
+        for meth in METHODS:
+            sd = ms[meth]["min_separation"]
+            q = sd["quantiles"]
+            below = ", ".join(f"< {k} m: {v}" for k, v in sd["below"].items())
+            cells.append(f"min {fmt(q.get('min'))}, p5 {fmt(q.get('p05'))}, p25 {fmt(q.get('p25'))}, "
+                         f"median {fmt(q.get('p50'))}; layouts {below}" if q else "n/a")
+        lines.append(f"| min separation distribution (m) | {cells[0]} | {cells[1]} |")
+        lines.append("")
+    return "\n".join(lines) + "\n"

@@ -3,8 +3,9 @@
 Flies every combination of the given values over the seeds S .. S+K-1 and writes
 ``sweep.md`` / ``sweep.json`` (one row per combination: survival mean / worst, healthy
 survival, N_u, T_o, P_u, minimum separation, UAVs far from their slot at the end), plus
-each run's ``metrics.json``. Sections are ``law``, ``planner``, ``baseline``, ``airframe``, ``time``
-and ``metrics``. Rows are ranked by mean survival, then worst survival, then N_u; the
+each run's ``metrics.json``. Sections are ``law``, ``planner``, ``baseline``, ``airframe``, ``time``,
+``metrics``, ``obstacles``, ``breakdown`` and ``initial``. Runs fly in parallel (``--workers``,
+``--dask``); a run that fails is reported with its seed and setting and left out of its row. Rows are ranked by mean survival, then worst survival, then N_u; the
 first row is the best setting. Used for the Olfati-Saber gain sweep and for every law
 variant reported in ``docs/reproducing-the-paper.md``.
 """
@@ -20,14 +21,14 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from rich.console import Console
 from rich.table import Table
 
-from gcs.cmd_sim import load_for_cli, percent_progress
+from gcs.cmd_runs import add_parallel_arguments, run_specs, table_console
+from gcs.cmd_sim import load_for_cli
 
 __all__ = ["add_parser", "run", "parse_set", "apply_setting"]
 
-_SECTIONS = ("law", "planner", "baseline", "airframe", "time", "metrics")
+_SECTIONS = ("law", "planner", "baseline", "airframe", "time", "metrics", "obstacles", "breakdown", "initial")
 
 
 def add_parser(subparsers: Any) -> None:
@@ -44,6 +45,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--seeds", type=int, default=3, help="number of seeds K (default 3)")
     p.add_argument("--seed", type=int, default=None, help="first seed S (default: the mission's)")
     p.add_argument("--out", default=None, help="output directory")
+    add_parallel_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -102,9 +104,9 @@ def _stat(values: list[Any], worst: str) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``fwswarm sweep``; returns the exit status."""
-    from gcs.report import write_json, write_run
-    from gcs.sim import run_mission
+    """Run ``fwswarm sweep``; returns the exit status (1 if a run failed, 2 for bad input)."""
+    from gcs.parallel import RunSpec
+    from gcs.report import write_json
 
     m0 = load_for_cli(args.mission, args.method, args.seed)
     if m0 is None:
@@ -129,42 +131,39 @@ def run(args: argparse.Namespace) -> int:
     seeds = [m0.seed + i for i in range(args.seeds)]
     out = Path(args.out) if args.out else Path("runs") / f"{m0.name}-{m0.method}-sweep"
     out.mkdir(parents=True, exist_ok=True)
-    console = Console()
+    console = table_console()
+    labels = [", ".join(f"{sec}.{key}={v}" for sec, key, v in combo) or "(mission as is)" for combo in combos]
+    specs = [RunSpec(m.with_seed(s), labels[c], str(out / f"combo{c:03d}-seed{s}"))
+             for c, m in enumerate(missions) for s in seeds]
+    outcomes = run_specs(console, specs, args, "sweep")
+    if outcomes is None:
+        return 2
+    n_failed = sum(1 for o in outcomes if not o.ok)
     rows: list[dict[str, Any]] = []
-    total = len(missions) * len(seeds) * m0.time.t_end
-    with percent_progress(console) as prog:
-        task = prog.add_task("sweep", total=total)
-        done = 0.0
-        for c, (combo, m) in enumerate(zip(combos, missions, strict=True)):
-            label = ", ".join(f"{sec}.{key}={v}" for sec, key, v in combo) or "(mission as is)"
-            docs = []
-            for s in seeds:
-                prog.update(task, description=f"[{c + 1}/{len(missions)}] {label} seed {s}")
-
-                def progress(t_sim: float, t_end: float, base: float = done) -> None:
-                    prog.update(task, completed=base + t_sim)
-
-                res = run_mission(m.with_seed(s), progress=progress)
-                done += m.time.t_end
-                docs.append(write_run(res, out / f"combo{c:03d}-seed{s}", figures=False, trajectory=False).metrics)
-            g_mean, g_worst = _stat([d["gamma"] for d in docs], "min")
-            h_mean, h_worst = _stat([d.get("healthy_survival") for d in docs], "min")
-            nu_mean, nu_worst = _stat([d["N_u"] for d in docs], "min")
-            to_mean, _ = _stat([d["T_o"] for d in docs], "max")
-            pu_mean, _ = _stat([d["P_u"] for d in docs], "max")
-            sep_mean, sep_worst = _stat([d.get("min_separation") for d in docs], "min")
-            rb_mean, rb_worst = _stat([d.get("reached_b") for d in docs], "min")
-            ef_mean, ef_worst = _stat([d.get("e_pos_final_max") for d in docs], "max")
-            rows.append({
-                "setting": {f"{sec}.{key}": v for sec, key, v in combo}, "label": label,
-                "gamma_mean": g_mean, "gamma_worst": g_worst, "healthy_mean": h_mean, "healthy_worst": h_worst,
-                "N_u_mean": nu_mean, "N_u_worst": nu_worst, "T_o_mean": to_mean,
-                "T_o_nan": sum(1 for d in docs if _is_nan(d["T_o"])), "P_u_mean": pu_mean,
-                "min_sep_mean": sep_mean, "min_sep_worst": sep_worst, "reached_b_mean": rb_mean,
-                "reached_b_worst": rb_worst, "e_final_max_mean": ef_mean, "e_final_max_worst": ef_worst,
-                "per_seed": [{"seed": s, "gamma": d["gamma"], "N_u": d["N_u"], "T_o": d["T_o"], "P_u": d["P_u"],
-                              "collisions": len(d["collisions"])} for s, d in zip(seeds, docs, strict=True)],
-            })
+    for c, combo in enumerate(combos):
+        mine = outcomes[c * len(seeds):(c + 1) * len(seeds)]
+        ok = [(s, o.metrics) for s, o in zip(seeds, mine, strict=True) if o.ok and o.metrics is not None]
+        docs = [d for _, d in ok]
+        g_mean, g_worst = _stat([d["gamma"] for d in docs], "min")
+        h_mean, h_worst = _stat([d.get("healthy_survival") for d in docs], "min")
+        nu_mean, nu_worst = _stat([d["N_u"] for d in docs], "min")
+        to_mean, _ = _stat([d["T_o"] for d in docs], "max")
+        pu_mean, _ = _stat([d["P_u"] for d in docs], "max")
+        sep_mean, sep_worst = _stat([d.get("min_separation") for d in docs], "min")
+        rb_mean, rb_worst = _stat([d.get("reached_b") for d in docs], "min")
+        ef_mean, ef_worst = _stat([d.get("e_pos_final_max") for d in docs], "max")
+        rows.append({
+            "setting": {f"{sec}.{key}": v for sec, key, v in combo}, "label": labels[c],
+            "gamma_mean": g_mean, "gamma_worst": g_worst, "healthy_mean": h_mean, "healthy_worst": h_worst,
+            "N_u_mean": nu_mean, "N_u_worst": nu_worst, "T_o_mean": to_mean,
+            "T_o_nan": sum(1 for d in docs if _is_nan(d["T_o"])), "P_u_mean": pu_mean,
+            "min_sep_mean": sep_mean, "min_sep_worst": sep_worst, "reached_b_mean": rb_mean,
+            "reached_b_worst": rb_worst, "e_final_max_mean": ef_mean, "e_final_max_worst": ef_worst,
+            "n_runs": len(docs),
+            "failed": [{"seed": o.seed, "error": o.error} for o in mine if not o.ok],
+            "per_seed": [{"seed": s, "gamma": d["gamma"], "N_u": d["N_u"], "T_o": d["T_o"], "P_u": d["P_u"],
+                          "collisions": len(d["collisions"])} for s, d in ok],
+        })
     rows.sort(key=lambda r: (-_nz(r["gamma_mean"]), -_nz(r["gamma_worst"]), -_nz(r["N_u_mean"])))
     doc = {"mission": m0.name, "method": m0.method, "seeds": seeds, "axes": [f"{s}.{k}" for s, k, _ in axes],
            "rows": rows, "ranking": "mean survival, then worst survival, then mean N_u"}
@@ -177,10 +176,13 @@ def run(args: argparse.Namespace) -> int:
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["label"], _pct(r["gamma_mean"]), _pct(r["gamma_worst"]), f"{r['N_u_mean']:.1f}",
-                      f"{r['T_o_nan']}/{len(seeds)}", _pct(r["reached_b_mean"]), f"{r['P_u_mean']:.1f}",
+                      f"{r['T_o_nan']}/{r['n_runs']}", _pct(r["reached_b_mean"]), f"{r['P_u_mean']:.1f}",
                       f"{r['min_sep_worst']:.3f}")
     console.print(table)
     console.print(f"written to [bold]{out}[/bold]: sweep.md, sweep.json; best: {rows[0]['label']}")
+    if n_failed:
+        console.print(f"[red]{n_failed} run(s) failed[/red]: see 'failed' in sweep.json")
+        return 1
     return 0
 
 
@@ -205,7 +207,7 @@ def _markdown(doc: dict[str, Any]) -> str:
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
         lines.append(f"| {r['label']} | {_pct(r['gamma_mean'])} | {_pct(r['gamma_worst'])} | {_pct(r['healthy_mean'])} "
-                     f"| {r['N_u_mean']:.1f} | {r['T_o_nan']}/{len(seeds)} | {_pct(r['reached_b_mean'])} "
+                     f"| {r['N_u_mean']:.1f} | {r['T_o_nan']}/{r['n_runs']} | {_pct(r['reached_b_mean'])} "
                      f"| {r['e_final_max_mean']:.2f} | {r['P_u_mean']:.1f} "
                      f"| {r['min_sep_worst']:.3f} |")
     return "\n".join(lines) + "\n"
