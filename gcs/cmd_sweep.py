@@ -5,8 +5,9 @@ Flies every combination of the given values over the seeds S .. S+K-1 and writes
 survival, N_u, T_o, P_u, minimum separation, UAVs far from their slot at the end), plus
 each run's ``metrics.json``. Sections are ``law``, ``planner``, ``baseline``, ``airframe``, ``time``,
 ``metrics``, ``obstacles``, ``breakdown`` and ``initial``. Runs fly in parallel (``--workers``,
-``--dask``); a run that fails is reported with its seed and setting and left out of its row. Rows are ranked by mean survival, then worst survival, then N_u; the
-first row is the best setting. Used for the Olfati-Saber gain sweep and for every law
+``--dask``); a run that fails is reported with its seed and setting and left out of its row.
+Rows are ranked by mean survival, then worst survival, then N_u; the first row is the best
+setting. Used for the Olfati-Saber gain sweep and for every law
 variant reported in ``docs/reproducing-the-paper.md``.
 """
 

@@ -184,7 +184,8 @@ def test_compare_intervals_on_a_reduced_mission(tmp_path: Path) -> None:
     sec = doc["perturbations"]["none"]["methods"]["ltm"]
     g = sec["indicators"]["gamma"]
     assert g["ci"][0] <= g["mean"] <= g["ci"][1]
-    assert sec["survival_aircraft"]["n"] == 3 * mission_from_mapping(TINY).n_uav and len(sec["survival_aircraft"]["wilson95"]) == 2
+    assert sec["survival_aircraft"]["n"] == 3 * mission_from_mapping(TINY).n_uav
+    assert len(sec["survival_aircraft"]["wilson95"]) == 2
     assert sec["layouts_with_loss"]["n"] == 3 and "quantiles" in sec["min_separation"]
     md = (out / "heldout.md").read_text()
     assert "95 %" in md and "Wilson" in md and "n/a (a flock has no slots)" in md and "Perturbation: cell" in md
