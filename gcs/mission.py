@@ -33,6 +33,7 @@ __all__ = [
     "load_mission",
     "mission_from_mapping",
     "generate_obstacles",
+    "realise_breakdown",
 ]
 
 
@@ -109,11 +110,19 @@ class BreakdownConfig:
     """Scenario c: groups that stop obeying at ``t`` and fly east at v_min."""
 
     t: float = math.inf
-    """Breakdown time (s); inf = none."""
+    """Breakdown time (s) of this realisation; inf = none. With ``t_window > 0`` it is drawn from
+    the mission seed (:func:`realise_breakdown`) in ``t_nominal +- t_window``."""
     groups: tuple[int, ...] = ()
     """Explicit group ids."""
     middle: int = 0
-    """Number of groups closest to the formation centre (added to ``groups``)."""
+    """Number of groups near the formation centre that fail (added to ``groups``)."""
+    t_nominal: float = math.inf
+    """Centre (s) of the breakdown-time window (the mission file's ``t``)."""
+    t_window: float = 0.0
+    """Half-width (s) of the seeded uniform draw of the breakdown time; 0 = exactly ``t_nominal``."""
+    middle_pool: int = 0
+    """If larger than ``middle``: the ``middle`` failing groups are a seeded draw among the
+    ``middle_pool`` groups closest to the centre; otherwise the ``middle`` closest ones."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -192,8 +201,8 @@ class Mission:
         return self.structure.n_uav
 
     def with_seed(self, seed: int) -> Mission:
-        """Same mission with another seed."""
-        return replace(self, seed=int(seed))
+        """Same mission with another seed (and the breakdown realisation of that seed)."""
+        return realise_breakdown(replace(self, seed=int(seed)))
 
     def with_method(self, method: str) -> Mission:
         """Same mission flown by another method ("ltm" or "olfati-saber")."""
@@ -236,10 +245,36 @@ class Mission:
 
     def failed_groups(self) -> np.ndarray:
         """Group ids that break down (explicit plus the ``middle`` closest to the centre)."""
-        ids = set(int(g) for g in self.breakdown.groups)
-        if self.breakdown.middle:
-            ids |= set(int(g) for g in middle_groups(self.structure, self.breakdown.middle))
+        b = self.breakdown
+        ids = set(int(g) for g in b.groups)
+        if b.middle:
+            if b.middle_pool > b.middle:
+                pool = middle_groups(self.structure, b.middle_pool)
+                ids |= set(int(g) for g in _breakdown_rng(self).choice(pool, b.middle, replace=False))
+            else:
+                ids |= set(int(g) for g in middle_groups(self.structure, b.middle))
         return np.array(sorted(ids), dtype=np.int64)
+
+
+def _breakdown_rng(m: Mission) -> np.random.Generator:
+    """The breakdown's draws: first the time offset, then the failing groups (seed stream 4)."""
+    rng = np.random.default_rng(np.random.SeedSequence([m.seed, 4]))
+    rng.uniform(-1.0, 1.0)  # the time draw, so the group draw does not depend on t_window
+    return rng
+
+
+def realise_breakdown(m: Mission) -> Mission:
+    """``m`` with ``breakdown.t`` drawn for its seed: ``t_nominal + t_window * U(-1, 1)``.
+
+    The failing groups of a ``middle_pool`` draw come from the same seeded stream
+    (:meth:`Mission.failed_groups`). Without a window the time is ``t_nominal``.
+    """
+    b = m.breakdown
+    if not math.isfinite(b.t_nominal):
+        return m
+    u = float(np.random.default_rng(np.random.SeedSequence([m.seed, 4])).uniform(-1.0, 1.0))
+    t = b.t_nominal + b.t_window * u if b.t_window > 0 else b.t_nominal
+    return m if t == b.t else replace(m, breakdown=replace(b, t=t))
 
 
 def _err(src: str, path: str, reason: str) -> MissionError:
@@ -420,7 +455,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         raise _err(src, "obstacles.random.radius", f"radii must be positive, got {list(ocfg.radius)}")
 
     bsec = _section(src, data, "breakdown")
-    _check_keys(src, "breakdown", bsec, {"t", "groups", "middle"})
+    _check_keys(src, "breakdown", bsec, {"t", "groups", "middle", "t_window", "middle_pool"})
     groups = bsec.get("groups", []) or []
     if not isinstance(groups, list) or not all(isinstance(g, int) and not isinstance(g, bool) for g in groups):
         raise _err(src, "breakdown.groups", f"must be a list of group ids, got {groups!r}")
@@ -430,8 +465,17 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     middle = bsec.get("middle", 0)
     if isinstance(middle, bool) or not isinstance(middle, int) or not 0 <= middle <= structure.n_groups:
         raise _err(src, "breakdown.middle", f"must be an integer in 0..{structure.n_groups}, got {middle!r}")
-    bcfg = BreakdownConfig(t=_num(src, "breakdown.t", bsec.get("t", math.inf), nonneg=True, allow_inf=True),
-                           groups=tuple(groups), middle=middle)
+    pool = bsec.get("middle_pool", 0)
+    if isinstance(pool, bool) or not isinstance(pool, int) or not 0 <= pool <= structure.n_groups:
+        raise _err(src, "breakdown.middle_pool", f"must be an integer in 0..{structure.n_groups}, got {pool!r}")
+    if 0 < pool < middle:
+        raise _err(src, "breakdown.middle_pool", f"must be at least middle={middle}, got {pool}")
+    t_nom = _num(src, "breakdown.t", bsec.get("t", math.inf), nonneg=True, allow_inf=True)
+    t_win = _num(src, "breakdown.t_window", bsec.get("t_window", 0.0), nonneg=True)
+    if math.isfinite(t_nom) and t_win > t_nom:
+        raise _err(src, "breakdown.t_window", f"must not exceed t={t_nom} (no breakdown before t = 0), got {t_win}")
+    bcfg = BreakdownConfig(t=t_nom, groups=tuple(groups), middle=middle, t_nominal=t_nom, t_window=t_win,
+                           middle_pool=pool)
 
     icfg = _simple_dc(src, "initial", InitialConfig, _section(src, data, "initial"), tuple_keys=("speed",))
     mcfg = _simple_dc(src, "metrics", MetricConfig, _section(src, data, "metrics"))
@@ -452,12 +496,12 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     desc = data.get("description", "")
     if not isinstance(desc, str):
         raise _err(src, "description", "must be a string")
-    return Mission(
+    return realise_breakdown(Mission(
         name=name, description=desc, seed=seed, method=method, structure=structure,
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
         metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, signing_passphrase_env=sign_env, source=src,
-    )
+    ))
 
 
 def load_mission(path: str | Path) -> Mission:

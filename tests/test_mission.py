@@ -34,6 +34,9 @@ def test_paper_missions_load(name):
     ({"obstacles": {"circles": [{"centre": [0, 0]}]}}, "obstacles.circles[0]"),
     ({"obstacles": {"random": {"radius": [3, 1]}}}, "obstacles.random.radius"),
     ({"breakdown": {"groups": [99]}}, "breakdown.groups"),
+    ({"breakdown": {"t": 5.0, "t_window": 6.0}}, "breakdown.t_window"),
+    ({"breakdown": {"t": 5.0, "middle": 4, "middle_pool": 2}}, "breakdown.middle_pool"),
+    ({"time": {"neighbour_margin": -1}}, "time.neighbour_margin"),
     ({"mavlink": {"signing_passphrase_env": ""}}, "mavlink.signing_passphrase_env"),
 ])
 def test_invalid_fields_are_named(doc, field):
