@@ -8,7 +8,8 @@ Usage:
 Prints wall time of the main loop (T_p: control, LTM, integration, collision checks,
 logging; JIT compile and output writing excluded), simulated seconds per wall second,
 UAV-steps per second and the ratio ours / baseline; for scaling, the cost per UAV-step
-at each N and its ratio to N = 360. Each figure is the median of ``--repeats`` runs.
+at each N and its ratio to N = 360. ``paper`` interleaves the two methods run by run and
+prints the fastest and the median of ``--repeats`` (default 7); scaling prints medians.
 """
 
 from __future__ import annotations
@@ -51,19 +52,35 @@ def _median_run(mission, repeats: int):
 
 
 def bench_paper(repeats: int) -> None:
+    """Both methods on scenario b, interleaved: repeat r flies ltm then olfati-saber (odd r: the
+    other way round), so machine noise lands on both; fastest and median of ``repeats``."""
+    from gcs.sim import neighbour_reach
+
     m = load_mission(ROOT / "missions" / "paper-b-obstacles.yaml")
-    rows = []
-    for method in ("ltm", "olfati-saber"):
-        walls, res = _runs(m.with_method(method), repeats)
-        wall = statistics.median(walls)
-        uav_steps = m.n_uav * res.n_steps
-        rows.append((method, wall, min(walls), res.sim_time_s / wall, uav_steps / wall, res.alive_final.mean()))
+    methods = ("ltm", "olfati-saber")
+    missions = {meth: m.with_method(meth) for meth in methods}
+    for meth in methods:  # compile / load every kernel before the first timed run
+        run_mission(dataclasses.replace(missions[meth], time=dataclasses.replace(m.time, t_end=1.0)))
+    walls: dict[str, list[float]] = {meth: [] for meth in methods}
+    last = {}
+    for r in range(repeats):
+        for meth in (methods if r % 2 == 0 else methods[::-1]):
+            res = run_mission(missions[meth])
+            walls[meth].append(res.wall_time_s)
+            last[meth] = res
     print(f"paper scenario b: N = {m.n_uav}, {m.time.t_end:g} s simulated, dt = {m.time.dt} s, "
-          f"median (and fastest) of {repeats}")
-    print(f"{'method':<14}{'wall s':>9}{'min s':>8}{'sim s/wall s':>14}{'UAV-steps/s':>14}{'gamma':>8}")
-    for method, wall, wmin, rate, ups, gamma in rows:
-        print(f"{method:<14}{wall:>9.3f}{wmin:>8.3f}{rate:>14.1f}{ups:>14.3e}{gamma:>8.3f}")
-    print(f"ratio wall ours / baseline = {rows[0][1] / rows[1][1]:.3f} (median), {rows[0][2] / rows[1][2]:.3f} (fastest)")
+          f"{repeats} interleaved repeats (fastest and median)")
+    print(f"{'method':<14}{'reach m':>8}{'fastest s':>10}{'median s':>10}{'sim s/wall s':>14}{'UAV-steps/s':>14}"
+          f"{'gamma':>8}")
+    for meth in methods:
+        w, res = walls[meth], last[meth]
+        med = statistics.median(w)
+        print(f"{meth:<14}{neighbour_reach(missions[meth]):>8.2f}{min(w):>10.3f}{med:>10.3f}"
+              f"{res.sim_time_s / med:>14.1f}{m.n_uav * res.n_steps / med:>14.3e}{res.alive_final.mean():>8.3f}")
+    ratios = [a / b for a, b in zip(walls["ltm"], walls["olfati-saber"], strict=True)]
+    print(f"ratio ours / baseline: fastest {min(walls['ltm']) / min(walls['olfati-saber']):.3f}, "
+          f"median {statistics.median(walls['ltm']) / statistics.median(walls['olfati-saber']):.3f}, "
+          f"per repeat pair {min(ratios):.3f} .. {max(ratios):.3f}")
 
 
 def bench_scaling(repeats: int, t_end: float) -> None:
@@ -83,7 +100,7 @@ def bench_scaling(repeats: int, t_end: float) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=("paper", "scaling", "all"))
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--scaling-t-end", type=float, default=60.0, help="simulated seconds per scaling run")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")

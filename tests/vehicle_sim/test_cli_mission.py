@@ -24,7 +24,7 @@ def test_config_matches_the_in_process_start():
     nets = parse_networks(cfg.networks, cfg.count)
     assert len(nets) == 40 and all(len(r) == 9 for r in nets)
     failed = {i for i, _ in cfg.breakdown}
-    assert len(failed) == 36 and all(t == 150.0 for _, t in cfg.breakdown)
+    assert len(failed) == 36 and all(t == m.breakdown.t for _, t in cfg.breakdown)  # the seed's realisation
     assert failed == set(np.flatnonzero(np.isin(m.structure.group, m.failed_groups())).tolist())
     b = sim_config_from_mission(load_mission(MISSIONS / "paper-b-obstacles.yaml"), base_port=0)
     assert len(b.obstacles) == 6
