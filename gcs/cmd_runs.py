@@ -33,7 +33,7 @@ def run_specs(console: Console, specs: Sequence[RunSpec], args: argparse.Namespa
     """Fly ``specs`` with one progress bar; print one line per failed run (seed and setting).
 
     Returns:
-        The outcomes in spec order (``metrics.json`` written for each successful run), or None
+        The outcomes in spec order (``metrics.json`` written for each successful run as it ends), or None
         after a one-line error on stderr for bad ``--workers`` / ``--dask``.
     """
     workers = default_workers() if args.workers is None else int(args.workers)
@@ -51,6 +51,7 @@ def run_specs(console: Console, specs: Sequence[RunSpec], args: argparse.Namespa
             task = prog.add_task(f"{what}: {len(specs)} runs, {where}", total=sum(t_end))
 
             def on_outcome(o: RunOutcome) -> None:
+                write_metrics([o], [specs[o.index]])  # as each run ends: an interrupted sweep keeps its runs
                 finished[0] += t_end[o.index]
                 n_done[0] += 1
                 if not o.ok:
@@ -66,7 +67,6 @@ def run_specs(console: Console, specs: Sequence[RunSpec], args: argparse.Namespa
     except (DaskUnavailable, ValueError, OSError) as exc:
         _err(str(exc))
         return None
-    write_metrics(outcomes, specs)
     if failures:
         console.print(f"[red]{len(failures)} of {len(specs)} runs failed[/red] (listed above); "
                       "the tables below use the others")
