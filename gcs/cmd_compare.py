@@ -9,7 +9,7 @@ run under ``<method>-seed<S>/`` (``--save-runs`` adds trajectories and figures).
 With K > 1 every cell is "mean / worst / best" over the seeds, where worst and best follow
 the indicator's direction. A NaN value (T_o not converged) counts as the worst; the mean
 is over the finite values, and the cell says on how many seeds the value was NaN. The
-improvement column compares the means with the formulas of ``algorithm.md`` 4.7.
+improvement column compares the means with the formulas of ``docs/algorithm.md`` section 10.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ ROWS = (
 """Rows of the table; the paper's numbers are read from the seed text's Table I."""
 
 FORMULAS = (
-    "Improvement (algorithm.md 4.7), always relative to the baseline b, proposed p: "
+    "Improvement (docs/algorithm.md section 10), always relative to the baseline b, proposed p: "
     "lower-is-better (T_o, T_p, P_u, k_u): (b - p) / b; higher-is-better (N_u, gamma): (p - b) / b; "
     "'n/a' when either value is NaN."
 )
@@ -97,6 +97,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--perturb", action="append", default=[], choices=sorted(PERTURBATIONS), metavar="NAME",
                    help="also fly every run under this perturbation (repeatable): "
                         + "; ".join(f"{k}: {v}" for k, v in PERTURBATIONS.items() if k != "none"))
+    p.add_argument("--perturb-methods", choices=("both", "ltm"), default="both",
+                   help="fly the --perturb runs with both methods (default) or only the proposed one "
+                        "(half the runs; the held-out table then has no baseline column under perturbations)")
     add_parallel_arguments(p)
     p.set_defaults(func=run)
 
@@ -196,7 +199,7 @@ def render_markdown(mission: str, seeds: list[int], rows: list[dict[str, Any]],
                      f"{p['proposed']} | {p['baseline']} | {p['improvement']} |")
     lines += ["", FORMULAS, "", MIXED_BASES_NOTE, "",
               "The paper's P_u 'Km' and k_u 'Km^-1' units are read as m and m^-1 for P_u (A -> B is 150 m); "
-              "the paper's k_u matches none of our variants' units with certainty (algorithm.md Part 3 items 25-26). "
+              "the paper's k_u matches none of our variants' units with certainty (docs/algorithm.md section 11). "
               "T_p is the wall time of the main loop on this machine, not the paper's i5-9300H; compare the ratio.",
               "", "## Per seed", "", "| method | seed | gamma | collisions | min sep (m) | N_u | T_o (s) | P_u (m) |",
               "|---|---|---|---|---|---|---|---|"]
@@ -238,7 +241,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{m0.name}-compare-seed{seeds[0]}-k{len(seeds)}"
     out.mkdir(parents=True, exist_ok=True)
     console = table_console()
-    keys = [(p, s, meth) for p in perturbs for s in seeds for meth in METHODS]
+    def flown(p: str) -> tuple[str, ...]:
+        return METHODS if p == "none" or args.perturb_methods == "both" else ("ltm",)
+
+    keys = [(p, s, meth) for p in perturbs for s in seeds for meth in flown(p)]
     specs = [RunSpec(variants[p].with_seed(s).with_method(meth), "" if p == "none" else f"perturb {p}",
                      str(out / ("" if p == "none" else p) / f"{meth}-seed{s}"), figures=args.save_runs,
                      trajectory=args.save_runs) for p, s, meth in keys]
@@ -249,14 +255,19 @@ def run(args: argparse.Namespace) -> int:
     n_failed = sum(1 for o in outcomes if not o.ok)
     held: dict[str, Any] = {}
     for p in perturbs:
-        ok_seeds = [s for s in seeds if all(by_key[(p, s, meth)].ok for meth in METHODS)]
+        meths = flown(p)
+        ok_seeds = [s for s in seeds if all(by_key[(p, s, meth)].ok for meth in meths)]
         failed = [{"method": by_key[(p, s, meth)].method, "seed": s, "error": by_key[(p, s, meth)].error}
-                  for s in seeds for meth in METHODS if not by_key[(p, s, meth)].ok]
+                  for s in seeds for meth in meths if not by_key[(p, s, meth)].ok]
         if not ok_seeds:
-            console.print(f"[red]no seed flew with both methods[/red] under perturbation {p}")
+            console.print(f"[red]no seed flew with {' and '.join(meths)}[/red] under perturbation {p}")
             continue
         docs: dict[str, list[dict[str, Any]]] = {meth: [by_key[(p, s, meth)].metrics or {} for s in ok_seeds]
-                                                 for meth in METHODS}
+                                                 for meth in meths}
+        if len(meths) == 1:
+            if args.intervals:
+                held[p] = heldout_section(docs, ok_seeds, PERTURBATIONS[p])
+            continue
         rows = build_table(docs, ok_seeds)
         per_seed = [{"method": meth, "seed": s, **{k: v for k, v in d.items() if k != "collisions"}}
                     for meth in METHODS for s, d in zip(ok_seeds, docs[meth], strict=True)]
@@ -316,6 +327,8 @@ def heldout_section(docs: dict[str, list[dict[str, Any]]], seeds: list[int], tex
 
     sec: dict[str, Any] = {"text": text, "n_layouts": len(seeds), "methods": {}}
     for meth in METHODS:
+        if meth not in docs:
+            continue
         ds = docs[meth]
         ind = {key: summarise([d.get(key) for d in ds], hib, seed=i)
                for i, (key, _, hib, _) in enumerate(HELDOUT_ROWS)}
@@ -357,18 +370,26 @@ def render_heldout(mission: str, seeds: list[int], held: dict[str, Any]) -> str:
         ms = sec["methods"]
         lines += [f"## Perturbation: {p} ({sec['text']}), {sec['n_layouts']} layouts", "",
                   "| indicator | this work (LTM) | [34] Olfati-Saber |", "|---|---|---|"]
+        both = "olfati-saber" in ms
         for key, label, _, is_rate in HELDOUT_ROWS:
             a = _ci(ms["ltm"]["indicators"][key], is_rate)
-            b = "n/a (a flock has no slots)" if key == "T_o" else _ci(ms["olfati-saber"]["indicators"][key], is_rate)
+            b = ("not flown" if not both else "n/a (a flock has no slots)" if key == "T_o"
+                 else _ci(ms["olfati-saber"]["indicators"][key], is_rate))
             lines.append(f"| {label} | {a} | {b} |")
         cells = []
         for meth in METHODS:
+            if meth not in ms:
+                cells.append("not flown")
+                continue
             sa = ms[meth]["survival_aircraft"]
             cells.append(f"{sa['survived']}/{sa['n']} = {100 * sa['rate']:.3f}% "
                          f"[{100 * sa['wilson95'][0]:.3f}%, {100 * sa['wilson95'][1]:.3f}%]")
         lines.append(f"| survival over aircraft | {cells[0]} | {cells[1]} |")
         cells = []
         for meth in METHODS:
+            if meth not in ms:
+                cells.append("not flown")
+                continue
             lw = ms[meth]["layouts_with_loss"]
             lost = ms[meth]["aircraft_lost"]
             worst = max(lost.values()) if lost else 0
@@ -377,6 +398,9 @@ def render_heldout(mission: str, seeds: list[int], held: dict[str, Any]) -> str:
         lines.append(f"| layouts with any loss | {cells[0]} | {cells[1]} |")
         cells = []
         for meth in METHODS:
+            if meth not in ms:
+                cells.append("not flown")
+                continue
             sd = ms[meth]["min_separation"]
             q = sd["quantiles"]
             below = ", ".join(f"< {k} m: {v}" for k, v in sd["below"].items())

@@ -176,11 +176,19 @@ def test_compare_intervals_on_a_reduced_mission(tmp_path: Path) -> None:
     p = tmp_path / "m.yaml"
     p.write_text(yaml.safe_dump(TINY))
     out = tmp_path / "held"
-    rc = main(["compare", str(p), "--seeds", "21-23", "--intervals", "--perturb", "cell", "--workers", "1",
-               "--out", str(out)])
+    rc = main(["compare", str(p), "--seeds", "21-23", "--intervals", "--perturb", "cell", "--perturb", "relabel",
+               "--perturb-methods", "ltm", "--workers", "1", "--out", str(out)])
     assert rc == 0
     doc = json.loads((out / "heldout.json").read_text())
-    assert doc["seeds"] == [21, 22, 23] and set(doc["perturbations"]) == {"none", "cell"}
+    assert doc["seeds"] == [21, 22, 23] and set(doc["perturbations"]) == {"none", "cell", "relabel"}
+    assert set(doc["perturbations"]["cell"]["methods"]) == {"ltm"}
+    assert set(doc["perturbations"]["none"]["methods"]) == {"ltm", "olfati-saber"}
+    # a pure round-off perturbation: same survivors, paths equal to round-off on this small mission
+    for pert in ("cell", "relabel"):
+        other = doc["perturbations"][pert]["methods"]["ltm"]["indicators"]
+        assert other["gamma"]["mean"] == doc["perturbations"]["none"]["methods"]["ltm"]["indicators"]["gamma"]["mean"]
+        assert other["P_u"]["mean"] == pytest.approx(
+            doc["perturbations"]["none"]["methods"]["ltm"]["indicators"]["P_u"]["mean"], abs=1e-6)
     sec = doc["perturbations"]["none"]["methods"]["ltm"]
     g = sec["indicators"]["gamma"]
     assert g["ci"][0] <= g["mean"] <= g["ci"][1]
@@ -189,6 +197,7 @@ def test_compare_intervals_on_a_reduced_mission(tmp_path: Path) -> None:
     assert sec["layouts_with_loss"]["n"] == 3 and "quantiles" in sec["min_separation"]
     md = (out / "heldout.md").read_text()
     assert "95 %" in md and "Wilson" in md and "n/a (a flock has no slots)" in md and "Perturbation: cell" in md
+    assert "not flown" in md
     t1 = json.loads((out / "table1.json").read_text())
     t_o = next(r for r in t1["rows"] if r["key"] == "T_o")
     assert t_o["baseline_text"].startswith("n/a")
