@@ -12,6 +12,6 @@ reference: {start_centre: [25.0, -5.0], velocity: [0.24, 0.32]}
 areas: {A: [0, 50, -30, 20], B: [90, 140, 90, 140]}
 time: {dt: 0.05, t_end: 375.0, control_period: 0.05, command: accel, log_every: 2}
 breakdown: {t: 150.0, t_window: 10.0, middle: 4, middle_pool: 8}
-# Olfati-Saber baseline gains: best of the coarse sweep in docs/reproducing-the-paper.md
-# (highest survival among settings that fly A -> B as a flock: N_u >= N/2, P_u <= 165 m).
-baseline: {c1_alpha: 10.0, c1_beta: 30.0, c1_gamma: 0.1}
+# Olfati-Saber baseline: best of the two-stage tuning sweep on seeds 1..10 (docs/reproducing-the-paper.md,
+# "A fair baseline"): highest survival among settings that fly A -> B as a flock (N_u >= N/2, P_u <= 165 m).
+baseline: {c1_alpha: 30.0, c1_beta: 100.0, c1_gamma: 0.05, h_beta: 0.5, d_beta: 1.0, r_beta: 1.2}
