@@ -3,7 +3,7 @@
 Flies every combination of the given values over the seeds S .. S+K-1 and writes
 ``sweep.md`` / ``sweep.json`` (one row per combination: survival mean / worst, healthy
 survival, N_u, T_o, P_u, minimum separation, UAVs far from their slot at the end), plus
-each run's ``metrics.json``. Sections are ``law``, ``planner``, ``baseline``, ``airframe``, ``time``,
+each run's ``metrics.json``. Sections are ``law``, ``planner``, ``baseline``, ``safety``, ``airframe``, ``time``,
 ``metrics``, ``obstacles``, ``breakdown`` and ``initial``. Runs fly in parallel (``--workers``,
 ``--dask``); a run that fails is reported with its seed and setting and left out of its row.
 Rows are ranked by mean survival, then worst survival, then N_u; the first row is the best
@@ -29,7 +29,8 @@ from gcs.cmd_sim import load_for_cli
 
 __all__ = ["add_parser", "run", "parse_set", "apply_setting"]
 
-_SECTIONS = ("law", "planner", "baseline", "airframe", "time", "metrics", "obstacles", "breakdown", "initial")
+_SECTIONS = ("law", "planner", "baseline", "safety", "airframe", "time", "metrics", "obstacles", "breakdown",
+             "initial")
 
 
 def add_parser(subparsers: Any) -> None:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from swarm.params import LawParams, OlfatiParams, PlannerParams, params_from_mapping
+from swarm.params import LawParams, OlfatiParams, PlannerParams, SafetyParams, params_from_mapping
 from swarm.structure import Structure, build_structure, middle_groups
 from vehicle_sim.airframe import AirframeLimits
 
@@ -186,6 +186,8 @@ class Mission:
     law: LawParams = field(default_factory=LawParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
     baseline: OlfatiParams = field(default_factory=OlfatiParams)
+    safety: SafetyParams = field(default_factory=SafetyParams)
+    """Safety filter on the final command (:mod:`swarm.safety`), off by default."""
     signing_passphrase_env: str | None = None
     """Name of the environment variable holding the MAVLink 2 signing passphrase (the mission
     names where the secret is, never the secret); None = unsigned links."""
@@ -360,7 +362,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if not isinstance(data, dict):
         raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
     allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "mavlink"}
+               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink"}
     _check_keys(src, "", data, allowed)
     name = data.get("name", Path(src).stem)
     if not isinstance(name, str) or not name:
@@ -486,6 +488,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         law = params_from_mapping(LawParams, _section(src, data, "law"), "law")
         planner = params_from_mapping(PlannerParams, _section(src, data, "planner"), "planner")
         base = params_from_mapping(OlfatiParams, _section(src, data, "baseline"), "baseline")
+        safety = params_from_mapping(SafetyParams, _section(src, data, "safety"), "safety")
     except ValueError as exc:
         raise MissionError(f"{src}: {exc}") from exc
     mv = _section(src, data, "mavlink")
@@ -500,7 +503,8 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         name=name, description=desc, seed=seed, method=method, structure=structure,
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
-        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, signing_passphrase_env=sign_env, source=src,
+        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
+        signing_passphrase_env=sign_env, source=src,
     ))
 
 

@@ -20,6 +20,7 @@ __all__ = [
     "LawParams",
     "OlfatiParams",
     "PlannerParams",
+    "SafetyParams",
     "sigma_norm_scalar",
     "params_from_mapping",
 ]
@@ -251,6 +252,38 @@ class OlfatiParams:
             return float(value)
         c1 = getattr(self, name.replace("c2_", "c1_"))
         return 2.0 * math.sqrt(c1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetyParams:
+    """Safety filter on the final (n_v, n_psi) command (:mod:`swarm.safety`). Not in the paper;
+    off by default, measured on the held-out layouts in ``docs/reproducing-the-paper.md``."""
+
+    enabled: bool = False
+    """True: every healthy UAV's command passes the filter (both methods)."""
+    horizon: float = 1.0
+    """Prediction horizon (s)."""
+    substep: float = 0.1
+    """Prediction step (s)."""
+    d_uav: float = 0.5
+    """Required predicted centre distance to other aircraft (m); the collision distance is 0.4 m."""
+    d_obstacle: float = 0.1
+    """Required predicted gap (m) between the body (r_uav) and an obstacle surface."""
+    n_turn: int = 9
+    """Turn rates sampled over [-w_lim, w_lim]."""
+    speed_tau: float = 0.5
+    """Time constant (s) of the sampled speed changes: n_v = (v_target - v) / speed_tau."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
+        for name in ("horizon", "substep", "d_uav", "speed_tau"):
+            _check_positive(name, getattr(self, name))
+        _check_nonnegative("d_obstacle", self.d_obstacle)
+        if isinstance(self.n_turn, bool) or not isinstance(self.n_turn, int) or self.n_turn < 2:
+            raise ValueError(f"n_turn must be an integer >= 2, got {self.n_turn!r}")
+        if self.substep > self.horizon:
+            raise ValueError(f"substep must not exceed horizon={self.horizon}, got {self.substep}")
 
 
 @dataclass(frozen=True, kw_only=True)
