@@ -24,6 +24,7 @@ from swarm.detour import plan_detours
 from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
+from swarm.safety import safety_filter_s
 from vehicle_sim.airframe import (
     accel_to_unicycle_cs_s,
     breakdown_command_s,
@@ -162,6 +163,7 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
         sph[i] = math.sin(phi[i])
     plan_every = int(cfg[_C_PLAN_EVERY])
     stall_turn = cfg[_C_STALL_TURN] > 0.5
+    safety_on = lim.shape[0] > 6 and lim[6] > 0.5
     rebuild = 5
     # pairs farther than this cannot set a new minimum separation or collide (the minimum is
     # tracked exactly below 2 m; larger values are reported as 2 m)
@@ -237,6 +239,9 @@ def run_steps(k0: int, k1: int, cfg: np.ndarray, lim: np.ndarray, law_prm: np.nd
                 nvc, npc = accel_to_unicycle_cs_s(u[t2, 0], u[t2, 1], cph[i], sph[i], v[i])
                 if stall_turn:
                     npc = stall_turn_s(nvc, npc, v[i], dt, lim[0])
+                if safety_on:  # swarm.safety: lim[6:] holds its packed parameters
+                    nvc, npc = safety_filter_s(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, nvc, npc,
+                                               lim, lim[6:])
                 cmd_raw[i, 0] = nvc
                 cmd_raw[i, 1] = npc
                 cmd_raw[i, 2] = u[t2, 0]

@@ -19,6 +19,7 @@ from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params
 from swarm.law import N_DIAG, pack_law_params
 from swarm.olfati import pack_olfati_params
 from swarm.params import sigma_norm_scalar
+from swarm.safety import pack_safety_params
 from swarm.structure import member_lists
 from vehicle_sim.airframe import limits_array
 
@@ -195,7 +196,7 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     log_f.fill(0.0)
     log_off = np.zeros((n_log, s.n_groups, 2), dtype=np.float32)
     cfg = _config_vector(m)
-    lim = limits_array(m.airframe)
+    lim = np.concatenate([limits_array(m.airframe), pack_safety_params(m.safety, m.metrics.r_uav)])
     law_prm = pack_law_params(m.law)
     os_prm = pack_olfati_params(m.baseline)
     group = s.group.astype(np.int64)
