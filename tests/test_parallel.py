@@ -202,3 +202,22 @@ def test_compare_intervals_on_a_reduced_mission(tmp_path: Path) -> None:
     t_o = next(r for r in t1["rows"] if r["key"] == "T_o")
     assert t_o["baseline_text"].startswith("n/a")
     assert (out / "cell" / "ltm-seed21" / "metrics.json").is_file()
+
+
+def test_tables_into_a_pipe_are_not_cut_at_80_columns(monkeypatch: pytest.MonkeyPatch) -> None:
+    from gcs.cmd_runs import table_console
+
+    monkeypatch.delenv("COLUMNS", raising=False)
+    c = table_console()
+    assert not c.is_terminal and c.width == 200
+    monkeypatch.setenv("COLUMNS", "90")
+    assert table_console().width == 90
+
+
+def test_k_u_improvement_is_a_ratio_when_the_values_differ_by_orders() -> None:
+    from gcs.cmd_compare import improvement_text
+    from swarm.metrics import improvement
+
+    imp = improvement(6.7e8, 2354.0, False)
+    assert improvement_text(6.7e8, 2354.0, imp) == "2.85e+05x [34]"
+    assert improvement_text(32.5, 102.0, improvement(32.5, 102.0, False)) == "68.1%"
