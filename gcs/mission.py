@@ -89,7 +89,7 @@ class TimeConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class ObstacleConfig:
-    """Circular obstacles: explicit list or a seeded random layout (``algorithm.md`` 2.9)."""
+    """Circular obstacles: explicit list or a seeded random layout (``docs/algorithm.md`` section 6)."""
 
     circles: tuple[tuple[float, float, float], ...] = ()
     """Explicit obstacles (x m, y m, radius m), ENU."""
@@ -127,7 +127,7 @@ class BreakdownConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class InitialConfig:
-    """Seeded initial state around the slots (``algorithm.md`` 2.9)."""
+    """Seeded initial state around the slots (``docs/algorithm.md`` section 6)."""
 
     position_jitter: float = 0.3
     """Half-width (m) of the uniform position jitter around q^r(0) + slot."""
@@ -139,7 +139,7 @@ class InitialConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class MetricConfig:
-    """Settings of the Table I indicators (``algorithm.md`` Part 4)."""
+    """Settings of the Table I indicators (``docs/algorithm.md`` section 10)."""
 
     d_coll: float = 0.4
     """UAV-UAV collision distance (m) = 2 r_uav."""

@@ -1,6 +1,6 @@
 """Olfati-Saber (2006) Algorithm 3 baseline, on the same view interface as :mod:`swarm.law`.
 
-``algorithm.md`` 1.1 and 1.4: every UAV is an alpha-agent; neighbours are all aircraft
+``docs/algorithm.md`` section 8: every UAV is an alpha-agent; neighbours are all aircraft
 within r (Euclidean), regardless of group; circular obstacles are beta-agents (O13); one
 shared gamma-agent at the desired formation centre q^r(t) + o_centre moving with p^r::
 

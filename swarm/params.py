@@ -1,7 +1,7 @@
 """Parameter sets for the proposed law (41) and the Olfati-Saber baseline.
 
 All lengths are metres, times seconds, angles radians. Values and their status
-(PAPER / PROPOSAL / GUESS) follow ``algorithm.md`` Parts 2.9 and 6; every flag the
+(PAPER / PROPOSAL / GUESS) are described in ``docs/algorithm.md``; every flag the
 spec names is a field here so that a mission file can select it.
 """
 
@@ -39,9 +39,9 @@ def sigma_norm_scalar(z: float, eps: float) -> float:
 
 @dataclass(frozen=True, kw_only=True)
 class LawParams:
-    """Parameters of the proposed control law (41) with the LTM (``algorithm.md`` 2.4-2.7, 6).
+    """Parameters of the proposed control law (41) with the LTM (``docs/algorithm.md`` sections 4-5).
 
-    Defaults are the "best combination" of ``algorithm.md`` Part 6 item 2 plus the
+    Defaults are the "best combination" of an earlier reference study plus the
     fixes documented in ``docs/reproducing-the-paper.md``; set the flags back to reproduce
     the literal law.
     """
@@ -195,7 +195,7 @@ class LawParams:
 
 @dataclass(frozen=True, kw_only=True)
 class OlfatiParams:
-    """Olfati-Saber (2006) Algorithm 3 on the same airframe (``algorithm.md`` 1.1, 1.4, 6.4)."""
+    """Olfati-Saber (2006) Algorithm 3 on the same airframe (``docs/algorithm.md`` section 8)."""
 
     eps: float = 0.1
     """Sigma-norm parameter."""
