@@ -31,6 +31,7 @@ from swarm.detour import plan_detours
 from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
+from swarm.safety import safety_filter_s
 from vehicle_sim.layout import Field
 from vehicle_sim.model import (
     REBUILD,
@@ -210,7 +211,7 @@ def _write_log(r: int, i: int, s: VehicleState, c: Control, lg: LogBuffers) -> N
 def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetParams, pw: PairWork,
               ev: CollisionLog, st: FleetStats, sw: Swarm, c: Control, acc: EngineAcc, lg: LogBuffers,
               obs_c: np.ndarray, obs_r: np.ndarray, law_prm: np.ndarray, os_prm: np.ndarray,
-              plan_prm: np.ndarray) -> int:
+              plan_prm: np.ndarray, safety_prm: np.ndarray) -> int:
     """Advance steps k0 .. k1 - 1 (time t = k dt at the start of step k).
 
     ``c.slot_eff`` [N, 4] holds the slots law (41) steers to (offset m, velocity m/s): ``sw.slot`` plus
@@ -234,6 +235,7 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
     vel = np.empty((n, 2))
     v_min = fp.lim[0, LIM_V_MIN]
     v_max = fp.lim[0, LIM_V_MAX]
+    safety_on = safety_prm.shape[0] > 0 and safety_prm[0] > 0.5
     skin = 2.0 * v_max * dt * REBUILD
     pairs_ok = cfg.search >= max(2.0, fp.d_coll)  # the controller lists cover the collision range
     for k in range(k0, k1):
@@ -295,6 +297,9 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
                 nvc, npc = accel_to_unicycle_cs_s(c.u[t2, 0], c.u[t2, 1], s.cph[i], s.sph[i], s.v[i])
                 if cfg.stall_turn:
                     npc = stall_turn_s(nvc, npc, s.v[i], dt, v_min)
+                if safety_on:  # swarm.safety's filter on the final command (packed parameters, [0] = on)
+                    nvc, npc = safety_filter_s(i, s.pos, s.phi, s.v, vel, s.alive, c.nb_ptr, c.nb_idx, obs_c, obs_r,
+                                               nvc, npc, fp.lim[0 if fp.lim.shape[0] == 1 else i], safety_prm)
                 c.nv_cmd[i] = nvc
                 c.npsi_cmd[i] = npc
                 c.u_cmd[i, 0] = c.u[t2, 0]

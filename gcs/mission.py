@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from swarm.params import LawParams, OlfatiParams, PlannerParams, params_from_mapping
+from swarm.params import LawParams, OlfatiParams, PlannerParams, SafetyParams, params_from_mapping
 from swarm.structure import Structure, build_structure, middle_groups
 from vehicle_sim.airframe import AirframeLimits
 
@@ -33,6 +33,7 @@ __all__ = [
     "load_mission",
     "mission_from_mapping",
     "generate_obstacles",
+    "realise_breakdown",
 ]
 
 
@@ -56,6 +57,10 @@ class TimeConfig:
     """Autopilot speed-hold time constant (s) in "setpoint" mode."""
     log_every: int = 2
     """Log a record every this many integration steps."""
+    neighbour_margin: float = 0.0
+    """Extra reach (m) added to the engine's neighbour list. Every user of the list filters by
+    true distance, so this changes only which zero terms are visited and the order of the
+    sums: a pure round-off perturbation (used by ``fwswarm compare --perturb cell``)."""
     stall_turn: bool = False
     """Conversion (50) for a fixed wing: deceleration that v_min does not allow is flown as a turn
     (``vehicle_sim.airframe.stall_turn_s``), for both methods. False: the literal conversion."""
@@ -71,6 +76,9 @@ class TimeConfig:
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(f"time.control_period: must be a positive multiple of dt={self.dt}, "
                              f"got {self.control_period}")
+        nm = self.neighbour_margin
+        if isinstance(nm, bool) or not isinstance(nm, (int, float)) or not (nm >= 0 and math.isfinite(nm)):
+            raise ValueError(f"time.neighbour_margin: must be a non-negative number, got {nm!r}")
         if not isinstance(self.stall_turn, bool):
             raise ValueError(f"time.stall_turn: must be true or false, got {self.stall_turn!r}")
         if isinstance(self.log_every, bool) or not isinstance(self.log_every, int) or self.log_every < 1:
@@ -81,7 +89,7 @@ class TimeConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class ObstacleConfig:
-    """Circular obstacles: explicit list or a seeded random layout (``algorithm.md`` 2.9)."""
+    """Circular obstacles: explicit list or a seeded random layout (``docs/algorithm.md`` section 6)."""
 
     circles: tuple[tuple[float, float, float], ...] = ()
     """Explicit obstacles (x m, y m, radius m), ENU."""
@@ -102,16 +110,24 @@ class BreakdownConfig:
     """Scenario c: groups that stop obeying at ``t`` and fly east at v_min."""
 
     t: float = math.inf
-    """Breakdown time (s); inf = none."""
+    """Breakdown time (s) of this realisation; inf = none. With ``t_window > 0`` it is drawn from
+    the mission seed (:func:`realise_breakdown`) in ``t_nominal +- t_window``."""
     groups: tuple[int, ...] = ()
     """Explicit group ids."""
     middle: int = 0
-    """Number of groups closest to the formation centre (added to ``groups``)."""
+    """Number of groups near the formation centre that fail (added to ``groups``)."""
+    t_nominal: float = math.inf
+    """Centre (s) of the breakdown-time window (the mission file's ``t``)."""
+    t_window: float = 0.0
+    """Half-width (s) of the seeded uniform draw of the breakdown time; 0 = exactly ``t_nominal``."""
+    middle_pool: int = 0
+    """If larger than ``middle``: the ``middle`` failing groups are a seeded draw among the
+    ``middle_pool`` groups closest to the centre; otherwise the ``middle`` closest ones."""
 
 
 @dataclass(frozen=True, kw_only=True)
 class InitialConfig:
-    """Seeded initial state around the slots (``algorithm.md`` 2.9)."""
+    """Seeded initial state around the slots (``docs/algorithm.md`` section 6)."""
 
     position_jitter: float = 0.3
     """Half-width (m) of the uniform position jitter around q^r(0) + slot."""
@@ -123,7 +139,7 @@ class InitialConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class MetricConfig:
-    """Settings of the Table I indicators (``algorithm.md`` Part 4)."""
+    """Settings of the Table I indicators (``docs/algorithm.md`` section 10)."""
 
     d_coll: float = 0.4
     """UAV-UAV collision distance (m) = 2 r_uav."""
@@ -170,6 +186,8 @@ class Mission:
     law: LawParams = field(default_factory=LawParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
     baseline: OlfatiParams = field(default_factory=OlfatiParams)
+    safety: SafetyParams = field(default_factory=SafetyParams)
+    """Safety filter on the final command (:mod:`swarm.safety`), off by default."""
     signing_passphrase_env: str | None = None
     """Name of the environment variable holding the MAVLink 2 signing passphrase (the mission
     names where the secret is, never the secret); None = unsigned links."""
@@ -177,6 +195,10 @@ class Mission:
     """``mavlink.adapter``: how the group controllers command the aircraft over MAVLink: ``auto`` (from
     each autopilot's HEARTBEAT / AUTOPILOT_VERSION), ``speed_yawrate``, ``velocity`` or ``arduplane``."""
     source: str = "<mapping>"
+    relabel: int = 0
+    """0: aircraft in the structure's order; k > 0: the per-aircraft arrays are permuted by the
+    seeded permutation :meth:`uav_order` (a relabelling: same layout, same initial state per
+    aircraft, different order in the arrays and sums). Set with :meth:`relabelled`."""
 
     @property
     def n_uav(self) -> int:
@@ -184,8 +206,8 @@ class Mission:
         return self.structure.n_uav
 
     def with_seed(self, seed: int) -> Mission:
-        """Same mission with another seed."""
-        return replace(self, seed=int(seed))
+        """Same mission with another seed (and the breakdown realisation of that seed)."""
+        return realise_breakdown(replace(self, seed=int(seed)))
 
     def with_method(self, method: str) -> Mission:
         """Same mission flown by another method ("ltm" or "olfati-saber")."""
@@ -193,12 +215,71 @@ class Mission:
             raise MissionError(f"{self.source}: method: must be 'ltm' or 'olfati-saber', got {method!r}")
         return replace(self, method=method)
 
+    def uav_order(self) -> np.ndarray:
+        """[N] structure index of the aircraft at each array position (identity when ``relabel == 0``)."""
+        n = self.n_uav
+        if self.relabel == 0:
+            return np.arange(n)
+        return np.random.default_rng(np.random.SeedSequence([self.relabel, 3])).permutation(n)
+
+    def relabelled(self, k: int) -> Mission:
+        """Same mission with the aircraft stored in the order of permutation ``k`` (0 = none).
+
+        The structure's per-aircraft arrays (slot, group, local, row, col) are permuted; the
+        initial state is drawn in structure order and permuted the same way, so aircraft
+        ``order[p]`` of the plain mission is aircraft ``p`` here.
+        """
+        if k < 0:
+            raise MissionError(f"{self.source}: relabel: must be >= 0, got {k}")
+        base = self if self.relabel == 0 else self._unpermuted()
+        if k == 0:
+            return base
+        m = replace(base, relabel=int(k))
+        order = m.uav_order()
+        s = base.structure
+        st = replace(s, slot=s.slot[order].copy(), group=s.group[order].copy(), local=s.local[order].copy(),
+                     row=s.row[order].copy(), col=s.col[order].copy())
+        return replace(m, structure=st)
+
+    def _unpermuted(self) -> Mission:
+        inv = np.argsort(self.uav_order())
+        s = self.structure
+        st = replace(s, slot=s.slot[inv].copy(), group=s.group[inv].copy(), local=s.local[inv].copy(),
+                     row=s.row[inv].copy(), col=s.col[inv].copy())
+        return replace(self, structure=st, relabel=0)
+
     def failed_groups(self) -> np.ndarray:
         """Group ids that break down (explicit plus the ``middle`` closest to the centre)."""
-        ids = set(int(g) for g in self.breakdown.groups)
-        if self.breakdown.middle:
-            ids |= set(int(g) for g in middle_groups(self.structure, self.breakdown.middle))
+        b = self.breakdown
+        ids = set(int(g) for g in b.groups)
+        if b.middle:
+            if b.middle_pool > b.middle:
+                pool = middle_groups(self.structure, b.middle_pool)
+                ids |= set(int(g) for g in _breakdown_rng(self).choice(pool, b.middle, replace=False))
+            else:
+                ids |= set(int(g) for g in middle_groups(self.structure, b.middle))
         return np.array(sorted(ids), dtype=np.int64)
+
+
+def _breakdown_rng(m: Mission) -> np.random.Generator:
+    """The breakdown's draws: first the time offset, then the failing groups (seed stream 4)."""
+    rng = np.random.default_rng(np.random.SeedSequence([m.seed, 4]))
+    rng.uniform(-1.0, 1.0)  # the time draw, so the group draw does not depend on t_window
+    return rng
+
+
+def realise_breakdown(m: Mission) -> Mission:
+    """``m`` with ``breakdown.t`` drawn for its seed: ``t_nominal + t_window * U(-1, 1)``.
+
+    The failing groups of a ``middle_pool`` draw come from the same seeded stream
+    (:meth:`Mission.failed_groups`). Without a window the time is ``t_nominal``.
+    """
+    b = m.breakdown
+    if not math.isfinite(b.t_nominal):
+        return m
+    u = float(np.random.default_rng(np.random.SeedSequence([m.seed, 4])).uniform(-1.0, 1.0))
+    t = b.t_nominal + b.t_window * u if b.t_window > 0 else b.t_nominal
+    return m if t == b.t else replace(m, breakdown=replace(b, t=t))
 
 
 def _err(src: str, path: str, reason: str) -> MissionError:
@@ -284,7 +365,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if not isinstance(data, dict):
         raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
     allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "mavlink"}
+               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink"}
     _check_keys(src, "", data, allowed)
     name = data.get("name", Path(src).stem)
     if not isinstance(name, str) or not name:
@@ -379,7 +460,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         raise _err(src, "obstacles.random.radius", f"radii must be positive, got {list(ocfg.radius)}")
 
     bsec = _section(src, data, "breakdown")
-    _check_keys(src, "breakdown", bsec, {"t", "groups", "middle"})
+    _check_keys(src, "breakdown", bsec, {"t", "groups", "middle", "t_window", "middle_pool"})
     groups = bsec.get("groups", []) or []
     if not isinstance(groups, list) or not all(isinstance(g, int) and not isinstance(g, bool) for g in groups):
         raise _err(src, "breakdown.groups", f"must be a list of group ids, got {groups!r}")
@@ -389,8 +470,17 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     middle = bsec.get("middle", 0)
     if isinstance(middle, bool) or not isinstance(middle, int) or not 0 <= middle <= structure.n_groups:
         raise _err(src, "breakdown.middle", f"must be an integer in 0..{structure.n_groups}, got {middle!r}")
-    bcfg = BreakdownConfig(t=_num(src, "breakdown.t", bsec.get("t", math.inf), nonneg=True, allow_inf=True),
-                           groups=tuple(groups), middle=middle)
+    pool = bsec.get("middle_pool", 0)
+    if isinstance(pool, bool) or not isinstance(pool, int) or not 0 <= pool <= structure.n_groups:
+        raise _err(src, "breakdown.middle_pool", f"must be an integer in 0..{structure.n_groups}, got {pool!r}")
+    if 0 < pool < middle:
+        raise _err(src, "breakdown.middle_pool", f"must be at least middle={middle}, got {pool}")
+    t_nom = _num(src, "breakdown.t", bsec.get("t", math.inf), nonneg=True, allow_inf=True)
+    t_win = _num(src, "breakdown.t_window", bsec.get("t_window", 0.0), nonneg=True)
+    if math.isfinite(t_nom) and t_win > t_nom:
+        raise _err(src, "breakdown.t_window", f"must not exceed t={t_nom} (no breakdown before t = 0), got {t_win}")
+    bcfg = BreakdownConfig(t=t_nom, groups=tuple(groups), middle=middle, t_nominal=t_nom, t_window=t_win,
+                           middle_pool=pool)
 
     icfg = _simple_dc(src, "initial", InitialConfig, _section(src, data, "initial"), tuple_keys=("speed",))
     mcfg = _simple_dc(src, "metrics", MetricConfig, _section(src, data, "metrics"))
@@ -401,6 +491,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         law = params_from_mapping(LawParams, _section(src, data, "law"), "law")
         planner = params_from_mapping(PlannerParams, _section(src, data, "planner"), "planner")
         base = params_from_mapping(OlfatiParams, _section(src, data, "baseline"), "baseline")
+        safety = params_from_mapping(SafetyParams, _section(src, data, "safety"), "safety")
     except ValueError as exc:
         raise MissionError(f"{src}: {exc}") from exc
     mv = _section(src, data, "mavlink")
@@ -414,13 +505,13 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     desc = data.get("description", "")
     if not isinstance(desc, str):
         raise _err(src, "description", "must be a string")
-    return Mission(
+    return realise_breakdown(Mission(
         name=name, description=desc, seed=seed, method=method, structure=structure,
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
-        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, signing_passphrase_env=sign_env,
-        mavlink_adapter=adapter, source=src,
-    )
+        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
+        signing_passphrase_env=sign_env, mavlink_adapter=adapter, source=src,
+    ))
 
 
 def load_mission(path: str | Path) -> Mission:

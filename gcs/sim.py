@@ -32,6 +32,7 @@ from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params
 from swarm.law import pack_law_params
 from swarm.olfati import pack_olfati_params
 from swarm.params import sigma_norm_scalar
+from swarm.safety import pack_safety_params
 from swarm.structure import member_lists
 from vehicle_sim.layout import allocate
 from vehicle_sim.model import (
@@ -48,7 +49,7 @@ from vehicle_sim.model import (
     new_stats,
 )
 
-__all__ = ["SimResult", "CollisionEvent", "run_mission", "initial_state"]
+__all__ = ["SimResult", "CollisionEvent", "run_mission", "initial_state", "neighbour_reach"]
 """``CollisionEvent`` is :class:`vehicle_sim.model.CollisionEvent`, re-exported."""
 
 ProgressFn = Callable[[float, float], None]
@@ -113,18 +114,25 @@ def initial_state(m: Mission) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(np.random.SeedSequence([m.seed, 2]))
     n = m.n_uav
     ic = m.initial
-    pos = np.asarray(m.qr0) + m.structure.slot + rng.uniform(-ic.position_jitter, ic.position_jitter, (n, 2))
+    order = m.uav_order()  # draws in structure order, stored in the mission's (relabelled) order
+    pos = np.asarray(m.qr0) + m.structure.slot + rng.uniform(-ic.position_jitter, ic.position_jitter, (n, 2))[order]
     h0 = math.atan2(m.pr[1], m.pr[0])
     jit = math.radians(ic.heading_jitter_deg)
-    phi = h0 + rng.uniform(-jit, jit, n)
-    v = np.clip(rng.uniform(ic.speed[0], ic.speed[1], n), m.airframe.v_min, m.airframe.v_max)
+    phi = h0 + rng.uniform(-jit, jit, n)[order]
+    v = np.clip(rng.uniform(ic.speed[0], ic.speed[1], n)[order], m.airframe.v_min, m.airframe.v_max)
     return pos, phi, v
+
+
+def neighbour_reach(m: Mission) -> float:
+    """Reach (m) of the engine's neighbour list: the flying method's own reach, at least the
+    2 m within which the minimum separation is tracked, plus ``time.neighbour_margin``."""
+    own = m.law.search_radius(m.airframe.v_max) if m.method == "ltm" else m.baseline.search_radius()
+    return max(own, 2.0, m.metrics.d_coll * 1.5) + m.time.neighbour_margin
 
 
 def _config_vector(m: Mission) -> EngineConfig:
     t = m.time
     ctrl_every = round(t.control_period / t.dt)
-    search = m.law.search_radius(m.airframe.v_max)
     plan_every = 0
     if m.planner.enabled and m.method == "ltm":
         plan_every = ctrl_every * max(1, round(m.planner.period / t.control_period))
@@ -133,7 +141,7 @@ def _config_vector(m: Mission) -> EngineConfig:
         tau_v=t.tau_v, qr0_x=float(m.qr0[0]), qr0_y=float(m.qr0[1]), pr_x=float(m.pr[0]), pr_y=float(m.pr[1]),
         method=METHOD_LTM if m.method == "ltm" else METHOD_OLFATI, t0_curv=m.metrics.t0_curv,
         oc_x=float(m.structure.centre[0]), oc_y=float(m.structure.centre[1]),
-        search=max(search, m.baseline.r, m.metrics.d_coll * 1.5), log_every=t.log_every, w_clip=m.airframe.w_max,
+        search=neighbour_reach(m), log_every=t.log_every, w_clip=m.airframe.w_max,
         plan_every=plan_every, stall_turn=bool(t.stall_turn))
 
 
@@ -186,11 +194,12 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     law_prm = pack_law_params(m.law)
     os_prm = pack_olfati_params(m.baseline)
     plan_prm = pack_planner_params(m.planner)
+    safety_prm = pack_safety_params(m.safety, m.metrics.r_uav)
     apply_breakdowns(vs, 0.0)
 
     def call(k0: int, k1: int) -> int:
         return int(run_steps(k0, k1, cfg, vs, fp, pw, ev, st, sw, c, acc, lg, obs_c, obs_r, law_prm, os_prm,
-                             plan_prm))
+                             plan_prm, safety_prm))
 
     call(0, 0)  # compile / load from cache outside the timed loop
     chunk = max(1, int(round(chunk_s / dt)))

@@ -1,6 +1,6 @@
 """Olfati-Saber (2006) Algorithm 3 baseline, on the same view interface as :mod:`swarm.law`.
 
-``algorithm.md`` 1.1 and 1.4: every UAV is an alpha-agent; neighbours are all aircraft
+``docs/algorithm.md`` section 8: every UAV is an alpha-agent; neighbours are all aircraft
 within r (Euclidean), regardless of group; circular obstacles are beta-agents (O13); one
 shared gamma-agent at the desired formation centre q^r(t) + o_centre moving with p^r::
 
@@ -57,7 +57,7 @@ def _sig(z: float, eps: float) -> float:
     return (math.sqrt(1.0 + eps * z * z) - 1.0) / eps
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def olfati_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, alive: np.ndarray,
                   cand_ptr: np.ndarray, cand_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
                   q_gamma: np.ndarray, p_gamma: np.ndarray, prm: np.ndarray, u_out: np.ndarray) -> None:

@@ -1,7 +1,7 @@
 """Parameter sets for the proposed law (41) and the Olfati-Saber baseline.
 
 All lengths are metres, times seconds, angles radians. Values and their status
-(PAPER / PROPOSAL / GUESS) follow ``algorithm.md`` Parts 2.9 and 6; every flag the
+(PAPER / PROPOSAL / GUESS) are described in ``docs/algorithm.md``; every flag the
 spec names is a field here so that a mission file can select it.
 """
 
@@ -20,6 +20,7 @@ __all__ = [
     "LawParams",
     "OlfatiParams",
     "PlannerParams",
+    "SafetyParams",
     "sigma_norm_scalar",
     "params_from_mapping",
 ]
@@ -38,9 +39,9 @@ def sigma_norm_scalar(z: float, eps: float) -> float:
 
 @dataclass(frozen=True, kw_only=True)
 class LawParams:
-    """Parameters of the proposed control law (41) with the LTM (``algorithm.md`` 2.4-2.7, 6).
+    """Parameters of the proposed control law (41) with the LTM (``docs/algorithm.md`` sections 4-5).
 
-    Defaults are the "best combination" of ``algorithm.md`` Part 6 item 2 plus the
+    Defaults are the "best combination" of an earlier reference study plus the
     fixes documented in ``docs/reproducing-the-paper.md``; set the flags back to reproduce
     the literal law.
     """
@@ -194,7 +195,7 @@ class LawParams:
 
 @dataclass(frozen=True, kw_only=True)
 class OlfatiParams:
-    """Olfati-Saber (2006) Algorithm 3 on the same airframe (``algorithm.md`` 1.1, 1.4, 6.4)."""
+    """Olfati-Saber (2006) Algorithm 3 on the same airframe (``docs/algorithm.md`` section 8)."""
 
     eps: float = 0.1
     """Sigma-norm parameter."""
@@ -239,6 +240,11 @@ class OlfatiParams:
             if not 0.0 < v < 1.0:
                 raise ValueError(f"{name} must be in (0, 1), got {v}")
 
+    def search_radius(self) -> float:
+        """Radius (m) within which other aircraft enter Algorithm 3: the interaction range r
+        (obstacles are taken from the obstacle list, not from the neighbour list)."""
+        return float(self.r)
+
     def gain(self, name: str) -> float:
         """Return gain ``name`` with the c2 = 2 sqrt(c1) convention applied to None values."""
         value = getattr(self, name)
@@ -246,6 +252,38 @@ class OlfatiParams:
             return float(value)
         c1 = getattr(self, name.replace("c2_", "c1_"))
         return 2.0 * math.sqrt(c1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetyParams:
+    """Safety filter on the final (n_v, n_psi) command (:mod:`swarm.safety`). Not in the paper;
+    off by default, measured on the held-out layouts in ``docs/reproducing-the-paper.md``."""
+
+    enabled: bool = False
+    """True: every healthy UAV's command passes the filter (both methods)."""
+    horizon: float = 1.0
+    """Prediction horizon (s)."""
+    substep: float = 0.1
+    """Prediction step (s)."""
+    d_uav: float = 0.5
+    """Required predicted centre distance to other aircraft (m); the collision distance is 0.4 m."""
+    d_obstacle: float = 0.1
+    """Required predicted gap (m) between the body (r_uav) and an obstacle surface."""
+    n_turn: int = 9
+    """Turn rates sampled over [-w_lim, w_lim]."""
+    speed_tau: float = 0.5
+    """Time constant (s) of the sampled speed changes: n_v = (v_target - v) / speed_tau."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
+        for name in ("horizon", "substep", "d_uav", "speed_tau"):
+            _check_positive(name, getattr(self, name))
+        _check_nonnegative("d_obstacle", self.d_obstacle)
+        if isinstance(self.n_turn, bool) or not isinstance(self.n_turn, int) or self.n_turn < 2:
+            raise ValueError(f"n_turn must be an integer >= 2, got {self.n_turn!r}")
+        if self.substep > self.horizon:
+            raise ValueError(f"substep must not exceed horizon={self.horizon}, got {self.substep}")
 
 
 @dataclass(frozen=True, kw_only=True)
