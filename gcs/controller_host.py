@@ -37,6 +37,7 @@ from protocol.codec import Encoder, Parser
 from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import scan_traffic_datagram
+from protocol.udp import nonblocking_udp_socket
 
 __all__ = ["add_parser", "run", "ControllerHost", "HostedController"]
 
@@ -51,7 +52,7 @@ class HostedController:
     def __init__(self, ctl: GroupController, gcs: Connection, links: list[Connection]) -> None:
         self.ctl = ctl
         self.gcs_addr = gcs.address
-        self.gcs_sock = _udp_socket("127.0.0.1" if gcs.host in ("127.0.0.1", "localhost") else "0.0.0.0")
+        self.gcs_sock = nonblocking_udp_socket("127.0.0.1" if gcs.host in ("127.0.0.1", "localhost") else "0.0.0.0")
         self.gcs_enc = Encoder(ctl.sysid, CONTROLLER_COMPONENT, dialect=fwd)
         self.gcs_parser = Parser(fast=True, dialect=fwd)
         self.veh_enc = Encoder(VEHICLE_LINK_SYSID, CONTROLLER_COMPONENT)
@@ -68,7 +69,7 @@ class HostedController:
         for k, c in enumerate(links):
             if c.kind == "udpout":
                 if self.udp_sock is None:
-                    self.udp_sock = _udp_socket("127.0.0.1" if c.host in ("127.0.0.1", "localhost") else "0.0.0.0")
+                    self.udp_sock = nonblocking_udp_socket("127.0.0.1" if c.host in ("127.0.0.1", "localhost") else "0.0.0.0")
                 self.udp_addr[(socket.gethostbyname(c.host), c.port)] = k
                 self.member_addr[k] = (socket.gethostbyname(c.host), c.port)
             elif c.kind == "tcp":
@@ -76,7 +77,7 @@ class HostedController:
                 s.setblocking(False)
                 self.tcp[k] = (s, Parser(fast=True))
             else:  # udpin: listen; the member is whoever sends with its sysid
-                s = _udp_socket(c.host, c.port)
+                s = nonblocking_udp_socket(c.host, c.port)
                 self.in_socks[k] = (s, Parser(fast=True))
 
     def sockets(self) -> list[tuple[socket.socket, str, int]]:
@@ -173,18 +174,6 @@ class HostedController:
         """Close every socket."""
         for s, _, _ in self.sockets():
             s.close()
-
-
-def _udp_socket(host: str, port: int = 0) -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
-        try:
-            s.setsockopt(socket.SOL_SOCKET, opt, 4 << 20)
-        except OSError:
-            pass
-    s.bind((host, port))
-    s.setblocking(False)
-    return s
 
 
 class ControllerHost:

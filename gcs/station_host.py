@@ -47,6 +47,7 @@ from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import scan_traffic_datagram
 from protocol.tlog import TlogWriter
+from protocol.udp import nonblocking_udp_socket
 
 __all__ = ["add_parser", "run", "expand_vehicle_args", "StationHost", "write_outputs"]
 
@@ -152,11 +153,11 @@ class StationHost:
         self.n_groups = station.n_groups
         self.net_socks: list[socket.socket] = []
         self.addr_vehicle: dict[tuple[str, int], int] = {}
-        self.net_socks = [_udp_socket() for _ in range(self.n_groups)]
+        self.net_socks = [nonblocking_udp_socket(buffer_bytes=8 << 20) for _ in range(self.n_groups)]
         for i, c in enumerate(vehicles):
             self.addr_vehicle[(socket.gethostbyname(c.host), c.port)] = i
         self.vaddr = [(socket.gethostbyname(c.host), c.port) for c in vehicles]
-        self.ctl_sock = _udp_socket()
+        self.ctl_sock = nonblocking_udp_socket(buffer_bytes=8 << 20)
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
         self.vparsers = [Parser(fast=True) for _ in range(self.n_groups)]
         self.cparser = Parser(fast=True, dialect=fwd)
@@ -440,18 +441,6 @@ class StationHost:
                         "position_reports_expected": self.st.reports_expected,
                         "controller_link_seq_lost": self.cseq.lost},
                 "controllers": {"cpu_s": rc.ru_utime + rc.ru_stime, "processes": len(self.procs)}}
-
-
-def _udp_socket() -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
-        try:
-            s.setsockopt(socket.SOL_SOCKET, opt, 8 << 20)
-        except OSError:
-            pass
-    s.bind(("127.0.0.1", 0))
-    s.setblocking(False)
-    return s
 
 
 def _tail(path: Path, lines: int = 3) -> str:

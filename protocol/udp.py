@@ -21,7 +21,7 @@ from types import TracebackType
 
 from .errors import InvalidArgumentError, PortInUseError
 
-__all__ = ["UdpEndpoint", "UdpMux", "Address", "PortInUseError", "DEFAULT_BUFFER_BYTES"]
+__all__ = ["UdpEndpoint", "UdpMux", "Address", "PortInUseError", "DEFAULT_BUFFER_BYTES", "nonblocking_udp_socket"]
 
 log = logging.getLogger(__name__)
 
@@ -174,6 +174,25 @@ def _grow_buffers(sock: socket.socket, want: int) -> None:
         # Linux reports twice the usable size; below the request means the OS capped it.
         if got < want:
             log.debug("%s: asked %d bytes, OS granted %d", name, want, got)
+
+
+def nonblocking_udp_socket(host: str = "127.0.0.1", port: int = 0,
+                           buffer_bytes: int = DEFAULT_BUFFER_BYTES) -> socket.socket:
+    """A bound, non-blocking IPv4 UDP socket with large buffers (for event loops that select on raw
+    sockets: the group controllers and the ground station).
+
+    Raises:
+        OSError: if the address cannot be bound.
+    """
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        _grow_buffers(s, buffer_bytes)
+        s.bind((host, port))
+        s.setblocking(False)
+    except BaseException:
+        s.close()
+        raise
+    return s
 
 
 class UdpMux:
