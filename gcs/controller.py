@@ -39,7 +39,6 @@ index.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import time
@@ -721,8 +720,3 @@ def _all_candidates(n: int, mv: int) -> tuple[np.ndarray, np.ndarray]:
     ptr[1:n + 1] = np.arange(1, n + 1) * (mv - 1)
     ptr[n + 1:] = n * (mv - 1)
     return ptr, cand_idx if cand_idx.size else np.zeros(1, dtype=np.int64)
-
-
-def replace_law(mission: Mission, **changes: Any) -> Mission:
-    """``mission`` with some :class:`swarm.params.LawParams` fields replaced (tests, parameters)."""
-    return dataclasses.replace(mission, law=dataclasses.replace(mission.law, **changes))

@@ -129,6 +129,7 @@ class GroundStation:
         self.silent = np.zeros(n, dtype=bool)
         self.closed = -1
         self._open_since: float | None = None
+        self._told = False  # the frame being waited for was already reported as waiting
         self.pos = np.full((n, 2), np.nan)
         self.vel = np.zeros((n, 2))
         # controllers
@@ -391,7 +392,7 @@ class GroundStation:
             self._open_since = now
             return -1
         if now - self._open_since < self.cfg.frame_timeout:
-            if now - self._open_since > 1.0 and not getattr(self, "_told", False):
+            if now - self._open_since > 1.0 and not self._told:
                 ids = np.flatnonzero(waiting)
                 log.info("frame %d waits for %d vehicles (first %d: last frame %d, ring %s)", f, ids.size, int(ids[0]),
                          int(self.last_frame[ids[0]]), sorted(self._ring_frame.tolist()))

@@ -174,7 +174,6 @@ class StationHost:
         self._greeted = np.zeros(n, dtype=bool)
         self._stream_ok = np.zeros(n, dtype=bool)
         self.started_wall = time.monotonic()
-        self.exit_reason = ""
         self.failed_children: list[str] = []
         self.stopping = False
         """Set when the station itself stops the controllers (their exit is then not a failure)."""
