@@ -18,7 +18,8 @@ seconds). Closing frame f is where everything happens, from data of frames <= f 
 a lockstep run deterministic:
 
 1. the aircraft states: a HEARTBEAT with MAV_STATE_EMERGENCY while still moving is a breakdown;
-   MAV_STATE_FLIGHT_TERMINATION (or EMERGENCY and stopped) is a lost aircraft (collided); silence is a lost
+   MAV_STATE_FLIGHT_TERMINATION, or a position report with zero ground speed (a fixed wing that is not
+   flying), is a lost aircraft (collided); silence is a lost
    link; MAV_STATE_CRITICAL is the autopilot's failsafe (an event); each change of state is an event and
    a FWSWARM_NOTICE to every controller, effective at the next tick frame;
 2. the controllers: one whose process the host saw exit, or whose FWSWARM_GROUP_STATUS lags frame f by
@@ -448,6 +449,10 @@ class GroundStation:
             s = int(st[i])
             if s == mav.MAV_STATE_FLIGHT_TERMINATION or (s == mav.MAV_STATE_EMERGENCY and speed[i] < 1e-6):
                 self._set_state(i, AIRCRAFT_LOST, "reports flight termination (collided)", kind="vehicle_lost")
+            elif speed[i] < 1e-6 and self.known[i]:
+                # a fixed wing reporting zero ground speed is not flying any more (the heartbeat that says
+                # so comes at 1 Hz; the position report comes every frame)
+                self._set_state(i, AIRCRAFT_LOST, "reports zero ground speed (down)", kind="vehicle_lost")
             elif s == mav.MAV_STATE_EMERGENCY and self.state[i] == AIRCRAFT_OK:
                 self._set_state(i, AIRCRAFT_BROKEN, "reports an emergency and no longer obeys", kind="breakdown")
         crit = valid & (st == mav.MAV_STATE_CRITICAL) & ~self._failsafe

@@ -275,3 +275,27 @@ def test_arduplane_adapter_flies_the_arduplane_profile(tmp_path: Path) -> None:
     c = np.nanmean(tr.pos, axis=1)
     route = tr.qr[-1] - tr.qr[0]
     assert float((c[-1] - c[0]) @ route / (route @ route)) > 0.4
+
+
+def test_collided_aircraft_are_detected_as_lost_within_a_second(tmp_path: Path) -> None:
+    """Aircraft that collide (a start with large jitter) are reported lost by the ground station from what
+    they report, within 1 s of the simulator's own collision time, and no others."""
+    text = MINI.read_text().replace("t_end: 50.0", "t_end: 10.0").replace("seed: 1", "seed: 3")
+    mission = tmp_path / "mission.yaml"
+    mission.write_text(text + "initial: {position_jitter: 0.7, heading_jitter_deg: 90.0}\n")
+    out = tmp_path / "out"
+    proc = _run(out, mission=mission)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    truth = json.loads((out / "sim_truth.json").read_text())
+    hit: dict[int, float] = {}
+    for c in truth["collisions"]:
+        for k in (c["i"], c["j"]):
+            if k is not None:
+                hit.setdefault(int(k), float(c["t"]))
+    assert hit, "the mission was meant to start with a collision"
+    lost = {int(e["who"]): float(e["t"]) for e in _events(out) if e["kind"] == "vehicle_lost"}
+    assert sorted(lost) == sorted(hit)
+    for i, t in lost.items():
+        assert 0.0 <= t - hit[i] <= 1.0, (i, t, hit[i])
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["gamma"] == (18 - len(hit)) / 18
