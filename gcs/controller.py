@@ -255,6 +255,8 @@ class GroupController:
                 self.obstacles = items_to_fence_circles(self.fence.lists.get(mav.MAV_MISSION_TYPE_FENCE, []))
         elif name.startswith("PARAM_"):
             out += [(peer, r) for r in self.params.handle(msg, self.sysid, CONTROLLER_COMPONENT)]
+        elif name == "TIMESYNC" and int(msg.tc1) == 0:  # a latency probe: answer with our clock (ns)
+            out.append((peer, mav.MAVLink_timesync_message(int(now * 1e9), int(msg.ts1))))
         elif name == "FILE_TRANSFER_PROTOCOL" and int(msg.target_system) in (0, self.sysid):
             out.append((peer, ftp_nak(msg)))
         return out

@@ -369,7 +369,7 @@ def _compact_row(g: GroupStatus) -> Line:
 
 
 _FULL_HEAD = (f"{'grp':>3s} {'state':<8s} {'alive':>5s} {'brk':>3s} {'lost':>4s} {'err m mean/max':>14s} {'dv m/s':>6s} "
-              f"{'sep m':>6s} {'hb s':>6s} {'loss':>6s}")
+              f"{'sep m':>6s} {'hb s':>6s} {'loss':>6s} {'rtt ms':>6s}")
 _FULL_W = len(_FULL_HEAD)
 
 
@@ -383,6 +383,7 @@ def _full_row(g: GroupStatus) -> Line:
     b.add(" " + _num(g.speed_spread, 6)).add(" " + _num(g.min_separation, 6))
     b.add(" " + _age(g.controller_age, 6), "red" if g.controller_age > 5 else None)
     b.add(" " + _pct(g.link_loss, 6), "yellow" if g.link_loss >= 0.05 else None)
+    b.add(" " + _num(g.latency_ms, 6, 1))
     return b.segs
 
 

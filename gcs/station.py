@@ -126,6 +126,10 @@ class GroundStation:
         self.link_loss = np.zeros(self.n_groups)
         """[G] recent share of the per-frame position reports that did not arrive (moving average, ~1 s)."""
         self.reports_expected = 0
+        self.rtt_ms = np.full(n, np.nan)
+        """[N] TIMESYNC round trip to each vehicle (wall ms, moving average)."""
+        self.ctl_rtt_ms = np.full(self.n_groups, np.nan)
+        """[G] TIMESYNC round trip to each controller (wall ms, moving average)."""
         self.reports_missing = 0
         self.silent = np.zeros(n, dtype=bool)
         self.closed = -1
@@ -239,6 +243,13 @@ class GroundStation:
         self.last_frame[i] = f
         if self.silent[i]:
             self.silent[i] = False
+
+    def note_round_trip(self, rtt_ms: float, vehicle: int | None = None, group: int | None = None) -> None:
+        """A TIMESYNC answer: ``rtt_ms`` wall milliseconds to ``vehicle`` or to ``group``'s controller."""
+        arr, k = (self.rtt_ms, vehicle) if vehicle is not None else (self.ctl_rtt_ms, group)
+        if k is None or not (rtt_ms >= 0.0):
+            return
+        arr[k] = rtt_ms if not np.isfinite(arr[k]) else 0.8 * arr[k] + 0.2 * rtt_ms
 
     def waiting_for(self, f: int) -> np.ndarray:
         """[N] bool: vehicles whose frame ``f`` has not arrived and that the station waits for."""
@@ -509,11 +520,12 @@ class GroundStation:
 
     def controller_summary(self) -> dict[str, Any]:
         """What the controllers last reported: frames computed, late frames, compute time (us), rejections."""
-        per = {}
+        per: dict[str, dict[str, float]] = {}
         for g, msg in sorted(self.ctl_status.items()):
             per[str(g)] = {"frames": int(msg.frames), "late_frames": int(msg.late_frames),
                            "compute_us_last": int(msg.compute_us), "compute_us_max": int(msg.compute_us_max),
-                           "rejected": int(msg.rejected), "adapter": int(msg.adapter), "traffic": int(msg.traffic)}
+                           "rejected": int(msg.rejected), "adapter": int(msg.adapter), "traffic": int(msg.traffic),
+                           "latency_ms": float(self.ctl_rtt_ms[g])}
         frames = [v["frames"] for v in per.values()]
         return {"groups": per, "frames_total": int(sum(frames)),
                 "late_frames_total": int(sum(v["late_frames"] for v in per.values())),
@@ -562,7 +574,9 @@ class GroundStation:
                 formation_error_mean=float(e.mean()) if e.size else math.nan,
                 formation_error_max=float(e.max()) if e.size else math.nan,
                 speed_spread=float(v.max() - v.min()) if v.size else math.nan,
-                min_separation=float(sep[alive].min()) if n_alive else math.nan, controller_age=age, link_loss=ll))
+                min_separation=float(sep[alive].min()) if n_alive else math.nan, controller_age=age, link_loss=ll,
+                latency_ms=float(np.nanmean(self.rtt_ms[mem])) if np.isfinite(self.rtt_ms[mem]).any() else math.nan,
+                controller_latency_ms=float(self.ctl_rtt_ms[g])))
         return tuple(out)
 
     def snapshot(self, *, wall_time: float, realtime_factor: float, msgs_in_per_s: float, msgs_out_per_s: float,

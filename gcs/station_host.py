@@ -222,9 +222,12 @@ class StationHost:
         # not yet identified and set up every _HELLO_PERIOD with the requests
         due = np.flatnonzero((~(st.known & self._stream_ok) & (now - self._hello_at >= _HELLO_PERIOD))
                              | (now - self._hello_at >= 1.0))
+        ts1 = time.monotonic_ns()
         for i in due.tolist():
             self._hello_at[i] = now
             self.send_vehicle(i, hb)
+            if st.known[i]:  # latency: the autopilot echoes ts1
+                self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
             if not st.known[i] and st.sysid[i] > 0:
                 self.send_vehicle(i, mav.MAVLink_command_long_message(
                     int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
@@ -265,6 +268,8 @@ class StationHost:
                 self._streams(i)
                 if st.known.all():
                     log.info("every vehicle identified after %.2f s", time.monotonic() - self.started_wall)
+            elif name == "TIMESYNC" and int(msg.tc1) != 0:
+                st.note_round_trip((time.monotonic_ns() - int(msg.ts1)) / 1e6, vehicle=i)
             elif (name == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_SET_MESSAGE_INTERVAL
                   and int(msg.result) == mav.MAV_RESULT_ACCEPTED):
                 self._stream_ok[i] = True
@@ -277,6 +282,9 @@ class StationHost:
             self.cseq.note(msg)
             g = msg.get_srcSystem() - 1
             if msg.get_srcComponent() != mav.MAV_COMP_ID_ONBOARD_COMPUTER or not 0 <= g < self.n_groups:
+                continue
+            if msg.get_type() == "TIMESYNC" and int(msg.tc1) != 0:
+                self.st.note_round_trip((time.monotonic_ns() - int(msg.ts1)) / 1e6, group=g)
                 continue
             for r in self.st.on_controller_message(g, msg, addr, now):
                 self.send_controller(g, r)
@@ -348,6 +356,7 @@ class StationHost:
         last_snap = -math.inf
         last_children = time.monotonic()
         last_timer = -math.inf
+        last_ctl_sync = -math.inf
         rate_t, rate_sim, rate_in, rate_out = time.monotonic(), 0.0, 0, 0
         rtf = in_s = out_s = 0.0
         last_progress = time.monotonic()
@@ -381,6 +390,11 @@ class StationHost:
                 if now - last_timer >= 0.02:
                     last_timer = now
                     self._greet(now)
+                    if now - last_ctl_sync >= 1.0:  # latency of the controller links
+                        last_ctl_sync = now
+                        ts1 = time.monotonic_ns()
+                        for g in range(self.n_groups):
+                            self.send_controller(g, mav.MAVLink_timesync_message(0, ts1))
                     self._send_groups(st.poll(now))
                     first = st.first_ticks()
                     if first:
@@ -438,7 +452,9 @@ class StationHost:
         return {"gcs": {"cpu_s": ru.ru_utime + ru.ru_stime, "messages_in": self.msgs_in, "messages_out": self.msgs_out,
                         "position_reports_missing": self.st.reports_missing,
                         "position_reports_expected": self.st.reports_expected,
-                        "controller_link_seq_lost": self.cseq.lost},
+                        "controller_link_seq_lost": self.cseq.lost,
+                        "vehicle_latency_ms_median": (float(np.nanmedian(self.st.rtt_ms))
+                                                      if np.isfinite(self.st.rtt_ms).any() else None)},
                 "controllers": {"cpu_s": rc.ru_utime + rc.ru_stime, "processes": len(self.procs)}}
 
 

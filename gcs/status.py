@@ -73,6 +73,8 @@ class GroupStatus:
         min_separation: smallest distance from an alive member to any other aircraft (m).
         controller_age: simulated seconds since the controller was last heard (inf: never).
         link_loss: fraction of packets lost on the group's links (0..1), from sequence gaps.
+        latency_ms: round-trip time of TIMESYNC to the group's vehicles (mean, wall ms; NaN: not measured).
+        controller_latency_ms: round-trip time of TIMESYNC to the group's controller (wall ms; NaN: none).
     """
 
     group: int
@@ -87,6 +89,8 @@ class GroupStatus:
     min_separation: float
     controller_age: float
     link_loss: float
+    latency_ms: float = float("nan")
+    controller_latency_ms: float = float("nan")
 
 
 @dataclass(frozen=True)

@@ -82,6 +82,9 @@ def test_reduced_mission_reaches_b_in_formation(mini_run: tuple[Path, subprocess
     assert m["T_o"] is not None and m["T_o"] < 20.0, m["T_o"]
     assert m["e_pos_final_max"] < 0.1
     assert m["process"]["controllers"]["processes"] >= 1 and m["process"]["gcs"]["messages_in"] > 1000
+    # TIMESYNC round trips to the vehicles and to each controller (wall ms on loopback)
+    assert 0.0 < m["process"]["gcs"]["vehicle_latency_ms_median"] < 1000.0
+    assert all(0.0 < g["latency_ms"] < 1000.0 for g in m["controllers"]["groups"].values())
     tr = load_trajectory(out / "trajectory.npz")
     assert tr.log.shape[1] == 18 and abs(float(tr.t[-1]) - 50.0) < 1e-6
     truth = json.loads((out / "sim_truth.json").read_text())
