@@ -188,6 +188,11 @@ class GroundStation:
         return int(round(ms * self.cfg.rate / 1000.0))
 
     @property
+    def flying(self) -> bool:
+        """Every controller is assigned and the ticks have started."""
+        return self._started_ticks
+
+    @property
     def report_loss(self) -> float:
         """Share of all per-frame position reports owed so far that did not arrive."""
         return self.reports_missing / self.reports_expected if self.reports_expected else 0.0

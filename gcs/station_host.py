@@ -226,7 +226,7 @@ class StationHost:
         for i in due.tolist():
             self._hello_at[i] = now
             self.send_vehicle(i, hb)
-            if st.known[i]:  # latency: the autopilot echoes ts1
+            if st.known[i] and st.flying:  # latency (once flying; start-up is not the link): the autopilot echoes ts1
                 self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
             if not st.known[i] and st.sysid[i] > 0:
                 self.send_vehicle(i, mav.MAVLink_command_long_message(
@@ -390,7 +390,7 @@ class StationHost:
                 if now - last_timer >= 0.02:
                     last_timer = now
                     self._greet(now)
-                    if now - last_ctl_sync >= 1.0:  # latency of the controller links
+                    if now - last_ctl_sync >= 1.0 and st.flying:  # latency of the controller links
                         last_ctl_sync = now
                         ts1 = time.monotonic_ns()
                         for g in range(self.n_groups):
