@@ -208,6 +208,18 @@ def _check_truth_path(path: Path) -> str | None:
     return None
 
 
+def _warm_up(config: SimConfig) -> None:
+    """Compile (or load from the cache) the fleet step on a throwaway two-aircraft fleet, so that the
+    first physics step of the run is not seconds long (the controllers and ground station are waiting)."""
+    import dataclasses
+
+    from .autopilot import Fleet
+
+    tiny = dataclasses.replace(config, count=2, networks=None, initial_pos=None, initial_phi=None, initial_v=None,
+                               initial_alt=None, breakdown=(), base_port=0)
+    Fleet(tiny).step(config.dt)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the simulator; returns the exit status (0 end or SIGTERM, 130 SIGINT, 2 bad input)."""
     try:
@@ -248,6 +260,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         sys.stderr.write(startup_line(config, sim.ports) + "\n")
         sys.stderr.flush()
+        _warm_up(config)
         sim.run(duration=args.duration)
     except KeyboardInterrupt:
         got.append(signal.SIGINT)
