@@ -59,7 +59,7 @@ def _how(code: int) -> str:
 def run(args: argparse.Namespace) -> int:
     """``fwswarm run``: returns the exit status."""
     from gcs.cmd_sim import load_for_cli
-    from gcs.report import check_output_dir
+    from gcs.report import prepare_output_dir
     from gcs.station_host import default_out
 
     m = load_for_cli(args.mission, args.method, args.seed)
@@ -69,14 +69,9 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")
         return 2
     out = Path(args.out) if args.out else default_out(m)
-    why = check_output_dir(out)
+    why = prepare_output_dir(out, subdir="logs")
     if why:
         sys.stderr.write(f"fwswarm run: {why}\n")
-        return 2
-    try:
-        (out / "logs").mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        sys.stderr.write(f"fwswarm run: --out {out}: {exc}\n")
         return 2
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
     exe = [sys.executable, "-m", "gcs.cli", *(["-" + "v" * args.verbose] if getattr(args, "verbose", 0) else [])]

@@ -65,6 +65,7 @@ __all__ = [
     "OutputStaging",
     "atomic_write_text",
     "check_output_dir",
+    "prepare_output_dir",
     "InterruptedAfterCommit",
 ]
 
@@ -276,6 +277,20 @@ def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
             pass
     except OSError as exc:
         return f"{option} {p}: cannot write in {probe}: {exc.strerror or exc}"
+    return None
+
+
+def prepare_output_dir(path: str | Path, option: str = "--out", subdir: str | None = None) -> str | None:
+    """:func:`check_output_dir`, then create the folder (and ``subdir`` in it); the one-line reason it
+    cannot be used, or None."""
+    why = check_output_dir(path, option)
+    if why:
+        return why
+    target = Path(path) / subdir if subdir else Path(path)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"{option} {path}: {exc.strerror or exc}"
     return None
 
 

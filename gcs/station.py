@@ -176,7 +176,6 @@ class GroundStation:
         self.lost_events: list[dict[str, object]] = []
         self.events: list[EventRecord] = []
         self._new_events: list[EventRecord] = []
-        self.first_failed_t = math.inf
 
     # ------------------------------------------------------------------ time
     def frame_ms(self, f: int) -> int:
@@ -364,8 +363,6 @@ class GroundStation:
         if self.state[i] == new:
             return
         self.state[i] = new
-        if new == AIRCRAFT_BROKEN and kind == "breakdown":
-            self.first_failed_t = min(self.first_failed_t, self.sim_time)
         if new == AIRCRAFT_LOST:
             self.lost_events.append({"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why})
         self.event(kind, i, why)

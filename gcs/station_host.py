@@ -593,17 +593,12 @@ def run(args: argparse.Namespace) -> int:
     except (MissionError, ValueError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
-    from gcs.report import check_output_dir
+    from gcs.report import prepare_output_dir
 
     out = Path(args.out) if args.out else default_out(m)
-    why = check_output_dir(out)
+    why = prepare_output_dir(out)
     if why:
         sys.stderr.write(f"fwswarm gcs: {why}\n")
-        return 2
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        sys.stderr.write(f"fwswarm gcs: --out {out}: {exc}\n")
         return 2
     return fly(m, args, vehicles, out)
 
