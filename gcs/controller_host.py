@@ -91,12 +91,20 @@ class HostedController:
 
     def send(self, dest: Any, msg: Any) -> None:
         """Encode and send ``msg`` to ``"gcs"``, a peer address on the ground-station socket, or member k."""
+        self.send_many(dest, [msg])
+
+    def send_many(self, dest: Any, msgs: list[Any]) -> None:
+        """Encode ``msgs`` and send them to ``dest`` (see :meth:`send`) in one datagram, so that a lockstep
+        autopilot handles all of them before it decides whether the frame is answered (the ArduPlane
+        adapter sends two commands per frame)."""
+        if not msgs:
+            return
         try:
             if dest == "gcs" or isinstance(dest, tuple):
-                data = self.gcs_enc.encode(msg)
+                data = b"".join(self.gcs_enc.encode(m) for m in msgs)
                 self.gcs_sock.sendto(data, self.gcs_addr if dest == "gcs" else dest)
             else:
-                data = self.veh_enc.encode(msg)
+                data = b"".join(self.veh_enc.encode(m) for m in msgs)
                 k = int(dest)
                 if k in self.member_addr and self.udp_sock is not None:
                     self.udp_sock.sendto(data, self.member_addr[k])
@@ -106,7 +114,7 @@ class HostedController:
                     self.in_socks[k][0].sendto(data, self.member_addr[k])
                 else:
                     return
-            self.msgs_out += 1
+            self.msgs_out += len(msgs)
         except OSError as exc:  # a peer went away: the monitor sees it; keep flying the others
             log.debug("group %d: send to %s failed: %s", self.ctl.group, dest, exc)
 
@@ -162,8 +170,11 @@ class HostedController:
         """Compute the controller's frame if it is ready."""
         ms = self.ctl.ready(now)
         if ms >= 0:
+            batch: dict[Any, list[Any]] = {}
             for dest, msg in self.ctl.compute(ms, now):
-                self.send(dest, msg)
+                batch.setdefault(dest, []).append(msg)
+            for dest, msgs in batch.items():
+                self.send_many(dest, msgs)
 
     def timers(self, now: float) -> None:
         """Heartbeats, status, bring-up retries."""
