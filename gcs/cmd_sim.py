@@ -39,6 +39,10 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     p.add_argument("--out", default=None, help="output directory (default runs/<mission>-<method>-seed<N>)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and the energy series")
+    p.add_argument("--observation", choices=("ideal", "mavlink"), default=None,
+                   help="what the controllers observe (default: the mission's `observation`, else ideal): mavlink "
+                        "= the autopilots, ground station and controllers of `fwswarm run` in this process, "
+                        "coupled by in-memory MAVLink datagrams (same outputs as `fwswarm run`)")
     p.set_defaults(func=run)
 
 
@@ -165,6 +169,9 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm sim: {why}\n")
         return 2
     console = cli_console()
+    observation = args.observation or m.observation
+    if observation == "mavlink":
+        return _run_loopback(m, out, console, figures=not args.no_figures)
     got: list[int] = []
     committed: list[bool] = []
 
@@ -221,4 +228,34 @@ def run(args: argparse.Namespace) -> int:
         _restore_signals(previous)
     console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
     console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")
+    return 0
+
+
+def _run_loopback(m: Any, out: Path, console: Console, *, figures: bool) -> int:
+    """``fwswarm sim`` with ``observation: mavlink`` (:mod:`gcs.loopback`); returns the exit status."""
+    from gcs.loopback import run_loopback
+    from gcs.report import prepare_output_dir
+
+    why = prepare_output_dir(out)
+    if why:
+        sys.stderr.write(f"fwswarm sim: {why}\n")
+        return 2
+    try:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
+            task = prog.add_task(f"{m.name} {m.method} seed {m.seed} (observation: mavlink)", total=m.time.t_end,
+                                 t="")
+
+            def progress(t_sim: float, t_end: float) -> None:
+                prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
+
+            doc = run_loopback(m, out, figures=figures, progress=progress)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"fwswarm sim: interrupted; events.jsonl in {out} is complete up to the interruption\n")
+        return 130
+    console.print(summary_table(doc, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}, observation: mavlink"))
+    console.print(f"outputs written to [bold]{out}[/bold]")
+    if doc.get("outcome") != "end":
+        sys.stderr.write(f"fwswarm sim: {doc.get('outcome')}\n")
+        return 1
     return 0

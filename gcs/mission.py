@@ -23,6 +23,7 @@ from swarm.structure import Structure, build_structure, middle_groups
 from vehicle_sim.airframe import AirframeLimits
 
 __all__ = [
+    "OBSERVATIONS",
     "MissionError",
     "Mission",
     "TimeConfig",
@@ -35,6 +36,10 @@ __all__ = [
     "generate_obstacles",
     "realise_breakdown",
 ]
+
+
+OBSERVATIONS = ("ideal", "mavlink")
+"""Values of the mission key ``observation``."""
 
 
 class MissionError(ValueError):
@@ -194,6 +199,12 @@ class Mission:
     mavlink_adapter: str = "auto"
     """``mavlink.adapter``: how the group controllers command the aircraft over MAVLink: ``auto`` (from
     each autopilot's HEARTBEAT / AUTOPILOT_VERSION), ``speed_yawrate``, ``velocity`` or ``arduplane``."""
+    observation: str = "ideal"
+    """What the in-process controllers observe (``fwswarm sim``): ``ideal`` -- the exact state of every
+    aircraft, the compiled engine (:mod:`gcs.engine`); ``mavlink`` -- what the MAVLink fields carry, with the
+    ground station's breakdown detection and planner inputs: the simulated autopilots, the ground station and
+    the group controllers of ``fwswarm run`` in one process, coupled by in-memory datagrams
+    (:mod:`gcs.loopback`)."""
     source: str = "<mapping>"
     relabel: int = 0
     """0: aircraft in the structure's order; k > 0: the per-aircraft arrays are permuted by the
@@ -365,7 +376,8 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if not isinstance(data, dict):
         raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
     allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink"}
+               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink",
+               "observation"}
     _check_keys(src, "", data, allowed)
     name = data.get("name", Path(src).stem)
     if not isinstance(name, str) or not name:
@@ -502,6 +514,9 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     sign_env = mv.get("signing_passphrase_env")
     if sign_env is not None and (not isinstance(sign_env, str) or not sign_env.strip()):
         raise _err(src, "mavlink.signing_passphrase_env", f"must be an environment variable name, got {sign_env!r}")
+    observation = data.get("observation", "ideal")
+    if observation not in OBSERVATIONS:
+        raise _err(src, "observation", f"must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
     desc = data.get("description", "")
     if not isinstance(desc, str):
         raise _err(src, "description", "must be a string")
@@ -510,7 +525,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
         metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
-        signing_passphrase_env=sign_env, mavlink_adapter=adapter, source=src,
+        signing_passphrase_env=sign_env, mavlink_adapter=adapter, observation=observation, source=src,
     ))
 
 
