@@ -26,6 +26,7 @@ _SUBCOMMANDS = {
     "run": "gcs.cmd_run",
     "gcs": "gcs.station_host",
     "controller": "gcs.controller_host",
+    "diff": "gcs.rundiff",
 }
 
 
