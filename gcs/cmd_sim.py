@@ -43,6 +43,8 @@ def add_parser(subparsers: Any) -> None:
                    help="what the controllers observe (default: the mission's `observation`, else ideal): mavlink "
                         "= the autopilots, ground station and controllers of `fwswarm run` in this process, "
                         "coupled by in-memory MAVLink datagrams (same outputs as `fwswarm run`)")
+    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default="fwswarm",
+                   help="autopilot profile of the simulated vehicles (with --observation mavlink, as fwswarm run)")
     p.set_defaults(func=run)
 
 
@@ -171,7 +173,10 @@ def run(args: argparse.Namespace) -> int:
     console = cli_console()
     observation = args.observation or m.observation
     if observation == "mavlink":
-        return _run_loopback(m, out, console, figures=not args.no_figures)
+        return _run_loopback(m, out, console, figures=not args.no_figures, profile=args.profile)
+    if args.profile != "fwswarm":
+        sys.stderr.write("fwswarm sim: --profile needs --observation mavlink (the ideal path has no autopilots)\n")
+        return 2
     got: list[int] = []
     committed: list[bool] = []
 
@@ -231,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_loopback(m: Any, out: Path, console: Console, *, figures: bool) -> int:
+def _run_loopback(m: Any, out: Path, console: Console, *, figures: bool, profile: str) -> int:
     """``fwswarm sim`` with ``observation: mavlink`` (:mod:`gcs.loopback`); returns the exit status."""
     from gcs.loopback import run_loopback
     from gcs.report import prepare_output_dir
@@ -249,7 +254,7 @@ def _run_loopback(m: Any, out: Path, console: Console, *, figures: bool) -> int:
             def progress(t_sim: float, t_end: float) -> None:
                 prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
 
-            doc = run_loopback(m, out, figures=figures, progress=progress)
+            doc = run_loopback(m, out, figures=figures, profile=profile, progress=progress)
     except KeyboardInterrupt:
         sys.stderr.write(f"fwswarm sim: interrupted; events.jsonl in {out} is complete up to the interruption\n")
         return 130

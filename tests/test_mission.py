@@ -38,6 +38,7 @@ def test_paper_missions_load(name):
     ({"breakdown": {"t": 5.0, "middle": 4, "middle_pool": 2}}, "breakdown.middle_pool"),
     ({"time": {"neighbour_margin": -1}}, "time.neighbour_margin"),
     ({"mavlink": {"signing_passphrase_env": ""}}, "mavlink.signing_passphrase_env"),
+    ({"observation": "perfect"}, "observation"),
 ])
 def test_invalid_fields_are_named(doc, field):
     with pytest.raises(MissionError) as info:
@@ -52,3 +53,8 @@ def test_yaml_syntax_error_names_the_line(tmp_path):
     p.write_text("time: [1,\n")
     with pytest.raises(MissionError, match="line 2"):
         load_mission(p)
+
+
+def test_observation_defaults_to_ideal_and_takes_mavlink():
+    assert mission_from_mapping({}, "m.yaml").observation == "ideal"
+    assert mission_from_mapping({"observation": "mavlink"}, "m.yaml").observation == "mavlink"

@@ -1,0 +1,118 @@
+"""Equivalence: ``fwswarm sim`` with ``observation: mavlink`` (the autopilots, ground station and group
+controllers in one process, :mod:`gcs.loopback`) against ``fwswarm run`` in lockstep (separate processes,
+real MAVLink 2 over UDP on loopback): the same trajectories, collisions, events and Table I outcome.
+
+The cases cover what reaches the controllers only through the protocol: plain formation flight past an
+obstacle, a breakdown (known to the controllers through the ground station's notices at its ticks; the
+planner opens the lanes), collisions at the start (aircraft reported lost from their zero-speed reports), and
+the ArduPlane adapter against the ``arduplane`` profile (two COMMAND_INTs a frame).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.rundiff import diff_runs
+
+HERE = Path(__file__).parent
+MINI = HERE / "mini.yaml"
+
+
+def _nothing_left(out: Path) -> None:
+    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
+    left = [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
+    assert not left, f"processes left running: {left}"
+
+
+def _cli(*args: str, timeout: float = 150.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "gcs.cli", *args], capture_output=True, text=True, timeout=timeout,
+                          start_new_session=True)
+
+
+def _both_ways(tmp: Path, mission: Path, *run_args: str) -> tuple[Path, Path]:
+    udp, loop = tmp / "udp", tmp / "loop"
+    proc = _cli("run", str(mission), "--no-dashboard", "--no-figures", "--out", str(udp), *run_args)
+    _nothing_left(udp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    sim_args = ["--profile", run_args[run_args.index("--profile") + 1]] if "--profile" in run_args else []
+    proc = _cli("sim", str(mission), "--observation", "mavlink", "--no-figures", "--out", str(loop), *sim_args)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return udp, loop
+
+
+def _mission(tmp: Path, text: str) -> Path:
+    path = tmp / "mission.yaml"
+    path.write_text(text)
+    return path
+
+
+def _assert_same(udp: Path, loop: Path) -> None:
+    d = diff_runs(udp, loop, tolerance_m=0.01)
+    assert d.agree, "\n".join(d.lines())
+    assert d.max_pos_m == 0.0 and d.first_diff is None, "\n".join(d.lines())
+    assert d.events_equal, "\n".join(d.lines())
+    assert not d.table_diff, d.table_diff
+    a = np.load(udp / "trajectory.npz")
+    b = np.load(loop / "trajectory.npz")
+    assert np.array_equal(a["log"], b["log"], equal_nan=True)
+    assert np.array_equal(a["detour"], b["detour"])
+    mu = json.loads((udp / "metrics.json").read_text())
+    ml = json.loads((loop / "metrics.json").read_text())
+    assert mu["transport"] == "mavlink" and ml["transport"] == "loopback" and ml["observation"] == "mavlink"
+
+
+def test_reduced_mission_is_the_same_both_ways(tmp_path: Path) -> None:
+    udp, loop = _both_ways(tmp_path, MINI)
+    _assert_same(udp, loop)
+    assert json.loads((loop / "metrics.json").read_text())["gamma"] == 1.0
+
+
+def test_breakdown_and_planner_are_the_same_both_ways(tmp_path: Path) -> None:
+    text = MINI.read_text().replace("t_end: 50.0", "t_end: 25.0") + "breakdown: {t: 6.0, groups: [1]}\n"
+    udp, loop = _both_ways(tmp_path, _mission(tmp_path, text))
+    _assert_same(udp, loop)
+    kinds = {json.loads(ln)["kind"] for ln in (loop / "events.jsonl").read_text().splitlines()}
+    assert "breakdown" in kinds
+    truth = json.loads((loop / "sim_truth.json").read_text())
+    assert sorted(b["i"] for b in truth["breakdowns"]) == list(range(9, 18))
+
+
+def test_collisions_are_the_same_both_ways(tmp_path: Path) -> None:
+    text = (MINI.read_text().replace("t_end: 50.0", "t_end: 8.0").replace("seed: 1", "seed: 3")
+            + "initial: {position_jitter: 0.7, heading_jitter_deg: 90.0}\n")
+    udp, loop = _both_ways(tmp_path, _mission(tmp_path, text))
+    _assert_same(udp, loop)
+    a = json.loads((udp / "sim_truth.json").read_text())["collisions"]
+    b = json.loads((loop / "sim_truth.json").read_text())["collisions"]
+    assert a, "the mission was meant to start with a collision"
+    assert a == b
+
+
+@pytest.mark.parametrize("profile", ["arduplane"])
+def test_arduplane_adapter_is_the_same_both_ways(tmp_path: Path, profile: str) -> None:
+    text = MINI.read_text().replace("t_end: 50.0", "t_end: 15.0")
+    udp, loop = _both_ways(tmp_path, _mission(tmp_path, text), "--profile", profile)
+    _assert_same(udp, loop)
+
+
+def test_diff_reports_the_first_difference(tmp_path: Path) -> None:
+    """``fwswarm diff`` of the ideal in-process run against the loopback run: they differ (the observation
+    model), the report names the first differing value, exit status 1; a missing folder is exit 2."""
+    text = MINI.read_text().replace("t_end: 50.0", "t_end: 5.0")
+    mission = _mission(tmp_path, text)
+    ideal, loop = tmp_path / "ideal", tmp_path / "loop"
+    assert _cli("sim", str(mission), "--no-figures", "--out", str(ideal)).returncode == 0
+    assert _cli("sim", str(mission), "--observation", "mavlink", "--no-figures", "--out", str(loop)).returncode == 0
+    proc = _cli("diff", str(ideal), str(loop), "--tolerance", "0")
+    assert proc.returncode == 1, proc.stdout
+    assert "first differing value: t = " in proc.stdout
+    d = diff_runs(ideal, loop)
+    assert d.first_diff is not None and 0.0 < d.max_pos_m < 0.05
+    proc = _cli("diff", str(ideal), str(tmp_path / "nowhere"))
+    assert proc.returncode == 2 and "fwswarm diff:" in proc.stderr
