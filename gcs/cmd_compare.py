@@ -228,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.parallel import RunSpec
     from gcs.report import write_json
 
-    m0 = load_for_cli(args.mission, None, args.seed)
+    m0 = load_for_cli(args.mission, None, args.seed, ideal_only="compare")
     if m0 is None:
         return 2
     try:

@@ -48,9 +48,10 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def load_for_cli(path: str, method: str | None, seed: int | None) -> Any:
+def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: str | None = None) -> Any:
     """Load a mission and apply --method/--seed; None (after printing the one-line error to
-    stderr) when the mission is invalid or unreadable."""
+    stderr) when the mission is invalid or unreadable, or when ``ideal_only`` names a command that
+    runs only the ideal compiled path and the mission asks for ``observation: mavlink``."""
     from gcs.mission import MissionError, load_mission
 
     try:
@@ -63,6 +64,10 @@ def load_for_cli(path: str, method: str | None, seed: int | None) -> Any:
             m = m.with_seed(seed)
     except MissionError as exc:
         sys.stderr.write(f"fwswarm: {exc}\n")
+        return None
+    if ideal_only and m.observation != "ideal":
+        sys.stderr.write(f"fwswarm {ideal_only}: {path}: observation: {m.observation} is flown by `fwswarm sim` and "
+                         f"`fwswarm run`; {ideal_only} runs only the ideal in-process path (remove the key)\n")
         return None
     return m
 
@@ -165,13 +170,15 @@ def run(args: argparse.Namespace) -> int:
     m = load_for_cli(args.mission, args.method, args.seed)
     if m is None:
         return 2
+    observation = args.observation or m.observation
     out = Path(args.out) if args.out else default_run_dir(m)
+    if observation == "mavlink" and not args.out:
+        out = out.with_name(out.name.replace(f"-seed{m.seed}", f"-loopback-seed{m.seed}"))
     why = check_output_dir(out, "--out" if args.out else "output folder")
     if why:
         sys.stderr.write(f"fwswarm sim: {why}\n")
         return 2
     console = cli_console()
-    observation = args.observation or m.observation
     if observation == "mavlink":
         return _run_loopback(m, out, console, figures=not args.no_figures, profile=args.profile)
     if args.profile != "fwswarm":

@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.parallel import RunSpec
     from gcs.report import write_json
 
-    m0 = load_for_cli(args.mission, args.method, args.seed)
+    m0 = load_for_cli(args.mission, args.method, args.seed, ideal_only="sweep")
     if m0 is None:
         return 2
     try:

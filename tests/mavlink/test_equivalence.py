@@ -116,3 +116,14 @@ def test_diff_reports_the_first_difference(tmp_path: Path) -> None:
     assert d.first_diff is not None and 0.0 < d.max_pos_m < 0.05
     proc = _cli("diff", str(ideal), str(tmp_path / "nowhere"))
     assert proc.returncode == 2 and "fwswarm diff:" in proc.stderr
+
+
+def test_ideal_only_commands_refuse_a_mavlink_observation(tmp_path: Path) -> None:
+    mission = _mission(tmp_path, MINI.read_text() + "observation: mavlink\n")
+    for cmd in ("compare", "sweep"):
+        proc = _cli(cmd, str(mission), *(["--set", "law.c1=1"] if cmd == "sweep" else []), timeout=60)
+        assert proc.returncode == 2, (cmd, proc.stderr)
+        assert f"fwswarm {cmd}: " in proc.stderr and "observation: mavlink" in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1
+    proc = _cli("sim", str(MINI), "--profile", "arduplane", "--out", str(tmp_path / "x"), timeout=60)
+    assert proc.returncode == 2 and "--observation mavlink" in proc.stderr
