@@ -6,7 +6,8 @@ flight (the ground station's loop, start-up excluded) and of the whole command, 
 seconds of the ground station and of the controller processes, messages per wall second in and out of the
 ground station, and the controllers' late frames and worst compute time per frame. Fastest and median
 per clock at the end. The in-process ``fwswarm sim`` of the same mission and T is timed alongside, as the
-baseline the ratio is given against.
+baseline the ratio is given against; with ``--loopback`` also ``fwswarm sim --observation mavlink`` (the same
+autopilots, ground station and controllers in one process, MAVLink bytes through memory).
 
 Example::
 
@@ -64,6 +65,22 @@ def sim_once(mission: str, t_end: float) -> float:
         return float(json.loads((Path(tmp) / "o" / "metrics.json").read_text())["wall_time_s"])
 
 
+def loopback_once(mission: str, t_end: float) -> float:
+    """Wall seconds of ``fwswarm sim --observation mavlink`` (the whole run, bring-up included)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "m.yaml"
+        import yaml
+
+        data = yaml.safe_load(Path(mission).read_text())
+        data.setdefault("time", {})["t_end"] = t_end
+        cfg.write_text(yaml.safe_dump(data))
+        proc = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(cfg), "--observation", "mavlink",
+                               "--no-figures", "--out", str(Path(tmp) / "o")], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(proc.stderr[-2000:])
+        return float(json.loads((Path(tmp) / "o" / "metrics.json").read_text())["wall_time_s"])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("mission")
@@ -71,6 +88,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--clocks", default="lockstep")
     ap.add_argument("--speedup", type=float, default=2.5, help="speed-up of the realtime runs")
+    ap.add_argument("--loopback", action="store_true", help="also time fwswarm sim --observation mavlink")
     ap.add_argument("extra", nargs="*", help="more fwswarm run arguments (after --)")
     a = ap.parse_args()
     clocks = [c.strip() for c in a.clocks.split(",") if c.strip()]
@@ -78,6 +96,7 @@ def main() -> int:
           f"python={platform.python_version()} mission={a.mission} t_end={a.t_end}")
     res: dict[str, list[dict[str, float]]] = {c: [] for c in clocks}
     sims = []
+    loops: list[float] = []
     for r in range(a.repeats):
         for c in clocks:
             row = run_once(a.mission, c, a.t_end, a.speedup, a.extra)
@@ -85,11 +104,18 @@ def main() -> int:
             print(f"run {r + 1} {c:9s} " + " ".join(f"{k}={v:.3g}" for k, v in row.items()), flush=True)
         sims.append(sim_once(a.mission, a.t_end))
         print(f"run {r + 1} in-process fwswarm sim (setpoint) main loop {sims[-1]:.3f} s", flush=True)
+        if a.loopback:
+            loops.append(loopback_once(a.mission, a.t_end))
+            print(f"run {r + 1} fwswarm sim --observation mavlink {loops[-1]:.2f} s", flush=True)
     for c, rows in res.items():
         walls = [x["wall_s"] for x in rows]
         print(f"{c}: flight wall fastest {min(walls):.2f} s median {statistics.median(walls):.2f} s; rtf best "
               f"{max(x['rtf'] for x in rows):.2f}; ratio to fwswarm sim (median) "
               f"{statistics.median(walls) / statistics.median(sims):.1f}x")
+    if loops:
+        lock = [x["wall_s"] for x in res.get("lockstep", [])]
+        vs = f"; ratio to the lockstep run (median) {statistics.median(loops) / statistics.median(lock):.2f}x" if lock else ""
+        print(f"loopback: wall fastest {min(loops):.2f} s median {statistics.median(loops):.2f} s{vs}")
     return 0
 
 
