@@ -3,7 +3,8 @@ by function calls (the fast transport of ``architecture.md``).
 
 Theory of operation: :func:`run_steps` advances the whole swarm from step ``k0`` to ``k1``
 inside one compiled loop, so a 7 500-step paper run costs a handful of Python calls. Each
-step: (1) O(N) neighbour lists over the live aircraft, (2) on a control step, the controllers
+step: (0) launches of late groups (:func:`vehicle_sim.model.apply_launches`: from its launch time an
+aircraft is alive, sensed and controlled), (1) O(N) neighbour lists over the live aircraft, (2) on a control step, the controllers
 (law (41) or Olfati-Saber) for every live, healthy UAV at once -- the same sans-I/O kernels a
 MAVLink group controller calls -- converted by (50) and held until the next control step either
 as overloads ("accel", ``SP_ACCEL``) or as forward-speed + turn-rate setpoints tracked by the
@@ -41,6 +42,7 @@ from vehicle_sim.model import (
     PairWork,
     VehicleState,
     apply_breakdowns,
+    apply_launches,
     fleet_step,
     pairs_from_lists,
     prepare_pairs,
@@ -240,11 +242,12 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
     pairs_ok = cfg.search >= max(2.0, fp.d_coll)  # the controller lists cover the collision range
     for k in range(k0, k1):
         t = k * dt
+        launched = apply_launches(s, t)  # late groups: alive (sensed, controlled) from this step on
         apply_breakdowns(s, t)  # before the controllers, so they see it
         # (1) Verlet neighbour lists over live aircraft: radius + skin, rebuilt every REBUILD
         # steps (pairs cannot close more than the skin in between, and every user filters by
-        # true distance, so results equal a rebuild at every step)
-        if k == k0 or (k % REBUILD) == 0:
+        # true distance, so results equal a rebuild at every step) and when aircraft were launched
+        if k == k0 or (k % REBUILD) == 0 or launched > 0:
             cnt = neighbor_lists(s.pos, s.alive, cfg.search + skin, c.nb_ptr, c.nb_idx)
             if cnt < 0:
                 acc.nb_needed[0] = -cnt

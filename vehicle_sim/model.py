@@ -7,6 +7,11 @@ Theory of operation
 their setpoints into the state; the simulated autopilots (:class:`vehicle_sim.autopilot.Fleet`)
 call it once per physics step after the MAVLink handlers have done the same. One step:
 
+0. *Launch*: an aircraft with a finite ``launch_t`` (a group that joins later) is not flying before it:
+   not ``alive`` (so nobody senses it, no traffic list holds it, no collision check sees it) and not
+   integrated; from ``launch_t`` on (checked at the start of the step, :func:`apply_launches`; a caller
+   whose controllers run first launches it before them) it flies from where it waited. The pair list
+   is rebuilt at once.
 1. *Collision pairs*: every ``REBUILD`` steps the pairs (i < j) closer than the collision range
    plus a skin are rebuilt (a Verlet list; pairs cannot close more than the skin in between and
    every check below uses the true distance, so this equals a rebuild at every step).
@@ -67,7 +72,8 @@ from .layout import Field, allocate
 
 __all__ = ["SP_ACCEL", "SP_RATE", "SP_COURSE", "SP_LOITER", "SP_POINT", "KIND_AIRCRAFT", "KIND_OBSTACLE",
            "REBUILD", "VehicleState", "FleetParams", "PairWork", "CollisionLog", "FleetStats", "CollisionEvent",
-           "fleet_step", "prepare_pairs", "pairs_from_lists", "limits_uniform", "apply_breakdowns", "new_state",
+           "fleet_step", "prepare_pairs", "pairs_from_lists", "limits_uniform", "apply_breakdowns", "apply_launches",
+           "new_state",
            "new_pair_work", "new_collision_log", "new_stats", "drain_collisions", "grow_pair_work"]
 
 SP_ACCEL = 0
@@ -129,6 +135,12 @@ class VehicleState(NamedTuple):
     armed: Annotated[np.ndarray, Field((_N,), np.bool_, True, "armed")]
     faults: Annotated[np.ndarray, Field((_N,), np.int64, 0, "autopilot failsafe bits (vehicle_sim.autopilot.Fault)")]
     last_sp_t: Annotated[np.ndarray, Field((_N,), fill=math.nan, doc="time of the last accepted setpoint (s)")]
+    # late launches (a group that joins the formation later): not flying before launch_t
+    launch_t: Annotated[np.ndarray, Field((_N,), fill=-math.inf, doc="launch time (s); -inf: flying from the start")]
+    launched: Annotated[np.ndarray, Field((_N,), np.bool_, True, "launched (before: not alive, not integrated, "
+                                                                  "not sensed, not checked)")]
+    ln_next: Annotated[np.ndarray, Field((1,), fill=-math.inf, doc="earliest launch_t not yet applied (s; "
+                                                               "-inf: not known yet)")]
 
 
 class FleetParams(NamedTuple):
@@ -213,14 +225,19 @@ def new_state(n: int, **given: np.ndarray) -> VehicleState:
     """A :class:`VehicleState` for ``n`` aircraft with the field defaults, ``given`` arrays copied in.
 
     ``cph``/``sph`` are derived from ``phi``, and ``v_tgt`` defaults to ``v_sp`` (which defaults to ``v``).
+    A finite ``launch_t`` makes the aircraft wait for its launch: ``launched`` and ``alive`` are false until
+    :func:`apply_launches` reaches that time (its ``pos``, ``phi``, ``v`` are where and how it is launched).
     """
     if "v" in given and "v_sp" not in given:
         given["v_sp"] = given["v"]
     if "v_sp" in given and "v_tgt" not in given:
         given["v_tgt"] = given["v_sp"]
+    if "launch_t" in given and "launched" not in given:
+        given["launched"] = np.asarray(given["launch_t"], dtype=np.float64) == -math.inf
     s = allocate(VehicleState, {"N": n}, **given)
     np.cos(s.phi, out=s.cph)
     np.sin(s.phi, out=s.sph)
+    s.alive[~s.launched] = False
     return s
 
 
@@ -290,6 +307,30 @@ def apply_breakdowns(s: VehicleState, t: float) -> int:
             elif s.breakdown_t[i] < nxt:
                 nxt = s.breakdown_t[i]
     s.bd_next[0] = nxt
+    return m
+
+
+@njit(cache=True)
+def apply_launches(s: VehicleState, t: float) -> int:
+    """Launch aircraft whose ``launch_t`` is reached at time ``t`` (s): from then on they are ``alive`` and
+    fly from where they wait (``pos``, ``phi``, ``v``). Returns how many were launched.
+
+    O(1) until the earliest pending launch time (``ln_next``) is reached; assign ``ln_next[0] = -inf`` after
+    changing ``launch_t``. An aircraft is launched once: a collided one (``launched``, not ``alive``) stays
+    removed."""
+    if t < s.ln_next[0] - 1e-9:
+        return 0
+    m = 0
+    nxt = math.inf
+    for i in range(s.pos.shape[0]):
+        if not s.launched[i]:
+            if t >= s.launch_t[i] - 1e-9:
+                s.launched[i] = True
+                s.alive[i] = True
+                m += 1
+            elif s.launch_t[i] < nxt:
+                nxt = s.launch_t[i]
+    s.ln_next[0] = nxt
     return m
 
 
@@ -400,6 +441,9 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
     dt = p.dt
     near = max(_NEAR, p.d_coll)
     near2 = near * near
+    # (0) launches due at the start of the step (a caller whose controllers run first launches them before)
+    if apply_launches(s, t) > 0:
+        w.since[0] = 1 << 30  # the new aircraft must be in the pair list now
     # (1) collision pairs (Verlet list over live aircraft)
     cnt = prepare_pairs(s, p, w)
     if cnt < 0:
