@@ -3,7 +3,9 @@
 A mission names the formation, the reference motion, the obstacles, the breakdown, the
 timing (integration step, control period, command style), the airframe limits, the law
 and baseline parameters and the metric settings. Every random choice (obstacle layout,
-initial jitter) derives from ``seed``. Invalid input raises :class:`MissionError` whose
+initial jitter) derives from ``seed``. A mission may list groups that take off later and join the
+formation in flight (``join:``, :class:`JoinConfig`): each gets a free reserved block of the structure
+matrix. Invalid input raises :class:`MissionError` whose
 message names the field and the reason in one line, e.g.
 ``missions/x.yaml: time.dt: must be a positive number, got -1``.
 """
@@ -19,7 +21,7 @@ import numpy as np
 import yaml
 
 from swarm.params import LawParams, OlfatiParams, PlannerParams, SafetyParams, params_from_mapping
-from swarm.structure import Structure, build_structure, middle_groups
+from swarm.structure import Structure, block_is_occupied, build_structure, middle_groups, reserved_blocks
 from vehicle_sim.airframe import AirframeLimits
 
 __all__ = [
@@ -30,10 +32,12 @@ __all__ = [
     "BreakdownConfig",
     "MetricConfig",
     "InitialConfig",
+    "JoinConfig",
     "load_mission",
     "mission_from_mapping",
     "generate_obstacles",
     "realise_breakdown",
+    "resolve_join_blocks",
 ]
 
 
@@ -162,6 +166,41 @@ class MetricConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class JoinConfig:
+    """A group that takes off later and joins the formation in flight (one entry of the mission's ``join:``).
+
+    Mission keys: ``t`` (launch time, s, inside the run and a multiple of ``time.dt``), ``at`` ([x, y], m,
+    ENU: where the group appears -- the centre of its launch layout, its block's slot pattern), ``velocity``
+    ([vx, vy], m/s, ENU, default ``reference.velocity``: every member's launch velocity; its norm within
+    the airframe's speed limits), ``block`` ([l, k], 1-based, optional: a free reserved block, l + k even,
+    not given to another join) and ``block_size`` ([n_l, m_k], optional: the size of the block it needs).
+    Without ``block`` the ground station picks one (:func:`resolve_join_blocks`): the free reserved block of
+    that size whose nominal centre at the launch time is nearest to ``at`` (ties: smallest (l, k)), the joins
+    taken in launch order after every named block is reserved.
+    """
+
+    group: int
+    """Group id: the structure's own groups come first, then the joins in file order."""
+    t: float
+    """Launch time (s)."""
+    at: tuple[float, float]
+    """Centre of the launch layout (m, ENU)."""
+    velocity: tuple[float, float]
+    """Launch velocity of every member (m/s, ENU)."""
+    block: tuple[int, int]
+    """1-based (l, k) of the reserved block the group flies in."""
+    block_size: tuple[int, int]
+    """(n_l, m_k): members = n_l * m_k."""
+    picked: bool = False
+    """True when the ground station picked the block (the mission named none)."""
+
+    @property
+    def size(self) -> int:
+        """Number of members."""
+        return self.block_size[0] * self.block_size[1]
+
+
+@dataclass(frozen=True, kw_only=True)
 class Mission:
     """A validated mission."""
 
@@ -188,6 +227,8 @@ class Mission:
     baseline: OlfatiParams = field(default_factory=OlfatiParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     """Safety filter on the final command (:mod:`swarm.safety`), off by default."""
+    join: tuple[JoinConfig, ...] = ()
+    """Groups that take off later and join the formation (their aircraft are the last rows of ``structure``)."""
     signing_passphrase_env: str | None = None
     """Name of the environment variable holding the MAVLink 2 signing passphrase (the mission
     names where the secret is, never the secret); None = unsigned links."""
@@ -204,6 +245,33 @@ class Mission:
     def n_uav(self) -> int:
         """Number of UAVs."""
         return self.structure.n_uav
+
+    @property
+    def n_base(self) -> int:
+        """Number of UAVs flying from the start (the structure's own groups, without the joins)."""
+        return self.n_uav - sum(j.size for j in self.join)
+
+    def launch_times(self) -> np.ndarray:
+        """[N] launch time of every aircraft (s): -inf for those flying from the start, ``t`` of its join."""
+        out = np.full(self.n_uav, -math.inf)
+        for j in self.join:
+            out[self.structure.group == j.group] = j.t
+        return out
+
+    def join_launch_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Launch state of the joining aircraft (rows n_base..N-1): pos [M, 2] (m, ENU: ``at`` plus the member's
+        offset in its block's slot pattern), phi [M] (rad, the launch velocity's direction), v [M] (m/s)."""
+        s = self.structure
+        pos = np.zeros((self.n_uav - self.n_base, 2))
+        phi = np.zeros(pos.shape[0])
+        v = np.zeros(pos.shape[0])
+        for j in self.join:
+            rows = np.flatnonzero(s.group == j.group)
+            slot = s.slot[rows]
+            pos[rows - self.n_base] = np.asarray(j.at) + slot - slot.mean(axis=0)
+            phi[rows - self.n_base] = math.atan2(j.velocity[1], j.velocity[0])
+            v[rows - self.n_base] = math.hypot(*j.velocity)
+        return pos, phi, v
 
     def with_seed(self, seed: int) -> Mission:
         """Same mission with another seed (and the breakdown realisation of that seed)."""
@@ -231,6 +299,9 @@ class Mission:
         """
         if k < 0:
             raise MissionError(f"{self.source}: relabel: must be >= 0, got {k}")
+        if k and self.join:
+            raise MissionError(f"{self.source}: relabel: not supported for a mission with join (its joining "
+                               "aircraft are the last rows)")
         base = self if self.relabel == 0 else self._unpermuted()
         if k == 0:
             return base
@@ -253,11 +324,14 @@ class Mission:
         b = self.breakdown
         ids = set(int(g) for g in b.groups)
         if b.middle:
+            st = self.structure
+            if self.join:  # the middle of the structure's own groups (joined groups never count)
+                st = build_structure(self.block_rows, self.block_cols, st.dx, st.dy)
             if b.middle_pool > b.middle:
-                pool = middle_groups(self.structure, b.middle_pool)
+                pool = middle_groups(st, b.middle_pool)
                 ids |= set(int(g) for g in _breakdown_rng(self).choice(pool, b.middle, replace=False))
             else:
-                ids |= set(int(g) for g in middle_groups(self.structure, b.middle))
+                ids |= set(int(g) for g in middle_groups(st, b.middle))
         return np.array(sorted(ids), dtype=np.int64)
 
 
@@ -365,7 +439,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if not isinstance(data, dict):
         raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
     allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink"}
+               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink", "join"}
     _check_keys(src, "", data, allowed)
     name = data.get("name", Path(src).stem)
     if not isinstance(name, str) or not name:
@@ -459,6 +533,11 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if ocfg.radius[0] <= 0:
         raise _err(src, "obstacles.random.radius", f"radii must be positive, got {list(ocfg.radius)}")
 
+    air = _simple_dc(src, "airframe", AirframeLimits, _section(src, data, "airframe"))
+    joins = _parse_join(src, data.get("join"), structure, rows, cols, spacing, qr0, pr, tcfg, air, circles)
+    if joins:
+        structure = build_structure(rows, cols, spacing[0], spacing[1], extra_blocks=tuple(j.block for j in joins))
+
     bsec = _section(src, data, "breakdown")
     _check_keys(src, "breakdown", bsec, {"t", "groups", "middle", "t_window", "middle_pool"})
     groups = bsec.get("groups", []) or []
@@ -486,7 +565,6 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     mcfg = _simple_dc(src, "metrics", MetricConfig, _section(src, data, "metrics"))
     for key in ("d_coll", "window", "t_hold", "d_infl"):
         _num(src, f"metrics.{key}", getattr(mcfg, key), positive=True)
-    air = _simple_dc(src, "airframe", AirframeLimits, _section(src, data, "airframe"))
     try:
         law = params_from_mapping(LawParams, _section(src, data, "law"), "law")
         planner = params_from_mapping(PlannerParams, _section(src, data, "planner"), "planner")
@@ -510,8 +588,160 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
         metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
-        signing_passphrase_env=sign_env, mavlink_adapter=adapter, source=src,
+        signing_passphrase_env=sign_env, mavlink_adapter=adapter, source=src, join=joins,
     ))
+
+
+_JOIN_OVERLAP_WINDOW = 10.0
+"""Launches less than this many seconds apart are checked against each other (s; the earlier one
+predicted straight on at its launch velocity)."""
+
+
+def _ints2(src: str, path: str, val: Any, what: str) -> tuple[int, int]:
+    if (not isinstance(val, (list, tuple)) or len(val) != 2
+            or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in val)):
+        raise _err(src, path, f"must be {what} (two positive integers), got {val!r}")
+    return int(val[0]), int(val[1])
+
+
+def _parse_join(src: str, raw: Any, base: Structure, rows: list[int], cols: list[int],
+                spacing: tuple[float, float], qr0: tuple[float, float], pr: tuple[float, float], tcfg: TimeConfig,
+                air: AirframeLimits, circles: list[tuple[float, float, float]]) -> tuple[JoinConfig, ...]:
+    """Validate the mission's ``join:`` list and resolve every group's block (see :class:`JoinConfig`).
+
+    Checks, each a one-line :class:`MissionError` naming the entry and field: the keys and their types; ``t``
+    inside the run (0 < t < t_end) and on the dt grid; the launch speed within the airframe's limits; a named
+    block inside the structure, reserved (l + k even) and not given twice; a block size that matches the
+    block; a free block left for every join; and the launch layout at least one slot spacing (the smaller of
+    ``structure.spacing``) from the nominal formation at the launch time, from every explicit obstacle
+    circle's surface and from every other join launched less than 10 s before or after (that one predicted
+    straight on at its launch velocity).
+    """
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise _err(src, "join", f"must be a list of groups to launch later, got {type(raw).__name__}")
+    a, b = len(rows), len(cols)
+    entries: list[dict[str, Any]] = []
+    named: dict[tuple[int, int], int] = {}
+    for n, e in enumerate(raw):
+        w = f"join[{n}]"
+        if not isinstance(e, dict):
+            raise _err(src, w, "must be a mapping with t and at")
+        _check_keys(src, w, e, {"t", "at", "velocity", "block", "block_size"})
+        for key in ("t", "at"):
+            if key not in e:
+                raise _err(src, f"{w}.{key}", "is required")
+        t = _num(src, f"{w}.t", e["t"])
+        if not 0.0 < t < tcfg.t_end:
+            raise _err(src, f"{w}.t", f"must be inside the run (0 < t < time.t_end = {tcfg.t_end:g} s), got {t:g}")
+        if abs(t / tcfg.dt - round(t / tcfg.dt)) > 1e-6:
+            raise _err(src, f"{w}.t", f"must be a multiple of time.dt = {tcfg.dt:g} s, got {t:g}")
+        at = _pair(src, f"{w}.at", e["at"])
+        vel = _pair(src, f"{w}.velocity", e.get("velocity", list(pr)))
+        speed = math.hypot(*vel)
+        if not air.v_min - 1e-12 <= speed <= air.v_max + 1e-12:
+            raise _err(src, f"{w}.velocity", f"speed {speed:g} m/s outside the airframe's [v_min, v_max] = "
+                                             f"[{air.v_min:g}, {air.v_max:g}] m/s")
+        size = _ints2(src, f"{w}.block_size", e["block_size"], "[n_l, m_k]") if "block_size" in e else None
+        block = None
+        if "block" in e:
+            l, k = _ints2(src, f"{w}.block", e["block"], "[l, k]")
+            if not (l <= a and k <= b):
+                raise _err(src, f"{w}.block", f"block ({l}, {k}) is outside the {a} x {b} structure")
+            if block_is_occupied(l, k):
+                raise _err(src, f"{w}.block", f"block ({l}, {k}) holds a group of the structure (eq. 4: l + k odd); "
+                                              "a join needs a reserved block (l + k even)")
+            if (l, k) in named:
+                raise _err(src, f"{w}.block", f"block ({l}, {k}) is already given to join[{named[(l, k)]}]")
+            shape = (rows[l - 1], cols[k - 1])
+            if size is not None and size != shape:
+                raise _err(src, f"{w}.block_size", f"block ({l}, {k}) holds {shape[0]} x {shape[1]} UAVs, "
+                                                   f"got {list(size)}")
+            named[(l, k)] = n
+            block = (l, k)
+        entries.append({"t": t, "at": at, "vel": vel, "size": size, "block": block})
+    blocks = resolve_join_blocks(entries, base, qr0, pr)
+    row0 = np.concatenate([[0], np.cumsum(rows)])
+    col0 = np.concatenate([[0], np.cumsum(cols)])
+    out = []
+    for n, e in enumerate(entries):
+        if blocks[n] is None:
+            want = f" of {e['size'][0]} x {e['size'][1]}" if e["size"] else ""
+            raise _err(src, f"join[{n}].block", f"no free reserved block{want} is left for this group")
+        l, k = blocks[n]
+        out.append(JoinConfig(group=base.n_groups + n, t=e["t"], at=e["at"], velocity=e["vel"], block=(l, k),
+                              block_size=(rows[l - 1], cols[k - 1]), picked=e["block"] is None))
+    # launch layouts: at + the block's slot pattern about its centre
+    layouts = []
+    for j in out:
+        l, k = j.block
+        ii, jj = np.meshgrid(np.arange(j.block_size[0]), np.arange(j.block_size[1]), indexing="ij")
+        sx = (col0[k - 1] + jj.ravel()) * spacing[0]
+        sy = (row0[l - 1] + ii.ravel()) * spacing[1]
+        pat = np.stack([sx - sx.mean(), sy - sy.mean()], axis=1)
+        layouts.append(np.asarray(j.at) + pat)
+    clear = min(spacing)
+    for n, j in enumerate(out):
+        p = layouts[n]
+        nominal = np.asarray(qr0) + np.asarray(pr) * j.t + base.slot
+        d = float(np.min(np.hypot(*(p[:, None, :] - nominal[None, :, :]).transpose(2, 0, 1))))
+        if d < clear:
+            raise _err(src, f"join[{n}].at", f"the launch layout comes within {d:.2f} m of the formation's nominal "
+                                             f"slots at t = {j.t:g} s (at least {clear:g} m); launch it farther away")
+        for c, (cx, cy, r) in enumerate(circles):
+            gap = float(np.min(np.hypot(p[:, 0] - cx, p[:, 1] - cy))) - r
+            if gap < clear:
+                raise _err(src, f"join[{n}].at", f"the launch layout comes within {gap:.2f} m of obstacles.circles[{c}] "
+                                                 f"(at least {clear:g} m)")
+        for m, o in enumerate(out):
+            if m == n or not (o.t <= j.t and (o.t < j.t or m < n)) or j.t - o.t > _JOIN_OVERLAP_WINDOW:
+                continue
+            q = layouts[m] + np.asarray(o.velocity) * (j.t - o.t)
+            d = float(np.min(np.hypot(*(p[:, None, :] - q[None, :, :]).transpose(2, 0, 1))))
+            if d < clear:
+                raise _err(src, f"join[{n}]", f"its launch overlaps join[{m}]'s: {d:.2f} m apart at t = {j.t:g} s "
+                                              f"(at least {clear:g} m)")
+    return tuple(out)
+
+
+def resolve_join_blocks(entries: list[dict[str, Any]], base: Structure, qr0: tuple[float, float],
+                        pr: tuple[float, float]) -> list[tuple[int, int] | None]:
+    """The block of every join (the ground station's deterministic pick for those that name none).
+
+    Args:
+        entries: per join ``t`` (s), ``at`` (m, ENU), ``block`` ((l, k) or None) and ``size`` ((n_l, m_k) or None).
+        base: the structure without the joins.
+        qr0, pr: q^r(0) (m) and p^r (m/s).
+
+    Returns:
+        Per entry its (l, k), or None when no free reserved block (of the wanted size) is left. Named blocks
+        are reserved first; then, in launch order (``t``, then list order), each join without one gets the
+        free reserved block of its size whose nominal centre q^r(t) + B at its launch time is nearest to
+        ``at`` (ties: the smallest (l, k)).
+    """
+    taken = {e["block"] for e in entries if e["block"] is not None}
+    out: list[tuple[int, int] | None] = [e["block"] for e in entries]
+    row0 = np.concatenate([[0], np.cumsum(base.n_l)])
+    col0 = np.concatenate([[0], np.cumsum(base.m_k)])
+    free = reserved_blocks(base)
+    for n in sorted(range(len(entries)), key=lambda i: (entries[i]["t"], i)):
+        e = entries[n]
+        if e["block"] is not None:
+            continue
+        best: tuple[float, tuple[int, int]] | None = None
+        for l, k in free:
+            if (l, k) in taken or (e["size"] is not None and e["size"] != (base.n_l[l - 1], base.m_k[k - 1])):
+                continue
+            cx = qr0[0] + pr[0] * e["t"] + (col0[k - 1] + 0.5 * (base.m_k[k - 1] - 1)) * base.dx
+            cy = qr0[1] + pr[1] * e["t"] + (row0[l - 1] + 0.5 * (base.n_l[l - 1] - 1)) * base.dy
+            d = round(math.hypot(cx - e["at"][0], cy - e["at"][1]), 9)
+            if best is None or (d, (l, k)) < best:
+                best = (d, (l, k))
+        if best is not None:
+            out[n] = best[1]
+            taken.add(best[1])
+    return out
 
 
 def load_mission(path: str | Path) -> Mission:

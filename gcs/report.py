@@ -109,6 +109,8 @@ class Trajectory:
         tolerances: the metric settings of the run.
         detour: [R, G, 2] group slot offsets of the planner (m, ENU), or None (files written
             before the planner existed).
+        launch_t: [N] launch times (s; -inf: flying from the start) of a mission with late groups
+            (``join:``), else None.
     """
 
     name: str
@@ -131,6 +133,7 @@ class Trajectory:
     scalars: dict[str, float]
     tolerances: Tolerances
     detour: np.ndarray | None = None
+    launch_t: np.ndarray | None = None
 
     def f(self, name: str) -> np.ndarray:
         """Log field ``name`` as a [R, N] array."""
@@ -183,7 +186,7 @@ def trajectory_from_result(res: SimResult) -> Trajectory:
         scalars={"k_traj_max": res.k_traj_max, "k_cmd_max": res.k_cmd_max, "min_separation": res.min_separation,
                  "min_obstacle_gap": res.min_obstacle_gap, "wall_time_s": res.wall_time_s,
                  "sim_time_s": res.sim_time_s},
-        tolerances=tolerances_from(m.metrics), detour=res.detour,
+        tolerances=tolerances_from(m.metrics), detour=res.detour, launch_t=res.launch_t,
     )
 
 
@@ -195,7 +198,7 @@ def metric_input(tr: Trajectory) -> MetricInput:
         qr=np.asarray(tr.qr, dtype=float), pr=tr.pr, slot=tr.slot, path=tr.path, alive_end=tr.alive_end,
         obstacles=tr.obstacles, area_b=tr.area_b, wall_time_s=tr.scalars.get("wall_time_s", math.nan),
         k_traj_max_full=tr.scalars.get("k_traj_max", math.nan), k_cmd_max_full=tr.scalars.get("k_cmd_max", math.nan),
-        heading=tr.f("phi"),
+        heading=tr.f("phi"), launch_t=tr.launch_t,
     )
 
 
@@ -386,14 +389,15 @@ class OutputStaging:
         self._tmp.clear()
 
 
-def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, object]] | None = None
-                 ) -> dict[str, Any]:
+def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, object]] | None = None,
+                 mission: Mission | None = None) -> dict[str, Any]:
     """The ``metrics.json`` document: :data:`REQUIRED_KEYS` first, then every variant.
 
     Args:
         tr: the run.
         ind: its indicators.
         collisions: event dicts (``CollisionEvent.as_dict()``); None rebuilds them from ``tr``.
+        mission: the mission flown (for the blocks of its late groups in ``join``), if known.
     """
     if collisions is None:
         collisions = []
@@ -419,6 +423,8 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
         doc.setdefault(k, v)
     if tr.detour is not None and tr.method == "ltm":
         doc["planner"] = planner_summary(tr.t, tr.detour)
+    if tr.launch_t is not None:
+        doc["join"] = join_summary(tr, mission)
     doc["tolerances"] = asdict(tr.tolerances)
     doc["units"] = UNITS
     doc["notes"] = [
@@ -431,6 +437,29 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
         "e_pos_avoid_* are over per-UAV errors ||q - q^r - o|| with t in [t_enter, t_exit].",
     ]
     return doc
+
+
+def join_summary(tr: Trajectory, mission: Mission | None = None) -> dict[str, Any]:
+    """``metrics.json`` ``join``: the late groups of the run (:func:`swarm.metrics.joined_groups`, with each
+    group's block from the mission), how many reached their slots and the largest final slot error among them."""
+    from swarm.metrics import joined_groups
+
+    assert tr.launch_t is not None
+    groups = joined_groups(tr.t, tr.pos, tr.qr, tr.slot, tr.f("alive") > 0.5, tr.group, tr.launch_t,
+                           tr.tolerances.slot_tol)
+    blocks = {j.group: j for j in mission.join} if mission is not None else {}
+    out: list[dict[str, Any]] = []
+    for g in groups:
+        j = blocks.get(int(g["group"]))
+        out.append({**g, **({"block": list(j.block), "block_picked": j.picked} if j is not None else {})})
+    finals = [float(g["e_pos_final_max"]) for g in groups]
+    return {"groups": out, "n_groups": len(groups), "n_uav": int(sum(int(g["size"]) for g in groups)),
+            "all_in_formation_end": bool(groups) and all(g["in_formation_end"] == g["size"] for g in groups),
+            "e_pos_final_max": max(finals) if finals else math.nan,
+            "slot_tol": tr.tolerances.slot_tol,
+            "note": "a joining aircraft counts in the formation errors and T_o from the first record at which it is "
+                    "within slot_tol of its slot; time_to_slots is from its launch to the first record with every "
+                    "alive member of its group within slot_tol"}
 
 
 def planner_summary(t: np.ndarray, detour: np.ndarray, shifted_m: float = 0.05) -> dict[str, float]:
@@ -465,6 +494,8 @@ def save_trajectory(tr: Trajectory, path: Path, compresslevel: int = 1) -> None:
     )
     if tr.detour is not None:
         arrays["detour"] = tr.detour
+    if tr.launch_t is not None:
+        arrays["launch_t"] = tr.launch_t
     _savez(Path(path), arrays, compresslevel)
 
 
@@ -484,7 +515,7 @@ def load_trajectory(path: str | Path) -> Trajectory:
         ``fields`` (:data:`gcs.engine.LOG_FIELDS`), ``group`` [N], ``slot`` [N, 2] (m), ``path`` [N] (m),
         ``alive_end`` [N], ``obstacles`` [K, 3] (m), ``failed_groups``, ``collisions`` [C, 6], ``pr``,
         areas, scalars (null values come back as NaN), tolerances and ``detour`` [R, G, 2] (m; None
-        in files without it).
+        in files without it) and ``launch_t`` [N] (s; only for missions with late groups, else None).
 
     Raises:
         ValueError: if the file lacks a required array.
@@ -508,6 +539,7 @@ def load_trajectory(path: str | Path) -> Trajectory:
             area_b=(float(b[0]), float(b[1]), float(b[2]), float(b[3])),
             scalars=scalars, tolerances=Tolerances(**tol),
             detour=z["detour"] if "detour" in z.files else None,
+            launch_t=z["launch_t"] if "launch_t" in z.files else None,
         )
 
 
@@ -546,7 +578,7 @@ def write_run(res: SimResult, out_dir: str | Path, figures: bool = True, traject
         done = 0
         tell(done, total, "metrics")
         ind = compute_indicators(tr)
-        doc = metrics_dict(tr, ind, [e.as_dict() for e in res.collisions])
+        doc = metrics_dict(tr, ind, [e.as_dict() for e in res.collisions], mission=res.mission)
         done += 1
         if trajectory:
             traj_tmp = st.path("trajectory.npz")

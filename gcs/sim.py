@@ -74,6 +74,7 @@ class SimResult:
         min_separation: smallest UAV-UAV distance seen (m); min_obstacle_gap: smallest
             UAV-obstacle surface gap (m).
         wall_time_s: wall time of the main loop only (T_p); sim_time_s: simulated seconds.
+        launch_t: [N] launch times (s, -inf: flying from the start) when the mission has joins, else None.
     """
 
     mission: Mission
@@ -95,6 +96,7 @@ class SimResult:
     sim_time_s: float
     n_steps: int
     fields: tuple[str, ...] = field(default=LOG_FIELDS)
+    launch_t: np.ndarray | None = None
 
     def f(self, name: str) -> np.ndarray:
         """Log field ``name`` as a [R, N] array."""
@@ -110,16 +112,23 @@ class SimResult:
 
 
 def initial_state(m: Mission) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Seeded initial (pos [N, 2] m, phi [N] rad, v [N] m/s) around q^r(0) + slots."""
+    """Seeded initial (pos [N, 2] m, phi [N] rad, v [N] m/s) around q^r(0) + slots.
+
+    The aircraft of a join (the last rows) get their launch state instead (:meth:`Mission.join_launch_state`);
+    the draws of the others are those of the same mission without the joins."""
     rng = np.random.default_rng(np.random.SeedSequence([m.seed, 2]))
-    n = m.n_uav
+    n = m.n_base
     ic = m.initial
-    order = m.uav_order()  # draws in structure order, stored in the mission's (relabelled) order
-    pos = np.asarray(m.qr0) + m.structure.slot + rng.uniform(-ic.position_jitter, ic.position_jitter, (n, 2))[order]
+    order = m.uav_order()[:n]  # draws in structure order, stored in the mission's (relabelled) order
+    slot = m.structure.slot if not m.join else m.structure.slot[:n]
+    pos = np.asarray(m.qr0) + slot + rng.uniform(-ic.position_jitter, ic.position_jitter, (n, 2))[order]
     h0 = math.atan2(m.pr[1], m.pr[0])
     jit = math.radians(ic.heading_jitter_deg)
     phi = h0 + rng.uniform(-jit, jit, n)[order]
     v = np.clip(rng.uniform(ic.speed[0], ic.speed[1], n)[order], m.airframe.v_min, m.airframe.v_max)
+    if m.join:
+        jp, jphi, jv = m.join_launch_state()
+        pos, phi, v = np.concatenate([pos, jp]), np.concatenate([phi, jphi]), np.concatenate([v, jv])
     return pos, phi, v
 
 
@@ -170,8 +179,9 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
     fail_mask = np.isin(s.group, failed_groups)
     pos, phi, v = initial_state(m)
     setpoint = m.time.command == "setpoint"
+    late = {"launch_t": m.launch_times()} if m.join else {}  # joining aircraft wait for their launch
     vs = new_state(n, pos=pos, phi=phi, v=v, v_sp=v, sp_kind=np.full(n, SP_RATE if setpoint else SP_ACCEL),
-                   breakdown_t=np.where(fail_mask, m.breakdown.t, math.inf))
+                   breakdown_t=np.where(fail_mask, m.breakdown.t, math.inf), **late)
     fp = allocate(FleetParams, {"N": n, "K": obs_r.shape[0]}, dt=dt, d_coll=m.metrics.d_coll, lim_uniform=True,
                   r_coll=m.metrics.r_uav, lim=np.tile(limits_array(m.airframe), (n, 1)),
                   tau_v=np.full(n, m.time.tau_v), obs_c=obs_c, obs_r=obs_r)
@@ -228,4 +238,5 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
         k_traj_max=float(acc.k_traj_max[0]), k_cmd_max=float(acc.k_cmd_max[0]),
         min_separation=float(st.min_sep[0]), min_obstacle_gap=float(st.min_obs_gap[0]),
         wall_time_s=wall, sim_time_s=n_steps * dt, n_steps=n_steps,
+        launch_t=m.launch_times() if m.join else None,
     )

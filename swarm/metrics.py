@@ -30,6 +30,12 @@ Choices where the spec leaves room (documented again at each function):
   obstacle), i.e. per-UAV errors, which is what the paper's "min 0 m" implies.
 * k_u_swarm uses the centroid of a fixed set (healthy UAVs alive at T_end) so that the
   centroid does not jump when a UAV is lost.
+* Late groups (``launch_t``, a mission's ``join:``): before its launch an aircraft is not ``alive``
+  in the log, so it counts nowhere; after it, every indicator counts it like the others, except the
+  formation errors and T_o, which count a joining aircraft only from the first record at which it is
+  within ``slot_tol`` of its slot ("in formation", :func:`in_formation`; its approach is not a formation
+  error). ``e_pos_final_max`` counts every launched healthy aircraft. :func:`joined_groups` reports each
+  late group: when it reached its slots and how well it holds them at the end.
 """
 
 from __future__ import annotations
@@ -56,6 +62,8 @@ __all__ = [
     "planar_curvature",
     "mean_path_length",
     "reached_area_in_formation",
+    "in_formation",
+    "joined_groups",
     "improvement",
     "format_improvement",
     "table1_indicators",
@@ -138,6 +146,8 @@ class MetricInput:
     """Full-rate max of |n_psi_cmd|/v for t >= t0 (m^-1), if measured."""
     heading: np.ndarray | None = None
     """[R, N] heading phi (rad, from east); None: the vector N_u uses the window's net displacement."""
+    launch_t: np.ndarray | None = None
+    """[N] launch times (s; -inf: flying from the start) of a mission with late groups, else None."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -471,6 +481,67 @@ def reached_area_in_formation(pos_end: np.ndarray, qr_end: np.ndarray, slot: np.
     return cnt, (cnt / int(m.sum()) if m.any() else math.nan)
 
 
+def _slot_errors(pos: np.ndarray, qr: np.ndarray, slot: np.ndarray) -> np.ndarray:
+    """[R, N] ||q_i - q^r - o_i|| (m)."""
+    return np.linalg.norm(np.asarray(pos, dtype=float) - qr[:, None, :] - slot[None, :, :], axis=2)
+
+
+def in_formation(t: np.ndarray, pos: np.ndarray, qr: np.ndarray, slot: np.ndarray, launch_t: np.ndarray,
+                 slot_tol: float) -> np.ndarray:
+    """[R, N] bool: aircraft that count in the formation indicators at each record.
+
+    An aircraft flying from the start (``launch_t`` -inf) always counts; a late one from the first record at
+    or after its launch at which it is within ``slot_tol`` (m) of its slot o_i (it has flown in), to the end.
+
+    Args:
+        t: [R] s; pos: [R, N, 2] m; qr: [R, 2] m; slot: [N, 2] m; launch_t: [N] s.
+    """
+    lt = np.asarray(launch_t, dtype=float)
+    out = np.ones((len(t), lt.shape[0]), dtype=bool)
+    late = np.flatnonzero(np.isfinite(lt))
+    if late.size == 0:
+        return out
+    err = _slot_errors(np.asarray(pos)[:, late], qr, np.asarray(slot)[late])
+    near = (err <= slot_tol) & (np.asarray(t)[:, None] >= lt[late][None, :] - 1e-9)
+    out[:, late] = np.cumsum(near, axis=0) > 0
+    return out
+
+
+def joined_groups(t: np.ndarray, pos: np.ndarray, qr: np.ndarray, slot: np.ndarray, alive: np.ndarray,
+                  group: np.ndarray, launch_t: np.ndarray, slot_tol: float) -> list[dict[str, float | int]]:
+    """Per late group (a mission's ``join:``): how it flew into the formation.
+
+    Args:
+        t: [R] s; pos: [R, N, 2] m; qr: [R, 2] m; slot: [N, 2] m; alive: [R, N] bool; group: [N];
+            launch_t: [N] s (-inf for aircraft flying from the start); slot_tol: m.
+
+    Returns:
+        One dict per late group, by group id: ``group``, ``size``, ``t_launch`` (s), ``time_to_slots`` (s from
+        the launch to the first record at which every alive member is within ``slot_tol`` of its slot; NaN:
+        never), ``alive_end`` (members alive at the last record), ``e_pos_final_mean`` / ``e_pos_final_max``
+        (m, over those) and ``in_formation_end`` (of those, within ``slot_tol``).
+    """
+    lt = np.asarray(launch_t, dtype=float)
+    grp = np.asarray(group)
+    out: list[dict[str, float | int]] = []
+    tt = np.asarray(t, dtype=float)
+    for g in sorted({int(x) for x in grp[np.isfinite(lt)]}):
+        idx = np.flatnonzero(grp == g)
+        tl = float(lt[idx].min())
+        err = _slot_errors(np.asarray(pos)[:, idx], qr, np.asarray(slot)[idx])
+        live = np.asarray(alive, dtype=bool)[:, idx]
+        ok = (tt >= tl - 1e-9) & live.any(axis=1) & np.all(~live | (err <= slot_tol), axis=1)
+        hit = np.flatnonzero(ok)
+        e_end = err[-1][live[-1]] if len(tt) else np.zeros(0)
+        out.append({"group": g, "size": int(idx.size), "t_launch": tl,
+                    "time_to_slots": float(tt[hit[0]] - tl) if hit.size else math.nan,
+                    "alive_end": int(live[-1].sum()) if len(tt) else 0,
+                    "e_pos_final_mean": float(e_end.mean()) if e_end.size else math.nan,
+                    "e_pos_final_max": float(e_end.max()) if e_end.size else math.nan,
+                    "in_formation_end": int(np.sum(e_end <= slot_tol))})
+    return out
+
+
 def improvement(proposed: float, baseline: float, higher_is_better: bool) -> float:
     """Improvement of 4.7, always relative to the baseline.
 
@@ -540,9 +611,16 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
     else:
         n_u_vec = 0
 
-    # T_o and formation errors
+    # T_o and formation errors (late aircraft from when they are in formation)
     mask = alive & healthy[None, :]
-    fe = formation_errors(d.pos, d.qr, d.slot, d.speed, pr_norm, mask)
+    fmask = mask
+    if d.launch_t is not None:
+        fmask = mask & in_formation(d.t, d.pos, d.qr, d.slot, d.launch_t, tol.slot_tol)
+    fe = formation_errors(d.pos, d.qr, d.slot, d.speed, pr_norm, fmask)
+    e_final_max = float(fe["e_pos_max"][-1])
+    if d.launch_t is not None:  # every launched healthy aircraft at the end, in formation or not
+        e_final_max = float(formation_errors(d.pos[-1:], d.qr[-1:], d.slot, d.speed[-1:], pr_norm,
+                                             mask[-1:])["e_pos_max"][0])
     t_enter, t_exit = obstacle_contact_window(d.t, d.pos, alive, d.obstacles, tol.d_infl)
     has_obs = np.asarray(d.obstacles).reshape(-1, 3).shape[0] > 0 and t_exit > t_enter
     f_enter, f_exit = failed_contact_window(d.t, d.pos, alive, d.failed, tol.d_infl)
@@ -575,7 +653,7 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
         N_u=n_u, v_star=v_star, N_u_ref=n_u_ref, N_u_vector=n_u_vec, N_u_sweep=sweep, N_u_ref_sweep=sweep_ref,
         T_o=t_o, t_enter=t_enter, t_exit=t_exit, t_conv=t_conv,
         e_pos_avoid_max=e_stats[0], e_pos_avoid_min=e_stats[1], e_pos_avoid_mean=e_stats[2],
-        e_pos_final_max=float(fe["e_pos_max"][-1]), e_vel_final_max=float(fe["e_vel_max"][-1]),
+        e_pos_final_max=e_final_max, e_vel_final_max=float(fe["e_vel_max"][-1]),
         T_p=float(d.wall_time_s),
         P_u=mean_path_length(d.path, alive_end), P_u_healthy=mean_path_length(d.path, elig),
         k_u_traj=d.k_traj_max_full if math.isfinite(d.k_traj_max_full) else kt_max,
