@@ -4,7 +4,8 @@ by function calls (the fast transport of ``architecture.md``).
 Theory of operation: :func:`run_steps` advances the whole swarm from step ``k0`` to ``k1``
 inside one compiled loop, so a 7 500-step paper run costs a handful of Python calls. Each
 step: (0) launches of late groups (:func:`vehicle_sim.model.apply_launches`: from its launch time an
-aircraft is alive, sensed and controlled), (1) O(N) neighbour lists over the live aircraft, (2) on a control step, the controllers
+aircraft is alive, sensed and controlled), (1) O(N) neighbour lists over the live aircraft, (2) on a
+control step, the controllers
 (law (41) or Olfati-Saber) for every live, healthy UAV at once -- the same sans-I/O kernels a
 MAVLink group controller calls -- converted by (50) and held until the next control step either
 as overloads ("accel", ``SP_ACCEL``) or as forward-speed + turn-rate setpoints tracked by the

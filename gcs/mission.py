@@ -666,10 +666,11 @@ def _parse_join(src: str, raw: Any, base: Structure, rows: list[int], cols: list
     col0 = np.concatenate([[0], np.cumsum(cols)])
     out = []
     for n, e in enumerate(entries):
-        if blocks[n] is None:
+        got = blocks[n]
+        if got is None:
             want = f" of {e['size'][0]} x {e['size'][1]}" if e["size"] else ""
             raise _err(src, f"join[{n}].block", f"no free reserved block{want} is left for this group")
-        l, k = blocks[n]
+        l, k = got
         out.append(JoinConfig(group=base.n_groups + n, t=e["t"], at=e["at"], velocity=e["vel"], block=(l, k),
                               block_size=(rows[l - 1], cols[k - 1]), picked=e["block"] is None))
     # launch layouts: at + the block's slot pattern about its centre
