@@ -85,9 +85,16 @@ def run(args: argparse.Namespace) -> int:
     # the mission as flown (seed, method, t_end applied) for every child
     mission_file = out / "mission.yaml"
     _write_mission(args.mission, mission_file, m.seed, m.method, t_end)
+    from gcs.mission import MissionError, load_mission
+
+    try:
+        n_start = load_mission(mission_file).n_base  # frame 0 waits for these (not for the late groups)
+    except MissionError as exc:
+        sys.stderr.write(f"fwswarm run: {exc}\n")
+        return 2
     vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
             "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
-            str(m.n_uav), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{t_end + 2.0 / rate:.6f}",
+            str(n_start), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{t_end + 2.0 / rate:.6f}",
             "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile]
     vlog = out / "logs" / "vehicles.log"
     glog = out / "logs" / "gcs.log"
@@ -135,13 +142,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float) -> None:
+    """The mission as flown: seed, method and t_end applied; groups of ``join`` that would take off at or after
+    the end of the run are left out (they would never fly)."""
     import yaml
 
     data = yaml.safe_load(Path(src).read_text(encoding="utf-8"))
     data["seed"] = seed
     data["method"] = method
     data.setdefault("time", {})["t_end"] = t_end
+    if isinstance(data.get("join"), list):
+        data["join"] = [j for j in data["join"] if not (isinstance(j, dict) and isinstance(j.get("t"), (int, float))
+                                                        and j["t"] >= t_end)]
     dst.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+
 
 
 def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],

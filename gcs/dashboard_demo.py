@@ -65,7 +65,7 @@ def demo_snapshot(sim_time: float, seed: int = 0, factor: int = 1, wall_time: fl
         groups.append(gs)
     events: list[EventRecord] = [EventRecord(0.0, "info", -1, f"mission started, {n} aircraft in {n_groups} groups")]
     if t >= 5.0:
-        events.append(EventRecord(5.0, "group_joined", n_groups - 1, "late groups joined"))
+        events.append(EventRecord(5.0, "join", n_groups - 1, "late groups joined"))
     events += [EventRecord(k, "link_degraded", 12, "sequence gaps: 12% lost") for k in (20.0,) if t >= k]
     events += [EventRecord(40.0, "breakdown", 157, "motor failure, gliding down")] if t >= 40.0 else []
     events += [EventRecord(60.0, "controller_lost", 7, "no heartbeat for 3.0 s")] if t >= 60.0 else []

@@ -33,6 +33,15 @@ a lockstep run deterministic:
 5. the record: frame f's positions (every ``log_every`` frames, as ``fwswarm sim`` logs) and the full-rate
    path length and curvature.
 
+*Late groups* (the mission's ``join``): their vehicles are silent until they take off. The station greets
+them like every other vehicle, discovers each when its first HEARTBEAT arrives, identifies it and, once all
+of a group's members are known, assigns the group its block (FWSWARM_SLOT with the block's slots, the route,
+the fence) -- its controller has been running and receiving the ticks since the start. From the launch frame
+the mission gives (:meth:`GroundStation.expected`) the station expects their reports (in lockstep it waits
+for them; the simulator holds that frame until their controller answers it) and the group's ``join``
+event is logged when that frame is closed (time: the launch frame, who: the group, detail: the block).
+The ticks of frame 0 wait only for the controllers of the groups flying from the start.
+
 Everything here is a function of the messages fed in and of ``now`` (wall seconds, for timeouts only).
 The host (:mod:`gcs.station_host`) owns sockets, processes, files and the dashboard.
 """
@@ -111,6 +120,17 @@ class GroundStation:
         self.local = s.local.astype(np.int64)
         self.slot = np.ascontiguousarray(s.slot, dtype=float)
         self.obstacles = generate_obstacles(mission) if obstacles is None else np.asarray(obstacles, float)
+        # late groups (the mission's join): each aircraft's first frame; the station expects it from then on
+        lt = mission.launch_times()
+        self.first_frame = np.where(np.isfinite(lt), np.ceil(np.where(np.isfinite(lt), lt, 0.0) * config.rate - 1e-6),
+                                    0).astype(np.int64)
+        """[N] first frame of each aircraft: 0, or the launch frame of a late group (mission ``join``)."""
+        self.late = self.first_frame > 0
+        self.late_group = np.zeros(self.n_groups, dtype=bool)
+        self.late_group[np.unique(self.group[self.late])] = True
+        self.joined = ~self.late_group
+        """[G] the group flies in the formation (late groups: from the frame of their launch)."""
+        self._join_block = {j.group: j for j in mission.join}
         self.sysid = np.zeros(self.n, dtype=np.int64)
         self.icao = np.full(self.n, -1, dtype=np.int64)
         self.known = np.zeros(self.n, dtype=bool)
@@ -255,11 +275,20 @@ class GroundStation:
             return
         arr[k] = rtt_ms if not np.isfinite(arr[k]) else 0.8 * arr[k] + 0.2 * rtt_ms
 
+    def expected(self, f: int) -> np.ndarray:
+        """[N] bool: vehicles that owe frame ``f``: the identified ones flying by then, and in lockstep every
+        aircraft of a late group from its launch frame on (identified or not yet: the simulator holds that
+        frame until they are controlled, so waiting for them makes the join take effect at a defined frame)."""
+        if not self.late.any():
+            return self.known
+        due = f >= self.first_frame
+        return (self.known & due) | (self.late & due & self.cfg.lockstep)
+
     def waiting_for(self, f: int) -> np.ndarray:
         """[N] bool: vehicles whose frame ``f`` has not arrived and that the station waits for."""
         r = f % FRAME_RING
         have = self._have[r] if self._ring_frame[r] == f else np.zeros(self.n, dtype=bool)
-        return self.known & ~have & ~self.silent & (self.state != AIRCRAFT_LOST)
+        return self.expected(f) & ~have & ~self.silent & (self.state != AIRCRAFT_LOST)
 
     # ------------------------------------------------------------------ controllers
     def on_controller_message(self, g: int, msg: Any, peer: Any, now: float) -> list[Any]:
@@ -339,8 +368,9 @@ class GroundStation:
         return out
 
     def first_ticks(self) -> dict[int, list[Any]]:
-        """The tick of frame 0 (sent once every controller is assigned)."""
-        if self._started_ticks or not self.ctl_assigned.all():
+        """The tick of frame 0 (sent once every controller of a group flying from the start is assigned; those
+        of late groups get the ticks too, and are assigned when their aircraft appear)."""
+        if self._started_ticks or not self.ctl_assigned[~self.late_group].all():
             return {}
         self._started_ticks = True
         return self._ticks(0)
@@ -446,7 +476,7 @@ class GroundStation:
                 self.k_traj_max = max(self.k_traj_max, float(k.max()))
         self._prev_pos, self._prev_phi = new_pos.copy(), phi
         # link quality: every vehicle that is not lost owes one position report per frame
-        owed = self.known & (self.state != AIRCRAFT_LOST)
+        owed = self.expected(f) & (self.state != AIRCRAFT_LOST)
         miss = owed & ~valid
         self.reports_expected += int(owed.sum())
         self.reports_missing += int(miss.sum())
@@ -472,10 +502,19 @@ class GroundStation:
         for i in np.flatnonzero(crit).tolist():
             self.event("failsafe", i, "reports MAV_STATE_CRITICAL (autopilot failsafe: no setpoints)")
         self._failsafe |= crit
-        silent_long = (self.known & (self.state != AIRCRAFT_LOST)
-                       & (f - self.last_frame > self.cfg.lost_after * self.cfg.rate))
+        silent_long = (self.expected(f) & (self.state != AIRCRAFT_LOST)
+                       & (f - np.maximum(self.last_frame, self.first_frame - 1) > self.cfg.lost_after * self.cfg.rate))
         for i in np.flatnonzero(silent_long).tolist():
             self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
+        # a late group joins at the first frame its aircraft report (lockstep: its launch frame, waited for)
+        if not self.joined.all():
+            for g in np.flatnonzero(~self.joined).tolist():
+                mem = self.group == g
+                if f >= int(self.first_frame[mem].min()) and valid[mem].any():
+                    self.joined[g] = True
+                    j = self._join_block.get(g)
+                    where = f"block ({j.block[0]}, {j.block[1]})" if j is not None else "its block"
+                    self.event("join", g, f"{int(mem.sum())} aircraft appeared; flying into {where}", t=t)
         # (2) controllers
         # a controller is lost when its process exited (the host says so) or when it has been silent both in
         # simulated time (its status lags this frame) and in wall time: status messages travel beside the
@@ -561,7 +600,7 @@ class GroundStation:
             ll = float(loss[g]) if loss is not None else 0.0
             if self.ctl_lost[g]:
                 state = "lost"
-            elif not self._started_ticks:
+            elif not self._started_ticks or not self.joined[g]:
                 state = "waiting"
             elif n_alive == 0:
                 state = "broken"

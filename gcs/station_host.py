@@ -263,6 +263,8 @@ class StationHost:
             if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
                 st.sysid[i] = msg.get_srcSystem()
                 self._hello_at[i] = -math.inf
+                if st.late[i]:
+                    log.info("vehicle %d (group %d, joining) heard: system %d", i, int(st.group[i]), st.sysid[i])
             elif name == "AUTOPILOT_VERSION" and not st.known[i]:
                 st.identify(i, msg.get_srcSystem(), int(msg.uid) & 0xFFFFFF)
                 self._streams(i)
@@ -479,7 +481,8 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
     (:class:`gcs.report.OutputStaging`: an interrupted write leaves the folder's previous outputs).
 
     The trajectory has ``fwswarm sim``'s layout (:data:`gcs.engine.LOG_FIELDS`); fields the ground station
-    cannot observe (commands, LTM gains) are NaN. ``alive`` / ``failed`` are the station's own conclusions.
+    cannot observe (commands, LTM gains) are NaN. ``alive`` / ``failed`` are the station's own conclusions
+    (a late group's aircraft: alive from their launch frame on, positions NaN before).
     """
     from gcs.engine import LOG_FIELDS
     from gcs.report import (
@@ -508,7 +511,11 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
         t_arr = np.asarray(st.rec_t)
         if r > 1:
             logarr[1:, :, f_idx["n_psi"]] = np.diff(phi, axis=0) / np.diff(t_arr)[:, None]
-        logarr[:, :, f_idx["alive"]] = (state != AIRCRAFT_LOST).astype(np.float32)
+        alive = state != AIRCRAFT_LOST
+        if st.late.any():  # a late group's aircraft exist from the first record after their launch that has them
+            frames = np.rint(np.asarray(st.rec_t) * st.cfg.rate).astype(np.int64)
+            alive &= (frames[:, None] >= st.first_frame[None, :]) & np.isfinite(rec[:, :, 0])
+        logarr[:, :, f_idx["alive"]] = alive.astype(np.float32)
         ever_failed = np.maximum.accumulate(state == AIRCRAFT_BROKEN, axis=0)
         logarr[:, :, f_idx["failed"]] = ever_failed.astype(np.float32)
     t = np.asarray(st.rec_t, dtype=float)
@@ -523,9 +530,10 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
         scalars={"k_traj_max": st.k_traj_max, "k_cmd_max": math.nan, "min_separation": st.min_sep,
                  "min_obstacle_gap": math.nan, "wall_time_s": wall_time_s, "sim_time_s": st.sim_time},
         tolerances=tolerances_from(m.metrics),
-        detour=np.stack(st.rec_off) if st.rec_off else np.zeros((0, st.n_groups, 2), dtype=np.float32))
+        detour=np.stack(st.rec_off) if st.rec_off else np.zeros((0, st.n_groups, 2), dtype=np.float32),
+        launch_t=m.launch_times() if m.join else None)
     ind = compute_indicators(tr)
-    doc = metrics_dict(tr, ind, st.lost_events)
+    doc = metrics_dict(tr, ind, st.lost_events, mission=m)
     doc["transport"] = "mavlink"
     doc.update(extra)
     staging = OutputStaging(out)

@@ -29,7 +29,8 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
 
     Returns:
         The SimConfig: count = N, networks = consecutive groups, dt = mission dt, airframe
-        limits, collision sizes, initial positions/headings/speeds, obstacles, breakdown and,
+        limits, collision sizes, initial positions/headings/speeds, obstacles, breakdown, the late
+        launches of the mission's ``join`` groups (launched where and how the mission says) and,
         when the mission names ``mavlink.signing_passphrase_env``, signing with that passphrase.
 
     Raises:
@@ -47,6 +48,8 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
         failed = np.flatnonzero(np.isin(s.group, m.failed_groups()))
         breakdown = tuple((int(i), float(m.breakdown.t)) for i in failed)
     obstacles = tuple(Obstacle(float(x), float(y), float(r)) for x, y, r in generate_obstacles(m))
+    lt = m.launch_times()
+    launch = tuple((int(i), float(lt[i])) for i in np.flatnonzero(np.isfinite(lt)))
     passphrase = None
     if m.signing_passphrase_env:
         passphrase = os.environ.get(m.signing_passphrase_env)
@@ -56,5 +59,6 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
     base = SimConfig(count=s.n_uav, signing_passphrase=passphrase, networks=networks, dt=m.time.dt, seed=m.seed,
                      limits=m.airframe,
                      initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
-                     r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v)
+                     r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v,
+                     launch=launch)
     return dataclasses.replace(base, **overrides)

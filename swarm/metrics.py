@@ -34,7 +34,8 @@ Choices where the spec leaves room (documented again at each function):
   in the log, so it counts nowhere; after it, every indicator counts it like the others, except the
   formation errors and T_o, which count a joining aircraft only from the first record at which it is
   within ``slot_tol`` of its slot ("in formation", :func:`in_formation`; its approach is not a formation
-  error). ``e_pos_final_max`` counts every launched healthy aircraft. :func:`joined_groups` reports each
+  error). ``e_pos_final_max`` counts every launched healthy aircraft; k_u_swarm's fixed set holds only
+  aircraft flying from the start. :func:`joined_groups` reports each
   late group: when it reached its slots and how well it holds them at the end.
 """
 
@@ -641,7 +642,9 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
     # curvature
     kt_max, kt_p99 = curvature_stats(d.t, d.n_psi, d.speed, mask, tol.t0_curv)
     kc_max, kc_p99 = curvature_stats(d.t, d.n_psi_cmd, d.speed, mask, tol.t0_curv)
-    k_swarm = centroid_curvature(d.t, d.pos, elig, tol.t0_curv, tol.sg_window)
+    # the centroid of a fixed set: aircraft flying the whole run (not late groups, which appear later)
+    cset = elig if d.launch_t is None else elig & ~np.isfinite(np.asarray(d.launch_t, dtype=float))
+    k_swarm = centroid_curvature(d.t, d.pos, cset, tol.t0_curv, tol.sg_window)
 
     # scenario c
     n_healthy = int(healthy.sum())

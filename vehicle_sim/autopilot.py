@@ -27,6 +27,12 @@ radius as ArduPlane flies it; CIRCLE turns right at a third of ROLL_LIMIT_DEG's 
 the uploaded waypoints (:mod:`vehicle_sim.core`); these four fly at AIRSPEED_CRUISE. MANUAL and FBWA
 have no pilot, so they hold course and speed. A disarmed aircraft holds its course at AIRSPEED_MIN in every mode.
 
+*Late launch* (``SimConfig.launch``, a group that joins the formation later): before its launch time an
+aircraft is not flying (not alive in the model: not integrated, not sensed, not in traffic) and its
+autopilot is powered off (:meth:`Fleet.powered`: the core and the server drop what it receives and it
+sends nothing); :meth:`Fleet.launch_due` (the server calls it before each frame's telemetry) and the
+model's step launch it where its initial state puts it.
+
 *Faults*: SETPOINT_TIMEOUT (``faults`` bit; GUIDED failsafe, recovers when setpoints resume);
 breakdown (``failed``: from a scheduled time the aircraft ignores commands and flies east at
 v_min, MAV_STATE_EMERGENCY); collision (``alive`` false: the aircraft is removed -- it stops,
@@ -56,6 +62,7 @@ from .model import (
     FleetParams,
     VehicleState,
     apply_breakdowns,
+    apply_launches,
     drain_collisions,
     fleet_step,
     grow_pair_work,
@@ -159,9 +166,15 @@ class Fleet:
         bt = np.full(n, math.inf)
         for i, tb in config.breakdown:
             bt[i] = min(bt[i], tb)
+        late: dict[str, np.ndarray] = {}
+        if config.launch:  # aircraft launched later: not flying, powered off until then
+            lt = np.full(n, -math.inf)
+            for i, tl in config.launch:
+                lt[i] = tl
+            late["launch_t"] = lt
         self.s: VehicleState = new_state(
             n, pos=pos, phi=phi, v=v, alt=alt, alt_target=alt, home=pos, breakdown_t=bt, chi_sp=phi,
-            mode=np.full(n, config.initial_mode), armed=np.full(n, config.initial_armed))
+            mode=np.full(n, config.initial_mode), armed=np.full(n, config.initial_armed), **late)
         self.t = 0.0
         self.collisions: list[CollisionEvent] = []
         ob = (np.array([[o.x, o.y, o.r] for o in config.obstacles], dtype=np.float64)
@@ -175,10 +188,11 @@ class Fleet:
         self._ev = new_collision_log(2 * n + 16)
         self._st = new_stats()
         self._announced_bd = np.zeros(n, dtype=np.bool_)
+        self._launched_before: np.ndarray | None = None
         self.counters: dict[str, np.ndarray] = {
             k: np.zeros(n, dtype=np.int64)
             for k in ("rejected_setpoints", "setpoints_not_guided", "wrong_target", "ignored_broken",
-                      "accepted_setpoints")}
+                      "accepted_setpoints", "unpowered_dropped")}
         self._events: list[tuple[int, int, str]] = []
         for i in range(n):
             self._enter_mode(i, int(config.initial_mode))
@@ -186,6 +200,7 @@ class Fleet:
                 self._disarmed_hold(i)
         apply_breakdowns(self.s, 0.0)
         self._announce_breakdowns()
+        self.launch_due()
 
     # ------------------------------------------------------------------ events
     def announce(self, i: int, severity: int, text: str) -> None:
@@ -376,11 +391,15 @@ class Fleet:
             raise ValueError(f"dt must be positive, got {dt}")
         self._check_timeouts()
         self._sync_params()
+        self._launched_before = self.s.launched.copy() if self.config.launch else None
         if dt != self._fp.dt:
             self._fp = self._fp._replace(dt=float(dt))
         while fleet_step(self.t, self.s, self._fp, self._pw, self._ev, self._st) < 0:
             self._pw = grow_pair_work(self._pw)
         self.t += dt
+        if self._launched_before is not None:  # launched inside the step (a launch time between frames)
+            for i in np.flatnonzero(self.s.launched & ~self._launched_before).tolist():
+                self.announce(i, 6, "Launched: flying, waiting for guided commands")
         self._announce_breakdowns()
         for ev in drain_collisions(self._ev):
             self.collisions.append(ev)
@@ -392,6 +411,22 @@ class Fleet:
                 log.warning("t=%.3f aircraft %d hit obstacle %d (surface distance %.3f m)", ev.t, ev.i, ev.j,
                             ev.distance)
                 self.announce(ev.i, 0, f"Collision with obstacle {ev.j}, terminated")
+
+    def launch_due(self) -> list[int]:
+        """Launch the aircraft whose launch time has come at the current time ``t`` (the vehicle model's own
+        test, :func:`vehicle_sim.model.apply_launches`); returns their indices. From now on they fly, are
+        sensed and answer MAVLink (:meth:`powered`)."""
+        before = self.s.launched.copy()
+        if apply_launches(self.s, self.t) == 0:
+            return []
+        new = np.flatnonzero(self.s.launched & ~before).tolist()
+        for i in new:
+            self.announce(i, 6, "Launched: flying, waiting for guided commands")
+        return new
+
+    def powered(self, i: int) -> bool:
+        """False for an aircraft that is not launched yet (its autopilot neither sends nor answers anything)."""
+        return bool(self.s.launched[i])
 
     def _announce_breakdowns(self) -> None:
         new = np.flatnonzero(self.s.failed & ~self._announced_bd)

@@ -216,7 +216,7 @@ def _warm_up(config: SimConfig) -> None:
     from .autopilot import Fleet
 
     tiny = dataclasses.replace(config, count=2, networks=None, initial_pos=None, initial_phi=None, initial_v=None,
-                               initial_alt=None, breakdown=(), base_port=0)
+                               initial_alt=None, breakdown=(), launch=(), base_port=0)
     Fleet(tiny).step(config.dt)
 
 

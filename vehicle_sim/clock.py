@@ -27,7 +27,11 @@ The simulator (:class:`vehicle_sim.server.VehicleSim`) then runs as follows:
 * **while no live controller exists** (nobody, or only ground stations), frames are paced to wall
   time: one frame every ``1 / (rate * speedup)`` s, as the ``realtime`` clock does;
 * ``wait_controllers = K`` additionally holds frame 0 until ``K`` aircraft have a controller (or
-  ``start_timeout`` passes).
+  ``start_timeout`` passes);
+* a frame in which aircraft were launched (a group joining later) is held, while controllers hold the
+  clock, until each of them has a controller that answered it (or ``launch_timeout`` passes): their
+  controllers bring them up while simulated time stands still, so the join takes effect at a defined
+  frame.
 
 All times here are passed in (seconds); this module never reads a clock.
 """
@@ -109,6 +113,11 @@ class LockstepClock:
         """True when every live controller has answered the current frame."""
         f = self.frame
         return all(c.answered >= f for c in self._ctl.values() if c.live)
+
+    def answered(self, i: int) -> bool:
+        """True when aircraft ``i`` has a live controller that answered the current frame."""
+        f = self.frame
+        return any(c.live and c.answered >= f for (j, _), c in self._ctl.items() if j == i)
 
     def deadline(self) -> float:
         """Wall time at which unanswered controllers are marked silent."""

@@ -79,6 +79,12 @@ class SimConfig:
         obstacles: mission obstacles.
         breakdown: ``(aircraft index, sim time s)`` pairs: from that time the aircraft ignores
             commands and flies east at v_min.
+        launch: ``(aircraft index, sim time s)`` pairs: aircraft that are launched later (a group joining the
+            formation). Before that time the aircraft is not flying and its autopilot is powered off: no
+            telemetry, no traffic, no answer to anything; it is launched where ``initial_pos`` puts it, with
+            ``initial_phi`` and ``initial_v``, in ``initial_mode``.
+        launch_timeout: lockstep: wall seconds a frame in which aircraft were launched is held until each of
+            them has a controller that answered it (only while controllers hold the clock).
         adsb_include_own_network: also report aircraft of the receiver's own network as traffic.
         adsb_radius: default ADSB_LIST_RADIUS (m); 5 m covers the ~4.5 m the group controllers need
             (their law reacts to other aircraft within ~4.2 m); ArduPilot bounds traffic the same way.
@@ -122,6 +128,8 @@ class SimConfig:
     r_uav: float = 0.2
     obstacles: tuple[Obstacle, ...] = ()
     breakdown: tuple[tuple[int, float], ...] = ()
+    launch: tuple[tuple[int, float], ...] = ()
+    launch_timeout: float = 30.0
     adsb_include_own_network: bool = False
     adsb_radius: float = 5.0
     adsb_max: int = 25
@@ -153,6 +161,11 @@ class SimConfig:
         for i, t in self.breakdown:
             if not 0 <= i < self.count or not math.isfinite(t):
                 raise ValueError(f"breakdown entry ({i}, {t}) names no aircraft or a non-finite time")
+        for i, t in self.launch:
+            if not 0 <= i < self.count or not (math.isfinite(t) and t >= 0):
+                raise ValueError(f"launch entry ({i}, {t}) names no aircraft or a negative or non-finite time")
+        if not self.launch_timeout > 0:
+            raise ValueError(f"launch_timeout must be > 0 s, got {self.launch_timeout}")
         if self.profile not in ("fwswarm", "arduplane"):
             raise ValueError(f"profile must be 'fwswarm' or 'arduplane', got {self.profile!r}")
         parse_networks(self.networks, self.count)  # validates

@@ -14,7 +14,8 @@ only for peer liveness. Simulated time is ``core.fleet.t``; frame ``k`` has
 What the autopilot speaks follows ``mavlink.md`` §1.9 and ArduPlane GUIDED (§2.1); see the
 handler docstrings for each message. Every message addressed to another system/component
 (``target_system`` not 0/own, ``target_component`` not 0/1) is dropped and counted in
-``fleet.counters["wrong_target"]``.
+``fleet.counters["wrong_target"]``; so is everything an aircraft that is not launched yet receives
+(``unpowered_dropped``: its autopilot is powered off, :meth:`vehicle_sim.autopilot.Fleet.powered`).
 """
 
 from __future__ import annotations
@@ -188,6 +189,9 @@ class AutopilotCore:
         Returns:
             pymavlink messages to send back to ``peer`` (broadcast replies go to :meth:`drain_outbox`).
         """
+        if not self.fleet.powered(i):  # not launched yet: powered off, hears nothing
+            self.fleet.counters["unpowered_dropped"][i] += 1
+            return []
         if not self.target_ok(i, msg):
             self.fleet.counters["wrong_target"][i] += 1
             return []

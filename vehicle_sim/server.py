@@ -6,12 +6,14 @@ sends telemetry to every peer heard within ``peer_timeout`` seconds (wall clock)
 
 One frame (:meth:`VehicleSim.step_frame`)::
 
+    launch the aircraft due (late groups; powered off before: they send and answer nothing)
     send frame k telemetry (time_boot_ms = k * 1000 / rate) and queued broadcasts
     lockstep: while a live controller exists (see vehicle_sim.clock): receive and handle input
               until every live controller answered frame k or the wall-clock timeout marks the
               missing ones silent (free-running); while none exists: receive and handle input
               until one frame period (divided by speedup) of wall time has passed (paced);
-              frame 0 is additionally held until ``wait_controllers`` aircraft have a controller
+              frame 0 is additionally held until ``wait_controllers`` aircraft have a controller, and a
+              frame in which aircraft were launched until each of them has one (``launch_timeout``)
     realtime: receive and handle input until the wall-clock time of frame k + 1 (scaled by speedup)
     physics: substeps of dt (collisions every substep), then k += 1
 
@@ -103,6 +105,10 @@ class VehicleSim:
         self._paced_until: float | None = None
         self._hot: set[int] = set()
         self._broken: set[int] = set()
+        self._launching: list[int] = []
+        self._before_step: np.ndarray | None = None
+        self.launches: list[tuple[int, float]] = []
+        """``(aircraft, sim time s)`` of every launch (late groups), in order."""
         self.breakdowns: list[tuple[int, float]] = []
         """``(aircraft, sim time s)`` at which the simulator started each breakdown, in order."""
         self.ports: list[int] = []
@@ -238,6 +244,8 @@ class VehicleSim:
         now = self._now()
         core.peers.expire(now, self.config.peer_timeout)
         if self._frame_sent != core.frame:  # a frame interrupted by stop() is not sent twice
+            self._launching = core.fleet.launch_due() + self._launched_in_step()
+            self.launches += [(i, core.fleet.t) for i in self._launching]
             self._send_frame(now)
         if self.config.clock == "lockstep":
             self._wait_lockstep()
@@ -248,9 +256,19 @@ class VehicleSim:
         if self._stop.is_set():
             return
         t0 = core.fleet.t
+        self._before_step = core.fleet.s.launched.copy() if self.config.launch else None
         core.step_frame()
         self._note_breakdowns(t0)
         self._flush_outbox()
+
+    def _launched_in_step(self) -> list[int]:
+        """Aircraft the vehicle model launched inside the physics of the previous frame (a launch time between
+        two frames); they appear in this frame's telemetry like those launched at it."""
+        before = self._before_step
+        if before is None:
+            return []
+        self._before_step = None
+        return np.flatnonzero(self.core.fleet.s.launched & ~before).tolist()
 
     def _note_breakdowns(self, t0: float) -> None:
         """Record breakdowns that started during the frame that began at sim time ``t0``: the first
@@ -290,9 +308,25 @@ class VehicleSim:
         stop = self._stop
         hold_start = self.core.frame == 0 and cfg.wait_controllers > 0
         start_deadline = self._now() + cfg.start_timeout
+        launching = list(self._launching)
+        launch_deadline = self._now() + cfg.launch_timeout
         self._pump(0.0)
         while not stop.is_set():
             now = self._now()
+            if launching and not hold_start and clock.holding():
+                # aircraft launched in this frame: simulated time stands still until each has a controller
+                # that answered the frame (its controller brings it up meanwhile), so the join is deterministic
+                if clock.ready() and all(clock.answered(i) for i in launching):
+                    log.info("frame %d: %d launched aircraft controlled", self.core.frame, len(launching))
+                    launching = []
+                    continue
+                if now >= launch_deadline:
+                    log.warning("frame %d: %d launched aircraft without a controller after %.1f s; flying on",
+                                self.core.frame, sum(not clock.answered(i) for i in launching), cfg.launch_timeout)
+                    launching = []
+                    continue
+                self._pump(min(_STOP_POLL, launch_deadline - now))
+                continue
             if hold_start:
                 if clock.controlled() >= cfg.wait_controllers and clock.ready():
                     self._paced_until = None
@@ -439,6 +473,9 @@ class VehicleSim:
         """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets)."""
         self.datagrams_in += 1
         core = self.core
+        if not core.fleet.powered(i):  # not launched yet: the autopilot is off, nobody becomes its peer
+            core.fleet.counters["unpowered_dropped"][i] += 1
+            return
         now = self._now()
         accepted = core.fleet.counters["accepted_setpoints"]  # a setpoint applied counts here
         for msg in self._parsers[i].feed(data):
@@ -486,15 +523,20 @@ class VehicleSim:
             {"t_end": s, "collisions": [{"t": s, "i": idx, "j": idx | None, "obstacle": idx | None,
              "kind": "aircraft" | "obstacle", "distance": m}], "breakdowns": [{"i": idx, "t": s}]}
 
-        Breakdown times are when the simulator started the breakdown (a physics substep time).
+        Breakdown times are when the simulator started the breakdown (a physics substep time). With late
+        launches (``SimConfig.launch``) also ``"launches": [{"i": idx, "t": s}]`` (the frame time at which the
+        aircraft first appeared in telemetry).
         """
         coll = []
         for e in self.collisions:
             is_ac = e.kind == "aircraft"
             coll.append({"t": float(e.t), "i": int(e.i), "j": int(e.j) if is_ac else None,
                          "obstacle": None if is_ac else int(e.j), "kind": e.kind, "distance": float(e.distance)})
-        return {"t_end": float(self.core.fleet.t), "collisions": coll,
-                "breakdowns": [{"i": int(i), "t": float(t)} for i, t in self.breakdowns]}
+        out: dict[str, Any] = {"t_end": float(self.core.fleet.t), "collisions": coll,
+                               "breakdowns": [{"i": int(i), "t": float(t)} for i, t in self.breakdowns]}
+        if self.config.launch:
+            out["launches"] = [{"i": int(i), "t": float(t)} for i, t in self.launches]
+        return out
 
     def endpoint_stats(self, i: int) -> dict[str, int]:
         """Decode counters of aircraft ``i``'s endpoint (bad CRC, garbage, truncated, unsigned, ...)."""
