@@ -175,8 +175,9 @@ class JoinConfig:
     the airframe's speed limits), ``block`` ([l, k], 1-based, optional: a free reserved block, l + k even,
     not given to another join) and ``block_size`` ([n_l, m_k], optional: the size of the block it needs).
     Without ``block`` the ground station picks one (:func:`resolve_join_blocks`): the free reserved block of
-    that size whose nominal centre at the launch time is nearest to ``at`` (ties: smallest (l, k)), the joins
-    taken in launch order after every named block is reserved.
+    that size on the structure's edge (inner ones only when none is left) whose nominal centre at the launch
+    time is nearest to ``at`` (ties: smallest (l, k)), the joins taken in launch order after every named block
+    is reserved.
     """
 
     group: int
@@ -718,8 +719,10 @@ def resolve_join_blocks(entries: list[dict[str, Any]], base: Structure, qr0: tup
     Returns:
         Per entry its (l, k), or None when no free reserved block (of the wanted size) is left. Named blocks
         are reserved first; then, in launch order (``t``, then list order), each join without one gets the
-        free reserved block of its size whose nominal centre q^r(t) + B at its launch time is nearest to
-        ``at`` (ties: the smallest (l, k)).
+        free reserved block of its size on the edge of the structure (first or last block row or column: a
+        group flies into it from outside without passing between other groups; inner blocks only when no edge
+        block is left) whose nominal centre q^r(t) + B at its launch time is nearest to ``at`` (ties: the
+        smallest (l, k)).
     """
     taken = {e["block"] for e in entries if e["block"] is not None}
     out: list[tuple[int, int] | None] = [e["block"] for e in entries]
@@ -730,18 +733,19 @@ def resolve_join_blocks(entries: list[dict[str, Any]], base: Structure, qr0: tup
         e = entries[n]
         if e["block"] is not None:
             continue
-        best: tuple[float, tuple[int, int]] | None = None
+        best: tuple[bool, float, tuple[int, int]] | None = None
         for l, k in free:
             if (l, k) in taken or (e["size"] is not None and e["size"] != (base.n_l[l - 1], base.m_k[k - 1])):
                 continue
             cx = qr0[0] + pr[0] * e["t"] + (col0[k - 1] + 0.5 * (base.m_k[k - 1] - 1)) * base.dx
             cy = qr0[1] + pr[1] * e["t"] + (row0[l - 1] + 0.5 * (base.n_l[l - 1] - 1)) * base.dy
-            d = round(math.hypot(cx - e["at"][0], cy - e["at"][1]), 9)
-            if best is None or (d, (l, k)) < best:
-                best = (d, (l, k))
+            inner = not (l in (1, len(base.n_l)) or k in (1, len(base.m_k)))
+            key = (inner, round(math.hypot(cx - e["at"][0], cy - e["at"][1]), 9), (l, k))
+            if best is None or key < best:
+                best = key
         if best is not None:
-            out[n] = best[1]
-            taken.add(best[1])
+            out[n] = best[2]
+            taken.add(best[2])
     return out
 
 

@@ -244,7 +244,8 @@ class VehicleSim:
         now = self._now()
         core.peers.expire(now, self.config.peer_timeout)
         if self._frame_sent != core.frame:  # a frame interrupted by stop() is not sent twice
-            self._launching = core.fleet.launch_due() + self._launched_in_step()
+            in_step = self._launched_in_step()  # before launch_due: those are launched by the model's step
+            self._launching = in_step + core.fleet.launch_due()
             self.launches += [(i, core.fleet.t) for i in self._launching]
             self._send_frame(now)
         if self.config.clock == "lockstep":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import pytest
 from pymavlink import mavutil
 
 from vehicle_sim.autopilot import Fault
@@ -63,3 +64,37 @@ def test_silent_controller_times_out_and_gcs_does_not_hold(sim_factory):
     wait_msg(gcs, "HEARTBEAT", timeout=5, cond=lambda h: h.system_status == mav.MAV_STATE_CRITICAL)
     assert sim.core.fleet.s.faults[0] & Fault.SETPOINT_TIMEOUT
     gcs.close()
+
+
+def _run_with_launch(frames: int, t_launch: float) -> tuple[list[list[bytes]], VehicleSim]:
+    """Aircraft 1 is launched at ``t_launch``: powered off before, its first frame held until it is controlled."""
+    sim = VehicleSim(SimConfig(count=2, base_port=0, seed=7, wait_controllers=1, lockstep_timeout=2.0,
+                               start_timeout=10.0, launch=((1, t_launch),), launch_timeout=10.0))
+    sim.open()
+    try:
+        with EchoController(sim.ports, policy=_policy, record=True) as ctl:
+            sim.run_for(frames=frames)
+            time.sleep(0.2)
+        return ctl.received, sim
+    finally:
+        sim.close()
+
+
+@pytest.mark.parametrize("t_launch, first_ms", [(1.0, 1000), (1.05, 1100)])  # at a frame; between two (10 Hz)
+def test_a_late_aircraft_is_silent_until_launched_and_its_launch_frame_is_held(t_launch: float, first_ms: int):
+    a, sim = _run_with_launch(30, t_launch)
+    assert sim.clock.silenced == 0
+    assert [(i, round(t, 6)) for i, t in sim.launches] == [(1, first_ms / 1000.0)]
+    assert sim.ground_truth()["launches"] == [{"i": 1, "t": sim.launches[0][1]}]
+    c = sim.core.fleet.counters
+    assert c["unpowered_dropped"][1] >= 1 and c["unpowered_dropped"][0] == 0  # the first heartbeat found it off
+    # nothing came from aircraft 1 before its launch frame; from it on it streamed and was controlled
+    from protocol.codec import Parser
+
+    got = [m for d in a[1] for m in Parser().feed(d)]
+    stamps = [m.time_boot_ms for m in got if hasattr(m, "time_boot_ms")]
+    assert stamps and min(stamps) == first_ms and max(stamps) == 2900
+    assert c["accepted_setpoints"][1] == 30 - first_ms // 100  # every frame from the first: none missed
+    assert abs(sim.core.fleet.s.v[1] - 0.5) < 1e-6  # _policy(1, .) flies 0.5 m/s
+    b, _ = _run_with_launch(30, t_launch)
+    assert a == b  # deterministic, launch included
