@@ -153,7 +153,7 @@ class LoopbackRun:
         self.m = mission
         self.rate = 1.0 / mission.time.control_period
         self.clock = _VirtualClock()
-        cfg = sim_config_from_mission(mission, clock="lockstep", rate=self.rate, wait_controllers=mission.n_uav,
+        cfg = sim_config_from_mission(mission, clock="lockstep", rate=self.rate, wait_controllers=mission.n_base,
                                       start_timeout=300.0, lockstep_timeout=5.0, profile=profile)
         self.sim = _MemSim(cfg, self.clock, self)
         scfg = StationConfig(rate=self.rate, lockstep=True, frame_timeout=10.0)

@@ -127,3 +127,11 @@ def test_ideal_only_commands_refuse_a_mavlink_observation(tmp_path: Path) -> Non
         assert len(proc.stderr.strip().splitlines()) == 1
     proc = _cli("sim", str(MINI), "--profile", "arduplane", "--out", str(tmp_path / "x"), timeout=60)
     assert proc.returncode == 2 and "--observation mavlink" in proc.stderr
+
+
+def test_late_joining_group_is_the_same_both_ways(tmp_path: Path) -> None:
+    text = (HERE / "mini-join.yaml").read_text().replace("t_end: 50.0", "t_end: 20.0")
+    udp, loop = _both_ways(tmp_path, _mission(tmp_path, text))
+    _assert_same(udp, loop)
+    joins = [json.loads(ln) for ln in (loop / "events.jsonl").read_text().splitlines() if '"join"' in ln]
+    assert [e["who"] for e in joins] == [2]
