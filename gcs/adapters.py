@@ -16,8 +16,11 @@ then ``v_sp = clip(v + n_v tau_v)``, ``r_sp = clip(n_psi, +-w_max)``). An adapte
   param3 the lateral-acceleration limit, m/s^2) and MAV_CMD_GUIDED_CHANGE_SPEED (param1 0 = airspeed,
   param2 m/s, param3 the acceleration limit, m/s^2). The heading target leads the current course by
   ``r_sp T_lead`` and the lateral limit is ``max(a_min, gain v |r_sp|)``: ArduPlane banks toward the target
-  with a bank cap atan(param3 / g), so the turn rate follows ``r_sp`` while the limit, not the heading error,
-  binds. Measured against ArduPlane SITL's responses (see docs/protocol.md).
+  in proportion to the heading error, up to a bank cap atan(param3 / g). Its heading loop is slow (bank
+  ~0.3-0.8 rad per rad of error, so the course closes an error with a time constant of about
+  v / (0.8 g k) ~ 0.32 s per m/s of speed, 7 s at 22 m/s), so the lead is that time constant,
+  ``T_lead = lead_per_speed v_sp``: small turns come out at ``r_sp`` from the proportional part, larger ones
+  from the cap, which then binds. Measured against ArduPlane SITL's responses (see docs/protocol.md).
 
 :func:`adapter_from_identity` picks one from the autopilot's HEARTBEAT and AUTOPILOT_VERSION.
 """
@@ -82,14 +85,15 @@ class ArduPlaneGuided(Adapter):
     """COMMAND_INT GUIDED_CHANGE_HEADING + GUIDED_CHANGE_SPEED.
 
     Attributes:
-        t_lead: seconds of turn the heading target leads the course by (s).
+        lead_per_speed: the heading target leads the course by ``r_sp lead_per_speed v_sp`` (s per m/s:
+            ArduPlane's heading-loop time constant per unit of speed, from the fitted GUIDED response).
         gain: lateral-acceleration limit per unit of v |r_sp| (ArduPlane reaches 57-74 % of the turn rate
             its bank cap implies, so the limit asks for more).
         a_min: smallest lateral limit sent (m/s^2); ArduPlane raises 0 to 0.05.
         accel: speed-change acceleration limit sent with GUIDED_CHANGE_SPEED (m/s^2; 0 = autopilot default).
     """
 
-    t_lead: float = 1.0
+    lead_per_speed: float = 0.32
     gain: float = 1.6
     a_min: float = 0.2
     accel: float = 0.0
@@ -97,7 +101,7 @@ class ArduPlaneGuided(Adapter):
     code = fwd.FWSWARM_ADAPTER_ARDUPLANE
 
     def commands(self, ms: int, sysid: int, phi: float, v_sp: float, r_sp: float, tau_chi: float) -> list[Any]:
-        chi = phi + r_sp * self.t_lead
+        chi = phi + r_sp * self.lead_per_speed * v_sp
         yaw_deg = math.degrees(math.pi / 2.0 - chi) % 360.0
         if yaw_deg >= 360.0:
             yaw_deg = 0.0

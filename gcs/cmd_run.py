@@ -40,8 +40,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="control method")
     p.add_argument("--t-end", type=float, default=None, help="simulated seconds to fly (default: the mission's)")
-    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default="fwswarm",
-                   help="autopilot profile of the simulated vehicles (arduplane: only ArduPlane's guided commands)")
+    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default=None,
+                   help="autopilot profile of the simulated vehicles (arduplane: only ArduPlane's guided commands; "
+                        "default: the mission's mavlink.profile, else fwswarm)")
     p.set_defaults(func=run)
 
 
@@ -65,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
     m = load_for_cli(args.mission, args.method, args.seed)
     if m is None:
         return 2
+    args.clock = args.clock or m.mavlink_clock
+    args.profile = args.profile or m.mavlink_profile
     if args.speedup <= 0 or not math.isfinite(args.speedup):
         sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")
         return 2
@@ -140,7 +143,12 @@ def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float) ->
     data = yaml.safe_load(Path(src).read_text(encoding="utf-8"))
     data["seed"] = seed
     data["method"] = method
-    data.setdefault("time", {})["t_end"] = t_end
+    if isinstance(data.get("scale"), dict):  # t_end is in SI seconds: pinned, not scaled again
+        pinned = data["scale"].get("pinned") or {}
+        data["scale"]["pinned"] = pinned
+        pinned.setdefault("time", {})["t_end"] = t_end
+    else:
+        data.setdefault("time", {})["t_end"] = t_end
     dst.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
 
 

@@ -237,7 +237,7 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
     v_max = fp.lim[0, LIM_V_MAX]
     safety_on = safety_prm.shape[0] > 0 and safety_prm[0] > 0.5
     skin = 2.0 * v_max * dt * REBUILD
-    pairs_ok = cfg.search >= max(2.0, fp.d_coll)  # the controller lists cover the collision range
+    pairs_ok = cfg.search >= max(2.0, 5.0 * fp.d_coll)  # the controller lists cover the tracked range
     for k in range(k0, k1):
         t = k * dt
         apply_breakdowns(s, t)  # before the controllers, so they see it

@@ -34,6 +34,7 @@ __all__ = [
     "mission_from_mapping",
     "generate_obstacles",
     "realise_breakdown",
+    "apply_scale",
 ]
 
 
@@ -159,6 +160,14 @@ class MetricConfig:
     """Curvature maxima ignore t < t0 (s)."""
     d_infl: float = 2.5
     """Obstacle influence distance for t_exit (m)."""
+    slot_tol: float = 0.75
+    """"In formation" (reached B): within this distance (m) of the own slot; half the 1.5 m spacing."""
+    sg_window: float = 2.0
+    """Savitzky-Golay smoothing window (s) of the centroid path for k_u_swarm."""
+    proximity_d: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)
+    """Distances (m) of the proximity report."""
+    tol_v_sweep: tuple[float, ...] = (0.005, 0.01, 0.02)
+    """Speed tolerances (m/s) of the N_u sensitivity report."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -194,6 +203,15 @@ class Mission:
     mavlink_adapter: str = "auto"
     """``mavlink.adapter``: how the group controllers command the aircraft over MAVLink: ``auto`` (from
     each autopilot's HEARTBEAT / AUTOPILOT_VERSION), ``speed_yawrate``, ``velocity`` or ``arduplane``."""
+    mavlink_profile: str = "fwswarm"
+    """``mavlink.profile``: the autopilot ``fwswarm run`` simulates (``fwswarm vehicles --profile``):
+    ``fwswarm`` or ``arduplane``. Not used against real vehicles (``fwswarm gcs``)."""
+    mavlink_clock: str = "lockstep"
+    """``mavlink.clock``: the clock of ``fwswarm run`` / ``fwswarm gcs`` unless ``--clock`` says otherwise:
+    ``lockstep`` or ``realtime`` (real autopilots run in real time)."""
+    scale: tuple[float, float] = (1.0, 1.0)
+    """(L, V) the mission's paper-scale numbers were multiplied by (``scale:``, :mod:`gcs.scale`); a record,
+    the fields already hold SI values."""
     source: str = "<mapping>"
     relabel: int = 0
     """0: aircraft in the structure's order; k > 0: the per-aircraft arrays are permuted by the
@@ -334,6 +352,10 @@ def _simple_dc(src: str, where: str, cls: type[Any], sec: dict[str, Any], tuple_
         default = names[k].default
         if k in tuple_keys:
             values[k] = _pair(src, f"{where}.{k}", val, ordered=True)
+        elif isinstance(default, tuple):
+            if not isinstance(val, (list, tuple)) or not val:
+                raise _err(src, f"{where}.{k}", f"must be a non-empty list of numbers, got {val!r}")
+            values[k] = tuple(_num(src, f"{where}.{k}[{i}]", x, nonneg=True) for i, x in enumerate(val))
         elif isinstance(default, bool):
             if not isinstance(val, bool):
                 raise _err(src, f"{where}.{k}", f"must be true or false, got {val!r}")
@@ -365,8 +387,12 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     if not isinstance(data, dict):
         raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
     allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink"}
+               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink",
+               "scale"}
     _check_keys(src, "", data, allowed)
+    if "scale" in data:
+        return apply_scale(mission_from_mapping({k: v for k, v in data.items() if k != "scale"}, src),
+                           data["scale"], src)
     name = data.get("name", Path(src).stem)
     if not isinstance(name, str) or not name:
         raise _err(src, "name", f"must be a non-empty string, got {name!r}")
@@ -495,10 +521,16 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     except ValueError as exc:
         raise MissionError(f"{src}: {exc}") from exc
     mv = _section(src, data, "mavlink")
-    _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter"})
+    _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter", "profile", "clock"})
     adapter = mv.get("adapter", "auto")
     if adapter not in ("auto", "speed_yawrate", "velocity", "arduplane"):
         raise _err(src, "mavlink.adapter", f"must be auto, speed_yawrate, velocity or arduplane, got {adapter!r}")
+    profile = mv.get("profile", "fwswarm")
+    if profile not in ("fwswarm", "arduplane"):
+        raise _err(src, "mavlink.profile", f"must be fwswarm or arduplane, got {profile!r}")
+    clock = mv.get("clock", "lockstep")
+    if clock not in ("lockstep", "realtime"):
+        raise _err(src, "mavlink.clock", f"must be lockstep or realtime, got {clock!r}")
     sign_env = mv.get("signing_passphrase_env")
     if sign_env is not None and (not isinstance(sign_env, str) or not sign_env.strip()):
         raise _err(src, "mavlink.signing_passphrase_env", f"must be an environment variable name, got {sign_env!r}")
@@ -510,8 +542,58 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
         metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
-        signing_passphrase_env=sign_env, mavlink_adapter=adapter, source=src,
+        signing_passphrase_env=sign_env, mavlink_adapter=adapter, mavlink_profile=profile, mavlink_clock=clock,
+        source=src,
     ))
+
+
+def apply_scale(m: Mission, sec: Any, src: str) -> Mission:
+    """The ``scale:`` section applied to the paper-scale mission ``m`` (``docs/scale.md``).
+
+    ``scale: {length: L, speed: V, pinned: {...}}``: every field is multiplied by its factor
+    (:func:`gcs.scale.scale_mission`), then the ``pinned`` values -- a mapping laid out like the mission's
+    sections ``time``, ``initial``, ``metrics``, ``airframe``, ``law``, ``planner``, ``baseline``,
+    ``safety``, in SI units, not scaled -- replace the scaled ones and the sections are validated again.
+    E.g. ``pinned: {time: {dt: 0.1, control_period: 0.1}}`` keeps a 10 Hz autopilot's rate at any scale.
+
+    Raises:
+        MissionError: naming ``scale.<key>`` and the reason.
+    """
+    from gcs.scale import SECTIONS, scale_mission
+
+    if not isinstance(sec, dict):
+        raise _err(src, "scale", f"must be a mapping {{length: L, speed: V}}, got {type(sec).__name__}")
+    _check_keys(src, "scale", sec, {"length", "speed", "pinned"})
+    lv = []
+    for key in ("length", "speed"):
+        if key not in sec:
+            raise _err(src, f"scale.{key}", "missing (scale needs both length and speed)")
+        lv.append(_num(src, f"scale.{key}", sec[key], positive=True))
+    out = realise_breakdown(scale_mission(m, lv[0], lv[1]))
+    pins = sec.get("pinned") or {}
+    if not isinstance(pins, dict):
+        raise _err(src, "scale.pinned", f"must be a mapping of sections, got {type(pins).__name__}")
+    _check_keys(src, "scale.pinned", pins, set(SECTIONS))
+    for name, pin in pins.items():
+        where = f"scale.pinned.{name}"
+        if not isinstance(pin, dict):
+            raise _err(src, where, f"must be a mapping, got {type(pin).__name__}")
+        current = getattr(out, name)
+        merged = {f.name: getattr(current, f.name) for f in fields(current)}
+        _check_keys(src, where, pin, set(merged))
+        merged.update(pin)
+        if name in ("time", "initial", "metrics", "airframe"):
+            new = _simple_dc(src, where, type(current), merged, tuple_keys=("speed",) if name == "initial" else ())
+        else:
+            try:
+                new = params_from_mapping(type(current), merged, where)
+            except ValueError as exc:
+                raise MissionError(f"{src}: {exc}") from exc
+        if name == "metrics":
+            for key in ("d_coll", "window", "t_hold", "d_infl"):
+                _num(src, f"{where}.{key}", getattr(new, key), positive=True)
+        out = replace(out, **{name: new})
+    return out
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -166,7 +166,8 @@ class RunOutputs:
 def tolerances_from(mc: MetricConfig) -> Tolerances:
     """The :class:`swarm.metrics.Tolerances` of a mission's metric settings."""
     return Tolerances(window=mc.window, tol_v=mc.tol_v, e_tol=mc.e_tol, v_tol=mc.v_tol, t_hold=mc.t_hold,
-                      t0_curv=mc.t0_curv, d_infl=mc.d_infl)
+                      t0_curv=mc.t0_curv, d_infl=mc.d_infl, slot_tol=mc.slot_tol, sg_window=mc.sg_window,
+                      proximity_d=mc.proximity_d, tol_v_sweep=mc.tol_v_sweep)
 
 
 def trajectory_from_result(res: SimResult) -> Trajectory:

@@ -125,9 +125,10 @@ def initial_state(m: Mission) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def neighbour_reach(m: Mission) -> float:
     """Reach (m) of the engine's neighbour list: the flying method's own reach, at least the
-    2 m within which the minimum separation is tracked, plus ``time.neighbour_margin``."""
+    range within which the minimum separation is tracked (2 m = 5 d_coll at the paper's scale), plus
+    ``time.neighbour_margin``."""
     own = m.law.search_radius(m.airframe.v_max) if m.method == "ltm" else m.baseline.search_radius()
-    return max(own, 2.0, m.metrics.d_coll * 1.5) + m.time.neighbour_margin
+    return max(own, 2.0, 5.0 * m.metrics.d_coll) + m.time.neighbour_margin
 
 
 def _config_vector(m: Mission) -> EngineConfig:

@@ -562,8 +562,9 @@ def add_parser(subparsers: Any) -> None:
 def add_station_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments shared by ``fwswarm gcs`` and ``fwswarm run``."""
     p.add_argument("mission", help="mission YAML file")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
-                   help="how the vehicles' clock runs (the ground station and controllers adapt)")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default=None,
+                   help="how the vehicles' clock runs (the ground station and controllers adapt; default: the "
+                        "mission's mavlink.clock, else lockstep)")
     p.add_argument("--rate", type=float, default=None,
                    help="telemetry and control rate in Hz (default: 1 / the mission's control_period)")
     p.add_argument("--groups-per-process", type=int, default=None,
@@ -593,6 +594,7 @@ def run(args: argparse.Namespace) -> int:
     except (MissionError, ValueError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
+    args.clock = args.clock or m.mavlink_clock
     from gcs.report import prepare_output_dir
 
     out = Path(args.out) if args.out else default_out(m)

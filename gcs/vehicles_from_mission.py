@@ -17,7 +17,10 @@ import numpy as np
 from gcs.mission import Mission, generate_obstacles
 from gcs.sim import initial_state
 
-__all__ = ["sim_config_from_mission"]
+__all__ = ["sim_config_from_mission", "ADSB_RADIUS_PAPER"]
+
+ADSB_RADIUS_PAPER = 5.0
+"""ADSB_LIST_RADIUS (m) at the paper's scale; a scaled mission's vehicles get it times ``scale.length``."""
 
 
 def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
@@ -56,5 +59,6 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
     base = SimConfig(count=s.n_uav, signing_passphrase=passphrase, networks=networks, dt=m.time.dt, seed=m.seed,
                      limits=m.airframe,
                      initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
-                     r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v)
+                     r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v,
+                     adsb_radius=ADSB_RADIUS_PAPER * m.scale[0])
     return dataclasses.replace(base, **overrides)

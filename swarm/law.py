@@ -64,8 +64,9 @@ _SLK, _SLE = 32, 33  # slide gain, slide error threshold
 _SLM = 34  # slide side: 0 from the obstacle push, 1 toward the LTM-selected sector
 _KLIN = 35  # linear slot-tracking gain added to the structure force
 _KLINR2 = 36  # squared radius of the linear term's fade-out (inf: everywhere)
-_NSCALAR = 37
-_SELTAB = 37  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
+_S0, _INV_T, _KO, _KR, _GWV0, _GWA = 37, 38, 39, 40, 41, 42  # unit constants (LawParams.unit_length/unit_time)
+_NSCALAR = 43
+_SELTAB = 43  # binary-mode LTM selection table: 32 sector patterns x (k*, P', inB)
 _NPARAM = _SELTAB + 3 * 32
 
 DIAG_P, DIAG_C1, DIAG_C2, DIAG_INB, DIAG_PPRIME, DIAG_D, DIAG_NOBS, DIAG_KSTAR = range(8)
@@ -112,6 +113,15 @@ def pack_law_params(p: LawParams) -> np.ndarray:
     v[_SLM] = 1.0 if p.slide_side == "ltm" else 0.0
     v[_KLIN] = p.slot_gain
     v[_KLINR2] = p.slot_gain_radius ** 2 if math.isfinite(p.slot_gain_radius) else math.inf
+    # The constants the paper writes as 1, in the units l = unit_length (m), t = unit_time (s)
+    # (docs/scale.md); with l = t = 1 every product below is by exactly 1.0.
+    ul, ut = p.unit_length, p.unit_time
+    v[_S0] = ul * ul  # sigma-norms are m^2: w1 takes (s - d_s) / l^2
+    v[_INV_T] = 1.0 / ut  # consensus gain (1/s); its square is the in-group potential's gain (1/s^2)
+    v[_KO] = ul ** 4 / (ut * ut)  # obstacle potential gradient (m^-4) x l^4 / t^2 -> m/s^2 per m
+    v[_KR] = 1.0 / (ul * ul * ut * ut)  # structure force ||qhat||_s sigma(qhat) (m^3) -> m/s^2
+    v[_GWV0] = 0.4 * ul / ut  # give-way: full strength at this formation-relative speed (m/s)
+    v[_GWA] = 0.5 * ul  # give-way: acts on UAVs less than this far behind the mover's position (m)
     # In binary mode the selection depends only on which of the 5 sectors are clear, so it
     # is tabulated once here with the same ltm_select_s the continuous mode calls per UAV.
     t = np.empty(5)
@@ -145,7 +155,7 @@ def _obstacle_push(zx: float, zy: float, dist_eff: float, c2: float, r_cut_s: fl
         s = prm[_SFLOOR]
         k = eps * s + 1.0
         de = math.sqrt((k * k - 1.0) / eps)
-    g = psi_o_grad_scale_s(s, r_cut_s)  # <= 0
+    g = psi_o_grad_scale_s(s, r_cut_s) * prm[_KO]  # <= 0
     # sigma_eps of the effective vector (direction of z, length de) = z de / (|z| k)
     scale = de / (norm * k)
     return -c2 * g * zx * scale, -c2 * g * zy * scale
@@ -279,15 +289,15 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
                     wx /= wn
                     wy /= wn
                     along = zx * wx + zy * wy
-                    if along > -0.5:
+                    if along > -prm[_GWA]:
                         ppx = zx - along * wx
                         ppy = zy - along * wy
                         pn = math.sqrt(ppx * ppx + ppy * ppy)
-                        if pn < 1e-6:
+                        if pn < 2e-6 * prm[_GWA]:  # 1e-6 l
                             ppx = -wy
                             ppy = wx
                             pn = 1.0
-                        gain = gw_k * min(1.0, wn / 0.4) * bump_s(math.sqrt(d0sq) / prm[_GWR], 0.5)
+                        gain = gw_k * min(1.0, wn / prm[_GWV0]) * bump_s(math.sqrt(d0sq) / prm[_GWR], 0.5)
                         ux += gain * ppx / pn
                         uy += gain * ppy / pn
             if mate and not all_obs:
@@ -416,7 +426,7 @@ def _law41_range(t_lo: int, t_hi: int, ctrl: np.ndarray, q: np.ndarray, p: np.nd
         hy = qy - qr[1] - slot[i, 1]
         hn2 = hx * hx + hy * hy
         kh = math.sqrt(1.0 + eps * hn2)
-        g = (kh - 1.0) / (eps * kh)  # ||qhat||_s / sqrt(1 + eps ||qhat||^2)
+        g = (kh - 1.0) / (eps * kh) * prm[_KR]  # ||qhat||_s / sqrt(1 + eps ||qhat||^2), per l^2 t^2
         if prm[_KLIN] > 0.0:
             if hn2 < prm[_KLINR2]:
                 fx = 1.0 - hn2 / prm[_KLINR2]  # (1 - (|qhat| / radius)^2)^2: C^1 fade-out; 1 when radius = inf
@@ -487,7 +497,9 @@ def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.nd
     eta = prm[_ETA]
     w1_mode = int(prm[_W1])
     kappa = prm[_KAPPA]
-    csign = prm[_CSIGN]
+    csign = prm[_CSIGN] * prm[_INV_T]  # a_ij / t (1/s)
+    k_alpha = prm[_INV_T] * prm[_INV_T]  # 1 / t^2
+    s0 = prm[_S0]
     for t in range(ctrl.shape[0]):
         i = ctrl[t]
         c1i = diag[t, DIAG_C1]
@@ -514,7 +526,7 @@ def _law41_members(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, failed: np.nd
                 sz = (kz - 1.0) / eps
                 x = sz * inv_ra_s
                 rho = 1.0 if x < eta else bump_s(x, eta)
-                g = rho * w1_s(sz, mem_ds[e], w1_mode, kappa) / kz
+                g = k_alpha * rho * w1_s(sz / s0, mem_ds[e] / s0, w1_mode, kappa) / kz
                 fx = g * zx
                 fy = g * zy
             a = mem_adj[e] * csign

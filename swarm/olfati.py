@@ -26,7 +26,8 @@ __all__ = ["pack_olfati_params", "olfati_kernel"]
 
 _EPS, _A, _B, _HA, _HB, _R, _RA, _DA, _RB, _DB = range(10)
 _C1A, _C2A, _C1B, _C2B, _C1G, _C2G, _GBND = range(10, 17)
-_NPARAM = 17
+_UL, _S0 = 17, 18  # unit length l (m) and l^2 (m^2, the unit of sigma-norms in sigma_1)
+_NPARAM = 19
 
 
 def pack_olfati_params(p: OlfatiParams) -> np.ndarray:
@@ -49,6 +50,8 @@ def pack_olfati_params(p: OlfatiParams) -> np.ndarray:
     v[_C1G] = p.c1_gamma
     v[_C2G] = p.gain("c2_gamma")
     v[_GBND] = 1.0 if p.gamma_bounded else 0.0
+    v[_UL] = p.unit_length
+    v[_S0] = p.unit_length * p.unit_length
     return v
 
 
@@ -64,6 +67,12 @@ def olfati_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, alive: np.ndar
     """Evaluate Algorithm 3 for the controlled view entries ``ctrl`` [K] -> ``u_out`` [K, 2] (m/s^2)."""
     eps = prm[_EPS]
     r = prm[_R]
+    # sigma-norms (m^2) enter sigma_1 in units of l^2 (docs/scale.md); with l = 1 these are exact copies
+    s0 = prm[_S0]
+    ra_n = prm[_RA] / s0
+    da_n = prm[_DA] / s0
+    db_n = prm[_DB] / s0
+    ul = prm[_UL]
     for t in range(ctrl.shape[0]):
         i = ctrl[t]
         qx = q[i, 0]
@@ -83,7 +92,7 @@ def olfati_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, alive: np.ndar
                 continue
             s = _sig(z, eps)
             k = 1.0 / math.sqrt(1.0 + eps * z * z)
-            f = prm[_C1A] * phi_alpha_s(s, prm[_RA], prm[_DA], prm[_HA], prm[_A], prm[_B])
+            f = prm[_C1A] * phi_alpha_s(s / s0, ra_n, da_n, prm[_HA], prm[_A], prm[_B])
             ux += f * zx * k
             uy += f * zy * k
             a = bump_s(s / prm[_RA], prm[_HA])
@@ -109,7 +118,7 @@ def olfati_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, alive: np.ndar
             z = math.sqrt(zx * zx + zy * zy)
             s = _sig(z, eps)
             k = 1.0 / math.sqrt(1.0 + eps * z * z)
-            f = prm[_C1B] * phi_beta_s(s, prm[_DB], prm[_HB])
+            f = prm[_C1B] * phi_beta_s(s / s0, db_n, prm[_HB])
             ux += f * zx * k
             uy += f * zy * k
             b = bump_s(s / prm[_DB], prm[_HB])
@@ -117,10 +126,12 @@ def olfati_kernel(ctrl: np.ndarray, q: np.ndarray, p: np.ndarray, alive: np.ndar
             uy += prm[_C2B] * b * (phy - py)
         gx = qx - q_gamma[0]
         gy = qy - q_gamma[1]
-        if prm[_GBND] > 0.5:
+        if prm[_GBND] > 0.5:  # l sigma_1((q - q_gamma) / l)
+            gx /= ul
+            gy /= ul
             k = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
-            gx *= k
-            gy *= k
+            gx *= k * ul
+            gy *= k * ul
         ux -= prm[_C1G] * gx + prm[_C2G] * (px - p_gamma[0])
         uy -= prm[_C1G] * gy + prm[_C2G] * (py - p_gamma[1])
         u_out[t, 0] = ux

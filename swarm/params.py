@@ -147,7 +147,16 @@ class LawParams:
     contact). 0.1 (half the body radius, as the aircraft barrier sits at half the collision
     distance) measured best over 40 layouts; 0 is the literal surface barrier."""
     s_floor: float = 1e-3
-    """Floor of the obstacle-term sigma distance, avoids division by zero at contact."""
+    """Floor of the obstacle-term sigma distance (m^2, a sigma-norm), avoids division by zero at contact."""
+    unit_length: float = 1.0
+    """Length unit l (m) of the constants law (41) writes as 1: w1 = sigma_1((s - d_s) / l^2) (a sigma-norm
+    is in m^2), the obstacle potential's gain l^4 / t^2, the structure force's 1 / (l^2 t^2), and the
+    give-way term's 0.4 l / t and 0.5 l. 1 is the paper's law; ``scale:`` multiplies it by L
+    (``docs/scale.md``)."""
+    unit_time: float = 1.0
+    """Time unit t (s) of the constants law (41) writes as 1: the in-group potential's gain 1 / t^2, the
+    consensus gain a_ij / t and the ones under ``unit_length``. 1 is the paper's law; ``scale:``
+    multiplies it by L / V."""
 
     def __post_init__(self) -> None:
         _check_choice("w1_mode", self.w1_mode, W1_MODES)
@@ -157,7 +166,8 @@ class LawParams:
         _check_choice("d_mode", self.d_mode, D_MODES)
         _check_choice("lookahead_mode", self.lookahead_mode, ("cpa", "endpoint"))
         _check_choice("slide_side", self.slide_side, ("push", "ltm"))
-        for name in ("eps", "eta", "r_alpha", "r_o", "r_ltm", "p_min", "d_single", "kappa", "s_floor"):
+        for name in ("eps", "eta", "r_alpha", "r_o", "r_ltm", "p_min", "d_single", "kappa", "s_floor", "unit_length",
+                     "unit_time"):
             _check_positive(name, getattr(self, name))
         for name in ("tau1", "tau2", "c4", "u_r_max", "lookahead_tau", "k_app", "r_uav", "mate_radius",
                      "aircraft_gain", "give_way_gain",
@@ -228,10 +238,15 @@ class OlfatiParams:
     c2_gamma: float | None = None
     """Navigation velocity gain (None: 2 sqrt(c1_gamma))."""
     gamma_bounded: bool = True
-    """Use sigma_1 in the gamma position term (TUHH, tjards)."""
+    """Use sigma_1 in the gamma position term (TUHH, tjards): -c1_gamma l sigma_1((q - q_gamma) / l)."""
+    unit_length: float = 1.0
+    """Length unit l (m) of the constants Algorithm 3 writes as 1: sigma_1 of a sigma-norm (m^2) is
+    sigma_1(z / l^2) in phi_alpha and phi_beta, and the bounded gamma term is l sigma_1(z / l) (so
+    c1_gamma is 1/s^2 either way and c2 = 2 sqrt(c1) stays consistent). 1 is the paper's; ``scale:``
+    multiplies it by L (``docs/scale.md``)."""
 
     def __post_init__(self) -> None:
-        for name in ("eps", "a", "b", "d", "r", "d_beta", "r_beta"):
+        for name in ("eps", "a", "b", "d", "r", "d_beta", "r_beta", "unit_length"):
             _check_positive(name, getattr(self, name))
         if self.a > self.b:
             raise ValueError(f"need 0 < a <= b, got a={self.a}, b={self.b}")

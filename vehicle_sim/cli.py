@@ -68,7 +68,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="aircraft I breaks down at sim time T s (repeatable)")
     p.add_argument("--obstacle", action="append", default=[], metavar="X,Y,R",
                    help="circular obstacle, ENU centre and radius in m (repeatable)")
-    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default="fwswarm",
+    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default=None,
                    help="autopilot profile: fwswarm (setpoints + GUIDED_CHANGE_*) or arduplane (only what ArduPlane "
                         "accepts, with its measured guided response)")
     p.add_argument("--adsb-own-network", action="store_true",
@@ -102,7 +102,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
                      wait_controllers=args.wait_controllers, start_timeout=args.start_timeout,
                      breakdown=tuple(breakdown),
                      obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network,
-                     profile=args.profile)
+                     profile=args.profile or "fwswarm")
 
 
 def _parse_obstacle(item: str) -> Obstacle:
@@ -145,7 +145,7 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
     overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
                      speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network,
-                     start_timeout=args.start_timeout, profile=args.profile)
+                     start_timeout=args.start_timeout, profile=args.profile or m.mavlink_profile)
     if args.signing_passphrase is not None:  # the CLI overrides the mission's signing setting
         overrides["signing_passphrase"] = args.signing_passphrase
     cfg: SimConfig = sim_config_from_mission(m, **overrides)
@@ -216,7 +216,8 @@ def _warm_up(config: SimConfig) -> None:
     from .autopilot import Fleet
 
     tiny = dataclasses.replace(config, count=2, networks=None, initial_pos=None, initial_phi=None, initial_v=None,
-                               initial_alt=None, breakdown=(), base_port=0)
+                               initial_alt=None, breakdown=(), base_port=0,
+                               spawn_spacing=max(config.spawn_spacing, 4.0 * config.d_coll))  # no collision
     Fleet(tiny).step(config.dt)
 
 

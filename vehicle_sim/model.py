@@ -80,7 +80,10 @@ KIND_OBSTACLE = 1
 REBUILD = 5
 """Steps between two rebuilds of the collision pair list."""
 _NEAR = 2.0
-"""Separations below this (m) are tracked exactly in FleetStats.min_sep (larger ones read as 2 m)."""
+"""Separations below max(_NEAR, _NEAR_PER_DCOLL d_coll) (m) are tracked exactly in FleetStats.min_sep
+(larger ones are not seen: min_sep stays inf). 2 m = 5 collision distances at the paper's scale; the
+factor keeps a scaled mission's tracking range its image (docs/scale.md)."""
+_NEAR_PER_DCOLL = 5.0
 _LOITER_K = 1.0
 """Vector-field gain of SP_LOITER: course offset atan(K (d - R) / R) inwards of the tangent."""
 
@@ -312,7 +315,7 @@ def pairs_from_lists(s: VehicleState, p: FleetParams, w: PairWork, nb_ptr: np.nd
     for i in range(s.pos.shape[0]):
         if p.lim[i, LIM_V_MAX] > vmax:
             vmax = p.lim[i, LIM_V_MAX]
-    reach = max(_NEAR, p.d_coll) + 2.0 * vmax * p.dt * REBUILD
+    reach = max(_NEAR, _NEAR_PER_DCOLL * p.d_coll) + 2.0 * vmax * p.dt * REBUILD
     w.since[0] = 0
     return _filter_pairs(s, w, nb_ptr, nb_idx, reach * reach)
 
@@ -353,7 +356,7 @@ def prepare_pairs(s: VehicleState, p: FleetParams, w: PairWork) -> int:
         if p.lim[i, LIM_V_MAX] > vmax:
             vmax = p.lim[i, LIM_V_MAX]
     skin = 2.0 * vmax * p.dt * REBUILD
-    cnt = _rebuild_pairs(s, w, max(_NEAR, p.d_coll) + skin)
+    cnt = _rebuild_pairs(s, w, max(_NEAR, _NEAR_PER_DCOLL * p.d_coll) + skin)
     if cnt < 0:
         w.needed[0] = -cnt
         return cnt
@@ -398,7 +401,7 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
     """
     n = s.pos.shape[0]
     dt = p.dt
-    near = max(_NEAR, p.d_coll)
+    near = max(_NEAR, _NEAR_PER_DCOLL * p.d_coll)
     near2 = near * near
     # (1) collision pairs (Verlet list over live aircraft)
     cnt = prepare_pairs(s, p, w)
