@@ -274,3 +274,15 @@ def units_markdown() -> str:
             unit, why = table[f.name]
             lines.append(f"| {names[cls]} | `{f.name}` | {unit.text} | {unit.factor_text} | {why} |")
     return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    """``python -m gcs.scale``: write the units table of ``docs/scale.md`` to stdout."""
+    import sys
+
+    sys.stdout.write(units_markdown())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -15,12 +15,14 @@ from typing import Any
 import numpy as np
 
 from gcs.mission import Mission, generate_obstacles
-from gcs.sim import initial_state
+from gcs.sim import initial_state, neighbour_reach
 
 __all__ = ["sim_config_from_mission", "ADSB_RADIUS_PAPER"]
 
 ADSB_RADIUS_PAPER = 5.0
-"""ADSB_LIST_RADIUS (m) at the paper's scale; a scaled mission's vehicles get it times ``scale.length``."""
+"""ADSB_LIST_RADIUS (m) at the paper's scale, where the controllers' reach is 4.2 m. A mission's vehicles get
+max(5 m x scale.length, the engine's neighbour reach + 0.5 m x scale.length): a scaled mission's image of
+the 5 m, or more when the mission widens the law's reach (a longer look-ahead, faster aircraft)."""
 
 
 def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
@@ -60,5 +62,5 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
                      limits=m.airframe,
                      initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
                      r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v,
-                     adsb_radius=ADSB_RADIUS_PAPER * m.scale[0])
+                     adsb_radius=max(ADSB_RADIUS_PAPER * m.scale[0], neighbour_reach(m) + 0.5 * m.scale[0]))
     return dataclasses.replace(base, **overrides)
