@@ -17,6 +17,11 @@ Law (``algorithm.md`` 2.7 and Part 6) for controlled UAV i::
           - cap(||qhat_i||_s sigma_eps(qhat_i) + k_slot f(|qhat_i|) qhat_i, u_r_max)
           - c4 (p_i - p^r)
 
+The constants the paper writes as 1 carry units (a sigma-norm is m^2): w1 takes (s_ij - d_ij) / l^2, the
+alpha term has the gain 1 / t^2, the consensus a_ij / t, the obstacle terms l^4 / t^2, the structure force
+1 / (l^2 t^2), with l = ``LawParams.unit_length`` and t = ``unit_time`` (1 m, 1 s: the paper's law, bit for
+bit; ``docs/scale.md``).
+
 View layout (all arrays indexed by view index 0..M-1):
     q [M, 2] m, p [M, 2] m/s, heading [M] rad (ENU), group [M] int, failed [M] bool,
     alive [M] bool, slot [M, 2] m (used for controlled entries), or [M, 4]: slot offset (m) and a
