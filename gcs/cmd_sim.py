@@ -43,8 +43,9 @@ def add_parser(subparsers: Any) -> None:
                    help="what the controllers observe (default: the mission's `observation`, else ideal): mavlink "
                         "= the autopilots, ground station and controllers of `fwswarm run` in this process, "
                         "coupled by in-memory MAVLink datagrams (same outputs as `fwswarm run`)")
-    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default="fwswarm",
-                   help="autopilot profile of the simulated vehicles (with --observation mavlink, as fwswarm run)")
+    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default=None,
+                   help="autopilot profile of the simulated vehicles with --observation mavlink (default: the "
+                        "mission's mavlink.profile)")
     p.set_defaults(func=run)
 
 
@@ -180,8 +181,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     console = cli_console()
     if observation == "mavlink":
-        return _run_loopback(m, out, console, figures=not args.no_figures, profile=args.profile)
-    if args.profile != "fwswarm":
+        return _run_loopback(m, out, console, figures=not args.no_figures, profile=args.profile or m.mavlink_profile)
+    if args.profile is not None:
         sys.stderr.write("fwswarm sim: --profile needs --observation mavlink (the ideal path has no autopilots)\n")
         return 2
     got: list[int] = []
