@@ -7,12 +7,14 @@ The ground station writes an *assignment file* (JSON) and starts one or more con
      "rate": 20.0, "lockstep": true, "tick_every": 1, "adapter": "auto", "frame_timeout": 2.0,
      "groups": {"0": ["udpout:127.0.0.1:14600", ...], "1": [...]}}   # member links, in block order
 
-Each hosted controller has its own sockets -- one towards the ground station, one (UDP) or one per member
-(TCP) towards its aircraft -- its own MAVLink encoders and parsers and its own state; controllers in one
-process share nothing but the event loop (``selectors``). The loop: read every readable socket, hand the
-messages to their controller, compute every controller whose frame is ready, send, and run the timers
-(heartbeats, status, retries) every 20 ms. SIGINT and SIGTERM stop it; so does the death of the parent
-process (the ground station), checked every second.
+Each hosted controller has its own sockets -- one towards the ground station, one shared by its ``udpout``
+members and one link per ``tcp`` / ``udpin`` member (:mod:`protocol.links`: a TCP link reconnects with
+backoff when the autopilot's serial port closes, a udpin link answers whoever sent last) -- its own MAVLink
+encoders and parsers and its own state; controllers in one process share nothing but the event loop
+(``selectors``). A member whose link goes down is not waited for until it reports again. The loop: read
+every readable socket, hand the messages to their controller, compute every controller whose frame is
+ready, send, and run the timers (heartbeats, status, retries) every 20 ms. SIGINT and SIGTERM stop it; so
+does the death of the parent process (the ground station), checked every second.
 
 Exit status: 0 after SIGTERM or a parent exit, 130 after SIGINT, 2 for invalid arguments.
 """
@@ -28,7 +30,6 @@ import signal
 import socket
 import sys
 import time
-from collections.abc import Hashable
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ from protocol.codec import Encoder, Parser
 from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import scan_traffic_datagram
+from protocol.links import Link, SelectorSync, open_link
 from protocol.udp import nonblocking_udp_socket
 
 __all__ = ["add_parser", "run", "ControllerHost", "HostedController"]
@@ -56,47 +58,61 @@ class HostedController:
         self.gcs_enc = Encoder(ctl.sysid, CONTROLLER_COMPONENT, dialect=fwd)
         self.gcs_parser = Parser(fast=True, dialect=fwd)
         self.veh_enc = Encoder(VEHICLE_LINK_SYSID, CONTROLLER_COMPONENT)
-        self.links = links
+        self.conns = links
         self.udp_sock: socket.socket | None = None
         self.udp_addr: dict[tuple[str, int], int] = {}
         self.udp_parser = Parser(fast=True)
-        self.tcp: dict[int, tuple[socket.socket, Parser]] = {}
-        self.in_socks: dict[int, tuple[socket.socket, Parser]] = {}
+        self.links: dict[int, Link] = {}
+        """Per-member links (tcp, udpin); udpout members share :attr:`udp_sock`."""
         self.member_addr: dict[int, tuple[str, int]] = {}
-        self.sysid_member: dict[int, int] = {}
         self.msgs_in = 0
         self.msgs_out = 0
-        for k, c in enumerate(links):
-            if c.kind == "udpout":
-                if self.udp_sock is None:
-                    self.udp_sock = nonblocking_udp_socket("127.0.0.1" if c.host in ("127.0.0.1", "localhost") else "0.0.0.0")
-                self.udp_addr[(socket.gethostbyname(c.host), c.port)] = k
-                self.member_addr[k] = (socket.gethostbyname(c.host), c.port)
-            elif c.kind == "tcp":
-                s = socket.create_connection(c.address, timeout=5.0)
-                s.setblocking(False)
-                self.tcp[k] = (s, Parser(fast=True))
-            else:  # udpin: listen; the member is whoever sends with its sysid
-                s = nonblocking_udp_socket(c.host, c.port)
-                self.in_socks[k] = (s, Parser(fast=True))
+        try:
+            for k, c in enumerate(links):
+                if c.kind == "udpout":
+                    if self.udp_sock is None:
+                        local = "127.0.0.1" if c.host in ("127.0.0.1", "localhost") else "0.0.0.0"
+                        self.udp_sock = nonblocking_udp_socket(local)
+                    addr = (socket.gethostbyname(c.host), c.port)
+                    self.udp_addr[addr] = k
+                    self.member_addr[k] = addr
+                else:
+                    self.links[k] = open_link(c, name=f"group {ctl.group} member {k} link {c}")
+        except BaseException:
+            self.close()
+            raise
 
     def sockets(self) -> list[tuple[socket.socket, str, int]]:
-        """``(socket, role, member)`` of every socket (role ``gcs``, ``udp``, ``tcp``, ``udpin``)."""
+        """``(socket, role, member)`` of the fixed sockets (role ``gcs``, ``udp``); the per-member links'
+        sockets change (see :meth:`sync_links`)."""
         out = [(self.gcs_sock, "gcs", -1)]
         if self.udp_sock is not None:
             out.append((self.udp_sock, "udp", -1))
-        out += [(s, "tcp", k) for k, (s, _) in self.tcp.items()]
-        out += [(s, "udpin", k) for k, (s, _) in self.in_socks.items()]
         return out
+
+    def sync_links(self, sync: SelectorSync, now: float | None = None) -> None:
+        """Start due (re)connections (with ``now``), handle link state changes, update the selector."""
+        for k, link in self.links.items():
+            if now is not None:
+                link.poll(now)
+            self._link_events(k, link)
+            sync.sync(link, (self, "link", k))
+
+    def _link_events(self, k: int, link: Link) -> None:
+        for ev in link.drain_events():
+            if ev == "down" and 0 <= k < len(self.ctl.members):
+                m = self.ctl.members[k]
+                if m is not None:
+                    m.silent = True  # not waited for until it reports again
 
     def send(self, dest: Any, msg: Any) -> None:
         """Encode and send ``msg`` to ``"gcs"``, a peer address on the ground-station socket, or member k."""
         self.send_many(dest, [msg])
 
     def send_many(self, dest: Any, msgs: list[Any]) -> None:
-        """Encode ``msgs`` and send them to ``dest`` (see :meth:`send`) in one datagram, so that a lockstep
-        autopilot handles all of them before it decides whether the frame is answered (the ArduPlane
-        adapter sends two commands per frame)."""
+        """Encode ``msgs`` and send them to ``dest`` (see :meth:`send`) in one datagram (one write on a TCP
+        link), so that a lockstep autopilot handles all of them before it decides whether the frame is
+        answered (the ArduPlane adapter sends two commands per frame)."""
         if not msgs:
             return
         try:
@@ -106,31 +122,31 @@ class HostedController:
             else:
                 data = b"".join(self.veh_enc.encode(m) for m in msgs)
                 k = int(dest)
-                if k in self.member_addr and self.udp_sock is not None:
+                link = self.links.get(k)
+                if link is not None:
+                    if not link.send(data):
+                        return
+                elif k in self.member_addr and self.udp_sock is not None:
                     self.udp_sock.sendto(data, self.member_addr[k])
-                elif k in self.tcp:
-                    self.tcp[k][0].sendall(data)
-                elif k in self.in_socks and k in self.member_addr:
-                    self.in_socks[k][0].sendto(data, self.member_addr[k])
                 else:
                     return
             self.msgs_out += len(msgs)
         except OSError as exc:  # a peer went away: the monitor sees it; keep flying the others
             log.debug("group %d: send to %s failed: %s", self.ctl.group, dest, exc)
 
-    def read(self, sock: socket.socket, role: str, k: int, now: float) -> None:
-        """Drain ``sock`` and feed its messages to the controller."""
+    def read(self, sock: Any, role: str, k: int, now: float, events: int = selectors.EVENT_READ) -> None:
+        """Drain ``sock`` (role ``gcs`` or ``udp``) or member ``k``'s link (role ``link``) and feed its
+        messages to the controller."""
         ctl = self.ctl
+        if role == "link":
+            link = self.links[k]
+            for chunk in link.on_ready(events, now):
+                self._member_data(k, chunk, now)
+            self._link_events(k, link)
+            return
         while True:
             try:
-                if role == "tcp":
-                    data = sock.recv(65536)
-                    if not data:
-                        log.warning("group %d: member %d closed its TCP link", ctl.group, k)
-                        return
-                    addr: Hashable = None
-                else:
-                    data, addr = sock.recvfrom(65535)
+                data, addr = sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError as exc:
@@ -142,29 +158,22 @@ class HostedController:
                     for dest, r in ctl.on_gcs_message(msg, addr, now):
                         self.send(dest, r)
                 continue
-            if role == "udp":
-                assert isinstance(addr, tuple)
-                member = self.udp_addr.get((addr[0], addr[1]))
-                if member is None:
-                    continue
-                traffic, positions, rest = scan_traffic_datagram(data)
-                if not rest:  # the per-frame telemetry: no message objects
-                    self.msgs_in += len(traffic) + len(positions)
-                    ctl.on_member_traffic(member, traffic, positions)
-                    continue
-                msgs = self.udp_parser.feed(data)
-            elif role == "tcp":
-                member = k
-                msgs = self.tcp[k][1].feed(data, datagram=False)
-            else:
-                member = k
-                assert isinstance(addr, tuple)
-                self.member_addr[k] = (addr[0], addr[1])
-                msgs = self.in_socks[k][1].feed(data)
-            for msg in msgs:
-                self.msgs_in += 1
-                for dest, r in ctl.on_vehicle_message(member, msg, now):
-                    self.send(dest, r)
+            member = self.udp_addr.get((addr[0], addr[1]))
+            if member is not None:
+                self._member_data(member, data, now)
+
+    def _member_data(self, member: int, data: bytes, now: float) -> None:
+        """Whole MAVLink frames from member ``member``'s link."""
+        ctl = self.ctl
+        traffic, positions, rest = scan_traffic_datagram(data)
+        if not rest:  # the per-frame telemetry: no message objects
+            self.msgs_in += len(traffic) + len(positions)
+            ctl.on_member_traffic(member, traffic, positions)
+            return
+        for msg in self.udp_parser.feed(data):
+            self.msgs_in += 1
+            for dest, r in ctl.on_vehicle_message(member, msg, now):
+                self.send(dest, r)
 
     def step(self, now: float) -> None:
         """Compute the controller's frame if it is ready."""
@@ -182,9 +191,11 @@ class HostedController:
             self.send(dest, msg)
 
     def close(self) -> None:
-        """Close every socket."""
+        """Close every socket and link (idempotent)."""
         for s, _, _ in self.sockets():
             s.close()
+        for link in self.links.values():
+            link.close()
 
 
 class ControllerHost:
@@ -209,9 +220,11 @@ class ControllerHost:
     def run(self) -> None:
         """Serve until :meth:`stop`."""
         sel = selectors.DefaultSelector()
+        sync = SelectorSync(sel)
         for h in self.controllers:
             for s, role, k in h.sockets():
                 sel.register(s, selectors.EVENT_READ, (h, role, k))
+            h.sync_links(sync, time.monotonic())
         last_timer = 0.0
         last_parent = time.monotonic()
         try:
@@ -221,18 +234,22 @@ class ControllerHost:
                 events = sel.select(timeout)
                 now = time.monotonic()
                 touched: list[HostedController] = []
-                for key, _ in events:
+                for key, ev in events:
                     h, role, k = key.data
-                    h.read(key.fileobj, role, k, now)
+                    h.read(key.fileobj, role, k, now, ev)
                     if h not in touched:
                         touched.append(h)
                 for h in touched:
                     h.step(now)
+                    if h.links:
+                        h.sync_links(sync)
                 if now - last_timer >= _TIMER_PERIOD:
                     last_timer = now
                     for h in self.controllers:
                         h.timers(now)
                         h.step(now)  # frames that became ready by timeout
+                        if h.links:
+                            h.sync_links(sync, now)
                 if self.parent_pid is not None and now - last_parent > 1.0:
                     last_parent = now
                     if os.getppid() != self.parent_pid:

@@ -248,6 +248,13 @@ class GroundStation:
         if self.silent[i]:
             self.silent[i] = False
 
+    def link_down(self, i: int) -> None:
+        """Vehicle ``i``'s own link closed (a TCP server went away): stop waiting for its frames now. It
+        counts as silent until it reports again, and is lost after ``lost_after`` simulated seconds."""
+        if not self.silent[i]:
+            self.silent[i] = True
+            log.info("vehicle %d: link down at frame %d; not waiting for it", i, self.closed)
+
     def note_round_trip(self, rtt_ms: float, vehicle: int | None = None, group: int | None = None) -> None:
         """A TIMESYNC answer: ``rtt_ms`` wall milliseconds to ``vehicle`` or to ``group``'s controller."""
         arr, k = (self.rtt_ms, vehicle) if vehicle is not None else (self.ctl_rtt_ms, group)

@@ -2,13 +2,29 @@
 around :class:`gcs.station.GroundStation`.
 
 ``fwswarm gcs MISSION --vehicles CONN...`` flies the mission with vehicles that are already running
-(connection strings as MAVProxy's ``--master``; ``udpout:HOST:P1-P2`` is a range of ports, one vehicle
-each). Vehicle ``k`` of the list flies mission slot ``k``. The station:
+(connection strings as MAVProxy's ``--master``), one per mission aircraft, in mission order:
 
-1. opens one UDP socket per vehicle network (a group's aircraft are one MAVLink network) and one for the
-   controllers; greets every vehicle (HEARTBEAT), learns its system id and ICAO address (HEARTBEAT,
-   AUTOPILOT_VERSION) and sets its streams (LOCAL_POSITION_NED at the frame rate; ADSB, ATTITUDE, VFR_HUD
-   and GLOBAL_POSITION_INT off on this link);
+* ``udpout:HOST:PORT`` -- we send first (fwswarm's simulated autopilots, ``fwswarm vehicles``);
+* ``udpin:HOST:PORT`` -- we listen, the vehicle sends first (SITL ``--serial0 udpclient:HOST:PORT``), we
+  answer whoever sent last;
+* ``tcp:HOST:PORT`` -- we connect to the vehicle's TCP serial port (ArduPilot SITL instance i: SERIAL0 on
+  5760 + 10 i), and reconnect with backoff when it closes (logged); a vehicle whose link stays down for
+  1 s of simulated time is reported lost (``vehicle_lost``) and the mission flies on.
+
+``KIND:HOST:P1-P2`` is a range (one vehicle per port), ``KIND:HOST:P1-P2/STEP`` every STEP-th port
+(``tcp:127.0.0.1:5760-5930/10``: 18 SITL instances). Each group controller talks to its members over its
+own links (``--controller-links``, same forms; default: a udpout link's own address, and for tcp and udpin
+the port 2 higher: SITL's SERIAL1, 5762 + 10 i), because an ArduPilot serial port serves one peer at a
+time. That leaves SERIAL2 (tcp 5763 + 10 i) for a person's MAVProxy. ``fwswarm vehicles --tcp-base 5760``
+serves exactly this layout without ArduPilot.
+
+The station:
+
+1. opens one UDP socket per vehicle network for its udpout vehicles (a group's aircraft are one MAVLink
+   network), one link per tcp / udpin vehicle, and one UDP socket for the controllers; greets every
+   vehicle (HEARTBEAT), learns its system id and ICAO address (HEARTBEAT, AUTOPILOT_VERSION) and sets its
+   streams (LOCAL_POSITION_NED at the frame rate; ADSB, ATTITUDE, VFR_HUD and GLOBAL_POSITION_INT off on
+   this link; again after a reconnection);
 2. writes the controllers' assignment file and starts ``fwswarm controller`` processes (``--groups-per-process``
    groups each; default: as many processes as cores);
 3. runs the event loop: telemetry into the station, frames closed, ticks and notices out, a tlog per network
@@ -43,9 +59,10 @@ from pymavlink.dialects.v20 import common as mav
 
 from gcs.station import GroundStation, StationConfig
 from protocol.codec import Encoder, Parser
-from protocol.connstr import Connection, parse_connection
+from protocol.connstr import Connection, companion_link, expand_connections
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import scan_traffic_datagram
+from protocol.links import Link, SelectorSync, open_link
 from protocol.tlog import TlogWriter
 from protocol.udp import nonblocking_udp_socket
 
@@ -59,31 +76,14 @@ _SNAPSHOT_PERIOD = 0.25  # wall s
 _HELLO_PERIOD = 0.5  # wall s between greetings of a vehicle not yet identified
 
 
-def expand_vehicle_args(items: Sequence[str]) -> list[Connection]:
-    """Connection strings, with ``KIND:HOST:P1-P2`` expanded to one per port.
+def expand_vehicle_args(items: Sequence[str], what: str = "--vehicles") -> list[Connection]:
+    """Connection strings, with ``KIND:HOST:P1-P2[/STEP]`` expanded to one per port
+    (:func:`protocol.connstr.expand_connections`).
 
     Raises:
         ValueError: a malformed item (named).
     """
-    out: list[Connection] = []
-    for item in items:
-        for part in str(item).split(","):
-            part = part.strip()
-            if not part:
-                continue
-            head, _, ports = part.rpartition(":")
-            if "-" in ports:
-                lo_s, _, hi_s = ports.partition("-")
-                try:
-                    lo, hi = int(lo_s), int(hi_s)
-                except ValueError:
-                    raise ValueError(f"--vehicles {part!r}: port range must be P1-P2") from None
-                if not 0 < lo <= hi < 65536:
-                    raise ValueError(f"--vehicles {part!r}: bad port range")
-                out += [parse_connection(f"{head}:{p}") for p in range(lo, hi + 1)]
-            else:
-                out.append(parse_connection(part))
-    return out
+    return expand_connections(items, what)
 
 
 def _write_datagram(tlog: TlogWriter | None, data: bytes, t_us: int) -> None:
@@ -134,30 +134,56 @@ class StationHost:
 
     Args:
         station: the sans-I/O station.
-        vehicles: one connection per mission aircraft (UDP ``udpout`` only here).
+        vehicles: one connection per mission aircraft (``udpout``, ``udpin`` or ``tcp``).
         out_dir: output folder (tlog/, events.jsonl are written while flying).
         clock: ``lockstep`` or ``realtime`` (for the dashboard and the controllers).
+        controller_links: the controllers' link to each aircraft (default :func:`protocol.connstr.companion_link`
+            of each vehicle connection).
+
+    Raises:
+        ValueError: wrong number of connections, or a vehicle's link cannot be opened (host unknown, port
+            in use), naming the vehicle and its connection string. Nothing stays open.
     """
 
-    def __init__(self, station: GroundStation, vehicles: list[Connection], out_dir: Path, clock: str) -> None:
+    def __init__(self, station: GroundStation, vehicles: list[Connection], out_dir: Path, clock: str,
+                 controller_links: list[Connection] | None = None) -> None:
         self.st = station
         self.clock = clock
         self.out = out_dir
         n = station.n
         if len(vehicles) != n:
             raise ValueError(f"{len(vehicles)} vehicle connections for a mission of {n} aircraft")
-        bad = [str(c) for c in vehicles if c.kind != "udpout"]
-        if bad:
-            raise ValueError(f"only udpout vehicle links are supported by the ground station so far: {bad[0]}")
+        if controller_links is None:
+            controller_links = [companion_link(c) for c in vehicles]
+        if len(controller_links) != n:
+            raise ValueError(f"{len(controller_links)} controller links for a mission of {n} aircraft")
         self.vehicles = vehicles
+        self.ctl_links = controller_links
         self.n_groups = station.n_groups
-        self.net_socks: list[socket.socket] = []
         self.addr_vehicle: dict[tuple[str, int], int] = {}
-        self.net_socks = [nonblocking_udp_socket(buffer_bytes=8 << 20) for _ in range(self.n_groups)]
-        for i, c in enumerate(vehicles):
-            self.addr_vehicle[(socket.gethostbyname(c.host), c.port)] = i
-        self.vaddr = [(socket.gethostbyname(c.host), c.port) for c in vehicles]
-        self.ctl_sock = nonblocking_udp_socket(buffer_bytes=8 << 20)
+        self.vaddr: dict[int, tuple[str, int]] = {}
+        self.links: dict[int, Link] = {}
+        """Per-vehicle links (tcp, udpin); udpout vehicles share their network's socket."""
+        self.net_socks: list[socket.socket] = []
+        try:
+            for i, c in enumerate(vehicles):
+                try:
+                    if c.kind == "udpout":
+                        addr = (socket.gethostbyname(c.host), c.port)
+                        self.addr_vehicle[addr] = i
+                        self.vaddr[i] = addr
+                    else:
+                        self.links[i] = open_link(c, name=f"vehicle {i} link {c}")
+                except OSError as exc:
+                    raise ValueError(f"vehicle {i} ({c}): {exc.strerror or exc}") from None
+            self.net_socks = [nonblocking_udp_socket(buffer_bytes=8 << 20) for _ in range(self.n_groups)]
+            self.ctl_sock = nonblocking_udp_socket(buffer_bytes=8 << 20)
+        except BaseException:
+            for link in self.links.values():
+                link.close()
+            for sk in self.net_socks:
+                sk.close()
+            raise
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
         self.vparsers = [Parser(fast=True) for _ in range(self.n_groups)]
         self.cparser = Parser(fast=True, dialect=fwd)
@@ -183,14 +209,19 @@ class StationHost:
         return int(time.time() * 1e6)
 
     def send_vehicle(self, i: int, msg: Any) -> None:
-        """Send ``msg`` to vehicle ``i`` over its network's socket."""
+        """Send ``msg`` to vehicle ``i`` over its link (or its network's socket)."""
         g = int(self.st.group[i])
         data = self.enc.encode(msg)
-        try:
-            self.net_socks[g].sendto(data, self.vaddr[i])
-        except OSError as exc:
-            log.debug("send to vehicle %d failed: %s", i, exc)
-            return
+        link = self.links.get(i)
+        if link is not None:
+            if not link.send(data):
+                return
+        else:
+            try:
+                self.net_socks[g].sendto(data, self.vaddr[i])
+            except OSError as exc:
+                log.debug("send to vehicle %d failed: %s", i, exc)
+                return
         self.msgs_out += 1
         _write_datagram(self.tlogs[g], data, self._now_us())
 
@@ -248,6 +279,33 @@ class StationHost:
         i = self.addr_vehicle.get((addr[0], addr[1]))
         if i is None:
             return
+        self._on_vehicle_data(i, g, data)
+
+    def _on_link(self, i: int, events: int, sync: SelectorSync) -> None:
+        """Vehicle ``i``'s own link is ready: its whole frames into the station, then its state changes."""
+        link = self.links[i]
+        g = int(self.st.group[i])
+        for chunk in link.on_ready(events):
+            self._on_vehicle_data(i, g, chunk)
+        self._link_events(i, link)
+        sync.sync(link, ("v", i))
+
+    def _link_events(self, i: int, link: Link) -> None:
+        for ev in link.drain_events():
+            if ev == "down":  # stop waiting for its frames now; lost after lost_after of silence
+                self.st.link_down(i)
+            elif ev == "up":  # a (re)connection: greet again and set its streams again
+                self._stream_ok[i] = False
+                self._hello_at[i] = -math.inf
+
+    def _poll_links(self, now: float, sync: SelectorSync) -> None:
+        for i, link in self.links.items():
+            link.poll(now)
+            self._link_events(i, link)
+            sync.sync(link, ("v", i))
+
+    def _on_vehicle_data(self, i: int, g: int, data: bytes) -> None:
+        """Whole MAVLink frames from vehicle ``i`` (of group ``g``)."""
         _write_datagram(self.tlogs[g], data, self._now_us())
         st = self.st
         _, positions, rest = scan_traffic_datagram(data)
@@ -296,7 +354,7 @@ class StationHost:
         port = self.ctl_sock.getsockname()[1]
         links: dict[str, list[str]] = {}
         for g in range(self.n_groups):
-            links[str(g)] = [str(self.vehicles[i]) for i in np.flatnonzero(self.st.group == g).tolist()]
+            links[str(g)] = [str(self.ctl_links[i]) for i in np.flatnonzero(self.st.group == g).tolist()]
         assign = {"gcs": f"udpout:127.0.0.1:{port}", "rate": self.st.cfg.rate, "lockstep": lockstep,
                   "tick_every": self.st.cfg.tick_every, "adapter": adapter, "frame_timeout": frame_timeout,
                   "groups": links}
@@ -352,6 +410,8 @@ class StationHost:
         for g, s in enumerate(self.net_socks):
             sel.register(s, selectors.EVENT_READ, g)
         sel.register(self.ctl_sock, selectors.EVENT_READ, -1)
+        sync = SelectorSync(sel)
+        self._poll_links(time.monotonic(), sync)
         end_frame = int(round(st.m.time.t_end * st.cfg.rate))
         last_snap = -math.inf
         last_children = time.monotonic()
@@ -366,7 +426,10 @@ class StationHost:
                 if stop.get("now"):
                     return "interrupted"
                 now = time.monotonic()
-                for key, _ in sel.select(0.01):
+                for key, events in sel.select(0.01):
+                    if isinstance(key.data, tuple):  # a vehicle's own link (tcp, udpin)
+                        self._on_link(key.data[1], events, sync)
+                        continue
                     sock = key.fileobj
                     for _ in range(4096):
                         try:
@@ -389,6 +452,7 @@ class StationHost:
                         return "end"
                 if now - last_timer >= 0.02:
                     last_timer = now
+                    self._poll_links(now, sync)
                     self._greet(now)
                     if now - last_ctl_sync >= 1.0 and st.flying:  # latency of the controller links
                         last_ctl_sync = now
@@ -437,6 +501,8 @@ class StationHost:
         for s in [*self.net_socks, self.ctl_sock]:
             s.close()
         self.net_socks = []
+        for link in self.links.values():
+            link.close()
         for t in [*self.tlogs, self.ctl_tlog]:
             t.close()
         self.tlogs = []
@@ -554,8 +620,14 @@ def add_parser(subparsers: Any) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_station_arguments(p)
     p.add_argument("--vehicles", nargs="+", required=True, metavar="CONN",
-                   help="one connection per mission aircraft, in mission order (udpout:HOST:PORT, or "
-                        "udpout:HOST:P1-P2 for a range)")
+                   help="one connection per mission aircraft, in mission order: udpout:HOST:PORT (we send first), "
+                        "udpin:HOST:PORT (the vehicle sends first), tcp:HOST:PORT (a TCP serial port, e.g. SITL "
+                        "SERIAL0 5760+10i; reconnects); KIND:HOST:P1-P2 is a range, KIND:HOST:P1-P2/STEP every "
+                        "STEP-th port (tcp:127.0.0.1:5760-5930/10)")
+    p.add_argument("--controller-links", nargs="+", default=None, metavar="CONN",
+                   help="the group controllers' link to each aircraft, same forms (default: udpout links as given; "
+                        "tcp and udpin links on the port 2 higher, SITL's SERIAL1 5762+10i, since a SITL serial port "
+                        "serves one client; SERIAL2 5763+10i is left for MAVProxy)")
     p.set_defaults(func=run)
 
 
@@ -590,6 +662,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         m = load_mission(args.mission)
         vehicles = expand_vehicle_args(args.vehicles)
+        ctl = getattr(args, "controller_links", None)
+        args.controller_conns = expand_vehicle_args(ctl, "--controller-links") if ctl else None
+        if len(vehicles) != m.n_uav:
+            raise ValueError(f"--vehicles: {len(vehicles)} connections for the mission's {m.n_uav} aircraft")
+        if args.controller_conns is not None and len(args.controller_conns) != m.n_uav:
+            raise ValueError(f"--controller-links: {len(args.controller_conns)} connections for the mission's "
+                             f"{m.n_uav} aircraft")
     except (MissionError, ValueError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
@@ -612,7 +691,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
     cfg = StationConfig(rate=rate, lockstep=lockstep, frame_timeout=10.0 if lockstep else 2.0 / rate)
     st = GroundStation(m, cfg)
     try:
-        host = StationHost(st, vehicles, out, args.clock)
+        host = StationHost(st, vehicles, out, args.clock, getattr(args, "controller_conns", None))
     except (ValueError, OSError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2

@@ -74,17 +74,19 @@ class EncodeError(LocalProtocolError, ValueError):
 
 
 class PortInUseError(LocalProtocolError, OSError):
-    """A UDP ``host:port`` could not be bound because it is already in use.
+    """A UDP (or TCP) ``host:port`` could not be bound because it is already in use.
 
     Attributes:
         host: the host we tried to bind.
         port: the port we tried to bind.
+        proto: ``"UDP"`` or ``"TCP"``.
     """
 
-    def __init__(self, host: str, port: int, detail: str = "address already in use") -> None:
+    def __init__(self, host: str, port: int, detail: str = "address already in use", proto: str = "UDP") -> None:
         self.host = host
         self.port = port
-        super().__init__(f"cannot bind UDP {host}:{port}: {detail}")
+        self.proto = proto
+        super().__init__(f"cannot bind {proto} {host}:{port}: {detail}")
 
 
 # --------------------------------------------------------------------------------------------------

@@ -4,6 +4,13 @@ Example: ``fwswarm vehicles --count 360 --networks 9 --base-port 14600 --clock l
 Aircraft i is MAVLink system (network, sysid) on UDP base-port + i; connect a ground station with
 e.g. ``mavproxy.py --master=udpout:127.0.0.1:14600``.
 
+Like ArduPilot SITL: ``--tcp-base 5760`` also serves aircraft i on TCP ports 5760 + 10 i (SERIAL0),
+5762 + 10 i (SERIAL1) and 5763 + 10 i (SERIAL2), one client per port at a time (``fwswarm gcs --vehicles
+tcp:127.0.0.1:5760-5930/10`` uses SERIAL0 for the ground station and SERIAL1 for the controllers;
+``mavproxy.py --master=tcp:127.0.0.1:5763`` fits beside them); ``--udp-client-base 14550`` makes aircraft
+i send first to UDP 14550 + 10 i and 14552 + 10 i (SITL's ``udpclient`` serial ports; ``fwswarm gcs
+--vehicles udpin:127.0.0.1:14550-14720/10`` listens there).
+
 Clocks: ``lockstep`` (default) free-runs only while controllers hold it (a controller is a peer
 whose setpoint an aircraft accepted; the next frame starts when every live controller answered the
 current one, see docs/protocol.md "Clocks"); while no controller holds it, it paces itself to real
@@ -11,7 +18,7 @@ time times --speedup, so a ground station alone sees a real-time aircraft. ``rea
 paces to real time times --speedup.
 
 Exit status: 0 normal end (--duration reached or SIGTERM), 130 Ctrl-C (SIGINT), 2 invalid arguments
-or a UDP port in use (one line naming host:port), 1 if --truth cannot be written at exit. --truth is
+or a UDP or TCP port in use (one line naming host:port), 1 if --truth cannot be written at exit. --truth is
 written at every exit after the start.
 """
 
@@ -75,6 +82,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="also report aircraft of the receiver's own network as ADSB traffic")
     p.add_argument("--start-timeout", type=float, default=10.0,
                    help="lockstep: wall seconds to hold frame 0 for --wait-controllers before starting anyway")
+    p.add_argument("--tcp-base", type=int, default=None, metavar="PORT",
+                   help="also serve aircraft i on TCP PORT+10i (SERIAL0), PORT+10i+2 (SERIAL1), PORT+10i+3 (SERIAL2), "
+                        "one client per port at a time, as ArduPilot SITL (5760); 0 = ports chosen by the system")
+    p.add_argument("--udp-client-base", type=int, default=None, metavar="PORT",
+                   help="also send first to UDP PORT+10i (SERIAL0) and PORT+10i+2 (SERIAL1) on --udp-client-host, as "
+                        "SITL's udpclient serial ports (a ground station listens there with udpin:)")
+    p.add_argument("--udp-client-host", default="127.0.0.1", help="where --udp-client-base sends")
     p.add_argument("--ports-file", default=None, metavar="PATH",
                    help="once every port is bound, write {\"ports\": [...]} (aircraft order) to PATH (for --base-port 0)")
     p.add_argument("--truth", default=None, metavar="PATH",
@@ -102,7 +116,18 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
                      wait_controllers=args.wait_controllers, start_timeout=args.start_timeout,
                      breakdown=tuple(breakdown),
                      obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network,
-                     profile=args.profile)
+                     profile=args.profile, **_serial_args(args))
+
+
+def _serial_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The SimConfig fields of the TCP / UDP-client serial ports (absent options: off)."""
+    out: dict[str, Any] = {}
+    if getattr(args, "tcp_base", None) is not None:
+        out["tcp_base"] = int(args.tcp_base)
+    if getattr(args, "udp_client_base", None) is not None:
+        out["udp_client_base"] = int(args.udp_client_base)
+        out["udp_client_host"] = str(getattr(args, "udp_client_host", "127.0.0.1"))
+    return out
 
 
 def _parse_obstacle(item: str) -> Obstacle:
@@ -145,7 +170,7 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
     overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
                      speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network,
-                     start_timeout=args.start_timeout, profile=args.profile)
+                     start_timeout=args.start_timeout, profile=args.profile, **_serial_args(args))
     if args.signing_passphrase is not None:  # the CLI overrides the mission's signing setting
         overrides["signing_passphrase"] = args.signing_passphrase
     cfg: SimConfig = sim_config_from_mission(m, **overrides)
@@ -154,7 +179,7 @@ def _config_from_mission(args: argparse.Namespace) -> SimConfig:
     return cfg
 
 
-def startup_line(config: SimConfig, ports: list[int]) -> str:
+def startup_line(config: SimConfig, ports: list[int], tcp_ports: list[list[int]] | None = None) -> str:
     """The one line printed at start: aircraft, ports, networks, clock and how to connect."""
     nets = parse_networks(config.networks, config.count)
     sizes = {len(r) for r in nets}
@@ -179,8 +204,18 @@ def startup_line(config: SimConfig, ports: list[int]) -> str:
     else:
         clock = f"clock realtime x{x}"
     reach = "127.0.0.1" if config.host in ("0.0.0.0", "") else config.host
-    return (f"fwswarm vehicles: {config.count} aircraft, {where}, {net}, {clock}; "
-            f"connect: mavproxy.py --master=udpout:{reach}:{ports[0]}")
+    serial = ""
+    master = f"udpout:{reach}:{ports[0]}"
+    if tcp_ports:
+        first = tcp_ports[0]
+        serial += (f", TCP {config.host}:{first[0]}/{first[1]}/{first[2]} (SERIAL0/1/2 of aircraft 0"
+                   + (", +10 per aircraft)" if config.tcp_base else ", OS-assigned)"))
+        master = f"tcp:{reach}:{first[2]}"
+    if config.udp_client_base is not None:
+        serial += (f", sending first to UDP {config.udp_client_host}:{config.udp_client_base}"
+                   f"+10i and +10i+2")
+    return (f"fwswarm vehicles: {config.count} aircraft, {where}{serial}, {net}, {clock}; "
+            f"connect: mavproxy.py --master={master}")
 
 
 def write_truth(path: Path, truth: dict[str, Any]) -> None:
@@ -237,7 +272,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         sim.open()
     except PortInUseError as exc:
-        sys.stderr.write(f"fwswarm vehicles: UDP port {exc.host}:{exc.port} is already in use\n")
+        sys.stderr.write(f"fwswarm vehicles: {exc.proto} port {exc.host}:{exc.port} is already in use\n")
         return 2
     except OSError as exc:
         sys.stderr.write(f"fwswarm vehicles: cannot bind {config.host}: {exc}\n")
@@ -245,7 +280,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "ports_file", None):
         ports_path = Path(args.ports_file)
         tmp = ports_path.with_name(ports_path.name + ".tmp")
-        tmp.write_text(json.dumps({"ports": sim.ports, "host": config.host}))
+        tmp.write_text(json.dumps({"ports": sim.ports, "host": config.host, "tcp": sim.tcp_ports}))
         os.replace(tmp, ports_path)
     got: list[int] = []
 
@@ -258,7 +293,7 @@ def run(args: argparse.Namespace) -> int:
     previous = _install(on_signal)
     status = 0
     try:
-        sys.stderr.write(startup_line(config, sim.ports) + "\n")
+        sys.stderr.write(startup_line(config, sim.ports, sim.tcp_ports) + "\n")
         sys.stderr.flush()
         _warm_up(config)
         sim.run(duration=args.duration)

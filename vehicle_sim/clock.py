@@ -128,6 +128,14 @@ class LockstepClock:
         self.silenced += n
         return n
 
+    def drop(self, i: int, peer: Hashable) -> None:
+        """``peer``'s link to aircraft ``i`` closed: it stops holding the clock at once (a silent
+        controller); its next answer makes it live again."""
+        c = self._ctl.get((i, peer))
+        if c is not None and c.live:
+            c.live = False
+            log.warning("aircraft %d: controller %s disconnected; not holding the clock", i, peer)
+
     def holding(self) -> bool:
         """True while at least one live controller exists (the clock free-runs on their answers;
         otherwise the simulator paces frames to wall time)."""

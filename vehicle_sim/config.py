@@ -93,6 +93,12 @@ class SimConfig:
         params: ``(name, value)`` parameter values every aircraft starts with (ArduPlane names of the
             parameter table, e.g. ``("WP_LOITER_RAD", 80.0)``); an unknown name or a refused value
             is a ValueError.
+        tcp_base: also serve every aircraft on TCP as ArduPilot SITL does (``None``: off): aircraft i
+            listens on ``tcp_base + 10 i`` (SERIAL0), ``+ 2`` (SERIAL1) and ``+ 3`` (SERIAL2), one client
+            each at a time; 0 lets the system pick every port (:mod:`vehicle_sim.serial_links`).
+        udp_client_base: also send to UDP ports first, as SITL's ``udpclient`` serial ports (``None``:
+            off): aircraft i streams to ``udp_client_host:udp_client_base + 10 i`` and ``+ 2``.
+        udp_client_host: where the UDP client ports send.
     """
 
     count: int
@@ -132,6 +138,9 @@ class SimConfig:
     unix_time0: float = 1_767_225_600.0
     profile: str = "fwswarm"
     params: tuple[tuple[str, float], ...] = ()
+    tcp_base: int | None = None
+    udp_client_base: int | None = None
+    udp_client_host: str = "127.0.0.1"
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -153,6 +162,11 @@ class SimConfig:
         for i, t in self.breakdown:
             if not 0 <= i < self.count or not math.isfinite(t):
                 raise ValueError(f"breakdown entry ({i}, {t}) names no aircraft or a non-finite time")
+        for name, base, top in (("tcp_base", self.tcp_base, 3), ("udp_client_base", self.udp_client_base, 2)):
+            if base is not None and (base < 0 or (base and base + 10 * (self.count - 1) + top > 65535)
+                                     or (name == "udp_client_base" and base == 0)):
+                raise ValueError(f"{name} {base}: ports {base}..{base + 10 * (self.count - 1) + top} "
+                                 f"do not fit 1..65535")
         if self.profile not in ("fwswarm", "arduplane"):
             raise ValueError(f"profile must be 'fwswarm' or 'arduplane', got {self.profile!r}")
         parse_networks(self.networks, self.count)  # validates

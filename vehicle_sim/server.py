@@ -2,7 +2,9 @@
 
 Each aircraft ``i`` is its own MAVLink endpoint on ``host:base_port + i`` (component id 1). An
 endpoint learns its peers from incoming packets (MAVProxy, MAVSDK and controllers send first) and
-sends telemetry to every peer heard within ``peer_timeout`` seconds (wall clock).
+sends telemetry to every peer heard within ``peer_timeout`` seconds (wall clock). With
+``SimConfig.tcp_base`` / ``udp_client_base`` every aircraft also serves SITL-like TCP serial ports and
+UDP client destinations (:mod:`vehicle_sim.serial_links`), waited on in the same epoll.
 
 One frame (:meth:`VehicleSim.step_frame`)::
 
@@ -55,6 +57,7 @@ from .autopilot import CollisionEvent
 from .clock import LockstepClock
 from .config import SimConfig
 from .core import AutopilotCore
+from .serial_links import SerialLinks, SerialPeer
 
 __all__ = ["VehicleSim"]
 
@@ -93,6 +96,10 @@ class VehicleSim:
         self._rx: list[socket.socket] = []
         self._epoll: Any = None
         self._fd_index: dict[int, int] = {}
+        self._serial: SerialLinks | None = None
+        self._serial_fresh: set[Hashable] = set()
+        """Serial peers connected but not heard yet: they get the current frame again when they first speak
+        (a client that connected before it knew what to listen for, e.g. a controller not yet assigned)."""
         self._sp_layout = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
         self._sp_extra = bytes([self._sp_layout.crc_extra])
         self._pending: list[tuple[int, bytes, Hashable, int]] = []
@@ -140,6 +147,8 @@ class VehicleSim:
                 self._rx.append(rx)
                 self._epoll.register(rx.fileno(), select.EPOLLIN)
                 self._fd_index[rx.fileno()] = i
+            if cfg.tcp_base is not None or cfg.udp_client_base is not None:
+                self._serial = SerialLinks(cfg, self._epoll)
         except BaseException:
             self._close_rx()
             mux.close()
@@ -157,7 +166,15 @@ class VehicleSim:
             self._eps = []
             log.info("counters at t=%.2f s: %s", self.core.fleet.t, self.stats())
 
+    @property
+    def tcp_ports(self) -> list[list[int]]:
+        """[N][3] TCP ports of every aircraft's SERIAL0..2 (empty without ``tcp_base``)."""
+        return self._serial.tcp_ports if self._serial is not None else []
+
     def _close_rx(self) -> None:
+        if self._serial is not None:
+            self._serial.close()
+            self._serial = None
         if self._epoll is not None:
             self._epoll.close()
             self._epoll = None
@@ -176,8 +193,12 @@ class VehicleSim:
         index = self._fd_index
         hot = self._hot
         now_hot: set[int] = set()
-        for fd, _ in events:
-            i = index[fd]
+        for fd, mask in events:
+            i = index.get(fd, -1)
+            if i < 0:
+                if self._serial is not None and fd in self._serial:
+                    out += self._serial_event(fd, mask)
+                continue
             n = _BURST if i in hot else 1
             now_hot.add(i)
             sock = rx[i]
@@ -189,6 +210,38 @@ class VehicleSim:
                 out.append((i, data, addr))
         self._hot = now_hot
         return out
+
+    def _serial_event(self, fd: int, mask: int) -> list[tuple[int, bytes, Hashable]]:
+        """A TCP serial port is ready: its whole-frame chunks, after handling connects and disconnects."""
+        assert self._serial is not None
+        i, peer, chunks, events = self._serial.on_event(fd, mask)
+        for ev in events:
+            self._serial_state(i, peer, ev)
+        return [(i, c, peer) for c in chunks]
+
+    def _serial_state(self, i: int, peer: SerialPeer, ev: str) -> None:
+        core = self.core
+        if ev == "up":  # ArduPilot streams to a serial port's client whether it speaks or not
+            row, new = core.peers.touch(i, peer, self._now(), core.frame)
+            self._serial_fresh.add(peer)
+            if new and self._frame_sent == core.frame:  # the frame already sent, for the newcomer
+                for j, p, dg in core.telemetry_due(rows=[row]):
+                    self._send(j, dg, p)
+        else:
+            self._serial_fresh.discard(peer)
+            core.peers.deactivate(i, peer)
+            self.clock.drop(i, peer)
+
+    def _keep_serial_alive(self, now: float) -> None:
+        """Connected TCP clients and UDP client destinations never expire; handle late disconnects."""
+        if self._serial is None:
+            return
+        for i, peer, ev in self._serial.drain_events():
+            self._serial_state(i, peer, ev)
+        frame = self.core.frame
+        touch = self.core.peers.touch
+        for k, key in self._serial.connected_peers():
+            touch(k, key, now, frame)
 
     def __enter__(self) -> VehicleSim:
         if self._mux is None:
@@ -236,6 +289,7 @@ class VehicleSim:
             raise RuntimeError("VehicleSim.open() has not been called")
         core = self.core
         now = self._now()
+        self._keep_serial_alive(now)
         core.peers.expire(now, self.config.peer_timeout)
         if self._frame_sent != core.frame:  # a frame interrupted by stop() is not sent twice
             self._send_frame(now)
@@ -446,6 +500,10 @@ class VehicleSim:
                 core.handle_message(i, msg, addr, now)  # counts the drop
                 continue
             _, new = core.peers.touch(i, addr, now, core.frame)
+            if self._serial_fresh and addr in self._serial_fresh:  # its first words since it connected:
+                self._serial_fresh.discard(addr)  # everything due again, as for a new UDP peer
+                core.peers.next_due[core.peers.rows[(i, addr)]] = core.frame
+                new = True
             before = int(accepted[i])
             replies = core.handle_message(i, msg, addr, now)
             self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
@@ -472,7 +530,11 @@ class VehicleSim:
     def _send(self, i: int, data: bytes, addr: Any) -> None:
         if self._eps:
             self.datagrams_out += 1
-            self._eps[i].send_to(data, addr)
+            if type(addr) is SerialPeer:
+                assert self._serial is not None
+                self._serial.send(addr, data)
+            else:
+                self._eps[i].send_to(data, addr)
 
     # ------------------------------------------------------------------ introspection
     @property

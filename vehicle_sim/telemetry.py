@@ -416,6 +416,12 @@ class PeerTable:
         self.last_heard[row] = now
         return row, new
 
+    def deactivate(self, i: int, peer: Hashable) -> None:
+        """Stop sending to ``peer`` of aircraft ``i`` now (its connection closed); its rates are kept."""
+        row = self.rows.get((i, peer))
+        if row is not None:
+            self.active[row] = False
+
     def expire(self, now: float, timeout: float) -> list[int]:
         """Deactivate pairs not heard for ``timeout`` seconds; returns their rows."""
         p = len(self.peer)
