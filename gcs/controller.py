@@ -6,9 +6,11 @@ A :class:`GroupController` is what a companion computer of one group would run. 
 computer can know, and nothing else:
 
 * from the ground station (the ``gcs`` link, dialect :mod:`protocol.dialects.fwswarm`): its members and
-  their slots (FWSWARM_SLOT), the reference q^r (FWSWARM_ROUTE), the obstacles (an exclusion-circle fence
-  uploaded through the mission protocol, MAV_MISSION_TYPE_FENCE), and per tick frame the planner's slot
-  offset and the aircraft states the ground station concluded (FWSWARM_TICK, FWSWARM_NOTICE);
+  their slots (FWSWARM_SLOT), the reference q^r (FWSWARM_ROUTE: the exact doubles it flies by, and the same
+  route uploaded as a mission, MAV_MISSION_TYPE_MISSION, which it checks against them and serves to any
+  ground station that lists it), the obstacles (an exclusion-circle fence uploaded through the mission
+  protocol, MAV_MISSION_TYPE_FENCE), and per tick frame the planner's slot offset and the aircraft states
+  the ground station concluded (FWSWARM_TICK, FWSWARM_NOTICE);
 * from its members (the vehicle link, common dialect): their own position and velocity
   (LOCAL_POSITION_NED, float32 metres and m/s) and the traffic each of them hears (ADSB_VEHICLE: lat/lon
   degE7, heading in cdeg, speed in cm/s; the receiver's ADSB_LIST_RADIUS / ADSB_LIST_MAX bound the list).
@@ -55,7 +57,7 @@ from gcs.mission import Mission
 from protocol import frames
 from protocol.dialects import fwswarm as fwd
 from protocol.ftp import ftp_nak
-from protocol.mission_xfer import MissionReceiver, items_to_fence_circles
+from protocol.mission_xfer import MissionReceiver, items_to_fence_circles, items_to_route
 from swarm.law import N_DIAG, law41_kernel, pack_law_params
 from swarm.olfati import olfati_kernel, pack_olfati_params
 from swarm.params import sigma_norm_scalar
@@ -179,6 +181,9 @@ class GroupController:
         self.fence = MissionReceiver(self.sysid, CONTROLLER_COMPONENT)
         self.obstacles = np.zeros((0, 3))
         self._fence_version = 0
+        self._route_version = 0
+        self.route_mismatch = ""
+        """Why the uploaded route mission disagrees with FWSWARM_ROUTE ("" when it agrees or is not checked)."""
         self.offset = np.zeros(4)
         self._ticks: dict[int, Any] = {}
         self._notices: dict[int, Any] = {}
@@ -201,9 +206,9 @@ class GroupController:
     # ------------------------------------------------------------------ state
     @property
     def assigned(self) -> bool:
-        """Every member's slot, the route and the fence are known."""
+        """Every member's slot, the route (FWSWARM_ROUTE and its mission) and the fence are known."""
         return (self.n_members > 0 and all(m is not None for m in self.members) and self.route is not None
-                and self._fence_version > 0)
+                and self._fence_version > 0 and self._route_version > 0)
 
     @property
     def flying(self) -> bool:
@@ -234,8 +239,12 @@ class GroupController:
                 self._on_slot(msg)
         elif name == "FWSWARM_ROUTE":
             if int(msg.target_system) == self.sysid:
-                self.route = (int(msg.t0_ms), float(msg.q0_x), float(msg.q0_y), float(msg.v_x), float(msg.v_y))
-                self.origin = frames.MissionOrigin(float(msg.origin_lat), float(msg.origin_lon), float(msg.origin_alt))
+                route = (int(msg.t0_ms), float(msg.q0_x), float(msg.q0_y), float(msg.v_x), float(msg.v_y))
+                if route != self.route:
+                    self.route = route
+                    self.origin = frames.MissionOrigin(float(msg.origin_lat), float(msg.origin_lon),
+                                                       float(msg.origin_alt))
+                    self._check_route()
         elif name == "FWSWARM_TICK":
             if int(msg.target_system) == self.sysid and int(msg.effective_ms) > self.last_ms:
                 self._ticks[int(msg.effective_ms)] = msg
@@ -244,7 +253,7 @@ class GroupController:
                 self._notices[int(msg.seq)] = msg
                 self._notice_seqs.add(int(msg.seq))
         elif name.startswith("MISSION_"):
-            if name == "MISSION_REQUEST_INT":
+            if name in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):  # a download (e.g. MAVProxy's wp list)
                 replies = self.fence.item_for(msg)
             else:
                 replies = self.fence.handle(msg, now)
@@ -253,6 +262,10 @@ class GroupController:
             if v != self._fence_version:
                 self._fence_version = v
                 self.obstacles = items_to_fence_circles(self.fence.lists.get(mav.MAV_MISSION_TYPE_FENCE, []))
+            v = self.fence.version.get(mav.MAV_MISSION_TYPE_MISSION, 0)
+            if v != self._route_version:
+                self._route_version = v
+                self._check_route()
         elif name.startswith("PARAM_"):
             out += [(peer, r) for r in self.params.handle(msg, self.sysid, CONTROLLER_COMPONENT)]
         elif name == "TIMESYNC" and int(msg.tc1) == 0:  # a latency probe: answer with our clock (ns)
@@ -260,6 +273,30 @@ class GroupController:
         elif name == "FILE_TRANSFER_PROTOCOL" and int(msg.target_system) in (0, self.sysid):
             out.append((peer, ftp_nak(msg)))
         return out
+
+    def _check_route(self) -> None:
+        """Compare the uploaded route mission with FWSWARM_ROUTE (once both are here): its first waypoint is
+        q^r(0), its last q^r(t_end) (within the ~1 cm of degE7), its speed |p^r| (float32). The controller
+        flies by FWSWARM_ROUTE's doubles; a disagreement is a configuration error, logged and reported."""
+        if self.route is None or self.origin is None or self._route_version == 0:
+            return
+        got = items_to_route(self.fence.lists.get(mav.MAV_MISSION_TYPE_MISSION, []), self.origin)
+        t0_ms, q0x, q0y, vx, vy = self.route
+        t_end = self.mission.time.t_end
+        want_a = (q0x - vx * t0_ms / 1000.0, q0y - vy * t0_ms / 1000.0)
+        want_b = (want_a[0] + vx * t_end, want_a[1] + vy * t_end)
+        speed = math.hypot(vx, vy)
+        why = ""
+        if got is None:
+            why = "the route mission has no two waypoints and a speed"
+        elif math.dist(got.start, want_a) > 0.05 or math.dist(got.end, want_b) > 0.05:
+            why = (f"the route mission's waypoints {got.start} .. {got.end} are not q^r(0) {want_a} .. q^r(t_end) "
+                   f"{want_b}")
+        elif abs(got.speed - speed) > 1e-6 * max(1.0, speed):
+            why = f"the route mission's speed {got.speed} m/s is not |p^r| = {speed} m/s"
+        if why and why != self.route_mismatch:
+            log.error("group %d: %s; flying by FWSWARM_ROUTE", self.group, why)
+        self.route_mismatch = why
 
     def _on_slot(self, msg: Any) -> None:
         n = int(msg.n_members)

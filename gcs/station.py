@@ -6,9 +6,10 @@ Theory of operation
 *Assignment.* Vehicle ``i`` of the mission flies slot ``i`` of the structure (group ``group[i]``, block
 member ``local[i]``). Its MAVLink identity (system id on its network, ICAO address) comes from what it
 reports: the system id of its HEARTBEAT and the ``uid`` of its AUTOPILOT_VERSION (fwswarm's autopilots put
-their ICAO address there). Each group controller gets FWSWARM_SLOT for every member and FWSWARM_ROUTE,
-repeated until its FWSWARM_GROUP_STATUS says ``assigned``, and the obstacles as an exclusion fence
-(mission protocol, MAV_MISSION_TYPE_FENCE, :mod:`protocol.mission_xfer`).
+their ICAO address there). Each group controller gets FWSWARM_SLOT for every member and FWSWARM_ROUTE (the
+route's exact doubles), repeated until its FWSWARM_GROUP_STATUS says ``assigned``, and through the mission
+protocol (:mod:`protocol.mission_xfer`) the obstacles as an exclusion fence (MAV_MISSION_TYPE_FENCE) and the
+route as mission items (MAV_MISSION_TYPE_MISSION: waypoints and speed, what any ground station can list).
 
 *Frames.* Every vehicle streams LOCAL_POSITION_NED at the frame rate to the ground station (and its
 HEARTBEAT at 1 Hz, in the same datagram, before the position). The station keeps a ring of the last
@@ -52,7 +53,7 @@ from gcs.mission import Mission, generate_obstacles
 from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
 from protocol.dialects import fwswarm as fwd
 from protocol.frames import MissionOrigin
-from protocol.mission_xfer import MissionSender, fence_circles_to_items
+from protocol.mission_xfer import MissionSender, fence_circles_to_items, route_to_items
 from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params, plan_detours
 
 __all__ = ["GroundStation", "StationConfig", "FRAME_RING"]
@@ -146,6 +147,7 @@ class GroundStation:
         self.ctl_addr: dict[int, Any] = {}
         self.ctl_assigned = np.zeros(self.n_groups, dtype=bool)
         self._fence: dict[int, MissionSender] = {}
+        self._route: dict[int, MissionSender] = {}
         self._last_assign = -math.inf
         self._notices: list[list[Any]] = [[] for _ in range(self.n_groups)]
         self._pending_notices: dict[int, list[Any]] = {}
@@ -284,8 +286,9 @@ class GroundStation:
                 self.ctl_lost[g] = False
                 self.event("controller_back", g, "status received again")
             return []
-        if name.startswith("MISSION_") and g in self._fence:
-            return self._fence[g].handle(msg, now)
+        if name.startswith("MISSION_"):  # each upload takes only the messages of its own mission type
+            return [r for up in (self._fence.get(g), self._route.get(g)) if up is not None
+                    for r in up.handle(msg, now)]
         return []
 
     def controller_exited(self, g: int, how: str) -> None:
@@ -303,7 +306,8 @@ class GroundStation:
             self._set_state(i, AIRCRAFT_BROKEN, "uncontrolled (its controller is lost)", kind="info")
 
     def assignment_messages(self, g: int, now: float) -> list[Any]:
-        """FWSWARM_SLOT x members + FWSWARM_ROUTE (+ the fence upload) for group ``g``, until it is assigned."""
+        """FWSWARM_SLOT x members + FWSWARM_ROUTE (+ the fence and route uploads) for group ``g``, until it is
+        assigned."""
         if self.ctl_assigned[g] or g not in self.ctl_addr:  # nothing to send before the controller is heard
             return []
         sysid = gcs_sysid_of_group(g)
@@ -320,14 +324,17 @@ class GroundStation:
         out.append(fwd.MAVLink_fwswarm_route_message(sysid, CONTROLLER_COMPONENT, 0, float(self.m.qr0[0]),
                                                      float(self.m.qr0[1]), float(self.m.pr[0]), float(self.m.pr[1]),
                                                      o.lat0, o.lon0, o.alt0))
-        fence = self._fence.get(g)
-        if fence is None:
-            fence = self._fence[g] = MissionSender(fence_circles_to_items(self.obstacles), sysid, CONTROLLER_COMPONENT,
-                                                   mav.MAV_MISSION_TYPE_FENCE)
-            out += fence.start(now)
-        elif fence.done and not fence.ok:
-            log.warning("group %d: fence upload failed (%s); retrying", g, fence.error)
-            out += fence.start(now)
+        for kind, ups, make in (
+                ("fence", self._fence, lambda: fence_circles_to_items(self.obstacles)),
+                ("route", self._route, lambda: route_to_items(self.m.qr0, self.m.pr, self.m.time.t_end, o))):
+            up = ups.get(g)
+            if up is None:
+                mtype = mav.MAV_MISSION_TYPE_FENCE if kind == "fence" else mav.MAV_MISSION_TYPE_MISSION
+                up = ups[g] = MissionSender(make(), sysid, CONTROLLER_COMPONENT, mtype)
+                out += up.start(now)
+            elif up.done and not up.ok:
+                log.warning("group %d: %s upload failed (%s); retrying", g, kind, up.error)
+                out += up.start(now)
         return out
 
     def poll(self, now: float) -> dict[int, list[Any]]:
@@ -339,10 +346,11 @@ class GroundStation:
                 msgs = self.assignment_messages(g, now)
                 if msgs:
                     out.setdefault(g, []).extend(msgs)
-        for g, fence in self._fence.items():
-            r = fence.poll(now)
-            if r:
-                out.setdefault(g, []).extend(r)
+        for ups in (self._fence, self._route):
+            for g, up in ups.items():
+                r = up.poll(now)
+                if r:
+                    out.setdefault(g, []).extend(r)
         return out
 
     def first_ticks(self) -> dict[int, list[Any]]:

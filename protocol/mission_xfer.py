@@ -12,6 +12,12 @@ that includes it); the caller encodes and sends what the methods return.
 Local-frame items (``MAV_FRAME_LOCAL_ENU``, ``MAV_FRAME_LOCAL_NED``) carry x, y in MISSION_ITEM_INT as
 metres x 1e4 (0.1 mm), as the MAVLink definition says; :func:`fence_circles_to_items` and
 :func:`items_to_fence_circles` convert exclusion circles (ENU metres) both ways.
+
+The reference route q^r(t) = q0 + v t is a plain mission (:func:`route_to_items`, :func:`items_to_route`):
+NAV_WAYPOINT at q^r(0), DO_CHANGE_SPEED |v| (ground speed), NAV_WAYPOINT at q^r(t_end), in
+``MAV_FRAME_GLOBAL_RELATIVE_ALT`` (lat/lon degE7 about the mission origin), so that any ground station
+(``wp list``, a map) shows it. It is a *display* of the route, not its definition: degE7 is ~1 cm and the
+speed a float32, while the controllers need q0 and v to the last bit (docs/protocol.md, "The route").
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 __all__ = ["MissionItem", "MissionSender", "MissionReceiver", "fence_circles_to_items", "items_to_fence_circles",
-           "quantise_fence_circles", "LOCAL_SCALE"]
+           "quantise_fence_circles", "LOCAL_SCALE", "route_to_items", "items_to_route", "RouteItems"]
 
 LOCAL_SCALE = 1e4
 """MISSION_ITEM_INT x/y units per metre in local frames."""
@@ -81,6 +87,58 @@ def items_to_fence_circles(items: list[MissionItem]) -> np.ndarray:
 def quantise_fence_circles(circles: np.ndarray) -> np.ndarray:
     """What a receiver of :func:`fence_circles_to_items` gets back: centres to 0.1 mm, radii to float32."""
     return items_to_fence_circles(fence_circles_to_items(circles))
+
+
+@dataclass(frozen=True)
+class RouteItems:
+    """What a route mission says (:func:`items_to_route`): start and end (ENU m) and ground speed (m/s)."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    speed: float
+
+
+def route_to_items(q0: Any, v: Any, t_end: float, origin: Any, alt: float = 100.0) -> list[MissionItem]:
+    """The reference route ``q^r(t) = q0 + v t`` for ``0 <= t <= t_end`` as mission items.
+
+    Args:
+        q0: [2] q^r(0), ENU m.
+        v: [2] route velocity p^r, ENU m/s.
+        t_end: end of the mission (s).
+        origin: the :class:`protocol.frames.MissionOrigin` of the ENU plane.
+        alt: altitude above home of the waypoints (m).
+
+    Returns:
+        NAV_WAYPOINT at q^r(0), DO_CHANGE_SPEED (param1 = 1 ground speed, param2 = |v|, param3 = -1 throttle
+        unchanged), NAV_WAYPOINT at q^r(t_end); frame MAV_FRAME_GLOBAL_RELATIVE_ALT (x, y = lat, lon degE7).
+    """
+    from protocol.frames import enu_to_latlon_e7
+
+    q0 = np.asarray(q0, dtype=float).reshape(2)
+    v = np.asarray(v, dtype=float).reshape(2)
+    pts = np.stack([q0, q0 + v * float(t_end)])
+    lat, lon = enu_to_latlon_e7(pts, origin)
+    frame = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    wp = mav.MAV_CMD_NAV_WAYPOINT
+    speed = float(np.float32(math.hypot(float(v[0]), float(v[1]))))
+    return [MissionItem(seq=0, frame=frame, command=wp, x=int(lat[0]), y=int(lon[0]), z=float(alt)),
+            MissionItem(seq=1, frame=frame, command=mav.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=speed,
+                        param3=-1.0),
+            MissionItem(seq=2, frame=frame, command=wp, x=int(lat[1]), y=int(lon[1]), z=float(alt))]
+
+
+def items_to_route(items: list[MissionItem], origin: Any) -> RouteItems | None:
+    """Read back a route mission of :func:`route_to_items` (first and last NAV_WAYPOINT, first
+    DO_CHANGE_SPEED); None if it has fewer than two waypoints or no speed."""
+    from protocol.frames import latlon_e7_to_enu
+
+    wps = [it for it in items if it.command == mav.MAV_CMD_NAV_WAYPOINT]
+    spd = [it for it in items if it.command == mav.MAV_CMD_DO_CHANGE_SPEED]
+    if len(wps) < 2 or not spd:
+        return None
+    a = np.asarray(latlon_e7_to_enu(wps[0].x, wps[0].y, origin), dtype=float).reshape(-1)
+    b = np.asarray(latlon_e7_to_enu(wps[-1].x, wps[-1].y, origin), dtype=float).reshape(-1)
+    return RouteItems((float(a[0]), float(a[1])), (float(b[0]), float(b[1])), float(spd[0].param2))
 
 
 @dataclass
@@ -219,7 +277,8 @@ class MissionReceiver:
         return [mav.MAVLink_mission_count_message(src[0], src[1], len(self.lists.get(mtype, [])), mtype)]
 
     def item_for(self, msg: Any) -> list[Any]:
-        """Answer a MISSION_REQUEST_INT of a download with the held item (or nothing)."""
+        """Answer a MISSION_REQUEST_INT (or the older MISSION_REQUEST) of a download with the held item as
+        MISSION_ITEM_INT, as ArduPilot does (or nothing)."""
         mtype = int(getattr(msg, "mission_type", 0))
         items = self.lists.get(mtype, [])
         seq = int(msg.seq)

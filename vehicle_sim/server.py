@@ -98,6 +98,7 @@ class VehicleSim:
         self._fd_index: dict[int, int] = {}
         self._serial: SerialLinks | None = None
         self._serial_fresh: set[Hashable] = set()
+        self._hello_at = -float("inf")
         """Serial peers connected but not heard yet: they get the current frame again when they first speak
         (a client that connected before it knew what to listen for, e.g. a controller not yet assigned)."""
         self._sp_layout = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
@@ -149,6 +150,7 @@ class VehicleSim:
                 self._fd_index[rx.fileno()] = i
             if cfg.tcp_base is not None or cfg.udp_client_base is not None:
                 self._serial = SerialLinks(cfg, self._epoll)
+                self._serial_fresh.update(key for _, key in self._serial.udp_peers)
         except BaseException:
             self._close_rx()
             mux.close()
@@ -231,6 +233,24 @@ class VehicleSim:
             self._serial_fresh.discard(peer)
             core.peers.deactivate(i, peer)
             self.clock.drop(i, peer)
+
+    def _udp_hello(self) -> None:
+        """UDP client destinations not heard yet get the current frame again every 0.5 s wall (a SITL
+        udpclient port streams whether anyone listens; here a held frame 0 would otherwise say nothing
+        until the controllers took over)."""
+        now = self._now()
+        if now - self._hello_at < 0.5 or self._frame_sent != self.core.frame:
+            return
+        self._hello_at = now
+        assert self._serial is not None
+        core = self.core
+        for i, key in self._serial.udp_peers:
+            row = core.peers.rows.get((i, key)) if key in self._serial_fresh else None
+            if row is None or not core.peers.active[row]:
+                continue
+            core.peers.next_due[row] = core.frame
+            for j, p, dg in core.telemetry_due(rows=[row]):
+                self._send(j, dg, p)
 
     def _keep_serial_alive(self, now: float) -> None:
         """Connected TCP clients and UDP client destinations never expire; handle late disconnects."""
@@ -423,6 +443,8 @@ class VehicleSim:
         """
         if self._mux is None:
             return
+        if self._serial_fresh and self._serial is not None and self._serial.udp_peers:
+            self._udp_hello()
         batching = self.signing is None
         rows = self.core.peers.rows
         active = self.core.peers.active
