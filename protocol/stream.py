@@ -10,8 +10,8 @@ Framing follows :class:`protocol.codec.Parser`: hunt a start marker (0xFD MAVLin
 read the length from the header (+13 signature bytes when the MAVLink 2 signed flag is set), and check
 the CRC of every frame whose message id the framer knows (common, ardupilotmega and fwswarm dialects);
 a bad CRC resumes the hunt one byte after the marker, so garbage with a 0xFD in it never swallows the
-frames behind it. A frame of an unknown id is trusted only when the next byte is a marker (or the data
-ends there). Nothing here touches a socket or reads a clock.
+frames behind it. A frame of an unknown id (no CRC_EXTRA to check it with) is trusted only when the next
+byte is a start marker, so it is handed on when the next frame begins. Nothing here touches a socket or reads a clock.
 """
 
 from __future__ import annotations
@@ -125,7 +125,9 @@ class StreamFramer:
             ce = extra.get(msgid)
             if ce is None:
                 nxt = i + flen
-                if nxt == n or buf[nxt] == 0xFD or buf[nxt] == 0xFE:
+                if nxt == n:  # the end of a read is no frame boundary: wait for the next byte
+                    break
+                if buf[nxt] == 0xFD or buf[nxt] == 0xFE:
                     st.unknown_msgid += 1
                     out.append(buf[i:nxt])
                     st.frames += 1

@@ -126,7 +126,8 @@ class VehicleSim:
         Raises:
             PortInUseError: if a ``host:port`` is taken (nothing stays bound).
         """
-        _raise_fd_limit(2 * self.config.count + 64)
+        serial = (3 * 2 if self.config.tcp_base is not None else 0)  # a listener and a client per TCP port
+        _raise_fd_limit((2 + serial) * self.config.count + 64)
         mux = UdpMux()
         cfg = self.config
         ports = [cfg.base_port + i if cfg.base_port else 0 for i in range(cfg.count)]
