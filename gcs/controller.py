@@ -334,6 +334,8 @@ class GroupController:
                 m.vx, m.vy = float(msg.vy), float(msg.vx)
                 m.traffic, m.traffic_rx = m.traffic_rx, []
                 m.silent = False
+            else:  # a frame again (a link that repeats one): the traffic before it was that frame's, not the next
+                m.traffic_rx = []
             return []
         if name == "ADSB_VEHICLE":
             m.traffic_rx.append((int(msg.ICAO_address), int(msg.lat), int(msg.lon), int(msg.heading),
@@ -371,6 +373,8 @@ class GroupController:
                 m.vx, m.vy = float(vy), float(vx)
                 m.traffic, m.traffic_rx = m.traffic_rx, []
                 m.silent = False
+            else:  # a frame again (a link that repeats one): its traffic is not the next frame's
+                m.traffic_rx = []
 
     # ------------------------------------------------------------------ bring-up
     def _bringup(self, m: Member, now: float, reply: Any = None) -> list[tuple[Any, Any]]:

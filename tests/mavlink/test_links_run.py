@@ -50,10 +50,15 @@ _spec.loader.exec_module(_driver)
 
 def _free_base(kind: int, offsets: tuple[int, ...], count: int = N) -> int:
     """A base port B such that every B + 10 i + offset (i < count) can be bound now (``kind``: SOCK_STREAM or
-    SOCK_DGRAM)."""
+    SOCK_DGRAM), below the system's ephemeral range (where the OS-assigned ports of other runs on the
+    machine come and go)."""
+    try:
+        low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768
     rng = random.Random(os.getpid() ^ time.monotonic_ns())
     for _ in range(200):
-        base = rng.randrange(20000, 60000 - 10 * count, 10)
+        base = rng.randrange(10000, max(10010, low - 10 * count - 10), 10)
         socks = []
         try:
             for i in range(count):

@@ -1,6 +1,7 @@
-"""The route as mission items, without processes: the sans-I/O ground station assigns a sans-I/O group
-controller over encoded MAVLink, with messages lost on the way; the controller ends up with the route's
-exact doubles from FWSWARM_ROUTE and the same route as a mission it can serve to any ground station."""
+"""The ground station <-> controller assignment without processes: the sans-I/O ground station assigns a
+sans-I/O group controller over encoded MAVLink, with messages lost on the way; the controller ends up with
+the route's exact doubles from FWSWARM_ROUTE and the same route as a mission it can serve to any ground
+station. And a frame that a link repeats does not change what the controller sees next."""
 
 from __future__ import annotations
 
@@ -105,3 +106,24 @@ def test_a_route_mission_that_disagrees_is_reported() -> None:
 def _from(msg: Any) -> Any:
     """``msg`` as received from a ground station (system 255, component 190)."""
     return Parser(dialect=fwd).feed(Encoder(255, 190, dialect=fwd).encode(msg))[0]
+
+
+def test_a_repeated_frame_does_not_leak_its_traffic_into_the_next() -> None:
+    """A link may deliver a frame twice (a udpclient autopilot repeating its frame until it is heard, a
+    reconnection): the ADSB reports before the repeated position belong to that old frame, not to the next."""
+    m = load_mission(MINI)
+    st = GroundStation(m, StationConfig())
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    ctl = GroupController(0, m, rate=20.0, tick_every=5)
+    _assign(st, ctl, loss=0.0)
+    mem = ctl.members[0]
+    assert mem is not None
+    pos = [(mem.sysid, 1, (0.0, 1.0, 2.0, -100.0, 0.3, 0.2, 0.0))]
+    old, new = (0xF10040, 1, 2, 3, 4), (0xF10040, 5, 6, 7, 8)
+    ctl.on_member_traffic(0, [old], pos)
+    assert mem.traffic == [old] and mem.frame_ms == 0
+    ctl.on_member_traffic(0, [old], pos)  # frame 0 again, with its traffic
+    assert mem.traffic == [old] and mem.traffic_rx == []
+    ctl.on_member_traffic(0, [new], [(mem.sysid, 1, (50.0, 1.0, 2.0, -100.0, 0.3, 0.2, 0.0))])
+    assert mem.traffic == [new] and mem.frame_ms == 50
