@@ -10,8 +10,8 @@ never sees a partial frame, whatever the transport.
   address we last heard from, as MAVProxy does. Before the first datagram, sends are dropped.
 * :class:`TcpClientLink` (``tcp:HOST:PORT``): connects to a TCP server (ArduPilot SITL's serial ports,
   5760 + 10 i, 5762 + 10 i, ...) without blocking. When the server closes the connection, refuses it or an
-  error occurs, the link logs it and reconnects with exponential backoff (``backoff_min`` doubling to
-  ``backoff_max`` s); each reconnection is logged with how long the link was down. Outgoing bytes that the
+  error occurs, the link logs it and reconnects: at once after the loss of an established connection, then
+  with exponential backoff (``backoff_min`` doubling to ``backoff_max`` s) while attempts fail; each reconnection is logged with how long the link was down. Outgoing bytes that the
   kernel does not take at once wait in a bounded buffer (``max_pending`` bytes; beyond it new data is
   dropped and counted, as a UART with no room).
 
@@ -227,7 +227,7 @@ class TcpClientLink:
                 log.warning("%s: cannot connect (%s); retrying every <= %.1f s (attempt %d)", self.name, why,
                             self.backoff_max, self._failures)
             self._delay = min(self.backoff_max, max(self.backoff_min, self._delay * 2.0))
-        self._next_try = now + (self.backoff_min if was_up else self._delay)
+        self._next_try = now if was_up else now + self._delay  # the first retry after a loss at once
 
     # ------------------------------------------------------------------ I/O
     def selectable(self) -> tuple[socket.socket, int] | None:
