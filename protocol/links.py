@@ -11,9 +11,10 @@ never sees a partial frame, whatever the transport.
 * :class:`TcpClientLink` (``tcp:HOST:PORT``): connects to a TCP server (ArduPilot SITL's serial ports,
   5760 + 10 i, 5762 + 10 i, ...) without blocking. When the server closes the connection, refuses it or an
   error occurs, the link logs it and reconnects: at once after the loss of an established connection, then
-  with exponential backoff (``backoff_min`` doubling to ``backoff_max`` s) while attempts fail; each reconnection is logged with how long the link was down. Outgoing bytes that the
-  kernel does not take at once wait in a bounded buffer (``max_pending`` bytes; beyond it new data is
-  dropped and counted, as a UART with no room).
+  with exponential backoff (``backoff_min`` doubling to ``backoff_max`` s) while attempts fail; each
+  reconnection is logged with how long the link was down. Outgoing bytes that the kernel does not take at
+  once wait in a bounded buffer (``max_pending`` bytes; beyond it new data is dropped and counted, as a
+  UART with no room).
 
 :class:`SelectorSync` keeps a selector's registration in step with links whose socket and interest change
 (a TCP link has no socket while it waits to reconnect, wants EVENT_WRITE while connecting).
