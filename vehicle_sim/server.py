@@ -2,7 +2,9 @@
 
 Each aircraft ``i`` is its own MAVLink endpoint on ``host:base_port + i`` (component id 1). An
 endpoint learns its peers from incoming packets (MAVProxy, MAVSDK and controllers send first) and
-sends telemetry to every peer heard within ``peer_timeout`` seconds (wall clock).
+sends telemetry to every peer heard within ``peer_timeout`` seconds (wall clock). With
+``SimConfig.tcp_base`` / ``udp_client_base`` every aircraft also serves SITL-like TCP serial ports and
+UDP client destinations (:mod:`vehicle_sim.serial_links`), waited on in the same epoll.
 
 One frame (:meth:`VehicleSim.step_frame`)::
 
@@ -57,6 +59,7 @@ from .autopilot import CollisionEvent
 from .clock import LockstepClock
 from .config import SimConfig
 from .core import AutopilotCore
+from .serial_links import SerialLinks, SerialPeer
 
 __all__ = ["VehicleSim"]
 
@@ -95,6 +98,11 @@ class VehicleSim:
         self._rx: list[socket.socket] = []
         self._epoll: Any = None
         self._fd_index: dict[int, int] = {}
+        self._serial: SerialLinks | None = None
+        self._serial_fresh: set[Hashable] = set()
+        self._hello_at = -float("inf")
+        """Serial peers connected but not heard yet: they get the current frame again when they first speak
+        (a client that connected before it knew what to listen for, e.g. a controller not yet assigned)."""
         self._sp_layout = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
         self._sp_extra = bytes([self._sp_layout.crc_extra])
         self._pending: list[tuple[int, bytes, Hashable, int]] = []
@@ -124,7 +132,8 @@ class VehicleSim:
         Raises:
             PortInUseError: if a ``host:port`` is taken (nothing stays bound).
         """
-        _raise_fd_limit(2 * self.config.count + 64)
+        serial = (3 * 2 if self.config.tcp_base is not None else 0)  # a listener and a client per TCP port
+        _raise_fd_limit((2 + serial) * self.config.count + 64)
         mux = UdpMux()
         cfg = self.config
         ports = [cfg.base_port + i if cfg.base_port else 0 for i in range(cfg.count)]
@@ -146,6 +155,9 @@ class VehicleSim:
                 self._rx.append(rx)
                 self._epoll.register(rx.fileno(), select.EPOLLIN)
                 self._fd_index[rx.fileno()] = i
+            if cfg.tcp_base is not None or cfg.udp_client_base is not None:
+                self._serial = SerialLinks(cfg, self._epoll)
+                self._serial_fresh.update(key for _, key in self._serial.udp_peers)
         except BaseException:
             self._close_rx()
             mux.close()
@@ -163,7 +175,15 @@ class VehicleSim:
             self._eps = []
             log.info("counters at t=%.2f s: %s", self.core.fleet.t, self.stats())
 
+    @property
+    def tcp_ports(self) -> list[list[int]]:
+        """[N][3] TCP ports of every aircraft's SERIAL0..2 (empty without ``tcp_base``)."""
+        return self._serial.tcp_ports if self._serial is not None else []
+
     def _close_rx(self) -> None:
+        if self._serial is not None:
+            self._serial.close()
+            self._serial = None
         if self._epoll is not None:
             self._epoll.close()
             self._epoll = None
@@ -182,8 +202,12 @@ class VehicleSim:
         index = self._fd_index
         hot = self._hot
         now_hot: set[int] = set()
-        for fd, _ in events:
-            i = index[fd]
+        for fd, mask in events:
+            i = index.get(fd, -1)
+            if i < 0:
+                if self._serial is not None and fd in self._serial:
+                    out += self._serial_event(fd, mask)
+                continue
             n = _BURST if i in hot else 1
             now_hot.add(i)
             sock = rx[i]
@@ -195,6 +219,56 @@ class VehicleSim:
                 out.append((i, data, addr))
         self._hot = now_hot
         return out
+
+    def _serial_event(self, fd: int, mask: int) -> list[tuple[int, bytes, Hashable]]:
+        """A TCP serial port is ready: its whole-frame chunks, after handling connects and disconnects."""
+        assert self._serial is not None
+        i, peer, chunks, events = self._serial.on_event(fd, mask)
+        for ev in events:
+            self._serial_state(i, peer, ev)
+        return [(i, c, peer) for c in chunks]
+
+    def _serial_state(self, i: int, peer: SerialPeer, ev: str) -> None:
+        core = self.core
+        if ev == "up":  # ArduPilot streams to a serial port's client whether it speaks or not
+            row, new = core.peers.touch(i, peer, self._now(), core.frame)
+            self._serial_fresh.add(peer)
+            if new and self._frame_sent == core.frame:  # the frame already sent, for the newcomer
+                for j, p, dg in core.telemetry_due(rows=[row]):
+                    self._send(j, dg, p)
+        else:
+            self._serial_fresh.discard(peer)
+            core.peers.deactivate(i, peer)
+            self.clock.drop(i, peer)
+
+    def _udp_hello(self) -> None:
+        """UDP client destinations not heard yet get the current frame again every 0.5 s wall (a SITL
+        udpclient port streams whether anyone listens; here a held frame 0 would otherwise say nothing
+        until the controllers took over)."""
+        now = self._now()
+        if now - self._hello_at < 0.5 or self._frame_sent != self.core.frame:
+            return
+        self._hello_at = now
+        assert self._serial is not None
+        core = self.core
+        for i, key in self._serial.udp_peers:
+            row = core.peers.rows.get((i, key)) if key in self._serial_fresh else None
+            if row is None or not core.peers.active[row]:
+                continue
+            core.peers.next_due[row] = core.frame
+            for j, p, dg in core.telemetry_due(rows=[row]):
+                self._send(j, dg, p)
+
+    def _keep_serial_alive(self, now: float) -> None:
+        """Connected TCP clients and UDP client destinations never expire; handle late disconnects."""
+        if self._serial is None:
+            return
+        for i, peer, ev in self._serial.drain_events():
+            self._serial_state(i, peer, ev)
+        frame = self.core.frame
+        touch = self.core.peers.touch
+        for k, key in self._serial.connected_peers():
+            touch(k, key, now, frame)
 
     def __enter__(self) -> VehicleSim:
         if self._mux is None:
@@ -242,6 +316,7 @@ class VehicleSim:
             raise RuntimeError("VehicleSim.open() has not been called")
         core = self.core
         now = self._now()
+        self._keep_serial_alive(now)
         core.peers.expire(now, self.config.peer_timeout)
         if self._frame_sent != core.frame:  # a frame interrupted by stop() is not sent twice
             in_step = self._launched_in_step()  # before launch_due: those are launched by the model's step
@@ -404,6 +479,8 @@ class VehicleSim:
         """
         if self._mux is None:
             return
+        if self._serial_fresh and self._serial is not None and self._serial.udp_peers:
+            self._udp_hello()
         batching = self.signing is None
         rows = self.core.peers.rows
         active = self.core.peers.active
@@ -484,6 +561,10 @@ class VehicleSim:
                 core.handle_message(i, msg, addr, now)  # counts the drop
                 continue
             _, new = core.peers.touch(i, addr, now, core.frame)
+            if self._serial_fresh and addr in self._serial_fresh:  # its first words since it connected:
+                self._serial_fresh.discard(addr)  # everything due again, as for a new UDP peer
+                core.peers.next_due[core.peers.rows[(i, addr)]] = core.frame
+                new = True
             before = int(accepted[i])
             replies = core.handle_message(i, msg, addr, now)
             self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
@@ -510,7 +591,11 @@ class VehicleSim:
     def _send(self, i: int, data: bytes, addr: Any) -> None:
         if self._eps:
             self.datagrams_out += 1
-            self._eps[i].send_to(data, addr)
+            if type(addr) is SerialPeer:
+                assert self._serial is not None
+                self._serial.send(addr, data)
+            else:
+                self._eps[i].send_to(data, addr)
 
     # ------------------------------------------------------------------ introspection
     @property
