@@ -40,11 +40,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller import CONTROLLER_COMPONENT, VEHICLE_LINK_SYSID, GroupController, warm_up
 from gcs.mission import Mission
 from gcs.station import GroundStation, StationConfig
+from gcs.station_wire import GCS_COMPID, GCS_SYSID, StationWire
 from protocol.codec import Encoder, Parser
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import scan_traffic_datagram
@@ -56,10 +56,6 @@ __all__ = ["LoopbackRun", "LoopbackResult", "run_loopback"]
 log = logging.getLogger(__name__)
 
 _TIMER_PERIOD = 0.02  # virtual s between timer runs (as the hosts' 20 ms)
-_GREET_PERIOD = 1.0  # virtual s between the station's heartbeats to a vehicle
-_HELLO_PERIOD = 0.5  # virtual s between greetings of a vehicle not yet set up
-GCS_SYSID = 255
-GCS_COMPID = mav.MAV_COMP_ID_MISSIONPLANNER
 
 
 class _VirtualClock:
@@ -165,14 +161,11 @@ class LoopbackRun:
                                   tick_every=scfg.tick_every, adapter=adapter)
             self.ctls.append(_Controller(ctl, np.flatnonzero(self.st.group == g).tolist()))
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
-        self.vparsers = [Parser(fast=True) for _ in range(self.st.n_groups)]
-        self.cparser = Parser(fast=True, dialect=fwd)
+        self.wire = StationWire(self.st, self._to_vehicle_from_station, self._to_controller, latency_probes=False,
+                                clock_ns=lambda: int(self.clock.now * 1e9))
         self.to_sim: list[tuple[int, bytes, Hashable]] = []
         self.to_station: deque[tuple[int, bytes]] = deque()
         self.to_station_ctl: deque[tuple[int, bytes]] = deque()
-        n = self.st.n
-        self._hello_at = np.full(n, -math.inf)
-        self._stream_ok = np.zeros(n, dtype=bool)
         self._last_timer = -math.inf
         self.end_frame = int(round(mission.time.t_end * self.rate))
         self.ended = False
@@ -200,68 +193,15 @@ class LoopbackRun:
                 self._to_controller(g, m)
 
     # ------------------------------------------------------------------ the station
-    def _station_vehicle(self, i: int, data: bytes) -> None:
-        st = self.st
-        g = int(st.group[i])
-        _, positions, rest = scan_traffic_datagram(data)
-        if not rest:
-            for sysid, compid, (ms, x, y, _z, vx, vy, _vz) in positions:
-                if compid == 1 and sysid == st.sysid[i]:
-                    st.on_vehicle_position(i, int(ms), x, y, vx, vy)
-            return
-        for msg in self.vparsers[g].feed(data):
-            name = msg.get_type()
-            if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
-                st.sysid[i] = msg.get_srcSystem()
-                self._hello_at[i] = -math.inf
-            elif name == "AUTOPILOT_VERSION" and not st.known[i]:
-                st.identify(i, msg.get_srcSystem(), int(msg.uid) & 0xFFFFFF)
-                self._streams(i)
-            elif (name == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_SET_MESSAGE_INTERVAL
-                  and int(msg.result) == mav.MAV_RESULT_ACCEPTED):
-                self._stream_ok[i] = True
-            st.on_vehicle_message(i, msg)
-
-    def _station_controller(self, g_from: int, data: bytes) -> None:
-        now = self.clock.now
-        for msg in self.cparser.feed(data):
-            g = msg.get_srcSystem() - 1
-            if msg.get_srcComponent() != mav.MAV_COMP_ID_ONBOARD_COMPUTER or not 0 <= g < self.st.n_groups:
-                continue
-            for r in self.st.on_controller_message(g, msg, ("ctl", g), now):
-                self._to_controller(g, r)
-
-    def _streams(self, i: int) -> None:
-        sysid = int(self.st.sysid[i])
-        for msgid, interval in ((mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / self.rate),
-                                (mav.MAVLINK_MSG_ID_ADSB_VEHICLE, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
-                                (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1.0)):
-            self._to_vehicle_from_station(i, mav.MAVLink_command_long_message(
-                sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid, interval, 0, 0, 0, 0, 0))
-
-    def _greet(self, now: float) -> None:
-        st = self.st
-        hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE, 3)
-        due = np.flatnonzero((~(st.known & self._stream_ok) & (now - self._hello_at >= _HELLO_PERIOD))
-                             | (now - self._hello_at >= _GREET_PERIOD))
-        for i in due.tolist():
-            self._hello_at[i] = now
-            self._to_vehicle_from_station(i, hb)
-            if not st.known[i] and st.sysid[i] > 0:
-                self._to_vehicle_from_station(i, mav.MAVLink_command_long_message(
-                    int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                    0, 0, 0, 0, 0, 0))
-            if st.known[i] and not self._stream_ok[i]:
-                self._streams(i)
-
     def _station_step(self) -> bool:
         """Handle the station's input and close what can be closed; True if anything was done."""
         st = self.st
         busy = bool(self.to_station or self.to_station_ctl)
         while self.to_station:
-            self._station_vehicle(*self.to_station.popleft())
+            self.wire.on_vehicle_data(*self.to_station.popleft())
         while self.to_station_ctl:
-            self._station_controller(*self.to_station_ctl.popleft())
+            g, data = self.to_station_ctl.popleft()
+            self.wire.on_controller_data(data, ("ctl", g), self.clock.now)
         now = self.clock.now
         while True:
             f = st.closable(now)
@@ -332,7 +272,7 @@ class LoopbackRun:
         if now - self._last_timer < _TIMER_PERIOD:
             return
         self._last_timer = now
-        self._greet(now)
+        self.wire.greet(now)
         self._send_groups(self.st.poll(now))
         for h in self.ctls:
             for dest, msg in h.ctl.poll(now):

@@ -55,13 +55,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mav
 
 from gcs.station import GroundStation, StationConfig
-from protocol.codec import Encoder, Parser
+from gcs.station_wire import GCS_COMPID, GCS_SYSID, StationWire
+from protocol.codec import Encoder
 from protocol.connstr import Connection, companion_link, expand_connections
 from protocol.dialects import fwswarm as fwd
-from protocol.fastpath import scan_traffic_datagram
 from protocol.links import Link, SelectorSync, open_link
 from protocol.tlog import TlogWriter
 from protocol.udp import nonblocking_udp_socket
@@ -70,10 +69,7 @@ __all__ = ["add_parser", "run", "expand_vehicle_args", "StationHost", "write_out
 
 log = logging.getLogger(__name__)
 
-GCS_SYSID = 255
-GCS_COMPID = mav.MAV_COMP_ID_MISSIONPLANNER
 _SNAPSHOT_PERIOD = 0.25  # wall s
-_HELLO_PERIOD = 0.5  # wall s between greetings of a vehicle not yet identified
 
 
 def expand_vehicle_args(items: Sequence[str], what: str = "--vehicles") -> list[Connection]:
@@ -102,31 +98,6 @@ def _write_datagram(tlog: TlogWriter | None, data: bytes, t_us: int) -> None:
             return
         tlog.write(data[i:i + flen], t_us)
         i += flen
-
-
-class _Seq:
-    """Packet-loss accounting from MAVLink sequence numbers, per source (system, component)."""
-
-    def __init__(self) -> None:
-        self.last: dict[tuple[int, int], int] = {}
-        self.received = 0
-        self.lost = 0
-
-    def note(self, msg: Any) -> None:
-        key = (msg.get_srcSystem(), msg.get_srcComponent())
-        seq = msg.get_seq()
-        prev = self.last.get(key)
-        self.last[key] = seq
-        self.received += 1
-        if prev is not None:
-            gap = (seq - prev - 1) & 0xFF
-            if gap < 128:
-                self.lost += gap
-
-    @property
-    def loss(self) -> float:
-        total = self.received + self.lost
-        return self.lost / total if total else 0.0
 
 
 class StationHost:
@@ -185,20 +156,14 @@ class StationHost:
                 sk.close()
             raise
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
-        self.vparsers = [Parser(fast=True) for _ in range(self.n_groups)]
-        self.cparser = Parser(fast=True, dialect=fwd)
-        self.cseq = _Seq()
+        self.wire = StationWire(station, self.send_vehicle, self.send_controller)
         (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
         self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False, buffered=True)
                       for g in range(self.n_groups)]
         self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False, buffered=True)
         self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")
         self.procs: list[tuple[subprocess.Popen[bytes], list[int], Path]] = []
-        self.msgs_in = 0
         self.msgs_out = 0
-        self._hello_at = np.full(n, -math.inf)
-        self._greeted = np.zeros(n, dtype=bool)
-        self._stream_ok = np.zeros(n, dtype=bool)
         self.started_wall = time.monotonic()
         self.failed_children: list[str] = []
         self.stopping = False
@@ -245,35 +210,10 @@ class StationHost:
                 self.send_controller(g, m)
 
     # ------------------------------------------------------------------ vehicles
-    def _greet(self, now: float) -> None:
-        """HEARTBEAT + the identity and stream requests to vehicles not yet set up."""
-        st = self.st
-        hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE, 3)
-        # every vehicle gets a HEARTBEAT once a second (autopilots stop streaming to a silent peer), the ones
-        # not yet identified and set up every _HELLO_PERIOD with the requests
-        due = np.flatnonzero((~(st.known & self._stream_ok) & (now - self._hello_at >= _HELLO_PERIOD))
-                             | (now - self._hello_at >= 1.0))
-        ts1 = time.monotonic_ns()
-        for i in due.tolist():
-            self._hello_at[i] = now
-            self.send_vehicle(i, hb)
-            if st.known[i] and st.flying:  # latency (once flying; start-up is not the link): the autopilot echoes ts1
-                self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
-            if not st.known[i] and st.sysid[i] > 0:
-                self.send_vehicle(i, mav.MAVLink_command_long_message(
-                    int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                    0, 0, 0, 0, 0, 0))
-            if st.known[i] and not self._stream_ok[i]:
-                self._streams(i)
-
-    def _streams(self, i: int) -> None:
-        sysid = int(self.st.sysid[i])
-        rate = self.st.cfg.rate
-        for msgid, interval in ((mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / rate),
-                                (mav.MAVLINK_MSG_ID_ADSB_VEHICLE, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
-                                (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1.0)):
-            self.send_vehicle(i, mav.MAVLink_command_long_message(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
-                                                                  interval, 0, 0, 0, 0, 0))
+    @property
+    def msgs_in(self) -> int:
+        """MAVLink messages received from the vehicles and the controllers."""
+        return self.wire.msgs_in
 
     def _on_vehicle(self, g: int, data: bytes, addr: tuple[str, int]) -> None:
         i = self.addr_vehicle.get((addr[0], addr[1]))
@@ -295,8 +235,7 @@ class StationHost:
             if ev == "down":  # stop waiting for its frames now; lost after lost_after of silence
                 self.st.link_down(i)
             elif ev == "up":  # a (re)connection: greet again and set its streams again
-                self._stream_ok[i] = False
-                self._hello_at[i] = -math.inf
+                self.wire.link_up(i)
 
     def _poll_links(self, now: float, sync: SelectorSync) -> None:
         for i, link in self.links.items():
@@ -305,49 +244,13 @@ class StationHost:
             sync.sync(link, ("v", i))
 
     def _on_vehicle_data(self, i: int, g: int, data: bytes) -> None:
-        """Whole MAVLink frames from vehicle ``i`` (of group ``g``)."""
+        """Whole MAVLink frames from vehicle ``i`` (of group ``g``): into its network's tlog and the station."""
         _write_datagram(self.tlogs[g], data, self._now_us())
-        st = self.st
-        _, positions, rest = scan_traffic_datagram(data)
-        if not rest:  # the per-frame position report: no message objects
-            self.msgs_in += len(positions)
-            for sysid, compid, (ms, x, y, _z, vx, vy, _vz) in positions:
-                if compid == 1 and sysid == st.sysid[i]:
-                    st.on_vehicle_position(i, int(ms), x, y, vx, vy)
-            return
-        for msg in self.vparsers[g].feed(data):
-            self.msgs_in += 1
-            name = msg.get_type()
-            if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
-                st.sysid[i] = msg.get_srcSystem()
-                self._hello_at[i] = -math.inf
-                if st.late[i]:
-                    log.info("vehicle %d (group %d, joining) heard: system %d", i, int(st.group[i]), st.sysid[i])
-            elif name == "AUTOPILOT_VERSION" and not st.known[i]:
-                st.identify(i, msg.get_srcSystem(), int(msg.uid) & 0xFFFFFF)
-                self._streams(i)
-                if st.known.all():
-                    log.info("every vehicle identified after %.2f s", time.monotonic() - self.started_wall)
-            elif name == "TIMESYNC" and int(msg.tc1) != 0:
-                st.note_round_trip((time.monotonic_ns() - int(msg.ts1)) / 1e6, vehicle=i)
-            elif (name == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_SET_MESSAGE_INTERVAL
-                  and int(msg.result) == mav.MAV_RESULT_ACCEPTED):
-                self._stream_ok[i] = True
-            st.on_vehicle_message(i, msg)
+        self.wire.on_vehicle_data(i, data)
 
     def _on_controller(self, data: bytes, addr: tuple[str, int], now: float) -> None:
         _write_datagram(self.ctl_tlog, data, self._now_us())
-        for msg in self.cparser.feed(data):
-            self.msgs_in += 1
-            self.cseq.note(msg)
-            g = msg.get_srcSystem() - 1
-            if msg.get_srcComponent() != mav.MAV_COMP_ID_ONBOARD_COMPUTER or not 0 <= g < self.n_groups:
-                continue
-            if msg.get_type() == "TIMESYNC" and int(msg.tc1) != 0:
-                self.st.note_round_trip((time.monotonic_ns() - int(msg.ts1)) / 1e6, group=g)
-                continue
-            for r in self.st.on_controller_message(g, msg, addr, now):
-                self.send_controller(g, r)
+        self.wire.on_controller_data(data, addr, now)
 
     # ------------------------------------------------------------------ controllers
     def start_controllers(self, mission_path: str, groups_per_process: int, adapter: str, lockstep: bool,
@@ -455,12 +358,10 @@ class StationHost:
                 if now - last_timer >= 0.02:
                     last_timer = now
                     self._poll_links(now, sync)
-                    self._greet(now)
+                    self.wire.greet(now)
                     if now - last_ctl_sync >= 1.0 and st.flying:  # latency of the controller links
                         last_ctl_sync = now
-                        ts1 = time.monotonic_ns()
-                        for g in range(self.n_groups):
-                            self.send_controller(g, mav.MAVLink_timesync_message(0, ts1))
+                        self.wire.probe_controllers()
                     self._send_groups(st.poll(now))
                     first = st.first_ticks()
                     if first:
@@ -496,7 +397,7 @@ class StationHost:
         sequence gaps. (The simulated autopilots number packets per aircraft, not per link, so a peer sees
         sequence gaps wherever the aircraft sent to its other peers: on vehicle links the station counts
         the per-frame position reports that did not arrive instead.)"""
-        return max(self.st.report_loss, self.cseq.loss)
+        return max(self.st.report_loss, self.wire.ctl_seq.loss)
 
     def close(self) -> None:
         """Close sockets and logs (idempotent)."""
@@ -520,7 +421,7 @@ class StationHost:
         return {"gcs": {"cpu_s": ru.ru_utime + ru.ru_stime, "messages_in": self.msgs_in, "messages_out": self.msgs_out,
                         "position_reports_missing": self.st.reports_missing,
                         "position_reports_expected": self.st.reports_expected,
-                        "controller_link_seq_lost": self.cseq.lost,
+                        "controller_link_seq_lost": self.wire.ctl_seq.lost,
                         "vehicle_latency_ms_median": (float(np.nanmedian(self.st.rtt_ms))
                                                       if np.isfinite(self.st.rtt_ms).any() else None)},
                 "controllers": {"cpu_s": rc.ru_utime + rc.ru_stime, "processes": len(self.procs)}}
