@@ -352,7 +352,8 @@ def test_a_tcp_link_that_closes_mid_run_reconnects_and_the_run_goes_on(
     if not lost:  # (a vehicle reported lost is an obstacle for the others from then on: they fly otherwise)
         assert np.array_equal(tr.pos[:, others], ref.pos[:, others])
         same = np.all(tr.pos[:, victim] == ref.pos[:, victim], axis=1)
-        assert same[-1] and 0 < (~same).sum() < 40, (~same).sum()  # a gap of well under 4 s of records
+        # a gap of well under 4 s of records (none at all when the reconnection beat the next frame)
+        assert same[-1] and (~same).sum() < 40, (~same).sum()
     truth = json.loads((out / "sim_truth.json").read_text())
     assert truth["collisions"] == []
 
