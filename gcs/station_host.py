@@ -619,7 +619,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         old[sig] = signal.signal(sig, on_signal)
     from gcs.dashboard import make_reporter
 
-    reporter = make_reporter(not args.no_dashboard)
+    reporter = make_reporter(not args.no_dashboard, stream=sys.stdout)  # fwswarm run: its stderr is the log
     wall0 = time.monotonic()
     outcome = "interrupted"
     try:

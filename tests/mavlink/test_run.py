@@ -90,6 +90,8 @@ def test_reduced_mission_reaches_b_in_formation(mini_run: tuple[Path, subprocess
     truth = json.loads((out / "sim_truth.json").read_text())
     assert truth["collisions"] == [] and truth["breakdowns"] == []
     assert abs(truth["t_end"] - 50.0) < 0.5
+    # --no-dashboard: progress lines on the terminal (stdout), not only in logs/gcs.log
+    assert "mini (ltm, lockstep) finished at t=50.0/50.0 s" in proc.stdout, proc.stdout[-2000:]
 
 
 def test_mavlink_run_follows_the_in_process_run(mini_run: tuple[Path, subprocess.CompletedProcess[str]],
