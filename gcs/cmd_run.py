@@ -40,8 +40,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
     p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="control method")
     p.add_argument("--t-end", type=float, default=None, help="simulated seconds to fly (default: the mission's)")
-    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default=None,
+    p.add_argument("--profile", choices=("fwswarm", "arduplane", "arduplane-sitl"), default=None,
                    help="autopilot profile of the simulated vehicles (arduplane: only ArduPlane's guided commands; "
+                        "arduplane-sitl: also as separate ArduPlane SITL instances behave, docs/scale.md; "
                         "default: the mission's mavlink.profile, else fwswarm)")
     p.set_defaults(func=run)
 

@@ -33,6 +33,18 @@ adapter is chosen from it, unless the mission names one), set the stream interva
 ADSB_VEHICLE at the control rate, the rest off), switch to GUIDED, arm, and set GUID_SP_TIMEOUT where the
 autopilot has it.
 
+Real SITL (the mission's ``mavlink`` keys; ``docs/scale.md``): ``position: global`` -- members are placed from
+GLOBAL_POSITION_INT (degE7, cm/s NED) on the mission's geodetic origin (FWSWARM_ROUTE's), which also ends a
+member's frame, instead of LOCAL_POSITION_NED (a SITL instance's local frame is its own EKF origin);
+``traffic: relay`` -- the ADSB_VEHICLE the ground station sends before a tick are the traffic of that tick
+(positions of the frame before it, dead-reckoned to the frame computed), merged after the members' own
+reports (an aircraft a member hears is taken from the member); ``timing: arrival`` (real time only) -- the
+controller computes on its own frame clock at the control rate (its frame 0 is when tick 0 arrived: the
+earliest arrival of any tick minus its effective time) with the latest report of every member, whatever its
+``time_boot_ms``, and applies the newest tick that is due. The ArduPlane adapter commands airspeed: the speed
+setpoint (a ground speed) is divided by each member's VFR_HUD groundspeed / airspeed (1 Hz; 1 within 0.2 %),
+which is ArduPlane's EAS2TAS in still air.
+
 Nothing here reads a clock or a socket: ``now`` (wall seconds, for retries and timeouts only) is an
 argument, and the methods return ``(destination, message)`` pairs for the host (:mod:`gcs.controller_host`)
 to encode and send. Destinations are ``"gcs"``, a peer address on the ground-station socket, or a member
@@ -107,6 +119,8 @@ class Member:
         state: FWSWARM_AIRCRAFT_* as the ground station last said (effective now).
         system_status: MAV_STATE from the last HEARTBEAT.
         silent: missed a frame deadline; not waited for until it reports again.
+        gs_ratio: VFR_HUD groundspeed / airspeed (the ArduPlane adapter commands airspeed = v_sp / gs_ratio).
+        seen_ms, stale: arrival timing: frame_ms at the last computed frame, frames computed since it changed.
     """
 
     index: int
@@ -136,6 +150,9 @@ class Member:
     state: int = fwd.FWSWARM_AIRCRAFT_OK
     system_status: int = 0
     silent: bool = False
+    gs_ratio: float = 1.0
+    seen_ms: int = -1
+    stale: int = 0
 
 
 _BRINGUP = ("heartbeat", "version", "interval_pos", "interval_adsb", "interval_off", "mode", "arm", "param",
@@ -202,6 +219,16 @@ class GroupController:
         self.n_controlled = 0
         self._mem_lists: tuple[np.ndarray, ...] | None = None
         self._hold_ms = -1
+        # real SITL (module docstring)
+        self.position_global = mission.mavlink_position == "global"
+        self.arrival = mission.mavlink_timing == "arrival" and not lockstep
+        self._epoch: float | None = None  # arrival timing: wall time of frame 0
+        self._relay_rx: list[tuple[int, int, int, int, int]] = []
+        self._tick_relay: dict[int, list[tuple[int, int, int, int, int]]] = {}
+        self.relay: list[tuple[int, int, int, int, int]] = []
+        """Traffic the ground station relayed with the tick in effect (ICAO, lat, lon, cdeg, cm/s rows)."""
+        self.relay_ms = 0
+        """time_boot_ms of the positions in :attr:`relay`."""
 
     # ------------------------------------------------------------------ state
     @property
@@ -246,8 +273,17 @@ class GroupController:
                                                        float(msg.origin_alt))
                     self._check_route()
         elif name == "FWSWARM_TICK":
-            if int(msg.target_system) == self.sysid and int(msg.effective_ms) > self.last_ms:
-                self._ticks[int(msg.effective_ms)] = msg
+            eff = int(msg.effective_ms)
+            if int(msg.target_system) == self.sysid:
+                if self.arrival and (self._epoch is None or now - eff / 1000.0 < self._epoch):
+                    self._epoch = now - eff / 1000.0
+                if self._relay_rx or eff not in self._tick_relay:  # a repeated tick keeps its traffic
+                    self._tick_relay[eff], self._relay_rx = self._relay_rx, []
+                if eff > self.last_ms or self.arrival:
+                    self._ticks[eff] = msg
+        elif name == "ADSB_VEHICLE":  # the ground station's traffic relay: belongs to the next tick
+            self._relay_rx.append((int(msg.ICAO_address), int(msg.lat), int(msg.lon), int(msg.heading),
+                                   int(msg.hor_velocity)))
         elif name == "FWSWARM_NOTICE":
             if int(msg.target_system) == self.sysid and int(msg.seq) not in self._notice_seqs:
                 self._notices[int(msg.seq)] = msg
@@ -326,6 +362,26 @@ class GroupController:
         if m is None or msg.get_srcSystem() != m.sysid or msg.get_srcComponent() != 1:
             return []
         name = msg.get_type()
+        if name == "GLOBAL_POSITION_INT" and self.position_global:
+            ms = int(msg.time_boot_ms)
+            if ms > m.frame_ms and self.origin is not None:
+                m.frame_ms = ms
+                e, n = frames.latlon_e7_to_enu(int(msg.lat), int(msg.lon), self.origin).reshape(2)
+                m.x, m.y = float(e), float(n)
+                m.vx, m.vy = float(msg.vy) / 100.0, float(msg.vx) / 100.0
+                m.traffic, m.traffic_rx = m.traffic_rx, []
+                m.silent = False
+            else:
+                m.traffic_rx = []
+            return []
+        if name == "VFR_HUD":
+            a, gs = float(msg.airspeed), float(msg.groundspeed)
+            if a > 1.0 and gs > 1.0 and 0.8 <= gs / a <= 1.5:
+                r = gs / a
+                m.gs_ratio = 1.0 if abs(r - 1.0) < 0.002 else r
+            return []
+        if name == "LOCAL_POSITION_NED" and self.position_global:
+            return []
         if name == "LOCAL_POSITION_NED":
             ms = int(msg.time_boot_ms)
             if ms > m.frame_ms:
@@ -363,6 +419,8 @@ class GroupController:
         if m is None:
             return
         m.traffic_rx.extend(traffic)
+        if self.position_global:  # LOCAL_POSITION_NED is not this member's position
+            return
         for sysid, compid, (ms_f, x, y, _z, vx, vy, _vz) in positions:
             if sysid != m.sysid or compid != 1:
                 continue
@@ -427,15 +485,17 @@ class GroupController:
         if step == "version":
             return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_REQUEST_MESSAGE, conf,
                                                      mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)]
+        pos, other = self._position_ids()
         if step in ("interval_pos", "interval_adsb"):
-            msgid = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED if step == "interval_pos" else mav.MAVLINK_MSG_ID_ADSB_VEHICLE
+            msgid = pos if step == "interval_pos" else mav.MAVLINK_MSG_ID_ADSB_VEHICLE
             return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid,
                                                      1e6 / self.rate, 0, 0, 0, 0, 0)]
-        if step == "interval_off":
-            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid, -1.0,
+        if step == "interval_off":  # VFR_HUD at 1 Hz for an airspeed adapter (its groundspeed / airspeed)
+            hud = 1e6 if m.adapter is not None and m.adapter.name == "arduplane" else -1.0
+            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid, interval,
                                                      0, 0, 0, 0, 0)
-                    for msgid in (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav.MAVLINK_MSG_ID_ATTITUDE,
-                                  mav.MAVLINK_MSG_ID_VFR_HUD)]
+                    for msgid, interval in ((other, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
+                                            (mav.MAVLINK_MSG_ID_VFR_HUD, hud))]
         if step == "mode":
             return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_DO_SET_MODE, conf,
                                                      mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15, 0, 0, 0, 0, 0)]
@@ -448,6 +508,12 @@ class GroupController:
         if step == "crs_tau":
             return [mav.MAVLink_param_request_read_message(ts, tc, b"GUID_CRS_TAU", -1)]
         raise AssertionError(step)
+
+    def _position_ids(self) -> tuple[int, int]:
+        """(the members' position stream, the other one) for ``mavlink.position``."""
+        if self.position_global:
+            return mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+        return mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 
     def _step_done(self, m: Member, step: str, reply: Any) -> bool:
         name = reply.get_type()
@@ -486,7 +552,15 @@ class GroupController:
         """Apply the tick and notices effective at frame ``ms``; False if the tick is still missing."""
         frame = int(round(ms * self.rate / 1000.0))
         tick = None
-        if frame % self.tick_every == 0:
+        if self.arrival:  # the newest tick that is due and complete (it may come after its frame)
+            due = [t for t in sorted(self._ticks) if t <= ms and self._notices_complete(int(self._ticks[t].notices))]
+            if due:
+                tick = self._ticks[due[-1]]
+                self.offset[:] = (tick.off_x, tick.off_y, tick.off_vx, tick.off_vy)
+                self._use_relay(due[-1])
+                for t in due:
+                    del self._ticks[t]
+        elif frame % self.tick_every == 0:
             tick = self._ticks.pop(ms, None)
             if tick is None:
                 return False
@@ -494,6 +568,7 @@ class GroupController:
                 self._ticks[ms] = tick
                 return False
             self.offset[:] = (tick.off_x, tick.off_y, tick.off_vx, tick.off_vy)
+            self._use_relay(ms)
         for s in sorted(self._notices):
             n = self._notices[s]
             if int(n.effective_ms) <= ms:
@@ -504,6 +579,13 @@ class GroupController:
         for m in self._members():
             m.state = self._icao_state.get(m.icao, fwd.FWSWARM_AIRCRAFT_OK)
         return True
+
+    def _use_relay(self, eff: int) -> None:
+        """The relayed traffic that came with the tick effective at ``eff`` (positions of the frame before)."""
+        self.relay = self._tick_relay.pop(eff, [])
+        self.relay_ms = eff - int(round(1000.0 / self.rate))
+        for old in [t for t in self._tick_relay if t < eff]:
+            del self._tick_relay[old]
 
     def pending_frame(self) -> int:
         """time_boot_ms of the newest frame any member has reported and that was not computed (-1: none)."""
@@ -520,6 +602,11 @@ class GroupController:
         """
         if not self.flying:
             return -1
+        if self.arrival:  # our own frame clock, from the ticks' arrival
+            if self._epoch is None:
+                return -1
+            ms = int(round(math.floor((now - self._epoch) * self.rate) * 1000.0 / self.rate))
+            return ms if ms > self.last_ms else -1
         ms = self.pending_frame()
         if ms < 0:
             return -1
@@ -571,7 +658,17 @@ class GroupController:
             for rep in m.traffic:
                 if rep[0] not in own and rep[0] not in traffic:
                     traffic[rep[0]] = rep
+        relayed: set[int] = set()
+        for rep in self.relay:  # the ground station's relay: what no member heard
+            if rep[0] not in own and rep[0] not in traffic:
+                traffic[rep[0]] = rep
+                relayed.add(rep[0])
         keys = sorted(k for k in traffic if self._icao_state.get(k, 0) != fwd.FWSWARM_AIRCRAFT_LOST)
+        if self.arrival:  # a member that has not reported for a second is silent
+            for m in members:
+                m.stale = 0 if m.frame_ms != m.seen_ms else m.stale + 1
+                m.seen_ms = m.frame_ms
+                m.silent = m.stale >= max(1, round(self.rate))
         mv = n + len(keys)
         q = np.empty((mv, 2))
         p = np.empty((mv, 2))
@@ -594,6 +691,10 @@ class GroupController:
         if keys and self.origin is not None:
             rows = np.array([traffic[k] for k in keys], dtype=np.int64)
             q[n:], p[n:], heading[n:] = frames.adsb_rows_to_enu(rows, self.origin)
+            if relayed:  # dead-reckoned from the relayed frame to this one
+                dt_r = (ms - self.relay_ms) / 1000.0
+                sel = n + np.flatnonzero([k in relayed for k in keys])
+                q[sel] += p[sel] * dt_r
             if self._icao_state:
                 failed[n:] = [self._icao_state.get(k, 0) == fwd.FWSWARM_AIRCRAFT_BROKEN for k in keys]
         self.n_traffic = len(keys)
@@ -642,6 +743,8 @@ class GroupController:
             else:  # broken down, lost, or not heard: a hold command that answers the frame
                 v_sp = min(max(v, lim.v_min), lim.v_max)
                 r_sp = 0.0
+            if m.gs_ratio != 1.0 and m.adapter.name == "arduplane":  # it commands airspeed, we want ground speed
+                v_sp = min(max(v_sp / m.gs_ratio, lim.v_min), lim.v_max)
             for msg in m.adapter.commands(ms, m.sysid, phi, v_sp, r_sp, m.crs_tau):
                 out.append((k, msg))
         self.frames += 1

@@ -233,9 +233,12 @@ class LoopbackRun:
 
     def _streams(self, i: int) -> None:
         sysid = int(self.st.sysid[i])
-        for msgid, interval in ((mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / self.rate),
+        pos = self.st.position_msgid  # LOCAL_POSITION_NED, or GLOBAL_POSITION_INT (mavlink.position: global)
+        other = (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT if pos == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+                 else mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+        for msgid, interval in ((pos, 1e6 / self.rate),
                                 (mav.MAVLINK_MSG_ID_ADSB_VEHICLE, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
-                                (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1.0)):
+                                (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (other, -1.0)):
             self._to_vehicle_from_station(i, mav.MAVLink_command_long_message(
                 sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid, interval, 0, 0, 0, 0, 0))
 

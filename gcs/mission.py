@@ -258,7 +258,22 @@ class Mission:
     (:mod:`gcs.loopback`)."""
     mavlink_profile: str = "fwswarm"
     """``mavlink.profile``: the autopilot ``fwswarm run`` simulates (``fwswarm vehicles --profile``):
-    ``fwswarm`` or ``arduplane``. Not used against real vehicles (``fwswarm gcs``)."""
+    ``fwswarm``, ``arduplane`` or ``arduplane-sitl`` (arduplane with the behaviours of separate SITL
+    instances, :mod:`vehicle_sim.profiles`). Not used against real vehicles (``fwswarm gcs``)."""
+    mavlink_position: str = "local"
+    """``mavlink.position``: where the ground station and the controllers take every aircraft's position and
+    velocity from: ``local`` (LOCAL_POSITION_NED, float32 m in the mission's frame: what fwswarm's autopilots
+    report) or ``global`` (GLOBAL_POSITION_INT, degE7 and cm/s converted on the mission's geodetic origin:
+    the only frame shared by separate ArduPilot SITL instances, whose local frame is their own EKF origin)."""
+    mavlink_traffic: str = "members"
+    """``mavlink.traffic``: how a controller learns about the other groups' aircraft: ``members`` (the
+    ADSB_VEHICLE its members hear) or ``relay`` (also ADSB_VEHICLE the ground station relays on the controller
+    link, at every tick, for the aircraft within ADSB range of the group; for autopilots that hear nobody)."""
+    mavlink_timing: str = "frames"
+    """``mavlink.timing``: ``frames`` (every aircraft's time_boot_ms is the simulator's frame clock) or
+    ``arrival`` (real time only: reports are placed on the ground station's own frame clock by when they
+    arrive, and the controllers compute on their own clock at the control rate from the latest telemetry;
+    for autopilots with their own boot clocks and stream rates, as separate SITL instances)."""
     mavlink_clock: str = "lockstep"
     """``mavlink.clock``: the clock of ``fwswarm run`` / ``fwswarm gcs`` unless ``--clock`` says otherwise:
     ``lockstep`` or ``realtime`` (real autopilots run in real time)."""
@@ -611,13 +626,21 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     except ValueError as exc:
         raise MissionError(f"{src}: {exc}") from exc
     mv = _section(src, data, "mavlink")
-    _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter", "profile", "clock"})
+    _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter", "profile", "clock", "position", "traffic",
+                                     "timing"})
     adapter = mv.get("adapter", "auto")
     if adapter not in ("auto", "speed_yawrate", "velocity", "arduplane"):
         raise _err(src, "mavlink.adapter", f"must be auto, speed_yawrate, velocity or arduplane, got {adapter!r}")
     profile = mv.get("profile", "fwswarm")
-    if profile not in ("fwswarm", "arduplane"):
-        raise _err(src, "mavlink.profile", f"must be fwswarm or arduplane, got {profile!r}")
+    if profile not in ("fwswarm", "arduplane", "arduplane-sitl"):
+        raise _err(src, "mavlink.profile", f"must be fwswarm, arduplane or arduplane-sitl, got {profile!r}")
+    choices: dict[str, str] = {}
+    for key, options in (("position", ("local", "global")), ("traffic", ("members", "relay")),
+                         ("timing", ("frames", "arrival"))):
+        value = mv.get(key, options[0])
+        if value not in options:
+            raise _err(src, f"mavlink.{key}", f"must be {' or '.join(options)}, got {value!r}")
+        choices[key] = str(value)
     clock = mv.get("clock", "lockstep")
     if clock not in ("lockstep", "realtime"):
         raise _err(src, "mavlink.clock", f"must be lockstep or realtime, got {clock!r}")
@@ -636,6 +659,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
         metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
         signing_passphrase_env=sign_env, mavlink_adapter=adapter, mavlink_profile=profile, mavlink_clock=clock,
+        mavlink_position=choices["position"], mavlink_traffic=choices["traffic"], mavlink_timing=choices["timing"],
         observation=observation, source=src, join=joins,
     ))
 

@@ -43,7 +43,19 @@ for them; the simulator holds that frame until their controller answers it) and 
 event is logged when that frame is closed (time: the launch frame, who: the group, detail: the block).
 The ticks of frame 0 wait only for the controllers of the groups flying from the start.
 
-Everything here is a function of the messages fed in and of ``now`` (wall seconds, for timeouts only).
+*Real SITL* (the mission's ``mavlink`` keys, ``docs/scale.md``): with ``position: global`` every aircraft is
+placed from GLOBAL_POSITION_INT (degE7, cm/s) on the mission's geodetic origin, not from LOCAL_POSITION_NED
+(a SITL instance's local frame is its own EKF origin). With ``traffic: relay`` every tick carries, before the
+FWSWARM_TICK, one ADSB_VEHICLE per aircraft of another group within ADSB range (the vehicles'
+ADSB_LIST_RADIUS) of one of the group's members, sorted by ICAO address, from the positions of the frame just
+closed (SITL instances do not hear each other). With ``timing: arrival`` in real time the station keeps its
+own frame clock (frame 0 = when tick 0 is sent): a report belongs to the frame in which it arrives (the
+latest one wins), and frame f is closed half a frame after its end with what has arrived -- a vehicle's
+``time_boot_ms`` is its own boot clock and is not used.
+
+Everything here is a function of the messages fed in and of ``now`` (wall seconds, for timeouts only; with
+``timing: arrival`` also the frame clock, from the last ``now`` given to :meth:`GroundStation.poll` or
+:meth:`GroundStation.closable`).
 The host (:mod:`gcs.station_host`) owns sockets, processes, files and the dashboard.
 """
 
@@ -60,6 +72,7 @@ from pymavlink.dialects.v20 import common as mav
 from gcs.controller import CONTROLLER_COMPONENT, gcs_sysid_of_group
 from gcs.mission import Mission, generate_obstacles
 from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
+from protocol import frames
 from protocol.dialects import fwswarm as fwd
 from protocol.frames import MissionOrigin
 from protocol.mission_xfer import MissionSender, fence_circles_to_items, route_to_items
@@ -89,6 +102,7 @@ class StationConfig:
         controller_wall_timeout: ... if it has also been silent for this many wall seconds.
         origin: geodetic origin of the local ENU plane.
         adapter: adapter override passed to the controllers ("auto" = from the autopilot's identity).
+        position, traffic, timing: see below.
     """
 
     rate: float = 20.0
@@ -100,6 +114,11 @@ class StationConfig:
     controller_wall_timeout: float = 2.0
     origin: MissionOrigin = field(default_factory=lambda: MissionOrigin(47.397742, 8.545594, 488.0))
     adapter: str = "auto"
+    position: str | None = None
+    traffic: str | None = None
+    timing: str | None = None
+    """``position``, ``traffic``, ``timing``: the mission's ``mavlink.*`` keys unless given here (``timing:
+    arrival`` applies only when not ``lockstep``)."""
 
 
 class GroundStation:
@@ -198,6 +217,18 @@ class GroundStation:
         self.lost_events: list[dict[str, object]] = []
         self.events: list[EventRecord] = []
         self._new_events: list[EventRecord] = []
+        # real SITL (module docstring)
+        self.position_global = (config.position or mission.mavlink_position) == "global"
+        self.relay = (config.traffic or mission.mavlink_traffic) == "relay"
+        self.arrival = (config.timing or mission.mavlink_timing) == "arrival" and not config.lockstep
+        self._epoch: float | None = None  # wall time of frame 0 (arrival timing)
+        self._now = -math.inf  # the last wall time we were given (arrival timing)
+        from gcs.vehicles_from_mission import adsb_radius
+
+        self.relay_radius = adsb_radius(mission)
+        """Range (m) of the traffic relay: the vehicles' ADSB_LIST_RADIUS."""
+        self.relayed = 0
+        """ADSB_VEHICLE messages relayed so far."""
 
     # ------------------------------------------------------------------ time
     def frame_ms(self, f: int) -> int:
@@ -243,27 +274,49 @@ class GroundStation:
         self.icao[i] = icao
         self.known[i] = True
 
+    @property
+    def position_msgid(self) -> int:
+        """The message every vehicle's position comes from (``mavlink.position``); the host streams it at the
+        frame rate and switches the other off."""
+        return mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT if self.position_global else mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+
     def on_vehicle_message(self, i: int, msg: Any) -> None:
         """A message from vehicle ``i``."""
         name = msg.get_type()
         if name == "LOCAL_POSITION_NED":
             self.on_vehicle_position(i, int(msg.time_boot_ms), float(msg.x), float(msg.y), float(msg.vx),
                                      float(msg.vy))
+        elif name == "GLOBAL_POSITION_INT" and self.position_global:
+            e, n = frames.latlon_e7_to_enu(int(msg.lat), int(msg.lon), self.cfg.origin)[..., :2].reshape(2)
+            self._position(i, int(msg.time_boot_ms), float(e), float(n), float(msg.vy) / 100.0, float(msg.vx) / 100.0)
         elif name == "HEARTBEAT":
             self._hb_status[i] = int(msg.system_status)
 
     def on_vehicle_position(self, i: int, ms: int, x_ned: float, y_ned: float, vx_ned: float, vy_ned: float) -> None:
-        """Vehicle ``i``'s LOCAL_POSITION_NED of the frame at ``ms`` (NED metres and m/s, as sent)."""
-        f = self.ms_frame(ms)
-        if f <= self.closed or f <= self.last_frame[i]:
-            return
+        """Vehicle ``i``'s LOCAL_POSITION_NED of the frame at ``ms`` (NED metres and m/s, as sent); ignored with
+        ``position: global``."""
+        if not self.position_global:
+            self._position(i, ms, y_ned, x_ned, vy_ned, vx_ned)
+
+    def _position(self, i: int, ms: int, east: float, north: float, v_east: float, v_north: float) -> None:
+        """Vehicle ``i``'s position (m, ENU) and velocity (m/s, ENU) reported with ``time_boot_ms`` ``ms``."""
+        if self.arrival:  # the frame it arrives in, on our clock; the latest report of a frame wins
+            if self._epoch is None:
+                return
+            f = int(math.floor((self._now - self._epoch) * self.cfg.rate))
+            if f <= self.closed or f < self.last_frame[i]:
+                return
+        else:
+            f = self.ms_frame(ms)
+            if f <= self.closed or f <= self.last_frame[i]:
+                return
         r = f % FRAME_RING
         if self._ring_frame[r] != f:
             if self._ring_frame[r] > self.closed:
                 log.warning("frame ring overrun: frame %d not closed when %d arrived", self._ring_frame[r], f)
             self._ring_frame[r] = f
             self._have[r] = False
-        self._pos[r, i] = (y_ned, x_ned, vy_ned, vx_ned)
+        self._pos[r, i] = (east, north, v_east, v_north)
         self._have[r, i] = True
         self._status_at[r, i] = self._hb_status[i]
         self.last_frame[i] = f
@@ -368,6 +421,7 @@ class GroundStation:
 
     def poll(self, now: float) -> dict[int, list[Any]]:
         """Periodic work: assignment repeats, fence retries. Returns group -> messages."""
+        self._now = max(self._now, now)
         out: dict[int, list[Any]] = {}
         if now - self._last_assign >= _ASSIGN_PERIOD:
             self._last_assign = now
@@ -388,14 +442,49 @@ class GroundStation:
         if self._started_ticks or not self.ctl_assigned[~self.late_group].all():
             return {}
         self._started_ticks = True
+        self._epoch = self._now
         return self._ticks(0)
+
+    def relay_messages(self) -> dict[int, list[Any]]:
+        """ADSB_VEHICLE per group for the traffic relay (module docstring), from the positions of the last
+        closed frame: every aircraft of another group, not lost, within :attr:`relay_radius` of a member that
+        is not lost, sorted by ICAO address."""
+        out: dict[int, list[Any]] = {}
+        pos, vel = self.pos, self.vel
+        ok = np.isfinite(pos[:, 0]) & (self.state != AIRCRAFT_LOST) & self.known
+        if not ok.any():
+            return out
+        lat, lon = frames.enu_to_latlon_e7(np.where(ok[:, None], pos, 0.0), self.cfg.origin)
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        hdg = frames.yaw_to_cdeg(frames.heading_to_yaw(np.arctan2(vel[:, 1], vel[:, 0])))
+        alt = int(round((self.cfg.origin.alt0 + 100.0) * 1000.0))
+        flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE | mav.ADSB_FLAGS_VALID_HEADING
+                 | mav.ADSB_FLAGS_VALID_VELOCITY)
+        order = np.argsort(self.icao, kind="stable")
+        r2 = self.relay_radius ** 2
+        for g in range(self.n_groups):
+            mem = (self.group == g) & ok
+            if not mem.any():
+                continue
+            d2 = ((pos[:, None, :] - pos[None, mem, :]) ** 2).sum(axis=2).min(axis=1)
+            near = ok & (self.group != g) & (np.where(ok, d2, np.inf) < r2)
+            msgs = [mav.MAVLink_adsb_vehicle_message(
+                int(self.icao[j]), int(lat[j]), int(lon[j]), mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, alt, int(hdg[j]),
+                int(min(round(speed[j] * 100.0), 65535)), 0, b"", mav.ADSB_EMITTER_TYPE_UAV, 0, flags, 0)
+                for j in order.tolist() if near[j]]
+            if msgs:
+                out[g] = msgs
+                self.relayed += len(msgs)
+        return out
 
     def _ticks(self, f: int) -> dict[int, list[Any]]:
         ms = self.frame_ms(f)
         out: dict[int, list[Any]] = {}
+        relay = self.relay_messages() if self.relay and f > 0 else {}
         for g in range(self.n_groups):  # lost controllers too: one that comes back must find its ticks
             sysid = gcs_sysid_of_group(g)
             msgs = list(self._pending_notices.pop(g, []))
+            msgs += relay.get(g, [])
             off = self.offset[g]
             msgs.append(fwd.MAVLink_fwswarm_tick_message(sysid, CONTROLLER_COMPONENT, ms, g, len(self._notices[g]),
                                                          float(off[0]), float(off[1]), float(off[2]),
@@ -429,10 +518,20 @@ class GroundStation:
     # ------------------------------------------------------------------ closing frames
     def closable(self, now: float) -> int:
         """The next frame to close now, or -1 (see the module docstring)."""
+        self._now = max(self._now, now)
         if not self._started_ticks:  # frames are closed only once every controller has its tick 0
             return -1
         f = self.closed + 1
         r = f % FRAME_RING
+        if self.arrival:  # our own frame clock: frame f closes half a frame after its end
+            assert self._epoch is not None
+            due = (now - self._epoch) * self.cfg.rate - 1.5
+            if due < f:
+                return -1
+            if due - f > FRAME_RING // 2:  # far behind (a stalled host): skip what went by
+                self.closed = int(due) - 1
+                return self.closed + 1
+            return f
         if not self.cfg.lockstep and self._ring_frame[r] != f:
             # real time: frames that went by while the station was busy are skipped, not waited for
             newer = self._ring_frame[self._ring_frame > self.closed]

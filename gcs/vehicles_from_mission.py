@@ -17,12 +17,18 @@ import numpy as np
 from gcs.mission import Mission, generate_obstacles
 from gcs.sim import initial_state, neighbour_reach
 
-__all__ = ["sim_config_from_mission", "ADSB_RADIUS_PAPER"]
+__all__ = ["sim_config_from_mission", "ADSB_RADIUS_PAPER", "adsb_radius"]
 
 ADSB_RADIUS_PAPER = 5.0
 """ADSB_LIST_RADIUS (m) at the paper's scale, where the controllers' reach is 4.2 m. A mission's vehicles get
 max(5 m x scale.length, the engine's neighbour reach + 0.5 m x scale.length): a scaled mission's image of
 the 5 m, or more when the mission widens the law's reach (a longer look-ahead, faster aircraft)."""
+
+
+def adsb_radius(m: Mission) -> float:
+    """ADSB_LIST_RADIUS (m) of mission ``m``'s vehicles (see :data:`ADSB_RADIUS_PAPER`); also the range of the
+    ground station's traffic relay (``mavlink.traffic: relay``)."""
+    return max(ADSB_RADIUS_PAPER * m.scale[0], neighbour_reach(m) + 0.5 * m.scale[0])
 
 
 def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
@@ -66,5 +72,5 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
                      initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
                      r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v,
                      launch=launch,
-                     adsb_radius=max(ADSB_RADIUS_PAPER * m.scale[0], neighbour_reach(m) + 0.5 * m.scale[0]))
+                     adsb_radius=adsb_radius(m))
     return dataclasses.replace(base, **overrides)

@@ -257,8 +257,11 @@ def test_bad_scale_values_are_one_line_mission_errors(scale: Any, message: str) 
 
 
 @pytest.mark.parametrize("mv,message", [
-    ({"profile": "px4"}, "x.yaml: mavlink.profile: must be fwswarm or arduplane, got 'px4'"),
+    ({"profile": "px4"}, "x.yaml: mavlink.profile: must be fwswarm, arduplane or arduplane-sitl, got 'px4'"),
     ({"clock": "fast"}, "x.yaml: mavlink.clock: must be lockstep or realtime, got 'fast'"),
+    ({"position": "ned"}, "x.yaml: mavlink.position: must be local or global, got 'ned'"),
+    ({"traffic": "all"}, "x.yaml: mavlink.traffic: must be members or relay, got 'all'"),
+    ({"timing": "gps"}, "x.yaml: mavlink.timing: must be frames or arrival, got 'gps'"),
 ])
 def test_bad_mavlink_profile_or_clock(mv: dict[str, str], message: str) -> None:
     with pytest.raises(MissionError, match="^" + message.replace("(", r"\(").replace(")", r"\)")):

@@ -141,8 +141,16 @@ class Fleet:
                 why = self.params.set(i, name, float(value))
                 if why is not None:
                     raise ValueError(f"SimConfig.params: {why}")
-        self.arduplane = config.profile == "arduplane"
-        """True for the arduplane profile (:mod:`vehicle_sim.profiles`)."""
+        self.arduplane = config.profile in ("arduplane", "arduplane-sitl")
+        """True for the arduplane profiles (:mod:`vehicle_sim.profiles`)."""
+        self.quirks = config.quirks
+        """The SITL behaviours emulated (:data:`vehicle_sim.profiles.SITL_QUIRKS`)."""
+        self.tas_ratio = float(config.eas2tas) if "eas2tas" in self.quirks else 1.0
+        """True airspeed (= ground speed, no wind) per unit of commanded / reported airspeed (EAS)."""
+        self.boot_ms = np.zeros(n, dtype=np.int64)
+        """[N] ms each aircraft had been up at sim time 0 (boot_clock quirk: seeded 5-65 s, own stream)."""
+        if "boot_clock" in self.quirks:
+            self.boot_ms = np.random.default_rng([config.seed, 7_007]).integers(5_000, 65_000, size=n)
         rng = np.random.default_rng(config.seed)
         lim = config.limits
         if config.initial_pos is not None:
@@ -224,8 +232,8 @@ class Fleet:
             return
         p = self.params
         fp = self._fp
-        fp.lim[:, 0] = p.col("AIRSPEED_MIN")
-        fp.lim[:, 1] = p.col("AIRSPEED_MAX")
+        fp.lim[:, 0] = p.col("AIRSPEED_MIN") * self.tas_ratio  # the model flies TAS (eas2tas quirk)
+        fp.lim[:, 1] = p.col("AIRSPEED_MAX") * self.tas_ratio
         fp.lim[:, 2] = p.col("TURN_RADIUS_MIN")
         self._fp = fp = fp._replace(lim_uniform=limits_uniform(fp.lim))
         if self.arduplane:
@@ -281,7 +289,7 @@ class Fleet:
         s.chi_sp[i] = s.phi[i]
         s.a_lat[i] = math.inf
         s.err_sat[i] = 0.0
-        s.v_sp[i] = self.params.get(i, "AIRSPEED_MIN")
+        s.v_sp[i] = self.params.get(i, "AIRSPEED_MIN") * self.tas_ratio
         s.v_up[i] = s.v_down[i] = math.inf
         s.last_sp_t[i] = math.nan
 
@@ -315,7 +323,7 @@ class Fleet:
         s.a_lat[i] = math.inf
         s.err_sat[i] = 0.0
         if mode in (PlaneMode.LOITER, PlaneMode.RTL, PlaneMode.AUTO, PlaneMode.CIRCLE):
-            s.v_sp[i] = self.params.get(i, "AIRSPEED_CRUISE")  # ArduPlane flies these at cruise speed
+            s.v_sp[i] = self.params.get(i, "AIRSPEED_CRUISE") * self.tas_ratio  # ArduPlane flies these at cruise speed
             if self.arduplane:
                 s.v_up[i], s.v_down[i] = ARDUPLANE_RESPONSE.speed_up, ARDUPLANE_RESPONSE.speed_down
         if mode == PlaneMode.LOITER:  # about the current position, as ArduPlane

@@ -38,6 +38,7 @@ from typing import Any
 from protocol.errors import PortInUseError
 
 from .config import Obstacle, SimConfig, parse_networks
+from .profiles import PROFILES, SITL_QUIRKS
 from .server import VehicleSim
 
 __all__ = ["add_parser", "run", "config_from_args"]
@@ -75,9 +76,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="aircraft I breaks down at sim time T s (repeatable)")
     p.add_argument("--obstacle", action="append", default=[], metavar="X,Y,R",
                    help="circular obstacle, ENU centre and radius in m (repeatable)")
-    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default=None,
-                   help="autopilot profile: fwswarm (setpoints + GUIDED_CHANGE_*) or arduplane (only what ArduPlane "
-                        "accepts, with its measured guided response)")
+    p.add_argument("--profile", choices=PROFILES, default=None,
+                   help="autopilot profile: fwswarm (setpoints + GUIDED_CHANGE_*), arduplane (only what ArduPlane "
+                        "accepts, with its measured guided response) or arduplane-sitl (arduplane behaving like "
+                        "separate ArduPlane SITL instances: own EKF origin, own boot clock, no ADSB, EAS2TAS)")
+    p.add_argument("--sitl-quirks", default=None, metavar="LIST",
+                   help="comma-separated SITL behaviours to emulate (" + ", ".join(SITL_QUIRKS) + "; 'none' for "
+                        "none); default: all of them for --profile arduplane-sitl, none otherwise")
     p.add_argument("--adsb-own-network", action="store_true",
                    help="also report aircraft of the receiver's own network as ADSB traffic")
     p.add_argument("--start-timeout", type=float, default=10.0,
@@ -120,8 +125,11 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
 
 
 def _serial_args(args: argparse.Namespace) -> dict[str, Any]:
-    """The SimConfig fields of the TCP / UDP-client serial ports (absent options: off)."""
+    """The SimConfig fields of the TCP / UDP-client serial ports (absent options: off) and the SITL quirks."""
     out: dict[str, Any] = {}
+    quirks = getattr(args, "sitl_quirks", None)
+    if quirks is not None:
+        out["sitl_quirks"] = tuple(q.strip() for q in quirks.split(",") if q.strip() and q.strip() != "none")
     if getattr(args, "tcp_base", None) is not None:
         out["tcp_base"] = int(args.tcp_base)
     if getattr(args, "udp_client_base", None) is not None:

@@ -94,8 +94,12 @@ class SimConfig:
         icao_base: ICAO address of aircraft 0; aircraft i has ``icao_base + i`` (24 bit).
         signing_passphrase: enable MAVLink 2 signing with key SHA-256(passphrase), or ``None``.
         unix_time0: Unix time (s) reported at sim time 0 (SYSTEM_TIME); fixed for determinism.
-        profile: autopilot profile, ``"fwswarm"`` (default) or ``"arduplane"`` (accepts only what
-            ArduPlane accepts and responds like it; :mod:`vehicle_sim.profiles`).
+        profile: autopilot profile, ``"fwswarm"`` (default), ``"arduplane"`` (accepts only what
+            ArduPlane accepts and responds like it; :mod:`vehicle_sim.profiles`) or ``"arduplane-sitl"``
+            (arduplane with the behaviours of separate SITL instances, :data:`vehicle_sim.profiles.SITL_QUIRKS`).
+        sitl_quirks: which SITL behaviours to emulate; ``None``: all of them for ``arduplane-sitl``, none
+            otherwise (any profile may name some).
+        eas2tas: true / equivalent airspeed ratio of the ``eas2tas`` quirk.
         params: ``(name, value)`` parameter values every aircraft starts with (ArduPlane names of the
             parameter table, e.g. ``("WP_LOITER_RAD", 80.0)``); an unknown name or a refused value
             is a ValueError.
@@ -145,6 +149,8 @@ class SimConfig:
     signing_passphrase: str | None = None
     unix_time0: float = 1_767_225_600.0
     profile: str = "fwswarm"
+    sitl_quirks: tuple[str, ...] | None = None
+    eas2tas: float = 1.066
     params: tuple[tuple[str, float], ...] = ()
     tcp_base: int | None = None
     udp_client_base: int | None = None
@@ -180,9 +186,25 @@ class SimConfig:
                                      or (name == "udp_client_base" and base == 0)):
                 raise ValueError(f"{name} {base}: ports {base}..{base + 10 * (self.count - 1) + top} "
                                  f"do not fit 1..65535")
-        if self.profile not in ("fwswarm", "arduplane"):
-            raise ValueError(f"profile must be 'fwswarm' or 'arduplane', got {self.profile!r}")
+        from .profiles import PROFILES, SITL_QUIRKS
+
+        if self.profile not in PROFILES:
+            raise ValueError(f"profile must be one of {', '.join(PROFILES)}, got {self.profile!r}")
+        bad = [q for q in (self.sitl_quirks or ()) if q not in SITL_QUIRKS]
+        if bad:
+            raise ValueError(f"sitl_quirks: unknown {', '.join(bad)} (known: {', '.join(SITL_QUIRKS)})")
+        if not (math.isfinite(self.eas2tas) and 0.5 <= self.eas2tas <= 2.0):
+            raise ValueError(f"eas2tas must be in [0.5, 2], got {self.eas2tas}")
         parse_networks(self.networks, self.count)  # validates
+
+    @property
+    def quirks(self) -> frozenset[str]:
+        """The SITL behaviours emulated (:attr:`sitl_quirks`, or every one for ``arduplane-sitl``)."""
+        from .profiles import SITL_QUIRKS
+
+        if self.sitl_quirks is None:
+            return frozenset(SITL_QUIRKS) if self.profile == "arduplane-sitl" else frozenset()
+        return frozenset(self.sitl_quirks)
 
     @property
     def frame_period(self) -> float:

@@ -458,7 +458,7 @@ class AutopilotCore:
             if not (math.isfinite(p[1]) and lo <= p[1] <= hi):
                 self._reject(i, "rejected_setpoints", f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]")
                 return mav.MAV_RESULT_FAILED
-            s.v_sp[i] = p[1]
+            s.v_sp[i] = p[1] * fl.tas_ratio  # airspeed (EAS) -> the TAS the model flies
             if ap:
                 s.v_up[i], s.v_down[i] = speed_slew(p[2])
             else:
@@ -536,7 +536,7 @@ class AutopilotCore:
             self._reject(i, "rejected_setpoints", f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]")
             return mav.MAV_RESULT_FAILED
         s = fl.s
-        s.v_sp[i] = p[1]
+        s.v_sp[i] = p[1] * fl.tas_ratio
         s.v_up[i], s.v_down[i] = speed_slew(0.0) if fl.arduplane else (math.inf, math.inf)
         fl.counters["accepted_setpoints"][i] += 1
         return mav.MAV_RESULT_ACCEPTED

@@ -26,6 +26,22 @@ The response model of the arduplane profile (all in :mod:`vehicle_sim.model`):
   (96.7 m flown for WP_LOITER_RAD 80).
 
 Targets persist until GUIDED is re-entered and never time out (ArduPlane has no setpoint timeout).
+
+``"arduplane-sitl"`` is the arduplane profile plus the ways a set of real ArduPlane SITL instances differs
+from one simulator serving many aircraft (:data:`SITL_QUIRKS`, each switchable with
+``SimConfig.sitl_quirks``; ``docs/scale.md`` "Flying it against ArduPlane SITL"):
+
+* ``own_origin`` -- LOCAL_POSITION_NED (and HOME_POSITION's x, y) about the aircraft's own home (its start),
+  as each SITL instance's EKF origin is its own home (``GCS_MAVLink`` ``send_local_position`` reports
+  ``AP_AHRS::get_relative_position_NED_origin``), not the mission's frame; GLOBAL_POSITION_INT is unchanged;
+* ``boot_clock`` -- every aircraft's ``time_boot_ms`` (and SYSTEM_TIME's) counts from its own boot: a seeded
+  offset of 5-65 s, not a multiple of the frame period, so reports of one frame do not line up across
+  aircraft (SYSTEM_TIME's Unix time stays common);
+* ``no_adsb`` -- no ADSB_VEHICLE: separate SITL instances do not hear each other (no simulated ADSB
+  receiver);
+* ``eas2tas`` -- GUIDED_CHANGE_SPEED / DO_CHANGE_SPEED and AIRSPEED_MIN / MAX are airspeed (EAS) while the
+  aircraft flies true airspeed = ``SimConfig.eas2tas`` x EAS over the ground (no wind): VFR_HUD reports
+  airspeed = EAS and groundspeed = TAS (1.066 at the measured SITL's altitude).
 """
 
 from __future__ import annotations
@@ -35,9 +51,11 @@ from dataclasses import dataclass
 
 from swarm.airframe import G0
 
-__all__ = ["PROFILES", "GuidedResponse", "ARDUPLANE_RESPONSE", "heading_response", "speed_slew"]
+__all__ = ["PROFILES", "SITL_QUIRKS", "GuidedResponse", "ARDUPLANE_RESPONSE", "heading_response", "speed_slew"]
 
-PROFILES = ("fwswarm", "arduplane")
+PROFILES = ("fwswarm", "arduplane", "arduplane-sitl")
+SITL_QUIRKS = ("own_origin", "boot_clock", "no_adsb", "eas2tas")
+"""What ``arduplane-sitl`` adds to ``arduplane`` (all of them by default; see the module docstring)."""
 
 
 @dataclass(frozen=True)

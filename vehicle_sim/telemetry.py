@@ -102,6 +102,13 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
     Returns:
         field name -> array [K] (or scalar).
     """
+    if fleet.quirks and name not in ("HEARTBEAT", "SYS_STATUS", "AUTOPILOT_VERSION"):
+        return _sitl_fields(fleet, name, idx, time_boot_ms)
+    return _plain_fields(fleet, name, idx, time_boot_ms)
+
+
+def _plain_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) -> dict[str, Any]:
+    """:func:`build_fields` of one simulator serving every aircraft in the mission's frame and clock."""
     s = fleet.s
     o = fleet.config.origin
     if name == "HEARTBEAT":
@@ -163,6 +170,28 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
                 "heading": (frames.yaw_to_cdeg(yaw) // 100).astype(np.int64), "throttle": thr.astype(np.int64),
                 "alt": o.alt0 + s.alt[idx], "climb": climb}
     raise ValueError(f"no builder for message {name!r}")
+
+
+def _sitl_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) -> dict[str, Any]:
+    """:func:`build_fields` with the SITL quirks (:mod:`vehicle_sim.profiles`): each aircraft's own boot clock
+    (``time_boot_ms`` + its boot offset; SYSTEM_TIME's Unix time is common), LOCAL_POSITION_NED and
+    HOME_POSITION about its own home, VFR_HUD's airspeed in EAS (ground speed / ``tas_ratio``)."""
+    q = fleet.quirks
+    out = _plain_fields(fleet, name, idx, time_boot_ms)
+    if "boot_clock" in q:
+        boot = fleet.boot_ms[idx]
+        if "time_boot_ms" in out:
+            out["time_boot_ms"] = time_boot_ms + boot
+        if name == "HOME_POSITION":
+            out["time_usec"] = (time_boot_ms + boot) * 1000
+    if "own_origin" in q and name == "LOCAL_POSITION_NED":
+        ned = frames.enu_to_ned(fleet.s.pos[idx] - fleet.s.home[idx])
+        out["x"], out["y"] = ned[:, 0], ned[:, 1]
+    elif "own_origin" in q and name == "HOME_POSITION":
+        out["x"], out["y"] = 0.0, 0.0
+    if name == "VFR_HUD" and fleet.tas_ratio != 1.0:
+        out["airspeed"] = fleet.s.v[idx] / fleet.tas_ratio
+    return out
 
 
 def autopilot_capabilities(arduplane: bool = False) -> int:
@@ -236,7 +265,7 @@ def traffic_lists(fleet: Fleet, recv: np.ndarray) -> tuple[np.ndarray, np.ndarra
     kmax = fleet.params.col("ADSB_LIST_MAX").astype(np.int64)
     rmax = float(radius[recv].max()) if recv.size else 0.0
     out_ptr = np.zeros(recv.size + 1, dtype=np.int64)
-    if rmax <= 0 or fleet.n < 2:
+    if rmax <= 0 or fleet.n < 2 or "no_adsb" in fleet.quirks:  # separate SITL instances hear nobody
         return out_ptr, np.zeros(0, dtype=np.int64)
     pos = fleet.s.pos
     ptr = np.zeros(fleet.n + 1, dtype=np.int64)
