@@ -20,6 +20,10 @@ mavlink:
   adapter: auto       # AUTOPILOT_VERSION picks the ArduPlane adapter (GUIDED_CHANGE_HEADING / _SPEED)
   profile: arduplane  # what `fwswarm run` simulates; ignored against real vehicles
   clock: realtime     # real autopilots run in real time (`--clock lockstep` for fast simulated runs)
+  # what separate ArduPlane SITL instances need (docs/scale.md; `--profile arduplane-sitl` emulates them):
+  position: global    # GLOBAL_POSITION_INT on the mission's origin (each SITL's local frame is its own home)
+  traffic: relay      # the ground station relays ADSB_VEHICLE to the controllers (SITLs do not hear each other)
+  timing: arrival     # real time: the station's and controllers' own frame clocks (each SITL has its own boot clock)
 scale:
   length: 40          # 1.5 m -> 60 m spacing, collision distance 0.4 m -> 16 m
   speed: 55           # 0.4 m/s -> 22 m/s; times x 40 / 55

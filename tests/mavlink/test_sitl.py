@@ -1,0 +1,262 @@
+"""Flying against ArduPlane SITL without ArduPilot: the ``arduplane-sitl`` profile and what the ground side does
+about it (``mavlink.position: global``, ``mavlink.traffic: relay``, ``mavlink.timing: arrival``, the ArduPlane
+adapter's airspeed correction; ``docs/scale.md`` "Flying it against ArduPlane SITL").
+
+The profile's behaviours are checked one by one on the simulated autopilot (each switchable), the station's
+and controller's answers to them sans-I/O, and a reduced ``missions/arduplane-field.yaml`` (60 s of real time,
+all 36 aircraft) flies through ``fwswarm run --profile arduplane-sitl`` with real processes and UDP.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from gcs.controller import GroupController
+from gcs.mission import load_mission
+from gcs.report import load_trajectory
+from gcs.station import GroundStation, StationConfig
+from gcs.vehicles_from_mission import sim_config_from_mission
+from protocol import frames
+from protocol.dialects import fwswarm as fwd
+from vehicle_sim.core import AutopilotCore
+from vehicle_sim.telemetry import build_fields, traffic_lists
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSION = ROOT / "missions" / "arduplane-field.yaml"
+
+
+def _core(quirks: tuple[str, ...] | None, profile: str = "arduplane-sitl") -> AutopilotCore:
+    m = load_mission(MISSION)
+    return AutopilotCore(sim_config_from_mission(m, profile=profile, sitl_quirks=quirks, clock="realtime"))
+
+
+def test_sitl_profile_reports_each_aircraft_in_its_own_frame_and_clock() -> None:
+    core = _core(None)
+    fl = core.fleet
+    assert fl.quirks == {"own_origin", "boot_clock", "no_adsb", "eas2tas"}
+    for _ in range(20):
+        core.step_frame()
+    idx = np.arange(fl.n)
+    loc = build_fields(fl, "LOCAL_POSITION_NED", idx, core.time_boot_ms)
+    glob = build_fields(fl, "GLOBAL_POSITION_INT", idx, core.time_boot_ms)
+    # own EKF origin: the local position is the displacement from the aircraft's own start ...
+    moved = frames.enu_to_ned(fl.s.pos - fl.s.home)
+    assert np.allclose(loc["x"], moved[:, 0]) and np.allclose(loc["y"], moved[:, 1])
+    # ... while GLOBAL_POSITION_INT is on the shared geodetic origin (degE7 ~ 1 cm)
+    enu = frames.latlon_e7_to_enu(glob["lat"], glob["lon"], fl.config.origin)
+    assert np.abs(enu - fl.s.pos).max() < 0.02
+    assert np.abs(fl.s.pos - fl.s.home).max() > 30.0  # so the two frames really differ
+    # own boot clock: time_boot_ms of one frame does not line up across aircraft, nor with the frame grid
+    tb = np.asarray(loc["time_boot_ms"])
+    assert np.array_equal(tb, glob["time_boot_ms"]) and len(set(tb.tolist())) > 30
+    assert np.all(tb >= core.time_boot_ms + 5000) and np.any((tb - core.time_boot_ms) % 100 != 0)
+    st = build_fields(fl, "SYSTEM_TIME", idx, core.time_boot_ms)  # the Unix clock stays common
+    assert np.array_equal(st["time_boot_ms"], tb) and np.ndim(st["time_unix_usec"]) == 0
+    # no ADSB between instances
+    ptr, heard = traffic_lists(fl, idx)
+    assert heard.size == 0 and ptr[-1] == 0
+    # EAS2TAS: VFR_HUD groundspeed / airspeed is the ratio, and the ground speed is what the model flies
+    hud = build_fields(fl, "VFR_HUD", idx, core.time_boot_ms)
+    assert np.allclose(np.asarray(hud["groundspeed"]) / np.asarray(hud["airspeed"]), 1.066)
+    assert np.allclose(hud["groundspeed"], fl.s.v)
+
+
+@pytest.mark.parametrize("quirk", ["own_origin", "boot_clock", "no_adsb", "eas2tas"])
+def test_each_sitl_behaviour_is_switchable(quirk: str) -> None:
+    only = _core((quirk,))
+    plain = _core((), profile="arduplane")
+    for c in (only, plain):
+        for _ in range(20):
+            c.step_frame()
+    fl, fp = only.fleet, plain.fleet
+    idx = np.arange(fl.n)
+    assert fl.quirks == {quirk} and fp.quirks == frozenset()
+    loc = build_fields(fl, "LOCAL_POSITION_NED", idx, only.time_boot_ms)
+    loc0 = build_fields(fp, "LOCAL_POSITION_NED", idx, plain.time_boot_ms)
+    assert (not np.allclose(loc["x"], loc0["x"])) == (quirk == "own_origin")
+    assert (not np.array_equal(loc["time_boot_ms"], loc0["time_boot_ms"])) == (quirk == "boot_clock")
+    assert (traffic_lists(fl, idx)[1].size == 0) == (quirk == "no_adsb")
+    assert traffic_lists(fp, idx)[1].size > 0
+    hud = build_fields(fl, "VFR_HUD", idx, only.time_boot_ms)
+    ratio = np.asarray(hud["groundspeed"]) / np.asarray(hud["airspeed"])
+    assert np.allclose(ratio, 1.066 if quirk == "eas2tas" else 1.0)
+
+
+def test_eas2tas_commands_airspeed_and_flies_true_airspeed() -> None:
+    core = _core(("eas2tas",))
+    fl = core.fleet
+    cmd = mav.MAVLink_command_int_message(1, 1, 0, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0,
+                                          mav.SPEED_TYPE_AIRSPEED, 20.0, 0, 0, 0, 0, 0)
+    core.handle_message(0, cmd, ("peer", 1), 0.0)
+    assert fl.s.v_sp[0] == pytest.approx(20.0 * 1.066)
+    for _ in range(300):  # 30 s: the airspeed has settled
+        core.step_frame()
+    hud = build_fields(fl, "VFR_HUD", np.array([0]), core.time_boot_ms)
+    assert float(np.asarray(hud["airspeed"])[0]) == pytest.approx(20.0, abs=0.05)
+    assert float(fl.s.v[0]) == pytest.approx(21.32, abs=0.05)
+    # the limits are airspeed too: AIRSPEED_MAX 30 is accepted, 30.5 is not
+    ok = mav.MAVLink_command_int_message(1, 1, 0, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0, 0, 30.0, 0, 0, 0, 0, 0)
+    core.handle_message(0, ok, ("peer", 1), 0.0)
+    assert fl.s.v_sp[0] == pytest.approx(30.0 * 1.066)
+
+
+def _station(**kw: str) -> GroundStation:
+    m = load_mission(MISSION)
+    st = GroundStation(m, StationConfig(rate=10.0, lockstep=True, **kw))  # type: ignore[arg-type]
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    return st
+
+
+def _global_msg(ms: int, east: float, north: float, ve: float, vn: float, origin: frames.MissionOrigin) -> object:
+    lat, lon = frames.enu_to_latlon_e7(np.array([east, north]), origin)
+    return mav.MAVLink_global_position_int_message(ms, int(lat), int(lon), 0, 100000, int(round(vn * 100)),
+                                                   int(round(ve * 100)), 0, 0)
+
+
+def test_station_places_aircraft_from_global_position_and_relays_traffic() -> None:
+    st = _station(position="global", traffic="relay")
+    assert st.position_global and st.relay and st.position_msgid == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+    st.ctl_assigned[:] = True
+    st.first_ticks()
+    want = st.slot + np.array([3.0, -2.0])
+    for i in range(st.n):
+        st.on_vehicle_position(i, 0, 1e4, 1e4, 0.0, 0.0)  # LOCAL_POSITION_NED: not the position any more
+        st.on_vehicle_message(i, _global_msg(0, *want[i], 22.0, 0.0, st.cfg.origin))
+    assert st.closable(0.0) == 0
+    out = st.close_frame(0, 0.0)
+    assert np.abs(st.pos - want).max() < 0.02 and np.allclose(st.vel, [22.0, 0.0])
+    assert out == {}  # frame 1 is not a tick frame; the relay comes with the ticks
+    relay = st.relay_messages()
+    for g in range(st.n_groups):
+        msgs = relay.get(g, [])
+        icao = [int(r.ICAO_address) for r in msgs]
+        assert icao == sorted(icao)
+        mine = set((0xF10000 + np.flatnonzero(st.group == g)).tolist())
+        assert not mine & set(icao)
+        # exactly the others within the ADSB radius of a member
+        mem = st.pos[st.group == g]
+        d = np.linalg.norm(st.pos[:, None] - mem[None], axis=2).min(axis=1)
+        near = (st.group != g) & (d < st.relay_radius)
+        assert set(icao) == set((0xF10000 + np.flatnonzero(near)).tolist())
+        for r in msgs:
+            j = int(r.ICAO_address) - 0xF10000
+            e, n = frames.latlon_e7_to_enu(int(r.lat), int(r.lon), st.cfg.origin)
+            assert math.hypot(e - want[j, 0], n - want[j, 1]) < 0.03 and int(r.hor_velocity) == 2200
+    assert sum(len(v) for v in relay.values()) > 0
+    # the relay is sent with every tick, before the FWSWARM_TICK
+    ticks = st._ticks(5)
+    assert any(t.get_type() == "ADSB_VEHICLE" for t in ticks[0]) and ticks[0][-1].get_type() == "FWSWARM_TICK"
+
+
+def test_station_arrival_timing_uses_its_own_frame_clock() -> None:
+    m = load_mission(MISSION)
+    st = GroundStation(m, StationConfig(rate=10.0, lockstep=False, timing="arrival", position="global"))
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    st.ctl_assigned[:] = True
+    st.poll(100.0)
+    st.first_ticks()  # frame 0 starts now (wall 100 s)
+    boot = np.random.default_rng(3).integers(5000, 65000, size=st.n)  # every vehicle its own boot clock
+    st.closable(100.03)
+    for i in range(st.n):
+        st.on_vehicle_message(i, _global_msg(int(boot[i]), *st.slot[i], 22.0, 0.0, st.cfg.origin))
+    assert st.closable(100.12) == -1  # frame 0 closes half a frame after its end
+    assert st.closable(100.16) == 0
+    st.close_frame(0, 100.16)
+    assert np.isfinite(st.pos).all() and st.reports_missing == 0
+    # frame 1: a third of the vehicles report twice (the latest wins), a third not at all
+    st.closable(100.17)
+    for i in range(st.n):
+        if i % 3 != 2:
+            st.on_vehicle_message(i, _global_msg(int(boot[i]) + 100, *(st.slot[i] + 2.2), 22.0, 0.0, st.cfg.origin))
+        if i % 3 == 0:
+            st.on_vehicle_message(i, _global_msg(int(boot[i]) + 150, *(st.slot[i] + 3.3), 22.0, 0.0, st.cfg.origin))
+    assert st.closable(100.26) == 1
+    st.close_frame(1, 100.26)
+    k = np.arange(st.n) % 3
+    shift = np.where(k == 0, 3.3, np.where(k == 1, 2.2, 0.0))
+    assert np.abs(st.pos - (st.slot + shift[:, None])).max() < 0.03
+    assert st.reports_missing == int((k == 2).sum())
+
+
+def _flying_controller(**mission_mavlink: str) -> GroupController:
+    m = load_mission(MISSION)
+    import dataclasses
+
+    m = dataclasses.replace(m, **{f"mavlink_{k}": v for k, v in mission_mavlink.items()})
+    st = GroundStation(m, StationConfig(rate=10.0, lockstep=True))
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    ctl = GroupController(0, m, rate=10.0, lockstep=False, tick_every=st.cfg.tick_every)
+    st.on_controller_message(0, fwd.MAVLink_fwswarm_group_status_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+                             "ctl", 0.0)
+    gcs_end, ctl_end = fwd.MAVLink(None, 255, 190), fwd.MAVLink(None, ctl.sysid, 191)
+
+    def wire(msg: object, src: object, dst: object) -> object:  # encoded and decoded: real headers
+        return dst.decode(bytearray(msg.pack(src)))  # type: ignore[attr-defined]
+
+    to_ctl = list(st.assignment_messages(0, 0.0))
+    while to_ctl:  # the assignment, the fence and the route mission, answered both ways
+        for _, r in ctl.on_gcs_message(wire(to_ctl.pop(0), gcs_end, ctl_end), "gcs", 0.0):
+            to_ctl += st.on_controller_message(0, wire(r, ctl_end, gcs_end), "ctl", 0.0)
+    assert ctl.assigned
+    for mem in ctl._members():
+        mem.up, mem.heard = True, True
+        from gcs.adapters import make_adapter
+
+        mem.adapter = make_adapter("arduplane")
+    return ctl
+
+
+def test_arduplane_adapter_commands_airspeed_from_the_vfr_hud_ratio() -> None:
+    ctl = _flying_controller(position="global")
+    o = ctl.origin
+    assert o is not None
+    for k, mem in enumerate(ctl._members()):
+        hud = mav.MAVLink_vfr_hud_message(20.0, 21.32, 90, 50, 588.0, 0.0)
+        hud._header = mav.MAVLink_header(0, srcSystem=mem.sysid, srcComponent=1)  # as decoded from the member
+        ctl.on_vehicle_message(k, hud, 0.0)
+        assert ctl.route is not None
+        q0 = np.array(ctl.route[1:3])
+        pos = _global_msg(12345 + 7 * k, *(q0 + mem.slot), *ctl.mission.pr, o)
+        pos._header = mav.MAVLink_header(0, srcSystem=mem.sysid, srcComponent=1)  # type: ignore[attr-defined]
+        ctl.on_vehicle_message(k, pos, 0.0)
+        assert mem.gs_ratio == pytest.approx(1.066) and mem.x == pytest.approx(q0[0] + mem.slot[0], abs=0.02)
+    ctl._ticks[0] = fwd.MAVLink_fwswarm_tick_message(ctl.sysid, 191, 0, 0, 0, 0.0, 0.0, 0.0, 0.0)
+    out = ctl.compute(0, 0.0)
+    speeds = [float(msg.param2) for _, msg in out if getattr(msg, "command", None) == mav.MAV_CMD_GUIDED_CHANGE_SPEED]
+    assert len(speeds) == 9
+    # in its slot at the reference's velocity the law asks for ~22 m/s over the ground: 22 / 1.066 of airspeed
+    assert np.all(np.abs(np.array(speeds) * 1.066 - 22.0) < 0.5), speeds
+
+
+def test_controller_uses_relayed_traffic_dead_reckoned_after_its_members_reports() -> None:
+    ctl = _flying_controller(position="global", traffic="relay")
+    o = ctl.origin
+    assert o is not None
+    lat, lon = frames.enu_to_latlon_e7(np.array([500.0, 0.0]), o)
+    far = (0xABCDE, int(lat), int(lon), 9000, 2200)  # heading 90 deg (east) in cdeg of yaw, 22 m/s
+    ctl.on_gcs_message(mav.MAVLink_adsb_vehicle_message(*far[:3], 0, 0, far[3], far[4], 0, b"", 0, 0, 0, 0),
+                       "gcs", 0.0)
+    tick = fwd.MAVLink_fwswarm_tick_message(ctl.sysid, 191, 500, 0, 0, 0.0, 0.0, 0.0, 0.0)
+    ctl.on_gcs_message(tick, "gcs", 0.0)
+    assert ctl._tick_relay[500] == [far]
+    ctl._apply_ground_station(500)
+    assert ctl.relay == [far] and ctl.relay_ms == 400
+    assert ctl.route is not None
+    for k, mem in enumerate(ctl._members()):
+        mem.x, mem.y = ctl.route[1] + mem.slot[0], ctl.route[2] + mem.slot[1]
+        mem.vx, mem.vy = ctl.mission.pr
+        mem.traffic = [far] if k == 0 else []  # a member hears it too: its report is used, not the relay
+    ctl.compute(500, 0.0)
+    assert ctl.n_traffic == 1
