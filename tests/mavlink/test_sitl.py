@@ -260,3 +260,48 @@ def test_controller_uses_relayed_traffic_dead_reckoned_after_its_members_reports
         mem.traffic = [far] if k == 0 else []  # a member hears it too: its report is used, not the relay
     ctl.compute(500, 0.0)
     assert ctl.n_traffic == 1
+
+
+def _left_running(out: Path) -> list[str]:
+    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
+    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
+
+
+@pytest.fixture(scope="module")
+def sitl_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """The field mission, unchanged, against the SITL-like vehicles, in real time for 60 s (~70 s of wall time)."""
+    out = tmp_path_factory.mktemp("sitl") / "out"
+    cmd = [sys.executable, "-m", "gcs.cli", "run", str(MISSION), "--profile", "arduplane-sitl", "--no-dashboard",
+           "--no-figures", "--t-end", "60", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, start_new_session=True)
+    deadline = time.monotonic() + 3.0
+    while _left_running(out) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return out, proc
+
+
+def test_the_field_mission_flies_unchanged_against_sitl_like_vehicles(
+        sitl_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, proc = sitl_run
+    assert not _left_running(out)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["transport"] == "mavlink" and m["clock"] == "realtime" and m["n_uav"] == 36
+    groups = m["controllers"]["groups"]
+    assert [g["adapter"] for g in groups.values()] == [fwd.FWSWARM_ADAPTER_ARDUPLANE] * 4
+    assert all(g["rejected"] == 0 for g in groups.values())
+    truth = json.loads((out / "sim_truth.json").read_text())
+    assert truth["collisions"] == [] and m["gamma"] == 1.0 and m["n_survived"] == 36
+    mission = load_mission(MISSION)
+    tr = load_trajectory(out / "trajectory.npz")
+    assert tr.t[-1] > 59.0
+    d = np.linalg.norm(tr.pos[:, :, None, :] - tr.pos[:, None, :, :], axis=3)
+    d[:, np.arange(36), np.arange(36)] = np.inf
+    assert np.nanmin(d) > 1.5 * mission.metrics.d_coll
+    # the station's positions are in the mission's frame (GLOBAL_POSITION_INT), and the groups close up on
+    # their slots: measured at 60 s, mean ~1 m, max ~3 m (the seeded start is 10 m / 37 m off)
+    err = np.linalg.norm(tr.pos[-1] - tr.qr[-1] - tr.slot, axis=1)
+    assert err.max() < 15.0 and err.mean() < 5.0, (err.max(), err.mean())
+    # and the ground speed is the reference's 22 m/s although the vehicles fly 1.066 x the airspeed commanded
+    speed = np.linalg.norm(tr.vel[-1], axis=1)
+    assert np.abs(speed - 22.0).max() < 1.0, speed
