@@ -43,7 +43,7 @@ def add_parser(subparsers: Any) -> None:
                    help="what the controllers observe (default: the mission's `observation`, else ideal): mavlink "
                         "= the autopilots, ground station and controllers of `fwswarm run` in this process, "
                         "coupled by in-memory MAVLink datagrams (same outputs as `fwswarm run`)")
-    p.add_argument("--profile", choices=("fwswarm", "arduplane"), default=None,
+    p.add_argument("--profile", choices=("fwswarm", "arduplane", "arduplane-sitl"), default=None,
                    help="autopilot profile of the simulated vehicles with --observation mavlink (default: the "
                         "mission's mavlink.profile)")
     p.set_defaults(func=run)
@@ -181,7 +181,12 @@ def run(args: argparse.Namespace) -> int:
         return 2
     console = cli_console()
     if observation == "mavlink":
-        return _run_loopback(m, out, console, figures=not args.no_figures, profile=args.profile or m.mavlink_profile)
+        profile = args.profile or m.mavlink_profile
+        if profile == "arduplane-sitl":  # its own boot clocks have no place in the loopback's lockstep frames
+            sys.stderr.write("fwswarm sim: mavlink.profile arduplane-sitl needs real time (fwswarm run --clock "
+                             "realtime); the loopback runs lockstep: use --profile arduplane\n")
+            return 2
+        return _run_loopback(m, out, console, figures=not args.no_figures, profile=profile)
     if args.profile is not None:
         sys.stderr.write("fwswarm sim: --profile needs --observation mavlink (the ideal path has no autopilots)\n")
         return 2

@@ -305,3 +305,16 @@ def test_the_field_mission_flies_unchanged_against_sitl_like_vehicles(
     # and the ground speed is the reference's 22 m/s although the vehicles fly 1.066 x the airspeed commanded
     speed = np.linalg.norm(tr.vel[-1], axis=1)
     assert np.abs(speed - 22.0).max() < 1.0, speed
+
+
+@pytest.mark.parametrize("cmd", [["run", "--clock", "lockstep"], ["sim", "--observation", "mavlink"]])
+def test_sitl_like_vehicles_need_real_time(cmd: list[str], tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "gcs.cli", cmd[0], str(MISSION), *cmd[1:], "--profile",
+                           "arduplane-sitl", "--out", str(out), "--no-figures"]
+                          + (["--no-dashboard"] if cmd[0] == "run" else []),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "arduplane-sitl" in lines[0] and "realtime" in lines[0], proc.stderr
+    assert not (out / "metrics.json").exists()
