@@ -8,7 +8,8 @@ it, so both paths handle every message the same way.
 Per vehicle: a HEARTBEAT every second (autopilots stop streaming to a silent peer); until it is identified
 (AUTOPILOT_VERSION, asked with MAV_CMD_REQUEST_MESSAGE) and its streams are set (SET_MESSAGE_INTERVAL:
 LOCAL_POSITION_NED at the frame rate, ADSB_VEHICLE, ATTITUDE, VFR_HUD and GLOBAL_POSITION_INT off on this
-link), the greeting and the requests every 0.5 s; once flying, a TIMESYNC latency probe with each greeting
+link; with ``mavlink.position: global`` GLOBAL_POSITION_INT at the frame rate and LOCAL_POSITION_NED off), the
+greeting and the requests every 0.5 s; once flying, a TIMESYNC latency probe with each greeting
 (when ``latency_probes``).
 """
 
@@ -123,9 +124,12 @@ class StationWire:
         """Set vehicle ``i``'s streams on the station's link."""
         sysid = int(self.st.sysid[i])
         rate = self.st.cfg.rate
-        for msgid, interval in ((mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / rate),
+        pos = self.st.position_msgid  # LOCAL_POSITION_NED, or GLOBAL_POSITION_INT (mavlink.position: global)
+        other = (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT if pos == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+                 else mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+        for msgid, interval in ((pos, 1e6 / rate),
                                 (mav.MAVLINK_MSG_ID_ADSB_VEHICLE, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
-                                (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1.0)):
+                                (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (other, -1.0)):
             self.send_vehicle(i, mav.MAVLink_command_long_message(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
                                                                   interval, 0, 0, 0, 0, 0))
 
