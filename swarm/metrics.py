@@ -429,7 +429,8 @@ def centroid_curvature(t: np.ndarray, pos: np.ndarray, members: np.ndarray, t0: 
 
     Returns:
         The maximum over t >= t0, excluding the half-window at either end of the log (where
-        the filter extrapolates), or NaN (empty set, or too few records for the window).
+        the filter extrapolates), or NaN (empty set, too few records for the window, or a record without
+        the position of a member: a MAVLink run whose frames were never closed).
     """
     from scipy.signal import savgol_filter
 
@@ -441,7 +442,7 @@ def centroid_curvature(t: np.ndarray, pos: np.ndarray, members: np.ndarray, t0: 
     wl = max(polyorder + 2, int(round(window_s / dt)))
     if wl % 2 == 0:
         wl += 1
-    if wl > len(t):
+    if wl > len(t) or not np.isfinite(c).all():
         return math.nan
     d1 = savgol_filter(c, wl, polyorder, deriv=1, delta=dt, axis=0, mode="interp")
     d2 = savgol_filter(c, wl, polyorder, deriv=2, delta=dt, axis=0, mode="interp")

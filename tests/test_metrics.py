@@ -169,6 +169,10 @@ def test_straight_centroid_has_zero_curvature() -> None:
     d = _formation_run()
     assert centroid_curvature(d.t, d.pos, np.ones(4, dtype=bool), 0.0) == pytest.approx(0.0, abs=1e-9)
     assert math.isnan(centroid_curvature(d.t, d.pos, np.zeros(4, dtype=bool), 0.0))
+    # a record without a member's position (a MAVLink run whose frames were never closed): NaN, no exception
+    pos = np.array(d.pos, dtype=float)
+    pos[len(d.t) // 2, 1] = np.nan
+    assert math.isnan(centroid_curvature(d.t, pos, np.ones(4, dtype=bool), 0.0))
 
 
 def test_curvature_ignores_early_and_masked_samples() -> None:
