@@ -67,7 +67,9 @@ from gcs.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_ada
 from gcs.ctlparams import ParamTable
 from gcs.mission import Mission
 from protocol import frames
+from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
+from protocol.fastpath import scan_traffic_datagram
 from protocol.ftp import ftp_nak
 from protocol.mission_xfer import MissionReceiver, items_to_fence_circles, items_to_route
 from swarm.law import N_DIAG, law41_kernel, pack_law_params
@@ -407,6 +409,25 @@ class GroupController:
                                                                           mav.MAV_RESULT_IN_PROGRESS):
             self.rejected += 1
         return self._bringup(m, now, reply=msg)
+
+    def on_member_data(self, k: int, data: bytes, parser: Parser, now: float) -> tuple[int, list[tuple[Any, Any]]]:
+        """Whole MAVLink frames received from member ``k``'s link: the per-frame telemetry through the fast
+        path (:func:`protocol.fastpath.scan_traffic_datagram`, no message objects), anything else through
+        ``parser`` and :meth:`on_vehicle_message`.
+
+        Returns:
+            ``(messages, replies)``: MAVLink messages received and the replies (``(k, msg)`` pairs) in order.
+        """
+        traffic, positions, rest = scan_traffic_datagram(data)
+        if not rest:
+            self.on_member_traffic(k, traffic, positions)
+            return len(traffic) + len(positions), []
+        n = 0
+        out: list[tuple[Any, Any]] = []
+        for msg in parser.feed(data):
+            n += 1
+            out += self.on_vehicle_message(k, msg, now)
+        return n, out
 
     def on_member_traffic(self, k: int, traffic: list[tuple[int, int, int, int, int]],
                           positions: list[tuple[int, int, tuple[float, ...]]]) -> None:

@@ -37,7 +37,6 @@ from gcs.controller import CONTROLLER_COMPONENT, VEHICLE_LINK_SYSID, GroupContro
 from protocol.codec import Encoder, Parser
 from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
-from protocol.fastpath import scan_traffic_datagram
 from protocol.links import Link, SelectorSync, open_link
 from protocol.udp import nonblocking_udp_socket
 
@@ -164,16 +163,10 @@ class HostedController:
 
     def _member_data(self, member: int, data: bytes, now: float) -> None:
         """Whole MAVLink frames from member ``member``'s link."""
-        ctl = self.ctl
-        traffic, positions, rest = scan_traffic_datagram(data)
-        if not rest:  # the per-frame telemetry: no message objects
-            self.msgs_in += len(traffic) + len(positions)
-            ctl.on_member_traffic(member, traffic, positions)
-            return
-        for msg in self.udp_parser.feed(data):
-            self.msgs_in += 1
-            for dest, r in ctl.on_vehicle_message(member, msg, now):
-                self.send(dest, r)
+        n, replies = self.ctl.on_member_data(member, data, self.udp_parser, now)
+        self.msgs_in += n
+        for dest, r in replies:
+            self.send(dest, r)
 
     def step(self, now: float) -> None:
         """Compute the controller's frame if it is ready."""

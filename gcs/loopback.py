@@ -47,7 +47,6 @@ from gcs.station import GroundStation, StationConfig
 from gcs.station_wire import GCS_COMPID, GCS_SYSID, StationWire
 from protocol.codec import Encoder, Parser
 from protocol.dialects import fwswarm as fwd
-from protocol.fastpath import scan_traffic_datagram
 from vehicle_sim.config import SimConfig
 from vehicle_sim.server import VehicleSim
 
@@ -239,13 +238,8 @@ class LoopbackRun:
             k = h.member_of.get(i)
             if k is None:
                 continue
-            traffic, positions, rest = scan_traffic_datagram(data)
-            if not rest:
-                ctl.on_member_traffic(k, traffic, positions)
-                continue
-            for msg in h.veh_parser.feed(data):
-                for dest, r in ctl.on_vehicle_message(k, msg, now):
-                    self._controller_send(h, dest, [r])
+            for dest, r in ctl.on_member_data(k, data, h.veh_parser, now)[1]:
+                self._controller_send(h, dest, [r])
         ms = ctl.ready(now)
         if ms >= 0:
             busy = True
