@@ -36,12 +36,49 @@ from .errors import PortInUseError
 from .stream import StreamFramer
 from .udp import nonblocking_udp_socket
 
-__all__ = ["UdpInLink", "TcpClientLink", "SelectorSync", "open_link", "Link"]
+__all__ = ["UdpInLink", "TcpClientLink", "SelectorSync", "open_link", "Link", "send_buffered", "flush_buffered"]
 
 log = logging.getLogger(__name__)
 
 _RECV = 65536
 
+
+
+def send_buffered(sock: socket.socket, pending: bytearray, data: bytes, max_pending: int) -> bool | None:
+    """Send ``data`` on the non-blocking stream socket ``sock`` behind the bytes still ``pending``.
+
+    Returns:
+        True: handed to the kernel now (what it did not take is appended to ``pending``); False: queued behind
+        ``pending``; None: not sent, ``pending`` would exceed ``max_pending`` bytes.
+
+    Raises:
+        OSError: the send failed (the connection is gone).
+    """
+    if pending:
+        if len(pending) + len(data) > max_pending:
+            return None
+        pending += data
+        return False
+    try:
+        n = sock.send(data)
+    except (BlockingIOError, InterruptedError):
+        n = 0
+    if n < len(data):
+        pending += data[n:]
+    return True
+
+
+def flush_buffered(sock: socket.socket, pending: bytearray) -> None:
+    """Send what the kernel takes of ``pending`` now and drop it from ``pending``.
+
+    Raises:
+        OSError: the send failed (the connection is gone).
+    """
+    try:
+        n = sock.send(pending)
+    except (BlockingIOError, InterruptedError):
+        return
+    del pending[:n]
 
 class UdpInLink:
     """``udpin:HOST:PORT``: a bound UDP socket; the peer is whoever sent last.
@@ -282,35 +319,25 @@ class TcpClientLink:
         if self.sock is None or not self.up:
             self.dropped += 1
             return False
-        if self._out:
-            if len(self._out) + len(data) > self.max_pending:
-                self.dropped += 1
-                return False
-            self._out += data
-            return True
         try:
-            n = self.sock.send(data)
-        except (BlockingIOError, InterruptedError):
-            n = 0
+            now_sent = send_buffered(self.sock, self._out, data, self.max_pending)
         except OSError as exc:
             self._failed(str(exc), time.monotonic())
             self.dropped += 1
             return False
-        self.sent += 1
-        if n < len(data):
-            self._out += data[n:]
+        if now_sent is None:
+            self.dropped += 1
+            return False
+        if now_sent:
+            self.sent += 1
         return True
 
     def _flush(self, now: float) -> None:
         assert self.sock is not None
         try:
-            n = self.sock.send(self._out)
-        except (BlockingIOError, InterruptedError):
-            return
+            flush_buffered(self.sock, self._out)
         except OSError as exc:
             self._failed(str(exc), now)
-            return
-        del self._out[:n]
 
     def drain_events(self) -> list[str]:
         """State changes since the last call (``"up"``, ``"down"``)."""

@@ -21,6 +21,7 @@ import selectors
 import socket
 
 from .errors import PortInUseError
+from .links import flush_buffered, send_buffered
 from .stream import StreamFramer
 
 __all__ = ["TcpServerPort"]
@@ -150,34 +151,22 @@ class TcpServerPort:
         if c is None:
             self.dropped += 1
             return False
-        if self._out:
-            if len(self._out) + len(data) > self.max_pending:
+        try:
+            if send_buffered(c, self._out, data, self.max_pending) is None:
                 self.dropped += 1
                 return False
-            self._out += data
-            return True
-        try:
-            n = c.send(data)
-        except (BlockingIOError, InterruptedError):
-            n = 0
         except OSError as exc:
             self._drop(str(exc))
             self.dropped += 1
             return False
-        if n < len(data):
-            self._out += data[n:]
         return True
 
     def _flush(self) -> None:
         assert self.client is not None
         try:
-            n = self.client.send(self._out)
-        except (BlockingIOError, InterruptedError):
-            return
+            flush_buffered(self.client, self._out)
         except OSError as exc:
             self._drop(str(exc))
-            return
-        del self._out[:n]
 
     def drain_events(self) -> list[str]:
         """``"up"`` / ``"down"`` since the last call."""
