@@ -330,6 +330,7 @@ def run_loopback(mission: Mission, out: Path, *, figures: bool = True, profile: 
         The metrics document.
     """
     from gcs.station_host import write_outputs
+    from gcs.station_wire import vehicle_link_stats
     from vehicle_sim.cli import write_truth
 
     out.mkdir(parents=True, exist_ok=True)
@@ -337,5 +338,6 @@ def run_loopback(mission: Mission, out: Path, *, figures: bool = True, profile: 
     res = lr.run(progress)
     write_truth(out / "sim_truth.json", res.truth)
     extra = {"transport": "loopback", "observation": "mavlink", "outcome": res.outcome, "clock": "lockstep",
-             "rate_hz": lr.rate, "controllers": res.station.controller_summary(), "messages_from_controllers": lr.msgs}
+             "rate_hz": lr.rate, "controllers": res.station.controller_summary(), "messages_from_controllers": lr.msgs,
+             "vehicle_links": vehicle_link_stats(res.station)}
     return write_outputs(res.station, out, wall_time_s=res.wall_time_s, figures=figures, extra=extra)

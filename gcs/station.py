@@ -70,6 +70,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller import CONTROLLER_COMPONENT, gcs_sysid_of_group
+from gcs.linkloss import LinkLoss
 from gcs.mission import Mission, generate_obstacles
 from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
 from protocol import frames
@@ -103,6 +104,10 @@ class StationConfig:
         origin: geodetic origin of the local ENU plane.
         adapter: adapter override passed to the controllers ("auto" = from the autopilot's identity).
         position, traffic, timing: see below.
+        link_window: simulated seconds over which each vehicle link's sequence-gap loss is judged.
+        link_degraded: a vehicle link that lost at least this share of its packets in a window is degraded
+            (event ``link_degraded``) ...
+        link_recovered: ... and ok again (``link_ok``) after a window with less than this share lost.
     """
 
     rate: float = 20.0
@@ -117,6 +122,9 @@ class StationConfig:
     position: str | None = None
     traffic: str | None = None
     timing: str | None = None
+    link_window: float = 2.0
+    link_degraded: float = 0.2
+    link_recovered: float = 0.1
     """``position``, ``traffic``, ``timing``: the mission's ``mavlink.*`` keys unless given here (``timing:
     arrival`` applies only when not ``lockstep``)."""
 
@@ -164,7 +172,11 @@ class GroundStation:
         self.state = np.zeros(n, dtype=np.int8)
         self._failsafe = np.zeros(n, dtype=bool)
         self.link_loss = np.zeros(self.n_groups)
-        """[G] recent share of the per-frame position reports that did not arrive (moving average, ~1 s)."""
+        """[G] recent share of the packets lost on the group's vehicle links, from sequence gaps (moving
+        average, ~1 s)."""
+        self.vlink = LinkLoss(n, degraded=config.link_degraded, recovered=config.link_recovered)
+        """Sequence-gap loss on each vehicle's link to the station (fed by the host, :meth:`note_vehicle_seq`)."""
+        self._link_every = max(1, round(config.link_window * config.rate))
         self.reports_expected = 0
         self.rtt_ms = np.full(n, np.nan)
         """[N] TIMESYNC round trip to each vehicle (wall ms, moving average)."""
@@ -291,6 +303,10 @@ class GroundStation:
             self._position(i, int(msg.time_boot_ms), float(e), float(n), float(msg.vy) / 100.0, float(msg.vx) / 100.0)
         elif name == "HEARTBEAT":
             self._hb_status[i] = int(msg.system_status)
+
+    def note_vehicle_seq(self, i: int, seq: int) -> None:
+        """A packet numbered ``seq`` arrived from vehicle ``i``'s autopilot on its link to the station."""
+        self.vlink.note(i, seq)
 
     def on_vehicle_position(self, i: int, ms: int, x_ned: float, y_ned: float, vx_ned: float, vy_ned: float) -> None:
         """Vehicle ``i``'s LOCAL_POSITION_NED of the frame at ``ms`` (NED metres and m/s, as sent); ignored with
@@ -570,6 +586,8 @@ class GroundStation:
         r = f % FRAME_RING
         valid = self._have[r] & (self._ring_frame[r] == f)
         d = self._pos[r]
+        if self.closed < 0:  # the first frame: links are judged over windows of frames from here
+            self.vlink.restart_window()
         self.closed = f
         t = f / self.cfg.rate
         new_pos = np.where(valid[:, None], d[:, :2], self.pos)
@@ -589,17 +607,23 @@ class GroundStation:
             if k.size:
                 self.k_traj_max = max(self.k_traj_max, float(k.max()))
         self._prev_pos, self._prev_phi = new_pos.copy(), phi
-        # link quality: every vehicle that is not lost owes one position report per frame
+        # link quality: every vehicle that is not lost owes one position report per frame ...
         owed = self.expected(f) & (self.state != AIRCRAFT_LOST)
         miss = owed & ~valid
         self.reports_expected += int(owed.sum())
         self.reports_missing += int(miss.sum())
-        per_g = np.bincount(self.group[owed], minlength=self.n_groups)
-        miss_g = np.bincount(self.group[miss], minlength=self.n_groups)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            frac = np.where(per_g > 0, miss_g / np.maximum(per_g, 1), 0.0)
+        # ... and the packets lost on its link show as sequence gaps
+        recv, lost = self.vlink.take()
+        lost_g = np.bincount(self.group, weights=lost, minlength=self.n_groups)
+        sent_g = lost_g + np.bincount(self.group, weights=recv, minlength=self.n_groups)
         a = 1.0 / max(1.0, self.cfg.rate)
-        self.link_loss = (1.0 - a) * self.link_loss + a * frac
+        busy = sent_g > 0
+        self.link_loss[busy] = (1.0 - a) * self.link_loss[busy] + a * lost_g[busy] / sent_g[busy]
+        if (f + 1) % self._link_every == 0:
+            w = self._link_every / self.cfg.rate
+            for c in self.vlink.judge(skip=self.state == AIRCRAFT_LOST):
+                self.event("link_degraded" if c.degraded else "link_ok", c.link,
+                           f"sequence gaps: {c.lost} of {c.total} packets lost in the last {w:g} s", t=t)
         # (1) aircraft states from what they report, as of this frame
         st = np.where(valid, self._status_at[r], -1)
         for i in np.flatnonzero(valid & (self.state != AIRCRAFT_LOST)).tolist():
@@ -691,7 +715,7 @@ class GroundStation:
         """One :class:`GroupStatus` per group, from the last closed frame.
 
         Args:
-            loss: [G] link loss fraction per group; default :attr:`link_loss` (missing position reports).
+            loss: [G] link loss fraction per group; default :attr:`link_loss` (sequence gaps).
         """
         if loss is None:
             loss = self.link_loss

@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from gcs.station import GroundStation, StationConfig
-from gcs.station_wire import GCS_COMPID, GCS_SYSID, StationWire
+from gcs.station_wire import GCS_COMPID, GCS_SYSID, StationWire, overall_loss, vehicle_link_stats
 from protocol.codec import Encoder
 from protocol.connstr import Connection, companion_link, expand_connections
 from protocol.dialects import fwswarm as fwd
@@ -393,11 +393,9 @@ class StationHost:
             sel.close()
 
     def loss(self) -> float:
-        """Overall loss: the larger of the vehicles' missing position reports and the controller link's
-        sequence gaps. (The simulated autopilots number packets per aircraft, not per link, so a peer sees
-        sequence gaps wherever the aircraft sent to its other peers: on vehicle links the station counts
-        the per-frame position reports that did not arrive instead.)"""
-        return max(self.st.report_loss, self.wire.ctl_seq.loss)
+        """Overall loss: the share of packets lost, from sequence gaps, over every link the station hears
+        (each vehicle's link and the controllers')."""
+        return overall_loss(self.st, self.wire)
 
     def close(self) -> None:
         """Close sockets and logs (idempotent)."""
@@ -419,8 +417,6 @@ class StationHost:
         ru = resource.getrusage(resource.RUSAGE_SELF)
         rc = resource.getrusage(resource.RUSAGE_CHILDREN)
         return {"gcs": {"cpu_s": ru.ru_utime + ru.ru_stime, "messages_in": self.msgs_in, "messages_out": self.msgs_out,
-                        "position_reports_missing": self.st.reports_missing,
-                        "position_reports_expected": self.st.reports_expected,
                         "controller_link_seq_lost": self.wire.ctl_seq.lost,
                         "vehicle_latency_ms_median": (float(np.nanmedian(self.st.rtt_ms))
                                                       if np.isfinite(self.st.rtt_ms).any() else None)},
@@ -637,7 +633,8 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
                                     msgs_out_per_s=host.msgs_out / wall if wall > 0 else 0.0, loss=host.loss(),
                                     clock=args.clock))
         reporter.close(interrupted=outcome == "interrupted")
-        extra = {"process": host.process_stats(), "outcome": outcome, "clock": args.clock, "rate_hz": rate,
+        extra = {"process": host.process_stats(), "vehicle_links": vehicle_link_stats(st), "outcome": outcome,
+                 "clock": args.clock, "rate_hz": rate,
                  "controller_failures": host.failed_children, "controllers": st.controller_summary()}
         try:
             write_outputs(st, out, wall_time_s=wall, figures=not args.no_figures and outcome != "interrupted",

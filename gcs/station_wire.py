@@ -29,7 +29,8 @@ from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import scan_traffic_datagram
 
-__all__ = ["StationWire", "HELLO_PERIOD", "GREET_PERIOD", "GCS_SYSID", "GCS_COMPID"]
+__all__ = ["StationWire", "HELLO_PERIOD", "GREET_PERIOD", "GCS_SYSID", "GCS_COMPID", "overall_loss",
+           "vehicle_link_stats"]
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +99,7 @@ class StationWire:
         self.cparser = Parser(fast=True, dialect=fwd)
         self.ctl_seq = _Seq()
         self.msgs_in = 0
+        self._seqs: list[int] = []
         self._started_ns = clock_ns()
 
     # ------------------------------------------------------------------ vehicles
@@ -137,19 +139,28 @@ class StationWire:
         """Vehicle ``i``'s link (re)connected: greet it and set its streams again."""
         self.stream_ok[i] = False
         self.hello_at[i] = -math.inf
+        self.st.vlink.reset(i)
 
     def on_vehicle_data(self, i: int, data: bytes) -> None:
         """Whole MAVLink frames received from vehicle ``i``."""
         st = self.st
-        _, positions, rest = scan_traffic_datagram(data)
+        seqs = self._seqs
+        seqs.clear()
+        _, positions, rest = scan_traffic_datagram(data, seqs)
         if not rest:  # the per-frame position report: no message objects
             self.msgs_in += len(positions)
+            own = (int(st.sysid[i]) << 8) | (1 << 16)  # frames of vehicle i's autopilot (component 1)
+            for v in seqs:
+                if v & ~0xFF == own:
+                    st.note_vehicle_seq(i, v & 0xFF)
             for sysid, compid, (ms, x, y, _z, vx, vy, _vz) in positions:
                 if compid == 1 and sysid == st.sysid[i]:
                     st.on_vehicle_position(i, int(ms), x, y, vx, vy)
             return
         for msg in self.vparsers[int(st.group[i])].feed(data):
             self.msgs_in += 1
+            if msg.get_srcComponent() == 1 and msg.get_srcSystem() == st.sysid[i]:
+                st.note_vehicle_seq(i, msg.get_seq())
             name = msg.get_type()
             if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
                 st.sysid[i] = msg.get_srcSystem()
@@ -189,3 +200,22 @@ class StationWire:
                 continue
             for r in st.on_controller_message(g, msg, addr, now):
                 self.send_controller(g, r)
+
+
+def overall_loss(st: GroundStation, wire: StationWire) -> float:
+    """Share of packets lost (sequence gaps) over every link the station hears: vehicles' and controllers'."""
+    vl = st.vlink
+    lost = int(vl.lost.sum()) + wire.ctl_seq.lost
+    total = lost + int(vl.received.sum()) + wire.ctl_seq.received
+    return lost / total if total else 0.0
+
+
+def vehicle_link_stats(st: GroundStation) -> dict[str, Any]:
+    """The vehicle links' packet counts for ``metrics.json``: sequence-gap loss, and the per-frame position
+    reports that did not arrive (a frame closed without them)."""
+    vl = st.vlink
+    worst = np.divide(vl.lost, vl.lost + vl.received, out=np.zeros(st.n), where=(vl.lost + vl.received) > 0)
+    return {"vehicle_link_packets_received": int(vl.received.sum()), "vehicle_link_packets_lost": int(vl.lost.sum()),
+            "vehicle_link_loss_worst": float(worst.max()) if st.n else 0.0,
+            "vehicle_link_loss_worst_vehicle": int(worst.argmax()) if st.n else -1,
+            "position_reports_missing": st.reports_missing, "position_reports_expected": st.reports_expected}

@@ -33,12 +33,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from fastcrc import crc16
 from numba import njit
 
 from ._layout import MessageLayout, build_layout, x25_table
 from .errors import EncodeError, InvalidArgumentError
 
-__all__ = ["BatchEncoder", "BatchDecoder", "EncodedBatch", "DecodedBatch", "x25_crc_rows"]
+__all__ = ["BatchEncoder", "BatchDecoder", "EncodedBatch", "DecodedBatch", "x25_crc_rows", "restamp_frames", "restamp_frame"]
 
 
 @dataclass(frozen=True)
@@ -324,6 +325,81 @@ def _pack_frames(payload: np.ndarray, seq: np.ndarray, sysid: np.ndarray, compid
         out[o + 10 + k] = crc & 0xFF
         out[o + 11 + k] = crc >> 8
     return out, offsets
+
+
+def restamp_frames(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, crc_extra: np.ndarray,
+                   table: np.ndarray) -> None:
+    """Give MAVLink 2 frames new sequence numbers, in place, and recompute their CRCs.
+
+    One encoding can then serve several links, each with its own sequence counter (a MAVLink
+    channel numbers its own packets). Only the seq byte and the CRC change; a signed frame's
+    signature covers both and must be made again (:func:`protocol.signing.resign_frame`).
+
+    Args:
+        buffer: uint8 array holding the frames (modified in place).
+        start: int64 [F] byte offset of each frame in ``buffer`` (its 0xFD).
+        seq: [F] new sequence numbers (taken modulo 256).
+        crc_extra: [F] CRC_EXTRA byte of each frame's message.
+        table: the table of :func:`protocol._layout.x25_table`.
+
+    Raises:
+        InvalidArgumentError: a frame does not start with 0xFD or runs past the buffer (nothing is changed).
+    """
+    start = np.ascontiguousarray(start, dtype=np.int64)
+    if start.size == 0:
+        return
+    if buffer.dtype != np.uint8 or buffer.ndim != 1:
+        raise InvalidArgumentError(f"buffer must be a 1-D uint8 array, got {buffer.dtype} {buffer.shape}")
+    bad = int(_check_frames(buffer, start))
+    if bad >= 0:
+        raise InvalidArgumentError(f"no MAVLink 2 frame at byte {int(start[bad])} (frame {bad}) of a "
+                                   f"{buffer.size}-byte buffer")
+    _restamp(buffer, start, np.ascontiguousarray(seq, dtype=np.int64),
+             np.ascontiguousarray(crc_extra, dtype=np.int64), table)
+
+
+def restamp_frame(frame: bytes, seq: int, crc_extra: int) -> bytearray:
+    """One frame of :func:`restamp_frames`, returned as a new ``bytearray`` (C CRC, no numpy).
+
+    Raises:
+        InvalidArgumentError: ``frame`` is not one whole MAVLink 2 frame.
+    """
+    n = len(frame)
+    if n < 12 or frame[0] != 0xFD or 12 + frame[1] + (13 if frame[2] & 0x01 else 0) != n:
+        raise InvalidArgumentError(f"not one whole MAVLink 2 frame ({n} bytes)")
+    out = bytearray(frame)
+    out[4] = seq & 0xFF
+    end = 10 + out[1]
+    crc = crc16.mcrf4xx(bytes((crc_extra & 0xFF,)), crc16.mcrf4xx(bytes(out[1:end]), 0xFFFF))
+    out[end] = crc & 0xFF
+    out[end + 1] = crc >> 8
+    return out
+
+
+@njit(cache=True)
+def _check_frames(buffer: np.ndarray, start: np.ndarray) -> int:
+    """Index of the first frame that is not a whole MAVLink 2 frame inside ``buffer``, or -1."""
+    n = buffer.shape[0]
+    for f in range(start.shape[0]):
+        o = start[f]
+        if o < 0 or o + 12 > n or buffer[o] != 0xFD or o + 12 + buffer[o + 1] > n:
+            return f
+    return -1
+
+
+@njit(cache=True)
+def _restamp(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, crc_extra: np.ndarray,
+             table: np.ndarray) -> None:
+    for f in range(start.shape[0]):
+        o = start[f]
+        k = np.int64(buffer[o + 1])
+        buffer[o + 4] = seq[f] & 0xFF
+        crc = np.uint16(0xFFFF)
+        for j in range(1, 10 + k):
+            crc = (crc >> np.uint16(8)) ^ table[(crc ^ np.uint16(buffer[o + j])) & np.uint16(0xFF)]
+        crc = (crc >> np.uint16(8)) ^ table[(crc ^ np.uint16(crc_extra[f] & 0xFF)) & np.uint16(0xFF)]
+        buffer[o + 10 + k] = crc & 0xFF
+        buffer[o + 11 + k] = crc >> 8
 
 
 class BatchDecoder:

@@ -297,14 +297,19 @@ _ADSB_EXTRA = bytes([_mav.MAVLink_adsb_vehicle_message.crc_extra])
 _LPN_EXTRA = bytes([_mav.MAVLink_local_position_ned_message.crc_extra])
 
 
-def scan_traffic_datagram(data: bytes) -> tuple[list[tuple[int, int, int, int, int]],
-                                                 list[tuple[int, int, tuple[float, ...]]], bool]:
+def scan_traffic_datagram(data: bytes, seqs: list[int] | None = None
+                          ) -> tuple[list[tuple[int, int, int, int, int]], list[tuple[int, int, tuple[float, ...]]], bool]:
     """The two messages a group controller gets most of, straight from a datagram, without message objects.
 
     Walks the unsigned MAVLink 2 frames of ``data``; for ADSB_VEHICLE and LOCAL_POSITION_NED with a correct
     CRC it unpacks only the fields a controller uses. Anything else in the datagram (other messages,
     MAVLink 1, signed frames, bad CRCs, garbage) makes the caller parse the whole datagram the normal way
     instead (``rest`` is True), so that every frame is still accounted for exactly once.
+
+    Args:
+        data: the datagram (whole frames).
+        seqs: if given, ``seq | sysid << 8 | compid << 16`` of every frame is appended to it, in order
+            (nothing is appended when ``rest`` is True: the normal parse then sees every frame).
 
     Returns:
         ``(traffic, positions, rest)``: traffic rows ``(icao, lat_e7, lon_e7, heading_cdeg, hor_velocity_cms)``
@@ -313,26 +318,29 @@ def scan_traffic_datagram(data: bytes) -> tuple[list[tuple[int, int, int, int, i
     """
     traffic: list[tuple[int, int, int, int, int]] = []
     positions: list[tuple[int, int, tuple[float, ...]]] = []
+    mark = 0 if seqs is None else len(seqs)
     i = 0
     n = len(data)
     crc = crc16.mcrf4xx
     while i < n:
         if data[i] != 0xFD or i + 12 > n or data[i + 2] != 0:
-            return [], [], True
+            return _gave_up(seqs, mark)
         plen = data[i + 1]
         end = i + 12 + plen
         if end > n:
-            return [], [], True
+            return _gave_up(seqs, mark)
         msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
         if msgid == _ADSB_ID:
             extra = _ADSB_EXTRA
         elif msgid == _LPN_ID:
             extra = _LPN_EXTRA
         else:
-            return [], [], True
+            return _gave_up(seqs, mark)
         if crc(extra, crc(data[i + 1:i + 10 + plen], 0xFFFF)) != (data[end - 2] | (data[end - 1] << 8)):
-            return [], [], True
+            return _gave_up(seqs, mark)
         payload = data[i + 10:i + 10 + plen]
+        if seqs is not None:
+            seqs.append(data[i + 4] | (data[i + 5] << 8) | (data[i + 6] << 16))
         if msgid == _ADSB_ID:
             if plen < 20:
                 payload = payload + bytes(20 - plen)
@@ -344,3 +352,10 @@ def scan_traffic_datagram(data: bytes) -> tuple[list[tuple[int, int, int, int, i
             positions.append((data[i + 5], data[i + 6], _LPN.unpack_from(payload)))
         i = end
     return traffic, positions, False
+
+
+def _gave_up(seqs: list[int] | None, mark: int) -> tuple[list[Any], list[Any], bool]:
+    """``scan_traffic_datagram``'s answer when the datagram must be parsed the normal way."""
+    if seqs is not None:
+        del seqs[mark:]
+    return [], [], True

@@ -37,6 +37,7 @@ __all__ = [
     "SigningConfig",
     "apply_signing",
     "signing_timestamp",
+    "resign_frame",
     "SIGNING_EPOCH_UNIX_S",
 ]
 
@@ -171,3 +172,25 @@ def apply_signing(
         ts = signing_timestamp(wall_clock())
     s.timestamp = ts
     log.debug("signing enabled: link_id=%d sign_outgoing=%s", config.link_id, config.sign_outgoing)
+
+
+def resign_frame(frame: bytearray | memoryview, secret_key: bytes) -> None:
+    """Recompute, in place, the signature of a signed MAVLink 2 frame whose header or CRC was changed
+    (e.g. a new sequence number, :func:`protocol.batch.restamp_frames`); link id and timestamp are kept.
+
+    The signature is the first 6 bytes of SHA-256(secret_key + frame without its last 6 bytes), as
+    pymavlink's ``MAVLink_message.sign_packet`` computes it.
+
+    Args:
+        frame: one whole signed frame (header, payload, CRC, link id, timestamp, signature).
+        secret_key: the 32-byte key it was signed with.
+
+    Raises:
+        InvalidArgumentError: the frame is not a signed MAVLink 2 frame.
+    """
+    if len(frame) < 25 or frame[0] != 0xFD or not frame[2] & 0x01 or len(frame) != 12 + frame[1] + 13:
+        raise InvalidArgumentError(f"not a whole signed MAVLink 2 frame ({len(frame)} bytes)")
+    h = hashlib.sha256()
+    h.update(secret_key)
+    h.update(frame[:-6])
+    frame[-6:] = h.digest()[:6]

@@ -6,6 +6,10 @@
     core.step(dt)                                      # physics of every aircraft
     for i, peer, datagram in core.telemetry_due(frame): ...
     for i, msg in core.drain_outbox(): ...             # to every peer of aircraft i
+    data = core.encode_for(row, msg)                   # a reply, numbered on peer row ``row``'s link
+
+Every (aircraft, peer) pair is a link with its own sequence numbers (:attr:`PeerTable.seq
+<vehicle_sim.telemetry.PeerTable.seq>`), so a peer can count the packets lost on its link.
 
 ``peer`` is any hashable address (``(host, port)`` for UDP); ``now`` is a wall-clock time (s) used
 only for peer liveness. Simulated time is ``core.fleet.t``; frame ``k`` has
@@ -124,6 +128,8 @@ class AutopilotCore:
         self.fleet = Fleet(config)
         self.peers = PeerTable(config.count, config.rate)
         self.tx = Transmitter(self.fleet.ident.sysid, signing)
+        self._stream_extra = np.array([getattr(mav, f"MAVLink_{n.lower()}_message").crc_extra for n in STREAMS],
+                                      dtype=np.int64)
         self.frame = 0
         self.frames_out = 0
         """MAVLink frames in the telemetry datagrams built so far (a frame sent to two peers counts twice)."""
@@ -287,7 +293,13 @@ class AutopilotCore:
         flen = glen[fidx]
         fend = np.cumsum(flen)
         fpos = fend - flen
-        data = _gather(np.frombuffer(b"".join(bufs), dtype=np.uint8), goff[fidx], flen, int(fend[-1])).tobytes()
+        buf = _gather(np.frombuffer(b"".join(bufs), dtype=np.uint8), goff[fidx], flen, int(fend[-1]))
+        # number every copy on its own link: rows' frames are contiguous, rows in ascending order
+        urow, first, nrow = np.unique(frow, return_index=True, return_counts=True)
+        seq0 = self.peers.take_seq(prow[urow], nrow)
+        rank = np.arange(total) - np.repeat(first, nrow)
+        self.tx.stamp(buf, fpos, flen, np.repeat(seq0, nrow) + rank, self._stream_extra[np.repeat(kk, count)])
+        data = buf.tobytes()
         cuts = _datagram_cuts(frow, flen, MAX_DATAGRAM)  # first output frame of every datagram
         d_start = fpos[cuts].tolist()
         d_end = d_start[1:] + [int(fend[-1])]
@@ -296,6 +308,16 @@ class AutopilotCore:
         pl = prow.tolist()
         peer = self.peers.peer
         return [(vl[r], peer[pl[r]], data[a:b]) for r, a, b in zip(d_row, d_start, d_end, strict=True)]
+
+    def encode_for(self, row: int, msg: Any) -> bytes:
+        """Encode ``msg`` from the aircraft of peer row ``row``, numbered on that link."""
+        return self.number_for(row, self.tx.encode_one(int(self.peers.veh[row]), msg), msg.crc_extra)
+
+    def number_for(self, row: int, frame: bytes, crc_extra: int) -> bytes:
+        """A copy of one encoded frame (:attr:`tx`) with the next sequence number of peer row ``row``'s link."""
+        seq = int(self.peers.seq[row])
+        self.peers.seq[row] = (seq + 1) & 0xFF
+        return self.tx.stamp_one(frame, seq, crc_extra)
 
     def message_now(self, i: int, name: str) -> Any:
         """A pymavlink message ``name`` describing aircraft ``i`` now (REQUEST_MESSAGE and tests)."""

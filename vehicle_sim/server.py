@@ -568,9 +568,11 @@ class VehicleSim:
             before = int(accepted[i])
             replies = core.handle_message(i, msg, addr, now)
             self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
-            for r in replies:
-                self._send(i, core.tx.encode_one(i, r), addr)
-                self.messages_out += 1
+            if replies:
+                row = core.peers.rows[(i, addr)]
+                for r in replies:
+                    self._send(i, core.encode_for(row, r), addr)
+                    self.messages_out += 1
             if new and self._frame_sent == core.frame:
                 row = core.peers.rows[(i, addr)]
                 for j, peer, dg in core.telemetry_due(rows=[row]):
@@ -585,7 +587,7 @@ class VehicleSim:
                 continue
             data = core.tx.encode_one(i, msg)
             for r in rows:
-                self._send(i, data, core.peers.peer[r])
+                self._send(i, core.number_for(r, data, msg.crc_extra), core.peers.peer[r])
                 self.messages_out += 1
 
     def _send(self, i: int, data: bytes, addr: Any) -> None:

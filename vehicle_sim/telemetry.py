@@ -8,11 +8,16 @@ another rate with REQUEST_DATA_STREAM (ArduPilot stream groups) or MAV_CMD_SET_M
 Scheduling is in whole telemetry frames (integers, so it is deterministic): a stream at ``hz`` is
 due every ``max(1, round(rate / hz))`` frames, counted from the frame the pair appeared.
 
-*Encoding.* :class:`Transmitter` owns the per-aircraft sequence counters. Unsigned telemetry for many
-aircraft is built as field arrays and encoded in one call of :class:`protocol.batch.BatchEncoder`
-per message type; signed telemetry and single replies go through per-aircraft
-:class:`protocol.codec.Encoder` objects that share the same sequence counters. A message due for
-several peers of one aircraft is encoded once and the same bytes go to each.
+*Encoding.* Unsigned telemetry for many aircraft is built as field arrays and encoded in one call of
+:class:`protocol.batch.BatchEncoder` per message type; signed telemetry and single replies go through
+per-aircraft :class:`protocol.codec.Encoder` objects (:class:`Transmitter`). A message due for several
+peers of one aircraft is encoded once; the copy for each peer is then numbered on that peer's link.
+
+*Sequence numbers.* Each (aircraft, peer) pair is one MAVLink link with its own sequence counter
+(:attr:`PeerTable.seq`), as an ArduPilot channel numbers its own packets: a peer sees consecutive
+numbers from an aircraft unless packets were lost on the way, so a receiver can count loss per link
+from the gaps. :meth:`Transmitter.stamp` writes the numbers into the shared encoding (seq byte and
+CRC, :func:`protocol.batch.restamp_frames`; a signed frame is signed again).
 
 *Traffic.* ADSB_VEHICLE rows are (receiver i, heard aircraft j) pairs from :func:`traffic_lists`:
 the spatial-hash neighbour search, filtered per receiver by ADSB_LIST_RADIUS, nearest first, at most
@@ -30,10 +35,11 @@ from numba import njit
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
-from protocol.batch import BatchEncoder, EncodedBatch
+from protocol._layout import x25_table
+from protocol.batch import BatchEncoder, EncodedBatch, restamp_frame, restamp_frames
 from protocol.codec import Encoder
 from protocol.identity import ARDUPLANE_SITL_SW_VERSION, FWSWARM_PRODUCT_ID, FWSWARM_VENDOR_ID
-from protocol.signing import SigningConfig
+from protocol.signing import SigningConfig, resign_frame
 from swarm.neighbors import neighbor_lists
 
 from .autopilot import Fleet, PlaneMode
@@ -297,7 +303,10 @@ def traffic_fields(fleet: Fleet, heard: np.ndarray) -> dict[str, Any]:
 
 
 class Transmitter:
-    """Owns per-aircraft sequence numbers and encodes outgoing messages (batch or one by one).
+    """Encodes outgoing messages (batch or one by one) and numbers them on a link.
+
+    The encodings carry sequence number 0 until :meth:`stamp` / :meth:`stamp_one` gives each copy its
+    link's number.
 
     Args:
         sysid: [N] system ids (component id is 1).
@@ -306,10 +315,10 @@ class Transmitter:
 
     def __init__(self, sysid: np.ndarray, signing: SigningConfig | None = None) -> None:
         self.sysid = np.asarray(sysid, dtype=np.int64)
-        self.seq = np.zeros(self.sysid.size, dtype=np.int64)
         self.signing = signing
         self._enc: dict[int, Encoder] = {}
         self._batch: dict[str, BatchEncoder] = {}
+        self._table = x25_table()
 
     def encoder(self, i: int) -> Encoder:
         """The per-aircraft :class:`protocol.codec.Encoder` (created on first use)."""
@@ -319,17 +328,13 @@ class Transmitter:
         return enc
 
     def encode_one(self, i: int, msg: Any) -> bytes:
-        """Encode one pymavlink message from aircraft ``i`` with its next sequence number."""
+        """Encode one pymavlink message from aircraft ``i`` (sequence number 0 until stamped)."""
         enc = self.encoder(i)
-        enc.seq = int(self.seq[i])
-        out = enc.encode(msg)
-        self.seq[i] = enc.seq
-        return out
+        enc.seq = 0
+        return enc.encode(msg)
 
     def encode_rows(self, name: str, fields: dict[str, Any], owner: np.ndarray) -> list[bytes]:
         """Encode one message of type ``name`` per row; row r is sent by aircraft ``owner[r]``.
-
-        Rows of one owner get consecutive sequence numbers in row order.
 
         Args:
             name: message name.
@@ -337,7 +342,7 @@ class Transmitter:
             owner: [R] sending aircraft.
 
         Returns:
-            R frames.
+            R frames (sequence number 0 until stamped).
         """
         return self.encode_batch(name, fields, owner).packets()
 
@@ -348,24 +353,10 @@ class Transmitter:
         if r == 0:
             return EncodedBatch(b"", np.zeros(1, dtype=np.int64))
         if self.signing is None:
-            if r == 1 or bool(np.all(owner[1:] > owner[:-1])):  # one row per owner (the common case)
-                seq = self.seq[owner] & 0xFF
-                self.seq[owner] = (self.seq[owner] + 1) & 0xFF
-            else:
-                order = np.argsort(owner, kind="stable")
-                so = owner[order]
-                first = np.r_[True, so[1:] != so[:-1]]
-                starts = np.flatnonzero(first)
-                rank_sorted = np.arange(r) - np.repeat(starts, np.diff(np.r_[starts, r]))
-                rank = np.empty(r, dtype=np.int64)
-                rank[order] = rank_sorted
-                seq = (self.seq[owner] + rank) & 0xFF
-                uniq, counts = np.unique(owner, return_counts=True)
-                self.seq[uniq] = (self.seq[uniq] + counts) & 0xFF
             be = self._batch.get(name)
             if be is None:
                 be = self._batch[name] = BatchEncoder(name)
-            return be.encode(fields, sysid=self.sysid[owner], compid=1, seq=seq, n=r)
+            return be.encode(fields, sysid=self.sysid[owner], compid=1, seq=0, n=r)
         cls = getattr(mav, f"MAVLink_{name.lower()}_message")
         cols: dict[str, Any] = {
             k: (v if isinstance(v, list) else np.broadcast_to(np.asarray(v), (r,) + np.shape(v)[1:]))
@@ -377,6 +368,29 @@ class Transmitter:
         offsets = np.zeros(r + 1, dtype=np.int64)
         np.cumsum([len(b) for b in out], out=offsets[1:])
         return EncodedBatch(b"".join(out), offsets)
+
+    def stamp(self, buffer: np.ndarray, start: np.ndarray, length: np.ndarray, seq: np.ndarray,
+              crc_extra: np.ndarray) -> None:
+        """Number frames of ``buffer`` in place (seq byte, CRC, and signature when signing).
+
+        Args:
+            buffer: uint8 array of whole frames.
+            start: [F] byte offset of each frame; length: [F] its length in bytes.
+            seq: [F] sequence numbers; crc_extra: [F] each frame's CRC_EXTRA.
+        """
+        restamp_frames(buffer, start, seq, crc_extra, self._table)
+        if self.signing is not None:
+            mv = buffer.data  # a writable memoryview of the array
+            key = self.signing.secret_key
+            for a, n in zip(start.tolist(), length.tolist(), strict=True):
+                resign_frame(mv[a:a + n], key)
+
+    def stamp_one(self, frame: bytes, seq: int, crc_extra: int) -> bytes:
+        """A copy of one frame numbered ``seq`` (signed again when signing)."""
+        out = restamp_frame(frame, seq, crc_extra)
+        if self.signing is not None:
+            resign_frame(out, self.signing.secret_key)
+        return bytes(out)
 
 
 class PeerTable:
@@ -398,6 +412,8 @@ class PeerTable:
         self.next_due = np.zeros((0, m), dtype=np.int64)
         self.last_heard = np.zeros(0)
         self.active = np.zeros(0, dtype=np.bool_)
+        self.seq = np.zeros(0, dtype=np.int64)
+        """[P] sequence number of the next packet on each pair's link (0..255)."""
         self.peer: list[Hashable] = []
 
     def _grow(self) -> None:
@@ -414,6 +430,7 @@ class PeerTable:
         self.next_due = ext(self.next_due, 0, (new, m))
         self.last_heard = ext(self.last_heard, -math.inf, (new,))
         self.active = ext(self.active, False, (new,))
+        self.seq = ext(self.seq, 0, (new,))
         self._cap = new
 
     def touch(self, i: int, peer: Hashable, now: float, frame: int) -> tuple[int, bool]:
@@ -444,6 +461,16 @@ class PeerTable:
             new = True
         self.last_heard[row] = now
         return row, new
+
+    def take_seq(self, rows: np.ndarray, counts: np.ndarray) -> np.ndarray:
+        """Reserve ``counts[k]`` consecutive sequence numbers on link ``rows[k]`` (rows distinct).
+
+        Returns:
+            [K] the first number of each reservation (0..255).
+        """
+        first = self.seq[rows].copy()
+        self.seq[rows] = (first + counts) & 0xFF
+        return first
 
     def deactivate(self, i: int, peer: Hashable) -> None:
         """Stop sending to ``peer`` of aircraft ``i`` now (its connection closed); its rates are kept."""

@@ -9,11 +9,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from run_helpers import assert_nothing_left, events
 
 from gcs.report import load_trajectory
 
@@ -25,19 +25,8 @@ RUN_LIMIT = 150.0  # wall s for one run
 def _run(out: Path) -> subprocess.CompletedProcess[str]:
     cmd = [sys.executable, "-m", "gcs.cli", "run", str(MINI_JOIN), "--no-dashboard", "--no-figures", "--out", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=RUN_LIMIT, start_new_session=True)
-    deadline = time.monotonic() + 3.0
-    while True:
-        ps = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True).stdout.splitlines()
-        left = [ln for ln in ps if str(out) in ln and "gcs.cli" in ln]
-        if not left or time.monotonic() > deadline:
-            break
-        time.sleep(0.1)
-    assert not left, f"processes left running: {left}"
+    assert_nothing_left(out)
     return proc
-
-
-def _events(out: Path) -> list[dict[str, object]]:
-    return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines() if line.strip()]
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +38,9 @@ def join_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess
 def test_a_late_group_joins_over_mavlink(join_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
     out, proc = join_run
     assert proc.returncode == 0, proc.stderr[-2000:]
-    joins = [e for e in _events(out) if e["kind"] == "join"]
+    joins = [e for e in events(out) if e["kind"] == "join"]
     assert [(e["t"], e["who"]) for e in joins] == [(5.0, 2)] and "block (1, 1)" in str(joins[0]["detail"])
-    assert not [e for e in _events(out) if e["kind"] in ("vehicle_lost", "breakdown", "controller_lost")]
+    assert not [e for e in events(out) if e["kind"] in ("vehicle_lost", "breakdown", "controller_lost")]
     m = json.loads((out / "metrics.json").read_text())
     assert m["n_uav"] == 27 and m["gamma"] == 1.0
     (g,) = m["join"]["groups"]
@@ -96,4 +85,4 @@ def test_a_lockstep_join_is_deterministic(join_run: tuple[Path, subprocess.Compl
     a = load_trajectory(out / "trajectory.npz")
     b = load_trajectory(tmp_path / "trajectory.npz")
     assert np.array_equal(a.log, b.log, equal_nan=True)
-    assert _events(out) == _events(tmp_path)
+    assert events(out) == events(tmp_path)

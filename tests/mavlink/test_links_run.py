@@ -18,11 +18,8 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
-import random
 import re
 import selectors
-import signal
 import socket
 import subprocess
 import sys
@@ -34,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from run_helpers import assert_nothing_left, events, free_base, stop
 
 from gcs.report import load_trajectory
 
@@ -49,30 +47,7 @@ _spec.loader.exec_module(_driver)
 
 
 def _free_base(kind: int, offsets: tuple[int, ...], count: int = N) -> int:
-    """A base port B such that every B + 10 i + offset (i < count) can be bound now (``kind``: SOCK_STREAM or
-    SOCK_DGRAM), below the system's ephemeral range (where the OS-assigned ports of other runs on the
-    machine come and go)."""
-    try:
-        low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        low = 32768
-    rng = random.Random(os.getpid() ^ time.monotonic_ns())
-    for _ in range(200):
-        base = rng.randrange(10000, max(10010, low - 10 * count - 10), 10)
-        socks = []
-        try:
-            for i in range(count):
-                for off in offsets:
-                    s = socket.socket(socket.AF_INET, kind)
-                    socks.append(s)
-                    s.bind(("127.0.0.1", base + 10 * i + off))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise AssertionError("no free port range")
+    return free_base(kind, offsets, count)
 
 
 def _vehicles(out: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path]:
@@ -88,44 +63,16 @@ def _vehicles(out: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path]:
     deadline = time.monotonic() + 60
     while not ports.exists():
         if proc.poll() is not None or time.monotonic() > deadline:
-            _stop(proc)
+            stop(proc)
             raise AssertionError("fwswarm vehicles did not start: " + (out / "vehicles.log").read_text()[-2000:])
         time.sleep(0.05)
     return proc, ports
-
-
-def _stop(proc: subprocess.Popen[Any]) -> None:
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(5)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait(5)
 
 
 def _gcs(out: Path, *vehicle_args: str, timeout: float = RUN_LIMIT) -> subprocess.CompletedProcess[str]:
     cmd = [sys.executable, "-m", "gcs.cli", "gcs", str(MINI), "--no-dashboard", "--no-figures", "--out",
            str(out / "run"), *vehicle_args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
-
-
-def _assert_nothing_left(out: Path) -> None:
-    deadline = time.monotonic() + 3.0
-    while True:
-        res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
-        left = [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
-        if not left or time.monotonic() > deadline:
-            break
-        time.sleep(0.1)
-    assert not left, f"processes left running: {left}"
-
-
-def _events(run: Path) -> list[dict[str, Any]]:
-    return [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines() if line.strip()]
 
 
 def _mavproxy(monkeypatch: pytest.MonkeyPatch, master: str, state: Path, *extra: str) -> Any:
@@ -175,8 +122,8 @@ def tcp_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, su
         for mp in mp_holder:
             mp.kill()
         mpatch.undo()
-        _stop(sim)
-        _assert_nothing_left(out)
+        stop(sim)
+        assert_nothing_left(out)
 
 
 @pytest.fixture(scope="module")
@@ -187,8 +134,8 @@ def udpin_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, 
     try:
         yield out / "run", _gcs(out, "--vehicles", f"udpin:127.0.0.1:{base}-{base + 170}/10")
     finally:
-        _stop(sim)
-        _assert_nothing_left(out)
+        stop(sim)
+        assert_nothing_left(out)
 
 
 def test_gcs_over_tcp_flies_the_mission_in_formation(tcp_run: tuple[Path, subprocess.CompletedProcess[str], str]) -> None:
@@ -200,7 +147,7 @@ def test_gcs_over_tcp_flies_the_mission_in_formation(tcp_run: tuple[Path, subpro
     assert links == [f"tcp:127.0.0.1:{base + 10 * i + 2}" for i in range(N)]  # controllers on SERIAL1
     # the MAVProxy on SERIAL2 saw the aircraft all along and was not in anybody's way
     assert "Detected vehicle 1:1" in mavproxy_text
-    assert not [e for e in _events(run) if e["kind"] in ("vehicle_lost", "controller_lost")]
+    assert not [e for e in events(run) if e["kind"] in ("vehicle_lost", "controller_lost")]
 
 
 def test_gcs_over_udpin_flies_the_mission_in_formation(udpin_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
@@ -217,7 +164,7 @@ def test_trajectories_do_not_depend_on_the_transport(tcp_run: tuple[Path, subpro
     b = load_trajectory(udpin_run[0] / "trajectory.npz")
     assert np.array_equal(a.t, b.t)
     assert np.array_equal(a.log, b.log, equal_nan=True)
-    assert _events(tcp_run[0]) == _events(udpin_run[0])
+    assert events(tcp_run[0]) == events(udpin_run[0])
     sim = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(MINI), "--no-figures", "--out",
                           str(tmp_path / "sim")], capture_output=True, text=True, timeout=120)
     assert sim.returncode == 0, sim.stderr
@@ -330,8 +277,8 @@ def test_a_tcp_link_that_closes_mid_run_reconnects_and_the_run_goes_on(
         proc = _gcs(out, "--vehicles", *vehicles, "--controller-links", *ctl)
     finally:
         proxy.close()
-        _stop(sim)
-        _assert_nothing_left(out)
+        stop(sim)
+        assert_nothing_left(out)
     run = out / "run"
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proxy.cuts == 1 and proxy.accepted == 2
@@ -341,7 +288,7 @@ def test_a_tcp_link_that_closes_mid_run_reconnects_and_the_run_goes_on(
     assert m["outcome"] == "end" and abs(m["sim_time_s"] - 50.0) < 1e-6
     # the link came back (or, had it stayed down for a simulated second, the vehicle would be reported lost):
     # nobody else is affected either way, and the victim's telemetry is recorded again at the end
-    lost = [e["who"] for e in _events(run) if e["kind"] == "vehicle_lost"]
+    lost = [e["who"] for e in events(run) if e["kind"] == "vehicle_lost"]
     assert set(lost) <= {victim}
     assert m["gamma"] >= (N - len(lost)) / N
     # the flight itself did not change: only the station's record of the victim is stale while its link was
@@ -450,7 +397,7 @@ def test_mavproxy_lists_the_route_from_a_controller(tmp_path: Path, monkeypatch:
     finally:
         if mp is not None:
             mp.kill()
-        _stop(proc)
+        stop(proc)
     want = route_to_items(m.qr0, m.pr, m.time.t_end, StationConfig().origin)
     assert [int(ln.split()[0]) for ln in lines] == [it.command for it in want]
     for ln, it in zip(lines, want, strict=True):

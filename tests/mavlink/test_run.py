@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_helpers import assert_nothing_left, events
 
 from gcs.report import load_trajectory
 
@@ -29,26 +30,8 @@ def _run(tmp: Path, *extra: str, mission: Path = MINI, timeout: float = RUN_LIMI
     cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(tmp),
            *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
-    _assert_nothing_left(tmp)
+    assert_nothing_left(tmp)
     return proc
-
-
-def _children_of(out: Path) -> list[str]:
-    """Command lines of processes still running for the run in ``out``."""
-    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
-    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
-
-
-def _assert_nothing_left(out: Path) -> None:
-    deadline = time.monotonic() + 3.0
-    while _children_of(out) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    left = _children_of(out)
-    assert not left, f"processes left running: {left}"
-
-
-def _events(out: Path) -> list[dict[str, object]]:
-    return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines() if line.strip()]
 
 
 def _read_tlog(path: Path) -> list[object]:
@@ -120,7 +103,7 @@ def test_outputs_are_readable(mini_run: tuple[Path, subprocess.CompletedProcess[
     assert {"HEARTBEAT", "LOCAL_POSITION_NED", "COMMAND_LONG", "COMMAND_ACK"} <= names
     srcs = {m.get_srcSystem() for m in msgs if m.get_type() == "LOCAL_POSITION_NED"}
     assert srcs == set(range(1, 10))
-    for ev in _events(out):
+    for ev in events(out):
         assert set(ev) == {"t", "kind", "who", "detail"}
 
 
@@ -132,7 +115,7 @@ def test_lockstep_is_deterministic(mini_run: tuple[Path, subprocess.CompletedPro
     a = load_trajectory(out / "trajectory.npz")
     b = load_trajectory(tmp_path / "trajectory.npz")
     assert np.array_equal(a.log, b.log, equal_nan=True)
-    assert _events(out) == _events(tmp_path)
+    assert events(out) == events(tmp_path)
 
 
 def _mission_with(tmp: Path, extra: str, t_end: float | None = None) -> Path:
@@ -152,7 +135,7 @@ def test_breakdown_is_detected_within_a_second(tmp_path: Path) -> None:
     truth = json.loads((out / "sim_truth.json").read_text())
     broken = {b["i"]: b["t"] for b in truth["breakdowns"]}
     assert sorted(broken) == list(range(9, 18))
-    seen = {e["who"]: e["t"] for e in _events(out) if e["kind"] == "breakdown"}
+    seen = {e["who"]: e["t"] for e in events(out) if e["kind"] == "breakdown"}
     assert sorted(seen) == sorted(broken)
     for i, t in seen.items():
         assert 0.0 <= t - broken[i] <= 1.0 + 1e-6, (i, t, broken[i])
@@ -175,10 +158,10 @@ def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    _assert_nothing_left(out)
+    assert_nothing_left(out)
     assert proc.returncode == 1, stderr[-2000:]
     assert "controller" in stderr and "SIGKILL" in stderr
-    ev = _events(out)
+    ev = events(out)
     lost = [e for e in ev if e["kind"] == "controller_lost"]
     assert [e["who"] for e in lost] == [1]
     failsafe = {e["who"]: e["t"] for e in ev if e["kind"] == "failsafe"}
@@ -239,7 +222,7 @@ def test_ctrl_c_stops_everything_and_leaves_readable_logs(tmp_path: Path) -> Non
     assert proc.returncode == 130, stderr[-2000:]
     assert took < 2.0 + 0.5, took
     assert "Traceback" not in stderr
-    _assert_nothing_left(out)
+    assert_nothing_left(out)
     for tlog in (out / "tlog").glob("*.tlog"):
         msgs = _read_tlog(tlog)
         assert msgs, tlog
@@ -298,7 +281,7 @@ def test_collided_aircraft_are_detected_as_lost_within_a_second(tmp_path: Path) 
             if k is not None:
                 hit.setdefault(int(k), float(c["t"]))
     assert hit, "the mission was meant to start with a collision"
-    lost = {int(e["who"]): float(e["t"]) for e in _events(out) if e["kind"] == "vehicle_lost"}
+    lost = {int(e["who"]): float(e["t"]) for e in events(out) if e["kind"] == "vehicle_lost"}
     assert sorted(lost) == sorted(hit)
     for i, t in lost.items():
         assert 0.0 <= t - hit[i] <= 1.0, (i, t, hit[i])

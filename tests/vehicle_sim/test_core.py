@@ -249,3 +249,56 @@ def test_lockstep_clock_rules():
     assert clk.note(0, PEER, body_rate_setpoint(200, 0.5, 0.0))
     clk.begin_frame(3, 300, 101.1)
     assert not clk.ready()  # live again
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_every_peer_link_numbers_its_own_packets(signed: bool) -> None:
+    """Two peers of two aircraft, different streams (one peer asks for LOCAL_POSITION_NED only): each
+    (aircraft, peer) link gets consecutive sequence numbers across telemetry, replies and broadcasts, through
+    the 255 -> 0 wrap, so a receiver's gaps are losses; signed frames verify."""
+    from protocol.signing import SigningConfig
+
+    sig = SigningConfig(secret_key=bytes(range(32)), initial_timestamp=1) if signed else None
+    core = AutopilotCore(SimConfig(count=2, base_port=0, initial_pos=np.array([[0.0, 0.0], [50.0, 0.0]]),
+                                   initial_phi=np.zeros(2), initial_v=np.full(2, 0.6)), signing=sig)
+    a, b = ("127.0.0.1", 40001), ("127.0.0.1", 40002)
+    gcs = Encoder(255, 190)
+    seen: dict[tuple[int, object], list[int]] = {}
+    parsers = {(i, p): Parser(sig) for i in range(2) for p in (a, b)}
+
+    def deliver(i: int, peer: object, data: bytes) -> None:
+        for m in parsers[(i, peer)].feed(data):
+            seen.setdefault((i, peer), []).append(m.get_seq())
+
+    def ask(i: int, peer: object, msg) -> None:  # as VehicleSim.feed: the reply numbered on the asker's link
+        (m,) = Parser().feed(gcs.encode(msg))
+        row, _ = core.peers.touch(i, peer, 0.0, core.frame)
+        for r in core.handle_message(i, m, peer, 0.0):
+            deliver(i, peer, core.encode_for(row, r))
+
+    for i in range(2):
+        for p in (a, b):
+            core.peers.touch(i, p, 0.0, 0)
+    for i in range(2):  # peer b: only the position, at the frame rate
+        ask(i, b, mav.MAVLink_request_data_stream_message(i + 1, 1, mav.MAV_DATA_STREAM_ALL, 0, 0))
+        ask(i, b, mav.MAVLink_request_data_stream_message(i + 1, 1, mav.MAV_DATA_STREAM_POSITION, 20, 1))
+    for f in range(400):
+        for i, peer, data in core.telemetry_due():
+            deliver(i, peer, data)
+        if f % 7 == 0:
+            ask(f % 2, a, mav.MAVLink_param_request_read_message(f % 2 + 1, 1, b"SR0_POSITION", -1))
+        if f % 50 == 0:  # a PARAM_SET: the new value goes to every peer of the aircraft
+            ask(0, b, mav.MAVLink_param_set_message(1, 1, b"SR0_EXTRA3", 2.0, mav.MAV_PARAM_TYPE_REAL32))
+        for i, msg in core.drain_outbox():
+            data = core.tx.encode_one(i, msg)
+            for r in core.peers.rows_of(i):
+                deliver(i, core.peers.peer[r], core.number_for(r, data, msg.crc_extra))
+        core.step_frame()
+    assert set(seen) == set(parsers)
+    counts = {k: len(v) for k, v in seen.items()}
+    assert counts[(0, a)] > counts[(0, b)] + 400 and counts[(0, b)] > 400  # different traffic, past the wrap
+    for key, seqs in seen.items():
+        gaps = [(x, y) for x, y in zip(seqs, seqs[1:], strict=False) if (y - x) & 0xFF != 1]
+        assert seqs[0] == 0 and not gaps, (key, gaps[:5])
+    if signed:
+        assert all(p.signing_counters()["goodsig_count"] == counts[k] for k, p in parsers.items())

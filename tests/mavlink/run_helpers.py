@@ -1,0 +1,75 @@
+"""What the tests of real ``fwswarm`` processes share: free port ranges, stopping a process group, checking
+that nothing of a run is left running, and reading a run's events."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+
+def free_base(kind: int, offsets: tuple[int, ...], count: int) -> int:
+    """A base port B such that every B + 10 i + offset (i < count) can be bound now (``kind``: SOCK_STREAM or
+    SOCK_DGRAM), below the system's ephemeral range (where the OS-assigned ports of other runs on the
+    machine come and go)."""
+    try:
+        low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768
+    rng = random.Random(os.getpid() ^ time.monotonic_ns())
+    for _ in range(200):
+        base = rng.randrange(10000, max(10010, low - 10 * count - 10), 10)
+        socks = []
+        try:
+            for i in range(count):
+                for off in offsets:
+                    s = socket.socket(socket.AF_INET, kind)
+                    socks.append(s)
+                    s.bind(("127.0.0.1", base + 10 * i + off))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise AssertionError("no free port range")
+
+
+def stop(proc: subprocess.Popen[Any]) -> None:
+    """SIGTERM the process group of ``proc`` (started with ``start_new_session``), SIGKILL after 5 s."""
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(5)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(5)
+
+
+def children_of(out: Path) -> list[str]:
+    """Command lines of ``fwswarm`` processes still running whose arguments name ``out``."""
+    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
+    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
+
+
+def assert_nothing_left(out: Path, wait: float = 3.0) -> None:
+    """Fail if a process of the run in ``out`` is still running after ``wait`` seconds."""
+    deadline = time.monotonic() + wait
+    while children_of(out) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = children_of(out)
+    assert not left, f"processes left running: {left}"
+
+
+def events(run: Path) -> list[dict[str, Any]]:
+    """The objects of ``run/events.jsonl``."""
+    return [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines() if line.strip()]

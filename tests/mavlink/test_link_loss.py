@@ -1,0 +1,157 @@
+"""Packet loss per vehicle link, from MAVLink sequence gaps, measured by the ground station of real processes.
+
+``fwswarm vehicles --udp-client-base U`` sends every aircraft's telemetry first to U + 10 i (SITL's udpclient
+SERIAL0); ``fwswarm gcs --vehicles udpin:...`` listens there. For one victim aircraft a user-space relay sits
+in between and drops a seeded share of the datagrams from the aircraft to the station (``tc netem`` is not
+available here); it counts every MAVLink frame it forwards and drops. The station must report the loss on
+that link -- and only there -- from the sequence numbers it sees, raise ``link_degraded`` for that aircraft
+and put the link's packet counts into ``metrics.json``.
+
+The run is in real time (x4): lockstep would wait for every lost position report.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import selectors
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from run_helpers import assert_nothing_left, events, free_base, stop
+
+from gcs.report import load_trajectory
+from protocol.tlog import iter_tlog_records
+
+HERE = Path(__file__).parent
+MINI = HERE / "mini.yaml"
+N = 18
+VICTIM = 7
+DROP = 0.3
+
+
+def _frames(data: bytes) -> int:
+    """MAVLink 2 frames in a datagram (unsigned or signed)."""
+    i = n = 0
+    while i + 12 <= len(data) and data[i] == 0xFD:
+        i += 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+        n += 1
+    return n
+
+
+class _LossyRelay:
+    """Relays UDP between an aircraft (which sends to ``port``) and the station's udpin port ``station``; drops
+    ``drop`` of the aircraft's datagrams (seeded), never the station's."""
+
+    def __init__(self, port: int, station: int, drop: float, seed: int) -> None:
+        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.front.bind(("127.0.0.1", port))
+        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.back.bind(("127.0.0.1", 0))
+        self.station = ("127.0.0.1", station)
+        self.rng = random.Random(seed)
+        self.drop = drop
+        self.vehicle: Any = None
+        self.sysid = -1  # the aircraft's system id (from its first frame)
+        self.log: list[tuple[float, bool, int]] = []  # aircraft -> station datagrams: (unix s, dropped, frames)
+        self._stop = threading.Event()
+        self._th = threading.Thread(target=self._run, daemon=True)
+        self._th.start()
+
+    def _run(self) -> None:
+        sel = selectors.DefaultSelector()
+        sel.register(self.front, selectors.EVENT_READ)
+        sel.register(self.back, selectors.EVENT_READ)
+        try:
+            while not self._stop.is_set():
+                for key, _ in sel.select(0.05):
+                    s = key.fileobj
+                    assert isinstance(s, socket.socket)
+                    data, addr = s.recvfrom(65536)
+                    if s is self.back:  # station -> aircraft: untouched
+                        if self.vehicle is not None:
+                            self.front.sendto(data, self.vehicle)
+                        continue
+                    self.vehicle = addr
+                    if self.sysid < 0 and len(data) > 5:
+                        self.sysid = data[5]
+                    drop = self.rng.random() < self.drop
+                    self.log.append((time.time(), drop, _frames(data)))
+                    if not drop:
+                        self.back.sendto(data, self.station)
+        finally:
+            sel.close()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._th.join(5)
+        self.front.close()
+        self.back.close()
+
+
+def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path) -> None:
+    out = tmp_path
+    base = free_base(socket.SOCK_DGRAM, (0, 2), N)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # the station's port for the victim
+        s.bind(("127.0.0.1", 0))
+        station_port = s.getsockname()[1]
+    ports = out / "vehicle-ports.json"
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
+         "--clock", "realtime", "--speedup", "4", "--duration", "60", "--udp-client-base", str(base),
+         "--wait-controllers", str(N), "--start-timeout", "120",
+         "--ports-file", str(ports), "--truth", str(out / "sim_truth.json")],
+        stdout=subprocess.DEVNULL, stderr=open(out / "vehicles.log", "wb"), stdin=subprocess.DEVNULL,
+        start_new_session=True)
+    relay = _LossyRelay(base + 10 * VICTIM, station_port, DROP, seed=11)
+    try:
+        deadline = time.monotonic() + 60
+        while not ports.exists():
+            assert sim.poll() is None and time.monotonic() < deadline, (out / "vehicles.log").read_text()[-2000:]
+            time.sleep(0.05)
+        links = [f"udpin:127.0.0.1:{base + 10 * i if i != VICTIM else station_port}" for i in range(N)]
+        ctl = [f"udpin:127.0.0.1:{base + 10 * i + 2}" for i in range(N)]
+        proc = subprocess.run(
+            [sys.executable, "-m", "gcs.cli", "gcs", str(MINI), "--clock", "realtime", "--no-dashboard",
+             "--no-figures", "--out", str(out / "run"), "--vehicles", *links, "--controller-links", *ctl],
+            capture_output=True, text=True, timeout=150, start_new_session=True)
+    finally:
+        relay.close()
+        stop(sim)
+        assert_nothing_left(out)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = out / "run"
+    m = json.loads((run / "metrics.json").read_text())
+    vl = m["vehicle_links"]
+    # the relay dropped 30 % of the victim's datagrams. The station can see the drops between the first
+    # HEARTBEAT it got from the victim (it counts from its identification) and the last frame it got; its
+    # count must be those (give or take a datagram at either end, and what loopback itself lost)
+    assert vl["vehicle_link_loss_worst_vehicle"] == VICTIM, vl
+    got = [(t / 1e6, frame[9] | frame[8] << 8 | frame[7] << 16) for t, frame in
+           iter_tlog_records(run / "tlog" / f"net-{VICTIM // 9:02d}.tlog")
+           if frame[0] == 0xFD and frame[5] == relay.sysid and frame[6] == 1]
+    t0 = next(t for t, msgid in got if msgid == 0)
+    t1 = got[-1][0]
+    seen = [(t, drop, k) for t, drop, k in relay.log if t0 < t < t1]
+    dropped = sum(k for _, drop, k in seen if drop)
+    sent = sum(k for _, _, k in seen)
+    assert sent > 800 and dropped > 150, (sent, dropped)
+    lost = vl["vehicle_link_packets_lost"]
+    assert abs(lost - dropped) <= 20 + 0.01 * vl["vehicle_link_packets_received"], (lost, dropped)
+    assert abs(vl["vehicle_link_loss_worst"] - dropped / sent) < 0.02, (vl, dropped, sent)
+    # one link, one aircraft: the event names it, and no other aircraft's link is said to be degraded
+    ev = events(run)
+    degraded = {e["who"] for e in ev if e["kind"] == "link_degraded"}
+    assert degraded == {VICTIM}, [e for e in ev if e["kind"].startswith("link")]
+    first = next(e for e in ev if e["kind"] == "link_degraded")
+    t_first = float(load_trajectory(run / "trajectory.npz").t[0])  # the first frame the station recorded
+    assert "packets lost in the last 2 s" in first["detail"] and first["t"] - t_first < 4.5, (first, t_first)
+    n = int(first["detail"].split(" of ")[1].split()[0])
+    assert 30 <= n <= 45, first  # one aircraft's 2 s: 40 position reports and 2 heartbeats
+    # the aircraft flew on: its position reports keep arriving (70 % of them)
+    assert m["gamma"] == 1.0 and m["outcome"] == "end"

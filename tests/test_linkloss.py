@@ -1,0 +1,112 @@
+"""Packet loss from sequence gaps: the counter (:mod:`gcs.linkloss`) and the ground station's use of it
+(per-group loss, ``link_degraded`` / ``link_ok`` events), sans-I/O."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.linkloss import LinkLoss
+from gcs.mission import load_mission
+from gcs.station import GroundStation, StationConfig
+
+MINI = Path(__file__).parent / "mavlink" / "mini.yaml"
+
+
+def _feed(ll: LinkLoss, link: int, seqs: list[int]) -> None:
+    for s in seqs:
+        ll.note(link, s & 0xFF)
+
+
+def test_gaps_count_as_lost_across_the_wrap() -> None:
+    ll = LinkLoss(2)
+    sent = list(range(250, 250 + 300))  # wraps past 255 once
+    kept = [s for k, s in enumerate(sent) if k % 7 != 3]
+    _feed(ll, 0, kept)
+    _feed(ll, 1, sent)
+    recv, lost = ll.take()
+    assert recv.tolist() == [len(kept), 300]
+    assert lost.tolist() == [300 - len(kept), 0]
+    assert ll.fraction == pytest.approx((300 - len(kept)) / 600)
+
+
+def test_reordered_or_repeated_packets_are_not_losses() -> None:
+    ll = LinkLoss(1)
+    _feed(ll, 0, [10, 11, 13, 12, 14, 14, 15])  # 12 late (13 made a gap of 1), 14 twice
+    _, lost = ll.take()
+    assert lost.tolist() == [1]
+
+
+def test_a_reconnected_link_starts_afresh() -> None:
+    ll = LinkLoss(1)
+    _feed(ll, 0, [1, 2, 3])
+    ll.reset(0)
+    _feed(ll, 0, [200, 201])  # a new connection numbers from wherever the autopilot's counter is
+    _, lost = ll.take()
+    assert lost.tolist() == [0]
+
+
+def test_judging_has_hysteresis_and_a_minimum_window() -> None:
+    ll = LinkLoss(2, degraded=0.2, recovered=0.1, min_packets=10)
+
+    def window(link: int, n: int, lost_every: int | None) -> None:
+        seqs = [k for k in range(n) if lost_every is None or k % lost_every]
+        start = ll._last[link] + 1 if ll._last[link] >= 0 else 0
+        _feed(ll, link, [start + s for s in seqs] + [start + n])
+        ll.take()
+
+    window(0, 40, 4)  # 25 % lost: degraded
+    window(1, 5, 2)  # too few packets to judge
+    ch = ll.judge()
+    assert [(c.link, c.degraded, c.lost, c.total) for c in ch] == [(0, True, 9, 40)]  # (seq 0 was never seen)
+    window(0, 40, 7)  # ~14 %: between the thresholds, stays degraded
+    assert ll.judge() == [] and ll.is_degraded[0]
+    window(0, 40, None)  # clean: ok again
+    (c,) = ll.judge()
+    assert (c.link, c.degraded, c.lost) == (0, False, 0)
+    window(0, 40, 4)
+    assert ll.judge(skip=np.array([True, False])) == []  # a skipped link is not judged
+
+
+def test_bad_thresholds_are_refused() -> None:
+    with pytest.raises(ValueError, match="recovered <= degraded"):
+        LinkLoss(1, degraded=0.1, recovered=0.2)
+
+
+def test_station_reports_a_lossy_vehicle_link_and_its_recovery() -> None:
+    """Vehicle 3's link loses every third packet for 4 s, then nothing: ``link_degraded`` at the end of the
+    first 2 s window, ``link_ok`` after the first clean one; the group's loss rises and falls; no other
+    vehicle or group is affected."""
+    m = load_mission(MINI)
+    rate = 20.0
+    st = GroundStation(m, StationConfig(rate=rate, lockstep=True))
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    victim = 3
+    seq = np.zeros(st.n, dtype=np.int64)
+    peak = 0.0
+    for f in range(int(10 * rate)):
+        ms = st.frame_ms(f)
+        for i in range(st.n):
+            lossy = i == victim and f < 4 * rate
+            if not (lossy and f % 3 == 0):
+                st.note_vehicle_seq(i, int(seq[i]) & 0xFF)
+            seq[i] += 1
+            x, y = st.slot[i] + 0.4 * f / rate
+            st.on_vehicle_position(i, ms, float(y), float(x), 0.4, 0.4)  # NED
+        st.close_frame(f, 100.0 + f / rate)
+        if f == int(4 * rate) - 1:
+            peak = float(st.link_loss[st.group[victim]])
+    ev = [(e.kind, e.who, e.t) for e in st.events if e.kind.startswith("link")]
+    assert ev == [("link_degraded", victim, 1.95), ("link_ok", victim, 5.95)], ev
+    g = int(st.group[victim])
+    assert 0.02 < peak < 0.05  # one link in 9 losing a third: ~3.7 % of the group's packets
+    assert st.link_loss[g] < peak / 2 and np.all(np.delete(st.link_loss, g) == 0.0)
+    assert int(st.vlink.lost[victim]) == len([f for f in range(1, int(4 * rate)) if f % 3 == 0])
+    assert int(np.delete(st.vlink.lost, victim).sum()) == 0
+    d = next(e.detail for e in st.events if e.kind == "link_degraded")
+    # the window runs from the first closed frame: frames 1..39, drops at 3, 6, .., 39 (the one at 39 shows
+    # with the packet of frame 40, in the next window)
+    assert d == "sequence gaps: 12 of 38 packets lost in the last 2 s"
