@@ -33,13 +33,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from fastcrc import crc16
 from numba import njit
 
 from ._layout import MessageLayout, build_layout, x25_table
 from .errors import EncodeError, InvalidArgumentError
 
-__all__ = ["BatchEncoder", "BatchDecoder", "EncodedBatch", "DecodedBatch", "x25_crc_rows", "restamp_frames", "restamp_frame"]
+__all__ = ["BatchEncoder", "BatchDecoder", "EncodedBatch", "DecodedBatch", "x25_crc_rows", "restamp_frames", "restamp_frame",
+           "seq_crc_table"]
 
 
 @dataclass(frozen=True)
@@ -327,20 +327,37 @@ def _pack_frames(payload: np.ndarray, seq: np.ndarray, sysid: np.ndarray, compid
     return out, offsets
 
 
-def restamp_frames(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, crc_extra: np.ndarray,
-                   table: np.ndarray) -> None:
-    """Give MAVLink 2 frames new sequence numbers, in place, and recompute their CRCs.
+def seq_crc_table(table: np.ndarray) -> np.ndarray:
+    """What changing a MAVLink 2 frame's sequence byte does to its CRC: ``[262, 256]`` uint16 table ``D``.
+
+    The CRC (X.25, the table of :func:`protocol._layout.x25_table`) is linear over GF(2) in its input
+    bytes, so flipping the bits ``d`` of one byte that is followed by ``m`` more bytes changes the CRC by
+    ``D[m, d]`` whatever the other bytes are: the CRC, from register 0, of ``d`` then ``m`` zero bytes.
+    Behind the sequence byte (byte 4) of a frame with payload length ``L`` come ``L + 5`` header and
+    payload bytes and the CRC_EXTRA byte: ``m = L + 6``.
+    """
+    d = np.arange(256)
+    out = np.empty((262, 256), dtype=np.uint16)
+    reg = table[d].astype(np.uint16)
+    for m in range(262):
+        out[m] = reg
+        reg = (reg >> np.uint16(8)) ^ table[reg & np.uint16(0xFF)]
+    return out
+
+
+def restamp_frames(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, dtable: np.ndarray) -> None:
+    """Give MAVLink 2 frames new sequence numbers, in place, and correct their CRCs.
 
     One encoding can then serve several links, each with its own sequence counter (a MAVLink
-    channel numbers its own packets). Only the seq byte and the CRC change; a signed frame's
-    signature covers both and must be made again (:func:`protocol.signing.resign_frame`).
+    channel numbers its own packets). Only the seq byte and the CRC change (by :func:`seq_crc_table`,
+    no pass over the payload); a signed frame's signature covers both and must be made again
+    (:func:`protocol.signing.resign_frame`).
 
     Args:
         buffer: uint8 array holding the frames (modified in place).
         start: int64 [F] byte offset of each frame in ``buffer`` (its 0xFD).
         seq: [F] new sequence numbers (taken modulo 256).
-        crc_extra: [F] CRC_EXTRA byte of each frame's message.
-        table: the table of :func:`protocol._layout.x25_table`.
+        dtable: :func:`seq_crc_table`.
 
     Raises:
         InvalidArgumentError: a frame does not start with 0xFD or runs past the buffer (nothing is changed).
@@ -354,12 +371,11 @@ def restamp_frames(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, crc_e
     if bad >= 0:
         raise InvalidArgumentError(f"no MAVLink 2 frame at byte {int(start[bad])} (frame {bad}) of a "
                                    f"{buffer.size}-byte buffer")
-    _restamp(buffer, start, np.ascontiguousarray(seq, dtype=np.int64),
-             np.ascontiguousarray(crc_extra, dtype=np.int64), table)
+    _restamp(buffer, start, np.ascontiguousarray(seq, dtype=np.int64), dtable)
 
 
-def restamp_frame(frame: bytes, seq: int, crc_extra: int) -> bytearray:
-    """One frame of :func:`restamp_frames`, returned as a new ``bytearray`` (C CRC, no numpy).
+def restamp_frame(frame: bytes, seq: int, dtable: np.ndarray) -> bytearray:
+    """One frame of :func:`restamp_frames`, returned as a new ``bytearray``.
 
     Raises:
         InvalidArgumentError: ``frame`` is not one whole MAVLink 2 frame.
@@ -368,11 +384,11 @@ def restamp_frame(frame: bytes, seq: int, crc_extra: int) -> bytearray:
     if n < 12 or frame[0] != 0xFD or 12 + frame[1] + (13 if frame[2] & 0x01 else 0) != n:
         raise InvalidArgumentError(f"not one whole MAVLink 2 frame ({n} bytes)")
     out = bytearray(frame)
+    k = out[1]
+    delta = int(dtable[k + 6, (out[4] ^ seq) & 0xFF])
     out[4] = seq & 0xFF
-    end = 10 + out[1]
-    crc = crc16.mcrf4xx(bytes((crc_extra & 0xFF,)), crc16.mcrf4xx(bytes(out[1:end]), 0xFFFF))
-    out[end] = crc & 0xFF
-    out[end + 1] = crc >> 8
+    out[10 + k] ^= delta & 0xFF
+    out[11 + k] ^= delta >> 8
     return out
 
 
@@ -388,18 +404,15 @@ def _check_frames(buffer: np.ndarray, start: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _restamp(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, crc_extra: np.ndarray,
-             table: np.ndarray) -> None:
+def _restamp(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, dtable: np.ndarray) -> None:
     for f in range(start.shape[0]):
         o = start[f]
         k = np.int64(buffer[o + 1])
-        buffer[o + 4] = seq[f] & 0xFF
-        crc = np.uint16(0xFFFF)
-        for j in range(1, 10 + k):
-            crc = (crc >> np.uint16(8)) ^ table[(crc ^ np.uint16(buffer[o + j])) & np.uint16(0xFF)]
-        crc = (crc >> np.uint16(8)) ^ table[(crc ^ np.uint16(crc_extra[f] & 0xFF)) & np.uint16(0xFF)]
-        buffer[o + 10 + k] = crc & 0xFF
-        buffer[o + 11 + k] = crc >> 8
+        new = seq[f] & 0xFF
+        delta = dtable[k + 6, (np.int64(buffer[o + 4]) ^ new) & 0xFF]
+        buffer[o + 4] = new
+        buffer[o + 10 + k] ^= delta & 0xFF
+        buffer[o + 11 + k] ^= delta >> 8
 
 
 class BatchDecoder:

@@ -128,8 +128,6 @@ class AutopilotCore:
         self.fleet = Fleet(config)
         self.peers = PeerTable(config.count, config.rate)
         self.tx = Transmitter(self.fleet.ident.sysid, signing)
-        self._stream_extra = np.array([getattr(mav, f"MAVLink_{n.lower()}_message").crc_extra for n in STREAMS],
-                                      dtype=np.int64)
         self.frame = 0
         self.frames_out = 0
         """MAVLink frames in the telemetry datagrams built so far (a frame sent to two peers counts twice)."""
@@ -295,10 +293,10 @@ class AutopilotCore:
         fpos = fend - flen
         buf = _gather(np.frombuffer(b"".join(bufs), dtype=np.uint8), goff[fidx], flen, int(fend[-1]))
         # number every copy on its own link: rows' frames are contiguous, rows in ascending order
-        urow, first, nrow = np.unique(frow, return_index=True, return_counts=True)
-        seq0 = self.peers.take_seq(prow[urow], nrow)
-        rank = np.arange(total) - np.repeat(first, nrow)
-        self.tx.stamp(buf, fpos, flen, np.repeat(seq0, nrow) + rank, self._stream_extra[np.repeat(kk, count)])
+        first = np.flatnonzero(np.r_[True, frow[1:] != frow[:-1]])
+        nrow = np.diff(np.r_[first, total])
+        seq0 = self.peers.take_seq(prow[frow[first]], nrow)
+        self.tx.stamp(buf, fpos, flen, np.repeat(seq0 - first, nrow) + np.arange(total))
         data = buf.tobytes()
         cuts = _datagram_cuts(frow, flen, MAX_DATAGRAM)  # first output frame of every datagram
         d_start = fpos[cuts].tolist()
@@ -311,13 +309,13 @@ class AutopilotCore:
 
     def encode_for(self, row: int, msg: Any) -> bytes:
         """Encode ``msg`` from the aircraft of peer row ``row``, numbered on that link."""
-        return self.number_for(row, self.tx.encode_one(int(self.peers.veh[row]), msg), msg.crc_extra)
+        return self.number_for(row, self.tx.encode_one(int(self.peers.veh[row]), msg))
 
-    def number_for(self, row: int, frame: bytes, crc_extra: int) -> bytes:
+    def number_for(self, row: int, frame: bytes) -> bytes:
         """A copy of one encoded frame (:attr:`tx`) with the next sequence number of peer row ``row``'s link."""
         seq = int(self.peers.seq[row])
         self.peers.seq[row] = (seq + 1) & 0xFF
-        return self.tx.stamp_one(frame, seq, crc_extra)
+        return self.tx.stamp_one(frame, seq)
 
     def message_now(self, i: int, name: str) -> Any:
         """A pymavlink message ``name`` describing aircraft ``i`` now (REQUEST_MESSAGE and tests)."""

@@ -587,7 +587,7 @@ class VehicleSim:
                 continue
             data = core.tx.encode_one(i, msg)
             for r in rows:
-                self._send(i, core.number_for(r, data, msg.crc_extra), core.peers.peer[r])
+                self._send(i, core.number_for(r, data), core.peers.peer[r])
                 self.messages_out += 1
 
     def _send(self, i: int, data: bytes, addr: Any) -> None:

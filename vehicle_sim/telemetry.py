@@ -36,7 +36,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
 from protocol._layout import x25_table
-from protocol.batch import BatchEncoder, EncodedBatch, restamp_frame, restamp_frames
+from protocol.batch import BatchEncoder, EncodedBatch, restamp_frame, restamp_frames, seq_crc_table
 from protocol.codec import Encoder
 from protocol.identity import ARDUPLANE_SITL_SW_VERSION, FWSWARM_PRODUCT_ID, FWSWARM_VENDOR_ID
 from protocol.signing import SigningConfig, resign_frame
@@ -318,7 +318,7 @@ class Transmitter:
         self.signing = signing
         self._enc: dict[int, Encoder] = {}
         self._batch: dict[str, BatchEncoder] = {}
-        self._table = x25_table()
+        self._dtable = seq_crc_table(x25_table())
 
     def encoder(self, i: int) -> Encoder:
         """The per-aircraft :class:`protocol.codec.Encoder` (created on first use)."""
@@ -369,25 +369,24 @@ class Transmitter:
         np.cumsum([len(b) for b in out], out=offsets[1:])
         return EncodedBatch(b"".join(out), offsets)
 
-    def stamp(self, buffer: np.ndarray, start: np.ndarray, length: np.ndarray, seq: np.ndarray,
-              crc_extra: np.ndarray) -> None:
+    def stamp(self, buffer: np.ndarray, start: np.ndarray, length: np.ndarray, seq: np.ndarray) -> None:
         """Number frames of ``buffer`` in place (seq byte, CRC, and signature when signing).
 
         Args:
             buffer: uint8 array of whole frames.
             start: [F] byte offset of each frame; length: [F] its length in bytes.
-            seq: [F] sequence numbers; crc_extra: [F] each frame's CRC_EXTRA.
+            seq: [F] sequence numbers.
         """
-        restamp_frames(buffer, start, seq, crc_extra, self._table)
+        restamp_frames(buffer, start, seq, self._dtable)
         if self.signing is not None:
             mv = buffer.data  # a writable memoryview of the array
             key = self.signing.secret_key
             for a, n in zip(start.tolist(), length.tolist(), strict=True):
                 resign_frame(mv[a:a + n], key)
 
-    def stamp_one(self, frame: bytes, seq: int, crc_extra: int) -> bytes:
+    def stamp_one(self, frame: bytes, seq: int) -> bytes:
         """A copy of one frame numbered ``seq`` (signed again when signing)."""
-        out = restamp_frame(frame, seq, crc_extra)
+        out = restamp_frame(frame, seq, self._dtable)
         if self.signing is not None:
             resign_frame(out, self.signing.secret_key)
         return bytes(out)

@@ -292,7 +292,7 @@ def test_every_peer_link_numbers_its_own_packets(signed: bool) -> None:
         for i, msg in core.drain_outbox():
             data = core.tx.encode_one(i, msg)
             for r in core.peers.rows_of(i):
-                deliver(i, core.peers.peer[r], core.number_for(r, data, msg.crc_extra))
+                deliver(i, core.peers.peer[r], core.number_for(r, data))
         core.step_frame()
     assert set(seen) == set(parsers)
     counts = {k: len(v) for k, v in seen.items()}
