@@ -152,6 +152,8 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     t_first = float(load_trajectory(run / "trajectory.npz").t[0])  # the first frame the station recorded
     assert "packets lost in the last 2 s" in first["detail"] and first["t"] - t_first < 4.5, (first, t_first)
     n = int(first["detail"].split(" of ")[1].split()[0])
-    assert 30 <= n <= 45, first  # one aircraft's 2 s: 40 position reports and 2 heartbeats
+    # one aircraft's 2 s: 40 position reports, 2 heartbeats, 2 TIMESYNC answers, and in the first window the
+    # acknowledgements of the stream requests (repeated while the relay drops their answers)
+    assert 30 <= n <= 70, first
     # the aircraft flew on: its position reports keep arriving (70 % of them)
     assert m["gamma"] == 1.0 and m["outcome"] == "end"
