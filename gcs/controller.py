@@ -65,6 +65,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from gcs.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_adapter
 from gcs.ctlparams import ParamTable
+from gcs.linkloss import LinkLoss
 from gcs.mission import Mission
 from protocol import frames
 from protocol.codec import Parser
@@ -193,6 +194,9 @@ class GroupController:
         self._law_prm = pack_law_params(mission.law)
         self._os_prm = pack_olfati_params(mission.baseline)
         self.members: list[Member | None] = []
+        self.member_link = LinkLoss(0)
+        """Sequence-gap loss on each member's link to this controller (index: member)."""
+        self._seqs: list[int] = []
         self.n_members = 0
         self.block_shape = (0, 0)
         self.route: tuple[int, float, float, float, float] | None = None
@@ -341,6 +345,7 @@ class GroupController:
         if n != self.n_members:
             self.n_members = n
             self.members = [None] * n
+            self.member_link = LinkLoss(n)
             self.block_shape = (int(msg.block_rows), int(msg.block_cols))
             self._mem_lists = None
         k = int(msg.member)
@@ -363,6 +368,7 @@ class GroupController:
         m = self.members[k]
         if m is None or msg.get_srcSystem() != m.sysid or msg.get_srcComponent() != 1:
             return []
+        self.member_link.note(k, msg.get_seq())
         name = msg.get_type()
         if name == "GLOBAL_POSITION_INT" and self.position_global:
             ms = int(msg.time_boot_ms)
@@ -418,8 +424,16 @@ class GroupController:
         Returns:
             ``(messages, replies)``: MAVLink messages received and the replies (``(k, msg)`` pairs) in order.
         """
-        traffic, positions, rest = scan_traffic_datagram(data)
+        seqs = self._seqs
+        seqs.clear()
+        traffic, positions, rest = scan_traffic_datagram(data, seqs)
         if not rest:
+            m = self.members[k] if 0 <= k < len(self.members) else None
+            if m is not None:
+                own = (m.sysid << 8) | (1 << 16)  # frames of the member's autopilot (component 1)
+                for v in seqs:
+                    if v & ~0xFF == own:
+                        self.member_link.note(k, v & 0xFF)
             self.on_member_traffic(k, traffic, positions)
             return len(traffic) + len(positions), []
         n = 0
@@ -840,7 +854,7 @@ class GroupController:
             max(self.last_ms, 0), self.group, self.state(), 1 if self.assigned else 0, self.n_members,
             self.n_controlled, first.adapter.code if first and first.adapter else 0, min(self.n_traffic, 65535),
             self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
-            min(self.rejected, 65535))
+            min(self.rejected, 65535), *(min(x, 2**32 - 1) for x in self.member_link.totals()))
 
 
 def warm_up() -> None:

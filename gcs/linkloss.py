@@ -127,6 +127,10 @@ class LinkLoss:
         self._w_lost[:] = 0
         return out
 
+    def totals(self) -> tuple[int, int]:
+        """Packets received and lost on every link since the start (including those not taken yet)."""
+        return int(self.received.sum()) + sum(self._t_recv), int(self.lost.sum()) + sum(self._t_lost)
+
     def restart_window(self) -> None:
         """Start the judging window now (what came before is in the totals but judged in no window)."""
         self.take()
@@ -136,6 +140,5 @@ class LinkLoss:
     @property
     def fraction(self) -> float:
         """Share lost of every packet sent on every link since the start (0 before any)."""
-        lost = int(self.lost.sum()) + sum(self._t_lost)
-        total = int(self.received.sum()) + sum(self._t_recv) + lost
-        return lost / total if total else 0.0
+        recv, lost = self.totals()
+        return lost / (recv + lost) if recv + lost else 0.0

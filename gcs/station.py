@@ -172,11 +172,13 @@ class GroundStation:
         self.state = np.zeros(n, dtype=np.int8)
         self._failsafe = np.zeros(n, dtype=bool)
         self.link_loss = np.zeros(self.n_groups)
-        """[G] recent share of the packets lost on the group's vehicle links, from sequence gaps (moving
-        average, ~1 s)."""
+        """[G] recent share of the packets lost on the group's links -- each member's link to the station and
+        to its controller (as the controller reports it) -- from sequence gaps (moving average, ~1 s)."""
         self.vlink = LinkLoss(n, degraded=config.link_degraded, recovered=config.link_recovered)
         """Sequence-gap loss on each vehicle's link to the station (fed by the host, :meth:`note_vehicle_seq`)."""
         self._link_every = max(1, round(config.link_window * config.rate))
+        self._ctl_pk = np.zeros((self.n_groups, 2), dtype=np.int64)  # controllers' member-link totals (rx, lost)
+        self._ctl_pend = np.zeros((self.n_groups, 2), dtype=np.int64)  # ... not yet in link_loss
         self.reports_expected = 0
         self.rtt_ms = np.full(n, np.nan)
         """[N] TIMESYNC round trip to each vehicle (wall ms, moving average)."""
@@ -376,6 +378,10 @@ class GroundStation:
         name = msg.get_type()
         if name == "FWSWARM_GROUP_STATUS":
             self.ctl_status[g] = msg
+            pk = np.array([int(msg.member_packets), int(msg.member_packets_lost)], dtype=np.int64)
+            if np.all(pk >= self._ctl_pk[g]):  # (a restarted controller counts from 0 again)
+                self._ctl_pend[g] += pk - self._ctl_pk[g]
+            self._ctl_pk[g] = pk
             self.ctl_assigned[g] = bool(msg.assigned)
             ms = int(msg.time_boot_ms)
             if ms > self.ctl_last_ms[g]:
@@ -613,9 +619,11 @@ class GroundStation:
         self.reports_expected += int(owed.sum())
         self.reports_missing += int(miss.sum())
         # ... and the packets lost on its link show as sequence gaps
+        # (and, as the controllers report them, the packets lost on the links between them and their members)
         recv, lost = self.vlink.take()
-        lost_g = np.bincount(self.group, weights=lost, minlength=self.n_groups)
-        sent_g = lost_g + np.bincount(self.group, weights=recv, minlength=self.n_groups)
+        lost_g = np.bincount(self.group, weights=lost, minlength=self.n_groups) + self._ctl_pend[:, 1]
+        sent_g = lost_g + np.bincount(self.group, weights=recv, minlength=self.n_groups) + self._ctl_pend[:, 0]
+        self._ctl_pend[:] = 0
         a = 1.0 / max(1.0, self.cfg.rate)
         busy = sent_g > 0
         self.link_loss[busy] = (1.0 - a) * self.link_loss[busy] + a * lost_g[busy] / sent_g[busy]
@@ -704,6 +712,8 @@ class GroundStation:
             per[str(g)] = {"frames": int(msg.frames), "late_frames": int(msg.late_frames),
                            "compute_us_last": int(msg.compute_us), "compute_us_max": int(msg.compute_us_max),
                            "rejected": int(msg.rejected), "adapter": int(msg.adapter), "traffic": int(msg.traffic),
+                           "member_packets": int(msg.member_packets),
+                           "member_packets_lost": int(msg.member_packets_lost),
                            "latency_ms": float(self.ctl_rtt_ms[g])}
         frames = [v["frames"] for v in per.values()]
         return {"groups": per, "frames_total": int(sum(frames)),

@@ -115,6 +115,9 @@
       <field type="uint32_t" name="compute_us" units="us">Wall time of the last frame's law evaluation and encoding.</field>
       <field type="uint32_t" name="compute_us_max" units="us">Largest compute_us so far.</field>
       <field type="uint16_t" name="rejected">Commands the members answered with a COMMAND_ACK other than ACCEPTED.</field>
+      <extensions/>
+      <field type="uint32_t" name="member_packets">Packets received from the members' autopilots on the controller's own links, so far.</field>
+      <field type="uint32_t" name="member_packets_lost">Packets lost on those links so far, from gaps in their MAVLink sequence numbers.</field>
     </message>
   </messages>
 </mavlink>

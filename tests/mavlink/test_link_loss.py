@@ -7,6 +7,10 @@ available here); it counts every MAVLink frame it forwards and drops. The statio
 that link -- and only there -- from the sequence numbers it sees, raise ``link_degraded`` for that aircraft
 and put the link's packet counts into ``metrics.json``.
 
+A second relay drops the same share on another aircraft's link to its group controller (SERIAL1): the
+controller counts the gaps there and reports them in FWSWARM_GROUP_STATUS (``member_packets_lost``), which
+the station puts into ``metrics.json``.
+
 The run is in real time (x4): lockstep would wait for every lost position report.
 """
 
@@ -31,7 +35,8 @@ from protocol.tlog import iter_tlog_records
 HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
 N = 18
-VICTIM = 7
+VICTIM = 7  # its link to the station loses packets
+CTL_VICTIM = 12  # its link to its group controller (group 1) loses packets
 DROP = 0.3
 
 
@@ -108,20 +113,25 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
          "--ports-file", str(ports), "--truth", str(out / "sim_truth.json")],
         stdout=subprocess.DEVNULL, stderr=open(out / "vehicles.log", "wb"), stdin=subprocess.DEVNULL,
         start_new_session=True)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # the controller's port for CTL_VICTIM
+        s.bind(("127.0.0.1", 0))
+        ctl_port = s.getsockname()[1]
     relay = _LossyRelay(base + 10 * VICTIM, station_port, DROP, seed=11)
+    ctl_relay = _LossyRelay(base + 10 * CTL_VICTIM + 2, ctl_port, DROP, seed=12)
     try:
         deadline = time.monotonic() + 60
         while not ports.exists():
             assert sim.poll() is None and time.monotonic() < deadline, (out / "vehicles.log").read_text()[-2000:]
             time.sleep(0.05)
         links = [f"udpin:127.0.0.1:{base + 10 * i if i != VICTIM else station_port}" for i in range(N)]
-        ctl = [f"udpin:127.0.0.1:{base + 10 * i + 2}" for i in range(N)]
+        ctl = [f"udpin:127.0.0.1:{base + 10 * i + 2 if i != CTL_VICTIM else ctl_port}" for i in range(N)]
         proc = subprocess.run(
             [sys.executable, "-m", "gcs.cli", "gcs", str(MINI), "--clock", "realtime", "--no-dashboard",
              "--no-figures", "--out", str(out / "run"), "--vehicles", *links, "--controller-links", *ctl],
             capture_output=True, text=True, timeout=150, start_new_session=True)
     finally:
         relay.close()
+        ctl_relay.close()
         stop(sim)
         assert_nothing_left(out)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -157,3 +167,14 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     assert 30 <= n <= 70, first
     # the aircraft flew on: its position reports keep arriving (70 % of them)
     assert m["gamma"] == 1.0 and m["outcome"] == "end"
+    # the controller of group 1 counted the gaps on CTL_VICTIM's link (and nothing on its 8 other members'),
+    # and the station has it in the controllers' summary
+    g1 = m["controllers"]["groups"]["1"]
+    status = [t / 1e6 for t, frame in iter_tlog_records(run / "tlog" / "controllers.tlog")
+              if frame[0] == 0xFD and frame[5] == 2 and frame[6] == 191
+              and frame[7] | frame[8] << 8 | frame[9] << 16 == 54804]  # FWSWARM_GROUP_STATUS of group 1
+    dropped = sum(k for t, drop, k in ctl_relay.log if drop and status[0] < t < status[-1])
+    assert dropped > 150, dropped
+    assert 0.8 * dropped <= g1["member_packets_lost"] <= dropped + 20, (g1, dropped)
+    g0 = m["controllers"]["groups"]["0"]
+    assert g0["member_packets_lost"] <= 0.01 * g0["member_packets"], g0
