@@ -147,11 +147,14 @@ def _age(x: float, width: int) -> str:
     return _num(x, width, 1)
 
 
-def _counts(snap: SwarmSnapshot) -> tuple[int, int, int]:
-    """Aircraft (ok, broken, lost)."""
+def _counts(snap: SwarmSnapshot) -> tuple[int, int, int, int]:
+    """Aircraft (ok, broken, lost, waiting): waiting = not heard yet (no position: a late group not launched,
+    or before the first report); ok = the others in state ok."""
     st = np.asarray(snap.state)
-    return (int(np.count_nonzero(st == AIRCRAFT_OK)), int(np.count_nonzero(st == AIRCRAFT_BROKEN)),
-            int(np.count_nonzero(st == AIRCRAFT_LOST)))
+    pos = np.asarray(snap.pos, dtype=float).reshape(-1, 2)
+    waiting = (st == AIRCRAFT_OK) & np.isnan(pos[:, 0]) if pos.shape[0] == st.shape[0] else np.zeros(st.shape, bool)
+    return (int(np.count_nonzero((st == AIRCRAFT_OK) & ~waiting)), int(np.count_nonzero(st == AIRCRAFT_BROKEN)),
+            int(np.count_nonzero(st == AIRCRAFT_LOST)), int(np.count_nonzero(waiting)))
 
 
 def _group_counts(groups: Iterable[GroupStatus]) -> dict[str, int]:
@@ -190,12 +193,12 @@ def progress_line(snap: SwarmSnapshot) -> str:
     """Plain progress: sim time / t_end with a text bar, rtf, rates, loss, groups and aircraft by state."""
     frac = snap.sim_time / snap.t_end if snap.t_end > 0 else float("nan")
     gc = _group_counts(snap.groups)
-    ok, broken, lost = _counts(snap)
+    ok, broken, lost, waiting = _counts(snap)
     pct = "-" if math.isnan(frac) else f"{100 * frac:.0f}%"
     return (f"[{_bar(frac, 20)}] {pct} t={snap.sim_time:.1f}/{snap.t_end:.1f} s rtf {_plain(snap.realtime_factor)} "
             f"wall {snap.wall_time:.1f} s msg/s in {_rate(snap.msgs_in_per_s)} out {_rate(snap.msgs_out_per_s)} "
             f"loss {_plain(snap.loss, 1, pct=True)} | groups {gc['ok']} ok {gc['degraded']} degraded {gc['broken']} broken "
-            f"{gc['lost']} lost {gc['waiting']} waiting | aircraft {ok} ok {broken} broken {lost} lost")
+            f"{gc['lost']} lost {gc['waiting']} waiting | aircraft {ok} ok {broken} broken {lost} lost {waiting} waiting")
 
 
 def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
@@ -203,12 +206,13 @@ def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
     if snap is None:
         return "fwswarm: interrupted before any status" if interrupted else "fwswarm: no status received"
     gc = _group_counts(snap.groups)
-    ok, broken, lost = _counts(snap)
+    ok, broken, lost, waiting = _counts(snap)
     head = "interrupted" if interrupted else "finished"
     return (f"{_clean(snap.mission)} ({_clean(snap.method)}, {_clean(snap.clock)}) {head} at "
             f"t={snap.sim_time:.1f}/{snap.t_end:.1f} s after "
             f"{snap.wall_time:.1f} s wall (rtf {_plain(snap.realtime_factor)}); groups {gc['ok']} ok, {gc['degraded']} "
-            f"degraded, {gc['broken']} broken, {gc['lost']} lost; aircraft {ok} ok, {broken} broken, {lost} lost; "
+            f"degraded, {gc['broken']} broken, {gc['lost']} lost; aircraft {ok} ok, {broken} broken, {lost} lost"
+            f"{f', {waiting} waiting' if waiting else ''}; "
             f"loss {_plain(snap.loss, 1, pct=True)}")
 
 
@@ -302,11 +306,13 @@ def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
     b.add("  msg/s in ", _DIM).add(_rate(snap.msgs_in_per_s), _BOLD).add(" out ", _DIM).add(_rate(snap.msgs_out_per_s), _BOLD)
     loss_style = "green" if snap.loss < 0.01 else ("yellow" if snap.loss < 0.05 else "bold red")
     b.add("  loss ", _DIM).add(_plain(snap.loss, 1, pct=True), "grey62" if math.isnan(snap.loss) else loss_style)
-    ok, broken, lost = _counts(snap)
+    ok, broken, lost, waiting = _counts(snap)
     n = len(snap.state)
-    tail = _LineBuilder().add("  aircraft ", _DIM).add(f"{ok}/{n}", "green" if ok == n else "yellow")
+    tail = _LineBuilder().add("  aircraft ", _DIM).add(f"{ok}/{n}", "green" if ok + waiting == n else "yellow")
     tail.add(" ok ", _DIM).add(str(broken), "red" if broken else None).add(" brk ", _DIM)
     tail.add(str(lost), "red" if lost else None).add(" lost", _DIM)
+    if waiting:
+        tail.add(f" {waiting}", "grey62").add(" wait", _DIM)
     if b.width + tail.width <= width:
         b.segs += tail.segs
         b.width += tail.width

@@ -409,3 +409,17 @@ def test_event_subjects() -> None:
     assert event_line(EventRecord(1.0, "controller_lost", 7, "silent")) == "t=1.00 s controller_lost group 7: silent"
     assert event_line(EventRecord(2.5, "collision", 12, "with 13")) == "t=2.50 s collision aircraft 12: with 13"
     assert event_line(EventRecord(0.0, "info", -1, "start")) == "t=0.00 s info swarm: start"
+
+
+def test_aircraft_not_heard_yet_count_as_waiting_not_ok() -> None:
+    """A late group before its launch (no position yet) is 'waiting' in the plain lines, not 'ok'."""
+    base = _snapshot()
+    pos = np.array(base.pos, dtype=float)
+    late = np.flatnonzero(base.group == 39)  # 9 aircraft, state ok, never heard
+    pos[late] = np.nan
+    snap = dataclasses.replace(base, pos=pos)
+    line = progress_line(snap)
+    assert line.endswith("| aircraft 340 ok 2 broken 9 lost 9 waiting"), line
+    assert "aircraft 340 ok, 2 broken, 9 lost, 9 waiting; " in dash.summary_line(snap)
+    assert progress_line(base).endswith("| aircraft 349 ok 2 broken 9 lost 0 waiting")
+    assert "9 lost; loss" in dash.summary_line(base)  # nothing waiting: not mentioned
