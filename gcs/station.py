@@ -697,7 +697,7 @@ class GroundStation:
         plan_detours(np.ascontiguousarray(pos), np.ascontiguousarray(self.vel), alive, failed, self.group,
                      self._centre, qr, pr, np.ascontiguousarray(self.obstacles[:, :2]),
                      np.ascontiguousarray(self.obstacles[:, 2]), self._plan_prm, self._plan_state, self.offset)
-        shifted = np.hypot(self.offset[:, 0], self.offset[:, 1]) > 0.05
+        shifted = np.hypot(self.offset[:, 0], self.offset[:, 1]) > 0.05 * self.m.scale[0]  # 5 cm at paper scale
         for g in np.flatnonzero(shifted != self._shifted).tolist():
             if shifted[g]:
                 self.event("planner", g, f"slot offset ({self.offset[g, 0]:+.2f}, {self.offset[g, 1]:+.2f}) m")
