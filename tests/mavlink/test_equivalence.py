@@ -135,3 +135,24 @@ def test_late_joining_group_is_the_same_both_ways(tmp_path: Path) -> None:
     _assert_same(udp, loop)
     joins = [json.loads(ln) for ln in (loop / "events.jsonl").read_text().splitlines() if '"join"' in ln]
     assert [e["who"] for e in joins] == [2]
+
+
+def test_breakdown_with_a_late_join_is_the_same_both_ways(tmp_path: Path) -> None:
+    """A group breaks down while another is joining: over UDP and through the loopback the same flight, both
+    events, the planner's give-way, and no healthy aircraft lost; in-process (ideal observation) too."""
+    text = (HERE / "mini-join.yaml").read_text().replace("t_end: 50.0", "t_end: 25.0").replace(
+        "join:", "breakdown: {t: 8.0, groups: [1]}\njoin:")
+    mission = _mission(tmp_path, text)
+    udp, loop = _both_ways(tmp_path, mission)
+    _assert_same(udp, loop)
+    ev = [json.loads(ln) for ln in (loop / "events.jsonl").read_text().splitlines()]
+    assert [e["who"] for e in ev if e["kind"] == "join"] == [2]
+    broke = {e["who"]: e["t"] for e in ev if e["kind"] == "breakdown"}
+    assert sorted(broke) == list(range(9, 18)) and all(8.0 < t <= 9.0 for t in broke.values()), broke
+    assert any(e["kind"] == "planner" for e in ev)
+    ideal = tmp_path / "ideal"
+    proc = _cli("sim", str(mission), "--no-figures", "--out", str(ideal))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for run in (loop, ideal):
+        m = json.loads((run / "metrics.json").read_text())
+        assert m["n_collisions"] == 0 and m["healthy_survival"] == 1.0, (run.name, m["collisions"])
