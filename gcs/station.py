@@ -283,8 +283,23 @@ class GroundStation:
 
     # ------------------------------------------------------------------ vehicles
     def identify(self, i: int, sysid: int, icao: int) -> None:
-        """Vehicle ``i`` has system id ``sysid`` and ICAO address ``icao`` (from its HEARTBEAT / AUTOPILOT_VERSION)."""
+        """Vehicle ``i`` has system id ``sysid`` and ICAO address ``icao`` (from its HEARTBEAT / AUTOPILOT_VERSION).
+
+        The ICAO address names the aircraft in traffic (ADSB_VEHICLE, the relay) and to its controller, so it must
+        be unique. An autopilot that gives none (0: ArduPilot sends ``uid`` 0 and its board id in ``uid2``) or one
+        another vehicle already has (SITL instances on one machine share an id) gets one from the station,
+        ``0xF00000 + i`` (or the next free one), with an ``info`` event."""
         self.sysid[i] = sysid
+        taken = set(self.icao[self.known].tolist()) - {int(self.icao[i])} if self.known[i] else set(
+            self.icao[self.known].tolist())
+        if icao == 0 or icao in taken:
+            own = 0xF00000 + i
+            while own in taken or own == icao:
+                own = (own + 0x1000) & 0xFFFFFF
+            why = "no address (uid 0)" if icao == 0 else f"the address {icao:06X} of another vehicle"
+            self.event("info", i, f"identified with {why}; the station calls it {own:06X}")
+            log.warning("vehicle %d reported %s; using ICAO %06X", i, why, own)
+            icao = own
         self.icao[i] = icao
         self.known[i] = True
 

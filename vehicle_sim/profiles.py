@@ -41,7 +41,11 @@ from one simulator serving many aircraft (:data:`SITL_QUIRKS`, each switchable w
   receiver);
 * ``eas2tas`` -- GUIDED_CHANGE_SPEED / DO_CHANGE_SPEED and AIRSPEED_MIN / MAX are airspeed (EAS) while the
   aircraft flies true airspeed = ``SimConfig.eas2tas`` x EAS over the ground (no wind): VFR_HUD reports
-  airspeed = EAS and groundspeed = TAS (1.066 at the measured SITL's altitude).
+  airspeed = EAS and groundspeed = TAS (1.066 at the measured SITL's altitude);
+* ``shared_uid`` -- AUTOPILOT_VERSION's ``uid`` is 0 and ``uid2`` the machine's id, the same for every
+  aircraft: ArduPilot sends ``uid = 0`` and fills ``uid2`` from ``hal.util->get_system_id_unformatted``,
+  which SITL reads from ``/etc/machine-id`` -- one file for every instance on a machine
+  (:data:`SITL_MACHINE_ID`, a made-up id, stands for it).
 """
 
 from __future__ import annotations
@@ -51,11 +55,14 @@ from dataclasses import dataclass
 
 from swarm.airframe import G0
 
-__all__ = ["PROFILES", "SITL_QUIRKS", "GuidedResponse", "ARDUPLANE_RESPONSE", "heading_response", "speed_slew"]
+__all__ = ["PROFILES", "SITL_QUIRKS", "SITL_MACHINE_ID", "GuidedResponse", "ARDUPLANE_RESPONSE", "heading_response",
+           "speed_slew"]
 
 PROFILES = ("fwswarm", "arduplane", "arduplane-sitl")
-SITL_QUIRKS = ("own_origin", "boot_clock", "no_adsb", "eas2tas")
+SITL_QUIRKS = ("own_origin", "boot_clock", "no_adsb", "eas2tas", "shared_uid")
 """What ``arduplane-sitl`` adds to ``arduplane`` (all of them by default; see the module docstring)."""
+SITL_MACHINE_ID = b"3f0b6c2e9a5d4e71"
+"""The ``/etc/machine-id`` the ``shared_uid`` behaviour reports (first 16 of its 32 hex digits, as ASCII)."""
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,7 @@ from protocol.signing import SigningConfig, resign_frame
 from swarm.neighbors import neighbor_lists
 
 from .autopilot import Fleet, PlaneMode
+from .profiles import SITL_MACHINE_ID
 
 __all__ = ["STREAMS", "STREAM_PARAM", "DATA_STREAM_GROUPS", "PeerTable", "Transmitter", "build_fields",
            "traffic_lists", "base_mode", "SENSORS"]
@@ -108,7 +109,7 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
     Returns:
         field name -> array [K] (or scalar).
     """
-    if fleet.quirks and name not in ("HEARTBEAT", "SYS_STATUS", "AUTOPILOT_VERSION"):
+    if fleet.quirks and name not in ("HEARTBEAT", "SYS_STATUS"):
         return _sitl_fields(fleet, name, idx, time_boot_ms)
     return _plain_fields(fleet, name, idx, time_boot_ms)
 
@@ -181,7 +182,8 @@ def _plain_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) -
 def _sitl_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) -> dict[str, Any]:
     """:func:`build_fields` with the SITL quirks (:mod:`vehicle_sim.profiles`): each aircraft's own boot clock
     (``time_boot_ms`` + its boot offset; SYSTEM_TIME's Unix time is common), LOCAL_POSITION_NED and
-    HOME_POSITION about its own home, VFR_HUD's airspeed in EAS (ground speed / ``tas_ratio``)."""
+    HOME_POSITION about its own home, VFR_HUD's airspeed in EAS (ground speed / ``tas_ratio``),
+    AUTOPILOT_VERSION with ``uid`` 0 and the shared machine id in ``uid2``."""
     q = fleet.quirks
     out = _plain_fields(fleet, name, idx, time_boot_ms)
     if "boot_clock" in q:
@@ -197,6 +199,11 @@ def _sitl_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
         out["x"], out["y"] = 0.0, 0.0
     if name == "VFR_HUD" and fleet.tas_ratio != 1.0:
         out["airspeed"] = fleet.s.v[idx] / fleet.tas_ratio
+    if name == "AUTOPILOT_VERSION" and "shared_uid" in q:
+        uid2 = np.zeros(18, dtype=np.uint8)
+        uid2[:len(SITL_MACHINE_ID)] = np.frombuffer(SITL_MACHINE_ID, dtype=np.uint8)
+        out["uid"] = 0
+        out["uid2"] = np.tile(uid2, (len(idx), 1))
     return out
 
 

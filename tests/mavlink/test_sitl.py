@@ -28,6 +28,7 @@ from gcs.vehicles_from_mission import sim_config_from_mission
 from protocol import frames
 from protocol.dialects import fwswarm as fwd
 from vehicle_sim.core import AutopilotCore
+from vehicle_sim.profiles import SITL_MACHINE_ID
 from vehicle_sim.telemetry import build_fields, traffic_lists
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,7 +43,7 @@ def _core(quirks: tuple[str, ...] | None, profile: str = "arduplane-sitl") -> Au
 def test_sitl_profile_reports_each_aircraft_in_its_own_frame_and_clock() -> None:
     core = _core(None)
     fl = core.fleet
-    assert fl.quirks == {"own_origin", "boot_clock", "no_adsb", "eas2tas"}
+    assert fl.quirks == {"own_origin", "boot_clock", "no_adsb", "eas2tas", "shared_uid"}
     for _ in range(20):
         core.step_frame()
     idx = np.arange(fl.n)
@@ -70,7 +71,7 @@ def test_sitl_profile_reports_each_aircraft_in_its_own_frame_and_clock() -> None
     assert np.allclose(hud["groundspeed"], fl.s.v)
 
 
-@pytest.mark.parametrize("quirk", ["own_origin", "boot_clock", "no_adsb", "eas2tas"])
+@pytest.mark.parametrize("quirk", ["own_origin", "boot_clock", "no_adsb", "eas2tas", "shared_uid"])
 def test_each_sitl_behaviour_is_switchable(quirk: str) -> None:
     only = _core((quirk,))
     plain = _core((), profile="arduplane")
@@ -89,6 +90,29 @@ def test_each_sitl_behaviour_is_switchable(quirk: str) -> None:
     hud = build_fields(fl, "VFR_HUD", idx, only.time_boot_ms)
     ratio = np.asarray(hud["groundspeed"]) / np.asarray(hud["airspeed"])
     assert np.allclose(ratio, 1.066 if quirk == "eas2tas" else 1.0)
+    ver = build_fields(fl, "AUTOPILOT_VERSION", idx, only.time_boot_ms)
+    ver0 = build_fields(fp, "AUTOPILOT_VERSION", idx, plain.time_boot_ms)
+    assert len(set(np.atleast_1d(ver0["uid"]).tolist())) == fl.n  # one simulator: an address per aircraft
+    if quirk == "shared_uid":  # SITL: uid 0, the machine's id in uid2, the same for all
+        assert np.all(np.asarray(ver["uid"]) == 0)
+        assert bytes(np.asarray(ver["uid2"])[5][:16]) == SITL_MACHINE_ID
+        assert len({bytes(r) for r in np.asarray(ver["uid2"])}) == 1
+    else:
+        assert np.array_equal(ver["uid"], ver0["uid"])
+
+
+def test_station_gives_unique_addresses_to_vehicles_that_report_none_or_the_same() -> None:
+    m = load_mission(MISSION)
+    st = GroundStation(m, StationConfig(rate=10.0, lockstep=False))
+    st.identify(0, 1, 0xF10000)
+    st.identify(1, 2, 0)  # ArduPilot: uid 0
+    st.identify(2, 3, 0xF10000)  # the same as vehicle 0's
+    st.identify(3, 4, 0xF00001)  # what the station gave vehicle 1: taken
+    st.identify(4, 5, 0xF10004)
+    assert st.icao[:5].tolist() == [0xF10000, 0xF00001, 0xF00002, 0xF00003, 0xF10004]
+    info = [(e.who, e.detail) for e in st.events if e.kind == "info"]
+    assert [w for w, _ in info] == [1, 2, 3] and "no address (uid 0)" in info[0][1]
+    assert "F10000 of another vehicle" in info[1][1] and info[1][1].endswith("calls it F00002")
 
 
 def test_eas2tas_commands_airspeed_and_flies_true_airspeed() -> None:
