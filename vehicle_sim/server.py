@@ -71,6 +71,8 @@ _STOP_POLL = 0.1
 """Longest single wait (s) between two checks of :meth:`VehicleSim.stop`."""
 _PACE_MAX_LAG = 0.25
 """A paced lockstep frame this late (s) restarts the pacing schedule instead of catching up."""
+_HOLD_RESEND = 0.5
+"""Wall seconds between two sends of the held frame 0 (real-time clock, waiting for the controllers)."""
 
 
 class VehicleSim:
@@ -433,9 +435,12 @@ class VehicleSim:
 
     def _hold_start(self) -> None:
         """Hold frame 0 until ``wait_controllers`` aircraft have a controller that answered it (or
-        ``start_timeout`` wall seconds passed); the real-time clock starts after it."""
+        ``start_timeout`` wall seconds passed); the real-time clock starts after it. The held frame goes to
+        every peer again every :data:`_HOLD_RESEND` wall seconds: one lost datagram must not hold the start."""
         cfg = self.config
         deadline = self._now() + cfg.start_timeout
+        resent = self._now()
+        core = self.core
         while not self._stop.is_set():
             now = self._now()
             if self.clock.controlled() >= cfg.wait_controllers:
@@ -444,6 +449,13 @@ class VehicleSim:
                 log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
                             self.clock.controlled(), cfg.start_timeout)
                 return
+            if now - resent >= _HOLD_RESEND:
+                resent = now
+                p = len(core.peers.peer)
+                rows = np.flatnonzero(core.peers.active[:p])
+                core.peers.next_due[rows] = core.frame
+                for i, peer, data in core.telemetry_due(rows=rows.tolist(), need_time=self._controller_rows()):
+                    self._send(i, data, peer)
             self._pump(min(0.05, deadline - now))
 
     def _pace_deadline(self, now: float) -> float:

@@ -134,6 +134,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
         ctl_relay.close()
         stop(sim)
         assert_nothing_left(out)
+    (out / "gcs.stderr").write_text(proc.stderr)
     assert proc.returncode == 0, proc.stderr[-3000:]
     run = out / "run"
     m = json.loads((run / "metrics.json").read_text())
@@ -162,9 +163,10 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     t_first = float(load_trajectory(run / "trajectory.npz").t[0])  # the first frame the station recorded
     assert "packets lost in the last 2 s" in first["detail"] and first["t"] - t_first < 4.5, (first, t_first)
     n = int(first["detail"].split(" of ")[1].split()[0])
-    # one aircraft's 2 s: 40 position reports, 2 heartbeats, 2 TIMESYNC answers, and in the first window the
-    # acknowledgements of the stream requests (repeated while the relay drops their answers)
-    assert 30 <= n <= 70, first
+    # one aircraft's 2 s of simulated time: 40 position reports, 2 heartbeats, 2 TIMESYNC answers; in the first
+    # window also the acknowledgements of the stream requests (repeated while the relay drops their answers)
+    # and the copies of the held frame 0 (every 0.5 s wall until the controllers take over) -- not the run's
+    assert 30 <= n <= 200, first
     # the aircraft flew on: its position reports keep arriving (70 % of them)
     assert m["gamma"] == 1.0 and m["outcome"] == "end"
     # the controller of group 1 counted the gaps on CTL_VICTIM's link (and nothing on its 8 other members'),

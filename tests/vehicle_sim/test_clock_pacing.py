@@ -202,3 +202,24 @@ def test_clock_rule_only_an_accepted_setpoint_makes_a_controller() -> None:
     assert not clk.ready() and clk.holding()
     # once a controller, its echo answers even when the autopilot ignores it (e.g. a broken-down aircraft)
     assert clk.note_fields(0, "ctl", True, 100, accepted=False) and clk.ready()
+
+
+def test_a_held_frame_0_is_sent_again_so_one_lost_datagram_does_not_hold_the_start(sim_factory):
+    """Real time, waiting for a controller: frame 0 is held, and sent to every peer again every 0.5 s wall (a
+    controller whose copy was lost gets another one); once the controller answers it, the clock runs."""
+    sim = sim_factory(clock="realtime", wait_controllers=1, start_timeout=30.0)
+    gcs = connect(sim.ports[0])
+    seen = []  # wall times of the frame-0 LOCAL_POSITION_NED copies
+    deadline = time.monotonic() + 10
+    while len(seen) < 3 and time.monotonic() < deadline:  # the first copies go unanswered: "lost"
+        msg = gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+        if msg is not None and msg.time_boot_ms == 0:
+            seen.append(time.monotonic())
+    assert len(seen) == 3 and sim.core.frame == 0, seen
+    assert all(0.3 < b - a < 1.0 for a, b in zip(seen, seen[1:], strict=False)), seen
+    ctl = EchoController([sim.ports[0]]).start()  # a controller answers frame 0: the start is no longer held
+    try:
+        _running(sim, 3)
+    finally:
+        ctl.stop()
+        gcs.close()
