@@ -51,10 +51,12 @@ def _free_base(kind: int, offsets: tuple[int, ...], count: int = N) -> int:
 
 
 def _vehicles(out: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path]:
+    """``fwswarm vehicles`` for the mini mission; it outlives the 50 s mission (as SITL instances would: a MAVProxy
+    still talks to them afterwards) and is stopped by the caller."""
     out.mkdir(parents=True, exist_ok=True)
     ports = out / "vehicle-ports.json"
     cmd = [sys.executable, "-m", "gcs.cli", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
-           "--wait-controllers", str(N), "--start-timeout", "120", "--lockstep-timeout", "5", "--duration", "50.1",
+           "--wait-controllers", str(N), "--start-timeout", "120", "--lockstep-timeout", "5", "--duration", "80",
            "--ports-file", str(ports), "--truth", str(out / "sim_truth.json"), *extra]
     log = open(out / "vehicles.log", "wb")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log, stdin=subprocess.DEVNULL,
@@ -237,7 +239,10 @@ class _CuttingProxy:
                         self.accepted += 1
                         continue
                     assert isinstance(s, socket.socket)
-                    data = s.recv(65536)
+                    try:
+                        data = s.recv(65536)
+                    except OSError:  # reset by the peer (a process that exited): as closed
+                        data = b""
                     other = pair.get(s)
                     cut = key.data == "up" and self.cuts == 0 and down + len(data) > self.cut_after
                     if not data or other is None or cut:
@@ -251,7 +256,10 @@ class _CuttingProxy:
                         continue
                     if key.data == "up":
                         down += len(data)
-                    other.sendall(data)
+                    try:
+                        other.sendall(data)
+                    except OSError:  # the other side is gone; its own read ends the pair
+                        pass
         finally:
             for x in list(pair):
                 x.close()
