@@ -194,7 +194,7 @@ UNITS: dict[type, dict[str, tuple[Unit, str]]] = {
         "stuck_s": (S, "time"), "progress": (M, "distance"), "offset_rate": (MPS, "rate of a slot offset"),
         "avoid_failed": (NONE, _CHOICE), "failed_radius": (M, "radius"), "give_way_clear": (M, "distance"),
         "give_way_horizon": (S, "time"), "give_way_pitch": (M, "distance"), "let_through_error": (M, "distance"),
-        "detour_velocity": (NONE, _CHOICE),
+        "rejoin_error": (M, "distance"), "detour_velocity": (NONE, _CHOICE),
     },
     SafetyParams: {
         "enabled": (NONE, _CHOICE), "horizon": (S, "prediction horizon"), "substep": (S, "prediction step"),

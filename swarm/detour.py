@@ -54,13 +54,14 @@ from swarm.params import PlannerParams
 __all__ = ["pack_planner_params", "plan_detours", "group_centres", "N_PLAN_STATE", "PLAN_NPARAM"]
 
 (_EN, _PERIOD, _CLEAR, _MINERR, _LOOK, _RANGE, _DTH, _RELEASE, _INSIDE, _STUCK, _PROGRESS, _VEL, _RATE, _AIR_R,
- _GW_CLEAR, _GW_H, _GW_PITCH, _LAG) = range(18)
-PLAN_NPARAM = 18
+ _GW_CLEAR, _GW_H, _GW_PITCH, _LAG, _REJOIN) = range(19)
+PLAN_NPARAM = 19
 """Length of the packed planner parameter vector."""
-_S_SIDE, _S_CLEAR, _S_ERR_REF, _S_STALL = range(4)
-N_PLAN_STATE = 4
+_S_SIDE, _S_CLEAR, _S_ERR_REF, _S_STALL, _S_REJOIN = range(5)
+N_PLAN_STATE = 5
 """Per-group planner state: side (0 none / +1 left / -1 right), seconds the direct path has been
-clear, reference error (m) and seconds since the error last shrank by ``progress``."""
+clear, reference error (m), seconds since the error last shrank by ``progress``, and the rejoin
+flag (1 while a stalled group is being let through back to its block, ``rejoin_error``)."""
 
 
 def pack_planner_params(p: PlannerParams) -> np.ndarray:
@@ -84,6 +85,7 @@ def pack_planner_params(p: PlannerParams) -> np.ndarray:
     v[_GW_H] = p.give_way_horizon
     v[_GW_PITCH] = p.give_way_pitch
     v[_LAG] = p.let_through_error
+    v[_REJOIN] = p.rejoin_error
     return v
 
 
@@ -271,12 +273,12 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
 
 @njit(cache=True)
 def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: np.ndarray, centre: np.ndarray,
-                 cnt: np.ndarray, sx: np.ndarray, sy: np.ndarray, qr: np.ndarray, lag: float, clear: float,
+                 cnt: np.ndarray, sx: np.ndarray, sy: np.ndarray, qr: np.ndarray, lagging: np.ndarray, clear: float,
                  pitch: float, out: np.ndarray) -> None:
-    """Let a lagging group through: slot shifts (m, ENU) added to ``out`` [G, 2] for groups with none yet.
+    """Let lagging groups through: slot shifts (m, ENU) added to ``out`` [G, 2] for groups with none yet.
 
-    A healthy group whose centre is more than ``lag`` metres from its block ("lagging", e.g.
-    after a detour) must cross the formation to get back, and the groups in between block it
+    A healthy group marked in ``lagging`` [G] bool (far from its block, e.g. after a detour:
+    ``let_through_error`` or ``rejoin_error``) must cross the formation to get back, and the groups in between block it
     (their repulsion and its own cohesion balance its capped structure force). Every group
     whose nominal block centre lies on the lagging group's way -- between its centre and its
     block, less than its half-width + ``clear`` from the straight track -- steps aside, along
@@ -294,7 +296,7 @@ def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: 
         ex = qr[0] + centre[s, 0] - cx
         ey = qr[1] + centre[s, 1] - cy
         ln = math.sqrt(ex * ex + ey * ey)
-        if ln < lag:
+        if not lagging[s] or ln < 1e-9:
             continue
         ex /= ln
         ey /= ln
@@ -388,8 +390,29 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
     gw = np.zeros((n_groups, 2))
     if prm[_GW_CLEAR] > 0.0 and n_air > 0:
         _give_way(centre, cnt > 0, qr, pr, air, air_v, air_g, n_air, prm[_GW_CLEAR], prm[_GW_H], prm[_GW_PITCH], gw)
-    if prm[_LAG] > 0.0:
-        _let_through(pos, alive, failed, group, centre, cnt, sx, sy, qr, prm[_LAG], prm[_GW_CLEAR], prm[_GW_PITCH], gw)
+    # lagging groups: farther than let_through_error from their block (any time), or rejoining: stalled
+    # for stuck_s with no detour active and farther than rejoin_error, until back within min_error
+    lagging = np.zeros(n_groups, dtype=np.bool_)
+    n_lag = 0
+    for g in range(n_groups):
+        if cnt[g] == 0:
+            continue
+        ex = qr[0] + centre[g, 0] - sx[g] / cnt[g]
+        ey = qr[1] + centre[g, 1] - sy[g] / cnt[g]
+        err = math.sqrt(ex * ex + ey * ey)
+        if prm[_REJOIN] > 0.0:
+            if state[g, _S_REJOIN] > 0.0:
+                if err < prm[_MINERR]:
+                    state[g, _S_REJOIN] = 0.0
+            elif err >= prm[_REJOIN] and state[g, _S_STALL] >= prm[_STUCK] and state[g, _S_SIDE] == 0.0:
+                state[g, _S_REJOIN] = 1.0
+            lagging[g] = state[g, _S_REJOIN] > 0.0
+        if prm[_LAG] > 0.0 and err >= prm[_LAG]:
+            lagging[g] = True
+        if lagging[g]:
+            n_lag += 1
+    if n_lag > 0:
+        _let_through(pos, alive, failed, group, centre, cnt, sx, sy, qr, lagging, prm[_GW_CLEAR], prm[_GW_PITCH], gw)
     for g in range(n_groups):
         if cnt[g] == 0:
             for c in range(N_PLAN_STATE):
@@ -406,6 +429,7 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
             state[g, _S_SIDE] = 0.0
             state[g, _S_STALL] = 0.0
             state[g, _S_ERR_REF] = 1e300
+            state[g, _S_REJOIN] = 0.0
             continue
         # progress watch: seconds since the error last shrank by `progress` metres below the
         # largest error seen since then (or was below min_error)

@@ -350,6 +350,11 @@ class PlannerParams:
     """A group farther than this (m) from its block is let through: the groups on its way step
     aside until it has passed (:func:`swarm.detour._let_through`); 0 (default) disables. Over 40
     layouts of scenario b it did not help robustly (docs/reproducing-the-paper.md)."""
+    rejoin_error: float = 0.0
+    """Rejoin (m): a group that has made no progress for ``stuck_s`` with no detour active (the direct way
+    to its block is clear of obstacles: other groups hold it) and is farther than this from its block is
+    let through -- the groups on its way step aside (:func:`swarm.detour._let_through`) until it is back
+    within ``min_error``; 0 disables."""
     detour_velocity: bool = False
     """Also steer the damping term toward |p^r| along the planned leg."""
 
@@ -358,7 +363,7 @@ class PlannerParams:
                      "give_way_pitch"):
             _check_positive(name, getattr(self, name))
         for name in ("min_error", "release_s", "stuck_s", "progress", "failed_radius", "give_way_clear",
-                     "let_through_error"):
+                     "let_through_error", "rejoin_error"):
             _check_nonnegative(name, getattr(self, name))
         for name in ("enabled", "detour_velocity", "avoid_failed"):
             if not isinstance(getattr(self, name), bool):

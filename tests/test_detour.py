@@ -145,15 +145,69 @@ def test_let_through_moves_only_the_groups_on_the_lagging_groups_way():
     failed = np.zeros(4, dtype=bool)
     cnt = np.ones(4, dtype=np.int64)
     out = np.zeros((4, 2))
+    lagging = np.array([True, False, False, False])
     _let_through(pos, alive, failed, group, centre, cnt, pos[:, 0].copy(), pos[:, 1].copy(), np.zeros(2),
-                 3.0, 3.5, 4.5, out)
+                 lagging, 3.5, 4.5, out)
     # the lagging group's half-width is 0 here (one member), so group 1 steps 3.5 m across the
     # track, along the x axis; nobody else moves
     assert abs(out[1, 0]) == pytest.approx(3.5) and out[1, 1] == 0.0
     np.testing.assert_allclose(out[[0, 2, 3]], 0.0)
-    # a group that is not lagging lets nothing happen
+    # no lagging group lets nothing happen
     out[:] = 0.0
-    pos[0] = [0.0, -2.0]
     _let_through(pos, alive, failed, group, centre, cnt, pos[:, 0].copy(), pos[:, 1].copy(), np.zeros(2),
-                 3.0, 3.5, 4.5, out)
+                 np.zeros(4, dtype=bool), 3.5, 4.5, out)
     np.testing.assert_allclose(out, 0.0)
+
+
+def _plan_groups(pos, centre, prm: PlannerParams, state, offset, obs=((60.0, 60.0, 1.0),)):
+    """One planning step for 1-UAV groups (group g = UAV g) with block centres ``centre`` (q^r = 0)."""
+    n = pos.shape[0]
+    obs_a = np.array(obs, dtype=float).reshape(-1, 3)
+    plan_detours(np.ascontiguousarray(pos, dtype=float), np.zeros((n, 2)), np.ones(n, dtype=bool),
+                 np.zeros(n, dtype=bool), np.arange(n, dtype=np.int64), centre, np.zeros(2), np.array([0.4, 0.0]),
+                 np.ascontiguousarray(obs_a[:, :2]), np.ascontiguousarray(obs_a[:, 2]), pack_planner_params(prm),
+                 state, offset)
+
+
+@pytest.mark.parametrize("rejoin", [0.0, 3.0])
+def test_a_group_left_behind_after_its_detour_is_released_is_let_through_again(rejoin):
+    # group 0 is 8 m south of its block at (0, 0) after a detour (side +1, 20 s without progress);
+    # its straight way is clear of obstacles (one far away) but group 1 sits on it, on its own
+    # block at (0, -4); group 2 is elsewhere (beside the way, 9 m east)
+    centre = np.array([[0.0, 0.0], [0.0, -4.0], [9.0, -4.0]])
+    pos = np.array([[0.0, -8.0], [0.0, -4.0], [9.0, -4.0]])
+    prm = PlannerParams(stuck_s=10.0, release_s=5.0, rejoin_error=rejoin)
+    state = np.zeros((3, N_PLAN_STATE))
+    state[0] = [1.0, 0.0, 8.0, 20.0, 0.0]  # side left, clear 0 s, reference error 8 m, stalled 20 s
+    offset = np.zeros((3, 4))
+    sides = []
+    shift1 = []
+    for _ in range(12):  # the group does not move: no progress
+        _plan_groups(pos, centre, prm, state, offset)
+        sides.append(state[0, 0])
+        shift1.append(float(np.hypot(*offset[1, :2])))
+    # the obstacle detour is released after release_s of a clear direct way, the group stays behind
+    assert sides[3] == 1.0 and sides[4] == 0.0
+    np.testing.assert_allclose(offset[[0, 2]], 0.0)
+    if rejoin == 0.0:  # the old planner: nothing re-engages it
+        np.testing.assert_allclose(shift1, 0.0)
+        assert state[0, 4] == 0.0
+        return
+    # once released (side 0) and still stalled far behind: rejoining, the group on its way steps aside
+    assert state[0, 4] == 1.0
+    assert shift1[3] == 0.0 and shift1[-1] > 1.0
+    assert abs(offset[1, 0]) > 1.0 and offset[1, 1] == 0.0  # across the track (along x)
+    # back within min_error of its block: the flag drops and the other group returns to its block
+    pos[0] = [0.0, -0.5]
+    for _ in range(30):
+        _plan_groups(pos, centre, prm, state, offset)
+    assert state[0, 4] == 0.0
+    np.testing.assert_allclose(offset, 0.0)
+
+
+def test_rejoin_error_is_validated_and_scales_as_a_length():
+    from gcs.scale import factor_of
+
+    with pytest.raises(ValueError, match="rejoin_error"):
+        PlannerParams(rejoin_error=-1.0)
+    assert factor_of(PlannerParams, "rejoin_error", 50.0, 20.0) == pytest.approx(50.0)
