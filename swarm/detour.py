@@ -145,6 +145,20 @@ def _ray_blocked(cx: float, cy: float, ux: float, uy: float, length: float, obs_
 
 
 @njit(cache=True, inline="always")
+def _near_obstacle(cx: float, cy: float, obs_c: np.ndarray, obs_r: np.ndarray, reach: float, air: np.ndarray,
+                   n_air: int, air_r: float) -> bool:
+    """True if an obstacle surface (or a broken-down aircraft, the first ``n_air`` of ``air``) is within
+    ``reach`` metres of c."""
+    for o in range(obs_c.shape[0]):
+        if math.hypot(obs_c[o, 0] - cx, obs_c[o, 1] - cy) - obs_r[o] < reach:
+            return True
+    for j in range(n_air):
+        if math.hypot(air[j, 0] - cx, air[j, 1] - cy) - air_r < reach:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
 def _first_free_rotation(sign: float, k_max: int, dth: float, cx: float, cy: float, ux: float, uy: float,
                          length: float, obs_c: np.ndarray, obs_r: np.ndarray, clearance: float, plan_range: float,
                          inside_gain: float, air: np.ndarray, n_air: int, air_r: float) -> int:
@@ -404,7 +418,9 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
             if state[g, _S_REJOIN] > 0.0:
                 if err < prm[_MINERR]:
                     state[g, _S_REJOIN] = 0.0
-            elif err >= prm[_REJOIN] and state[g, _S_STALL] >= prm[_STUCK] and state[g, _S_SIDE] == 0.0:
+            elif (err >= prm[_REJOIN] and state[g, _S_STALL] >= prm[_STUCK] and state[g, _S_SIDE] == 0.0
+                  and not _near_obstacle(sx[g] / cnt[g], sy[g] / cnt[g], obs_c, obs_r, plan_range, air, n_air_obs,
+                                         air_r)):
                 state[g, _S_REJOIN] = 1.0
             lagging[g] = state[g, _S_REJOIN] > 0.0
         if prm[_LAG] > 0.0 and err >= prm[_LAG]:
