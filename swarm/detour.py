@@ -297,7 +297,8 @@ def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: 
     whose nominal block centre lies on the lagging group's way -- between its centre and its
     block, less than its half-width + ``clear`` from the straight track -- steps aside, along
     the block axis most across the track (into the reserved block beside it; at most
-    ``pitch`` metres), until the lagging group has passed.
+    ``pitch`` metres), until the lagging group has passed. A lagging group is not moved aside for
+    another one (two lagging groups tangled together would otherwise push each other off).
     """
     n_groups = centre.shape[0]
     shift = np.zeros((n_groups, 2))
@@ -330,7 +331,7 @@ def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: 
             axy = 1.0 if ny > 0.0 else -1.0
             across = abs(ny)
         for g in range(n_groups):
-            if g == s or cnt[g] == 0 or out[g, 0] != 0.0 or out[g, 1] != 0.0:
+            if g == s or lagging[g] or cnt[g] == 0 or out[g, 0] != 0.0 or out[g, 1] != 0.0:
                 continue
             bx = qr[0] + centre[g, 0] - cx
             by = qr[1] + centre[g, 1] - cy
