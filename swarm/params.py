@@ -350,11 +350,12 @@ class PlannerParams:
     """A group farther than this (m) from its block is let through: the groups on its way step
     aside until it has passed (:func:`swarm.detour._let_through`); 0 (default) disables. Over 40
     layouts of scenario b it did not help robustly (docs/reproducing-the-paper.md)."""
-    rejoin_error: float = 0.0
-    """Rejoin (m): a group that has made no progress for ``stuck_s`` with no detour active (the direct way
-    to its block is clear of obstacles: other groups hold it) and is farther than this from its block is
-    let through -- the groups on its way step aside (:func:`swarm.detour._let_through`) until it is back
-    within ``min_error``; 0 disables."""
+    rejoin_error: float = 5.0
+    """Rejoin (m): a group that has made no progress for ``stuck_s`` with no detour active and no obstacle
+    (or broken-down aircraft) within ``plan_range`` -- other groups hold it, not an obstacle -- and is
+    farther than this from its block is let through: the groups on its way step aside
+    (:func:`swarm.detour._let_through`) until it is back within ``min_error``; 0 disables. Chosen on
+    seeds 1..100 of scenario b (3 and 5 tried), measured on 101..300 (docs/reproducing-the-paper.md)."""
     detour_velocity: bool = False
     """Also steer the damping term toward |p^r| along the planned leg."""
 
