@@ -32,13 +32,19 @@ q^r(t) + B_g the nominal centre of its block, B_g = mean slot offset of its memb
 4. A ray starting inside an inflated circle (the group is already close to the obstacle) is
    blocked by it only if it comes closer to the surface than ``inside_gain`` x the current
    distance: moving along the obstacle or away from it stays allowed.
-5. Options, off by default (measured worse): ``detour_velocity`` also offsets the slot
+5. Rejoin (``rejoin_error``, m; 0 disables): a group stuck (as in 1) with no detour active, no
+   obstacle (or broken-down aircraft) surface within ``plan_range`` and farther than
+   ``rejoin_error`` from its block is held by other groups, not by an obstacle; it is let through
+   (:func:`_let_through`: the groups on its way step aside) until it is back within ``min_error``.
+   Without it such a group stayed behind to the end: its detour was released (the way is clear
+   of obstacles) and nothing else re-engaged it.
+6. Options, off by default (measured worse): ``detour_velocity`` also offsets the slot
    velocity along the detour (the damping term then steers toward |p^r| u_rot);
    ``let_through_error`` makes the groups on a lagging group's way step aside
    (:func:`_let_through`).
 
 Everything here is a pure function of its array arguments (numba-compiled); the per-group state
-(side, clear time, reference error, stall time) lives in arrays the caller owns.
+(side, clear time, reference error, stall time, rejoin flag) lives in arrays the caller owns.
 """
 
 from __future__ import annotations
