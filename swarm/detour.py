@@ -32,13 +32,19 @@ q^r(t) + B_g the nominal centre of its block, B_g = mean slot offset of its memb
 4. A ray starting inside an inflated circle (the group is already close to the obstacle) is
    blocked by it only if it comes closer to the surface than ``inside_gain`` x the current
    distance: moving along the obstacle or away from it stays allowed.
-5. Options, off by default (measured worse): ``detour_velocity`` also offsets the slot
+5. Rejoin (``rejoin_error``, m; 0 disables): a group stuck (as in 1) with no detour active, no
+   obstacle (or broken-down aircraft) surface within ``plan_range`` and farther than
+   ``rejoin_error`` from its block is held by other groups, not by an obstacle; it is let through
+   (:func:`_let_through`: the groups on its way step aside) until it is back within ``min_error``.
+   Without it such a group stayed behind to the end: its detour was released (the way is clear
+   of obstacles) and nothing else re-engaged it.
+6. Options, off by default (measured worse): ``detour_velocity`` also offsets the slot
    velocity along the detour (the damping term then steers toward |p^r| u_rot);
    ``let_through_error`` makes the groups on a lagging group's way step aside
    (:func:`_let_through`).
 
 Everything here is a pure function of its array arguments (numba-compiled); the per-group state
-(side, clear time, reference error, stall time) lives in arrays the caller owns.
+(side, clear time, reference error, stall time, rejoin flag) lives in arrays the caller owns.
 """
 
 from __future__ import annotations
@@ -54,13 +60,14 @@ from swarm.params import PlannerParams
 __all__ = ["pack_planner_params", "plan_detours", "group_centres", "N_PLAN_STATE", "PLAN_NPARAM"]
 
 (_EN, _PERIOD, _CLEAR, _MINERR, _LOOK, _RANGE, _DTH, _RELEASE, _INSIDE, _STUCK, _PROGRESS, _VEL, _RATE, _AIR_R,
- _GW_CLEAR, _GW_H, _GW_PITCH, _LAG) = range(18)
-PLAN_NPARAM = 18
+ _GW_CLEAR, _GW_H, _GW_PITCH, _LAG, _REJOIN) = range(19)
+PLAN_NPARAM = 19
 """Length of the packed planner parameter vector."""
-_S_SIDE, _S_CLEAR, _S_ERR_REF, _S_STALL = range(4)
-N_PLAN_STATE = 4
+_S_SIDE, _S_CLEAR, _S_ERR_REF, _S_STALL, _S_REJOIN = range(5)
+N_PLAN_STATE = 5
 """Per-group planner state: side (0 none / +1 left / -1 right), seconds the direct path has been
-clear, reference error (m) and seconds since the error last shrank by ``progress``."""
+clear, reference error (m), seconds since the error last shrank by ``progress``, and the rejoin
+flag (1 while a stalled group is being let through back to its block, ``rejoin_error``)."""
 
 
 def pack_planner_params(p: PlannerParams) -> np.ndarray:
@@ -84,6 +91,7 @@ def pack_planner_params(p: PlannerParams) -> np.ndarray:
     v[_GW_H] = p.give_way_horizon
     v[_GW_PITCH] = p.give_way_pitch
     v[_LAG] = p.let_through_error
+    v[_REJOIN] = p.rejoin_error
     return v
 
 
@@ -138,6 +146,20 @@ def _ray_blocked(cx: float, cy: float, ux: float, uy: float, length: float, obs_
         ex = wx - tt * ux
         ey = wy - tt * uy
         if ex * ex + ey * ey < ri * ri:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _near_obstacle(cx: float, cy: float, obs_c: np.ndarray, obs_r: np.ndarray, reach: float, air: np.ndarray,
+                   n_air: int, air_r: float) -> bool:
+    """True if an obstacle surface (or a broken-down aircraft, the first ``n_air`` of ``air``) is within
+    ``reach`` metres of c."""
+    for o in range(obs_c.shape[0]):
+        if math.hypot(obs_c[o, 0] - cx, obs_c[o, 1] - cy) - obs_r[o] < reach:
+            return True
+    for j in range(n_air):
+        if math.hypot(air[j, 0] - cx, air[j, 1] - cy) - air_r < reach:
             return True
     return False
 
@@ -271,17 +293,18 @@ def _give_way(centre: np.ndarray, healthy: np.ndarray, qr: np.ndarray, pr: np.nd
 
 @njit(cache=True)
 def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: np.ndarray, centre: np.ndarray,
-                 cnt: np.ndarray, sx: np.ndarray, sy: np.ndarray, qr: np.ndarray, lag: float, clear: float,
+                 cnt: np.ndarray, sx: np.ndarray, sy: np.ndarray, qr: np.ndarray, lagging: np.ndarray, clear: float,
                  pitch: float, out: np.ndarray) -> None:
-    """Let a lagging group through: slot shifts (m, ENU) added to ``out`` [G, 2] for groups with none yet.
+    """Let lagging groups through: slot shifts (m, ENU) added to ``out`` [G, 2] for groups with none yet.
 
-    A healthy group whose centre is more than ``lag`` metres from its block ("lagging", e.g.
-    after a detour) must cross the formation to get back, and the groups in between block it
+    A healthy group marked in ``lagging`` [G] bool (far from its block, e.g. after a detour:
+    ``let_through_error`` or ``rejoin_error``) must cross the formation to get back, and the groups in between block it
     (their repulsion and its own cohesion balance its capped structure force). Every group
     whose nominal block centre lies on the lagging group's way -- between its centre and its
     block, less than its half-width + ``clear`` from the straight track -- steps aside, along
     the block axis most across the track (into the reserved block beside it; at most
-    ``pitch`` metres), until the lagging group has passed.
+    ``pitch`` metres), until the lagging group has passed. A lagging group is not moved aside for
+    another one (two lagging groups tangled together would otherwise push each other off).
     """
     n_groups = centre.shape[0]
     shift = np.zeros((n_groups, 2))
@@ -294,7 +317,7 @@ def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: 
         ex = qr[0] + centre[s, 0] - cx
         ey = qr[1] + centre[s, 1] - cy
         ln = math.sqrt(ex * ex + ey * ey)
-        if ln < lag:
+        if not lagging[s] or ln < 1e-9:
             continue
         ex /= ln
         ey /= ln
@@ -314,7 +337,7 @@ def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: 
             axy = 1.0 if ny > 0.0 else -1.0
             across = abs(ny)
         for g in range(n_groups):
-            if g == s or cnt[g] == 0 or out[g, 0] != 0.0 or out[g, 1] != 0.0:
+            if g == s or lagging[g] or cnt[g] == 0 or out[g, 0] != 0.0 or out[g, 1] != 0.0:
                 continue
             bx = qr[0] + centre[g, 0] - cx
             by = qr[1] + centre[g, 1] - cy
@@ -388,8 +411,31 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
     gw = np.zeros((n_groups, 2))
     if prm[_GW_CLEAR] > 0.0 and n_air > 0:
         _give_way(centre, cnt > 0, qr, pr, air, air_v, air_g, n_air, prm[_GW_CLEAR], prm[_GW_H], prm[_GW_PITCH], gw)
-    if prm[_LAG] > 0.0:
-        _let_through(pos, alive, failed, group, centre, cnt, sx, sy, qr, prm[_LAG], prm[_GW_CLEAR], prm[_GW_PITCH], gw)
+    # lagging groups: farther than let_through_error from their block (any time), or rejoining: stalled
+    # for stuck_s with no detour active and farther than rejoin_error, until back within min_error
+    lagging = np.zeros(n_groups, dtype=np.bool_)
+    n_lag = 0
+    for g in range(n_groups):
+        if cnt[g] == 0:
+            continue
+        ex = qr[0] + centre[g, 0] - sx[g] / cnt[g]
+        ey = qr[1] + centre[g, 1] - sy[g] / cnt[g]
+        err = math.sqrt(ex * ex + ey * ey)
+        if prm[_REJOIN] > 0.0:
+            if state[g, _S_REJOIN] > 0.0:
+                if err < prm[_MINERR]:
+                    state[g, _S_REJOIN] = 0.0
+            elif (err >= prm[_REJOIN] and state[g, _S_STALL] >= prm[_STUCK] and state[g, _S_SIDE] == 0.0
+                  and not _near_obstacle(sx[g] / cnt[g], sy[g] / cnt[g], obs_c, obs_r, plan_range, air, n_air_obs,
+                                         air_r)):
+                state[g, _S_REJOIN] = 1.0
+            lagging[g] = state[g, _S_REJOIN] > 0.0
+        if prm[_LAG] > 0.0 and err >= prm[_LAG]:
+            lagging[g] = True
+        if lagging[g]:
+            n_lag += 1
+    if n_lag > 0:
+        _let_through(pos, alive, failed, group, centre, cnt, sx, sy, qr, lagging, prm[_GW_CLEAR], prm[_GW_PITCH], gw)
     for g in range(n_groups):
         if cnt[g] == 0:
             for c in range(N_PLAN_STATE):
@@ -406,6 +452,7 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
             state[g, _S_SIDE] = 0.0
             state[g, _S_STALL] = 0.0
             state[g, _S_ERR_REF] = 1e300
+            state[g, _S_REJOIN] = 0.0
             continue
         # progress watch: seconds since the error last shrank by `progress` metres below the
         # largest error seen since then (or was below min_error)
