@@ -24,6 +24,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+TAKEOFF_ALLOWANCE = 600.0
+"""Simulated seconds the vehicle simulator runs beyond ``t_end`` with ``mavlink.start: ground`` (the bring-up and
+take-off happen before the formation's t = 0; the run still ends when the ground station does)."""
+
 __all__ = ["add_parser", "run"]
 
 
@@ -73,6 +77,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write("fwswarm run: --profile arduplane-sitl needs --clock realtime (each vehicle has its own boot "
                          "clock, as SITL instances; the lockstep frames need one clock)\n")
         return 2
+    if m.mavlink_start == "ground" and args.clock != "realtime":
+        sys.stderr.write(f"fwswarm run: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
+                         "before the formation's t = 0, on the autopilots' own clocks)\n")
+        return 2
     if args.speedup <= 0 or not math.isfinite(args.speedup):
         sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")
         return 2
@@ -100,9 +108,14 @@ def run(args: argparse.Namespace) -> int:
     except MissionError as exc:
         sys.stderr.write(f"fwswarm run: {exc}\n")
         return 2
+    # a ground start takes off before the formation's t = 0: the simulator's clock runs from the start (the
+    # take-off needs it; nothing sends setpoints before t = 0 to hold frame 0 for) and that much longer
+    duration = t_end + 2.0 / rate + (TAKEOFF_ALLOWANCE if m.mavlink_start == "ground" else 0.0)
+    if m.mavlink_start == "ground":
+        n_start = 0
     vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
             "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
-            str(n_start), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{t_end + 2.0 / rate:.6f}",
+            str(n_start), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{duration:.6f}",
             "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile]
     vlog = out / "logs" / "vehicles.log"
     glog = out / "logs" / "gcs.log"

@@ -31,7 +31,13 @@ hold the simulator's clock.
 Bring-up (per member, each step checked and retried): wait for its HEARTBEAT, ask AUTOPILOT_VERSION (the
 adapter is chosen from it, unless the mission names one), set the stream intervals (LOCAL_POSITION_NED and
 ADSB_VEHICLE at the control rate, the rest off), switch to GUIDED, arm, and set GUID_SP_TIMEOUT where the
-autopilot has it.
+autopilot has it. With the mission's ``mavlink.start: ground`` (aircraft that start on the ground, as ArduPlane SITL
+instances do; :data:`BRINGUP_GROUND`) the steps that work on the ground come first (heartbeat, version, intervals,
+GUID_SP_TIMEOUT, GUID_CRS_TAU, TKOFF_ALT read back), then: arm, TAKEOFF (custom mode 13: ArduPlane takes off in
+it, not in GUIDED), wait until the member reports at least :data:`CLIMB_SHARE` of TKOFF_ALT (the position stream's
+altitude: GLOBAL_POSITION_INT relative_alt or -LOCAL_POSITION_NED z), then GUIDED. A member is *up* when its last
+step is done, and the controller is *flying* (FWSWARM_CONTROLLER_FLYING) when every member is up: the ground
+station starts the formation flight (tick 0) on that.
 
 Real SITL (the mission's ``mavlink`` keys; ``docs/scale.md``): ``position: global`` -- members are placed from
 GLOBAL_POSITION_INT (degE7, cm/s NED) on the mission's geodetic origin (FWSWARM_ROUTE's), which also ends a
@@ -78,7 +84,8 @@ from swarm.olfati import olfati_kernel, pack_olfati_params
 from swarm.params import sigma_norm_scalar
 from swarm.structure import block_edges
 
-__all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up"]
+__all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up",
+           "BRINGUP", "BRINGUP_GROUND", "CLIMB_SHARE", "TKOFF_ALT_DEFAULT"]
 
 log = logging.getLogger(__name__)
 
@@ -124,6 +131,9 @@ class Member:
         silent: missed a frame deadline; not waited for until it reports again.
         gs_ratio: VFR_HUD groundspeed / airspeed (the ArduPlane adapter commands airspeed = v_sp / gs_ratio).
         seen_ms, stale: arrival timing: frame_ms at the last computed frame, frames computed since it changed.
+        alt: altitude above home from the position stream (m, up; NaN until reported).
+        tkoff_alt: the member's TKOFF_ALT (m; ArduPlane's default until it answers).
+        up_wall: wall time the member came up (NaN before).
     """
 
     index: int
@@ -156,10 +166,23 @@ class Member:
     gs_ratio: float = 1.0
     seen_ms: int = -1
     stale: int = 0
+    alt: float = math.nan
+    tkoff_alt: float = 50.0
+    up_wall: float = math.nan
 
 
-_BRINGUP = ("heartbeat", "version", "interval_pos", "interval_adsb", "interval_off", "mode", "arm", "param",
-            "crs_tau")
+BRINGUP = ("heartbeat", "version", "interval_pos", "interval_adsb", "interval_off", "mode", "arm", "param", "crs_tau")
+"""Bring-up steps of an aircraft that is flying already (``mavlink.start: air``)."""
+BRINGUP_GROUND = ("heartbeat", "version", "interval_pos", "interval_adsb", "interval_off", "param", "crs_tau",
+                  "tkoff_alt", "arm", "takeoff", "climb", "mode")
+"""Bring-up steps of an aircraft on the ground (``mavlink.start: ground``): arm, TAKEOFF, climb, then GUIDED."""
+_OPTIONAL_STEPS = ("version", "param", "crs_tau", "interval_off", "tkoff_alt")
+CLIMB_SHARE = 0.9
+"""A member taking off is switched to GUIDED once it reports this share of its TKOFF_ALT."""
+TKOFF_ALT_DEFAULT = 50.0
+"""ArduPlane's default TKOFF_ALT (m), used when a member does not answer the read of its own."""
+PLANE_MODE_TAKEOFF = 13
+PLANE_MODE_GUIDED = 15
 
 
 class GroupController:
@@ -188,6 +211,9 @@ class GroupController:
         self.frame_timeout = frame_timeout
         self.tick_every = max(1, tick_every)
         self.adapter_choice = adapter
+        self.ground_start = mission.mavlink_start == "ground"
+        self.steps = BRINGUP_GROUND if self.ground_start else BRINGUP
+        """The bring-up steps of every member (:data:`BRINGUP` or :data:`BRINGUP_GROUND`)."""
         self.sysid = gcs_sysid_of_group(group)
         self.params = ParamTable(mission)
         self._prm_version = -1
@@ -377,6 +403,7 @@ class GroupController:
                 e, n = frames.latlon_e7_to_enu(int(msg.lat), int(msg.lon), self.origin).reshape(2)
                 m.x, m.y = float(e), float(n)
                 m.vx, m.vy = float(msg.vy) / 100.0, float(msg.vx) / 100.0
+                m.alt = float(msg.relative_alt) / 1000.0
                 m.traffic, m.traffic_rx = m.traffic_rx, []
                 m.silent = False
             else:
@@ -396,6 +423,7 @@ class GroupController:
                 m.frame_ms = ms
                 m.x, m.y = float(msg.y), float(msg.x)
                 m.vx, m.vy = float(msg.vy), float(msg.vx)
+                m.alt = -float(msg.z)
                 m.traffic, m.traffic_rx = m.traffic_rx, []
                 m.silent = False
             else:  # a frame again (a link that repeats one): the traffic before it was that frame's, not the next
@@ -456,7 +484,7 @@ class GroupController:
         m.traffic_rx.extend(traffic)
         if self.position_global:  # LOCAL_POSITION_NED is not this member's position
             return
-        for sysid, compid, (ms_f, x, y, _z, vx, vy, _vz) in positions:
+        for sysid, compid, (ms_f, x, y, z, vx, vy, _vz) in positions:
             if sysid != m.sysid or compid != 1:
                 continue
             ms = int(ms_f)
@@ -464,6 +492,7 @@ class GroupController:
                 m.frame_ms = ms
                 m.x, m.y = float(y), float(x)
                 m.vx, m.vy = float(vy), float(vx)
+                m.alt = -float(z)
                 m.traffic, m.traffic_rx = m.traffic_rx, []
                 m.silent = False
             else:  # a frame again (a link that repeats one): its traffic is not the next frame's
@@ -473,31 +502,36 @@ class GroupController:
     def _bringup(self, m: Member, now: float, reply: Any = None) -> list[tuple[Any, Any]]:
         """Advance member ``m``'s bring-up with ``reply`` (or on a timer); returns messages to send."""
         out: list[tuple[Any, Any]] = []
+        steps = self.steps
         while not m.up:
-            step = _BRINGUP[m.step]
-            done = reply is not None and self._step_done(m, step, reply)
+            step = steps[m.step]
+            if step == "climb":  # no command: done when the member reports the altitude
+                done = m.alt >= CLIMB_SHARE * m.tkoff_alt
+                if done:
+                    log.info("group %d: member %d (aircraft %d) at %.1f m of TKOFF_ALT %.0f m: switching to GUIDED",
+                             self.group, m.index, m.aircraft, m.alt, m.tkoff_alt)
+            else:
+                done = reply is not None and self._step_done(m, step, reply)
             if done:
                 reply = None
                 m.step += 1
                 m.tries = 0
                 m.sent_at = -math.inf
-                if m.step == len(_BRINGUP):
-                    m.up = True
-                    log.info("group %d: member %d (aircraft %d) up, adapter %s", self.group, m.index, m.aircraft,
-                             m.adapter.name if m.adapter else "?")
+                if m.step == len(steps):
+                    self._member_up(m, now)
                     break
                 log.debug("group %d: member %d: %s done", self.group, m.index, step)
                 continue
             if now - m.sent_at < _STEP_TIMEOUT:
                 break
-            if m.tries >= _STEP_RETRIES and step in ("version", "param", "crs_tau", "interval_off"):
+            if m.tries >= _STEP_RETRIES and step in _OPTIONAL_STEPS:
                 # optional steps: the autopilot does not answer them
                 log.info("group %d: member %d did not answer %s; going on", self.group, m.index, step)
                 m.step += 1
                 m.tries = 0
                 m.sent_at = -math.inf
-                if m.step == len(_BRINGUP):
-                    m.up = True
+                if m.step == len(steps):
+                    self._member_up(m, now)
                     break
                 continue
             m.tries += 1
@@ -505,6 +539,14 @@ class GroupController:
             out += [(m.index, x) for x in self._step_messages(m, step)]
             break
         return out
+
+    def _member_up(self, m: Member, now: float) -> None:
+        m.up = True
+        m.up_wall = now
+        log.info("group %d: member %d (aircraft %d) up, adapter %s", self.group, m.index, m.aircraft,
+                 m.adapter.name if m.adapter else "?")
+        if self.flying and self.ground_start:
+            log.info("group %d: every member airborne and up (%d aircraft)", self.group, self.n_members)
 
     def _choose_adapter(self, m: Member) -> None:
         name = self.adapter_choice
@@ -531,17 +573,21 @@ class GroupController:
                                                      0, 0, 0, 0, 0)
                     for msgid, interval in ((other, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
                                             (mav.MAVLINK_MSG_ID_VFR_HUD, hud))]
-        if step == "mode":
+        if step in ("mode", "takeoff"):
+            custom = PLANE_MODE_GUIDED if step == "mode" else PLANE_MODE_TAKEOFF
             return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_DO_SET_MODE, conf,
-                                                     mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15, 0, 0, 0, 0, 0)]
+                                                     mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom, 0, 0, 0, 0, 0)]
+        if step == "climb":
+            return []
         if step == "arm":
             return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_COMPONENT_ARM_DISARM, conf, 1, 0, 0, 0, 0,
                                                      0, 0)]
         if step == "param":
             return [mav.MAVLink_param_set_message(ts, tc, b"GUID_SP_TIMEOUT", float(self.params.sp_timeout),
                                                   mav.MAV_PARAM_TYPE_REAL32)]
-        if step == "crs_tau":
-            return [mav.MAVLink_param_request_read_message(ts, tc, b"GUID_CRS_TAU", -1)]
+        if step in ("crs_tau", "tkoff_alt"):
+            pid = b"GUID_CRS_TAU" if step == "crs_tau" else b"TKOFF_ALT"
+            return [mav.MAVLink_param_request_read_message(ts, tc, pid, -1)]
         raise AssertionError(step)
 
     def _position_ids(self) -> tuple[int, int]:
@@ -560,9 +606,9 @@ class GroupController:
                 self._choose_adapter(m)
                 return True
             return False
-        if step in ("interval_pos", "interval_adsb", "interval_off", "mode", "arm"):
-            cmd = {"mode": mav.MAV_CMD_DO_SET_MODE, "arm": mav.MAV_CMD_COMPONENT_ARM_DISARM}.get(
-                step, mav.MAV_CMD_SET_MESSAGE_INTERVAL)
+        if step in ("interval_pos", "interval_adsb", "interval_off", "mode", "arm", "takeoff"):
+            cmd = {"mode": mav.MAV_CMD_DO_SET_MODE, "takeoff": mav.MAV_CMD_DO_SET_MODE,
+                   "arm": mav.MAV_CMD_COMPONENT_ARM_DISARM}.get(step, mav.MAV_CMD_SET_MESSAGE_INTERVAL)
             if name != "COMMAND_ACK" or int(reply.command) != cmd:
                 return False
             if int(reply.result) == mav.MAV_RESULT_ACCEPTED:
@@ -572,11 +618,15 @@ class GroupController:
             log.warning("group %d: member %d answered %s with result %d; retrying", self.group, m.index, step,
                         int(reply.result))
             return False
-        if step in ("param", "crs_tau"):
-            pid = "GUID_SP_TIMEOUT" if step == "param" else "GUID_CRS_TAU"
+        if step in ("param", "crs_tau", "tkoff_alt"):
+            pid = {"param": "GUID_SP_TIMEOUT", "crs_tau": "GUID_CRS_TAU", "tkoff_alt": "TKOFF_ALT"}[step]
             if name == "PARAM_VALUE" and str(reply.param_id).rstrip("\x00") == pid:
                 if step == "crs_tau":
                     m.crs_tau = float(reply.param_value)
+                elif step == "tkoff_alt":
+                    value = float(reply.param_value)
+                    m.tkoff_alt = value if math.isfinite(value) and value > 0 else TKOFF_ALT_DEFAULT
+                    return True
                 m.param_ok = True
                 return True
             return False

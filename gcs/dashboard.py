@@ -93,7 +93,8 @@ _CELL_STYLE = {"waiting": Style(color="black", bgcolor="grey50"), "ok": Style(co
 _SEVERITY = {"lost": 4, "broken": 3, "degraded": 2, "ok": 1, "waiting": 0}
 _EVENT_STYLE = {"breakdown": "red", "vehicle_lost": "red", "vehicle_back": "green", "controller_lost": "bold red",
                 "controller_back": "green", "collision": "bold red", "planner": "cyan", "link_degraded": "yellow",
-                "link_ok": "green", "join": "blue", "info": "grey62"}
+                "link_ok": "green", "join": "blue", "info": "grey62",
+                "airborne": "blue"}
 
 _COMPACT_MIN = (112, 34)  # below this width or height: the compact layout
 _TINY = (50, 12)  # below this: no map, no grid

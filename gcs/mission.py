@@ -277,6 +277,12 @@ class Mission:
     mavlink_clock: str = "lockstep"
     """``mavlink.clock``: the clock of ``fwswarm run`` / ``fwswarm gcs`` unless ``--clock`` says otherwise:
     ``lockstep`` or ``realtime`` (real autopilots run in real time)."""
+    mavlink_start: str = "air"
+    """``mavlink.start``: where the aircraft are when the autopilots come up: ``air`` (flying at their place in
+    the initial layout, fwswarm's simulated autopilots) or ``ground`` (on the ground there, disarmed, in MANUAL,
+    as an ArduPlane SITL instance starts): the controllers arm them, take off in TAKEOFF mode to TKOFF_ALT and
+    switch to GUIDED, and the formation flight (t = 0) starts once every aircraft is up (``docs/protocol.md``).
+    Real time with ``timing: arrival`` only, and no ``join`` groups (they launch in the air)."""
     scale: tuple[float, float] = (1.0, 1.0)
     """(L, V) the mission's paper-scale numbers were multiplied by (``scale:``, :mod:`gcs.scale`); a record,
     the fields already hold SI values."""
@@ -627,7 +633,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         raise MissionError(f"{src}: {exc}") from exc
     mv = _section(src, data, "mavlink")
     _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter", "profile", "clock", "position", "traffic",
-                                     "timing"})
+                                     "timing", "start"})
     adapter = mv.get("adapter", "auto")
     if adapter not in ("auto", "speed_yawrate", "velocity", "arduplane"):
         raise _err(src, "mavlink.adapter", f"must be auto, speed_yawrate, velocity or arduplane, got {adapter!r}")
@@ -644,6 +650,15 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     clock = mv.get("clock", "lockstep")
     if clock not in ("lockstep", "realtime"):
         raise _err(src, "mavlink.clock", f"must be lockstep or realtime, got {clock!r}")
+    start = mv.get("start", "air")
+    if start not in ("air", "ground"):
+        raise _err(src, "mavlink.start", f"must be air or ground, got {start!r}")
+    if start == "ground":
+        if choices["timing"] != "arrival" or clock != "realtime":
+            raise _err(src, "mavlink.start", "ground needs mavlink.clock: realtime and mavlink.timing: arrival (the "
+                                             "take-off runs on the autopilots' own clocks before the formation's t = 0)")
+        if joins:
+            raise _err(src, "mavlink.start", "ground cannot be combined with join groups (they launch in the air)")
     sign_env = mv.get("signing_passphrase_env")
     if sign_env is not None and (not isinstance(sign_env, str) or not sign_env.strip()):
         raise _err(src, "mavlink.signing_passphrase_env", f"must be an environment variable name, got {sign_env!r}")
@@ -660,7 +675,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
         signing_passphrase_env=sign_env, mavlink_adapter=adapter, mavlink_profile=profile, mavlink_clock=clock,
         mavlink_position=choices["position"], mavlink_traffic=choices["traffic"], mavlink_timing=choices["timing"],
-        observation=observation, source=src, join=joins,
+        mavlink_start=str(start), observation=observation, source=src, join=joins,
     ))
 
 

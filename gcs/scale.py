@@ -101,7 +101,7 @@ UNITS: dict[type, dict[str, tuple[Unit, str]]] = {
         "signing_passphrase_env": (NONE, _ID), "mavlink_adapter": (NONE, _CHOICE),
         "mavlink_profile": (NONE, _CHOICE), "mavlink_clock": (NONE, _CHOICE),
         "mavlink_position": (NONE, _CHOICE), "mavlink_traffic": (NONE, _CHOICE), "mavlink_timing": (NONE, _CHOICE),
-        "source": (NONE, _ID), "relabel": (NONE, _ID),
+        "mavlink_start": (NONE, _CHOICE), "source": (NONE, _ID), "relabel": (NONE, _ID),
         "scale": (NONE, "the record (L, V) of the scaling applied: composed, (L0 L, V0 V)"),
         "observation": (NONE, _CHOICE), "join": (NONE, "JoinConfig entries: scaled field by field (below)"),
     },

@@ -43,6 +43,12 @@ for them; the simulator holds that frame until their controller answers it) and 
 event is logged when that frame is closed (time: the launch frame, who: the group, detail: the block).
 The ticks of frame 0 wait only for the controllers of the groups flying from the start.
 
+*Ground start* (the mission's ``mavlink.start: ground``): the aircraft take off in their controllers' bring-up
+(:data:`gcs.controller.BRINGUP_GROUND`); tick 0 -- the formation flight's t = 0, from which frames are closed and
+the aircraft are judged (zero ground speed is "down") -- waits until every controller of a group flying from the
+start reports FWSWARM_CONTROLLER_FLYING (every member airborne, up and in GUIDED; the controller decides it, the
+station only reads it). Each group's ``airborne`` event is logged then, at the (negative) time it came up.
+
 *Real SITL* (the mission's ``mavlink`` keys, ``docs/scale.md``): with ``position: global`` every aircraft is
 placed from GLOBAL_POSITION_INT (degE7, cm/s) on the mission's geodetic origin, not from LOCAL_POSITION_NED
 (a SITL instance's local frame is its own EKF origin). With ``traffic: relay`` every tick carries, before the
@@ -86,6 +92,7 @@ log = logging.getLogger(__name__)
 FRAME_RING = 16
 """Frames of telemetry the station buffers while it waits to close the oldest one."""
 _ASSIGN_PERIOD = 0.5  # wall s between repeats of the assignment
+_UP_STATES = (fwd.FWSWARM_CONTROLLER_FLYING, fwd.FWSWARM_CONTROLLER_DEGRADED)  # every member brought up
 
 
 @dataclass(frozen=True)
@@ -239,6 +246,9 @@ class GroundStation:
         self._now = -math.inf  # the last wall time we were given (arrival timing)
         from gcs.vehicles_from_mission import adsb_radius
 
+        self.ground_start = mission.mavlink_start == "ground"
+        self.up_wall = np.full(self.n_groups, np.nan)
+        """[G] wall time each controller first reported every member up (ground start; NaN before)."""
         self.relay_radius = adsb_radius(mission)
         """Range (m) of the traffic relay: the vehicles' ADSB_LIST_RADIUS."""
         self.relayed = 0
@@ -398,6 +408,9 @@ class GroundStation:
                 self._ctl_pend[g] += pk - self._ctl_pk[g]
             self._ctl_pk[g] = pk
             self.ctl_assigned[g] = bool(msg.assigned)
+            if self.ground_start and np.isnan(self.up_wall[g]) and int(msg.state) in _UP_STATES:
+                self.up_wall[g] = now
+                log.info("group %d: every aircraft airborne and up", g)
             ms = int(msg.time_boot_ms)
             if ms > self.ctl_last_ms[g]:
                 self.ctl_last_ms[g] = ms
@@ -478,8 +491,16 @@ class GroundStation:
         of late groups get the ticks too, and are assigned when their aircraft appear)."""
         if self._started_ticks or not self.ctl_assigned[~self.late_group].all():
             return {}
+        if self.ground_start and np.isnan(self.up_wall[~self.late_group]).any():
+            return {}  # not every aircraft has taken off yet (module docstring, "Ground start")
         self._started_ticks = True
         self._epoch = self._now
+        if self.ground_start:
+            for g in np.flatnonzero(~self.late_group).tolist():
+                before = float(self._now - self.up_wall[g])
+                n = int((self.group == g).sum())
+                self.event("airborne", g, f"{n} aircraft took off, reached TKOFF_ALT and are in GUIDED, {before:.1f} s "
+                           "before the formation flight started", t=-round(before, 3))
         return self._ticks(0)
 
     def relay_messages(self) -> dict[int, list[Any]]:

@@ -579,6 +579,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
     args.clock = args.clock or m.mavlink_clock
+    if m.mavlink_start == "ground" and args.clock != "realtime":
+        sys.stderr.write(f"fwswarm gcs: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
+                         "before the formation's t = 0, on the autopilots' own clocks)\n")
+        return 2
     from gcs.report import prepare_output_dir
 
     out = Path(args.out) if args.out else default_out(m)

@@ -16,11 +16,12 @@ __all__ = ["EVENT_KINDS", "GROUP_EVENT_KINDS", "GROUP_STATES", "AIRCRAFT_STATES"
            "AIRCRAFT_LOST", "EventRecord", "GroupStatus", "SwarmSnapshot"]
 
 EVENT_KINDS: tuple[str, ...] = ("breakdown", "vehicle_lost", "vehicle_back", "controller_lost", "controller_back",
-                                "collision", "planner", "link_degraded", "link_ok", "join", "failsafe", "info")
+                                "collision", "planner", "link_degraded", "link_ok", "join", "failsafe", "info",
+                                "airborne")
 """The ``kind`` values of :class:`EventRecord` (and of ``events.jsonl``)."""
 
 GROUP_EVENT_KINDS: frozenset[str] = frozenset({"controller_lost", "controller_back", "planner", "join",
-                                               "link_degraded", "link_ok"})
+                                               "link_degraded", "link_ok", "airborne"})
 """Event kinds whose :attr:`EventRecord.who` is a group id; in the other kinds it is an aircraft's global
 index (``-1``: swarm-wide, any kind). The dashboard and the log lines name the subject accordingly
 (``group 7``, ``aircraft 157``, ``swarm``)."""

@@ -41,7 +41,8 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
     Returns:
         The SimConfig: count = N, networks = consecutive groups, dt = mission dt, airframe
         limits, collision sizes, initial positions/headings/speeds, obstacles, breakdown, the late
-        launches of the mission's ``join`` groups (launched where and how the mission says) and,
+        launches of the mission's ``join`` groups (launched where and how the mission says), the ground start
+        of ``mavlink.start: ground`` (every aircraft at its place in the layout, facing the route's direction) and,
         when the mission names ``mavlink.signing_passphrase_env``, signing with that passphrase.
 
     Raises:
@@ -51,6 +52,8 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
 
     s = m.structure
     pos, phi, v = initial_state(m)
+    if m.mavlink_start == "ground":  # lined up along the route to take off (the jittered headings of an air start
+        phi = np.full_like(phi, math.atan2(m.pr[1], m.pr[0]))  # would cross the climb-outs of neighbours)
     sizes = np.bincount(s.group)
     starts = np.concatenate([[0], np.cumsum(sizes)])
     networks = ",".join(f"{a}-{b - 1}" for a, b in zip(starts[:-1], starts[1:], strict=True))
@@ -71,6 +74,6 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
                      limits=m.airframe,
                      initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
                      r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v,
-                     launch=launch,
+                     launch=launch, ground_start=m.mavlink_start == "ground",
                      adsb_radius=adsb_radius(m))
     return dataclasses.replace(base, **overrides)

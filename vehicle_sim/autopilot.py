@@ -33,6 +33,22 @@ autopilot is powered off (:meth:`Fleet.powered`: the core and the server drop wh
 sends nothing); :meth:`Fleet.launch_due` (the server calls it before each frame's telemetry) and the
 model's step launch it where its initial state puts it.
 
+*Ground start* (``SimConfig.ground_start``, the mission's ``mavlink.start: ground``): every aircraft starts on
+the ground at its initial position and heading, powered (it answers MAVLink and streams telemetry: altitude 0,
+speed 0, MAV_STATE_STANDBY), disarmed, in MANUAL. On the ground it is ``airborne = False`` in the model: not
+integrated, in no collision check, not sensed (no ADSB_VEHICLE of it) -- obstacles and traffic are in the air.
+Arming on the ground is accepted (and disarming is, too); GUIDED or any other mode on the ground does nothing.
+TAKEOFF (custom mode 13) when armed flies ArduPlane's ``ModeTakeoff`` (ArduPlane/mode_takeoff.cpp): a take-off
+run along the heading at full throttle (:data:`GROUND_ROLL_ACCEL`, a modelling choice: no measurement of the
+SITL plane's run was available) to AIRSPEED_MIN, where it rotates and is airborne; then it climbs straight on at
+TECS_CLMB_MAX towards TKOFF_ALT, accelerating to AIRSPEED_CRUISE at the arduplane profile's speed slew, until it
+is within 2 m of TKOFF_ALT or TKOFF_DIST from where the run started (ArduPlane ends the take-off stage on either);
+from then it loiters (clockwise, WP_LOITER_RAD flown as ArduPlane flies it) about the point TKOFF_DIST ahead of the
+start along the take-off course and climbs on to TKOFF_ALT; the mode stays TAKEOFF, as ArduPlane's does. TAKEOFF
+entered in the air climbs to TKOFF_ALT and loiters ahead the same way ("Climbing to TKOFF alt then loitering"),
+or loiters where it is when it is above TKOFF_ALT already. Leaving TAKEOFF in the air holds the altitude reached.
+Every profile supports it (the take-off is the same code; only the arduplane profiles slew the speed target).
+
 *Faults*: SETPOINT_TIMEOUT (``faults`` bit; GUIDED failsafe, recovers when setpoints resume);
 breakdown (``failed``: from a scheduled time the aircraft ignores commands and flies east at
 v_min, MAV_STATE_EMERGENCY); collision (``alive`` false: the aircraft is removed -- it stops,
@@ -76,7 +92,8 @@ from .profiles import ARDUPLANE_RESPONSE
 from .vparams import ParamStore, make_param_table
 
 __all__ = ["Fault", "PlaneMode", "SP_RATE", "SP_COURSE", "SP_LOITER", "SP_POINT", "CollisionEvent", "Fleet",
-           "SUPPORTED_MODES"]
+           "SUPPORTED_MODES", "GROUND_ROLL_ACCEL", "TAKEOFF_ALT_MARGIN", "TKO_NONE", "TKO_RUN", "TKO_CLIMB",
+           "TKO_LOITER"]
 
 log = logging.getLogger(__name__)
 
@@ -90,10 +107,18 @@ class PlaneMode(IntEnum):
     AUTO = 10
     RTL = 11
     LOITER = 12
+    TAKEOFF = 13
     GUIDED = 15
 
 
 SUPPORTED_MODES = frozenset(int(m) for m in PlaneMode)
+
+GROUND_ROLL_ACCEL = 3.0
+"""Acceleration of a take-off run (m/s^2, full throttle on the ground; a modelling choice, see "Ground start")."""
+TAKEOFF_ALT_MARGIN = 2.0
+"""ArduPlane ends the take-off stage 2 m below TKOFF_ALT (``alt*100 - 200`` cm in mode_takeoff.cpp)."""
+TKO_NONE, TKO_RUN, TKO_CLIMB, TKO_LOITER = 0, 1, 2, 3
+"""Take-off stages (:attr:`Fleet.tko_stage`): none, take-off run on the ground, climb-out, loiter at the end."""
 
 
 class Fault(IntFlag):
@@ -135,7 +160,7 @@ class Fleet:
         """[N] callsigns as a numpy bytes array (ADSB_VEHICLE batch encoding)."""
         self.params = ParamStore(make_param_table(
             config.limits, adsb_radius=config.adsb_radius, adsb_max=config.adsb_max,
-            sp_timeout=config.sp_timeout, tau_v=config.tau_v, rate=config.rate), n)
+            sp_timeout=config.sp_timeout, tau_v=config.tau_v, rate=config.rate, tkoff_alt=config.tkoff_alt), n)
         for name, value in config.params:
             for i in range(n):
                 why = self.params.set(i, name, float(value))
@@ -180,9 +205,20 @@ class Fleet:
             for i, tl in config.launch:
                 lt[i] = tl
             late["launch_t"] = lt
+        mode0, armed0 = config.initial_mode, config.initial_armed
+        if config.ground_start:  # on the ground, disarmed, in MANUAL (an ArduPlane SITL instance at boot)
+            v, alt = np.zeros(n), np.zeros(n)
+            mode0, armed0 = int(PlaneMode.MANUAL), False
+            late["airborne"] = np.zeros(n, dtype=np.bool_)
         self.s: VehicleState = new_state(
             n, pos=pos, phi=phi, v=v, alt=alt, alt_target=alt, home=pos, breakdown_t=bt, chi_sp=phi,
-            mode=np.full(n, config.initial_mode), armed=np.full(n, config.initial_armed), **late)
+            mode=np.full(n, mode0), armed=np.full(n, armed0), **late)
+        self.tko_stage = np.zeros(n, dtype=np.int8)
+        """[N] take-off stage (TKO_*; see "Ground start")."""
+        self.tko_start = np.zeros((n, 2))
+        """[N, 2] where the take-off (run or climb-out) started (m, ENU)."""
+        self.airborne_t = np.where(self.s.airborne, 0.0, math.nan)
+        """[N] sim time each aircraft became airborne (s; 0 for an air start, NaN while on the ground)."""
         self.t = 0.0
         self.collisions: list[CollisionEvent] = []
         ob = (np.array([[o.x, o.y, o.r] for o in config.obstacles], dtype=np.float64)
@@ -203,7 +239,7 @@ class Fleet:
                       "accepted_setpoints", "unpowered_dropped")}
         self._events: list[tuple[int, int, str]] = []
         for i in range(n):
-            self._enter_mode(i, int(config.initial_mode))
+            self._enter_mode(i, int(mode0))
             if not self.s.armed[i]:
                 self._disarmed_hold(i)
         apply_breakdowns(self.s, 0.0)
@@ -278,10 +314,105 @@ class Fleet:
         return G0 * math.tan(ARDUPLANE_RESPONSE.bank_eff * bank)
 
     def disarm(self, i: int) -> None:
-        """Disarm aircraft ``i``: throttle off; it holds its course at AIRSPEED_MIN (announced)."""
-        self.s.armed[i] = False
+        """Disarm aircraft ``i``: throttle off; in the air it holds its course at AIRSPEED_MIN, on the ground it
+        stops (a take-off run ends) (announced)."""
+        s = self.s
+        s.armed[i] = False
         self._disarmed_hold(i)
+        if not s.airborne[i]:
+            s.v[i] = 0.0
+            self.tko_stage[i] = TKO_NONE
+            self.announce(i, 4, "Disarmed")
+            return
         self.announce(i, 4, "Disarmed: throttle off, holding course at AIRSPEED_MIN")
+
+    def arm(self, i: int) -> None:
+        """Arm aircraft ``i``; on the ground in TAKEOFF mode that starts the take-off run."""
+        self.s.armed[i] = True
+        if self.s.mode[i] == PlaneMode.TAKEOFF and not self.s.airborne[i]:
+            self._takeoff_enter(i)
+
+    # ------------------------------------------------------------------ take-off (see "Ground start")
+    def _takeoff_enter(self, i: int) -> None:
+        """TAKEOFF was entered (or armed in it): start the run, the climb-out, or loiter (ArduPlane's three cases)."""
+        s = self.s
+        p = self.params
+        alt, dist = p.get(i, "TKOFF_ALT"), p.get(i, "TKOFF_DIST")
+        hdg = (90.0 - math.degrees(float(s.phi[i]))) % 360.0
+        self.tko_start[i] = s.pos[i]
+        if not s.airborne[i]:
+            if not s.armed[i]:
+                self.tko_stage[i] = TKO_NONE  # waits for arming
+                return
+            self.tko_stage[i] = TKO_RUN
+            s.v[i] = 0.0
+            self.announce(i, 6, f"Takeoff to {alt:.0f}m for {dist:.1f}m heading {hdg:.1f} deg")
+            return
+        if s.alt[i] >= alt:
+            self.tko_stage[i] = TKO_LOITER
+            self.loiter_about(i, (float(s.pos[i, 0]), float(s.pos[i, 1])), self.loiter_radius(i))
+            self.announce(i, 6, "Above TKOFF alt - loitering")
+            return
+        self.tko_stage[i] = TKO_CLIMB
+        self._climb_out(i)
+        self.announce(i, 6, "Climbing to TKOFF alt then loitering")
+
+    def _climb_out(self, i: int) -> None:
+        """Fly straight on at the heading, speed target AIRSPEED_CRUISE, climbing at TECS_CLMB_MAX to TKOFF_ALT."""
+        s = self.s
+        p = self.params
+        s.sp_kind[i] = SP_COURSE
+        s.chi_sp[i] = s.phi[i]
+        s.a_lat[i] = math.inf
+        s.err_sat[i] = 0.0
+        s.r_act[i] = 0.0
+        s.v_sp[i] = p.get(i, "AIRSPEED_CRUISE") * self.tas_ratio
+        if self.arduplane:
+            s.v_up[i], s.v_down[i] = ARDUPLANE_RESPONSE.speed_up, ARDUPLANE_RESPONSE.speed_down
+        else:
+            s.v_up[i] = s.v_down[i] = math.inf
+        s.alt_target[i] = p.get(i, "TKOFF_ALT")
+        s.alt_rate[i] = p.get(i, "TECS_CLMB_MAX")
+
+    def _takeoff_run(self, dt: float) -> None:
+        """Advance the take-off runs by ``dt`` s (on the ground: along the heading, :data:`GROUND_ROLL_ACCEL`);
+        rotate (airborne, climb-out) at AIRSPEED_MIN."""
+        s = self.s
+        for i in np.flatnonzero(self.tko_stage == TKO_RUN).tolist():
+            if not s.alive[i] or s.failed[i]:
+                continue
+            v_rot = self.params.get(i, "AIRSPEED_MIN") * self.tas_ratio
+            v0 = float(s.v[i])
+            v1 = min(v0 + GROUND_ROLL_ACCEL * dt, v_rot)
+            d = 0.5 * (v0 + v1) * dt
+            s.pos[i, 0] += d * s.cph[i]
+            s.pos[i, 1] += d * s.sph[i]
+            s.path[i] += d
+            s.v[i] = v1
+            s.v_tgt[i] = v1
+            if v1 >= v_rot:
+                s.airborne[i] = True
+                self.airborne_t[i] = self.t + dt
+                self.tko_stage[i] = TKO_CLIMB
+                self._climb_out(i)
+                log.info("aircraft %d: rotated at %.1f m/s, %.0f m from the start", i, v1,
+                         math.dist(s.pos[i], self.tko_start[i]))
+
+    def _takeoff_climb(self) -> None:
+        """End the climb-out within TAKEOFF_ALT_MARGIN of TKOFF_ALT or TKOFF_DIST from the start: loiter about the
+        point TKOFF_DIST ahead of the start along the course flown (ArduPlane: ``next_WP_loc``)."""
+        s = self.s
+        for i in np.flatnonzero(self.tko_stage == TKO_CLIMB).tolist():
+            p = self.params
+            alt, dist = p.get(i, "TKOFF_ALT"), p.get(i, "TKOFF_DIST")
+            dx, dy = float(s.pos[i, 0] - self.tko_start[i, 0]), float(s.pos[i, 1] - self.tko_start[i, 1])
+            gone = math.hypot(dx, dy)
+            if s.alt[i] >= alt - TAKEOFF_ALT_MARGIN or gone >= dist:
+                c = math.atan2(dy, dx) if gone > 1e-6 else float(s.phi[i])
+                centre = (float(self.tko_start[i, 0]) + dist * math.cos(c), float(self.tko_start[i, 1]) + dist * math.sin(c))
+                self.tko_stage[i] = TKO_LOITER
+                self.loiter_about(i, centre, self.loiter_radius(i))
+                log.info("aircraft %d: take-off stage over at %.0f m, %.0f m out; loitering", i, s.alt[i], gone)
 
     def _disarmed_hold(self, i: int) -> None:
         s = self.s
@@ -347,11 +478,19 @@ class Fleet:
         if mode not in SUPPORTED_MODES:
             return False
         s = self.s
+        if self.tko_stage[i] != TKO_NONE and mode != PlaneMode.TAKEOFF:  # leaving a take-off
+            if self.tko_stage[i] == TKO_RUN:
+                s.v[i] = 0.0  # throttle back on the runway: it stops
+            else:
+                s.alt_target[i] = s.alt[i]  # the new mode holds the altitude reached
+            self.tko_stage[i] = TKO_NONE
         self._enter_mode(i, mode)
         if not s.armed[i]:
             self._disarmed_hold(i)
         s.last_sp_t[i] = math.nan
         s.faults[i] &= ~int(Fault.SETPOINT_TIMEOUT)
+        if mode == PlaneMode.TAKEOFF and (s.armed[i] or not s.airborne[i]):
+            self._takeoff_enter(i)
         return True
 
     def apply_setpoint(self, i: int, kind: int, v_sp: float, value: float, a_lat: float = math.inf) -> None:
@@ -402,9 +541,14 @@ class Fleet:
         self._launched_before = self.s.launched.copy() if self.config.launch else None
         if dt != self._fp.dt:
             self._fp = self._fp._replace(dt=float(dt))
+        taking_off = self.config.ground_start or bool(self.tko_stage.any())
+        if taking_off:
+            self._takeoff_run(dt)
         while fleet_step(self.t, self.s, self._fp, self._pw, self._ev, self._st) < 0:
             self._pw = grow_pair_work(self._pw)
         self.t += dt
+        if taking_off:
+            self._takeoff_climb()
         if self._launched_before is not None:  # launched inside the step (a launch time between frames)
             for i in np.flatnonzero(self.s.launched & ~self._launched_before).tolist():
                 self.announce(i, 6, "Launched: flying, waiting for guided commands")
@@ -476,7 +620,7 @@ class Fleet:
         return np.where(s.alive, out, 8)
 
     def ground_velocity(self) -> np.ndarray:
-        """[N, 2] ENU velocity (m/s); zero for collided aircraft."""
+        """[N, 2] ENU velocity (m/s); zero for collided aircraft (and for one standing on the ground: speed 0)."""
         s = self.s
         vel = s.v[:, None] * np.stack([s.cph, s.sph], axis=1)
         vel[~s.alive] = 0.0

@@ -74,6 +74,11 @@ class SimConfig:
         spawn_spacing: grid spacing of random start positions (m).
         initial_mode: ArduPlane custom mode every aircraft starts in (15 = GUIDED).
         initial_armed: whether aircraft start armed (they start airborne).
+        ground_start: every aircraft starts on the ground at its initial position (the mission's
+            ``mavlink.start: ground``, as an ArduPlane SITL instance starts): disarmed, in MANUAL, speed 0,
+            altitude 0, not moving until it is armed in TAKEOFF mode (:mod:`vehicle_sim.autopilot`, "Ground
+            start"); ``initial_v``, ``initial_alt``, ``initial_mode`` and ``initial_armed`` are not used.
+        tkoff_alt: default TKOFF_ALT (m above home), the altitude TAKEOFF mode climbs to.
         d_coll: aircraft-aircraft collision distance (m).
         r_uav: aircraft radius for obstacle collisions (m): collision when surface distance < r_uav.
         obstacles: mission obstacles.
@@ -134,6 +139,8 @@ class SimConfig:
     spawn_spacing: float = 2.0
     initial_mode: int = 15
     initial_armed: bool = True
+    ground_start: bool = False
+    tkoff_alt: float = 100.0
     d_coll: float = 0.4
     r_uav: float = 0.2
     obstacles: tuple[Obstacle, ...] = ()

@@ -523,21 +523,22 @@ class AutopilotCore:
         return mav.MAV_RESULT_ACCEPTED
 
     def _arm_disarm(self, i: int, p: list[float]) -> int:
-        """MAV_CMD_COMPONENT_ARM_DISARM: arm (param1 1), disarm (0). The aircraft is always flying, so a
-        disarm is refused (FAILED, with a STATUSTEXT) unless forced with param2 = 21196, as ArduPlane does.
+        """MAV_CMD_COMPONENT_ARM_DISARM: arm (param1 1; in TAKEOFF on the ground that starts the take-off), disarm
+        (0). In the air a disarm is refused (FAILED, with a STATUSTEXT) unless forced with param2 = 21196, as
+        ArduPlane does; on the ground (a ground start) it is accepted.
         A disarmed aircraft takes no setpoints: throttle off, it holds its course at AIRSPEED_MIN (the paper's
         airframe cannot glide down), and says so."""
         fl = self.fleet
         if p[0] == 1.0:
             if not fl.s.alive[i]:
                 return mav.MAV_RESULT_FAILED
-            fl.s.armed[i] = True
+            fl.arm(i)
             return mav.MAV_RESULT_ACCEPTED
         if p[0] != 0.0:
             return mav.MAV_RESULT_DENIED
         if not fl.s.armed[i]:
             return mav.MAV_RESULT_ACCEPTED
-        if p[1] != _FORCE_DISARM and fl.s.alive[i]:
+        if p[1] != _FORCE_DISARM and fl.s.alive[i] and fl.s.airborne[i]:
             fl.announce(i, mav.MAV_SEVERITY_CRITICAL, "Disarm refused: in flight (force 21196)")
             return mav.MAV_RESULT_FAILED
         fl.disarm(i)

@@ -23,7 +23,9 @@ call it once per physics step after the MAVLink handlers have done the same. One
    ``v_sp`` at most ``v_up`` / ``v_down`` m/s^2 (``inf``: at once, the fwswarm profile).
    The airframe then applies saturation (12)-(13) and the semi-implicit Euler step of (45)
    (:mod:`vehicle_sim.airframe`), altitude towards its target at ``alt_rate``.
-4. *Collisions* after the step: aircraft-aircraft closer than ``d_coll`` (centre distance) and
+   An aircraft on the ground (``airborne`` false: a ground start, :mod:`vehicle_sim.autopilot`) is skipped:
+   its autopilot moves it on its take-off run and makes it airborne at rotation.
+4. *Collisions* after the step (between airborne aircraft only): aircraft-aircraft closer than ``d_coll`` (centre distance) and
    aircraft-obstacle closer than ``r_coll`` (surface gap) are recorded as
    :class:`CollisionEvent` rows in a :class:`CollisionLog`; every aircraft involved is *removed*
    (``alive = False``): it stops, is no longer sensed, no longer in traffic lists or collision
@@ -144,6 +146,9 @@ class VehicleState(NamedTuple):
                                                                   "not sensed, not checked)")]
     ln_next: Annotated[np.ndarray, Field((1,), fill=-math.inf, doc="earliest launch_t not yet applied (s; "
                                                                "-inf: not known yet)")]
+    # ground start (mavlink.start: ground): on the ground, powered, until the autopilot takes off
+    airborne: Annotated[np.ndarray, Field((_N,), np.bool_, True, "in the air (false: on the ground -- not integrated "
+                                                                  "by the step, in no collision check, not sensed)")]
 
 
 class FleetParams(NamedTuple):
@@ -461,6 +466,8 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
         s.flew_healthy[i] = False
         if not s.alive[i]:  # removed: stays where it was hit (n_v, n_psi keep their last values)
             continue
+        if not s.airborne[i]:  # on the ground: the autopilot moves it (a take-off run), not the airframe
+            continue
         lim = lim0 if uniform else p.lim[i]
         vi = s.v[i]
         if s.failed[i]:
@@ -529,11 +536,11 @@ def fleet_step(t: float, s: VehicleState, p: FleetParams, w: PairWork, ev: Colli
     t_after = t + dt
     dead = np.zeros(n, dtype=np.bool_)
     for i in range(n):
-        if not s.alive[i]:
+        if not s.alive[i] or not s.airborne[i]:  # aircraft on the ground are not in the air's collisions
             continue
         for e in range(w.cl_ptr[i], w.cl_ptr[i + 1]):
             j = w.cl_idx[e]
-            if not s.alive[j]:
+            if not s.alive[j] or not s.airborne[j]:
                 continue
             dx = s.pos[j, 0] - s.pos[i, 0]
             dy = s.pos[j, 1] - s.pos[i, 1]

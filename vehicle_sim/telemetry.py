@@ -86,12 +86,12 @@ def base_mode(mode: np.ndarray, armed: np.ndarray) -> np.ndarray:
     """HEARTBEAT base_mode as ArduPlane builds it (best effort; custom_mode is what matters).
 
     CUSTOM_MODE_ENABLED always; MANUAL -> MANUAL_INPUT; every other mode STABILIZE; AUTO, RTL, LOITER,
-    GUIDED also GUIDED_ENABLED; SAFETY_ARMED when armed.
+    TAKEOFF, GUIDED also GUIDED_ENABLED; SAFETY_ARMED when armed.
     """
     out = np.full(mode.shape, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, dtype=np.int64)
     out |= np.where(mode == PlaneMode.MANUAL, mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
                     mav.MAV_MODE_FLAG_STABILIZE_ENABLED)
-    guided = np.isin(mode, (PlaneMode.AUTO, PlaneMode.RTL, PlaneMode.LOITER, PlaneMode.GUIDED))
+    guided = np.isin(mode, (PlaneMode.AUTO, PlaneMode.RTL, PlaneMode.LOITER, PlaneMode.TAKEOFF, PlaneMode.GUIDED))
     out |= np.where(guided, mav.MAV_MODE_FLAG_GUIDED_ENABLED, 0)
     out |= np.where(armed, mav.MAV_MODE_FLAG_SAFETY_ARMED, 0)
     return out
@@ -284,6 +284,8 @@ def traffic_lists(fleet: Fleet, recv: np.ndarray) -> tuple[np.ndarray, np.ndarra
     ptr = np.zeros(fleet.n + 1, dtype=np.int64)
     nb = np.empty(max(16, 16 * fleet.n), dtype=np.int64)
     alive = fleet.s.alive  # collided aircraft are removed: nobody hears them
+    if not fleet.s.airborne.all():  # nor aircraft on the ground (a ground start): traffic is in the air
+        alive = alive & fleet.s.airborne
     k = neighbor_lists(pos, alive, rmax, ptr, nb)
     if k < 0:
         nb = np.empty(-k, dtype=np.int64)

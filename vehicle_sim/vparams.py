@@ -74,7 +74,8 @@ class ParamTable:
 
 
 def make_param_table(limits: AirframeLimits, *, adsb_radius: float = 5.0, adsb_max: int = 25,
-                     sp_timeout: float = 1.0, tau_v: float = 0.05, rate: float = 10.0) -> ParamTable:
+                     sp_timeout: float = 1.0, tau_v: float = 0.05, rate: float = 10.0,
+                     tkoff_alt: float = 100.0) -> ParamTable:
     """Build the parameter table.
 
     Args:
@@ -84,6 +85,7 @@ def make_param_table(limits: AirframeLimits, *, adsb_radius: float = 5.0, adsb_m
         sp_timeout: default GUID_SP_TIMEOUT (s).
         tau_v: default GUID_SPD_TAU (s).
         rate: telemetry frame rate (Hz); default rate of the fast streams and upper bound of all.
+        tkoff_alt: default TKOFF_ALT (m; ArduPlane's default is 50, the measured SITL had 100).
 
     Returns:
         The table (see the module docstring for the refusal rules).
@@ -117,6 +119,9 @@ def make_param_table(limits: AirframeLimits, *, adsb_radius: float = 5.0, adsb_m
         ParamSpec("WP_RADIUS", 2.0 * r0, 0.1 * r0, 1000.0 * r0, REAL32, "m", "AUTO waypoint acceptance radius"),
         ParamSpec("TECS_CLMB_MAX", 5.0, 0.1, 100.0, REAL32, "m/s", "climb rate of an altitude change at param3 = 0"),
         ParamSpec("TECS_SINK_MAX", 5.0, 0.1, 100.0, REAL32, "m/s", "sink rate of an altitude change at param3 = 0"),
+        ParamSpec("TKOFF_ALT", tkoff_alt, 0.0, 200.0, REAL32, "m", "TAKEOFF mode: altitude above home it climbs to"),
+        ParamSpec("TKOFF_DIST", 200.0, 0.0, 500.0, REAL32, "m",
+                  "TAKEOFF mode: loiter centre this far ahead of the take-off point (ArduPlane's default)"),
         ParamSpec("FENCE_ENABLE", 1, 0, 1, UINT8, "", "check the exclusion fences (the mission's obstacles)"),
         ParamSpec("FENCE_ACTION", 0, 0, 1, UINT8, "", "on a fence breach: 0 report only, 1 RTL"),
         ParamSpec("SR0_EXT_STAT", 1.0, 0.0, fast, REAL32, "Hz", "default rate of SYS_STATUS"),
