@@ -73,13 +73,13 @@ def run(args: argparse.Namespace) -> int:
         return 2
     args.clock = args.clock or m.mavlink_clock
     args.profile = args.profile or m.mavlink_profile
-    if args.profile == "arduplane-sitl" and args.clock != "realtime":
-        sys.stderr.write("fwswarm run: --profile arduplane-sitl needs --clock realtime (each vehicle has its own boot "
-                         "clock, as SITL instances; the lockstep frames need one clock)\n")
-        return 2
     if m.mavlink_start == "ground" and args.clock != "realtime":
         sys.stderr.write(f"fwswarm run: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
                          "before the formation's t = 0, on the autopilots' own clocks)\n")
+        return 2
+    if args.profile == "arduplane-sitl" and args.clock != "realtime":
+        sys.stderr.write("fwswarm run: --profile arduplane-sitl needs --clock realtime (each vehicle has its own boot "
+                         "clock, as SITL instances; the lockstep frames need one clock)\n")
         return 2
     if args.speedup <= 0 or not math.isfinite(args.speedup):
         sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")

@@ -182,13 +182,13 @@ def run(args: argparse.Namespace) -> int:
     console = cli_console()
     if observation == "mavlink":
         profile = args.profile or m.mavlink_profile
-        if profile == "arduplane-sitl":  # its own boot clocks have no place in the loopback's lockstep frames
-            sys.stderr.write("fwswarm sim: mavlink.profile arduplane-sitl needs real time (fwswarm run --clock "
-                             "realtime); the loopback runs lockstep: use --profile arduplane\n")
-            return 2
         if m.mavlink_start == "ground":  # a take-off before t = 0 has no place in the loopback's lockstep frames
             sys.stderr.write(f"fwswarm sim: {m.source}: mavlink.start: ground needs real time (fwswarm run); the "
                              "loopback runs lockstep\n")
+            return 2
+        if profile == "arduplane-sitl":  # its own boot clocks have no place in the loopback's lockstep frames
+            sys.stderr.write("fwswarm sim: mavlink.profile arduplane-sitl needs real time (fwswarm run --clock "
+                             "realtime); the loopback runs lockstep: use --profile arduplane\n")
             return 2
         return _run_loopback(m, out, console, figures=not args.no_figures, profile=profile)
     if args.profile is not None:

@@ -365,7 +365,9 @@ class StationHost:
                     self._send_groups(st.poll(now))
                     first = st.first_ticks()
                     if first:
-                        log.info("every controller assigned after %.2f s; tick 0 sent", now - self.started_wall)
+                        log.info("every controller assigned%s after %.2f s; tick 0 sent",
+                                 " and every aircraft airborne" if st.ground_start else "", now - self.started_wall)
+                        last_progress = now  # the frames' watchdog starts with tick 0 (a ground start's take-off)
                     self._send_groups(first)
                 for ev in st.drain_events():
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
