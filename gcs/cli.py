@@ -27,6 +27,7 @@ _SUBCOMMANDS = {
     "gcs": "gcs.station_host",
     "controller": "gcs.controller_host",
     "diff": "gcs.rundiff",
+    "sitl-lines": "gcs.cmd_sitl",
 }
 
 

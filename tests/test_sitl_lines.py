@@ -1,0 +1,70 @@
+"""``fwswarm sitl-lines``: one SITL start line per aircraft whose home is the aircraft's place in the layout."""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gcs.cmd_sitl import sitl_instances, sitl_lines
+from gcs.mission import load_mission
+from gcs.station import StationConfig
+from gcs.station_host import expand_vehicle_args
+from gcs.vehicles_from_mission import sim_config_from_mission
+from protocol import frames
+
+ROOT = Path(__file__).resolve().parents[1]
+GROUND = ROOT / "tests" / "mavlink" / "sitl-ground.yaml"
+FIELD = ROOT / "missions" / "arduplane-field.yaml"
+
+
+def test_homes_are_the_missions_layout_on_its_origin() -> None:
+    for path in (GROUND, FIELD):
+        m = load_mission(path)
+        cfg = sim_config_from_mission(m)
+        inst = sitl_instances(m, 6000)
+        assert [x.i for x in inst] == list(range(m.n_uav))
+        origin = StationConfig().origin
+        ll = np.array([[float(v) for v in x.home.split(",")[:2]] for x in inst])
+        back = frames.latlon_to_enu(ll, origin)
+        assert np.abs(back - np.asarray(cfg.initial_pos)).max() < 0.02  # 7 decimals of a degree: ~1 cm
+        hdg = np.array([x.heading for x in inst])
+        want = (90.0 - np.degrees(np.asarray(cfg.initial_phi))) % 360.0
+        assert np.abs(hdg - want).max() < 1e-9
+        if m.mavlink_start == "ground":  # lined up along the route
+            assert np.allclose(hdg, (90.0 - math.degrees(math.atan2(m.pr[1], m.pr[0]))) % 360.0)
+        assert [x.sysid for x in inst] == (m.structure.local + 1).tolist()
+        assert [x.port for x in inst] == [6000 + 10 * i for i in range(m.n_uav)]
+        assert all(x.alt == origin.alt0 for x in inst)
+
+
+def test_lines_and_the_gcs_line_agree() -> None:
+    m = load_mission(GROUND)
+    lines = sitl_lines(m, str(GROUND))
+    sv = [ln for ln in lines if ln.startswith("sim_vehicle.py")]
+    bins = [ln for ln in lines if ln.startswith("arduplane ")]
+    assert len(sv) == len(bins) == 18
+    for i, (a, b) in enumerate(zip(sv, bins, strict=True)):
+        home = re.search(r"--custom-location=(\S+)", a).group(1)  # type: ignore[union-attr]
+        assert f"-I{i} " in a and f"--instance {i} " in b and f"--home {home} " in b
+    gcs = lines[-1].split()
+    assert gcs[:3] == ["fwswarm", "gcs", str(GROUND)] and gcs[3] == "--vehicles"
+    conns = expand_vehicle_args(gcs[4:])
+    assert len(conns) == 18 and [c.port for c in conns] == [5760 + 10 * i for i in range(18)]
+
+
+def test_cli_prints_them_and_refuses_a_bad_mission(tmp_path: Path) -> None:
+    ok = subprocess.run([sys.executable, "-m", "gcs.cli", "sitl-lines", str(GROUND), "--tcp-base", "7000"],
+                        capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0 and ok.stdout.splitlines() == sitl_lines(load_mission(GROUND), str(GROUND),
+                                                                         tcp_base=7000)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(GROUND.read_text().replace("start: ground", "start: runway"))
+    no = subprocess.run([sys.executable, "-m", "gcs.cli", "sitl-lines", str(bad)], capture_output=True, text=True,
+                        timeout=60)
+    assert no.returncode == 2 and no.stdout == ""
+    assert len(no.stderr.strip().splitlines()) == 1 and "mavlink.start" in no.stderr
