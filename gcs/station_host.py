@@ -365,7 +365,9 @@ class StationHost:
                     self._send_groups(st.poll(now))
                     first = st.first_ticks()
                     if first:
-                        log.info("every controller assigned after %.2f s; tick 0 sent", now - self.started_wall)
+                        log.info("every controller assigned%s after %.2f s; tick 0 sent",
+                                 " and every aircraft airborne" if st.ground_start else "", now - self.started_wall)
+                        last_progress = now  # the frames' watchdog starts with tick 0 (a ground start's take-off)
                     self._send_groups(first)
                 for ev in st.drain_events():
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
@@ -579,6 +581,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
     args.clock = args.clock or m.mavlink_clock
+    if m.mavlink_start == "ground" and args.clock != "realtime":
+        sys.stderr.write(f"fwswarm gcs: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
+                         "before the formation's t = 0, on the autopilots' own clocks)\n")
+        return 2
     from gcs.report import prepare_output_dir
 
     out = Path(args.out) if args.out else default_out(m)
