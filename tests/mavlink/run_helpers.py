@@ -9,6 +9,7 @@ import random
 import signal
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -68,6 +69,16 @@ def assert_nothing_left(out: Path, wait: float = 3.0) -> None:
         time.sleep(0.1)
     left = children_of(out)
     assert not left, f"processes left running: {left}"
+
+
+def fwswarm_run(mission: Path, out: Path, *extra: str, timeout: float) -> subprocess.CompletedProcess[str]:
+    """``fwswarm run MISSION --no-dashboard --no-figures --out OUT *extra`` as a real process (its own session,
+    bounded by ``timeout`` wall seconds); fails if a process of the run is still running afterwards."""
+    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
+           *extra]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
+    assert_nothing_left(out)
+    return proc
 
 
 def events(run: Path) -> list[dict[str, Any]]:

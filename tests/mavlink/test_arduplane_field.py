@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from run_helpers import fwswarm_run
 
 from gcs.mission import load_mission
 from gcs.report import load_trajectory
@@ -48,20 +46,9 @@ def test_the_field_mission_is_at_arduplane_scale() -> None:
     assert cfg.adsb_radius >= m.law.search_radius(a.v_max)  # the traffic covers what the law reacts to
 
 
-def _left_running(out: Path) -> list[str]:
-    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
-    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
-
-
 def test_the_field_mission_flies_over_mavlink_with_the_arduplane_adapter(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(MISSION), "--no-dashboard", "--no-figures", "--clock",
-           "lockstep", "--t-end", "120", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, start_new_session=True)
-    deadline = time.monotonic() + 3.0
-    while _left_running(out) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _left_running(out)
+    proc = fwswarm_run(MISSION, out, "--clock", "lockstep", "--t-end", "120", timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     m = json.loads((out / "metrics.json").read_text())
     assert m["transport"] == "mavlink" and m["clock"] == "lockstep" and m["n_uav"] == 36

@@ -17,17 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_helpers import fwswarm_run
 
 from gcs.rundiff import diff_runs
 
 HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
-
-
-def _nothing_left(out: Path) -> None:
-    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
-    left = [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
-    assert not left, f"processes left running: {left}"
 
 
 def _cli(*args: str, timeout: float = 150.0) -> subprocess.CompletedProcess[str]:
@@ -37,8 +32,7 @@ def _cli(*args: str, timeout: float = 150.0) -> subprocess.CompletedProcess[str]
 
 def _both_ways(tmp: Path, mission: Path, *run_args: str) -> tuple[Path, Path]:
     udp, loop = tmp / "udp", tmp / "loop"
-    proc = _cli("run", str(mission), "--no-dashboard", "--no-figures", "--out", str(udp), *run_args)
-    _nothing_left(udp)
+    proc = fwswarm_run(mission, udp, *run_args, timeout=150.0)
     assert proc.returncode == 0, proc.stderr[-2000:]
     sim_args = ["--profile", run_args[run_args.index("--profile") + 1]] if "--profile" in run_args else []
     proc = _cli("sim", str(mission), "--observation", "mavlink", "--no-figures", "--out", str(loop), *sim_args)

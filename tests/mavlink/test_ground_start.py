@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ import pytest
 import yaml
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
+from run_helpers import fwswarm_run
 
 from gcs.controller import BRINGUP_GROUND, CLIMB_SHARE, GroupController
 from gcs.mission import MissionError, load_mission, mission_from_mapping
@@ -189,22 +189,11 @@ def test_station_starts_the_formation_only_when_every_group_is_airborne() -> Non
 
 
 # ---------------------------------------------------------------- the whole mission, real processes
-def _left_running(out: Path) -> list[str]:
-    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
-    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
-
-
 @pytest.fixture(scope="module")
 def ground_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
     """sitl-ground.yaml against SITL-like vehicles: ~25 s of take-off, then 30 s of formation (~60 s of wall time)."""
     out = tmp_path_factory.mktemp("ground") / "out"
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(GROUND), "--profile", "arduplane-sitl", "--no-dashboard",
-           "--no-figures", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, start_new_session=True)
-    deadline = time.monotonic() + 3.0
-    while _left_running(out) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    return out, proc
+    return out, fwswarm_run(GROUND, out, "--profile", "arduplane-sitl", timeout=300)
 
 
 def _tlog_states(path: Path) -> tuple[dict[int, list[tuple[int, bool, int]]], dict[int, list[float]]]:
@@ -233,7 +222,6 @@ def _tlog_states(path: Path) -> tuple[dict[int, list[tuple[int, bool, int]]], di
 def test_the_swarm_takes_off_from_the_ground_and_flies(
         ground_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
     out, proc = ground_run
-    assert not _left_running(out)
     assert proc.returncode == 0, proc.stderr[-2000:]
     events = [json.loads(ln) for ln in (out / "events.jsonl").read_text().splitlines()]
     up = {e["who"]: e["t"] for e in events if e["kind"] == "airborne"}

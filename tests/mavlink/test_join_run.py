@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import assert_nothing_left, events
+from run_helpers import events, fwswarm_run
 
 from gcs.report import load_trajectory
 
@@ -23,10 +23,7 @@ RUN_LIMIT = 150.0  # wall s for one run
 
 
 def _run(out: Path) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(MINI_JOIN), "--no-dashboard", "--no-figures", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=RUN_LIMIT, start_new_session=True)
-    assert_nothing_left(out)
-    return proc
+    return fwswarm_run(MINI_JOIN, out, timeout=RUN_LIMIT)
 
 
 @pytest.fixture(scope="module")

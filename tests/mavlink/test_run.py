@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import assert_nothing_left, events
+from run_helpers import assert_nothing_left, events, fwswarm_run
 
 from gcs.report import load_trajectory
 
@@ -27,11 +27,7 @@ RUN_LIMIT = 150.0  # wall s for one run
 
 
 def _run(tmp: Path, *extra: str, mission: Path = MINI, timeout: float = RUN_LIMIT) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(tmp),
-           *extra]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
-    assert_nothing_left(tmp)
-    return proc
+    return fwswarm_run(mission, tmp, *extra, timeout=timeout)
 
 
 def _read_tlog(path: Path) -> list[object]:

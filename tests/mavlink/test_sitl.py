@@ -13,12 +13,12 @@ import json
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
+from run_helpers import fwswarm_run
 
 from gcs.controller import GroupController
 from gcs.mission import load_mission
@@ -286,28 +286,16 @@ def test_controller_uses_relayed_traffic_dead_reckoned_after_its_members_reports
     assert ctl.n_traffic == 1
 
 
-def _left_running(out: Path) -> list[str]:
-    res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
-    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
-
-
 @pytest.fixture(scope="module")
 def sitl_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
     """The field mission, unchanged, against the SITL-like vehicles, in real time for 60 s (~70 s of wall time)."""
     out = tmp_path_factory.mktemp("sitl") / "out"
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(MISSION), "--profile", "arduplane-sitl", "--no-dashboard",
-           "--no-figures", "--t-end", "60", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, start_new_session=True)
-    deadline = time.monotonic() + 3.0
-    while _left_running(out) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    return out, proc
+    return out, fwswarm_run(MISSION, out, "--profile", "arduplane-sitl", "--t-end", "60", timeout=240)
 
 
 def test_the_field_mission_flies_unchanged_against_sitl_like_vehicles(
         sitl_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
     out, proc = sitl_run
-    assert not _left_running(out)
     assert proc.returncode == 0, proc.stderr[-2000:]
     m = json.loads((out / "metrics.json").read_text())
     assert m["transport"] == "mavlink" and m["clock"] == "realtime" and m["n_uav"] == 36
