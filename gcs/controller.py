@@ -458,10 +458,7 @@ class GroupController:
         if not rest:
             m = self.members[k] if 0 <= k < len(self.members) else None
             if m is not None:
-                own = (m.sysid << 8) | (1 << 16)  # frames of the member's autopilot (component 1)
-                for v in seqs:
-                    if v & ~0xFF == own:
-                        self.member_link.note(k, v & 0xFF)
+                self.member_link.note_frames(k, seqs, m.sysid)
             self.on_member_traffic(k, traffic, positions)
             return len(traffic) + len(positions), []
         n = 0

@@ -19,7 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LinkLoss", "LinkChange"]
+__all__ = ["LinkLoss", "LinkChange", "sequence_gap"]
+
+
+def sequence_gap(last: int, seq: int) -> int:
+    """Packets missed between ``last`` and ``seq`` (0..255 each), or -1 when ``seq`` is late or repeated
+    (a gap of 128 or more: neither a loss nor the new last)."""
+    gap = (seq - last - 1) & 0xFF
+    return gap if gap < 128 else -1
 
 
 @dataclass(frozen=True)
@@ -82,10 +89,18 @@ class LinkLoss:
         if prev < 0:
             self._last[link] = seq
             return
-        gap = (seq - prev - 1) & 0xFF
-        if gap < 128:  # otherwise late or repeated: neither a loss nor the new last
+        gap = sequence_gap(prev, seq)
+        if gap >= 0:
             self._t_lost[link] += gap
             self._last[link] = seq
+
+    def note_frames(self, link: int, packed: list[int], sysid: int) -> None:
+        """The frames of :func:`protocol.fastpath.scan_traffic_datagram`'s ``seqs`` (``seq | sysid << 8 | compid
+        << 16`` each) that come from component 1 of ``sysid`` (an autopilot) arrived on ``link``."""
+        own = (sysid << 8) | (1 << 16)
+        for v in packed:
+            if v & ~0xFF == own:
+                self.note(link, v & 0xFF)
 
     def reset(self, link: int) -> None:
         """``link`` reconnected: its next packet starts a new count (no gap is taken from it)."""

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from gcs.linkloss import sequence_gap
 from gcs.station import GroundStation
 from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
@@ -56,12 +57,11 @@ class _Seq:
         key = (msg.get_srcSystem(), msg.get_srcComponent())
         seq = msg.get_seq()
         prev = self.last.get(key)
-        self.last[key] = seq
         self.received += 1
-        if prev is not None:
-            gap = (seq - prev - 1) & 0xFF
-            if gap < 128:
-                self.lost += gap
+        gap = 0 if prev is None else sequence_gap(prev, seq)
+        if gap >= 0:
+            self.lost += gap
+            self.last[key] = seq
 
     @property
     def loss(self) -> float:
@@ -149,10 +149,7 @@ class StationWire:
         _, positions, rest = scan_traffic_datagram(data, seqs)
         if not rest:  # the per-frame position report: no message objects
             self.msgs_in += len(positions)
-            own = (int(st.sysid[i]) << 8) | (1 << 16)  # frames of vehicle i's autopilot (component 1)
-            for v in seqs:
-                if v & ~0xFF == own:
-                    st.note_vehicle_seq(i, v & 0xFF)
+            st.vlink.note_frames(i, seqs, int(st.sysid[i]))
             for sysid, compid, (ms, x, y, _z, vx, vy, _vz) in positions:
                 if compid == 1 and sysid == st.sysid[i]:
                     st.on_vehicle_position(i, int(ms), x, y, vx, vy)

@@ -236,8 +236,7 @@ class VehicleSim:
             row, new = core.peers.touch(i, peer, self._now(), core.frame)
             self._serial_fresh.add(peer)
             if new and self._frame_sent == core.frame:  # the frame already sent, for the newcomer
-                for j, p, dg in core.telemetry_due(rows=[row]):
-                    self._send(j, dg, p)
+                self._send_telemetry([row])
         else:
             self._serial_fresh.discard(peer)
             core.peers.deactivate(i, peer)
@@ -258,8 +257,7 @@ class VehicleSim:
             if row is None or not core.peers.active[row]:
                 continue
             core.peers.next_due[row] = core.frame
-            for j, p, dg in core.telemetry_due(rows=[row]):
-                self._send(j, dg, p)
+            self._send_telemetry([row])
 
     def _keep_serial_alive(self, now: float) -> None:
         """Connected TCP clients and UDP client destinations never expire; handle late disconnects."""
@@ -372,9 +370,13 @@ class VehicleSim:
         core = self.core
         self.clock.begin_frame(core.frame, core.time_boot_ms, now)
         self._frame_sent = core.frame
-        for i, peer, data in core.telemetry_due(need_time=self._controller_rows()):
-            self._send(i, data, peer)
+        self._send_telemetry(None, need_time=self._controller_rows())
         self._flush_outbox()
+
+    def _send_telemetry(self, rows: list[int] | None, need_time: set[int] | None = None) -> None:
+        """Send the telemetry due now to peer ``rows`` (all active pairs if None; :meth:`AutopilotCore.telemetry_due`)."""
+        for i, peer, data in self.core.telemetry_due(rows=rows, need_time=need_time):
+            self._send(i, data, peer)
 
     def _controller_rows(self) -> set[int]:
         rows = self.core.peers.rows
@@ -454,8 +456,7 @@ class VehicleSim:
                 p = len(core.peers.peer)
                 rows = np.flatnonzero(core.peers.active[:p])
                 core.peers.next_due[rows] = core.frame
-                for i, peer, data in core.telemetry_due(rows=rows.tolist(), need_time=self._controller_rows()):
-                    self._send(i, data, peer)
+                self._send_telemetry(rows.tolist(), need_time=self._controller_rows())
             self._pump(min(0.05, deadline - now))
 
     def _pace_deadline(self, now: float) -> float:
@@ -587,8 +588,7 @@ class VehicleSim:
                     self.messages_out += 1
             if new and self._frame_sent == core.frame:
                 row = core.peers.rows[(i, addr)]
-                for j, peer, dg in core.telemetry_due(rows=[row]):
-                    self._send(j, dg, peer)
+                self._send_telemetry([row])
         self._flush_outbox()
 
     def _flush_outbox(self) -> None:
