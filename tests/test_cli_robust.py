@@ -235,8 +235,14 @@ def test_ctrl_c_during_the_renames_is_held_until_the_set_is_complete(tmp_path: P
             os.kill(os.getpid(), signal.SIGINT)
 
     monkeypatch.setattr(report.os, "replace", replace_and_interrupt)
-    with pytest.raises(report.InterruptedAfterCommit) as info:
-        st.commit()
+    # Ctrl-C as an interactive process has it (a process started in the background by a shell without job
+    # control inherits SIGINT ignored, and an ignored SIGINT is rightly not held)
+    prev = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(report.InterruptedAfterCommit) as info:
+            st.commit()
+    finally:
+        signal.signal(signal.SIGINT, prev)
     assert set(info.value.files) == {"metrics.json", "trajectory.npz", "paths.png"}
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "paths.png", "trajectory.npz"]
     assert (out / "paths.png").read_text() == "new paths.png"
