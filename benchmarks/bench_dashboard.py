@@ -1,9 +1,9 @@
-"""Dashboard rendering cost: ms per frame of :func:`gcs.dashboard.render` at 80x24 and 200x60.
+"""Dashboard rendering cost: ms per frame of :func:`gcs.dashboard.render.render` at 80x24 and 200x60.
 
 A frame is the whole pipeline the live display runs 4 times per second: ``render(snapshot, w, h)``
 (layout, map raster, segments) *and* rich turning it into the terminal's bytes
 (``Console.print`` into a string buffer, truecolor). Synthetic 360-aircraft snapshots of the paper
-mission (:func:`gcs.dashboard_demo.demo_snapshot`, built before timing) at several sim times; the sizes are
+mission (:func:`gcs.dashboard.demo.demo_snapshot`, built before timing) at several sim times; the sizes are
 interleaved, each repeat renders every snapshot once per size; reported: fastest and median ms per
 frame over the repeats, for ``render`` alone and for render + print.
 
@@ -28,8 +28,8 @@ sys.path.insert(0, str(ROOT))
 
 from rich.console import Console  # noqa: E402
 
-from gcs.dashboard import render  # noqa: E402
-from gcs.dashboard_demo import demo_snapshot  # noqa: E402
+from gcs.dashboard.demo import demo_snapshot  # noqa: E402
+from gcs.dashboard.render import render  # noqa: E402
 
 SIZES = ((80, 24), (200, 60))
 

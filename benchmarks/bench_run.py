@@ -32,7 +32,7 @@ from pathlib import Path
 def run_once(mission: str, clock: str, t_end: float, speedup: float, extra: list[str]) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
-        cmd = [sys.executable, "-m", "gcs.cli", "run", mission, "--t-end", str(t_end), "--no-dashboard",
+        cmd = [sys.executable, "-m", "gcs.cli.main", "run", mission, "--t-end", str(t_end), "--no-dashboard",
                "--no-figures", "--out", str(out), "--clock", clock, "--speedup", str(speedup), *extra]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -58,7 +58,7 @@ def sim_once(mission: str, t_end: float) -> float:
         data.setdefault("time", {})["t_end"] = t_end
         data["time"]["command"] = "setpoint"
         cfg.write_text(yaml.safe_dump(data))
-        proc = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(cfg), "--no-figures", "--out",
+        proc = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sim", str(cfg), "--no-figures", "--out",
                                str(Path(tmp) / "o")], capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(proc.stderr[-2000:])
@@ -74,7 +74,7 @@ def loopback_once(mission: str, t_end: float) -> float:
         data = yaml.safe_load(Path(mission).read_text())
         data.setdefault("time", {})["t_end"] = t_end
         cfg.write_text(yaml.safe_dump(data))
-        proc = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(cfg), "--observation", "mavlink",
+        proc = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sim", str(cfg), "--observation", "mavlink",
                                "--no-figures", "--out", str(Path(tmp) / "o")], capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(proc.stderr[-2000:])

@@ -4,7 +4,7 @@ Flies the mission once, then writes its outputs repeatedly, interleaving
 
 * ``before``: the sequential writer this project had before issue 8 (numpy's ``savez_compressed``,
   level 6, after the figures; files written in place), reproduced here from the same functions;
-* ``now``: :func:`gcs.report.write_run` (staged atomic set, trajectory at deflate level 1 in a
+* ``now``: :func:`gcs.report.outputs.write_run` (staged atomic set, trajectory at deflate level 1 in a
   thread while the figures are drawn).
 
 Prints fastest and median wall seconds, median CPU seconds (all threads) and the trajectory.npz
@@ -26,8 +26,8 @@ import numpy as np
 
 
 def _before(res: object, out: Path) -> None:
-    from gcs import figures as fig
-    from gcs import report
+    from gcs.report import figures as fig
+    from gcs.report.outputs import outputs as report
 
     out.mkdir(parents=True, exist_ok=True)
     tr = report.trajectory_from_result(res)  # type: ignore[arg-type]
@@ -44,7 +44,7 @@ def _before(res: object, out: Path) -> None:
 
 
 def _now(res: object, out: Path) -> None:
-    from gcs.report import write_run
+    from gcs.report.outputs import write_run
 
     write_run(res, out)  # type: ignore[arg-type]
 
@@ -54,11 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("mission", nargs="?", default="missions/paper-b-obstacles.yaml")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
-    from gcs.jitcache import configure_jit_cache
+    from gcs.engine.jitcache import configure_jit_cache
 
     configure_jit_cache()
-    from gcs.mission import load_mission
-    from gcs.sim import run_mission
+    from gcs.engine.runner import run_mission
+    from gcs.mission.schema import load_mission
 
     res = run_mission(load_mission(args.mission))
     times: dict[str, list[float]] = {"before": [], "now": []}

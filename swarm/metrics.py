@@ -1,7 +1,7 @@
 """Table I indicators of Li et al. from plain trajectory arrays (``algorithm.md`` Part 4).
 
 Theory of operation: everything here is a pure function of numpy arrays, so ``swarm/``
-stays independent of the GCS; :mod:`gcs.report` maps a ``SimResult`` onto a
+stays independent of the GCS; :mod:`gcs.report.outputs` maps a ``SimResult`` onto a
 :class:`MetricInput` and calls :func:`table1_indicators`. Units: metres, seconds, m/s,
 curvature in m^-1 (km^-1 = 1000 m^-1 only for display); positions ENU.
 
@@ -87,7 +87,7 @@ MIXED_BASES_NOTE = (
 
 @dataclass(frozen=True, kw_only=True)
 class Tolerances:
-    """Settings of the indicators (mirrors ``gcs.mission.MetricConfig`` plus scenario c)."""
+    """Settings of the indicators (mirrors ``gcs.mission.schema.MetricConfig`` plus scenario c)."""
 
     window: float = 5.0
     """Final-speed averaging window W (s)."""

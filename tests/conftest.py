@@ -1,5 +1,5 @@
-"""Test-suite setup: a source-keyed numba cache (see gcs/jitcache.py) before numba loads."""
+"""Test-suite setup: a source-keyed numba cache (see gcs/engine/jitcache.py) before numba loads."""
 
-from gcs.jitcache import configure_jit_cache
+from gcs.engine.jitcache import configure_jit_cache
 
 configure_jit_cache()

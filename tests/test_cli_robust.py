@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs.cli import main
-from gcs.report import INCOMPLETE_MARKER, OutputStaging, atomic_write_text, check_output_dir
+from gcs.cli.main import main
+from gcs.report.outputs import INCOMPLETE_MARKER, OutputStaging, atomic_write_text, check_output_dir
 
 TINY = {
     "name": "tiny-robust",
@@ -68,7 +68,7 @@ def _check_folder(out: Path) -> int:
 
 
 def _sim_process(mission: Path, out: Path, seed: int, *extra: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "gcs.cli", "sim", str(mission), "--out", str(out),
+    return subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "sim", str(mission), "--out", str(out),
                              "--seed", str(seed), *extra],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
@@ -160,12 +160,12 @@ def test_staging_commit_and_discard(tmp_path: Path) -> None:
 def test_bad_out_is_refused_before_flying(tiny_file: Path, tmp_path: Path, make: str,
                                           capsys: pytest.CaptureFixture[str],
                                           monkeypatch: pytest.MonkeyPatch) -> None:
-    import gcs.sim
+    import gcs.engine.runner
 
     def must_not_fly(*a: object, **k: object) -> None:
         raise AssertionError("flew before checking --out")
 
-    monkeypatch.setattr(gcs.sim, "run_mission", must_not_fly)
+    monkeypatch.setattr(gcs.engine.runner, "run_mission", must_not_fly)
     existing = tmp_path / "existing.txt"
     existing.write_text("keep me")
     out = {"file": existing, "under-a-file": existing / "run", "proc": Path("/proc/fwswarm-no/run")}[make]
@@ -201,7 +201,7 @@ def test_mission_with_control_characters_is_one_line(tmp_path: Path, capsys: pyt
 def test_summary_table_is_not_cut_in_a_pipe(tiny_file: Path, tmp_path: Path) -> None:
     env = dict(os.environ)
     env.pop("COLUMNS", None)
-    r = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(tiny_file), "--out", str(tmp_path / "o"),
+    r = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sim", str(tiny_file), "--out", str(tmp_path / "o"),
                         "--no-figures"], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
     row = next(ln for ln in r.stdout.splitlines() if "planner: groups shifted" in ln)
@@ -219,7 +219,7 @@ def test_fw_help_prints_only_the_help_lines() -> None:
 
 def test_ctrl_c_during_the_renames_is_held_until_the_set_is_complete(tmp_path: Path,
                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
-    import gcs.report as report
+    import gcs.report.outputs as report
 
     out = tmp_path / "o"
     st = OutputStaging(out)

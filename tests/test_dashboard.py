@@ -1,4 +1,4 @@
-"""The ground station's dashboard (gcs/dashboard.py): layout at 80x24 and 200x60, map, reporters."""
+"""The ground station's dashboard (gcs/dashboard/render.py): layout at 80x24 and 200x60, map, reporters."""
 
 from __future__ import annotations
 
@@ -15,9 +15,11 @@ from rich.cells import cell_len
 from rich.console import Console
 from rich.segment import Segment
 
-from gcs import dashboard as dash
-from gcs import dashboard_map as dmap
-from gcs.dashboard import (
+from gcs.dashboard import mapview as dmap
+from gcs.dashboard import render as dash
+from gcs.dashboard.demo import demo_snapshot
+from gcs.dashboard.mapview import GROUP_PALETTE, PX_COLOUR
+from gcs.dashboard.render import (
     STATE_LETTER,
     Dashboard,
     PlainReporter,
@@ -26,9 +28,7 @@ from gcs.dashboard import (
     progress_line,
     render,
 )
-from gcs.dashboard_demo import demo_snapshot
-from gcs.dashboard_map import GROUP_PALETTE, PX_COLOUR
-from gcs.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
+from gcs.dashboard.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
 
 SIZES = [(80, 24), (200, 60)]
 STATES = ("ok", "degraded", "broken", "lost", "waiting")

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from gcs.mission import mission_from_mapping
-from gcs.sim import run_mission
+from gcs.engine.runner import run_mission
+from gcs.mission.schema import mission_from_mapping
 from swarm.detour import N_PLAN_STATE, _give_way, _ray_blocked, pack_planner_params, plan_detours
 from swarm.params import PlannerParams
 
@@ -206,7 +206,7 @@ def test_a_group_left_behind_after_its_detour_is_released_is_let_through_again(r
 
 
 def test_rejoin_error_is_validated_and_scales_as_a_length():
-    from gcs.scale import factor_of
+    from gcs.mission.scale import factor_of
 
     with pytest.raises(ValueError, match="rejoin_error"):
         PlannerParams(rejoin_error=-1.0)

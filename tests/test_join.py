@@ -14,9 +14,9 @@ import pytest
 import yaml
 from rich.console import Console
 
-from gcs.mission import MissionError, load_mission, mission_from_mapping
-from gcs.report import compute_indicators, join_summary, trajectory_from_result
-from gcs.sim import initial_state, run_mission
+from gcs.engine.runner import initial_state, run_mission
+from gcs.mission.schema import MissionError, load_mission, mission_from_mapping
+from gcs.report.outputs import compute_indicators, join_summary, trajectory_from_result
 from swarm.metrics import in_formation
 from vehicle_sim.layout import allocate
 from vehicle_sim.model import (
@@ -136,7 +136,7 @@ def test_relabelling_a_join_mission_is_refused() -> None:
 
 
 def test_run_drops_joins_after_its_end(tmp_path: Path) -> None:
-    from gcs.cmd_run import _write_mission
+    from gcs.cli.run import _write_mission
 
     out = tmp_path / "m.yaml"
     _write_mission(str(ROOT / "missions" / "paper-d-join.yaml"), out, 1, "ltm", 70.0)
@@ -237,8 +237,8 @@ def _status(g: int, assigned: bool) -> Any:
 
 
 def test_ground_station_waits_for_a_late_group_from_its_launch_frame() -> None:
-    from gcs.dashboard import render
-    from gcs.station import GroundStation, StationConfig
+    from gcs.dashboard.render import render
+    from gcs.station.core import GroundStation, StationConfig
 
     m = load_mission(MINI_JOIN)
     st = GroundStation(m, StationConfig(rate=20.0, lockstep=True, tick_every=5))
@@ -290,7 +290,7 @@ def test_ground_station_waits_for_a_late_group_from_its_launch_frame() -> None:
 
 
 def _full_text(snap: Any) -> str:
-    from gcs.dashboard import render
+    from gcs.dashboard.render import render
 
     con = Console(width=200, height=60, record=True, force_terminal=True)
     con.print(render(snap, 200, 60))
@@ -298,7 +298,7 @@ def _full_text(snap: Any) -> str:
 
 
 def test_join_summary_of_a_run_without_join_is_absent(mini_join_run: Any) -> None:
-    from gcs.report import metrics_dict
+    from gcs.report.outputs import metrics_dict
 
     tr = trajectory_from_result(mini_join_run)
     doc = metrics_dict(tr, compute_indicators(tr), mission=mini_join_run.mission)

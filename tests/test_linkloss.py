@@ -1,4 +1,4 @@
-"""Packet loss from sequence gaps: the counter (:mod:`gcs.linkloss`) and the ground station's use of it
+"""Packet loss from sequence gaps: the counter (:mod:`protocol.linkloss`) and the ground station's use of it
 (per-group loss, ``link_degraded`` / ``link_ok`` events), sans-I/O."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.linkloss import LinkLoss
-from gcs.mission import load_mission
-from gcs.station import GroundStation, StationConfig
+from gcs.mission.schema import load_mission
+from gcs.station.core import GroundStation, StationConfig
+from protocol.linkloss import LinkLoss
 
 MINI = Path(__file__).parent / "mavlink" / "mini.yaml"
 

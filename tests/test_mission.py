@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.mission import MissionError, load_mission, mission_from_mapping
+from gcs.mission.schema import MissionError, load_mission, mission_from_mapping
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 

@@ -1,4 +1,4 @@
-"""Parallel runs (gcs/parallel.py), held-out statistics (gcs/heldout.py) and the perturbations of
+"""Parallel runs (gcs/insim/parallel.py), held-out statistics (gcs/report/heldout.py) and the perturbations of
 ``fwswarm compare``: serial, process-pool and Dask-local runs give identical metrics run for run."""
 
 from __future__ import annotations
@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs.cli import main
-from gcs.cmd_compare import perturbed
-from gcs.heldout import bootstrap_mean, lattice_irregularity, parse_seeds, separation_distribution, wilson
-from gcs.mission import mission_from_mapping
-from gcs.parallel import WALL_CLOCK_KEYS, RunSpec, run_all
-from gcs.report import json_safe
-from gcs.sim import initial_state, neighbour_reach
+from gcs.cli.compare import perturbed
+from gcs.cli.main import main
+from gcs.engine.runner import initial_state, neighbour_reach
+from gcs.insim.parallel import WALL_CLOCK_KEYS, RunSpec, run_all
+from gcs.mission.schema import mission_from_mapping
+from gcs.report.heldout import bootstrap_mean, lattice_irregularity, parse_seeds, separation_distribution, wilson
+from gcs.report.outputs import json_safe
 
 TINY = {
     "name": "tiny-parallel",
@@ -205,7 +205,7 @@ def test_compare_intervals_on_a_reduced_mission(tmp_path: Path) -> None:
 
 
 def test_tables_into_a_pipe_are_not_cut_at_80_columns(monkeypatch: pytest.MonkeyPatch) -> None:
-    from gcs.cmd_runs import table_console
+    from gcs.cli.runs import table_console
 
     monkeypatch.delenv("COLUMNS", raising=False)
     c = table_console()
@@ -215,7 +215,7 @@ def test_tables_into_a_pipe_are_not_cut_at_80_columns(monkeypatch: pytest.Monkey
 
 
 def test_k_u_improvement_is_a_ratio_when_the_values_differ_by_orders() -> None:
-    from gcs.cmd_compare import improvement_text
+    from gcs.cli.compare import improvement_text
     from swarm.metrics import improvement
 
     imp = improvement(6.7e8, 2354.0, False)

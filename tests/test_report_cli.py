@@ -1,4 +1,4 @@
-"""Run outputs (gcs/report.py) and the ``fwswarm sim`` / ``compare`` subcommands on a tiny mission."""
+"""Run outputs (gcs/report/outputs.py) and the ``fwswarm sim`` / ``compare`` subcommands on a tiny mission."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs.cli import main
-from gcs.mission import mission_from_mapping
-from gcs.report import REQUIRED_KEYS, json_safe, load_trajectory, trajectory_from_result
-from gcs.sim import run_mission
+from gcs.cli.main import main
+from gcs.engine.runner import run_mission
+from gcs.mission.schema import mission_from_mapping
+from gcs.report.outputs import REQUIRED_KEYS, json_safe, load_trajectory, trajectory_from_result
 
 TINY = {
     "name": "tiny-test",
@@ -129,7 +129,7 @@ def test_trajectory_from_result_alive_end_matches_collisions() -> None:
 
 
 def test_percent_cells_never_round_a_loss_up_to_100() -> None:
-    from gcs.cmd_compare import _cell
+    from gcs.cli.compare import _cell
 
     agg = {"mean": 0.99972, "worst": 0.99444, "best": 1.0, "n_nan": 0}
     assert _cell(agg, 1, True) == "99.97%"
@@ -137,7 +137,7 @@ def test_percent_cells_never_round_a_loss_up_to_100() -> None:
 
 
 def test_planner_summary_counts_shifted_groups() -> None:
-    from gcs.report import planner_summary
+    from gcs.report.outputs import planner_summary
 
     t = np.arange(5) * 0.1
     det = np.zeros((5, 3, 2))

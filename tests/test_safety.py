@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from gcs.mission import MissionError, mission_from_mapping
-from gcs.sim import run_mission
+from gcs.engine.runner import run_mission
+from gcs.mission.schema import MissionError, mission_from_mapping
 from swarm.params import SafetyParams
 from swarm.safety import command_margin_s, pack_safety_params, safety_filter_s
 from vehicle_sim.airframe import AirframeLimits, limits_array

@@ -1,4 +1,4 @@
-"""Real scale (``scale: {length: L, speed: V}``, :mod:`gcs.scale`, ``docs/scale.md``).
+"""Real scale (``scale: {length: L, speed: V}``, :mod:`gcs.mission.scale`, ``docs/scale.md``).
 
 Three kinds of test:
 
@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.mission import Mission, MissionError, load_mission, mission_from_mapping
-from gcs.scale import MPS2, PER_M2, PER_S, UNITS, S, scale_mission, units_markdown
-from gcs.sim import run_mission
+from gcs.engine.runner import run_mission
+from gcs.mission.scale import MPS2, PER_M2, PER_S, UNITS, S, scale_mission, units_markdown
+from gcs.mission.schema import Mission, MissionError, load_mission, mission_from_mapping
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_B = ROOT / "missions" / "paper-b-obstacles.yaml"
@@ -63,7 +63,7 @@ def test_every_field_of_every_mission_class_has_declared_units() -> None:
         names = [f.name for f in dataclasses.fields(cls)]
         missing = [n for n in names if n not in table]
         stale = [n for n in table if n not in names]
-        assert not missing, f"{cls.__name__}: no units declared for {missing} (gcs/scale.py UNITS)"
+        assert not missing, f"{cls.__name__}: no units declared for {missing} (gcs/mission/scale.py UNITS)"
         assert not stale, f"{cls.__name__}: units declared for fields that do not exist: {stale}"
 
 
@@ -133,7 +133,7 @@ def test_scale_one_is_the_identity_and_scales_compose() -> None:
 
 def test_docs_hold_the_table_the_code_uses() -> None:
     doc = (ROOT / "docs" / "scale.md").read_text(encoding="utf-8")
-    assert units_markdown() in doc, "docs/scale.md: regenerate the table with python -m gcs.scale"
+    assert units_markdown() in doc, "docs/scale.md: regenerate the table with python -m gcs.mission.scale"
 
 
 # ---------------------------------------------------------------- the analysis ------------------------
@@ -159,7 +159,7 @@ def _fly_pair(method: str, variant: str, L: float, V: float, t_end: float) -> tu
     m0 = _short(load_mission(PAPER_B).with_method(method), t_end, **_VARIANTS[variant])
     m1 = scale_mission(m0, L, V)
     # the same progress chunks in steps: a chunk boundary rebuilds the neighbour lists, which changes the
-    # order of sums (round-off) -- gcs.sim.run_mission's chunk_s is simulated seconds
+    # order of sums (round-off) -- gcs.engine.runner.run_mission's chunk_s is simulated seconds
     return run_mission(m0), run_mission(m1, chunk_s=5.0 * L / V)
 
 

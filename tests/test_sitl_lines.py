@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.cmd_sitl import sitl_instances, sitl_lines
-from gcs.mission import load_mission
-from gcs.station import StationConfig
-from gcs.station_host import expand_vehicle_args
-from gcs.vehicles_from_mission import sim_config_from_mission
+from gcs.cli.sitl import sitl_instances, sitl_lines
+from gcs.mission.schema import load_mission
+from gcs.mission.vehicles import sim_config_from_mission
+from gcs.station.core import StationConfig
+from gcs.station.host import expand_vehicle_args
 from protocol import frames
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,13 +58,13 @@ def test_lines_and_the_gcs_line_agree() -> None:
 
 
 def test_cli_prints_them_and_refuses_a_bad_mission(tmp_path: Path) -> None:
-    ok = subprocess.run([sys.executable, "-m", "gcs.cli", "sitl-lines", str(GROUND), "--tcp-base", "7000"],
+    ok = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sitl-lines", str(GROUND), "--tcp-base", "7000"],
                         capture_output=True, text=True, timeout=60)
     assert ok.returncode == 0 and ok.stdout.splitlines() == sitl_lines(load_mission(GROUND), str(GROUND),
                                                                          tcp_base=7000)
     bad = tmp_path / "bad.yaml"
     bad.write_text(GROUND.read_text().replace("start: ground", "start: runway"))
-    no = subprocess.run([sys.executable, "-m", "gcs.cli", "sitl-lines", str(bad)], capture_output=True, text=True,
+    no = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sitl-lines", str(bad)], capture_output=True, text=True,
                         timeout=60)
     assert no.returncode == 2 and no.stdout == ""
     assert len(no.stderr.strip().splitlines()) == 1 and "mavlink.start" in no.stderr

@@ -165,8 +165,8 @@ def _parse_breakdown(item: str) -> tuple[int, float]:
 
 def _config_from_mission(args: argparse.Namespace) -> SimConfig:
     # The mission layer lives in gcs/; imported here, at the CLI edge, only when asked for.
-    from gcs.mission import MissionError, load_mission
-    from gcs.vehicles_from_mission import sim_config_from_mission
+    from gcs.mission.schema import MissionError, load_mission
+    from gcs.mission.vehicles import sim_config_from_mission
 
     try:
         m = load_mission(args.mission)

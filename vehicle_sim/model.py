@@ -3,7 +3,7 @@
 Theory of operation
 -------------------
 :func:`fleet_step` advances N aircraft by one step ``dt`` from time ``t``. The in-process engine
-(:func:`gcs.engine.run_steps`) calls it inside its compiled loop after the controllers have written
+(:func:`gcs.engine.core.run_steps`) calls it inside its compiled loop after the controllers have written
 their setpoints into the state; the simulated autopilots (:class:`vehicle_sim.autopilot.Fleet`)
 call it once per physics step after the MAVLink handlers have done the same. One step:
 

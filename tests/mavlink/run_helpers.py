@@ -59,7 +59,7 @@ def stop(proc: subprocess.Popen[Any]) -> None:
 def children_of(out: Path) -> list[str]:
     """Command lines of ``fwswarm`` processes still running whose arguments name ``out``."""
     res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
-    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli" in ln]
+    return [ln for ln in res.stdout.splitlines() if str(out) in ln and "gcs.cli.main" in ln]
 
 
 def assert_nothing_left(out: Path, wait: float = 3.0) -> None:
@@ -74,7 +74,7 @@ def assert_nothing_left(out: Path, wait: float = 3.0) -> None:
 def fwswarm_run(mission: Path, out: Path, *extra: str, timeout: float) -> subprocess.CompletedProcess[str]:
     """``fwswarm run MISSION --no-dashboard --no-figures --out OUT *extra`` as a real process (its own session,
     bounded by ``timeout`` wall seconds); fails if a process of the run is still running afterwards."""
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
+    cmd = [sys.executable, "-m", "gcs.cli.main", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
            *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
     assert_nothing_left(out)

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from run_helpers import fwswarm_run
 
-from gcs.mission import load_mission
-from gcs.report import load_trajectory
+from gcs.mission.schema import load_mission
+from gcs.report.outputs import load_trajectory
 from protocol.dialects import fwswarm as fwd
 from swarm.airframe import G0
 
@@ -40,7 +40,7 @@ def test_the_field_mission_is_at_arduplane_scale() -> None:
     assert a.w_max < 0.57 * G0 * math.tan(math.radians(PARAMS["ROLL_LIMIT_DEG"])) / cruise
     assert cruise / a.w_max == pytest.approx(100.0, rel=0.01)  # the ~100 m turn radius
     assert len(m.obstacles.circles) == 1
-    from gcs.vehicles_from_mission import sim_config_from_mission
+    from gcs.mission.vehicles import sim_config_from_mission
 
     cfg = sim_config_from_mission(m)
     assert cfg.adsb_radius >= m.law.search_radius(a.v_max)  # the traffic covers what the law reacts to

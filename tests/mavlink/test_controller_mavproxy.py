@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs.ctlparams import param_names
-from gcs.mission import load_mission
+from gcs.controller.params import param_names
+from gcs.mission.schema import load_mission
 
 MISSION = Path("missions/paper-b-obstacles.yaml")
 _spec = importlib.util.spec_from_file_location(
@@ -51,7 +51,7 @@ def controller(tmp_path: Path):  # type: ignore[no-untyped-def]
     assign = {"gcs": f"udpout:127.0.0.1:{port}", "rate": 20, "groups": {"3": ["udpout:127.0.0.1:9"]}}
     path = tmp_path / "assignment.json"
     path.write_text(json.dumps(assign))
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "controller", str(MISSION), "--assign", str(path)],
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "controller", str(MISSION), "--assign", str(path)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     yield port, proc
     proc.terminate()

@@ -1,5 +1,5 @@
 """Equivalence: ``fwswarm sim`` with ``observation: mavlink`` (the autopilots, ground station and group
-controllers in one process, :mod:`gcs.loopback`) against ``fwswarm run`` in lockstep (separate processes,
+controllers in one process, :mod:`gcs.insim.loopback`) against ``fwswarm run`` in lockstep (separate processes,
 real MAVLink 2 over UDP on loopback): the same trajectories, collisions, events and Table I outcome.
 
 The cases cover what reaches the controllers only through the protocol: plain formation flight past an
@@ -19,14 +19,14 @@ import numpy as np
 import pytest
 from run_helpers import fwswarm_run
 
-from gcs.rundiff import diff_runs
+from gcs.report.diff import diff_runs
 
 HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
 
 
 def _cli(*args: str, timeout: float = 150.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "gcs.cli", *args], capture_output=True, text=True, timeout=timeout,
+    return subprocess.run([sys.executable, "-m", "gcs.cli.main", *args], capture_output=True, text=True, timeout=timeout,
                           start_new_session=True)
 
 

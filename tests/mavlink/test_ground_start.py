@@ -19,11 +19,11 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 from run_helpers import fwswarm_run
 
-from gcs.controller import BRINGUP_GROUND, CLIMB_SHARE, GroupController
-from gcs.mission import MissionError, load_mission, mission_from_mapping
-from gcs.report import load_trajectory
-from gcs.station import GroundStation, StationConfig
-from gcs.vehicles_from_mission import sim_config_from_mission
+from gcs.controller.group import BRINGUP_GROUND, CLIMB_SHARE, GroupController
+from gcs.mission.schema import MissionError, load_mission, mission_from_mapping
+from gcs.mission.vehicles import sim_config_from_mission
+from gcs.report.outputs import load_trajectory
+from gcs.station.core import GroundStation, StationConfig
 from protocol.dialects import fwswarm as fwd
 from vehicle_sim.autopilot import PlaneMode
 from vehicle_sim.core import AutopilotCore
@@ -64,7 +64,7 @@ def test_start_defaults_to_air_and_ground_refuses_join_groups() -> None:
                                   "udpout:127.0.0.1:5760-5777"]])
 def test_ground_start_needs_real_time(cmd: list[str], tmp_path: Path) -> None:
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", cmd[0], str(GROUND), *cmd[1:], "--out", str(out),
+    proc = subprocess.run([sys.executable, "-m", "gcs.cli.main", cmd[0], str(GROUND), *cmd[1:], "--out", str(out),
                            "--no-figures"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from run_helpers import events, fwswarm_run
 
-from gcs.report import load_trajectory
+from gcs.report.outputs import load_trajectory
 
 HERE = Path(__file__).parent
 MINI_JOIN = HERE / "mini-join.yaml"
@@ -63,7 +63,7 @@ def test_the_join_flies_as_in_process(join_run: tuple[Path, subprocess.Completed
                                       tmp_path: Path) -> None:
     out, proc = join_run
     assert proc.returncode == 0
-    sim = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(MINI_JOIN), "--no-figures", "--out",
+    sim = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sim", str(MINI_JOIN), "--no-figures", "--out",
                           str(tmp_path / "sim")], capture_output=True, text=True, timeout=120)
     assert sim.returncode == 0, sim.stderr
     a = load_trajectory(tmp_path / "sim" / "trajectory.npz")

@@ -29,7 +29,7 @@ from typing import Any
 
 from run_helpers import assert_nothing_left, events, free_base, stop
 
-from gcs.report import load_trajectory
+from gcs.report.outputs import load_trajectory
 from protocol.tlog import iter_tlog_records
 
 HERE = Path(__file__).parent
@@ -107,7 +107,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
         station_port = s.getsockname()[1]
     ports = out / "vehicle-ports.json"
     sim = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
+        [sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
          "--clock", "realtime", "--speedup", "4", "--duration", "60", "--udp-client-base", str(base),
          "--wait-controllers", str(N), "--start-timeout", "120",
          "--ports-file", str(ports), "--truth", str(out / "sim_truth.json")],
@@ -126,7 +126,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
         links = [f"udpin:127.0.0.1:{base + 10 * i if i != VICTIM else station_port}" for i in range(N)]
         ctl = [f"udpin:127.0.0.1:{base + 10 * i + 2 if i != CTL_VICTIM else ctl_port}" for i in range(N)]
         proc = subprocess.run(
-            [sys.executable, "-m", "gcs.cli", "gcs", str(MINI), "--clock", "realtime", "--no-dashboard",
+            [sys.executable, "-m", "gcs.cli.main", "gcs", str(MINI), "--clock", "realtime", "--no-dashboard",
              "--no-figures", "--out", str(out / "run"), "--vehicles", *links, "--controller-links", *ctl],
             capture_output=True, text=True, timeout=150, start_new_session=True)
     finally:

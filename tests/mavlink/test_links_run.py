@@ -33,7 +33,7 @@ import numpy as np
 import pytest
 from run_helpers import assert_nothing_left, events, free_base, stop
 
-from gcs.report import load_trajectory
+from gcs.report.outputs import load_trajectory
 
 HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
@@ -55,7 +55,7 @@ def _vehicles(out: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path]:
     still talks to them afterwards) and is stopped by the caller."""
     out.mkdir(parents=True, exist_ok=True)
     ports = out / "vehicle-ports.json"
-    cmd = [sys.executable, "-m", "gcs.cli", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
+    cmd = [sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
            "--wait-controllers", str(N), "--start-timeout", "120", "--lockstep-timeout", "5", "--duration", "80",
            "--ports-file", str(ports), "--truth", str(out / "sim_truth.json"), *extra]
     log = open(out / "vehicles.log", "wb")
@@ -72,7 +72,7 @@ def _vehicles(out: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path]:
 
 
 def _gcs(out: Path, *vehicle_args: str, timeout: float = RUN_LIMIT) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-m", "gcs.cli", "gcs", str(MINI), "--no-dashboard", "--no-figures", "--out",
+    cmd = [sys.executable, "-m", "gcs.cli.main", "gcs", str(MINI), "--no-dashboard", "--no-figures", "--out",
            str(out / "run"), *vehicle_args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
 
@@ -167,7 +167,7 @@ def test_trajectories_do_not_depend_on_the_transport(tcp_run: tuple[Path, subpro
     assert np.array_equal(a.t, b.t)
     assert np.array_equal(a.log, b.log, equal_nan=True)
     assert events(tcp_run[0]) == events(udpin_run[0])
-    sim = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(MINI), "--no-figures", "--out",
+    sim = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sim", str(MINI), "--no-figures", "--out",
                           str(tmp_path / "sim")], capture_output=True, text=True, timeout=120)
     assert sim.returncode == 0, sim.stderr
     s = load_trajectory(tmp_path / "sim" / "trajectory.npz")
@@ -179,7 +179,7 @@ def test_controllers_got_the_route_as_mission_items(tcp_run: tuple[Path, subproc
     """The station uploads q^r to each controller as a mission (the tlog of the controller network has it)."""
     from pymavlink.dialects.v20 import common as mav
 
-    from gcs.mission import load_mission
+    from gcs.mission.schema import load_mission
     from protocol.codec import Parser
     from protocol.dialects import fwswarm as fwd
     from protocol.frames import MissionOrigin
@@ -320,7 +320,7 @@ def test_bad_connection_strings_and_ports_in_use_start_nothing(tmp_path: Path) -
                       (["--vehicles", "tcp:127.0.0.1:5760-5930/10", "--controller-links", "tcp:h:1"],
                        "--controller-links: 1 connections")):
         out = tmp_path / f"bad{len(list(tmp_path.iterdir()))}"
-        p = subprocess.run([sys.executable, "-m", "gcs.cli", "gcs", str(MINI), "--no-dashboard", "--out", str(out),
+        p = subprocess.run([sys.executable, "-m", "gcs.cli.main", "gcs", str(MINI), "--no-dashboard", "--out", str(out),
                             *args], capture_output=True, text=True, timeout=60)
         assert p.returncode == 2, p.stderr
         lines = p.stderr.strip().splitlines()
@@ -335,13 +335,13 @@ def test_bad_connection_strings_and_ports_in_use_start_nothing(tmp_path: Path) -
     tport = tcp_busy.getsockname()[1]
     try:
         links = [f"udpin:127.0.0.1:{port + i}" for i in range(N)]  # the first one is taken
-        p = subprocess.run([sys.executable, "-m", "gcs.cli", "gcs", str(MINI), "--no-dashboard", "--out",
+        p = subprocess.run([sys.executable, "-m", "gcs.cli.main", "gcs", str(MINI), "--no-dashboard", "--out",
                             str(tmp_path / "busy"), "--vehicles", *links], capture_output=True, text=True, timeout=60)
         assert p.returncode == 2
         assert p.stderr.strip().splitlines() == [
             f"fwswarm gcs: vehicle 0 (udpin:127.0.0.1:{port}): cannot bind UDP 127.0.0.1:{port}: address already in use"]
         assert not (tmp_path / "busy" / "logs").exists()  # no controller was started
-        p = subprocess.run([sys.executable, "-m", "gcs.cli", "vehicles", "--count", "2", "--base-port", "0",
+        p = subprocess.run([sys.executable, "-m", "gcs.cli.main", "vehicles", "--count", "2", "--base-port", "0",
                             "--tcp-base", str(tport - 2), "--duration", "1"], capture_output=True, text=True,
                            timeout=60)
         assert p.returncode == 2
@@ -356,8 +356,8 @@ def test_mavproxy_lists_the_route_from_a_controller(tmp_path: Path, monkeypatch:
     ``fwswarm gcs`` on a socket here), then MAVProxy takes the station's place and ``wp list`` shows the route."""
     from pymavlink.dialects.v20 import common as mav
 
-    from gcs.mission import load_mission
-    from gcs.station import GroundStation, StationConfig
+    from gcs.mission.schema import load_mission
+    from gcs.station.core import GroundStation, StationConfig
     from protocol.codec import Encoder, Parser
     from protocol.dialects import fwswarm as fwd
     from protocol.mission_xfer import route_to_items
@@ -373,7 +373,7 @@ def test_mavproxy_lists_the_route_from_a_controller(tmp_path: Path, monkeypatch:
     assign = {"gcs": f"udpout:127.0.0.1:{port}", "rate": 20, "tick_every": 5,
               "groups": {"0": [f"udpout:127.0.0.1:{9}"] * 9}}
     (tmp_path / "assignment.json").write_text(json.dumps(assign))
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "controller", str(MINI), "--assign",
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "controller", str(MINI), "--assign",
                              str(tmp_path / "assignment.json"), "--groups", "0"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     enc = Encoder(255, mav.MAV_COMP_ID_MISSIONPLANNER, dialect=fwd)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from gcs.ctlparams import ParamTable, param_names
-from gcs.mission import load_mission
+from gcs.controller.params import ParamTable, param_names
+from gcs.mission.schema import load_mission
 from protocol.codec import Encoder, Parser
 from protocol.connstr import parse_connection
 from protocol.dialects import fwswarm as fwd
@@ -128,7 +128,7 @@ def test_bad_connection_strings_say_what_is_expected(bad: str) -> None:
 
 
 def test_vehicle_port_ranges() -> None:
-    from gcs.station_host import expand_vehicle_args
+    from gcs.station.host import expand_vehicle_args
 
     got = expand_vehicle_args(["udpout:127.0.0.1:14600-14602", "udpout:127.0.0.1:15000"])
     assert [c.port for c in got] == [14600, 14601, 14602, 15000]

@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from gcs.controller import GroupController
-from gcs.mission import load_mission
-from gcs.station import GroundStation, StationConfig
+from gcs.controller.group import GroupController
+from gcs.mission.schema import load_mission
+from gcs.station.core import GroundStation, StationConfig
 from protocol.codec import Encoder, Parser
 from protocol.dialects import fwswarm as fwd
 from protocol.mission_xfer import MissionSender, items_to_route, route_to_items

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from run_helpers import assert_nothing_left, events, fwswarm_run
 
-from gcs.report import load_trajectory
+from gcs.report.outputs import load_trajectory
 
 HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
@@ -79,7 +79,7 @@ def test_mavlink_run_follows_the_in_process_run(mini_run: tuple[Path, subprocess
     a few centimetres of ``fwswarm sim`` with speed + turn-rate setpoints."""
     out, proc = mini_run
     assert proc.returncode == 0
-    sim = subprocess.run([sys.executable, "-m", "gcs.cli", "sim", str(MINI), "--no-figures", "--out",
+    sim = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sim", str(MINI), "--no-figures", "--out",
                           str(tmp_path / "sim")], capture_output=True, text=True, timeout=120)
     assert sim.returncode == 0, sim.stderr
     a = load_trajectory(tmp_path / "sim" / "trajectory.npz")
@@ -143,7 +143,7 @@ def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path
     mission = _mission_with(tmp_path, "", t_end=30.0)
     out = tmp_path / "out"
     # real time at 4x: the flight lasts long enough (7.5 s of wall time) to kill a controller in it
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
+    cmd = [sys.executable, "-m", "gcs.cli.main", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
            "--groups-per-process", "1", "--clock", "realtime", "--speedup", "4"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -203,7 +203,7 @@ def _sim_time_seen(out: Path) -> float:
 def test_ctrl_c_stops_everything_and_leaves_readable_logs(tmp_path: Path) -> None:
     mission = _mission_with(tmp_path, "", t_end=600.0)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "gcs.cli", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out)]
+    cmd = [sys.executable, "-m", "gcs.cli.main", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         _wait_flying_controller(out, group=0, timeout=60.0)

@@ -20,11 +20,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 from run_helpers import fwswarm_run
 
-from gcs.controller import GroupController
-from gcs.mission import load_mission
-from gcs.report import load_trajectory
-from gcs.station import GroundStation, StationConfig
-from gcs.vehicles_from_mission import sim_config_from_mission
+from gcs.controller.group import GroupController
+from gcs.mission.schema import load_mission
+from gcs.mission.vehicles import sim_config_from_mission
+from gcs.report.outputs import load_trajectory
+from gcs.station.core import GroundStation, StationConfig
 from protocol import frames
 from protocol.dialects import fwswarm as fwd
 from vehicle_sim.core import AutopilotCore
@@ -236,7 +236,7 @@ def _flying_controller(**mission_mavlink: str) -> GroupController:
     assert ctl.assigned
     for mem in ctl._members():
         mem.up, mem.heard = True, True
-        from gcs.adapters import make_adapter
+        from gcs.controller.adapters import make_adapter
 
         mem.adapter = make_adapter("arduplane")
     return ctl
@@ -322,7 +322,7 @@ def test_the_field_mission_flies_unchanged_against_sitl_like_vehicles(
 @pytest.mark.parametrize("cmd", [["run", "--clock", "lockstep"], ["sim", "--observation", "mavlink"]])
 def test_sitl_like_vehicles_need_real_time(cmd: list[str], tmp_path: Path) -> None:
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", cmd[0], str(MISSION), *cmd[1:], "--profile",
+    proc = subprocess.run([sys.executable, "-m", "gcs.cli.main", cmd[0], str(MISSION), *cmd[1:], "--profile",
                            "arduplane-sitl", "--out", str(out), "--no-figures"]
                           + (["--no-dashboard"] if cmd[0] == "run" else []),
                           capture_output=True, text=True, timeout=60)

@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.cli import main
-from gcs.mission import load_mission
-from gcs.sim import initial_state
-from gcs.vehicles_from_mission import sim_config_from_mission
+from gcs.cli.main import main
+from gcs.engine.runner import initial_state
+from gcs.mission.schema import load_mission
+from gcs.mission.vehicles import sim_config_from_mission
 from vehicle_sim.config import parse_networks
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"

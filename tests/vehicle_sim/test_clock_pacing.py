@@ -171,7 +171,7 @@ def _cpu_seconds(pid: int) -> float:
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
 def test_idle_simulator_uses_a_few_percent_of_a_core():
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "vehicles", "--count", "9", "--base-port", "0"],
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--count", "9", "--base-port", "0"],
                             stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stderr.readline() if proc.stderr else ""

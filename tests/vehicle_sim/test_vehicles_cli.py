@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.cli import main
+from gcs.cli.main import main
 from vehicle_sim.config import Obstacle, SimConfig
 from vehicle_sim.server import VehicleSim
 
 
 def _start(*args: str) -> tuple[subprocess.Popen[str], str]:
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "vehicles", "--base-port", "0", *args],
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--base-port", "0", *args],
                             stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     return proc, proc.stderr.readline()

@@ -1,0 +1,79 @@
+"""``fwswarm`` command line.
+
+Subcommands register themselves through ``add_parser(subparsers)`` / ``run(args) -> int``
+functions in their own modules, imported lazily so that ``fwswarm --help`` stays fast.
+Exit status: 0 success, 1 run failure, 2 invalid input (mission, arguments, ports), 130 Ctrl-C
+(one line, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+
+__all__ = ["main", "build_parser"]
+
+_SUBCOMMANDS = {
+    "sim": "gcs.cli.sim",
+    "compare": "gcs.cli.compare",
+    "sweep": "gcs.cli.sweep",
+    "vehicles": "vehicle_sim.cli",
+    "run": "gcs.cli.run",
+    "gcs": "gcs.station.host",
+    "controller": "gcs.controller.host",
+    "diff": "gcs.report.diff",
+    "sitl-lines": "gcs.cli.sitl",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the top-level parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(prog="fwswarm", description="Large fixed-wing UAV swarm SITL (MAVLink 2)")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in _SUBCOMMANDS.values():
+        importlib.import_module(module).add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fwswarm`` console script; returns the exit status.
+
+    ``argv`` None means the process's own command line: once the command has returned, SIGINTs are
+    ignored while the process exits (no traceback or signal death from interpreter shutdown)."""
+    status = _main(argv)
+    if argv is None:
+        _quiet_exit()
+    return status
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    command = "fwswarm"
+    try:
+        from gcs.engine.jitcache import configure_jit_cache
+
+        configure_jit_cache()
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = f"fwswarm {args.command}"
+        level = logging.WARNING - 10 * min(args.verbose, 2)
+        logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{command}: interrupted\n")
+        return 130
+
+
+def _quiet_exit() -> None:
+    """Ignore Ctrl-C while the process exits."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

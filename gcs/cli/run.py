@@ -1,0 +1,263 @@
+"""``fwswarm run MISSION``: fly a mission over MAVLink -- simulated autopilots, group-controller processes
+and the ground station with its dashboard, all on loopback, started and stopped here.
+
+Processes: ``fwswarm vehicles --mission`` (every aircraft a MAVLink 2 UDP endpoint), then ``fwswarm gcs``
+against them, which starts the ``fwswarm controller`` processes. Outputs in ``--out`` (default
+``runs/<mission>-<method>-mavlink-seed<N>``): ``metrics.json`` (``fwswarm sim``'s keys plus ``transport``,
+per-process CPU and message counts), ``trajectory.npz``, ``events.jsonl``, ``sim_truth.json`` (the
+simulator's ground truth: collisions, breakdowns), ``tlog/`` (one tlog per network), ``logs/`` (every
+process's log) and the figures.
+
+Exit status: 0 the mission ran to its end; 1 a process failed (which one and how is printed, with its
+last log lines); 2 invalid input (nothing started); 130 interrupted (Ctrl-C stops everything within 2 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+TAKEOFF_ALLOWANCE = 600.0
+"""Simulated seconds the vehicle simulator runs beyond ``t_end`` with ``mavlink.start: ground`` (the bring-up and
+take-off happen before the formation's t = 0; the run still ends when the ground station does)."""
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``fwswarm run``."""
+    from gcs.station.host import add_station_arguments
+
+    p = subparsers.add_parser("run", help="fly a mission over MAVLink: vehicles, controllers, ground station",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_station_arguments(p)
+    p.add_argument("--speedup", type=float, default=1.0, help="real-time factor of the realtime clock")
+    p.add_argument("--base-port", type=int, default=0,
+                   help="first UDP port of the vehicles (default 0: ports chosen by the system)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
+    p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="control method")
+    p.add_argument("--t-end", type=float, default=None, help="simulated seconds to fly (default: the mission's)")
+    p.add_argument("--profile", choices=("fwswarm", "arduplane", "arduplane-sitl"), default=None,
+                   help="autopilot profile of the simulated vehicles (arduplane: only ArduPlane's guided commands; "
+                        "arduplane-sitl: also as separate ArduPlane SITL instances behave, docs/scale.md; "
+                        "default: the mission's mavlink.profile, else fwswarm)")
+    p.set_defaults(func=run)
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").strip().splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def _how(code: int) -> str:
+    return f"exit status {code}" if code >= 0 else f"killed by {signal.Signals(-code).name}"
+
+
+def run(args: argparse.Namespace) -> int:
+    """``fwswarm run``: returns the exit status."""
+    from gcs.cli.sim import load_for_cli
+    from gcs.report.outputs import prepare_output_dir
+    from gcs.station.host import default_out
+
+    m = load_for_cli(args.mission, args.method, args.seed)
+    if m is None:
+        return 2
+    args.clock = args.clock or m.mavlink_clock
+    args.profile = args.profile or m.mavlink_profile
+    if m.mavlink_start == "ground" and args.clock != "realtime":
+        sys.stderr.write(f"fwswarm run: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
+                         "before the formation's t = 0, on the autopilots' own clocks)\n")
+        return 2
+    if args.profile == "arduplane-sitl" and args.clock != "realtime":
+        sys.stderr.write("fwswarm run: --profile arduplane-sitl needs --clock realtime (each vehicle has its own boot "
+                         "clock, as SITL instances; the lockstep frames need one clock)\n")
+        return 2
+    if args.speedup <= 0 or not math.isfinite(args.speedup):
+        sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")
+        return 2
+    out = Path(args.out) if args.out else default_out(m)
+    why = prepare_output_dir(out, subdir="logs")
+    if why:
+        sys.stderr.write(f"fwswarm run: {why}\n")
+        return 2
+    rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
+    exe = [sys.executable, "-m", "gcs.cli.main", *(["-" + "v" * args.verbose] if getattr(args, "verbose", 0) else [])]
+    ports_file = out / "logs" / "vehicle-ports.json"
+    if ports_file.exists():
+        ports_file.unlink()
+    t_end = m.time.t_end if args.t_end is None else float(args.t_end)
+    if not (t_end > 0 and math.isfinite(t_end)):
+        sys.stderr.write(f"fwswarm run: --t-end must be a positive number of seconds, got {args.t_end}\n")
+        return 2
+    # the mission as flown (seed, method, t_end applied) for every child
+    mission_file = out / "mission.yaml"
+    _write_mission(args.mission, mission_file, m.seed, m.method, t_end)
+    from gcs.mission.schema import MissionError, load_mission
+
+    try:
+        n_start = load_mission(mission_file).n_base  # frame 0 waits for these (not for the late groups)
+    except MissionError as exc:
+        sys.stderr.write(f"fwswarm run: {exc}\n")
+        return 2
+    # a ground start takes off before the formation's t = 0: the simulator's clock runs from the start (the
+    # take-off needs it; nothing sends setpoints before t = 0 to hold frame 0 for) and that much longer
+    duration = t_end + 2.0 / rate + (TAKEOFF_ALLOWANCE if m.mavlink_start == "ground" else 0.0)
+    if m.mavlink_start == "ground":
+        n_start = 0
+    vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
+            "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
+            str(n_start), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{duration:.6f}",
+            "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile]
+    vlog = out / "logs" / "vehicles.log"
+    glog = out / "logs" / "gcs.log"
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    interrupted = {"flag": False}
+
+    def on_sigint(signum: int, _frame: Any) -> None:
+        interrupted["flag"] = True
+
+    old = signal.signal(signal.SIGINT, on_sigint)
+    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    code = 1
+    try:
+        with open(vlog, "wb") as lf:
+            procs["vehicles"] = subprocess.Popen(vcmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
+        ports = _wait_ports(ports_file, procs["vehicles"], interrupted)
+        if ports is None:
+            if interrupted["flag"]:
+                return 130
+            p = procs["vehicles"]
+            sys.stderr.write(f"fwswarm run: the vehicle simulator failed to start ({_how(p.poll() or 0)}):\n"
+                             f"{_tail(vlog)}\n")
+            return 1
+        contiguous = ports == list(range(ports[0], ports[0] + len(ports)))
+        links = ([f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}"] if contiguous
+                 else [f"udpout:127.0.0.1:{p}" for p in ports])
+        gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
+                "--vehicles", *links]
+        for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter)):
+            if val is not None:
+                gcmd += [flag, str(val)]
+        for flag in ("no_dashboard", "no_figures"):
+            if getattr(args, flag):
+                gcmd.append("--" + flag.replace("_", "-"))
+        with open(glog, "wb") as lf:
+            procs["gcs"] = subprocess.Popen(gcmd, stderr=lf, stdin=subprocess.DEVNULL)
+        code = _supervise(procs, vlog, glog, interrupted)
+        return code
+    finally:
+        _stop_all(procs, 1.8 if interrupted["flag"] else 5.0)
+        signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGTERM, old_term)
+        if interrupted["flag"]:
+            sys.stderr.write(f"fwswarm run: interrupted; logs and partial outputs in {out}\n")
+
+
+def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float) -> None:
+    """The mission as flown: seed, method and t_end applied; groups of ``join`` that would take off at or after
+    the end of the run are left out (they would never fly)."""
+    import yaml
+
+    data = yaml.safe_load(Path(src).read_text(encoding="utf-8"))
+    data["seed"] = seed
+    data["method"] = method
+    if isinstance(data.get("scale"), dict):  # t_end is in SI seconds: pinned, not scaled again
+        pinned = data["scale"].get("pinned") or {}
+        data["scale"]["pinned"] = pinned
+        pinned.setdefault("time", {})["t_end"] = t_end
+    else:
+        data.setdefault("time", {})["t_end"] = t_end
+    if isinstance(data.get("join"), list):  # launch times are in the mission's units (scaled by L/V)
+        sc = data.get("scale") if isinstance(data.get("scale"), dict) else {}
+        try:
+            t_unit = float(sc.get("length", 1.0)) / float(sc.get("speed", 1.0))
+        except (TypeError, ValueError, ZeroDivisionError):
+            t_unit = 1.0  # an invalid scale is reported by the mission loader
+        data["join"] = [j for j in data["join"] if not (isinstance(j, dict) and isinstance(j.get("t"), (int, float))
+                                                        and j["t"] * t_unit >= t_end)]
+    dst.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+
+
+
+def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],
+                timeout: float = 120.0) -> list[int] | None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not interrupted["flag"]:
+        if path.exists():
+            try:
+                return [int(p) for p in json.loads(path.read_text())["ports"]]
+            except (ValueError, KeyError):
+                pass
+        if proc.poll() is not None:
+            return None
+        time.sleep(0.05)
+    return None
+
+
+def _gcs_result(gc: int, glog: Path) -> int:
+    """Exit status of the run from the ground station's, with its own report when it is not 0."""
+    if gc in (0, 130):
+        return gc
+    if gc == 1:  # the ground station ran, but something it supervised failed (it says what)
+        lines = [ln for ln in _tail(glog, 40).splitlines() if ln.startswith("fwswarm gcs:")]
+        sys.stderr.write("fwswarm run: " + ("\n".join(lines) or "the ground station reported a failure") + "\n")
+        return 1
+    sys.stderr.write(f"fwswarm run: the ground station failed ({_how(gc)}); last log lines:\n{_tail(glog)}\n")
+    return 1
+
+
+def _supervise(procs: dict[str, subprocess.Popen[bytes]], vlog: Path, glog: Path, interrupted: dict[str, bool]) -> int:
+    """Wait for the ground station; report a child that dies. Returns the exit status."""
+    v, g = procs["vehicles"], procs["gcs"]
+    while True:
+        if interrupted["flag"]:
+            return 130
+        gc = g.poll()
+        if gc is not None:
+            return _gcs_result(gc, glog)
+        vc = v.poll()
+        if vc is not None:
+            # the simulator ends on its own just after t_end; give the ground station time to finish
+            try:
+                gc = g.wait(30.0)
+            except subprocess.TimeoutExpired:
+                gc = None
+            if vc == 0 and gc is not None:
+                return _gcs_result(gc, glog)
+            sys.stderr.write(f"fwswarm run: the vehicle simulator exited ({_how(vc)}) before the ground station "
+                             f"finished; last log lines:\n{_tail(vlog)}\n")
+            return 1
+        time.sleep(0.1)
+
+
+def _stop_all(procs: dict[str, subprocess.Popen[bytes]], grace: float) -> None:
+    """Stop every child within ``grace`` seconds: SIGINT to the ground station (it writes its outputs and
+    stops its controllers), SIGTERM to the simulator (it writes its ground truth), SIGKILL to what is left."""
+    g = procs.get("gcs")
+    v = procs.get("vehicles")
+    if g is not None and g.poll() is None:
+        g.send_signal(signal.SIGINT)
+    if v is not None and v.poll() is None:
+        if g is not None and g.poll() is None and grace > 2.5:
+            # a normal end: let the station finish with the vehicles still answering
+            try:
+                g.wait(grace - 2.0)
+            except subprocess.TimeoutExpired:
+                pass
+        v.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + min(grace, 2.0)
+    for p in procs.values():
+        try:
+            p.wait(max(0.01, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()

@@ -1,0 +1,283 @@
+"""``fwswarm sim MISSION``: fly one mission in-process and write its outputs.
+
+Output directory (default ``runs/<mission-name>-<method>-seed<N>``): ``metrics.json``,
+``trajectory.npz`` and, unless ``--no-figures``, ``speed.png``, ``position_error.png``,
+``paths.png``, ``energy.png`` (+ ``energy.npz``), written atomically as a set: a run into an
+existing folder replaces all of its outputs or, if interrupted, none of them.
+
+Exit status 0 on success, 2 for an invalid or unreadable mission or an unusable --out (one line on
+stderr naming the file or field, checked before flying), 130 on Ctrl-C (the folder keeps its
+previous outputs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+__all__ = ["add_parser", "run", "load_for_cli", "summary_table", "fmt", "cli_console"]
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register the ``sim`` subcommand (sets ``func=run``)."""
+    p = subparsers.add_parser("sim", help="fly a mission in-process and write metrics, trajectory and figures",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None,
+                   help="control method (default: the mission's)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
+    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-<method>-seed<N>)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and the energy series")
+    p.add_argument("--observation", choices=("ideal", "mavlink"), default=None,
+                   help="what the controllers observe (default: the mission's `observation`, else ideal): mavlink "
+                        "= the autopilots, ground station and controllers of `fwswarm run` in this process, "
+                        "coupled by in-memory MAVLink datagrams (same outputs as `fwswarm run`)")
+    p.add_argument("--profile", choices=("fwswarm", "arduplane", "arduplane-sitl"), default=None,
+                   help="autopilot profile of the simulated vehicles with --observation mavlink (default: the "
+                        "mission's mavlink.profile)")
+    p.set_defaults(func=run)
+
+
+def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: str | None = None) -> Any:
+    """Load a mission and apply --method/--seed; None (after printing the one-line error to
+    stderr) when the mission is invalid or unreadable, or when ``ideal_only`` names a command that
+    runs only the ideal compiled path and the mission asks for ``observation: mavlink``."""
+    from gcs.mission.schema import MissionError, load_mission
+
+    try:
+        m = load_mission(path)
+        if method is not None:
+            m = m.with_method(method)
+        if seed is not None:
+            if seed < 0:
+                raise MissionError(f"{path}: --seed: must be a non-negative integer, got {seed}")
+            m = m.with_seed(seed)
+    except MissionError as exc:
+        sys.stderr.write(f"fwswarm: {exc}\n")
+        return None
+    if ideal_only and m.observation != "ideal":
+        sys.stderr.write(f"fwswarm {ideal_only}: {path}: observation: {m.observation} is flown by `fwswarm sim` and "
+                         f"`fwswarm run`; {ideal_only} runs only the ideal in-process path (remove the key)\n")
+        return None
+    return m
+
+
+def fmt(value: Any, digits: int = 3) -> str:
+    """Compact display of a metric value ("NaN" for NaN/None, %.3g-style otherwise)."""
+    if value is None:
+        return "NaN"
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, int):
+        return str(value)
+    f = float(value)
+    if not math.isfinite(f):
+        return "NaN" if math.isnan(f) else str(f)
+    if f != 0 and (abs(f) >= 1e5 or abs(f) < 1e-3):
+        return f"{f:.{digits}e}"
+    return f"{f:.{digits}g}" if abs(f) < 1000 else f"{f:.0f}"
+
+
+def percent_progress(console: Console) -> Progress:
+    """The progress bar of the multi-run commands (compare, sweep): description, bar, percent, time."""
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                    TimeElapsedColumn(), console=console)
+
+
+def summary_table(doc: dict[str, Any], title: str) -> Table:
+    """Rich table of the Table I indicators of one ``metrics.json`` document."""
+    tab = Table(title=title, show_lines=False)
+    tab.add_column("indicator")
+    tab.add_column("value", justify="right")
+    tab.add_column("notes")
+    n = doc["n_uav"]
+    rows = [
+        ("gamma (survival)", f"{100 * doc['gamma']:.1f}%" if doc["gamma"] is not None else "NaN",
+         f"{doc['n_survived']}/{n} never collided"),
+        ("N_u (same final speed)", fmt(doc["N_u"]), f"v* = {fmt(doc['v_star'])} m/s; v*=|p^r|: {doc['N_u_ref']}"),
+        ("T_o (s)", fmt(doc["T_o"]), f"t_exit = {fmt(doc['t_exit'])} s, t_conv = {fmt(doc['t_conv'])} s"),
+        ("T_p (s, main loop)", fmt(doc["T_p"]), f"{fmt(doc['sim_seconds_per_wall_second'])} sim s / wall s"),
+        ("P_u (m)", fmt(doc["P_u"]), "mean path of UAVs alive at T_end"),
+        ("k_u traj (1/m)", fmt(doc["k_u_traj"]), f"p99 {fmt(doc['k_u_traj_p99'])}"),
+        ("k_u cmd (1/m)", fmt(doc["k_u_cmd"]), f"p99 {fmt(doc['k_u_cmd_p99'])}"),
+        ("k_u swarm (1/m)", fmt(doc["k_u_swarm"]), "smoothed centroid path"),
+        ("collisions", str(doc["n_collisions"]), ""),
+        ("min separation (m)", fmt(doc["min_separation"]), f"min obstacle gap {fmt(doc['min_obstacle_gap'])} m"),
+        ("e_pos during avoidance (m)", fmt(doc["e_pos_avoid_max"]),
+         f"min {fmt(doc['e_pos_avoid_min'])}, mean {fmt(doc['e_pos_avoid_mean'])}"),
+        ("e_pos at T_end, max (m)", fmt(doc["e_pos_final_max"]), ""),
+    ]
+    pl = doc.get("planner")
+    if pl:
+        rows.append(("planner: groups shifted", str(pl["groups_shifted_ever"]),
+                     f"at most {pl['groups_shifted_max']} at once, largest offset {fmt(pl['largest_offset_m'])} m, "
+                     f"active {fmt(pl['active_s'])} s"))
+    if doc.get("failed_groups"):
+        rows.append(("healthy survival", fmt(doc["healthy_survival"]), f"failed groups {doc['failed_groups']}"))
+        rows.append(("reached B in formation", fmt(doc["reached_b"]),
+                     f"{doc['reached_b_count']} UAVs; all healthy: {doc['healthy_goal_met']}"))
+    for r in rows:
+        tab.add_row(*r)
+    return tab
+
+
+def _in_compiler(frame: FrameType | None) -> bool:
+    """True if ``frame`` or a caller of it runs numba's or llvmlite's Python code."""
+    sep = os.sep
+    while frame is not None:
+        name = frame.f_code.co_filename
+        if f"{sep}llvmlite{sep}" in name or f"{sep}numba{sep}" in name:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _install_signals(handlers: dict[signal.Signals, Any]) -> dict[signal.Signals, Any]:
+    """Install signal handlers (main thread only); return the previous ones."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, h) for sig, h in handlers.items()}
+
+
+def _restore_signals(previous: dict[signal.Signals, Any]) -> None:
+    if signal.SIGALRM in previous:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+    for sig, h in previous.items():
+        signal.signal(sig, h)
+
+
+def cli_console() -> Console:
+    """The console of a command's tables and progress: the terminal's width, or wide enough for every
+    table when stdout is a pipe or a file (rich would cut it to 80 columns)."""
+    return Console() if sys.stdout.isatty() else Console(width=240)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``fwswarm sim``; returns the exit status."""
+    from gcs.engine.runner import run_mission
+    from gcs.report.outputs import InterruptedAfterCommit, check_output_dir, default_run_dir, write_run
+
+    m = load_for_cli(args.mission, args.method, args.seed)
+    if m is None:
+        return 2
+    observation = args.observation or m.observation
+    out = Path(args.out) if args.out else default_run_dir(m)
+    if observation == "mavlink" and not args.out:
+        out = out.with_name(out.name.replace(f"-seed{m.seed}", f"-loopback-seed{m.seed}"))
+    why = check_output_dir(out, "--out" if args.out else "output folder")
+    if why:
+        sys.stderr.write(f"fwswarm sim: {why}\n")
+        return 2
+    console = cli_console()
+    if observation == "mavlink":
+        profile = args.profile or m.mavlink_profile
+        if m.mavlink_start == "ground":  # a take-off before t = 0 has no place in the loopback's lockstep frames
+            sys.stderr.write(f"fwswarm sim: {m.source}: mavlink.start: ground needs real time (fwswarm run); the "
+                             "loopback runs lockstep\n")
+            return 2
+        if profile == "arduplane-sitl":  # its own boot clocks have no place in the loopback's lockstep frames
+            sys.stderr.write("fwswarm sim: mavlink.profile arduplane-sitl needs real time (fwswarm run --clock "
+                             "realtime); the loopback runs lockstep: use --profile arduplane\n")
+            return 2
+        return _run_loopback(m, out, console, figures=not args.no_figures, profile=profile)
+    if args.profile is not None:
+        sys.stderr.write("fwswarm sim: --profile needs --observation mavlink (the ideal path has no autopilots)\n")
+        return 2
+    got: list[int] = []
+    committed: list[bool] = []
+
+    def raise_when_safe(frame: FrameType | None) -> None:
+        # Inside numba's compiler or llvmlite an exception is dropped ("Exception ignored" from a
+        # ctypes callback) or leaves half-built objects whose __del__ prints a traceback: retry 50 ms
+        # later (SIGALRM) until the interrupted code is our own or a library's plain Python.
+        if _in_compiler(frame):
+            signal.setitimer(signal.ITIMER_REAL, 0.05)
+            return
+        raise KeyboardInterrupt
+
+    def on_sigint(signum: int, frame: FrameType | None) -> None:
+        got.append(signum)
+        raise_when_safe(frame)
+
+    def on_alarm(signum: int, frame: FrameType | None) -> None:
+        if got:
+            raise_when_safe(frame)
+
+    def checkpoint() -> None:
+        if got:  # belt and braces: a Ctrl-C that was swallowed anyway stops the run here
+            raise KeyboardInterrupt
+
+    previous = _install_signals({signal.SIGINT: on_sigint, signal.SIGALRM: on_alarm})
+    try:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
+            task = prog.add_task(f"{m.name} {m.method} seed {m.seed}", total=m.time.t_end, t="")
+
+            def progress(t_sim: float, t_end: float) -> None:
+                checkpoint()
+                prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
+
+            res = run_mission(m, progress=progress)
+            wtask = prog.add_task("writing outputs", total=None, t="")
+
+            def writing(done: int, total: int, what: str) -> None:
+                if what == "done":
+                    committed.append(True)
+                else:
+                    checkpoint()
+                prog.update(wtask, completed=done, total=total, t=f"{done}/{total} {what}")
+
+            outputs = write_run(res, out, figures=not args.no_figures, progress=writing)
+    except KeyboardInterrupt as exc:
+        if committed or isinstance(exc, InterruptedAfterCommit):
+            what = f"this run's outputs were already complete in {out}"
+        else:
+            what = f"the outputs in {out} were not changed"
+        sys.stderr.write(f"fwswarm sim: interrupted; {what}\n")
+        return 130
+    finally:
+        _restore_signals(previous)
+    console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
+    console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")
+    return 0
+
+
+def _run_loopback(m: Any, out: Path, console: Console, *, figures: bool, profile: str) -> int:
+    """``fwswarm sim`` with ``observation: mavlink`` (:mod:`gcs.insim.loopback`); returns the exit status."""
+    from gcs.insim.loopback import run_loopback
+    from gcs.report.outputs import prepare_output_dir
+
+    why = prepare_output_dir(out)
+    if why:
+        sys.stderr.write(f"fwswarm sim: {why}\n")
+        return 2
+    try:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
+            task = prog.add_task(f"{m.name} {m.method} seed {m.seed} (observation: mavlink)", total=m.time.t_end,
+                                 t="")
+
+            def progress(t_sim: float, t_end: float) -> None:
+                prog.update(task, completed=t_sim, t=f"{t_sim:.0f}/{t_end:.0f} s")
+
+            doc = run_loopback(m, out, figures=figures, profile=profile, progress=progress)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"fwswarm sim: interrupted; events.jsonl in {out} is complete up to the interruption\n")
+        return 130
+    console.print(summary_table(doc, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}, observation: mavlink"))
+    console.print(f"outputs written to [bold]{out}[/bold]")
+    if doc.get("outcome") != "end":
+        sys.stderr.write(f"fwswarm sim: {doc.get('outcome')}\n")
+        return 1
+    return 0

@@ -1,0 +1,313 @@
+"""``fwswarm controller``: host K group controllers in one process (the thin I/O around
+:class:`gcs.controller.group.GroupController`).
+
+The ground station writes an *assignment file* (JSON) and starts one or more controller processes on it::
+
+    {"gcs": "udpout:127.0.0.1:PORT",          # the ground station's controller socket
+     "rate": 20.0, "lockstep": true, "tick_every": 1, "adapter": "auto", "frame_timeout": 2.0,
+     "groups": {"0": ["udpout:127.0.0.1:14600", ...], "1": [...]}}   # member links, in block order
+
+Each hosted controller has its own sockets -- one towards the ground station, one shared by its ``udpout``
+members and one link per ``tcp`` / ``udpin`` member (:mod:`protocol.links`: a TCP link reconnects with
+backoff when the autopilot's serial port closes, a udpin link answers whoever sent last) -- its own MAVLink
+encoders and parsers and its own state; controllers in one process share nothing but the event loop
+(``selectors``). A member whose link goes down is not waited for until it reports again. The loop: read
+every readable socket, hand the messages to their controller, compute every controller whose frame is
+ready, send, and run the timers (heartbeats, status, retries) every 20 ms. SIGINT and SIGTERM stop it; so
+does the death of the parent process (the ground station), checked every second.
+
+Exit status: 0 after SIGTERM or a parent exit, 130 after SIGINT, 2 for invalid arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import selectors
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from gcs.controller.group import CONTROLLER_COMPONENT, VEHICLE_LINK_SYSID, GroupController, warm_up
+from protocol.codec import Encoder, Parser
+from protocol.connstr import Connection, parse_connection
+from protocol.dialects import fwswarm as fwd
+from protocol.links import Link, SelectorSync, open_link
+from protocol.udp import nonblocking_udp_socket
+
+__all__ = ["add_parser", "run", "ControllerHost", "HostedController"]
+
+log = logging.getLogger(__name__)
+
+_TIMER_PERIOD = 0.02  # wall s
+
+
+class HostedController:
+    """One :class:`GroupController` with its sockets, encoders and parsers."""
+
+    def __init__(self, ctl: GroupController, gcs: Connection, links: list[Connection]) -> None:
+        self.ctl = ctl
+        self.gcs_addr = gcs.address
+        self.gcs_sock = nonblocking_udp_socket("127.0.0.1" if gcs.host in ("127.0.0.1", "localhost") else "0.0.0.0")
+        self.gcs_enc = Encoder(ctl.sysid, CONTROLLER_COMPONENT, dialect=fwd)
+        self.gcs_parser = Parser(fast=True, dialect=fwd)
+        self.veh_enc = Encoder(VEHICLE_LINK_SYSID, CONTROLLER_COMPONENT)
+        self.conns = links
+        self.udp_sock: socket.socket | None = None
+        self.udp_addr: dict[tuple[str, int], int] = {}
+        self.udp_parser = Parser(fast=True)
+        self.links: dict[int, Link] = {}
+        """Per-member links (tcp, udpin); udpout members share :attr:`udp_sock`."""
+        self.member_addr: dict[int, tuple[str, int]] = {}
+        self.msgs_in = 0
+        self.msgs_out = 0
+        try:
+            for k, c in enumerate(links):
+                if c.kind == "udpout":
+                    if self.udp_sock is None:
+                        local = "127.0.0.1" if c.host in ("127.0.0.1", "localhost") else "0.0.0.0"
+                        self.udp_sock = nonblocking_udp_socket(local)
+                    addr = (socket.gethostbyname(c.host), c.port)
+                    self.udp_addr[addr] = k
+                    self.member_addr[k] = addr
+                else:
+                    self.links[k] = open_link(c, name=f"group {ctl.group} member {k} link {c}")
+        except BaseException:
+            self.close()
+            raise
+
+    def sockets(self) -> list[tuple[socket.socket, str, int]]:
+        """``(socket, role, member)`` of the fixed sockets (role ``gcs``, ``udp``); the per-member links'
+        sockets change (see :meth:`sync_links`)."""
+        out = [(self.gcs_sock, "gcs", -1)]
+        if self.udp_sock is not None:
+            out.append((self.udp_sock, "udp", -1))
+        return out
+
+    def sync_links(self, sync: SelectorSync, now: float | None = None) -> None:
+        """Start due (re)connections (with ``now``), handle link state changes, update the selector."""
+        for k, link in self.links.items():
+            if now is not None:
+                link.poll(now)
+            self._link_events(k, link)
+            sync.sync(link, (self, "link", k))
+
+    def _link_events(self, k: int, link: Link) -> None:
+        for ev in link.drain_events():
+            if ev == "down" and 0 <= k < len(self.ctl.members):
+                m = self.ctl.members[k]
+                if m is not None:
+                    m.silent = True  # not waited for until it reports again
+
+    def send(self, dest: Any, msg: Any) -> None:
+        """Encode and send ``msg`` to ``"gcs"``, a peer address on the ground-station socket, or member k."""
+        self.send_many(dest, [msg])
+
+    def send_many(self, dest: Any, msgs: list[Any]) -> None:
+        """Encode ``msgs`` and send them to ``dest`` (see :meth:`send`) in one datagram (one write on a TCP
+        link), so that a lockstep autopilot handles all of them before it decides whether the frame is
+        answered (the ArduPlane adapter sends two commands per frame)."""
+        if not msgs:
+            return
+        try:
+            if dest == "gcs" or isinstance(dest, tuple):
+                data = b"".join(self.gcs_enc.encode(m) for m in msgs)
+                self.gcs_sock.sendto(data, self.gcs_addr if dest == "gcs" else dest)
+            else:
+                data = b"".join(self.veh_enc.encode(m) for m in msgs)
+                k = int(dest)
+                link = self.links.get(k)
+                if link is not None:
+                    if not link.send(data):
+                        return
+                elif k in self.member_addr and self.udp_sock is not None:
+                    self.udp_sock.sendto(data, self.member_addr[k])
+                else:
+                    return
+            self.msgs_out += len(msgs)
+        except OSError as exc:  # a peer went away: the monitor sees it; keep flying the others
+            log.debug("group %d: send to %s failed: %s", self.ctl.group, dest, exc)
+
+    def read(self, sock: Any, role: str, k: int, now: float, events: int = selectors.EVENT_READ) -> None:
+        """Drain ``sock`` (role ``gcs`` or ``udp``) or member ``k``'s link (role ``link``) and feed its
+        messages to the controller."""
+        ctl = self.ctl
+        if role == "link":
+            link = self.links[k]
+            for chunk in link.on_ready(events, now):
+                self._member_data(k, chunk, now)
+            self._link_events(k, link)
+            return
+        while True:
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                log.debug("group %d: receive error on %s: %s", ctl.group, role, exc)
+                return
+            if role == "gcs":
+                for msg in self.gcs_parser.feed(data):
+                    self.msgs_in += 1
+                    for dest, r in ctl.on_gcs_message(msg, addr, now):
+                        self.send(dest, r)
+                continue
+            member = self.udp_addr.get((addr[0], addr[1]))
+            if member is not None:
+                self._member_data(member, data, now)
+
+    def _member_data(self, member: int, data: bytes, now: float) -> None:
+        """Whole MAVLink frames from member ``member``'s link."""
+        n, replies = self.ctl.on_member_data(member, data, self.udp_parser, now)
+        self.msgs_in += n
+        for dest, r in replies:
+            self.send(dest, r)
+
+    def step(self, now: float) -> None:
+        """Compute the controller's frame if it is ready."""
+        ms = self.ctl.ready(now)
+        if ms >= 0:
+            batch: dict[Any, list[Any]] = {}
+            for dest, msg in self.ctl.compute(ms, now):
+                batch.setdefault(dest, []).append(msg)
+            for dest, msgs in batch.items():
+                self.send_many(dest, msgs)
+
+    def timers(self, now: float) -> None:
+        """Heartbeats, status, bring-up retries."""
+        for dest, msg in self.ctl.poll(now):
+            self.send(dest, msg)
+
+    def close(self) -> None:
+        """Close every socket and link (idempotent)."""
+        for s, _, _ in self.sockets():
+            s.close()
+        for link in self.links.values():
+            link.close()
+
+
+class ControllerHost:
+    """The event loop over K hosted controllers.
+
+    Args:
+        controllers: the controllers with their sockets.
+        parent_pid: stop when this process is no longer our parent (None: never).
+    """
+
+    def __init__(self, controllers: list[HostedController], parent_pid: int | None = None) -> None:
+        self.controllers = controllers
+        self.parent_pid = parent_pid
+        self._stop = False
+        self.stop_reason = ""
+
+    def stop(self, reason: str) -> None:
+        """Ask :meth:`run` to return."""
+        self._stop = True
+        self.stop_reason = reason
+
+    def run(self) -> None:
+        """Serve until :meth:`stop`."""
+        sel = selectors.DefaultSelector()
+        sync = SelectorSync(sel)
+        for h in self.controllers:
+            for s, role, k in h.sockets():
+                sel.register(s, selectors.EVENT_READ, (h, role, k))
+            h.sync_links(sync, time.monotonic())
+        last_timer = 0.0
+        last_parent = time.monotonic()
+        try:
+            while not self._stop:
+                now = time.monotonic()
+                timeout = max(0.0, _TIMER_PERIOD - (now - last_timer))
+                events = sel.select(timeout)
+                now = time.monotonic()
+                touched: list[HostedController] = []
+                for key, ev in events:
+                    h, role, k = key.data
+                    h.read(key.fileobj, role, k, now, ev)
+                    if h not in touched:
+                        touched.append(h)
+                for h in touched:
+                    h.step(now)
+                    if h.links:
+                        h.sync_links(sync)
+                if now - last_timer >= _TIMER_PERIOD:
+                    last_timer = now
+                    for h in self.controllers:
+                        h.timers(now)
+                        h.step(now)  # frames that became ready by timeout
+                        if h.links:
+                            h.sync_links(sync, now)
+                if self.parent_pid is not None and now - last_parent > 1.0:
+                    last_parent = now
+                    if os.getppid() != self.parent_pid:
+                        self.stop("the ground station (parent process) exited")
+        finally:
+            sel.close()
+            for h in self.controllers:
+                h.close()
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``fwswarm controller``."""
+    p = subparsers.add_parser("controller", help="host group controllers (started by the ground station)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("mission", help="mission YAML file (gains, limits, method)")
+    p.add_argument("--assign", required=True, help="assignment JSON written by the ground station")
+    p.add_argument("--groups", default=None, help="comma-separated group ids to host (default: all in the file)")
+    p.add_argument("--parent-pid", type=int, default=None, help="exit when this process is no longer the parent")
+    p.set_defaults(func=run)
+
+
+def build_controllers(mission: Any, assign: dict[str, Any], groups: list[int]) -> list[HostedController]:
+    """The hosted controllers for ``groups`` from an assignment mapping.
+
+    Raises:
+        ValueError: for an assignment that names no such group or has a bad connection string.
+    """
+    gcs = parse_connection(assign["gcs"])
+    out = []
+    for g in groups:
+        links = assign["groups"].get(str(g))
+        if links is None:
+            raise ValueError(f"assignment has no group {g}")
+        ctl = GroupController(g, mission, rate=float(assign.get("rate", 20.0)),
+                              lockstep=bool(assign.get("lockstep", True)),
+                              frame_timeout=float(assign.get("frame_timeout", 2.0)),
+                              tick_every=int(assign.get("tick_every", 1)), adapter=str(assign.get("adapter", "auto")))
+        out.append(HostedController(ctl, gcs, [parse_connection(c) for c in links]))
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """``fwswarm controller``: returns the exit status."""
+    from gcs.mission.schema import MissionError, load_mission
+
+    try:
+        mission = load_mission(args.mission)
+        assign = json.loads(Path(args.assign).read_text())
+        groups = ([int(g) for g in args.groups.split(",")] if args.groups
+                  else sorted(int(g) for g in assign["groups"]))
+        hosted = build_controllers(mission, assign, groups)
+    except (MissionError, ValueError, KeyError, OSError) as exc:
+        sys.stderr.write(f"fwswarm controller: {exc}\n")
+        return 2
+    warm_up()  # compiled kernels loaded before the first frame, not during it
+    host = ControllerHost(hosted, args.parent_pid)
+    status = {"code": 0}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        status["code"] = 130 if signum == signal.SIGINT else 0
+        host.stop(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    log.info("hosting %d group controllers: %s", len(hosted), groups)
+    host.run()
+    log.info("controllers %s stopped (%s)", groups, host.stop_reason)
+    return status["code"]

@@ -1,0 +1,620 @@
+"""Run outputs: Table I metrics (``metrics.json``), the trajectory log (``trajectory.npz``)
+and the paper-style figures.
+
+Theory of operation: a :class:`gcs.engine.runner.SimResult` is first viewed as a
+:class:`Trajectory` (plain arrays, no mission object), which is also what
+:func:`load_trajectory` returns, so metrics and figures can be recomputed from a saved
+run. :func:`metric_input` maps a Trajectory onto :class:`swarm.metrics.MetricInput`;
+:func:`metrics_dict` produces the JSON document whose NaN/inf values become ``null``.
+Nothing here prints; the CLI modules own the console.
+
+Atomic outputs: :func:`write_run` writes every file under a temporary name in the output folder
+(:class:`OutputStaging`), and only when all of them are complete renames them into place in one
+quick step, during which Ctrl-C is deferred; output files of an earlier run that this run does not
+produce are removed in the same step, so a folder never mixes two runs. An interruption before
+that step leaves the previous outputs untouched (the temporary files are removed); if the process
+dies during it (SIGKILL, power loss), the file ``INCOMPLETE`` says so. :func:`write_json` and
+:func:`atomic_write_text` replace single files the same way.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import secrets
+import signal
+import tempfile
+import threading
+import zipfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs.engine.runner import SimResult
+from gcs.mission.schema import MetricConfig, Mission
+from swarm.energy import EnergySeries, energy_series
+from swarm.metrics import Indicators, MetricInput, Tolerances, table1_indicators
+from swarm.structure import member_lists
+from vehicle_sim.model import CollisionEvent
+
+__all__ = [
+    "Trajectory",
+    "RunOutputs",
+    "REQUIRED_KEYS",
+    "UNITS",
+    "trajectory_from_result",
+    "tolerances_from",
+    "metric_input",
+    "compute_indicators",
+    "compute_energy",
+    "metrics_dict",
+    "json_safe",
+    "write_json",
+    "save_trajectory",
+    "load_trajectory",
+    "default_run_dir",
+    "write_run",
+    "OUTPUT_FILES",
+    "INCOMPLETE_MARKER",
+    "OutputStaging",
+    "atomic_write_text",
+    "check_output_dir",
+    "prepare_output_dir",
+    "InterruptedAfterCommit",
+]
+
+OUTPUT_FILES = ("metrics.json", "trajectory.npz", "energy.npz", "speed.png", "position_error.png", "paths.png",
+                "energy.png", "planner.png")
+"""Every file :func:`write_run` may write (a new run removes the ones it does not write)."""
+
+INCOMPLETE_MARKER = "INCOMPLETE"
+"""Present in an output folder only while (or if the process died while) its files were being replaced."""
+
+ProgressFn = Callable[[int, int, str], None]
+"""``progress(done, total, what)``: ``done`` of ``total`` output steps finished, ``what`` runs next."""
+
+REQUIRED_KEYS = ("n_uav", "method", "gamma", "N_u", "T_o", "T_p", "P_u", "k_u_traj", "k_u_cmd", "k_u_swarm",
+                 "collisions", "sim_time_s", "wall_time_s")
+"""Top-level keys every ``metrics.json`` has."""
+
+UNITS = {
+    "gamma": "fraction", "N_u": "UAVs", "T_o": "s", "T_p": "s (wall, main loop only)", "P_u": "m",
+    "k_u_traj": "1/m", "k_u_cmd": "1/m", "k_u_swarm": "1/m", "e_pos": "m", "sim_time_s": "s",
+    "wall_time_s": "s", "min_separation": "m", "min_obstacle_gap": "m", "positions": "m, ENU (x east, y north)",
+}
+"""Units of the metrics (also written into ``metrics.json``)."""
+
+_COLL_KIND = {"aircraft": 0, "obstacle": 1}
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A run's arrays (R records, N UAVs, F fields, K obstacles, C collisions).
+
+    Attributes:
+        name, method, seed: mission name, method ("ltm"/"olfati-saber"), seed.
+        t: [R] s; qr: [R, 2] m; log: [R, N, F] float32 with fields ``fields``.
+        group: [N]; slot: [N, 2] m; path: [N] full-rate path length (m).
+        alive_end: [N] bool, never collided.
+        obstacles: [K, 3] (x, y, radius) m; failed_groups: [G_f] group ids.
+        collisions: [C, 6] (t s, i, kind 0 uav / 1 obstacle, j or -1, obstacle or -1, distance m).
+        pr: [2] m/s; area_a, area_b: (x_min, x_max, y_min, y_max) m.
+        scalars: k_traj_max, k_cmd_max, min_separation, min_obstacle_gap, wall_time_s, sim_time_s.
+        tolerances: the metric settings of the run.
+        detour: [R, G, 2] group slot offsets of the planner (m, ENU), or None (files written
+            before the planner existed).
+        launch_t: [N] launch times (s; -inf: flying from the start) of a mission with late groups
+            (``join:``), else None.
+    """
+
+    name: str
+    method: str
+    seed: int
+    t: np.ndarray
+    qr: np.ndarray
+    log: np.ndarray
+    fields: tuple[str, ...]
+    group: np.ndarray
+    slot: np.ndarray
+    path: np.ndarray
+    alive_end: np.ndarray
+    obstacles: np.ndarray
+    failed_groups: np.ndarray
+    collisions: np.ndarray
+    pr: np.ndarray
+    area_a: tuple[float, float, float, float]
+    area_b: tuple[float, float, float, float]
+    scalars: dict[str, float]
+    tolerances: Tolerances
+    detour: np.ndarray | None = None
+    launch_t: np.ndarray | None = None
+
+    def f(self, name: str) -> np.ndarray:
+        """Log field ``name`` as a [R, N] array."""
+        return self.log[:, :, self.fields.index(name)]
+
+    @property
+    def n_uav(self) -> int:
+        """Number of UAVs N."""
+        return int(self.group.shape[0])
+
+    @property
+    def pos(self) -> np.ndarray:
+        """[R, N, 2] positions (m)."""
+        return np.stack([self.f("x"), self.f("y")], axis=-1)
+
+    @property
+    def vel(self) -> np.ndarray:
+        """[R, N, 2] velocities v (cos phi, sin phi) (m/s)."""
+        v, phi = self.f("v").astype(float), self.f("phi").astype(float)
+        return np.stack([v * np.cos(phi), v * np.sin(phi)], axis=-1)
+
+
+@dataclass(frozen=True)
+class RunOutputs:
+    """What :func:`write_run` wrote and computed."""
+
+    directory: Path
+    files: dict[str, Path]
+    metrics: dict[str, Any]
+    indicators: Indicators
+
+
+def tolerances_from(mc: MetricConfig) -> Tolerances:
+    """The :class:`swarm.metrics.Tolerances` of a mission's metric settings."""
+    return Tolerances(window=mc.window, tol_v=mc.tol_v, e_tol=mc.e_tol, v_tol=mc.v_tol, t_hold=mc.t_hold,
+                      t0_curv=mc.t0_curv, d_infl=mc.d_infl, slot_tol=mc.slot_tol, sg_window=mc.sg_window,
+                      proximity_d=mc.proximity_d, tol_v_sweep=mc.tol_v_sweep)
+
+
+def trajectory_from_result(res: SimResult) -> Trajectory:
+    """View a :class:`SimResult` as a :class:`Trajectory` (arrays are shared, not copied)."""
+    m = res.mission
+    coll = np.array([[e.t, e.i, _COLL_KIND[e.kind], e.j if e.kind == "aircraft" else -1,
+                      e.j if e.kind == "obstacle" else -1, e.distance] for e in res.collisions],
+                    dtype=float).reshape(-1, 6)
+    return Trajectory(
+        name=m.name, method=m.method, seed=m.seed, t=res.t, qr=res.qr, log=res.log, fields=tuple(res.fields),
+        group=res.group, slot=res.slot, path=res.path, alive_end=res.alive_final, obstacles=res.obstacles,
+        failed_groups=res.failed_groups, collisions=coll, pr=np.asarray(m.pr, dtype=float),
+        area_a=m.area_a, area_b=m.area_b,
+        scalars={"k_traj_max": res.k_traj_max, "k_cmd_max": res.k_cmd_max, "min_separation": res.min_separation,
+                 "min_obstacle_gap": res.min_obstacle_gap, "wall_time_s": res.wall_time_s,
+                 "sim_time_s": res.sim_time_s},
+        tolerances=tolerances_from(m.metrics), detour=res.detour, launch_t=res.launch_t,
+    )
+
+
+def metric_input(tr: Trajectory) -> MetricInput:
+    """Map a :class:`Trajectory` onto the arrays of :func:`swarm.metrics.table1_indicators`."""
+    return MetricInput(
+        t=np.asarray(tr.t, dtype=float), pos=tr.pos, speed=tr.f("v"), n_psi=tr.f("n_psi"),
+        n_psi_cmd=tr.f("n_psi_cmd"), alive=tr.f("alive") > 0.5, failed=tr.f("failed") > 0.5,
+        qr=np.asarray(tr.qr, dtype=float), pr=tr.pr, slot=tr.slot, path=tr.path, alive_end=tr.alive_end,
+        obstacles=tr.obstacles, area_b=tr.area_b, wall_time_s=tr.scalars.get("wall_time_s", math.nan),
+        k_traj_max_full=tr.scalars.get("k_traj_max", math.nan), k_cmd_max_full=tr.scalars.get("k_cmd_max", math.nan),
+        heading=tr.f("phi"), launch_t=tr.launch_t,
+    )
+
+
+def compute_indicators(tr: Trajectory, tol: Tolerances | None = None) -> Indicators:
+    """Table I indicators of a run (``tol`` defaults to the run's own settings)."""
+    return table1_indicators(metric_input(tr), tr.tolerances if tol is None else tol)
+
+
+def compute_energy(res: SimResult, every_s: float = 1.0) -> EnergySeries:
+    """Energy (51) of a run, sampled every ``every_s`` seconds, with the run's law parameters."""
+    m: Mission = res.mission
+    tr = trajectory_from_result(res)
+    ml = member_lists(m.structure, m.law.d_mode, m.law.d_single, m.law.neighbour_set, m.law.r_alpha)
+    return energy_series(tr.t, tr.pos, tr.vel, tr.qr, tr.pr, tr.f("alive") > 0.5, tr.f("failed") > 0.5, tr.group,
+                         tr.slot, ml, tr.obstacles, m.law, every_s=every_s, c1=tr.f("C1"), c2=tr.f("C2"))
+
+
+def json_safe(obj: Any) -> Any:
+    """Recursively convert numpy scalars/arrays and tuples to JSON types; NaN and inf become None."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as strict JSON (``allow_nan=False`` after :func:`json_safe`), atomically."""
+    atomic_write_text(Path(path), json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def _tmp_name(path: Path) -> Path:
+    """A hidden temporary name next to ``path`` that keeps its suffix (matplotlib and numpy go by it)."""
+    return path.with_name(f".{path.stem}.tmp-{os.getpid()}-{secrets.token_hex(4)}{path.suffix}")
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Replace ``path`` by ``text`` (UTF-8): written to a temporary file in the same folder, then renamed,
+    so a reader (or an interruption) sees the old file or the new one, never a part."""
+    tmp = _tmp_name(Path(path))
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
+    """Why ``path`` cannot be an output folder, as one line naming ``option`` (None if it can).
+
+    It can when it is an existing writable folder, or when its nearest existing ancestor is a
+    writable folder (the missing folders are created when the outputs are written). Writability is
+    tested by creating an unnamed temporary file there; nothing is created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        return f"{option} {p}: exists and is not a folder"
+    probe = p
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{option} {p}: {probe} is not a folder"
+    try:  # a real probe (permissions, read-only file systems, /proc, root): an unnamed file (O_TMPFILE)
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        return f"{option} {p}: cannot write in {probe}: {exc.strerror or exc}"
+    return None
+
+
+def prepare_output_dir(path: str | Path, option: str = "--out", subdir: str | None = None) -> str | None:
+    """:func:`check_output_dir`, then create the folder (and ``subdir`` in it); the one-line reason it
+    cannot be used, or None."""
+    why = check_output_dir(path, option)
+    if why:
+        return why
+    target = Path(path) / subdir if subdir else Path(path)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"{option} {path}: {exc.strerror or exc}"
+    return None
+
+
+class InterruptedAfterCommit(KeyboardInterrupt):
+    """Ctrl-C arrived while :meth:`OutputStaging.commit` was renaming; it was held until the new outputs
+    were complete and in place (``files``), then raised."""
+
+    def __init__(self, files: dict[str, Path]) -> None:
+        super().__init__("interrupted after the outputs were written")
+        self.files = files
+
+
+@contextmanager
+def _sigint_deferred() -> Iterator[list[int]]:
+    """Hold a Ctrl-C (SIGINT) that arrives inside the block; yields the list of held SIGINTs, which
+    the caller acts on after the block (main thread only; elsewhere nothing is held). SIGALRM is
+    held too (``fwswarm sim`` retries a Ctrl-C with it) and re-delivered 50 ms after the block."""
+    got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+    alarms: list[int] = []
+    prev_alarm = signal.signal(signal.SIGALRM, lambda signum, frame: alarms.append(signum))
+    prev = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield got
+    finally:
+        signal.signal(signal.SIGINT, prev)
+        signal.signal(signal.SIGALRM, prev_alarm)
+        if alarms:
+            signal.setitimer(signal.ITIMER_REAL, 0.05)
+        if prev is signal.SIG_IGN:
+            got.clear()
+
+
+class OutputStaging:
+    """A set of output files written under temporary names in ``directory`` and put in place together.
+
+    Usage::
+
+        st = OutputStaging(out)
+        try:
+            write_something(st.path("metrics.json"))    # a temporary name in ``out``
+            files = st.commit(OUTPUT_FILES)             # rename all, remove stale outputs
+        finally:
+            st.discard()                                # no-op after commit
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        self._tmp: dict[str, Path] = {}
+
+    def path(self, name: str) -> Path:
+        """The temporary path to write final file ``name`` to (created folder, nothing written)."""
+        self.directory.mkdir(parents=True, exist_ok=True)
+        tmp = self._tmp.get(name)
+        if tmp is None:
+            tmp = self._tmp[name] = _tmp_name(self.directory / name)
+        return tmp
+
+    def commit(self, known: tuple[str, ...] = OUTPUT_FILES) -> dict[str, Path]:
+        """Rename every staged file to its final name and remove the files of ``known`` this set does not
+        contain; Ctrl-C is deferred meanwhile. Returns {file name: final path}.
+
+        Raises:
+            FileNotFoundError: if a staged file was never written.
+        """
+        missing = [n for n, t in self._tmp.items() if not t.is_file()]
+        if missing:
+            raise FileNotFoundError(f"{self.directory}: staged outputs not written: {', '.join(missing)}")
+        d = self.directory
+        marker = d / INCOMPLETE_MARKER
+        out: dict[str, Path] = {}
+        with _sigint_deferred() as held:
+            atomic_write_text(marker, "fwswarm: this folder's files were being replaced when the process stopped; "
+                                      "they may mix two runs. Run again to rewrite it.\n")
+            for name in known:
+                if name not in self._tmp:
+                    (d / name).unlink(missing_ok=True)
+            for name, tmp in self._tmp.items():
+                os.replace(tmp, d / name)
+                out[name] = d / name
+            self._tmp.clear()
+            marker.unlink()
+        if held:
+            raise InterruptedAfterCommit(out)
+        return out
+
+    def discard(self) -> None:
+        """Remove the staged files that were not committed."""
+        for tmp in self._tmp.values():
+            tmp.unlink(missing_ok=True)
+        self._tmp.clear()
+
+
+def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, object]] | None = None,
+                 mission: Mission | None = None) -> dict[str, Any]:
+    """The ``metrics.json`` document: :data:`REQUIRED_KEYS` first, then every variant.
+
+    Args:
+        tr: the run.
+        ind: its indicators.
+        collisions: event dicts (``CollisionEvent.as_dict()``); None rebuilds them from ``tr``.
+        mission: the mission flown (for the blocks of its late groups in ``join``), if known.
+    """
+    if collisions is None:
+        collisions = []
+        for row in tr.collisions:
+            air = int(row[2]) == 0
+            collisions.append(CollisionEvent(t=float(row[0]), i=int(row[1]), j=int(row[3] if air else row[4]),
+                                             kind="aircraft" if air else "obstacle",
+                                             distance=float(row[5])).as_dict())
+    sc = tr.scalars
+    wall = float(sc.get("wall_time_s", math.nan))
+    sim = float(sc.get("sim_time_s", math.nan))
+    doc: dict[str, Any] = {
+        "n_uav": tr.n_uav, "method": tr.method, "gamma": ind.gamma, "N_u": ind.N_u, "T_o": ind.T_o,
+        "T_p": ind.T_p, "P_u": ind.P_u, "k_u_traj": ind.k_u_traj, "k_u_cmd": ind.k_u_cmd,
+        "k_u_swarm": ind.k_u_swarm, "collisions": collisions, "sim_time_s": sim, "wall_time_s": wall,
+        "mission": tr.name, "seed": tr.seed, "n_collisions": len(collisions),
+        "min_separation": sc.get("min_separation", math.nan),
+        "min_obstacle_gap": sc.get("min_obstacle_gap", math.nan),
+        "sim_seconds_per_wall_second": sim / wall if wall > 0 else math.nan,
+        "failed_groups": [int(g) for g in tr.failed_groups],
+    }
+    for k, v in ind.as_dict().items():
+        doc.setdefault(k, v)
+    if tr.detour is not None and tr.method == "ltm":
+        doc["planner"] = planner_summary(tr.t, tr.detour)
+    if tr.launch_t is not None:
+        doc["join"] = join_summary(tr, mission)
+    doc["tolerances"] = asdict(tr.tolerances)
+    doc["units"] = UNITS
+    doc["notes"] = [
+        "gamma at other collision distances is not recomputable from the log (a UAV removed at d_coll changes "
+        "the rest of the run); 'proximity' is the fraction of UAVs that came within d of another live UAV at a "
+        "log record, which is not gamma.",
+        "k_u_traj / k_u_cmd are the engine's full-rate maxima for t >= t0 over healthy UAVs; *_log and *_p99 are "
+        "computed from the log records; k_u_swarm is the curvature of the Savitzky-Golay smoothed centroid of "
+        "the healthy UAVs alive at T_end.",
+        "e_pos_avoid_* are over per-UAV errors ||q - q^r - o|| with t in [t_enter, t_exit].",
+    ]
+    return doc
+
+
+def join_summary(tr: Trajectory, mission: Mission | None = None) -> dict[str, Any]:
+    """``metrics.json`` ``join``: the late groups of the run (:func:`swarm.metrics.joined_groups`, with each
+    group's block from the mission), how many reached their slots and the largest final slot error among them."""
+    from swarm.metrics import joined_groups
+
+    assert tr.launch_t is not None
+    groups = joined_groups(tr.t, tr.pos, tr.qr, tr.slot, tr.f("alive") > 0.5, tr.group, tr.launch_t,
+                           tr.tolerances.slot_tol)
+    blocks = {j.group: j for j in mission.join} if mission is not None else {}
+    out: list[dict[str, Any]] = []
+    for g in groups:
+        j = blocks.get(int(g["group"]))
+        out.append({**g, **({"block": list(j.block), "block_picked": j.picked} if j is not None else {})})
+    finals = [float(g["e_pos_final_max"]) for g in groups]
+    return {"groups": out, "n_groups": len(groups), "n_uav": int(sum(int(g["size"]) for g in groups)),
+            "all_in_formation_end": bool(groups) and all(g["in_formation_end"] == g["size"] for g in groups),
+            "e_pos_final_max": max(finals) if finals else math.nan,
+            "slot_tol": tr.tolerances.slot_tol,
+            "note": "a joining aircraft counts in the formation errors and T_o from the first record at which it is "
+                    "within slot_tol of its slot; time_to_slots is from its launch to the first record with every "
+                    "alive member of its group within slot_tol"}
+
+
+def planner_summary(t: np.ndarray, detour: np.ndarray, shifted_m: float = 0.05) -> dict[str, float]:
+    """Activity of the group-level planner over a run.
+
+    Args:
+        t: [R] log times (s); detour: [R, G, 2] group slot offsets (m).
+        shifted_m: an offset larger than this (m) counts as a shifted group.
+
+    Returns:
+        ``groups_shifted_max`` (most groups shifted at once), ``groups_shifted_ever``,
+        ``largest_offset_m`` and ``active_s`` (seconds with at least one group shifted).
+    """
+    if detour.size == 0 or len(t) == 0:
+        return {"groups_shifted_max": 0, "groups_shifted_ever": 0, "largest_offset_m": 0.0, "active_s": 0.0}
+    mag = np.hypot(detour[:, :, 0], detour[:, :, 1])
+    shifted = mag > shifted_m
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return {"groups_shifted_max": int(shifted.sum(axis=1).max()), "groups_shifted_ever": int(shifted.any(axis=0).sum()),
+            "largest_offset_m": float(mag.max()), "active_s": float(shifted.any(axis=1).sum() * dt)}
+
+
+def save_trajectory(tr: Trajectory, path: Path, compresslevel: int = 1) -> None:
+    """Write ``trajectory.npz`` (deflate level ``compresslevel``: 1 is 3x faster than numpy's default
+    6 for 2 % more bytes on scenario b); read it back with :func:`load_trajectory` (or ``np.load``)."""
+    arrays: dict[str, Any] = dict(
+        t=tr.t, qr=tr.qr, log=tr.log, fields=np.array(tr.fields), group=tr.group, slot=tr.slot,
+        path=tr.path, alive_end=tr.alive_end, obstacles=tr.obstacles, failed_groups=tr.failed_groups,
+        collisions=tr.collisions, pr=tr.pr, area_a=np.array(tr.area_a), area_b=np.array(tr.area_b),
+        meta=np.array(json.dumps(json_safe({"name": tr.name, "method": tr.method, "seed": tr.seed,
+                                            "scalars": tr.scalars, "tolerances": asdict(tr.tolerances)}))),
+    )
+    if tr.detour is not None:
+        arrays["detour"] = tr.detour
+    if tr.launch_t is not None:
+        arrays["launch_t"] = tr.launch_t
+    _savez(Path(path), arrays, compresslevel)
+
+
+def _savez(path: Path, arrays: dict[str, Any], compresslevel: int) -> None:
+    """``np.savez_compressed`` with a chosen deflate level (same file format, readable by ``np.load``)."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as z:
+        for key, val in arrays.items():
+            with z.open(f"{key}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(val), allow_pickle=False)
+
+
+def load_trajectory(path: str | Path) -> Trajectory:
+    """Load a ``trajectory.npz`` written by :func:`save_trajectory`.
+
+    Returns:
+        The :class:`Trajectory`: ``t`` [R] (s), ``qr`` [R, 2] (m), ``log`` [R, N, F] float32 with
+        ``fields`` (:data:`gcs.engine.core.LOG_FIELDS`), ``group`` [N], ``slot`` [N, 2] (m), ``path`` [N] (m),
+        ``alive_end`` [N], ``obstacles`` [K, 3] (m), ``failed_groups``, ``collisions`` [C, 6], ``pr``,
+        areas, scalars (null values come back as NaN), tolerances and ``detour`` [R, G, 2] (m; None
+        in files without it) and ``launch_t`` [N] (s; only for missions with late groups, else None).
+
+    Raises:
+        ValueError: if the file lacks a required array.
+    """
+    with np.load(Path(path), allow_pickle=False) as z:
+        need = ("t", "qr", "log", "fields", "group", "slot", "path", "alive_end", "obstacles", "failed_groups",
+                "collisions", "pr", "area_a", "area_b", "meta")
+        missing = [k for k in need if k not in z.files]
+        if missing:
+            raise ValueError(f"{path}: not a fwswarm trajectory, missing {', '.join(missing)}")
+        meta = json.loads(str(z["meta"]))
+        scalars = {k: (math.nan if v is None else float(v)) for k, v in meta["scalars"].items()}
+        tol: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in meta["tolerances"].items()}
+        a, b = z["area_a"], z["area_b"]
+        return Trajectory(
+            name=meta["name"], method=meta["method"], seed=int(meta["seed"]), t=z["t"], qr=z["qr"], log=z["log"],
+            fields=tuple(str(s) for s in z["fields"]), group=z["group"], slot=z["slot"], path=z["path"],
+            alive_end=z["alive_end"].astype(bool), obstacles=z["obstacles"].reshape(-1, 3),
+            failed_groups=z["failed_groups"], collisions=z["collisions"].reshape(-1, 6), pr=z["pr"],
+            area_a=(float(a[0]), float(a[1]), float(a[2]), float(a[3])),
+            area_b=(float(b[0]), float(b[1]), float(b[2]), float(b[3])),
+            scalars=scalars, tolerances=Tolerances(**tol),
+            detour=z["detour"] if "detour" in z.files else None,
+            launch_t=z["launch_t"] if "launch_t" in z.files else None,
+        )
+
+
+def default_run_dir(m: Mission, root: str | Path = "runs") -> Path:
+    """``runs/<mission-name>-<method>-seed<N>`` (the name made filesystem-safe)."""
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
+    return Path(root) / f"{safe}-{m.method}-seed{m.seed}"
+
+
+def write_run(res: SimResult, out_dir: str | Path, figures: bool = True, trajectory: bool = True,
+              energy_every_s: float = 1.0, progress: ProgressFn | None = None) -> RunOutputs:
+    """Write a run's outputs into ``out_dir`` (created if needed), atomically as a set
+    (:class:`OutputStaging`: an interrupted write leaves the folder's previous outputs).
+
+    Files: ``metrics.json``; ``trajectory.npz`` (if ``trajectory``); with ``figures`` also
+    ``speed.png``, ``position_error.png``, ``paths.png``, ``energy.png`` and, for LTM runs with the
+    planner, ``planner.png`` (the energy series is also stored as ``energy.npz``). The trajectory is
+    compressed in a background thread (zlib releases the GIL) while the figures are drawn.
+
+    Args:
+        progress: called as ``progress(done, total, what)`` before each step and once at the end.
+
+    Returns:
+        :class:`RunOutputs`.
+    """
+    from gcs.report import figures as fig
+
+    out = Path(out_dir)
+    tell: ProgressFn = progress or (lambda done, total, what: None)
+    st = OutputStaging(out)
+    saver: threading.Thread | None = None
+    failure: list[BaseException] = []
+    try:
+        tr = trajectory_from_result(res)
+        total = 2 + (1 + len(fig.figure_names(tr)) if figures else 0)
+        done = 0
+        tell(done, total, "metrics")
+        ind = compute_indicators(tr)
+        doc = metrics_dict(tr, ind, [e.as_dict() for e in res.collisions], mission=res.mission)
+        done += 1
+        if trajectory:
+            traj_tmp = st.path("trajectory.npz")
+
+            def save() -> None:
+                try:
+                    save_trajectory(tr, traj_tmp)
+                except BaseException as exc:  # re-raised in the caller's thread
+                    failure.append(exc)
+
+            saver = threading.Thread(target=save, name="save-trajectory", daemon=True)
+            saver.start()
+        if figures:
+            tell(done, total, "energy")
+            es = compute_energy(res, energy_every_s)
+            doc["energy_final"] = {"J_alpha": es.j_alpha[-1], "J_o": es.j_o[-1], "J_r": es.j_r[-1], "K": es.k[-1],
+                                   "L": es.l[-1]} if es.t.size else {}
+            _savez(st.path("energy.npz"), dict(t=es.t, j_alpha=es.j_alpha, j_o=es.j_o, j_r=es.j_r, k=es.k, l=es.l,
+                                               j_alpha_c=es.j_alpha_c, j_o_c=es.j_o_c), 6)
+            done += 1
+            for name, draw in fig.figure_jobs(tr, ind, es):
+                tell(done, total, name)
+                draw(st.path(name))
+                done += 1
+        write_json(st.path("metrics.json"), doc)
+        tell(done, total, "trajectory.npz" if trajectory else "metrics.json")
+        if saver is not None:
+            saver.join()
+            saver = None
+            if failure:
+                raise failure[0]
+        files = st.commit()
+        tell(total, total, "done")
+        return RunOutputs(directory=out, files=files, metrics=doc, indicators=ind)
+    finally:
+        if saver is not None:  # interrupted: let the writer finish before its file is removed
+            saver.join()
+        st.discard()
