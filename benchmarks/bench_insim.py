@@ -32,7 +32,7 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from gcs.engine.runner import run_mission  # noqa: E402
-from gcs.mission.schema import load_mission  # noqa: E402
+from gcs.mission.load import load_mission  # noqa: E402
 from swarm.structure import scaled_structure  # noqa: E402
 
 
@@ -54,7 +54,7 @@ def _median_run(mission, repeats: int):
 def bench_paper(repeats: int) -> None:
     """Both methods on scenario b, interleaved: repeat r flies ltm then olfati-saber (odd r: the
     other way round), so machine noise lands on both; fastest and median of ``repeats``."""
-    from gcs.engine.runner import neighbour_reach
+    from gcs.mission.initial import neighbour_reach
 
     m = load_mission(ROOT / "missions" / "paper-b-obstacles.yaml")
     methods = ("ltm", "olfati-saber")

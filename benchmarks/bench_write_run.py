@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
 
     configure_jit_cache()
     from gcs.engine.runner import run_mission
-    from gcs.mission.schema import load_mission
+    from gcs.mission.load import load_mission
 
     res = run_mission(load_mission(args.mission))
     times: dict[str, list[float]] = {"before": [], "now": []}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gcs.engine.runner import run_mission
-from gcs.mission.schema import mission_from_mapping
+from gcs.mission.load import mission_from_mapping
 from swarm.detour import N_PLAN_STATE, _give_way, _ray_blocked, pack_planner_params, plan_detours
 from swarm.params import PlannerParams
 

@@ -14,8 +14,10 @@ import pytest
 import yaml
 from rich.console import Console
 
-from gcs.engine.runner import initial_state, run_mission
-from gcs.mission.schema import MissionError, load_mission, mission_from_mapping
+from gcs.engine.runner import run_mission
+from gcs.mission.initial import initial_state
+from gcs.mission.load import load_mission, mission_from_mapping
+from gcs.mission.schema import MissionError
 from gcs.report.outputs import compute_indicators, join_summary, trajectory_from_result
 from swarm.metrics import in_formation
 from vehicle_sim.layout import allocate

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.mission.schema import load_mission
+from gcs.mission.load import load_mission
 from gcs.station.core import GroundStation, StationConfig
 from protocol.linkloss import LinkLoss
 

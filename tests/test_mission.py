@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs.mission.schema import MissionError, load_mission, mission_from_mapping
+from gcs.mission.load import load_mission, mission_from_mapping
+from gcs.mission.schema import MissionError
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 

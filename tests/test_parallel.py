@@ -15,9 +15,9 @@ import yaml
 
 from gcs.cli.compare import perturbed
 from gcs.cli.main import main
-from gcs.engine.runner import initial_state, neighbour_reach
 from gcs.insim.parallel import WALL_CLOCK_KEYS, RunSpec, run_all
-from gcs.mission.schema import mission_from_mapping
+from gcs.mission.initial import initial_state, neighbour_reach
+from gcs.mission.load import mission_from_mapping
 from gcs.report.heldout import bootstrap_mean, lattice_irregularity, parse_seeds, separation_distribution, wilson
 from gcs.report.outputs import json_safe
 

@@ -12,7 +12,7 @@ import yaml
 
 from gcs.cli.main import main
 from gcs.engine.runner import run_mission
-from gcs.mission.schema import mission_from_mapping
+from gcs.mission.load import mission_from_mapping
 from gcs.report.outputs import REQUIRED_KEYS, json_safe, load_trajectory, trajectory_from_result
 
 TINY = {

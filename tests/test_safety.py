@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from gcs.engine.runner import run_mission
-from gcs.mission.schema import MissionError, mission_from_mapping
+from gcs.mission.load import mission_from_mapping
+from gcs.mission.schema import MissionError
 from swarm.params import SafetyParams
 from swarm.safety import command_margin_s, pack_safety_params, safety_filter_s
 from vehicle_sim.airframe import AirframeLimits, limits_array

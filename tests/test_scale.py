@@ -26,8 +26,9 @@ import numpy as np
 import pytest
 
 from gcs.engine.runner import run_mission
+from gcs.mission.load import load_mission, mission_from_mapping
 from gcs.mission.scale import MPS2, PER_M2, PER_S, UNITS, S, scale_mission, units_markdown
-from gcs.mission.schema import Mission, MissionError, load_mission, mission_from_mapping
+from gcs.mission.schema import Mission, MissionError
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_B = ROOT / "missions" / "paper-b-obstacles.yaml"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gcs.engine.runner import run_mission
-from gcs.mission.schema import load_mission, mission_from_mapping
+from gcs.mission.load import load_mission, mission_from_mapping
 from gcs.report.outputs import compute_indicators, trajectory_from_result
 from swarm.metrics import reached_area_in_formation
 from swarm.structure import middle_groups

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.cli.sitl import sitl_instances, sitl_lines
-from gcs.mission.schema import load_mission
+from gcs.mission.load import load_mission
 from gcs.mission.vehicles import sim_config_from_mission
 from gcs.station.core import StationConfig
 from gcs.station.host import expand_vehicle_args

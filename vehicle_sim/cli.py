@@ -31,6 +31,7 @@ import os
 import signal
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -41,7 +42,7 @@ from .config import Obstacle, SimConfig, parse_networks
 from .profiles import PROFILES, SITL_QUIRKS
 from .server import VehicleSim
 
-__all__ = ["add_parser", "run", "config_from_args"]
+__all__ = ["add_parser", "run", "config_from_args", "serial_args", "parse_obstacle"]
 
 log = logging.getLogger(__name__)
 
@@ -109,22 +110,22 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     Raises:
         ValueError: for invalid values (with the reason).
     """
-    if args.mission is not None:
-        return _config_from_mission(args)
+    if args.mission is not None:  # missions belong to the ground side: gcs.cli.vehicles builds that config
+        raise ValueError("--mission is read by the fwswarm command (fwswarm vehicles --mission FILE)")
     if args.count is None:
         raise ValueError("--count is required without --mission")
     breakdown = [_parse_breakdown(item) for item in args.breakdown]
-    obstacles = [_parse_obstacle(item) for item in args.obstacle]
+    obstacles = [parse_obstacle(item) for item in args.obstacle]
     return SimConfig(count=args.count, host=args.host, base_port=args.base_port, networks=args.networks,
                      dt=args.dt, rate=args.rate, clock=args.clock, speedup=args.speedup, seed=args.seed,
                      signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, start_timeout=args.start_timeout,
                      breakdown=tuple(breakdown),
                      obstacles=tuple(obstacles), adsb_include_own_network=args.adsb_own_network,
-                     profile=args.profile or "fwswarm", **_serial_args(args))
+                     profile=args.profile or "fwswarm", **serial_args(args))
 
 
-def _serial_args(args: argparse.Namespace) -> dict[str, Any]:
+def serial_args(args: argparse.Namespace) -> dict[str, Any]:
     """The SimConfig fields of the TCP / UDP-client serial ports (absent options: off) and the SITL quirks."""
     out: dict[str, Any] = {}
     quirks = getattr(args, "sitl_quirks", None)
@@ -138,7 +139,7 @@ def _serial_args(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _parse_obstacle(item: str) -> Obstacle:
+def parse_obstacle(item: str) -> Obstacle:
     """``--obstacle X,Y,R`` (m) -> :class:`Obstacle`."""
     parts = item.split(",")
     try:
@@ -161,30 +162,6 @@ def _parse_breakdown(item: str) -> tuple[int, float]:
     except ValueError:
         raise ValueError(f"--breakdown {item!r}: expected I:T (aircraft index, sim time in s), "
                          f"e.g. --breakdown 3:20") from None
-
-
-def _config_from_mission(args: argparse.Namespace) -> SimConfig:
-    # The mission layer lives in gcs/; imported here, at the CLI edge, only when asked for.
-    from gcs.mission.schema import MissionError, load_mission
-    from gcs.mission.vehicles import sim_config_from_mission
-
-    try:
-        m = load_mission(args.mission)
-    except MissionError as exc:
-        raise ValueError(str(exc)) from exc
-    if args.count is not None and args.count != m.n_uav:
-        raise ValueError(f"--count {args.count} disagrees with the mission's {m.n_uav} aircraft")
-    extra_obstacles = [_parse_obstacle(item) for item in args.obstacle]
-    overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
-                     speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
-                     wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network,
-                     start_timeout=args.start_timeout, profile=args.profile or m.mavlink_profile, **_serial_args(args))
-    if args.signing_passphrase is not None:  # the CLI overrides the mission's signing setting
-        overrides["signing_passphrase"] = args.signing_passphrase
-    cfg: SimConfig = sim_config_from_mission(m, **overrides)
-    if extra_obstacles or args.breakdown:
-        raise ValueError("--obstacle and --breakdown come from the mission when --mission is given")
-    return cfg
 
 
 def startup_line(config: SimConfig, ports: list[int], tcp_ports: list[list[int]] | None = None) -> str:
@@ -264,10 +241,13 @@ def _warm_up(config: SimConfig) -> None:
     Fleet(tiny).step(config.dt)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the simulator; returns the exit status (0 end or SIGTERM, 130 SIGINT, 2 bad input)."""
+def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], SimConfig] | None = None) -> int:
+    """Run the simulator; returns the exit status (0 end or SIGTERM, 130 SIGINT, 2 bad input).
+
+    ``build_config`` turns the arguments into the :class:`SimConfig` (default :func:`config_from_args`;
+    ``fwswarm vehicles`` passes one that also reads ``--mission``)."""
     try:
-        config = config_from_args(args)
+        config = (build_config or config_from_args)(args)
     except ValueError as exc:
         sys.stderr.write(f"fwswarm vehicles: invalid arguments: {exc}\n")
         return 2

@@ -22,7 +22,7 @@ _SUBCOMMANDS = {
     "sim": "gcs.cli.sim",
     "compare": "gcs.cli.compare",
     "sweep": "gcs.cli.sweep",
-    "vehicles": "vehicle_sim.cli",
+    "vehicles": "gcs.cli.vehicles",
     "run": "gcs.cli.run",
     "gcs": "gcs.station.host",
     "controller": "gcs.controller.host",

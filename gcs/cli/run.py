@@ -101,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     # the mission as flown (seed, method, t_end applied) for every child
     mission_file = out / "mission.yaml"
     _write_mission(args.mission, mission_file, m.seed, m.method, t_end)
-    from gcs.mission.schema import MissionError, load_mission
+    from gcs.mission.load import load_mission
+    from gcs.mission.schema import MissionError
 
     try:
         n_start = load_mission(mission_file).n_base  # frame 0 waits for these (not for the late groups)

@@ -53,7 +53,8 @@ def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: st
     """Load a mission and apply --method/--seed; None (after printing the one-line error to
     stderr) when the mission is invalid or unreadable, or when ``ideal_only`` names a command that
     runs only the ideal compiled path and the mission asks for ``observation: mavlink``."""
-    from gcs.mission.schema import MissionError, load_mission
+    from gcs.mission.load import load_mission
+    from gcs.mission.schema import MissionError
 
     try:
         m = load_mission(path)

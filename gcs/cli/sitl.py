@@ -105,7 +105,8 @@ def add_parser(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``fwswarm sitl-lines``: returns the exit status."""
-    from gcs.mission.schema import MissionError, load_mission
+    from gcs.mission.load import load_mission
+    from gcs.mission.schema import MissionError
 
     if not 1 <= args.tcp_base <= 65535:
         sys.stderr.write(f"fwswarm sitl-lines: --tcp-base must be a TCP port, got {args.tcp_base}\n")

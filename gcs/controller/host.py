@@ -286,7 +286,8 @@ def build_controllers(mission: Any, assign: dict[str, Any], groups: list[int]) -
 
 def run(args: argparse.Namespace) -> int:
     """``fwswarm controller``: returns the exit status."""
-    from gcs.mission.schema import MissionError, load_mission
+    from gcs.mission.load import load_mission
+    from gcs.mission.schema import MissionError
 
     try:
         mission = load_mission(args.mission)

@@ -13,7 +13,7 @@ its units (:class:`Unit`, exponents of metres and seconds) and why. :func:`scale
 a field that is missing from the table is an error, so a new parameter cannot be added without
 declaring its units (a test checks every field of every class). :func:`units_markdown` renders the
 table for ``docs/scale.md`` (a test checks the doc holds exactly that table). Applying ``scale:`` at
-load time, and the ``scale.pinned`` values that replace scaled ones, is :func:`gcs.mission.schema.apply_scale`.
+load time, and the ``scale.pinned`` values that replace scaled ones, is :func:`gcs.mission.load.apply_scale`.
 """
 
 from __future__ import annotations

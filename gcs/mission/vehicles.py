@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from gcs.engine.runner import initial_state, neighbour_reach
+from gcs.mission.initial import initial_state, neighbour_reach
 from gcs.mission.schema import Mission, generate_obstacles
 
 __all__ = ["sim_config_from_mission", "ADSB_RADIUS_PAPER", "adsb_radius"]

@@ -18,7 +18,7 @@ from swarm.energy import EnergySeries
 from swarm.metrics import Indicators, formation_errors
 
 if TYPE_CHECKING:
-    from gcs.report.outputs import Trajectory
+    from gcs.report.trajectory import Trajectory
 
 __all__ = ["plot_speed", "plot_position_error", "plot_paths", "plot_energy", "plot_planner", "figure_names", "figure_jobs",
            "write_figures", "subsample_rows"]

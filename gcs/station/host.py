@@ -565,7 +565,8 @@ def default_out(m: Any) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """``fwswarm gcs``: returns the exit status."""
-    from gcs.mission.schema import MissionError, load_mission
+    from gcs.mission.load import load_mission
+    from gcs.mission.schema import MissionError
 
     try:
         m = load_mission(args.mission)

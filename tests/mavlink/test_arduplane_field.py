@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from run_helpers import fwswarm_run
 
-from gcs.mission.schema import load_mission
+from gcs.mission.load import load_mission
 from gcs.report.outputs import load_trajectory
 from protocol.dialects import fwswarm as fwd
 from swarm.airframe import G0

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from gcs.controller.params import param_names
-from gcs.mission.schema import load_mission
+from gcs.mission.load import load_mission
 
 MISSION = Path("missions/paper-b-obstacles.yaml")
 _spec = importlib.util.spec_from_file_location(

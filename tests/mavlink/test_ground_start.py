@@ -20,7 +20,8 @@ from pymavlink.dialects.v20 import common as mav
 from run_helpers import fwswarm_run
 
 from gcs.controller.group import BRINGUP_GROUND, CLIMB_SHARE, GroupController
-from gcs.mission.schema import MissionError, load_mission, mission_from_mapping
+from gcs.mission.load import load_mission, mission_from_mapping
+from gcs.mission.schema import MissionError
 from gcs.mission.vehicles import sim_config_from_mission
 from gcs.report.outputs import load_trajectory
 from gcs.station.core import GroundStation, StationConfig

@@ -179,7 +179,7 @@ def test_controllers_got_the_route_as_mission_items(tcp_run: tuple[Path, subproc
     """The station uploads q^r to each controller as a mission (the tlog of the controller network has it)."""
     from pymavlink.dialects.v20 import common as mav
 
-    from gcs.mission.schema import load_mission
+    from gcs.mission.load import load_mission
     from protocol.codec import Parser
     from protocol.dialects import fwswarm as fwd
     from protocol.frames import MissionOrigin
@@ -356,7 +356,7 @@ def test_mavproxy_lists_the_route_from_a_controller(tmp_path: Path, monkeypatch:
     ``fwswarm gcs`` on a socket here), then MAVProxy takes the station's place and ``wp list`` shows the route."""
     from pymavlink.dialects.v20 import common as mav
 
-    from gcs.mission.schema import load_mission
+    from gcs.mission.load import load_mission
     from gcs.station.core import GroundStation, StationConfig
     from protocol.codec import Encoder, Parser
     from protocol.dialects import fwswarm as fwd

@@ -11,7 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller.params import ParamTable, param_names
-from gcs.mission.schema import load_mission
+from gcs.mission.load import load_mission
 from protocol.codec import Encoder, Parser
 from protocol.connstr import parse_connection
 from protocol.dialects import fwswarm as fwd

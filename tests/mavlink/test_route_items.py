@@ -12,7 +12,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller.group import GroupController
-from gcs.mission.schema import load_mission
+from gcs.mission.load import load_mission
 from gcs.station.core import GroundStation, StationConfig
 from protocol.codec import Encoder, Parser
 from protocol.dialects import fwswarm as fwd

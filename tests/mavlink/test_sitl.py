@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as mav
 from run_helpers import fwswarm_run
 
 from gcs.controller.group import GroupController
-from gcs.mission.schema import load_mission
+from gcs.mission.load import load_mission
 from gcs.mission.vehicles import sim_config_from_mission
 from gcs.report.outputs import load_trajectory
 from gcs.station.core import GroundStation, StationConfig

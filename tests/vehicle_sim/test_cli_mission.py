@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from gcs.cli.main import main
-from gcs.engine.runner import initial_state
-from gcs.mission.schema import load_mission
+from gcs.mission.initial import initial_state
+from gcs.mission.load import load_mission
 from gcs.mission.vehicles import sim_config_from_mission
 from vehicle_sim.config import parse_networks
 
