@@ -184,6 +184,10 @@ INVALID: dict[str, Any] = {
 """Invalid inputs (mission mappings), each with one thing wrong, by label."""
 
 CHANGED: dict[str, str] = {
+    # the hand-written validator named the file twice here
+    "law-not-mapping": "m.yaml: law: must be a mapping, got int",
+    # the field's type is checked before the dataclass's __post_init__: the message names the key as a path
+    "safety-enabled": "m.yaml: safety.enabled: must be true or false, got 'on'",
 }
 """Labels of :data:`INVALID` whose message is not the hand-written validator's, with today's message (why: in
 the test's comment)."""
@@ -233,10 +237,15 @@ def _relative(p: Path) -> str:
     return p.relative_to(ROOT).as_posix()
 
 
+def _loaded(p: Path) -> str:
+    """The canonical dump of mission file ``p`` loaded (its ``source`` relative to the checkout)."""
+    load, _, _ = _loader()
+    return canonical(dataclasses.replace(load(p), source=_relative(p)))
+
+
 def write_baseline(out: Path) -> None:
     """Write the baseline file with the loader importable here (run with the pre-change environment)."""
-    load, _, _ = _loader()
-    doc = {"missions": {_relative(p): canonical(load(p)) for p in MISSION_FILES},
+    doc = {"missions": {_relative(p): _loaded(p) for p in MISSION_FILES},
            "errors": {label: _error(label) for label in INVALID}}
     out.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
@@ -248,9 +257,8 @@ def baseline() -> dict[str, Any]:
 
 @pytest.mark.parametrize("path", MISSION_FILES, ids=_relative)
 def test_every_mission_loads_to_the_same_mission(path: Path, baseline: dict[str, Any]) -> None:
-    load, _, _ = _loader()
     assert _relative(path) in baseline["missions"], "a new mission file: add it to the baseline"
-    assert canonical(load(path)) == baseline["missions"][_relative(path)]
+    assert _loaded(path) == baseline["missions"][_relative(path)]
 
 
 @pytest.mark.parametrize("label", sorted(INVALID))

@@ -1,7 +1,11 @@
 """Loading missions: YAML text and mappings validated into :class:`gcs.mission.schema.Mission`.
 
-Invalid input raises :class:`gcs.mission.schema.MissionError` whose message names the field and the
-reason in one line, e.g. ``missions/x.yaml: time.dt: must be a positive number, got -1``.
+The file format is the pydantic models of :mod:`gcs.mission.model` (types, defaults, unknown keys, the
+sections' own checks); this module builds the runtime :class:`Mission` from a validated
+:class:`gcs.mission.model.MissionFile`: the structure, the reference start, the checks that need the built
+structure (breakdown group ids and counts, the join groups' launch times, blocks and layouts), and the
+``scale:`` section. Invalid input raises :class:`gcs.mission.schema.MissionError` whose message names the
+field and the reason in one line, e.g. ``missions/x.yaml: time.dt: must be a positive number, got -1``.
 """
 
 from __future__ import annotations
@@ -13,101 +17,26 @@ from typing import Any
 
 import numpy as np
 import yaml
+from pydantic import ValidationError
 
+from gcs.mission.model import PINNED, JoinEntry, MissionFile, ScaleSection, SectionError, build_section, first_error
 from gcs.mission.schema import (
-    OBSERVATIONS,
     BreakdownConfig,
-    InitialConfig,
     JoinConfig,
-    MetricConfig,
     Mission,
     MissionError,
     ObstacleConfig,
     TimeConfig,
     realise_breakdown,
 )
-from swarm.params import LawParams, OlfatiParams, PlannerParams, SafetyParams, params_from_mapping
 from swarm.structure import Structure, block_is_occupied, build_structure, reserved_blocks
 from vehicle_sim.airframe import AirframeLimits
 
-__all__ = ["load_mission", "mission_from_mapping", "resolve_join_blocks", "apply_scale"]
+__all__ = ["load_mission", "mission_from_mapping", "mission_from_file", "resolve_join_blocks", "apply_scale"]
 
 
 def _err(src: str, path: str, reason: str) -> MissionError:
     return MissionError(f"{src}: {path}: {reason}")
-
-
-def _num(src: str, path: str, val: Any, *, positive: bool = False, nonneg: bool = False,
-         allow_inf: bool = False) -> float:
-    if isinstance(val, str) and val.strip().lower() in ("inf", "infinity", ".inf"):
-        val = math.inf
-    if isinstance(val, bool) or not isinstance(val, (int, float)):
-        raise _err(src, path, f"must be a number, got {val!r}")
-    f = float(val)
-    if math.isnan(f) or (math.isinf(f) and not allow_inf):
-        raise _err(src, path, f"must be finite, got {val!r}")
-    if positive and not f > 0:
-        raise _err(src, path, f"must be a positive number, got {val!r}")
-    if nonneg and not f >= 0:
-        raise _err(src, path, f"must be >= 0, got {val!r}")
-    return f
-
-
-def _pair(src: str, path: str, val: Any, *, ordered: bool = False) -> tuple[float, float]:
-    if not isinstance(val, (list, tuple)) or len(val) != 2:
-        raise _err(src, path, f"must be a list of 2 numbers, got {val!r}")
-    a, b = (_num(src, f"{path}[{i}]", x) for i, x in enumerate(val))
-    if ordered and a > b:
-        raise _err(src, path, f"lower bound {a} exceeds upper bound {b}")
-    return a, b
-
-
-def _section(src: str, data: dict[str, Any], key: str) -> dict[str, Any]:
-    sec = data.get(key, {})
-    if sec is None:
-        return {}
-    if not isinstance(sec, dict):
-        raise _err(src, key, f"must be a mapping, got {type(sec).__name__}")
-    return sec
-
-
-def _check_keys(src: str, where: str, sec: dict[str, Any], allowed: set[str]) -> None:
-    for k in sec:
-        if k not in allowed:
-            raise _err(src, f"{where}.{k}" if where else str(k), f"unknown key (allowed: {', '.join(sorted(allowed))})")
-
-
-def _simple_dc(src: str, where: str, cls: type[Any], sec: dict[str, Any], tuple_keys: tuple[str, ...] = ()) -> Any:
-    names = {f.name: f for f in fields(cls)}
-    _check_keys(src, where, sec, set(names))
-    values: dict[str, Any] = {}
-    for k, val in sec.items():
-        default = names[k].default
-        if k in tuple_keys:
-            values[k] = _pair(src, f"{where}.{k}", val, ordered=True)
-        elif isinstance(default, tuple):
-            if not isinstance(val, (list, tuple)) or not val:
-                raise _err(src, f"{where}.{k}", f"must be a non-empty list of numbers, got {val!r}")
-            values[k] = tuple(_num(src, f"{where}.{k}[{i}]", x, nonneg=True) for i, x in enumerate(val))
-        elif isinstance(default, bool):
-            if not isinstance(val, bool):
-                raise _err(src, f"{where}.{k}", f"must be true or false, got {val!r}")
-            values[k] = val
-        elif isinstance(default, int) and not isinstance(default, bool):
-            if isinstance(val, bool) or not isinstance(val, int):
-                raise _err(src, f"{where}.{k}", f"must be an integer, got {val!r}")
-            values[k] = val
-        elif isinstance(default, float):
-            values[k] = _num(src, f"{where}.{k}", val, allow_inf=math.isinf(default))
-        else:
-            values[k] = val
-    try:
-        return cls(**values)
-    except (TypeError, ValueError) as exc:
-        msg = str(exc)
-        if msg.startswith(f"{where}."):
-            raise MissionError(f"{src}: {msg}") from exc
-        raise _err(src, where, msg) from exc
 
 
 def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
@@ -116,193 +45,85 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
     Raises:
         MissionError: naming the first invalid field and the reason.
     """
-    src = source
-    if not isinstance(data, dict):
-        raise MissionError(f"{src}: top level must be a mapping, got {type(data).__name__}")
-    allowed = {"name", "description", "seed", "method", "structure", "reference", "areas", "time", "obstacles",
-               "breakdown", "initial", "metrics", "airframe", "law", "planner", "baseline", "safety", "mavlink",
-               "observation", "join", "scale"}
-    _check_keys(src, "", data, allowed)
-    if "scale" in data:
-        return apply_scale(mission_from_mapping({k: v for k, v in data.items() if k != "scale"}, src),
-                           data["scale"], src)
-    name = data.get("name", Path(src).stem)
-    if not isinstance(name, str) or not name:
-        raise _err(src, "name", f"must be a non-empty string, got {name!r}")
-    seed = data.get("seed", 1)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise _err(src, "seed", f"must be a non-negative integer, got {seed!r}")
-    method = data.get("method", "ltm")
-    if method not in ("ltm", "olfati-saber"):
-        raise _err(src, "method", f"must be 'ltm' or 'olfati-saber', got {method!r}")
+    try:
+        doc = MissionFile.model_validate(data)
+    except ValidationError as exc:
+        raise MissionError(first_error(exc, source)) from exc
+    return mission_from_file(doc, source)
 
-    st = _section(src, data, "structure")
-    _check_keys(src, "structure", st, {"block_rows", "block_cols", "spacing", "a", "b", "block_size"})
-    if "block_rows" in st or "block_cols" in st:
-        rows: list[int] = st.get("block_rows", [])
-        cols: list[int] = st.get("block_cols", [])
-        for key, val in (("block_rows", rows), ("block_cols", cols)):
-            if not isinstance(val, list) or not val or not all(isinstance(x, int) and x > 0 for x in val):
-                raise _err(src, f"structure.{key}", f"must be a non-empty list of positive integers, got {val!r}")
+
+def mission_from_file(doc: MissionFile, src: str) -> Mission:
+    """The runtime :class:`Mission` of a validated mission file (``src`` names it in errors and ``Mission.source``).
+
+    Raises:
+        MissionError: a check that needs the built structure failed (one line naming the field).
+    """
+    st = doc.structure
+    if st.block_rows is not None and st.block_cols is not None:
+        rows, cols = list(st.block_rows), list(st.block_cols)
     else:
-        a, b = st.get("a", 8), st.get("b", 10)
-        size = st.get("block_size", [3, 3])
-        for key, val in (("a", a), ("b", b)):
-            if isinstance(val, bool) or not isinstance(val, int) or val < 2 or val % 2:
-                raise _err(src, f"structure.{key}", f"must be an even integer >= 2 (eq 4), got {val!r}")
-        if (not isinstance(size, list) or len(size) != 2
-                or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in size)):
-            raise _err(src, "structure.block_size", f"must be [n_l, m_k] positive integers, got {size!r}")
-        rows, cols = [size[0]] * a, [size[1]] * b
-    spacing = _pair(src, "structure.spacing", st.get("spacing", [1.5, 1.5]))
-    if spacing[0] <= 0 or spacing[1] <= 0:
-        raise _err(src, "structure.spacing", f"must be positive, got {list(spacing)}")
+        rows, cols = [st.block_size[0]] * st.a, [st.block_size[1]] * st.b
+    spacing = st.spacing
     try:
         structure = build_structure(rows, cols, spacing[0], spacing[1])
     except ValueError as exc:
         raise _err(src, "structure", str(exc)) from exc
-
-    ref = _section(src, data, "reference")
-    _check_keys(src, "reference", ref, {"start", "velocity", "start_centre"})
-    pr = _pair(src, "reference.velocity", ref.get("velocity", [0.24, 0.32]))
-    if "start" in ref and "start_centre" in ref:
-        raise _err(src, "reference", "give either start (q^r(0)) or start_centre (formation centre), not both")
-    if "start" in ref:
-        qr0 = _pair(src, "reference.start", ref["start"])
+    ref = doc.reference
+    pr = ref.velocity
+    if ref.start is not None:
+        qr0 = ref.start
     else:
-        c = _pair(src, "reference.start_centre", ref.get("start_centre", [25.0, -5.0]))
+        c = ref.start_centre if ref.start_centre is not None else (25.0, -5.0)
         qr0 = (c[0] - float(structure.centre[0]), c[1] - float(structure.centre[1]))
-
-    areas = _section(src, data, "areas")
-    _check_keys(src, "areas", areas, {"A", "B"})
-    area: dict[str, tuple[float, float, float, float]] = {}
-    for key, default in (("A", (0.0, 50.0, -30.0, 20.0)), ("B", (90.0, 140.0, 90.0, 140.0))):
-        val = areas.get(key, list(default))
-        if not isinstance(val, list) or len(val) != 4:
-            raise _err(src, f"areas.{key}", f"must be [x_min, x_max, y_min, y_max], got {val!r}")
-        x0, x1, y0, y1 = (_num(src, f"areas.{key}[{i}]", x) for i, x in enumerate(val))
-        xs = (x0, x1, y0, y1)
-        if xs[0] >= xs[1] or xs[2] >= xs[3]:
-            raise _err(src, f"areas.{key}", f"min must be below max, got {list(xs)}")
-        area[key] = xs
-
-    tcfg = _simple_dc(src, "time", TimeConfig, _section(src, data, "time"))
-
-    osec = _section(src, data, "obstacles")
-    _check_keys(src, "obstacles", osec, {"circles", "random"})
-    circles = []
-    for i, c in enumerate(osec.get("circles", []) or []):
-        if not isinstance(c, dict):
-            raise _err(src, f"obstacles.circles[{i}]", "must be a mapping with centre and radius")
-        _check_keys(src, f"obstacles.circles[{i}]", c, {"centre", "radius"})
-        if "centre" not in c or "radius" not in c:
-            raise _err(src, f"obstacles.circles[{i}]", "needs both centre and radius")
-        cx, cy = _pair(src, f"obstacles.circles[{i}].centre", c["centre"])
-        r = _num(src, f"obstacles.circles[{i}].radius", c["radius"], positive=True)
-        circles.append((cx, cy, r))
-    rnd = osec.get("random", {}) or {}
-    if not isinstance(rnd, dict):
-        raise _err(src, "obstacles.random", "must be a mapping")
-    _check_keys(src, "obstacles.random", rnd, {"count", "radius", "arc", "lateral", "min_gap"})
-    count = rnd.get("count", 0)
-    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
-        raise _err(src, "obstacles.random.count", f"must be a non-negative integer, got {count!r}")
-    ocfg = ObstacleConfig(
-        circles=tuple(circles),
-        random_count=count,
-        radius=_pair(src, "obstacles.random.radius", rnd.get("radius", [1.0, 3.0]), ordered=True),
-        arc=_pair(src, "obstacles.random.arc", rnd.get("arc", [45.0, 105.0]), ordered=True),
-        lateral=_pair(src, "obstacles.random.lateral", rnd.get("lateral", [-15.0, 15.0]), ordered=True),
-        min_gap=_num(src, "obstacles.random.min_gap", rnd.get("min_gap", 8.0), nonneg=True),
-    )
-    if ocfg.radius[0] <= 0:
-        raise _err(src, "obstacles.random.radius", f"radii must be positive, got {list(ocfg.radius)}")
-
-    air = _simple_dc(src, "airframe", AirframeLimits, _section(src, data, "airframe"))
-    joins = _parse_join(src, data.get("join"), structure, rows, cols, spacing, qr0, pr, tcfg, air, circles)
+    tcfg = _section(src, doc, "time")
+    o = doc.obstacles
+    circles = [(c.centre[0], c.centre[1], c.radius) for c in o.circles]
+    ocfg = ObstacleConfig(circles=tuple(circles), random_count=o.random.count, radius=o.random.radius,
+                          arc=o.random.arc, lateral=o.random.lateral, min_gap=o.random.min_gap)
+    air = _section(src, doc, "airframe")
+    joins = _parse_join(src, doc.join, structure, rows, cols, spacing, qr0, pr, tcfg, air, circles)
     if joins:
         structure = build_structure(rows, cols, spacing[0], spacing[1], extra_blocks=tuple(j.block for j in joins))
-
-    bsec = _section(src, data, "breakdown")
-    _check_keys(src, "breakdown", bsec, {"t", "groups", "middle", "t_window", "middle_pool"})
-    groups = bsec.get("groups", []) or []
-    if not isinstance(groups, list) or not all(isinstance(g, int) and not isinstance(g, bool) for g in groups):
-        raise _err(src, "breakdown.groups", f"must be a list of group ids, got {groups!r}")
-    for g in groups:
-        if not 0 <= g < structure.n_groups:
-            raise _err(src, "breakdown.groups", f"group id {g} outside 0..{structure.n_groups - 1}")
-    middle = bsec.get("middle", 0)
-    if isinstance(middle, bool) or not isinstance(middle, int) or not 0 <= middle <= structure.n_groups:
-        raise _err(src, "breakdown.middle", f"must be an integer in 0..{structure.n_groups}, got {middle!r}")
-    pool = bsec.get("middle_pool", 0)
-    if isinstance(pool, bool) or not isinstance(pool, int) or not 0 <= pool <= structure.n_groups:
-        raise _err(src, "breakdown.middle_pool", f"must be an integer in 0..{structure.n_groups}, got {pool!r}")
-    if 0 < pool < middle:
-        raise _err(src, "breakdown.middle_pool", f"must be at least middle={middle}, got {pool}")
-    t_nom = _num(src, "breakdown.t", bsec.get("t", math.inf), nonneg=True, allow_inf=True)
-    t_win = _num(src, "breakdown.t_window", bsec.get("t_window", 0.0), nonneg=True)
-    if math.isfinite(t_nom) and t_win > t_nom:
-        raise _err(src, "breakdown.t_window", f"must not exceed t={t_nom} (no breakdown before t = 0), got {t_win}")
-    bcfg = BreakdownConfig(t=t_nom, groups=tuple(groups), middle=middle, t_nominal=t_nom, t_window=t_win,
-                           middle_pool=pool)
-
-    icfg = _simple_dc(src, "initial", InitialConfig, _section(src, data, "initial"), tuple_keys=("speed",))
-    mcfg = _simple_dc(src, "metrics", MetricConfig, _section(src, data, "metrics"))
-    for key in ("d_coll", "window", "t_hold", "d_infl"):
-        _num(src, f"metrics.{key}", getattr(mcfg, key), positive=True)
-    try:
-        law = params_from_mapping(LawParams, _section(src, data, "law"), "law")
-        planner = params_from_mapping(PlannerParams, _section(src, data, "planner"), "planner")
-        base = params_from_mapping(OlfatiParams, _section(src, data, "baseline"), "baseline")
-        safety = params_from_mapping(SafetyParams, _section(src, data, "safety"), "safety")
-    except ValueError as exc:
-        raise MissionError(f"{src}: {exc}") from exc
-    mv = _section(src, data, "mavlink")
-    _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter", "profile", "clock", "position", "traffic",
-                                     "timing", "start"})
-    adapter = mv.get("adapter", "auto")
-    if adapter not in ("auto", "speed_yawrate", "velocity", "arduplane"):
-        raise _err(src, "mavlink.adapter", f"must be auto, speed_yawrate, velocity or arduplane, got {adapter!r}")
-    profile = mv.get("profile", "fwswarm")
-    if profile not in ("fwswarm", "arduplane", "arduplane-sitl"):
-        raise _err(src, "mavlink.profile", f"must be fwswarm, arduplane or arduplane-sitl, got {profile!r}")
-    choices: dict[str, str] = {}
-    for key, options in (("position", ("local", "global")), ("traffic", ("members", "relay")),
-                         ("timing", ("frames", "arrival"))):
-        value = mv.get(key, options[0])
-        if value not in options:
-            raise _err(src, f"mavlink.{key}", f"must be {' or '.join(options)}, got {value!r}")
-        choices[key] = str(value)
-    clock = mv.get("clock", "lockstep")
-    if clock not in ("lockstep", "realtime"):
-        raise _err(src, "mavlink.clock", f"must be lockstep or realtime, got {clock!r}")
-    start = mv.get("start", "air")
-    if start not in ("air", "ground"):
-        raise _err(src, "mavlink.start", f"must be air or ground, got {start!r}")
-    if start == "ground":
-        if choices["timing"] != "arrival" or clock != "realtime":
-            raise _err(src, "mavlink.start", "ground needs mavlink.clock: realtime and mavlink.timing: arrival (the "
-                                             "take-off runs on the autopilots' own clocks before the formation's t = 0)")
-        if joins:
-            raise _err(src, "mavlink.start", "ground cannot be combined with join groups (they launch in the air)")
-    sign_env = mv.get("signing_passphrase_env")
-    if sign_env is not None and (not isinstance(sign_env, str) or not sign_env.strip()):
-        raise _err(src, "mavlink.signing_passphrase_env", f"must be an environment variable name, got {sign_env!r}")
-    observation = data.get("observation", "ideal")
-    if observation not in OBSERVATIONS:
-        raise _err(src, "observation", f"must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
-    desc = data.get("description", "")
-    if not isinstance(desc, str):
-        raise _err(src, "description", "must be a string")
-    return realise_breakdown(Mission(
-        name=name, description=desc, seed=seed, method=method, structure=structure,
-        block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing, qr0=qr0, pr=pr,
-        area_a=area["A"], area_b=area["B"], time=tcfg, obstacles=ocfg, breakdown=bcfg, initial=icfg,
-        metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
-        signing_passphrase_env=sign_env, mavlink_adapter=adapter, mavlink_profile=profile, mavlink_clock=clock,
-        mavlink_position=choices["position"], mavlink_traffic=choices["traffic"], mavlink_timing=choices["timing"],
-        mavlink_start=str(start), observation=observation, source=src, join=joins,
+    bcfg = _breakdown(src, doc, structure.n_groups)
+    sections = {key: _section(src, doc, key) for key in PINNED if key not in ("time", "airframe")}
+    mv = doc.mavlink
+    if mv.start == "ground" and joins:
+        raise _err(src, "mavlink.start", "ground cannot be combined with join groups (they launch in the air)")
+    m = realise_breakdown(Mission(
+        name=doc.name if doc.name is not None else Path(src).stem, description=doc.description, seed=doc.seed,
+        method=doc.method, structure=structure, block_rows=tuple(rows), block_cols=tuple(cols), spacing=spacing,
+        qr0=qr0, pr=pr, area_a=doc.areas.A, area_b=doc.areas.B, time=tcfg, obstacles=ocfg, breakdown=bcfg,
+        initial=sections["initial"], metrics=sections["metrics"], airframe=air, law=sections["law"],
+        planner=sections["planner"], baseline=sections["baseline"], safety=sections["safety"],
+        signing_passphrase_env=mv.signing_passphrase_env, mavlink_adapter=mv.adapter, mavlink_profile=mv.profile,
+        mavlink_clock=mv.clock, mavlink_position=mv.position, mavlink_traffic=mv.traffic, mavlink_timing=mv.timing,
+        mavlink_start=mv.start, observation=doc.observation, source=src, join=joins,
     ))
+    return m if doc.scale is None else apply_scale(m, doc.scale, src)
+
+
+def _section(src: str, doc: MissionFile, key: str) -> Any:
+    """The runtime dataclass of section ``key`` from the keys the file set (its defaults fill in the rest)."""
+    sec = getattr(doc, key)
+    try:
+        return build_section(PINNED[key], {k: getattr(sec, k) for k in sec.model_fields_set}, key)
+    except SectionError as exc:  # the section's model ran the same build: only if it was bypassed
+        raise MissionError(f"{src}: {exc}") from exc
+
+
+def _breakdown(src: str, doc: MissionFile, n_groups: int) -> BreakdownConfig:
+    b = doc.breakdown
+    for g in b.groups:
+        if not 0 <= g < n_groups:
+            raise _err(src, "breakdown.groups", f"group id {g} outside 0..{n_groups - 1}")
+    for key in ("middle", "middle_pool"):
+        val = getattr(b, key)
+        if isinstance(val, bool) or not isinstance(val, int) or not 0 <= val <= n_groups:
+            raise _err(src, f"breakdown.{key}", f"must be an integer in 0..{n_groups}, got {val!r}")
+    if 0 < b.middle_pool < b.middle:
+        raise _err(src, "breakdown.middle_pool", f"must be at least middle={b.middle}, got {b.middle_pool}")
+    return BreakdownConfig(t=b.t, groups=b.groups, middle=b.middle, t_nominal=b.t, t_window=b.t_window,
+                           middle_pool=b.middle_pool)
 
 
 _JOIN_OVERLAP_WINDOW = 10.0
@@ -310,56 +131,38 @@ _JOIN_OVERLAP_WINDOW = 10.0
 predicted straight on at its launch velocity)."""
 
 
-def _ints2(src: str, path: str, val: Any, what: str) -> tuple[int, int]:
-    if (not isinstance(val, (list, tuple)) or len(val) != 2
-            or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in val)):
-        raise _err(src, path, f"must be {what} (two positive integers), got {val!r}")
-    return int(val[0]), int(val[1])
-
-
-def _parse_join(src: str, raw: Any, base: Structure, rows: list[int], cols: list[int],
+def _parse_join(src: str, raw: tuple[JoinEntry, ...], base: Structure, rows: list[int], cols: list[int],
                 spacing: tuple[float, float], qr0: tuple[float, float], pr: tuple[float, float], tcfg: TimeConfig,
                 air: AirframeLimits, circles: list[tuple[float, float, float]]) -> tuple[JoinConfig, ...]:
-    """Validate the mission's ``join:`` list and resolve every group's block (see :class:`JoinConfig`).
+    """Check the mission's ``join:`` entries against the run and resolve every group's block (see :class:`JoinConfig`).
 
-    Checks, each a one-line :class:`MissionError` naming the entry and field: the keys and their types; ``t``
-    inside the run (0 < t < t_end) and on the dt grid; the launch speed within the airframe's limits; a named
-    block inside the structure, reserved (l + k even) and not given twice; a block size that matches the
-    block; a free block left for every join; and the launch layout at least one slot spacing (the smaller of
-    ``structure.spacing``) from the nominal formation at the launch time, from every explicit obstacle
-    circle's surface and from every other join launched less than 10 s before or after (that one predicted
-    straight on at its launch velocity).
+    The keys and their types are the model's (:class:`gcs.mission.model.JoinEntry`). Checks here, each a one-line
+    :class:`MissionError` naming the entry and field: ``t`` inside the run (0 < t < t_end) and on the dt grid;
+    the launch speed within the airframe's limits; a named block inside the structure, reserved (l + k even) and
+    not given twice; a block size that matches the block; a free block left for every join; and the launch
+    layout at least one slot spacing (the smaller of ``structure.spacing``) from the nominal formation at the
+    launch time, from every explicit obstacle circle's surface and from every other join launched less than 10 s
+    before or after (that one predicted straight on at its launch velocity).
     """
-    if raw is None:
-        return ()
-    if not isinstance(raw, list):
-        raise _err(src, "join", f"must be a list of groups to launch later, got {type(raw).__name__}")
     a, b = len(rows), len(cols)
     entries: list[dict[str, Any]] = []
     named: dict[tuple[int, int], int] = {}
-    for n, e in enumerate(raw):
+    for n, entry in enumerate(raw):
         w = f"join[{n}]"
-        if not isinstance(e, dict):
-            raise _err(src, w, "must be a mapping with t and at")
-        _check_keys(src, w, e, {"t", "at", "velocity", "block", "block_size"})
-        for key in ("t", "at"):
-            if key not in e:
-                raise _err(src, f"{w}.{key}", "is required")
-        t = _num(src, f"{w}.t", e["t"])
+        t = entry.t
         if not 0.0 < t < tcfg.t_end:
             raise _err(src, f"{w}.t", f"must be inside the run (0 < t < time.t_end = {tcfg.t_end:g} s), got {t:g}")
         if abs(t / tcfg.dt - round(t / tcfg.dt)) > 1e-6:
             raise _err(src, f"{w}.t", f"must be a multiple of time.dt = {tcfg.dt:g} s, got {t:g}")
-        at = _pair(src, f"{w}.at", e["at"])
-        vel = _pair(src, f"{w}.velocity", e.get("velocity", list(pr)))
+        vel = entry.velocity if entry.velocity is not None else pr
         speed = math.hypot(*vel)
         if not air.v_min - 1e-12 <= speed <= air.v_max + 1e-12:
             raise _err(src, f"{w}.velocity", f"speed {speed:g} m/s outside the airframe's [v_min, v_max] = "
                                              f"[{air.v_min:g}, {air.v_max:g}] m/s")
-        size = _ints2(src, f"{w}.block_size", e["block_size"], "[n_l, m_k]") if "block_size" in e else None
+        size = entry.block_size
         block = None
-        if "block" in e:
-            l, k = _ints2(src, f"{w}.block", e["block"], "[l, k]")
+        if entry.block is not None:
+            l, k = entry.block
             if not (l <= a and k <= b):
                 raise _err(src, f"{w}.block", f"block ({l}, {k}) is outside the {a} x {b} structure")
             if block_is_occupied(l, k):
@@ -373,7 +176,7 @@ def _parse_join(src: str, raw: Any, base: Structure, rows: list[int], cols: list
                                                    f"got {list(size)}")
             named[(l, k)] = n
             block = (l, k)
-        entries.append({"t": t, "at": at, "vel": vel, "size": size, "block": block})
+        entries.append({"t": t, "at": entry.at, "vel": vel, "size": size, "block": block})
     blocks = resolve_join_blocks(entries, base, qr0, pr)
     row0 = np.concatenate([[0], np.cumsum(rows)])
     col0 = np.concatenate([[0], np.cumsum(cols)])
@@ -461,7 +264,7 @@ def resolve_join_blocks(entries: list[dict[str, Any]], base: Structure, qr0: tup
     return out
 
 
-def apply_scale(m: Mission, sec: Any, src: str) -> Mission:
+def apply_scale(m: Mission, sec: ScaleSection, src: str) -> Mission:
     """The ``scale:`` section applied to the paper-scale mission ``m`` (``docs/scale.md``).
 
     ``scale: {length: L, speed: V, pinned: {...}}``: every field is multiplied by its factor
@@ -469,43 +272,25 @@ def apply_scale(m: Mission, sec: Any, src: str) -> Mission:
     sections ``time``, ``initial``, ``metrics``, ``airframe``, ``law``, ``planner``, ``baseline``,
     ``safety``, in SI units, not scaled -- replace the scaled ones and the sections are validated again.
     E.g. ``pinned: {time: {dt: 0.1, control_period: 0.1}}`` keeps a 10 Hz autopilot's rate at any scale.
+    (The section's keys and value types were checked by :class:`gcs.mission.model.ScaleSection`.)
 
     Raises:
         MissionError: naming ``scale.<key>`` and the reason.
     """
-    from gcs.mission.scale import SECTIONS, scale_mission
+    from gcs.mission.scale import scale_mission
 
-    if not isinstance(sec, dict):
-        raise _err(src, "scale", f"must be a mapping {{length: L, speed: V}}, got {type(sec).__name__}")
-    _check_keys(src, "scale", sec, {"length", "speed", "pinned"})
-    lv = []
-    for key in ("length", "speed"):
-        if key not in sec:
-            raise _err(src, f"scale.{key}", "missing (scale needs both length and speed)")
-        lv.append(_num(src, f"scale.{key}", sec[key], positive=True))
-    out = realise_breakdown(scale_mission(m, lv[0], lv[1]))
-    pins = sec.get("pinned") or {}
-    if not isinstance(pins, dict):
-        raise _err(src, "scale.pinned", f"must be a mapping of sections, got {type(pins).__name__}")
-    _check_keys(src, "scale.pinned", pins, set(SECTIONS))
-    for name, pin in pins.items():
-        where = f"scale.pinned.{name}"
-        if not isinstance(pin, dict):
-            raise _err(src, where, f"must be a mapping, got {type(pin).__name__}")
+    out = realise_breakdown(scale_mission(m, sec.length, sec.speed))
+    for name in PINNED:
+        pin = getattr(sec.pinned, name)
+        if pin is None:
+            continue
         current = getattr(out, name)
         merged = {f.name: getattr(current, f.name) for f in fields(current)}
-        _check_keys(src, where, pin, set(merged))
-        merged.update(pin)
-        if name in ("time", "initial", "metrics", "airframe"):
-            new = _simple_dc(src, where, type(current), merged, tuple_keys=("speed",) if name == "initial" else ())
-        else:
-            try:
-                new = params_from_mapping(type(current), merged, where)
-            except ValueError as exc:
-                raise MissionError(f"{src}: {exc}") from exc
-        if name == "metrics":
-            for key in ("d_coll", "window", "t_hold", "d_infl"):
-                _num(src, f"{where}.{key}", getattr(new, key), positive=True)
+        merged.update({k: getattr(pin, k) for k in pin.model_fields_set})
+        try:
+            new = build_section(type(current), merged, f"scale.pinned.{name}")
+        except SectionError as exc:
+            raise MissionError(f"{src}: {exc}") from exc
         out = replace(out, **{name: new})
     return out
 
