@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # ArduPlane at field scale: 4 groups of 9 (36 aircraft) fly the paper's formation at 22 m/s with 60 m
 # slot spacing, in real time at 10 Hz, past one exclusion fence (a circle of 40 m radius). Everything
 # below is written at the paper's scale and multiplied by `scale:` (docs/scale.md has every factor);

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # Paper scenario a (Li et al., Sec. V-B1a): no obstacles; every UAV's speed converges to
 # |p^r| = 0.4 m/s and the slot error toward 0 (Fig. 7a, 7b, 7c).
 name: paper-a-free

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # Paper scenario b (Li et al., Sec. V-B1b): 360 UAVs in 40 groups of 3x3 fly from area A
 # to area B at |p^r| = 0.4 m/s through a seeded random field of 6 circular obstacles.
 name: paper-b-obstacles

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # Paper scenario c (Li et al., Sec. V-B1c): at t = 150 s the 4 groups in the middle of the
 # formation break down and fly east at v_min, uncontrolled; everyone else sees them only
 # as obstacles (Figs. 10, 11). What the paper leaves open is drawn per seed, so that seeds

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./mission.schema.json
 # Scenario d: groups that join the formation in flight. The paper reserves the empty blocks of its
 # checkerboard structure "to ensure a new group to join at any time"; here four groups of 9 take off
 # after the start, from behind and beside area A, while the 360 UAVs of scenario a fly from A to B, and

@@ -28,6 +28,7 @@ _SUBCOMMANDS = {
     "controller": "gcs.controller.host",
     "diff": "gcs.report.diff",
     "sitl-lines": "gcs.cli.sitl",
+    "schema": "gcs.cli.schema",
 }
 
 

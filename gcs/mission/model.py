@@ -759,8 +759,24 @@ def _finite_defaults(node: Any) -> Any:
     return node
 
 
+def _no_null_sections(node: Any) -> Any:
+    """The schema with an optional section (``scale``, ``scale.pinned.<section>``) a mapping, not "mapping or null".
+
+    The loader takes an empty (null) section as not given; the schema asks for a mapping, so that an editor
+    reports a wrong key inside the section rather than "matches none of mapping, null"."""
+    if isinstance(node, dict):
+        alts = node.get("anyOf")
+        if (isinstance(alts, list) and len(alts) == 2 and alts[1] == {"type": "null"} and "$ref" in alts[0]
+                and node.get("default", None) is None):
+            node = {**{k: v for k, v in node.items() if k not in ("anyOf", "default")}, **alts[0]}
+        return {k: _no_null_sections(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_no_null_sections(v) for v in node]
+    return node
+
+
 def mission_json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a mission file: every section, key, type, default and description."""
-    schema = _finite_defaults(MissionFile.model_json_schema())
+    schema = _no_null_sections(_finite_defaults(MissionFile.model_json_schema()))
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "fwswarm mission", **{
         k: v for k, v in schema.items() if k != "title"}}

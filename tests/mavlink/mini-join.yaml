@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../missions/mission.schema.json
 # A reduced join mission for the tests: the 2 groups of mini.yaml (a 2 x 2 checkerboard of 3 x 3 blocks, free
 # flight), and a third group of 9 that takes off at t = 5 s west of the formation and flies into the free
 # reserved block (1, 1) at its back (picked by the ground station: the nearest free one).

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../missions/mission.schema.json
 # A reduced mission for the MAVLink tests: 2 groups of 3x3 (a 2x2 checkerboard of blocks), 50 s, one obstacle.
 name: mini
 seed: 1

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../missions/mission.schema.json
 # A reduced arduplane-field (2 groups of 9 at ArduPlane's scale, real time, no fence) that starts on the ground, as
 # ArduPlane SITL instances do: the controllers arm every aircraft, take off in TAKEOFF mode to TKOFF_ALT, switch to
 # GUIDED, and the formation flight (t = 0) starts when all 18 are up (tests/mavlink/test_ground_start.py).
