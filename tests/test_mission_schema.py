@@ -54,6 +54,16 @@ def test_fwswarm_schema_prints_it(tmp_path: Path) -> None:
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "cannot write" in bad.stderr, bad.stderr
 
 
+def test_fwswarm_schema_check_loads_missions(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("time: {t_end: soon}\n")
+    good = ROOT / "tests" / "mavlink" / "mini.yaml"
+    out = subprocess.run([sys.executable, "-m", "gcs.cli", "schema", "--check", str(good), str(bad)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert out.stdout.splitlines() == [f"{good}: ok", f"{bad}: time.t_end: must be a number, got 'soon'"]
+
+
 @pytest.mark.parametrize("path", MISSION_FILES, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_mission_file_names_the_schema_and_validates(path: Path, validator: Any) -> None:
     first = path.read_text().splitlines()[0]
