@@ -123,6 +123,9 @@ class VehicleSim:
         """``(aircraft, sim time s)`` at which the simulator started each breakdown, in order."""
         self.ports: list[int] = []
         self.datagrams_in = 0
+        self.input_errors = 0
+        """Datagrams dropped because handling them raised (0 unless there is a bug; logged)."""
+        self._input_error_kinds: dict[str, int] = {}
         self.datagrams_out = 0
         self.messages_out = 0
         """MAVLink frames sent as replies and broadcasts (telemetry frames: ``core.frames_out``)."""
@@ -495,23 +498,45 @@ class VehicleSim:
         if self._serial_fresh and self._serial is not None and self._serial.udp_peers:
             self._udp_hello()
         batching = self.signing is None
-        rows = self.core.peers.rows
-        active = self.core.peers.active
+        peers = self.core.peers  # not peers.active: a new peer's touch() in feed() may grow (replace) that array
+        rows = peers.rows
         pending = self._pending
         pidx = self._pending_idx
         for idx, data, addr in self._poll(timeout):
-            if idx in pidx:  # keep this aircraft's arrival order
-                self._flush_setpoints()
-            if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
-                    and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
-                row = rows.get((idx, addr))
-                if row is not None and active[row]:
-                    pending.append((idx, data, addr, row))
-                    pidx.add(idx)
-                    continue
-            self.feed(idx, data, addr)
+            try:
+                if idx in pidx:  # keep this aircraft's arrival order
+                    self._flush_setpoints()
+                if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
+                        and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
+                    row = rows.get((idx, addr))
+                    if row is not None and peers.active[row]:
+                        pending.append((idx, data, addr, row))
+                        pidx.add(idx)
+                        continue
+                self.feed(idx, data, addr)
+            except Exception as exc:  # no datagram may end the simulator: log it, drop it, fly on
+                self._input_error(idx, addr, exc)
         if pending:
-            self._flush_setpoints()
+            try:
+                self._flush_setpoints()
+            except Exception as exc:
+                self._input_error(-1, None, exc)
+
+    def _input_error(self, i: int, addr: Hashable, exc: Exception) -> None:
+        """A datagram whose handling raised (a bug, never expected): counted in ``stats()["input_errors"]``;
+        the first of each exception type is logged with its traceback, later ones every 1000th, one line."""
+        self._pending.clear()
+        self._pending_idx.clear()
+        self.input_errors += 1
+        key = type(exc).__name__
+        n = self._input_error_kinds.get(key, 0) + 1
+        self._input_error_kinds[key] = n
+        if n == 1:
+            log.error("aircraft %d: datagram from %s dropped, its handling raised %s: %s", i, addr, key, exc,
+                      exc_info=exc)
+        elif n % 1000 == 0:
+            log.error("%d datagrams dropped so far because their handling raised %s (last: aircraft %d, from %s)",
+                      n, key, i, addr)
 
     def _flush_setpoints(self) -> None:
         """Handle the collected setpoint datagrams: the ones with a correct CRC that
@@ -656,6 +681,7 @@ class VehicleSim:
         out["datagrams_out"] = self.datagrams_out
         out["messages_out"] = self.messages_out + self.core.frames_out
         out["controllers_silenced"] = self.clock.silenced
+        out["input_errors"] = self.input_errors
         return out
 
 
