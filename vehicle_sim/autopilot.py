@@ -27,6 +27,14 @@ radius as ArduPlane flies it; CIRCLE turns right at a third of ROLL_LIMIT_DEG's 
 the uploaded waypoints (:mod:`vehicle_sim.core`); these four fly at AIRSPEED_CRUISE. MANUAL and FBWA
 have no pilot, so they hold course and speed. A disarmed aircraft holds its course at AIRSPEED_MIN in every mode.
 
+*Default layout* (no ``SimConfig.initial_pos``, e.g. ``fwswarm vehicles --count N``): nobody may be commanding
+the aircraft, so they start as ArduPlane does when it has nothing to do: GUIDED without a guided target loiters
+(about the guided waypoint). Aircraft i has its own square cell (:func:`default_spawn_spacing`, a grid row by row
+from the origin); it starts on the clockwise loiter circle (WP_LOITER_RAD flown, about 1.2x) about the cell centre,
+which is its home, at a seeded point of the circle, and keeps circling there until it is commanded. The cells are
+far enough apart that no two circles, nor a LOITER or RTL entered from the circle, come within ``d_coll``: any
+``count`` flies collision-free for ever uncommanded.
+
 *Late launch* (``SimConfig.launch``, a group that joins the formation later): before its launch time an
 aircraft is not flying (not alive in the model: not integrated, not sensed, not in traffic) and its
 autopilot is powered off (:meth:`Fleet.powered`: the core and the server drop what it receives and it
@@ -93,7 +101,7 @@ from .vparams import ParamStore, make_param_table
 
 __all__ = ["Fault", "PlaneMode", "SP_RATE", "SP_COURSE", "SP_LOITER", "SP_POINT", "CollisionEvent", "Fleet",
            "SUPPORTED_MODES", "GROUND_ROLL_ACCEL", "TAKEOFF_ALT_MARGIN", "TKO_NONE", "TKO_RUN", "TKO_CLIMB",
-           "TKO_LOITER"]
+           "TKO_LOITER", "default_spawn_spacing"]
 
 log = logging.getLogger(__name__)
 
@@ -119,6 +127,15 @@ TAKEOFF_ALT_MARGIN = 2.0
 """ArduPlane ends the take-off stage 2 m below TKOFF_ALT (``alt*100 - 200`` cm in mode_takeoff.cpp)."""
 TKO_NONE, TKO_RUN, TKO_CLIMB, TKO_LOITER = 0, 1, 2, 3
 """Take-off stages (:attr:`Fleet.tko_stage`): none, take-off run on the ground, climb-out, loiter at the end."""
+
+
+def default_spawn_spacing(loiter_radius: float, d_coll: float) -> float:
+    """Cell side (m) of the default layout: ``4 R + 2 d_coll`` for the flown loiter radius R (m).
+
+    Two aircraft each on its own cell's circle stay at least ``S - 2 R = 2 R + 2 d_coll`` apart; one that
+    re-enters LOITER (a circle about a point of its circle, so a centre within R of its cell's) still keeps
+    ``2 d_coll`` from a neighbour's circle. RTL loiters about the cell centre, the circle it started on."""
+    return 4.0 * loiter_radius + 2.0 * d_coll
 
 
 class Fault(IntFlag):
@@ -178,15 +195,15 @@ class Fleet:
             self.boot_ms = np.random.default_rng([config.seed, 7_007]).integers(5_000, 65_000, size=n)
         rng = np.random.default_rng(config.seed)
         lim = config.limits
+        cells: np.ndarray | None = None  # the default layout's loiter centres (m, ENU)
         if config.initial_pos is not None:
             pos = np.array(config.initial_pos, dtype=np.float64).reshape(n, 2)
+            phi = (np.array(config.initial_phi, dtype=np.float64).reshape(n) if config.initial_phi is not None
+                   else rng.uniform(-math.pi, math.pi, size=n))
         else:
-            side = int(math.ceil(math.sqrt(n)))
-            grid = np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="xy"), -1).reshape(-1, 2)
-            pos = grid[:n].astype(np.float64) * config.spawn_spacing
-            pos += rng.uniform(-0.1, 0.1, size=(n, 2)) * config.spawn_spacing
-        phi = (np.array(config.initial_phi, dtype=np.float64).reshape(n) if config.initial_phi is not None
-               else rng.uniform(-math.pi, math.pi, size=n))
+            cells, pos, phi = self._default_layout(config, rng)
+            if config.initial_phi is not None:
+                phi = np.array(config.initial_phi, dtype=np.float64).reshape(n)
         v = (np.array(config.initial_v, dtype=np.float64).reshape(n) if config.initial_v is not None
              else np.full(n, 0.5 * (lim.v_min + lim.v_max)))
         v = np.clip(v, lim.v_min, lim.v_max)
@@ -211,8 +228,8 @@ class Fleet:
             mode0, armed0 = int(PlaneMode.MANUAL), False
             late["airborne"] = np.zeros(n, dtype=np.bool_)
         self.s: VehicleState = new_state(
-            n, pos=pos, phi=phi, v=v, alt=alt, alt_target=alt, home=pos, breakdown_t=bt, chi_sp=phi,
-            mode=np.full(n, mode0), armed=np.full(n, armed0), **late)
+            n, pos=pos, phi=phi, v=v, alt=alt, alt_target=alt, home=pos if cells is None else cells, breakdown_t=bt,
+            chi_sp=phi, mode=np.full(n, mode0), armed=np.full(n, armed0), **late)
         self.tko_stage = np.zeros(n, dtype=np.int8)
         """[N] take-off stage (TKO_*; see "Ground start")."""
         self.tko_start = np.zeros((n, 2))
@@ -242,9 +259,34 @@ class Fleet:
             self._enter_mode(i, int(mode0))
             if not self.s.armed[i]:
                 self._disarmed_hold(i)
+            elif cells is not None and mode0 == PlaneMode.GUIDED and not config.ground_start:
+                # nobody has commanded it yet: ArduPlane's GUIDED loiters about its guided waypoint, here the
+                # cell centre (home), on the circle the aircraft starts on
+                self.loiter_about(i, (float(cells[i, 0]), float(cells[i, 1])), self.loiter_radius(i))
         apply_breakdowns(self.s, 0.0)
         self._announce_breakdowns()
         self.launch_due()
+
+    def _default_layout(self, config: SimConfig,
+                        rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The layout of a fleet without ``initial_pos`` (``fwswarm vehicles --count N``): loiter cells.
+
+        Aircraft i has a square cell of side ``spawn_spacing`` (default :func:`default_spawn_spacing`) on a
+        ceil(sqrt(N))-wide grid, row by row from the origin towards east and north; it starts on the clockwise
+        circle of the flown loiter radius R about the cell centre (its home), at a seeded random point of it,
+        heading along the circle. Returns ``(centres [N, 2] m ENU, positions [N, 2] m ENU, headings [N] rad
+        CCW from east)``.
+        """
+        n = config.count
+        radius = self.loiter_radius(0)
+        spacing = config.spawn_spacing if config.spawn_spacing is not None else default_spawn_spacing(
+            radius, config.d_coll)
+        side = int(math.ceil(math.sqrt(n)))
+        grid = np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="xy"), -1).reshape(-1, 2)
+        cells = grid[:n].astype(np.float64) * spacing
+        ang = rng.uniform(-math.pi, math.pi, size=n)  # where on its circle each aircraft starts
+        pos = cells + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        return cells, pos, ang - 0.5 * math.pi  # clockwise: the tangent is the radius turned right
 
     # ------------------------------------------------------------------ events
     def announce(self, i: int, severity: int, text: str) -> None:

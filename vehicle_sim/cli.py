@@ -237,7 +237,7 @@ def _warm_up(config: SimConfig) -> None:
 
     tiny = dataclasses.replace(config, count=2, networks=None, initial_pos=None, initial_phi=None, initial_v=None,
                                initial_alt=None, breakdown=(), launch=(), base_port=0,
-                               spawn_spacing=max(config.spawn_spacing, 4.0 * config.d_coll))  # no collision
+                               spawn_spacing=None)  # the default layout: no collision
     Fleet(tiny).step(config.dt)
 
 

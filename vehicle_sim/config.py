@@ -67,11 +67,15 @@ class SimConfig:
         origin: geodetic origin of the ENU plane.
         altitude: flight altitude above the origin (m), the same for every aircraft unless
             ``initial_alt`` is given.
-        initial_pos: [N, 2] ENU start positions (m) or ``None`` (random, seeded, spacing ``spawn_spacing``).
-        initial_phi: [N] start headings (rad, CCW from east) or ``None`` (random, seeded).
+        initial_pos: [N, 2] ENU start positions (m) or ``None``: the default layout, collision-free with nobody
+            commanding it (:meth:`vehicle_sim.autopilot.Fleet._default_layout`: every aircraft loiters in GUIDED
+            on its own circle, in a grid of cells of side ``spawn_spacing``, at a seeded point of the circle).
+        initial_phi: [N] start headings (rad, CCW from east) or ``None`` (random, seeded; with the default
+            layout: along the aircraft's loiter circle).
         initial_v: [N] start speeds (m/s) or ``None`` (mid-range).
         initial_alt: [N] altitudes (m above origin) or ``None``.
-        spawn_spacing: grid spacing of random start positions (m).
+        spawn_spacing: cell side of the default layout (m); ``None``: 4 loiter radii + 2 ``d_coll``
+            (:func:`vehicle_sim.autopilot.default_spawn_spacing`).
         initial_mode: ArduPlane custom mode every aircraft starts in (15 = GUIDED).
         initial_armed: whether aircraft start armed (they start airborne).
         ground_start: every aircraft starts on the ground at its initial position (the mission's
@@ -136,7 +140,7 @@ class SimConfig:
     initial_phi: np.ndarray | None = None
     initial_v: np.ndarray | None = None
     initial_alt: np.ndarray | None = None
-    spawn_spacing: float = 2.0
+    spawn_spacing: float | None = None
     initial_mode: int = 15
     initial_armed: bool = True
     ground_start: bool = False
