@@ -72,6 +72,22 @@ _MAX_MISSION_ITEMS = 1000
 _TIME_STREAMS = [STREAM_INDEX[n] for n in ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE",
                                            "SYSTEM_TIME")]
 _WARN_PERIOD = 1.0  # s sim time between two setpoint-rejection STATUSTEXTs of one aircraft
+_CMD_NAMES = {mav.MAV_CMD_GUIDED_CHANGE_SPEED: "Guided speed", mav.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "Guided alt",
+              mav.MAV_CMD_GUIDED_CHANGE_HEADING: "Guided heading", mav.MAV_CMD_DO_SET_MODE: "Set mode",
+              mav.MAVLINK_MSG_ID_SET_MODE: "Set mode", mav.MAV_CMD_DO_CHANGE_SPEED: "Change speed",
+              mav.MAV_CMD_COMPONENT_ARM_DISARM: "Arm/disarm", mav.MAV_CMD_DO_REPOSITION: "Reposition",
+              mav.MAV_CMD_SET_MESSAGE_INTERVAL: "Message interval"}
+"""Short command names for refusal STATUSTEXTs."""
+_RESULT_NAMES = {mav.MAV_RESULT_FAILED: "failed", mav.MAV_RESULT_DENIED: "denied",
+                 mav.MAV_RESULT_UNSUPPORTED: "unsupported"}
+
+
+def _mode_name(mode: int) -> str:
+    """ArduPlane's name of custom mode ``mode`` (its number if this autopilot does not fly it)."""
+    try:
+        return PlaneMode(mode).name
+    except ValueError:
+        return str(mode)
 
 
 def is_setpoint(msg: Any) -> bool:
@@ -155,6 +171,8 @@ class AutopilotCore:
         }
         self._peer: Hashable = None
         self._row = -1
+        self._why: str | None = None
+        """Why the command being handled is refused (the STATUSTEXT :meth:`_h_command` sends with a refusal)."""
 
     # ------------------------------------------------------------------ time
     @property
@@ -340,6 +358,18 @@ class AutopilotCore:
             self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, text)
         return []
 
+    def _refuse(self, i: int, result: int, why: str, counter: str | None = None) -> int:
+        """Refuse the command being handled with MAV_RESULT ``result``; :meth:`_h_command` says ``why`` in a
+        STATUSTEXT (WARNING, <= 50 chars) to every peer. ``counter`` names a fleet counter to count it in."""
+        if counter is not None:
+            self.fleet.counters[counter][i] += 1
+        self._why = why
+        return result
+
+    def _out_of_control_why(self, i: int) -> str:
+        """The state that makes aircraft ``i`` refuse every command (call only when it is out of control)."""
+        return "terminated (collision)" if not self.fleet.s.alive[i] else "broken down"
+
     def _nop(self, i: int, msg: Any) -> list[Any]:
         return []
 
@@ -465,19 +495,20 @@ class AutopilotCore:
         """
         gate = self._guided_gate(i)
         if gate is not None:
-            self.fleet.counters["ignored_broken" if gate == "broken" else "setpoints_not_guided"][i] += 1
-            return mav.MAV_RESULT_FAILED
+            why = {"broken": self._out_of_control_why(i) if gate == "broken" else "", "mode": "not in GUIDED",
+                   "disarmed": "disarmed"}[gate]
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"{_CMD_NAMES.get(cmd, cmd)} refused: {why}",
+                                "ignored_broken" if gate == "broken" else "setpoints_not_guided")
         fl = self.fleet
         s = fl.s
         ap = fl.arduplane
         if cmd == mav.MAV_CMD_GUIDED_CHANGE_SPEED:
             if not (math.isfinite(p[0]) and int(p[0]) == mav.SPEED_TYPE_AIRSPEED):
-                self._reject(i, "rejected_setpoints", "Speed type must be airspeed (0)")
-                return mav.MAV_RESULT_DENIED
+                return self._refuse(i, mav.MAV_RESULT_DENIED, "Speed type must be airspeed (0)", "rejected_setpoints")
             lo, hi = fl.params.get(i, "AIRSPEED_MIN"), fl.params.get(i, "AIRSPEED_MAX")
             if not (math.isfinite(p[1]) and lo <= p[1] <= hi):
-                self._reject(i, "rejected_setpoints", f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]")
-                return mav.MAV_RESULT_FAILED
+                return self._refuse(i, mav.MAV_RESULT_FAILED, f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]",
+                                    "rejected_setpoints")
             s.v_sp[i] = p[1] * fl.tas_ratio  # airspeed (EAS) -> the TAS the model flies
             if ap:
                 s.v_up[i], s.v_down[i] = speed_slew(p[2])
@@ -492,11 +523,10 @@ class AutopilotCore:
                 fl.hold_target(i)
                 return mav.MAV_RESULT_ACCEPTED
             if htype not in (mav.HEADING_TYPE_COURSE_OVER_GROUND, mav.HEADING_TYPE_HEADING):
-                self._reject(i, "rejected_setpoints", f"Heading type {p[0]:.3g} not 0, 1 or 4")
-                return mav.MAV_RESULT_DENIED
+                return self._refuse(i, mav.MAV_RESULT_DENIED, f"Heading type {p[0]:.3g} not 0, 1 or 4",
+                                    "rejected_setpoints")
             if not (math.isfinite(p[1]) and 0.0 <= p[1] < 360.0):
-                self._reject(i, "rejected_setpoints", f"Heading {p[1]:.4g} not in [0,360)")
-                return mav.MAV_RESULT_DENIED
+                return self._refuse(i, mav.MAV_RESULT_DENIED, f"Heading {p[1]:.4g} not in [0,360)", "rejected_setpoints")
             chi = float(frames.yaw_to_heading(math.radians(p[1])))
             if ap:
                 a_lat, err_sat = heading_response(p[2], fl.params.get(i, "ROLL_LIMIT_DEG"))
@@ -506,12 +536,12 @@ class AutopilotCore:
         else:  # CHANGE_ALTITUDE
             rel_or_none = self._rel_alt(z, cframe)
             if rel_or_none is None:
-                self._reject(i, "rejected_setpoints", f"Altitude frame {cframe} not supported")
-                return mav.MAV_RESULT_DENIED
+                return self._refuse(i, mav.MAV_RESULT_DENIED, f"Altitude frame {cframe} not supported",
+                                    "rejected_setpoints")
             rel = rel_or_none
             if not (math.isfinite(rel) and rel > 0.0):
-                self._reject(i, "rejected_setpoints", f"Altitude {z:.4g} at or below the ground")
-                return mav.MAV_RESULT_DENIED
+                return self._refuse(i, mav.MAV_RESULT_DENIED, f"Altitude {z:.4g} at or below the ground",
+                                    "rejected_setpoints")
             up = rel >= s.alt[i]
             if math.isfinite(p[2]) and p[2] != 0.0:
                 rate = abs(p[2]) * (ARDUPLANE_RESPONSE.alt_creep if ap else 1.0)
@@ -531,35 +561,48 @@ class AutopilotCore:
         fl = self.fleet
         if p[0] == 1.0:
             if not fl.s.alive[i]:
-                return mav.MAV_RESULT_FAILED
+                return self._refuse(i, mav.MAV_RESULT_FAILED, "Arm refused: terminated (collision)")
             fl.arm(i)
             return mav.MAV_RESULT_ACCEPTED
         if p[0] != 0.0:
-            return mav.MAV_RESULT_DENIED
+            return self._refuse(i, mav.MAV_RESULT_DENIED, f"Arm/disarm: param1 {p[0]:.3g} not 0 or 1")
         if not fl.s.armed[i]:
             return mav.MAV_RESULT_ACCEPTED
         if p[1] != _FORCE_DISARM and fl.s.alive[i] and fl.s.airborne[i]:
-            fl.announce(i, mav.MAV_SEVERITY_CRITICAL, "Disarm refused: in flight (force 21196)")
-            return mav.MAV_RESULT_FAILED
+            return self._refuse(i, mav.MAV_RESULT_FAILED, "Disarm refused: in flight (force 21196)")
         fl.disarm(i)
         return mav.MAV_RESULT_ACCEPTED
 
     def _change_speed(self, i: int, p: list[float]) -> int:
-        """MAV_CMD_DO_CHANGE_SPEED (MAVProxy ``setspeed``): in GUIDED or AUTO (else FAILED, as ArduPlane),
-        param1 0 airspeed / 1 groundspeed (the same here: no wind), param2 the speed, inside
-        [AIRSPEED_MIN, AIRSPEED_MAX] (else FAILED). The speed target slews like GUIDED_CHANGE_SPEED with
-        param3 = 0."""
+        """MAV_CMD_DO_CHANGE_SPEED (MAVProxy ``setspeed``), taken in the modes ArduPlane takes it in: GUIDED and
+        AUTO (``GCS_MAVLINK_Plane::handle_command_DO_CHANGE_SPEED``: ``is_guided_mode()`` or AUTO; AVOID_ADSB, the
+        other guided mode, is not simulated); in any other mode FAILED (ArduPlane: the failsafe and pilot
+        modes ignore it). param1 0 airspeed / 1 groundspeed (the same here: no wind), param2 the speed, inside
+        [AIRSPEED_MIN, AIRSPEED_MAX] (else FAILED), or -2 with airspeed: back to AIRSPEED_CRUISE (ArduPlane's
+        ``do_change_speed``). The speed target slews like GUIDED_CHANGE_SPEED with param3 = 0. Accepted:
+        "Set airspeed N m/s" as ArduPlane says; refused: a STATUSTEXT saying why."""
         fl = self.fleet
-        if fl.out_of_control(i) or fl.s.mode[i] not in (PlaneMode.GUIDED, PlaneMode.AUTO):
-            return mav.MAV_RESULT_FAILED
+        if fl.out_of_control(i):
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"Change speed refused: {self._out_of_control_why(i)}")
+        mode = int(fl.s.mode[i])
+        if mode not in (PlaneMode.GUIDED, PlaneMode.AUTO):
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"Change speed refused in {_mode_name(mode)}: "
+                                                          "GUIDED/AUTO only")
         lo, hi = fl.params.get(i, "AIRSPEED_MIN"), fl.params.get(i, "AIRSPEED_MAX")
-        if not (p[0] in (0.0, 1.0) and math.isfinite(p[1]) and lo <= p[1] <= hi):
-            self._reject(i, "rejected_setpoints", f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]")
-            return mav.MAV_RESULT_FAILED
+        speed = p[1]
+        if p[0] == 0.0 and speed == -2.0:
+            speed = fl.params.get(i, "AIRSPEED_CRUISE")
+        if p[0] not in (0.0, 1.0):
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"Speed type {p[0]:.3g} not 0 (air) or 1 (ground)",
+                                "rejected_setpoints")
+        if not (math.isfinite(speed) and lo <= speed <= hi):
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"Speed {p[1]:.3g} not in [{lo:.3g},{hi:.3g}]",
+                                "rejected_setpoints")
         s = fl.s
-        s.v_sp[i] = p[1] * fl.tas_ratio
+        s.v_sp[i] = speed * fl.tas_ratio
         s.v_up[i], s.v_down[i] = speed_slew(0.0) if fl.arduplane else (math.inf, math.inf)
         fl.counters["accepted_setpoints"][i] += 1
+        fl.announce(i, mav.MAV_SEVERITY_INFO, f"Set {'airspeed' if p[0] == 0.0 else 'groundspeed'} {speed:.3g} m/s")
         return mav.MAV_RESULT_ACCEPTED
 
     def _rel_alt(self, z: float, cframe: int) -> float | None:
@@ -581,13 +624,13 @@ class AutopilotCore:
         """
         fl = self.fleet
         if fl.out_of_control(i):
-            return mav.MAV_RESULT_FAILED
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"Reposition refused: {self._out_of_control_why(i)}")
         change = math.isfinite(p[1]) and int(p[1]) & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
         if fl.s.mode[i] != PlaneMode.GUIDED and not change:
-            return mav.MAV_RESULT_FAILED
+            return self._refuse(i, mav.MAV_RESULT_FAILED, "Reposition refused: not in GUIDED")
         lat, lon = (p[4] * 1e-7, p[5] * 1e-7) if is_int else (p[4], p[5])
         if not (math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90.0 and abs(lon) <= 180.0):
-            return mav.MAV_RESULT_DENIED
+            return self._refuse(i, mav.MAV_RESULT_DENIED, f"Reposition refused: bad lat/lon {lat:.4g},{lon:.4g}")
         if fl.s.mode[i] != PlaneMode.GUIDED:
             self._set_mode(i, int(PlaneMode.GUIDED))
         xy = frames.latlon_e7_to_enu(np.array([round(lat * 1e7)]), np.array([round(lon * 1e7)]), self.config.origin)
@@ -614,6 +657,7 @@ class AutopilotCore:
             cframe = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT
         fl = self.fleet
         extra: list[Any] = []
+        self._why = None
         if cmd in GUIDED_COMMANDS:
             result = self._guided_command(i, msg, cmd, p[:4], p[6], cframe)
         elif cmd == mav.MAV_CMD_DO_REPOSITION:
@@ -624,19 +668,16 @@ class AutopilotCore:
             result = self._change_speed(i, p)
         elif cmd in _MODE_COMMANDS:
             if cmd == mav.MAV_CMD_MISSION_START and not (p[0] == 0.0 and p[1] == 0.0):
-                result = mav.MAV_RESULT_DENIED  # first/last item not supported, as ArduPlane
+                # first/last item not supported, as ArduPlane
+                result = self._refuse(i, mav.MAV_RESULT_DENIED, "Mission start: first/last item not supported")
             elif fl.out_of_control(i):
-                result = mav.MAV_RESULT_FAILED
+                result = self._refuse(i, mav.MAV_RESULT_FAILED, f"Mode {_mode_name(_MODE_COMMANDS[cmd])} refused: "
+                                                                f"{self._out_of_control_why(i)}")
             else:
                 self._set_mode(i, int(_MODE_COMMANDS[cmd]))
                 result = mav.MAV_RESULT_ACCEPTED
         elif cmd == mav.MAV_CMD_DO_SET_MODE:
-            if not (math.isfinite(p[0]) and int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
-                result = mav.MAV_RESULT_UNSUPPORTED
-            elif fl.out_of_control(i) or not math.isfinite(p[1]):
-                result = mav.MAV_RESULT_FAILED
-            else:
-                result = mav.MAV_RESULT_ACCEPTED if self._set_mode(i, int(p[1])) else mav.MAV_RESULT_FAILED
+            result = self._mode_change(i, p[0], p[1])
         elif cmd in (mav.MAV_CMD_REQUEST_MESSAGE, mav.MAV_CMD_GET_HOME_POSITION,
                      mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             want = {mav.MAV_CMD_GET_HOME_POSITION: mav.MAVLINK_MSG_ID_HOME_POSITION,
@@ -649,7 +690,8 @@ class AutopilotCore:
         elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             name = self._stream_name(p[0])
             if name is None or not math.isfinite(p[1]):
-                result = mav.MAV_RESULT_UNSUPPORTED if name is None else mav.MAV_RESULT_DENIED
+                result = (mav.MAV_RESULT_UNSUPPORTED if name is None else
+                          self._refuse(i, mav.MAV_RESULT_DENIED, f"Message interval {p[1]} is not a number"))
             else:
                 hz = None if p[1] == 0 else (0.0 if p[1] < 0 else 1e6 / p[1])
                 if hz is not None and hz > 0:  # what is delivered: a whole number of frames apart
@@ -662,7 +704,31 @@ class AutopilotCore:
             extra.append(mav.MAVLink_message_interval_message(0, 0) if name is None else self._interval_message(name))
         else:
             result = mav.MAV_RESULT_UNSUPPORTED
+        if result in (mav.MAV_RESULT_FAILED, mav.MAV_RESULT_DENIED) or self._why is not None:
+            self._say_refused(i, cmd, result)
         return [self._ack(msg, cmd, result), *extra]
+
+    def _say_refused(self, i: int, command: int, result: int) -> None:
+        """STATUSTEXT (WARNING) to every peer of aircraft ``i``: why ``command`` got ``result``."""
+        why = self._why or f"{_CMD_NAMES.get(command, f'Command {command}')} {_RESULT_NAMES.get(result, result)}"
+        self._why = None
+        self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, why)
+
+    def _mode_change(self, i: int, base_mode: float, custom_mode: float) -> int:
+        """DO_SET_MODE / SET_MODE: the MAV_RESULT of switching aircraft ``i`` to ``custom_mode`` (refusals
+        set the reason :meth:`_say_refused` sends)."""
+        if not (math.isfinite(base_mode) and int(base_mode) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            self._why = "Mode change needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED"
+            return mav.MAV_RESULT_UNSUPPORTED
+        if not math.isfinite(custom_mode):
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"No such mode {custom_mode}")
+        mode = int(custom_mode)
+        if self.fleet.out_of_control(i):
+            return self._refuse(i, mav.MAV_RESULT_FAILED,
+                                f"Mode {_mode_name(mode)} refused: {self._out_of_control_why(i)}")
+        if not self._set_mode(i, mode):
+            return self._refuse(i, mav.MAV_RESULT_FAILED, f"No such mode {mode}")  # ArduPilot's words
+        return mav.MAV_RESULT_ACCEPTED
 
     def _interval_message(self, name: str) -> Any:
         """MESSAGE_INTERVAL with the interval stream ``name`` is delivered at to the current peer (-1: off)."""
@@ -689,13 +755,12 @@ class AutopilotCore:
         return None
 
     def _h_set_mode(self, i: int, msg: Any) -> list[Any]:
-        """SET_MODE (deprecated): like ArduPilot, answered with COMMAND_ACK whose command is 11."""
-        if not int(msg.base_mode) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            result = mav.MAV_RESULT_UNSUPPORTED
-        elif self.fleet.out_of_control(i):
-            result = mav.MAV_RESULT_FAILED
-        else:
-            result = mav.MAV_RESULT_ACCEPTED if self._set_mode(i, int(msg.custom_mode)) else mav.MAV_RESULT_FAILED
+        """SET_MODE (deprecated): like ArduPilot, answered with COMMAND_ACK whose command is 11; a refusal
+        (FAILED, UNSUPPORTED) says why in a STATUSTEXT."""
+        self._why = None
+        result = self._mode_change(i, float(msg.base_mode), float(msg.custom_mode))
+        if result != mav.MAV_RESULT_ACCEPTED:
+            self._say_refused(i, mav.MAVLINK_MSG_ID_SET_MODE, result)
         return [self._ack(msg, mav.MAVLINK_MSG_ID_SET_MODE, result)]
 
     def _h_request_data_stream(self, i: int, msg: Any) -> list[Any]:
