@@ -204,16 +204,33 @@ def startup_line(config: SimConfig, ports: list[int], tcp_ports: list[list[int]]
 
 
 def write_truth(path: Path, truth: dict[str, Any]) -> None:
-    """Write ``truth`` as JSON to ``path`` atomically (a temporary file in the same folder, renamed)."""
+    """Write ``truth`` as JSON to ``path`` atomically (a temporary file in the same folder, renamed), with the
+    permissions of any file the process creates (0666 less the umask: 0644 under the usual 022), not
+    :func:`tempfile.mkstemp`'s 0600."""
     data = json.dumps(truth, indent=1, allow_nan=False) + "\n"
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(data)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def current_umask() -> int:
+    """The process's file-mode creation mask (read from /proc on Linux; elsewhere set and restored at once)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _check_truth_path(path: Path) -> str | None:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -95,3 +97,22 @@ def test_ground_truth_lists_aircraft_and_obstacle_collisions_by_global_index() -
     assert ("aircraft", 0, 1, None) in kinds and ("obstacle", 3, None, 0) in kinds
     assert doc["breakdowns"] == [{"i": 2, "t": pytest.approx(0.1, abs=1e-9)}]
     assert doc["t_end"] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_truth_file_has_the_mode_of_every_other_output(tmp_path: Path, umask: int) -> None:
+    """--truth (sim_truth.json of a run) is created like any other file: 0666 less the umask (0644 under 022),
+    not the 0600 of the temporary file it is renamed from."""
+    from vehicle_sim.cli import current_umask, write_truth
+
+    old = os.umask(umask)
+    try:
+        assert current_umask() == umask
+        write_truth(tmp_path / "sim_truth.json", {"t_end": 1.0, "collisions": [], "breakdowns": []})
+        (tmp_path / "metrics.json").write_text("{}")  # how the other outputs are written
+    finally:
+        os.umask(old)
+    mode = stat.S_IMODE((tmp_path / "sim_truth.json").stat().st_mode)
+    assert mode == 0o666 & ~umask
+    assert mode == stat.S_IMODE((tmp_path / "metrics.json").stat().st_mode)
+    assert json.loads((tmp_path / "sim_truth.json").read_text())["t_end"] == 1.0
