@@ -77,6 +77,7 @@ import numpy as np
 from .airframe import G0, limits_array
 from .config import Identity, SimConfig, make_identity
 from .layout import allocate
+from .logfold import FoldedLog
 from .model import (
     SP_COURSE,
     SP_LOITER,
@@ -255,6 +256,8 @@ class Fleet:
             for k in ("rejected_setpoints", "setpoints_not_guided", "wrong_target", "ignored_broken",
                       "accepted_setpoints", "unpowered_dropped")}
         self._events: list[tuple[int, int, str]] = []
+        self._log = FoldedLog(log, window=1.0)  # simulated seconds
+        """Per-aircraft events (announcements, take-off stages), written folded before the next step."""
         for i in range(n):
             self._enter_mode(i, int(mode0))
             if not self.s.armed[i]:
@@ -290,9 +293,20 @@ class Fleet:
 
     # ------------------------------------------------------------------ events
     def announce(self, i: int, severity: int, text: str) -> None:
-        """Queue a STATUSTEXT (MAV_SEVERITY ``severity``, <= 50 chars) from aircraft ``i`` to all its peers."""
-        log.info("aircraft %d: %s", i, text)
+        """Queue a STATUSTEXT (MAV_SEVERITY ``severity``, <= 50 chars) from aircraft ``i`` to all its peers (and log
+        it at INFO, folded with the same text of other aircraft: :meth:`note_log`)."""
+        self._log.add(logging.INFO, i, text, now=self.t)
         self._events.append((i, severity, text[:50]))
+
+    def note_log(self, level: int, i: int, text: str, detail: str | None = None) -> None:
+        """Log ``text`` about aircraft ``i`` folded: written as one line for every aircraft with the same text
+        within one simulated second, by the first :meth:`step` after that second or by :meth:`flush_log`
+        (:class:`vehicle_sim.logfold.FoldedLog`)."""
+        self._log.add(level, i, text, detail, now=self.t)
+
+    def flush_log(self) -> None:
+        """Write the folded per-aircraft log lines gathered so far."""
+        self._log.flush()
 
     def drain_announcements(self) -> list[tuple[int, int, str]]:
         """Return and clear the queued ``(aircraft, severity, text)`` announcements."""
@@ -437,8 +451,9 @@ class Fleet:
                 self.airborne_t[i] = self.t + dt
                 self.tko_stage[i] = TKO_CLIMB
                 self._climb_out(i)
-                log.info("aircraft %d: rotated at %.1f m/s, %.0f m from the start", i, v1,
-                         math.dist(s.pos[i], self.tko_start[i]))
+                log.debug("aircraft %d: rotated at %.1f m/s, %.0f m from the start", i, v1,
+                          math.dist(s.pos[i], self.tko_start[i]))
+                self._log.add(logging.INFO, i, "take-off run over: airborne, climbing out", now=self.t)
 
     def _takeoff_climb(self) -> None:
         """End the climb-out within TAKEOFF_ALT_MARGIN of TKOFF_ALT or TKOFF_DIST from the start: loiter about the
@@ -454,7 +469,8 @@ class Fleet:
                 centre = (float(self.tko_start[i, 0]) + dist * math.cos(c), float(self.tko_start[i, 1]) + dist * math.sin(c))
                 self.tko_stage[i] = TKO_LOITER
                 self.loiter_about(i, centre, self.loiter_radius(i))
-                log.info("aircraft %d: take-off stage over at %.0f m, %.0f m out; loitering", i, s.alt[i], gone)
+                log.debug("aircraft %d: take-off stage over at %.0f m, %.0f m out; loitering", i, s.alt[i], gone)
+                self._log.add(logging.INFO, i, "take-off stage over: loitering at its end", now=self.t)
 
     def _disarmed_hold(self, i: int) -> None:
         s = self.s
@@ -578,6 +594,7 @@ class Fleet:
         """
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
+        self._log.flush(self.t)
         self._check_timeouts()
         self._sync_params()
         self._launched_before = self.s.launched.copy() if self.config.launch else None

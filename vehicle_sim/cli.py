@@ -31,6 +31,7 @@ import os
 import signal
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
@@ -38,6 +39,7 @@ from typing import Any
 
 from protocol.errors import PortInUseError
 
+from .autopilot import PlaneMode
 from .config import Obstacle, SimConfig, parse_networks
 from .profiles import PROFILES, SITL_QUIRKS
 from .server import VehicleSim
@@ -252,17 +254,32 @@ def _warm_up(config: SimConfig) -> None:
 
     from .autopilot import Fleet
 
+    t0 = time.monotonic()
     tiny = dataclasses.replace(config, count=2, networks=None, initial_pos=None, initial_phi=None, initial_v=None,
                                initial_alt=None, breakdown=(), launch=(), base_port=0,
                                spawn_spacing=None)  # the default layout: no collision
     Fleet(tiny).step(config.dt)
+    log.info("fleet step compiled (or loaded from the cache) in %.1f s", time.monotonic() - t0)
 
 
 def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], SimConfig] | None = None) -> int:
     """Run the simulator; returns the exit status (0 end or SIGTERM, 130 SIGINT, 2 bad input).
 
     ``build_config`` turns the arguments into the :class:`SimConfig` (default :func:`config_from_args`;
-    ``fwswarm vehicles`` passes one that also reads ``--mission``)."""
+    ``fwswarm vehicles`` passes one that also reads ``--mission``). While it runs the ``vehicle_sim`` loggers
+    log at INFO at least (its bring-up steps, events and errors, one line each, per-aircraft lines folded),
+    whatever the process's level; ``-vv`` (DEBUG) still reaches them."""
+    pkg_log = logging.getLogger("vehicle_sim")
+    pkg_level = pkg_log.level
+    if pkg_log.getEffectiveLevel() > logging.INFO:
+        pkg_log.setLevel(logging.INFO)
+    try:
+        return _run(args, build_config)
+    finally:
+        pkg_log.setLevel(pkg_level)
+
+
+def _run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], SimConfig] | None) -> int:
     try:
         config = (build_config or config_from_args)(args)
     except ValueError as exc:
@@ -301,6 +318,12 @@ def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], S
     try:
         sys.stderr.write(startup_line(config, sim.ports, sim.tcp_ports) + "\n")
         sys.stderr.flush()
+        if config.initial_pos is None and not config.ground_start:
+            fl = sim.core.fleet
+            cell = float(fl.s.home[1, 0] - fl.s.home[0, 0]) if config.count > 1 else 0.0
+            log.info("default layout: %d aircraft in %s until commanded, each loitering on its own %.1f m cell "
+                     "(circle radius %.2f m about its home; cell 0 centred on the origin)", config.count,
+                     PlaneMode(config.initial_mode).name, cell, fl.loiter_radius(0))
         _warm_up(config)
         sim.run(duration=args.duration)
     except KeyboardInterrupt:
@@ -320,7 +343,6 @@ def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], S
         sys.stderr.write(f"fwswarm vehicles: {why} at t={sim.core.fleet.t:.2f} s, {len(sim.collisions)} collisions, "
                          f"{len(sim.breakdowns)} breakdowns" + (f"; truth in {truth_path}" if truth_path else "")
                          + "\n")
-        log.info("counters at exit: %s", sim.stats())
     return status
 
 

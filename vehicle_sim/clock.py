@@ -44,10 +44,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from .core import is_setpoint
+from .logfold import FoldedLog
 
 __all__ = ["LockstepClock"]
 
 log = logging.getLogger(__name__)
+
+_LOG_WINDOW = 1.0
+"""Wall seconds a controller event waits for the same event of other aircraft before it is logged (folded)."""
 
 
 @dataclass
@@ -73,10 +77,17 @@ class LockstepClock:
         self._ctl: dict[tuple[int, Hashable], _Controller] = {}
         self.silenced = 0
         """How many times a controller was marked silent."""
+        self._log = FoldedLog(log, window=_LOG_WINDOW)
+        """Controller events of the frame, written folded (one line for many aircraft) when the next begins."""
 
     def begin_frame(self, frame: int, frame_ms: int, now: float) -> None:
         """Frame ``frame`` (time_boot_ms ``frame_ms``) has been sent at wall time ``now``."""
+        self._log.flush(now)
         self.frame, self.frame_ms, self.started_at = frame, frame_ms, now
+
+    def flush_log(self) -> None:
+        """Write the controller events gathered since the frame began (folded; also done by :meth:`begin_frame`)."""
+        self._log.flush()
 
     def note(self, i: int, peer: Hashable, msg: Any, accepted: bool | None = None) -> bool:
         """Account a valid message from ``peer`` to aircraft ``i``; return True if it answers the frame.
@@ -100,13 +111,15 @@ class LockstepClock:
             if not (setpoint and accepted):
                 return False
             c = self._ctl[key] = _Controller()
-            log.info("aircraft %d: %s is a controlling peer", i, peer)
+            self._log.add(logging.INFO, i, "a controlling peer holds the clock from {frame}", _peer_text(peer),
+                          frame=self.frame, now=self.started_at)
         answers = (time_boot_ms == self.frame_ms) if time_boot_ms is not None else setpoint
         if answers:
             c.answered = self.frame
             if not c.live:
                 c.live = True
-                log.info("aircraft %d: controller %s answered again, holding the clock", i, peer)
+                self._log.add(logging.INFO, i, "controller answered again at {frame}, holding the clock",
+                              _peer_text(peer), frame=self.frame, now=self.started_at)
         return answers
 
     def ready(self) -> bool:
@@ -132,8 +145,8 @@ class LockstepClock:
             if c.live and c.answered < self.frame:
                 c.live = False
                 n += 1
-                log.warning("aircraft %d: controller %s silent for %.2f s at frame %d; not holding the clock",
-                            i, peer, self.timeout, self.frame)
+                self._log.add(logging.WARNING, i, f"controller silent for {self.timeout:.2f} s at {{frame}}; "
+                              "not holding the clock", _peer_text(peer), frame=self.frame, now=now)
         self.silenced += n
         return n
 
@@ -143,7 +156,8 @@ class LockstepClock:
         c = self._ctl.get((i, peer))
         if c is not None and c.live:
             c.live = False
-            log.warning("aircraft %d: controller %s disconnected; not holding the clock", i, peer)
+            self._log.add(logging.WARNING, i, "controller disconnected at {frame}; not holding the clock",
+                          _peer_text(peer), frame=self.frame, now=self.started_at)
 
     def holding(self) -> bool:
         """True while at least one live controller exists (the clock free-runs on their answers;
@@ -157,3 +171,10 @@ class LockstepClock:
     def controller_keys(self) -> list[tuple[int, Hashable]]:
         """``(aircraft, peer)`` of every known controller (live or silent)."""
         return list(self._ctl)
+
+
+def _peer_text(peer: Hashable) -> str:
+    """``('127.0.0.1', 5000)`` -> ``127.0.0.1:5000`` (other peers: their str)."""
+    if isinstance(peer, tuple) and len(peer) == 2:
+        return f"{peer[0]}:{peer[1]}"
+    return str(peer)

@@ -802,7 +802,7 @@ class AutopilotCore:
         if why is not None:
             self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, f"Param refused: {why}")
         else:
-            log.info("aircraft %d: %s = %g", i, name, self.fleet.params.get(i, name))
+            self.fleet.note_log(logging.INFO, i, f"{name} = {self.fleet.params.get(i, name):g}")
         self._outbox.append((i, self._param_value(i, tab.index[name])))
         return []
 

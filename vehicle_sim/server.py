@@ -168,7 +168,7 @@ class VehicleSim:
             mux.close()
             raise
         self._parsers = [Parser(self.signing, fast=True) for _ in range(cfg.count)]
-        log.info("%d autopilots on %s:%d..%d (%s clock)", cfg.count, cfg.host, self.ports[0], self.ports[-1],
+        log.debug("%d autopilots on %s:%d..%d (%s clock)", cfg.count, cfg.host, self.ports[0], self.ports[-1],
                  cfg.clock)
 
     def close(self) -> None:
@@ -178,6 +178,8 @@ class VehicleSim:
             self._mux.close()
             self._mux = None
             self._eps = []
+            self.core.fleet.flush_log()
+            self.clock.flush_log()
             log.info("counters at t=%.2f s: %s", self.core.fleet.t, self.stats())
 
     @property
@@ -301,6 +303,8 @@ class VehicleSim:
             while not self._stop.is_set() and (end_frame is None or self.core.frame < end_frame):
                 self.step_frame()
         finally:
+            self.core.fleet.flush_log()
+            self.clock.flush_log()
             log.info("run ended at t=%.2f s, frame %d", self.core.fleet.t, self.core.frame)
 
     def run_for(self, sim_seconds: float | None = None, *, frames: int | None = None) -> None:
@@ -393,6 +397,9 @@ class VehicleSim:
         start_deadline = self._now() + cfg.start_timeout
         launching = list(self._launching)
         launch_deadline = self._now() + cfg.launch_timeout
+        if hold_start:
+            log.info("frame 0 held until %d aircraft have a controller (at most %.0f s)", cfg.wait_controllers,
+                     cfg.start_timeout)
         self._pump(0.0)
         while not stop.is_set():
             now = self._now()
@@ -413,6 +420,8 @@ class VehicleSim:
             if hold_start:
                 if clock.controlled() >= cfg.wait_controllers and clock.ready():
                     self._paced_until = None
+                    log.info("frame 0: %d aircraft have a controller after %.1f s; the clock runs", clock.controlled(),
+                             now - start_deadline + cfg.start_timeout)
                     return
                 if now >= start_deadline:
                     log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
