@@ -235,10 +235,14 @@ def run_one(n: int, sim_seconds: float, warmup: float, baseline: bool, profile: 
     from vehicle_sim.config import SimConfig
     from vehicle_sim.server import VehicleSim
 
-    # groups of 9 (one MAVLink network each, as in the paper), 2 m spawn grid, parallel headings (the
-    # echo controller flies straight at 0.6 m/s, so nobody collides and every setpoint is accepted)
+    # groups of 9 (one MAVLink network each, as in the paper), 2 m grid, parallel headings (the echo
+    # controller flies straight at 0.6 m/s, so nobody collides and every setpoint is accepted; the grid keeps
+    # ~8 neighbours of each aircraft in ADS-B range, given explicitly: the simulator's default layout is sparser)
+    side = int(np.ceil(np.sqrt(n)))
+    grid = 2.0 * np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="xy"), -1).reshape(-1, 2)[:n]
     sim = VehicleSim(SimConfig(count=n, base_port=0, networks=networks, wait_controllers=n, lockstep_timeout=5.0,
-                               start_timeout=60.0, peer_timeout=30.0, initial_phi=np.zeros(n)))
+                               start_timeout=60.0, peer_timeout=30.0, initial_pos=grid.astype(float),
+                               initial_phi=np.zeros(n)))
     sim.open()
     ctl = _Controller(sim.ports)
     try:
