@@ -709,9 +709,16 @@ class AutopilotCore:
         return [self._ack(msg, cmd, result), *extra]
 
     def _say_refused(self, i: int, command: int, result: int) -> None:
-        """STATUSTEXT (WARNING) to every peer of aircraft ``i``: why ``command`` got ``result``."""
+        """STATUSTEXT (WARNING) to every peer of aircraft ``i``: why ``command`` got ``result``. The GUIDED_CHANGE_*
+        commands are streamed setpoints (the arduplane adapter sends them every frame): their refusals are said
+        at most once per simulated second per aircraft, as rejected SET_POSITION_TARGET setpoints are."""
         why = self._why or f"{_CMD_NAMES.get(command, f'Command {command}')} {_RESULT_NAMES.get(result, result)}"
         self._why = None
+        if command in GUIDED_COMMANDS:
+            t = self.fleet.t
+            if t - self._last_warn[i] < _WARN_PERIOD - 1e-9:  # (t sums steps of dt: 10 x 0.1 may be 0.999...)
+                return
+            self._last_warn[i] = t
         self.fleet.announce(i, mav.MAV_SEVERITY_WARNING, why)
 
     def _mode_change(self, i: int, base_mode: float, custom_mode: float) -> int:

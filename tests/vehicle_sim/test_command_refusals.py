@@ -87,6 +87,8 @@ def test_every_refused_command_says_why() -> None:
         (mav.MAV_CMD_MISSION_START, (2, 3), mav.MAV_RESULT_DENIED, "not supported"),
     ]
     for cmd, params, want, words in refused:
+        for _ in range(10):  # 1 s apart: refused GUIDED_CHANGE_* (streamed setpoints) are said once a second
+            g.core.step_frame()
         result, texts = g.command(cmd, *params)
         assert result == want, (cmd, params)
         assert len(texts) == 1 and words in texts[0], (cmd, params, texts)
@@ -123,3 +125,17 @@ def test_do_change_speed_minus_two_returns_to_cruise() -> None:
     assert g.command(mav.MAV_CMD_DO_CHANGE_SPEED, 0, 0.9)[0] == mav.MAV_RESULT_ACCEPTED
     assert g.command(mav.MAV_CMD_DO_CHANGE_SPEED, 0, -2)[0] == mav.MAV_RESULT_ACCEPTED
     assert g.core.fleet.s.v_sp[0] == pytest.approx(g.core.fleet.params.get(0, "AIRSPEED_CRUISE"))
+
+
+def test_streamed_guided_commands_are_refused_aloud_once_a_second() -> None:
+    """GUIDED_CHANGE_* are setpoints the arduplane adapter streams every frame: to a broken-down aircraft they are
+    FAILED every time, said once per simulated second (like rejected SET_POSITION_TARGET setpoints)."""
+    g = Gcs(breakdown=((0, 0.0),))
+    assert g.texts() == ["Breakdown: ignoring commands, flying east"]
+    texts = []
+    for _ in range(25):  # 2.5 s at 10 Hz
+        result, t = g.command(mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0.6)
+        assert result == mav.MAV_RESULT_FAILED
+        texts += t
+        g.core.step_frame()
+    assert texts == ["Guided speed refused: broken down"] * 3  # t = 0, 1.0, 2.0 s
