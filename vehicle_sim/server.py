@@ -533,9 +533,8 @@ class VehicleSim:
 
     def _input_error(self, i: int, addr: Hashable, exc: Exception) -> None:
         """A datagram whose handling raised (a bug, never expected): counted in ``stats()["input_errors"]``;
-        the first of each exception type is logged with its traceback, later ones every 1000th, one line."""
-        self._pending.clear()
-        self._pending_idx.clear()
+        the first of each exception type is logged with its traceback, later ones every 1000th, one line. The
+        setpoints collected from other datagrams stay collected (:meth:`_flush_setpoints` takes its batch first)."""
         self.input_errors += 1
         key = type(exc).__name__
         n = self._input_error_kinds.get(key, 0) + 1
