@@ -105,3 +105,13 @@ def test_default_spacing_keeps_a_loiter_entered_from_the_circle_clear() -> None:
     for _ in range(1200):
         f.step(0.05)
     assert f.collisions == []
+
+
+@pytest.mark.parametrize("profile", ["arduplane", "arduplane-sitl"])
+def test_default_layout_is_safe_in_the_arduplane_profiles(profile: str) -> None:
+    f = Fleet(SimConfig(count=360, base_port=0, profile=profile))
+    for _ in range(1200):  # 60 s
+        f.step(0.05)
+    assert f.collisions == []
+    r = f.loiter_radius(0)
+    np.testing.assert_allclose(np.hypot(*(f.s.pos - f.s.home).T), r, atol=0.05 * r)
