@@ -103,5 +103,5 @@ def test_vehicles_log_has_bring_up_at_info_and_ends_without_repeats(tmp_path: Pa
         assert sum(words in ln for ln in info) == 1, (words, err)
     silent = [ln for ln in lines if "silent for" in ln]
     assert len(silent) == 1 and silent[0].startswith("WARNING vehicle_sim.clock: 9 aircraft (0-8): controller silent "
-                                                     "for 0.50 s at frame "), err
+                                                     "for 0.50 s at frame"), err
     assert len(lines) < 20, err  # no per-aircraft repeats
