@@ -31,6 +31,7 @@ import os
 import signal
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
@@ -38,6 +39,7 @@ from typing import Any
 
 from protocol.errors import PortInUseError
 
+from .autopilot import PlaneMode
 from .config import Obstacle, SimConfig, parse_networks
 from .profiles import PROFILES, SITL_QUIRKS
 from .server import VehicleSim
@@ -204,16 +206,33 @@ def startup_line(config: SimConfig, ports: list[int], tcp_ports: list[list[int]]
 
 
 def write_truth(path: Path, truth: dict[str, Any]) -> None:
-    """Write ``truth`` as JSON to ``path`` atomically (a temporary file in the same folder, renamed)."""
+    """Write ``truth`` as JSON to ``path`` atomically (a temporary file in the same folder, renamed), with the
+    permissions of any file the process creates (0666 less the umask: 0644 under the usual 022), not
+    :func:`tempfile.mkstemp`'s 0600."""
     data = json.dumps(truth, indent=1, allow_nan=False) + "\n"
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(data)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def current_umask() -> int:
+    """The process's file-mode creation mask (read from /proc on Linux; elsewhere set and restored at once)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _check_truth_path(path: Path) -> str | None:
@@ -235,17 +254,32 @@ def _warm_up(config: SimConfig) -> None:
 
     from .autopilot import Fleet
 
+    t0 = time.monotonic()
     tiny = dataclasses.replace(config, count=2, networks=None, initial_pos=None, initial_phi=None, initial_v=None,
                                initial_alt=None, breakdown=(), launch=(), base_port=0,
-                               spawn_spacing=max(config.spawn_spacing, 4.0 * config.d_coll))  # no collision
+                               spawn_spacing=None)  # the default layout: no collision
     Fleet(tiny).step(config.dt)
+    log.info("fleet step compiled (or loaded from the cache) in %.1f s", time.monotonic() - t0)
 
 
 def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], SimConfig] | None = None) -> int:
     """Run the simulator; returns the exit status (0 end or SIGTERM, 130 SIGINT, 2 bad input).
 
     ``build_config`` turns the arguments into the :class:`SimConfig` (default :func:`config_from_args`;
-    ``fwswarm vehicles`` passes one that also reads ``--mission``)."""
+    ``fwswarm vehicles`` passes one that also reads ``--mission``). While it runs the ``vehicle_sim`` loggers
+    log at INFO at least (its bring-up steps, events and errors, one line each, per-aircraft lines folded),
+    whatever the process's level; ``-vv`` (DEBUG) still reaches them."""
+    pkg_log = logging.getLogger("vehicle_sim")
+    pkg_level = pkg_log.level
+    if pkg_log.getEffectiveLevel() > logging.INFO:
+        pkg_log.setLevel(logging.INFO)
+    try:
+        return _run(args, build_config)
+    finally:
+        pkg_log.setLevel(pkg_level)
+
+
+def _run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], SimConfig] | None) -> int:
     try:
         config = (build_config or config_from_args)(args)
     except ValueError as exc:
@@ -284,6 +318,12 @@ def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], S
     try:
         sys.stderr.write(startup_line(config, sim.ports, sim.tcp_ports) + "\n")
         sys.stderr.flush()
+        if config.initial_pos is None and not config.ground_start:
+            fl = sim.core.fleet
+            cell = float(fl.s.home[1, 0] - fl.s.home[0, 0]) if config.count > 1 else 0.0
+            log.info("default layout: %d aircraft in %s until commanded, each loitering on its own %.1f m cell "
+                     "(circle radius %.2f m about its home; cell 0 centred on the origin)", config.count,
+                     PlaneMode(config.initial_mode).name, cell, fl.loiter_radius(0))
         _warm_up(config)
         sim.run(duration=args.duration)
     except KeyboardInterrupt:
@@ -303,7 +343,6 @@ def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], S
         sys.stderr.write(f"fwswarm vehicles: {why} at t={sim.core.fleet.t:.2f} s, {len(sim.collisions)} collisions, "
                          f"{len(sim.breakdowns)} breakdowns" + (f"; truth in {truth_path}" if truth_path else "")
                          + "\n")
-        log.info("counters at exit: %s", sim.stats())
     return status
 
 

@@ -123,6 +123,9 @@ class VehicleSim:
         """``(aircraft, sim time s)`` at which the simulator started each breakdown, in order."""
         self.ports: list[int] = []
         self.datagrams_in = 0
+        self.input_errors = 0
+        """Datagrams dropped because handling them raised (0 unless there is a bug; logged)."""
+        self._input_error_kinds: dict[str, int] = {}
         self.datagrams_out = 0
         self.messages_out = 0
         """MAVLink frames sent as replies and broadcasts (telemetry frames: ``core.frames_out``)."""
@@ -165,7 +168,7 @@ class VehicleSim:
             mux.close()
             raise
         self._parsers = [Parser(self.signing, fast=True) for _ in range(cfg.count)]
-        log.info("%d autopilots on %s:%d..%d (%s clock)", cfg.count, cfg.host, self.ports[0], self.ports[-1],
+        log.debug("%d autopilots on %s:%d..%d (%s clock)", cfg.count, cfg.host, self.ports[0], self.ports[-1],
                  cfg.clock)
 
     def close(self) -> None:
@@ -175,6 +178,8 @@ class VehicleSim:
             self._mux.close()
             self._mux = None
             self._eps = []
+            self.core.fleet.flush_log()
+            self.clock.flush_log()
             log.info("counters at t=%.2f s: %s", self.core.fleet.t, self.stats())
 
     @property
@@ -298,6 +303,8 @@ class VehicleSim:
             while not self._stop.is_set() and (end_frame is None or self.core.frame < end_frame):
                 self.step_frame()
         finally:
+            self.core.fleet.flush_log()
+            self.clock.flush_log()
             log.info("run ended at t=%.2f s, frame %d", self.core.fleet.t, self.core.frame)
 
     def run_for(self, sim_seconds: float | None = None, *, frames: int | None = None) -> None:
@@ -390,6 +397,9 @@ class VehicleSim:
         start_deadline = self._now() + cfg.start_timeout
         launching = list(self._launching)
         launch_deadline = self._now() + cfg.launch_timeout
+        if hold_start:
+            log.info("frame 0 held until %d aircraft have a controller (at most %.0f s)", cfg.wait_controllers,
+                     cfg.start_timeout)
         self._pump(0.0)
         while not stop.is_set():
             now = self._now()
@@ -410,6 +420,8 @@ class VehicleSim:
             if hold_start:
                 if clock.controlled() >= cfg.wait_controllers and clock.ready():
                     self._paced_until = None
+                    log.info("frame 0: %d aircraft have a controller after %.1f s; the clock runs", clock.controlled(),
+                             now - start_deadline + cfg.start_timeout)
                     return
                 if now >= start_deadline:
                     log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
@@ -495,23 +507,44 @@ class VehicleSim:
         if self._serial_fresh and self._serial is not None and self._serial.udp_peers:
             self._udp_hello()
         batching = self.signing is None
-        rows = self.core.peers.rows
-        active = self.core.peers.active
+        peers = self.core.peers  # not peers.active: a new peer's touch() in feed() may grow (replace) that array
+        rows = peers.rows
         pending = self._pending
         pidx = self._pending_idx
         for idx, data, addr in self._poll(timeout):
-            if idx in pidx:  # keep this aircraft's arrival order
-                self._flush_setpoints()
-            if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
-                    and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
-                row = rows.get((idx, addr))
-                if row is not None and active[row]:
-                    pending.append((idx, data, addr, row))
-                    pidx.add(idx)
-                    continue
-            self.feed(idx, data, addr)
+            try:
+                if idx in pidx:  # keep this aircraft's arrival order
+                    self._flush_setpoints()
+                if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
+                        and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
+                    row = rows.get((idx, addr))
+                    if row is not None and peers.active[row]:
+                        pending.append((idx, data, addr, row))
+                        pidx.add(idx)
+                        continue
+                self.feed(idx, data, addr)
+            except Exception as exc:  # no datagram may end the simulator: log it, drop it, fly on
+                self._input_error(idx, addr, exc)
         if pending:
-            self._flush_setpoints()
+            try:
+                self._flush_setpoints()
+            except Exception as exc:
+                self._input_error(-1, None, exc)
+
+    def _input_error(self, i: int, addr: Hashable, exc: Exception) -> None:
+        """A datagram whose handling raised (a bug, never expected): counted in ``stats()["input_errors"]``;
+        the first of each exception type is logged with its traceback, later ones every 1000th, one line. The
+        setpoints collected from other datagrams stay collected (:meth:`_flush_setpoints` takes its batch first)."""
+        self.input_errors += 1
+        key = type(exc).__name__
+        n = self._input_error_kinds.get(key, 0) + 1
+        self._input_error_kinds[key] = n
+        if n == 1:
+            log.error("aircraft %d: datagram from %s dropped, its handling raised %s: %s", i, addr, key, exc,
+                      exc_info=exc)
+        elif n % 1000 == 0:
+            log.error("%d datagrams dropped so far because their handling raised %s (last: aircraft %d, from %s)",
+                      n, key, i, addr)
 
     def _flush_setpoints(self) -> None:
         """Handle the collected setpoint datagrams: the ones with a correct CRC that
@@ -656,6 +689,7 @@ class VehicleSim:
         out["datagrams_out"] = self.datagrams_out
         out["messages_out"] = self.messages_out + self.core.frames_out
         out["controllers_silenced"] = self.clock.silenced
+        out["input_errors"] = self.input_errors
         return out
 
 
