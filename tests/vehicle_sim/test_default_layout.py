@@ -67,11 +67,14 @@ def test_listener_sees_every_aircraft_active_and_flying() -> None:
         seen: dict[int, tuple[int, int, float]] = {}
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             sock.settimeout(0.5)
-            for port in sim.ports:
-                sock.sendto(enc.encode(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)), ("127.0.0.1", port))
             hb: dict[int, tuple[int, int]] = {}
-            end = time.monotonic() + 30.0
+            end = time.monotonic() + 60.0
+            next_hb = 0.0
             while len(seen) < 4 and time.monotonic() < end:
+                if time.monotonic() >= next_hb:  # a ground station's 1 Hz heartbeat: the first may precede the sim's start
+                    next_hb = time.monotonic() + 1.0
+                    for port in sim.ports:
+                        sock.sendto(enc.encode(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)), ("127.0.0.1", port))
                 try:
                     data, _ = sock.recvfrom(65535)
                 except TimeoutError:
