@@ -423,3 +423,25 @@ def test_aircraft_not_heard_yet_count_as_waiting_not_ok() -> None:
     assert "aircraft 340 ok, 2 broken, 9 lost, 9 waiting; " in dash.summary_line(snap)
     assert progress_line(base).endswith("| aircraft 349 ok 2 broken 9 lost 0 waiting")
     assert "9 lost; loss" in dash.summary_line(base)  # nothing waiting: not mentioned
+
+
+def test_before_t0_the_lines_say_what_the_run_waits_for() -> None:
+    """Until t = 0 the progress line and the header carry the station's phase (and no time-left estimate);
+    flying, both show the time left from the real-time factor."""
+    phase = "bringing up: 212 / 360 aircraft in GUIDED; waiting for frame 0 (every controller answering it)"
+    snap = dataclasses.replace(_snapshot(), sim_time=0.0, realtime_factor=0.0, wall_time=12.3, phase=phase)
+    line = progress_line(snap)
+    assert f"wall 12.3 s | {phase} |" in line and "left ~" not in line
+    lines, _ = _print(snap, 200, 30)
+    assert "bringing up: 212 / 360 aircraft in GUIDED" in lines[0]
+    assert dash.time_left(snap) != dash.time_left(snap)  # NaN: not flying yet
+    flying = dataclasses.replace(_snapshot(), sim_time=75.0, t_end=375.0, realtime_factor=2.5, phase="")
+    assert dash.time_left(flying) == pytest.approx(120.0)
+    assert " left ~2 min 00 s " in progress_line(flying)
+    lines, _ = _print(flying, 120, 30)
+    assert "left ~2 min 00 s" in lines[1]
+
+
+def test_duration_formats() -> None:
+    assert [dash.duration(x) for x in (0.4, 59.4, 60.0, 201.0, 3725.0, math.nan)] == [
+        "0 s", "59 s", "1 min 00 s", "3 min 21 s", "1 h 02 min", "?"]

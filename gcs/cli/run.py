@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with open(vlog, "wb") as lf:
             procs["vehicles"] = subprocess.Popen(vcmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
-        ports = _wait_ports(ports_file, procs["vehicles"], interrupted)
+        ports = _wait_ports(ports_file, procs["vehicles"], interrupted, say=_starting_lines(m.n_uav))
         if ports is None:
             if interrupted["flag"]:
                 return 130
@@ -189,10 +189,52 @@ def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float) ->
 
 
 
+def jit_cache_cold() -> bool:
+    """True when the compiled-kernel cache (``NUMBA_CACHE_DIR``, set by the CLI) holds none of this install's
+    vehicle-model kernels yet: the first run after an install or an edit of the compiled code compiles them (a
+    minute or more on 2 cores). Numba keeps a source directory's kernels in ``<dir name>_<sha1 of its path>``."""
+    import hashlib
+    import os
+
+    import vehicle_sim
+
+    d = os.environ.get("NUMBA_CACHE_DIR")
+    if not d:
+        return False
+    src = os.path.dirname(os.path.abspath(vehicle_sim.__file__))
+    sub = Path(d) / f"{os.path.basename(src)}_{hashlib.sha1(src.encode()).hexdigest()}"
+    try:
+        return not any(sub.glob("*.nbi"))
+    except OSError:
+        return False
+
+
+def _starting_lines(n: int) -> Any:
+    """A function of the elapsed wall seconds that returns the line saying what the run waits for while the
+    vehicle simulator starts (its kernels compile or load before it opens its ports)."""
+    cold = jit_cache_cold()
+    what = ("compiling kernels (first run after an install or a code change; a minute or more, once)" if cold
+            else "loading compiled kernels")
+
+    def line(elapsed: float) -> str:
+        return f"fwswarm run: starting the vehicle simulator ({n} aircraft): {what}; {elapsed:.0f} s"
+
+    return line
+
+
 def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],
-                timeout: float = 120.0) -> list[int] | None:
-    deadline = time.monotonic() + timeout
+                timeout: float = 120.0, say: Any = None, every: float = 5.0) -> list[int] | None:
+    """The vehicles' UDP ports once the simulator has written them (None: it exited, or ``timeout``); with
+    ``say`` (elapsed s -> line) a progress line on stdout at once and every ``every`` wall seconds."""
+    t0 = time.monotonic()
+    deadline = t0 + timeout
+    said = -math.inf
     while time.monotonic() < deadline and not interrupted["flag"]:
+        now = time.monotonic()
+        if say is not None and now - said >= every:
+            said = now
+            sys.stdout.write(say(now - t0) + "\n")
+            sys.stdout.flush()
         if path.exists():
             try:
                 return [int(p) for p in json.loads(path.read_text())["ports"]]

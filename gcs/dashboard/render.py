@@ -81,7 +81,7 @@ from gcs.dashboard.status import (
 )
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
-           "demo_snapshot", "STATE_LETTER"]
+           "time_left", "duration", "demo_snapshot", "STATE_LETTER"]
 
 STATE_LETTER: dict[str, str] = {"waiting": "W", "ok": "O", "degraded": "D", "broken": "B", "lost": "L"}
 """One-letter group states of the compact grid."""
@@ -190,14 +190,40 @@ def _bar(frac: float, width: int) -> str:
     return "#" * n + "-" * (width - n)
 
 
+def time_left(snap: SwarmSnapshot) -> float:
+    """Estimated wall seconds to the end of the flight: simulated seconds left over the recent real-time factor
+    (NaN before t = 0 or while the factor is unknown)."""
+    rtf = snap.realtime_factor
+    if snap.phase or not (math.isfinite(rtf) and rtf > 0.0) or snap.sim_time <= 0.0:
+        return float("nan")
+    return max(snap.t_end - snap.sim_time, 0.0) / rtf
+
+
+def duration(seconds: float) -> str:
+    """Wall seconds as ``45 s``, ``3 min 20 s`` or ``1 h 05 min`` (``?`` when unknown)."""
+    if not math.isfinite(seconds):
+        return "?"
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {(s % 3600) // 60:02d} min"
+
+
 def progress_line(snap: SwarmSnapshot) -> str:
-    """Plain progress: sim time / t_end with a text bar, rtf, rates, loss, groups and aircraft by state."""
+    """Plain progress: sim time / t_end with a text bar, rtf, wall time, then before t = 0 what the run waits
+    for (:attr:`SwarmSnapshot.phase`) or, flying, the estimated time left; rates, loss, groups and aircraft by
+    state."""
     frac = snap.sim_time / snap.t_end if snap.t_end > 0 else float("nan")
     gc = _group_counts(snap.groups)
     ok, broken, lost, waiting = _counts(snap)
     pct = "-" if math.isnan(frac) else f"{100 * frac:.0f}%"
+    left = time_left(snap)
+    what = (f" | {_clean(snap.phase)} |" if snap.phase
+            else f" left ~{duration(left)}" if math.isfinite(left) else "")
     return (f"[{_bar(frac, 20)}] {pct} t={snap.sim_time:.1f}/{snap.t_end:.1f} s rtf {_plain(snap.realtime_factor)} "
-            f"wall {snap.wall_time:.1f} s msg/s in {_rate(snap.msgs_in_per_s)} out {_rate(snap.msgs_out_per_s)} "
+            f"wall {snap.wall_time:.1f} s{what} msg/s in {_rate(snap.msgs_in_per_s)} out {_rate(snap.msgs_out_per_s)} "
             f"loss {_plain(snap.loss, 1, pct=True)} | groups {gc['ok']} ok {gc['degraded']} degraded {gc['broken']} broken "
             f"{gc['lost']} lost {gc['waiting']} waiting | aircraft {ok} ok {broken} broken {lost} lost {waiting} waiting")
 
@@ -296,7 +322,9 @@ def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
     a.add(" · ", _DIM).add("sim ", _DIM).add(f"{snap.sim_time:.1f}", _BOLD).add(f"/{snap.t_end:.1f} s", None)
     pct = "  -" if math.isnan(frac) else f"{100 * min(max(frac, 0.0), 1.0):3.0f}%"
     room = width - a.width - len(pct) - 2
-    if room >= 8:
+    if snap.phase:  # before t = 0: what the run waits for, in place of the bar
+        a.add("  " + _clean(snap.phase), "yellow")
+    elif room >= 8:
         f = 0.0 if math.isnan(frac) else min(max(frac, 0.0), 1.0)
         n = int(round(f * room))
         a.add(" ").add("━" * n, "green").add("━" * (room - n), "grey30").add(" " + pct)
@@ -304,6 +332,9 @@ def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
     rtf = snap.realtime_factor
     b.add("rtf ", _DIM).add(_plain(rtf) + ("x" if math.isfinite(rtf) else ""), _BOLD)
     b.add("  wall ", _DIM).add(f"{snap.wall_time:.1f} s", _BOLD)
+    left = time_left(snap)
+    if math.isfinite(left):
+        b.add("  left ~", _DIM).add(duration(left), _BOLD)
     b.add("  msg/s in ", _DIM).add(_rate(snap.msgs_in_per_s), _BOLD).add(" out ", _DIM).add(_rate(snap.msgs_out_per_s), _BOLD)
     loss_style = "green" if snap.loss < 0.01 else ("yellow" if snap.loss < 0.05 else "bold red")
     b.add("  loss ", _DIM).add(_plain(snap.loss, 1, pct=True), "grey62" if math.isnan(snap.loss) else loss_style)

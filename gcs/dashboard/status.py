@@ -117,6 +117,8 @@ class SwarmSnapshot:
         area_a: area A as (x_min, x_max, y_min, y_max), m.
         area_b: area B, same form.
         events: the most recent events, oldest first.
+        phase: before t = 0, what the run waits for and how far it is (e.g. "bringing up: 212 / 360 aircraft
+            in GUIDED; ..."); empty once flying.
     """
 
     mission: str
@@ -137,3 +139,4 @@ class SwarmSnapshot:
     area_a: tuple[float, float, float, float]
     area_b: tuple[float, float, float, float]
     events: tuple[EventRecord, ...] = field(default=())
+    phase: str = ""

@@ -22,13 +22,13 @@ _JIT_PACKAGES = ("protocol", "swarm", "vehicle_sim", "gcs")
 
 def jit_source_hash() -> str:
     """SHA-256 (first 16 hex digits) over the sources that hold compiled code (import numba)."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]  # the repository: gcs/engine/jitcache.py
     h = hashlib.sha256()
     for pkg in _JIT_PACKAGES:
-        for path in sorted((root / pkg).glob("*.py")):
+        for path in sorted((root / pkg).rglob("*.py")):  # the rooms of gcs/ are subpackages
             data = path.read_bytes()
             if b"numba" in data:
-                h.update(f"{pkg}/{path.name}".encode())
+                h.update(path.relative_to(root).as_posix().encode())
                 h.update(data)
     return h.hexdigest()[:16]
 

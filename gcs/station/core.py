@@ -93,6 +93,7 @@ FRAME_RING = 16
 """Frames of telemetry the station buffers while it waits to close the oldest one."""
 _ASSIGN_PERIOD = 0.5  # wall s between repeats of the assignment
 _UP_STATES = (fwd.FWSWARM_CONTROLLER_FLYING, fwd.FWSWARM_CONTROLLER_DEGRADED)  # every member brought up
+_PLANE_GUIDED = 15  # ArduPlane's GUIDED custom_mode (the simulated autopilots' too)
 
 
 @dataclass(frozen=True)
@@ -175,6 +176,7 @@ class GroundStation:
         self._status_at = np.zeros((ring, n), dtype=np.int64)
         self._ring_frame = np.full(ring, -1, dtype=np.int64)
         self._hb_status = np.zeros(n, dtype=np.int64)
+        self._hb_mode = np.full(n, -1, dtype=np.int64)  # custom_mode of the last HEARTBEAT (-1: none yet)
         self.last_frame = np.full(n, -1, dtype=np.int64)
         self.state = np.zeros(n, dtype=np.int8)
         self._failsafe = np.zeros(n, dtype=bool)
@@ -330,6 +332,7 @@ class GroundStation:
             self._position(i, int(msg.time_boot_ms), float(e), float(n), float(msg.vy) / 100.0, float(msg.vx) / 100.0)
         elif name == "HEARTBEAT":
             self._hb_status[i] = int(msg.system_status)
+            self._hb_mode[i] = int(msg.custom_mode)
 
     def note_vehicle_seq(self, i: int, seq: int) -> None:
         """A packet numbered ``seq`` arrived from vehicle ``i``'s autopilot on its link to the station."""
@@ -804,6 +807,32 @@ class GroundStation:
                 controller_latency_ms=float(self.ctl_rtt_ms[g])))
         return tuple(out)
 
+    def startup_phase(self) -> str:
+        """What the run waits for before t = 0, with how far it is (empty once the first frame has closed):
+        vehicles identified, controllers heard and assigned, aircraft reporting GUIDED (ArduPlane mode 15),
+        then frame 0 (the simulator holds it until every aircraft's controller has answered it)."""
+        if self.closed >= 0:
+            return ""
+        first = ~self.late
+        n = int(first.sum())
+        groups = ~self.late_group
+        n_g = int(groups.sum())
+        heard = sum(1 for g in self.ctl_addr if groups[g])
+        assigned = int((self.ctl_assigned & groups).sum())
+        guided = int(((self._hb_mode == _PLANE_GUIDED) & first).sum())
+        known = int((self.known & first).sum())
+        if known < n:
+            return f"identifying vehicles: {known} / {n}; controllers heard {heard} / {n_g}"
+        if heard < n_g:
+            return (f"starting controllers: {heard} / {n_g} heard (each loads its compiled kernels first)"
+                    f"; {known} / {n} vehicles identified")
+        if assigned == n_g and not self._started_ticks and self.ground_start:
+            up = int(np.isfinite(self.up_wall[groups]).sum())
+            return f"taking off: {up} / {n_g} groups airborne and up; {guided} / {n} aircraft in GUIDED"
+        if assigned < n_g or not self._started_ticks:
+            return f"assigning blocks: {assigned} / {n_g} controllers assigned; {guided} / {n} aircraft in GUIDED"
+        return f"bringing up: {guided} / {n} aircraft in GUIDED; waiting for frame 0 (every controller answering it)"
+
     def snapshot(self, *, wall_time: float, realtime_factor: float, msgs_in_per_s: float, msgs_out_per_s: float,
                  loss: float, group_loss: np.ndarray | None = None, clock: str = "lockstep",
                  max_events: int = 50) -> SwarmSnapshot:
@@ -813,7 +842,7 @@ class GroundStation:
             wall_time=wall_time, realtime_factor=realtime_factor, msgs_in_per_s=msgs_in_per_s,
             msgs_out_per_s=msgs_out_per_s, loss=loss, groups=self.group_statuses(group_loss), pos=self.pos.copy(),
             group=self.group, state=self.state.copy(), obstacles=self.obstacles, area_a=self.m.area_a,
-            area_b=self.m.area_b, events=tuple(self.events[-max_events:]))
+            area_b=self.m.area_b, events=tuple(self.events[-max_events:]), phase=self.startup_phase())
 
 
 def _min_distance(p: np.ndarray) -> float:
