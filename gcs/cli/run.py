@@ -5,7 +5,7 @@ Processes: ``fwswarm vehicles --mission`` (every aircraft a MAVLink 2 UDP endpoi
 against them, which starts the ``fwswarm controller`` processes. Outputs in ``--out`` (default
 ``runs/<mission>-<method>-mavlink-seed<N>``): ``metrics.json`` (``fwswarm sim``'s keys plus ``transport``,
 per-process CPU and message counts), ``trajectory.npz``, ``events.jsonl``, ``sim_truth.json`` (the
-simulator's ground truth: collisions, breakdowns), ``tlog/`` (one tlog per network), ``logs/`` (every
+simulator's ground truth: collisions, breakdowns), ``tlog/`` (``--tlog``: see ``fwswarm gcs``), ``logs/`` (every
 process's log) and the figures.
 
 Exit status: 0 the mission ran to its end; 1 a process failed (which one and how is printed, with its
@@ -145,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
                  else [f"udpout:127.0.0.1:{p}" for p in ports])
         gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
                 "--vehicles", *links]
-        for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter)):
+        for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter),
+                          ("--tlog", args.tlog)):
             if val is not None:
                 gcmd += [flag, str(val)]
         for flag in ("no_dashboard", "no_figures"):

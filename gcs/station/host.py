@@ -27,8 +27,8 @@ The station:
    this link; again after a reconnection);
 2. writes the controllers' assignment file and starts ``fwswarm controller`` processes (``--groups-per-process``
    groups each; default: as many processes as cores);
-3. runs the event loop: telemetry into the station, frames closed, ticks and notices out, a tlog per network
-   (``tlog/net-GG.tlog`` with everything the station sent and received on that network, and
+3. runs the event loop: telemetry into the station, frames closed, ticks and notices out, tlogs as ``--tlog``
+   chooses (``tlog/net-GG.tlog`` per network: what the station sent, and with ``all`` what it received;
    ``tlog/controllers.tlog``), ``events.jsonl`` line by line, the dashboard;
 4. at ``t_end`` (or on SIGINT / SIGTERM) stops the controllers and writes ``metrics.json``,
    ``trajectory.npz`` and the figures from the telemetry it received.
@@ -82,6 +82,29 @@ def expand_vehicle_args(items: Sequence[str], what: str = "--vehicles") -> list[
     return expand_connections(items, what)
 
 
+TLOG_CHOICES = ("all", "station", "none")
+"""``--tlog`` choices (:class:`StationHost`)."""
+
+
+def _size(path: Path) -> int:
+    if path.is_file():
+        return path.stat().st_size
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) if path.is_dir() else 0
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n >= 100_000 else f"{n / 1e3:.0f} kB"
+
+
+def written_summary(out: Path, tlog: str) -> str:
+    """One line: how much was written where -- the outputs (metrics, trajectory, events, figures), the tlogs
+    (with the ``--tlog`` choice) and the processes' logs."""
+    tl, logs = _size(out / "tlog"), _size(out / "logs")
+    rest = _size(out) - tl - logs
+    return (f"fwswarm gcs: wrote {_mb(rest)} of outputs in {out}, {_mb(tl)} of tlogs (--tlog {tlog}) in "
+            f"{out / 'tlog'}, {_mb(logs)} of logs in {out / 'logs'}")
+
+
 def _write_datagram(tlog: TlogWriter | None, data: bytes, t_us: int) -> None:
     """Append every MAVLink frame of a datagram to a tlog (one record each)."""
     if tlog is None:
@@ -110,6 +133,10 @@ class StationHost:
         clock: ``lockstep`` or ``realtime`` (for the dashboard and the controllers).
         controller_links: the controllers' link to each aircraft (default :func:`protocol.connstr.companion_link`
             of each vehicle connection).
+        tlog: what goes into ``tlog/`` (:data:`TLOG_CHOICES`): ``all`` every datagram the station sent and
+            received, per vehicle network and on the controller link; ``station`` (default) the controller link
+            and what the station sent to the vehicles, not the vehicles' telemetry (the trajectory holds their
+            positions); ``none`` nothing.
 
     Raises:
         ValueError: wrong number of connections, or a vehicle's link cannot be opened (host unknown, port
@@ -117,7 +144,10 @@ class StationHost:
     """
 
     def __init__(self, station: GroundStation, vehicles: list[Connection], out_dir: Path, clock: str,
-                 controller_links: list[Connection] | None = None) -> None:
+                 controller_links: list[Connection] | None = None, tlog: str = "station") -> None:
+        if tlog not in TLOG_CHOICES:
+            raise ValueError(f"--tlog must be one of {', '.join(TLOG_CHOICES)}, got {tlog!r}")
+        self.tlog = tlog
         self.st = station
         self.clock = clock
         self.out = out_dir
@@ -157,10 +187,15 @@ class StationHost:
             raise
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
         self.wire = StationWire(station, self.send_vehicle, self.send_controller)
-        (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
-        self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False, buffered=True)
-                      for g in range(self.n_groups)]
-        self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False, buffered=True)
+        self.tlogs: list[TlogWriter | None] = [None] * self.n_groups
+        """Per vehicle network: what the station sent (``station``), and received (``all``)."""
+        self.ctl_tlog: TlogWriter | None = None
+        self._tlog_rx = tlog == "all"
+        if tlog != "none":
+            (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
+            self.tlogs = [TlogWriter(out_dir / "tlog" / f"net-{g:02d}.tlog", append=False, buffered=True)
+                          for g in range(self.n_groups)]
+            self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False, buffered=True)
         self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")
         self.procs: list[tuple[subprocess.Popen[bytes], list[int], Path]] = []
         self.msgs_out = 0
@@ -188,7 +223,8 @@ class StationHost:
                 log.debug("send to vehicle %d failed: %s", i, exc)
                 return
         self.msgs_out += 1
-        _write_datagram(self.tlogs[g], data, self._now_us())
+        if self.tlogs[g] is not None:
+            _write_datagram(self.tlogs[g], data, self._now_us())
 
     def send_controller(self, g: int, msg: Any) -> None:
         """Send ``msg`` to group ``g``'s controller (once its address is known)."""
@@ -202,7 +238,8 @@ class StationHost:
             log.debug("send to controller %d failed: %s", g, exc)
             return
         self.msgs_out += 1
-        _write_datagram(self.ctl_tlog, data, self._now_us())
+        if self.ctl_tlog is not None:
+            _write_datagram(self.ctl_tlog, data, self._now_us())
 
     def _send_groups(self, msgs: dict[int, list[Any]]) -> None:
         for g, lst in msgs.items():
@@ -244,12 +281,15 @@ class StationHost:
             sync.sync(link, ("v", i))
 
     def _on_vehicle_data(self, i: int, g: int, data: bytes) -> None:
-        """Whole MAVLink frames from vehicle ``i`` (of group ``g``): into its network's tlog and the station."""
-        _write_datagram(self.tlogs[g], data, self._now_us())
+        """Whole MAVLink frames from vehicle ``i`` (of group ``g``): into its network's tlog (``--tlog all``) and
+        the station."""
+        if self._tlog_rx:
+            _write_datagram(self.tlogs[g], data, self._now_us())
         self.wire.on_vehicle_data(i, data)
 
     def _on_controller(self, data: bytes, addr: tuple[str, int], now: float) -> None:
-        _write_datagram(self.ctl_tlog, data, self._now_us())
+        if self.ctl_tlog is not None:
+            _write_datagram(self.ctl_tlog, data, self._now_us())
         self.wire.on_controller_data(data, addr, now)
 
     # ------------------------------------------------------------------ controllers
@@ -375,7 +415,8 @@ class StationHost:
                 if now - last_children >= 0.25:
                     last_children = now
                     for tl in [*self.tlogs, self.ctl_tlog]:
-                        tl.flush()
+                        if tl is not None:
+                            tl.flush()
                     self.check_children()
                     if st.closed > last_closed:
                         last_closed, last_progress = st.closed, now
@@ -407,8 +448,10 @@ class StationHost:
         for link in self.links.values():
             link.close()
         for t in [*self.tlogs, self.ctl_tlog]:
-            t.close()
-        self.tlogs = []
+            if t is not None:
+                t.close()
+        self.tlogs = [None] * self.n_groups
+        self.ctl_tlog = None
         if not self.events_f.closed:
             self.events_f.close()
 
@@ -553,6 +596,10 @@ def add_station_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-dashboard", action="store_true", help="plain log lines and a progress line instead")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", default=None, help="output directory (default runs/<mission>-mavlink-seed<N>)")
+    p.add_argument("--tlog", choices=TLOG_CHOICES, default="station",
+                   help="MAVLink telemetry logs in OUT/tlog: all (every datagram the station sent and received; "
+                        "about 200 MB for paper b), station (default: the controller link and what the station sent "
+                        "to the vehicles, not their telemetry), none. Figures, metrics and trajectory never need them")
 
 
 def default_out(m: Any) -> Path:
@@ -605,7 +652,8 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
     cfg = StationConfig(rate=rate, lockstep=lockstep, frame_timeout=10.0 if lockstep else 2.0 / rate)
     st = GroundStation(m, cfg)
     try:
-        host = StationHost(st, vehicles, out, args.clock, getattr(args, "controller_conns", None))
+        host = StationHost(st, vehicles, out, args.clock, getattr(args, "controller_conns", None),
+                           tlog=getattr(args, "tlog", "station"))
     except (ValueError, OSError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
@@ -651,6 +699,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
             outcome = outcome if outcome != "end" else "output writing failed"
         for sig, h in old.items():
             signal.signal(sig, h)
+    sys.stdout.write(written_summary(out, host.tlog) + "\n")
     if outcome == "interrupted":
         sys.stderr.write(f"fwswarm gcs: interrupted at t={st.sim_time:.2f} s; outputs in {out}\n")
         return 130

@@ -194,7 +194,7 @@ def test_station_starts_the_formation_only_when_every_group_is_airborne() -> Non
 def ground_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
     """sitl-ground.yaml against SITL-like vehicles: ~25 s of take-off, then 30 s of formation (~60 s of wall time)."""
     out = tmp_path_factory.mktemp("ground") / "out"
-    return out, fwswarm_run(GROUND, out, "--profile", "arduplane-sitl", timeout=300)
+    return out, fwswarm_run(GROUND, out, "--profile", "arduplane-sitl", "--tlog", "all", timeout=300)
 
 
 def _tlog_states(path: Path) -> tuple[dict[int, list[tuple[int, bool, int]]], dict[int, list[float]]]:

@@ -127,7 +127,8 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
         ctl = [f"udpin:127.0.0.1:{base + 10 * i + 2 if i != CTL_VICTIM else ctl_port}" for i in range(N)]
         proc = subprocess.run(
             [sys.executable, "-m", "gcs.cli.main", "gcs", str(MINI), "--clock", "realtime", "--no-dashboard",
-             "--no-figures", "--out", str(out / "run"), "--vehicles", *links, "--controller-links", *ctl],
+             "--no-figures", "--tlog", "all", "--out", str(out / "run"), "--vehicles", *links, "--controller-links",
+             *ctl],
             capture_output=True, text=True, timeout=150, start_new_session=True)
     finally:
         relay.close()

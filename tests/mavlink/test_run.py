@@ -48,7 +48,7 @@ def _read_tlog(path: Path) -> list[object]:
 @pytest.fixture(scope="module")
 def mini_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
     out = tmp_path_factory.mktemp("mini-run")
-    return out, _run(out)
+    return out, _run(out, "--tlog", "all")  # test_outputs_are_readable reads the vehicles' telemetry
 
 
 def test_reduced_mission_reaches_b_in_formation(mini_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
