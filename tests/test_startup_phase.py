@@ -76,3 +76,23 @@ def test_kernel_cache_is_keyed_by_the_compiled_sources() -> None:
     from gcs.engine.jitcache import jit_source_hash
 
     assert jit_source_hash() != hashlib.sha256(b"").hexdigest()[:16]
+
+
+def test_each_process_builds_only_its_own_command_parser() -> None:
+    """``fwswarm run``'s parser loads neither numba nor the station; the word that names the command is found
+    after the options; an unknown or missing command still gets every command (argparse's own message)."""
+    import subprocess
+    import sys
+
+    from gcs.cli.main import _command_of
+
+    assert _command_of(["-vv", "run", "m.yaml"]) == "run"
+    assert _command_of(["--", "run"]) is None and _command_of(["-v"]) is None
+    code = ("import sys; from gcs.cli.main import build_parser; p = build_parser('run'); "
+            "a = p.parse_args(['run', 'm.yaml', '--tlog', 'none']); "
+            "assert a.tlog == 'none' and a.command == 'run', a; "
+            "heavy = [m for m in ('numba', 'scipy', 'gcs.station.host', 'gcs.station.core') if m in sys.modules]; "
+            "assert not heavy, heavy; "
+            "assert len(build_parser('nonsense')._subparsers._group_actions[0].choices) > 5")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]

@@ -31,14 +31,27 @@ _SUBCOMMANDS = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the top-level parser with every registered subcommand."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Build the top-level parser with every registered subcommand, or only with ``command``'s when it is one
+    (a process started for one command -- the simulator, the station, each controller host -- then imports
+    only what that command needs: importing every command's module cost each process seconds at start-up)."""
     parser = argparse.ArgumentParser(prog="fwswarm", description="Large fixed-wing UAV swarm SITL (MAVLink 2)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in _SUBCOMMANDS.values():
+    modules = [_SUBCOMMANDS[command]] if command in _SUBCOMMANDS else list(_SUBCOMMANDS.values())
+    for module in modules:
         importlib.import_module(module).add_parser(sub)
     return parser
+
+
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The subcommand named on a command line: its first word that is not an option (None: none)."""
+    for word in argv:
+        if word == "--":
+            return None
+        if not word.startswith("-"):
+            return word
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -58,8 +71,9 @@ def _main(argv: Sequence[str] | None) -> int:
         from gcs.engine.jitcache import configure_jit_cache
 
         configure_jit_cache()
-        parser = build_parser()
-        args = parser.parse_args(argv)
+        words = list(sys.argv[1:] if argv is None else argv)
+        parser = build_parser(_command_of(words))
+        args = parser.parse_args(words)
         command = f"fwswarm {args.command}"
         level = logging.WARNING - 10 * min(args.verbose, 2)
         logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)

@@ -33,7 +33,7 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(subparsers: Any) -> None:
     """Register ``fwswarm run``."""
-    from gcs.station.host import add_station_arguments
+    from gcs.station.args import add_station_arguments
 
     p = subparsers.add_parser("run", help="fly a mission over MAVLink: vehicles, controllers, ground station",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -65,8 +65,8 @@ def _how(code: int) -> str:
 def run(args: argparse.Namespace) -> int:
     """``fwswarm run``: returns the exit status."""
     from gcs.cli.sim import load_for_cli
-    from gcs.report.outputs import prepare_output_dir
-    from gcs.station.host import default_out
+    from gcs.report.outdir import prepare_output_dir
+    from gcs.station.args import default_out
 
     m = load_for_cli(args.mission, args.method, args.seed)
     if m is None:

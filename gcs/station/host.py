@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs.station.args import TLOG_CHOICES, add_station_arguments, default_out
 from gcs.station.core import GroundStation, StationConfig
 from gcs.station.wire import GCS_COMPID, GCS_SYSID, StationWire, overall_loss, vehicle_link_stats
 from protocol.codec import Encoder
@@ -80,10 +81,6 @@ def expand_vehicle_args(items: Sequence[str], what: str = "--vehicles") -> list[
         ValueError: a malformed item (named).
     """
     return expand_connections(items, what)
-
-
-TLOG_CHOICES = ("all", "station", "none")
-"""``--tlog`` choices (:class:`StationHost`)."""
 
 
 def _size(path: Path) -> int:
@@ -579,35 +576,6 @@ def add_parser(subparsers: Any) -> None:
                         "tcp and udpin links on the port 2 higher, SITL's SERIAL1 5762+10i, since a SITL serial port "
                         "serves one client; SERIAL2 5763+10i is left for MAVProxy)")
     p.set_defaults(func=run)
-
-
-def add_station_arguments(p: argparse.ArgumentParser) -> None:
-    """Arguments shared by ``fwswarm gcs`` and ``fwswarm run``."""
-    p.add_argument("mission", help="mission YAML file")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default=None,
-                   help="how the vehicles' clock runs (the ground station and controllers adapt; default: the "
-                        "mission's mavlink.clock, else lockstep)")
-    p.add_argument("--rate", type=float, default=None,
-                   help="telemetry and control rate in Hz (default: 1 / the mission's control_period)")
-    p.add_argument("--groups-per-process", type=int, default=None,
-                   help="group controllers per controller process (default: spread over as many processes as cores)")
-    p.add_argument("--adapter", default=None, choices=("auto", "speed_yawrate", "velocity", "arduplane"),
-                   help="command adapter (default: the mission's mavlink.adapter, else auto)")
-    p.add_argument("--no-dashboard", action="store_true", help="plain log lines and a progress line instead")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-mavlink-seed<N>)")
-    p.add_argument("--tlog", choices=TLOG_CHOICES, default="station",
-                   help="MAVLink telemetry logs in OUT/tlog: all (every datagram the station sent and received; "
-                        "about 200 MB for paper b), station (default: the controller link and what the station sent "
-                        "to the vehicles, not their telemetry), none. Figures, metrics and trajectory never need them")
-
-
-def default_out(m: Any) -> Path:
-    """``runs/<mission>-mavlink-seed<N>``."""
-    import re
-
-    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
-    return Path("runs") / f"{safe}-{m.method}-mavlink-seed{m.seed}"
 
 
 def run(args: argparse.Namespace) -> int:

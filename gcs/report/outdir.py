@@ -1,0 +1,48 @@
+"""Checking and creating an output folder, with a one-line reason when it cannot be used. Nothing heavy is
+imported here (``fwswarm run`` checks its ``--out`` before it starts the simulator)."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+__all__ = ["check_output_dir", "prepare_output_dir"]
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> str | None:
+    """Why ``path`` cannot be an output folder, as one line naming ``option`` (None if it can).
+
+    It can when it is an existing writable folder, or when its nearest existing ancestor is a
+    writable folder (the missing folders are created when the outputs are written). Writability is
+    tested by creating an unnamed temporary file there; nothing is created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        return f"{option} {p}: exists and is not a folder"
+    probe = p
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{option} {p}: {probe} is not a folder"
+    try:  # a real probe (permissions, read-only file systems, /proc, root): an unnamed file (O_TMPFILE)
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        return f"{option} {p}: cannot write in {probe}: {exc.strerror or exc}"
+    return None
+
+
+def prepare_output_dir(path: str | Path, option: str = "--out", subdir: str | None = None) -> str | None:
+    """:func:`check_output_dir`, then create the folder (and ``subdir`` in it); the one-line reason it
+    cannot be used, or None."""
+    why = check_output_dir(path, option)
+    if why:
+        return why
+    target = Path(path) / subdir if subdir else Path(path)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"{option} {path}: {exc.strerror or exc}"
+    return None

@@ -1,0 +1,42 @@
+"""The command-line arguments ``fwswarm gcs`` and ``fwswarm run`` share. Nothing heavy is imported here: ``fwswarm
+run`` builds its parser from this without loading the station (numpy, numba, the dialects)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+__all__ = ["TLOG_CHOICES", "add_station_arguments", "default_out"]
+
+TLOG_CHOICES = ("all", "station", "none")
+"""``--tlog`` choices (:class:`gcs.station.host.StationHost`)."""
+
+
+def add_station_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments shared by ``fwswarm gcs`` and ``fwswarm run``."""
+    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default=None,
+                   help="how the vehicles' clock runs (the ground station and controllers adapt; default: the "
+                        "mission's mavlink.clock, else lockstep)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="telemetry and control rate in Hz (default: 1 / the mission's control_period)")
+    p.add_argument("--groups-per-process", type=int, default=None,
+                   help="group controllers per controller process (default: spread over as many processes as cores)")
+    p.add_argument("--adapter", default=None, choices=("auto", "speed_yawrate", "velocity", "arduplane"),
+                   help="command adapter (default: the mission's mavlink.adapter, else auto)")
+    p.add_argument("--no-dashboard", action="store_true", help="plain log lines and a progress line instead")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-mavlink-seed<N>)")
+    p.add_argument("--tlog", choices=TLOG_CHOICES, default="station",
+                   help="MAVLink telemetry logs in OUT/tlog: all (every datagram the station sent and received; "
+                        "about 200 MB for paper b), station (default: the controller link and what the station sent "
+                        "to the vehicles, not their telemetry), none. Figures, metrics and trajectory never need them")
+
+
+def default_out(m: Any) -> Path:
+    """``runs/<mission>-mavlink-seed<N>``."""
+    import re
+
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
+    return Path("runs") / f"{safe}-{m.method}-mavlink-seed{m.seed}"
