@@ -824,7 +824,8 @@ class GroundStation:
         if known < n:
             return f"identifying vehicles: {known} / {n}; controllers heard {heard} / {n_g}"
         if heard < n_g:
-            return (f"starting controllers: {heard} / {n_g} heard (each loads its compiled kernels first)"
+            return (f"starting controllers: {heard} / {n_g} heard (each loads its compiled kernels first; "
+                    "the first run after an install compiles them)"
                     f"; {known} / {n} vehicles identified")
         if assigned == n_g and not self._started_ticks and self.ground_start:
             up = int(np.isfinite(self.up_wall[groups]).sum())
