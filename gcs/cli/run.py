@@ -5,7 +5,7 @@ Processes: ``fwswarm vehicles --mission`` (every aircraft a MAVLink 2 UDP endpoi
 against them, which starts the ``fwswarm controller`` processes. Outputs in ``--out`` (default
 ``runs/<mission>-<method>-mavlink-seed<N>``): ``metrics.json`` (``fwswarm sim``'s keys plus ``transport``,
 per-process CPU and message counts), ``trajectory.npz``, ``events.jsonl``, ``sim_truth.json`` (the
-simulator's ground truth: collisions, breakdowns), ``tlog/`` (one tlog per network), ``logs/`` (every
+simulator's ground truth: collisions, breakdowns), ``tlog/`` (``--tlog``: see ``fwswarm gcs``), ``logs/`` (every
 process's log) and the figures.
 
 Exit status: 0 the mission ran to its end; 1 a process failed (which one and how is printed, with its
@@ -33,7 +33,7 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(subparsers: Any) -> None:
     """Register ``fwswarm run``."""
-    from gcs.station.host import add_station_arguments
+    from gcs.station.args import add_station_arguments
 
     p = subparsers.add_parser("run", help="fly a mission over MAVLink: vehicles, controllers, ground station",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -65,8 +65,8 @@ def _how(code: int) -> str:
 def run(args: argparse.Namespace) -> int:
     """``fwswarm run``: returns the exit status."""
     from gcs.cli.sim import load_for_cli
-    from gcs.report.outputs import prepare_output_dir
-    from gcs.station.host import default_out
+    from gcs.report.outdir import prepare_output_dir
+    from gcs.station.args import default_out
 
     m = load_for_cli(args.mission, args.method, args.seed)
     if m is None:
@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with open(vlog, "wb") as lf:
             procs["vehicles"] = subprocess.Popen(vcmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
-        ports = _wait_ports(ports_file, procs["vehicles"], interrupted)
+        ports = _wait_ports(ports_file, procs["vehicles"], interrupted, say=_starting_lines(m.n_uav))
         if ports is None:
             if interrupted["flag"]:
                 return 130
@@ -145,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
                  else [f"udpout:127.0.0.1:{p}" for p in ports])
         gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
                 "--vehicles", *links]
-        for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter)):
+        for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter),
+                          ("--tlog", args.tlog)):
             if val is not None:
                 gcmd += [flag, str(val)]
         for flag in ("no_dashboard", "no_figures"):
@@ -189,10 +190,52 @@ def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float) ->
 
 
 
+def jit_cache_cold() -> bool:
+    """True when the compiled-kernel cache (``NUMBA_CACHE_DIR``, set by the CLI) holds none of this install's
+    vehicle-model kernels yet: the first run after an install or an edit of the compiled code compiles them (a
+    minute or more on 2 cores). Numba keeps a source directory's kernels in ``<dir name>_<sha1 of its path>``."""
+    import hashlib
+    import os
+
+    import vehicle_sim
+
+    d = os.environ.get("NUMBA_CACHE_DIR")
+    if not d:
+        return False
+    src = os.path.dirname(os.path.abspath(vehicle_sim.__file__))
+    sub = Path(d) / f"{os.path.basename(src)}_{hashlib.sha1(src.encode()).hexdigest()}"
+    try:
+        return not any(sub.glob("*.nbi"))
+    except OSError:
+        return False
+
+
+def _starting_lines(n: int) -> Any:
+    """A function of the elapsed wall seconds that returns the line saying what the run waits for while the
+    vehicle simulator starts (its kernels compile or load before it opens its ports)."""
+    cold = jit_cache_cold()
+    what = ("compiling kernels (first run after an install or a code change; a minute or more, once)" if cold
+            else "loading compiled kernels")
+
+    def line(elapsed: float) -> str:
+        return f"fwswarm run: starting the vehicle simulator ({n} aircraft): {what}; {elapsed:.0f} s"
+
+    return line
+
+
 def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],
-                timeout: float = 120.0) -> list[int] | None:
-    deadline = time.monotonic() + timeout
+                timeout: float = 120.0, say: Any = None, every: float = 5.0) -> list[int] | None:
+    """The vehicles' UDP ports once the simulator has written them (None: it exited, or ``timeout``); with
+    ``say`` (elapsed s -> line) a progress line on stdout at once and every ``every`` wall seconds."""
+    t0 = time.monotonic()
+    deadline = t0 + timeout
+    said = -math.inf
     while time.monotonic() < deadline and not interrupted["flag"]:
+        now = time.monotonic()
+        if say is not None and now - said >= every:
+            said = now
+            sys.stdout.write(say(now - t0) + "\n")
+            sys.stdout.flush()
         if path.exists():
             try:
                 return [int(p) for p in json.loads(path.read_text())["ports"]]
