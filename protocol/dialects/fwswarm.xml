@@ -3,10 +3,12 @@
   <!-- fwswarm: what the ground station and the group controllers tell each other that no common   -->
   <!-- message carries. Everything else on that link is common.xml (HEARTBEAT, PARAM_*, the mission -->
   <!-- protocol for the exclusion fences, STATUSTEXT, TIMESYNC). Documented in docs/protocol.md.    -->
+  <!-- Based on ardupilotmega.xml (which includes common.xml), so that ArduPilot's own messages     -->
+  <!-- (AHRS, AHRS2, MEMINFO, SIMSTATE, WIND, ...) are known by name wherever this dialect is used. -->
   <!-- Message id range 54800 - 54899 (no public dialect uses it).                                  -->
   <!-- Positions are in the mission's local ENU plane (x east, y north, metres, origin in           -->
   <!-- FWSWARM_ROUTE); doubles where the controller must see exactly what the ground station has.  -->
-  <include>common.xml</include>
+  <include>ardupilotmega.xml</include>
   <version>1</version>
   <enums>
     <enum name="FWSWARM_AIRCRAFT_STATE">

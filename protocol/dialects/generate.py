@@ -1,9 +1,10 @@
 """Regenerate ``protocol/dialects/fwswarm.py`` from ``fwswarm.xml`` with pymavlink's own generator.
 
 Run ``python -m protocol.dialects.generate`` after editing the XML; a test checks that the committed
-module is what the generator produces from the committed XML. The XML includes ``common.xml``; the
-generator is given pymavlink's copies of common.xml and what it includes (standard.xml, minimal.xml),
-so the dialect always matches the common definitions of the installed pymavlink.
+module is what the generator produces from the committed XML. The XML includes ``ardupilotmega.xml``
+(ArduPilot's dialect, which includes ``common.xml``); the generator is given pymavlink's copies of every
+message definition it ships, so the dialect always matches the ardupilotmega and common definitions of the
+installed pymavlink.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ def generate_source(xml_path: Path = XML_PATH) -> str:
     defs = Path(pymavlink.__file__).parent / "dialects" / "v20"
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        for name in ("common.xml", "standard.xml", "minimal.xml"):
-            shutil.copy(defs / name, d / name)
+        for xml in defs.glob("*.xml"):  # ardupilotmega.xml and everything it includes
+            shutil.copy(xml, d / xml.name)
         shutil.copy(xml_path, d / "fwswarm.xml")
         opts = mavgen.Opts(str(d / "fwswarm"), wire_protocol="2.0", language="Python3", validate=False)
         if not mavgen.mavgen(opts, [str(d / "fwswarm.xml")]):
