@@ -339,5 +339,5 @@ def run_loopback(mission: Mission, out: Path, *, figures: bool = True, profile: 
     write_truth(out / "sim_truth.json", res.truth)
     extra = {"transport": "loopback", "observation": "mavlink", "outcome": res.outcome, "clock": "lockstep",
              "rate_hz": lr.rate, "controllers": res.station.controller_summary(), "messages_from_controllers": lr.msgs,
-             "vehicle_links": vehicle_link_stats(res.station)}
+             "vehicle_links": vehicle_link_stats(res.station, lr.wire)}
     return write_outputs(res.station, out, wall_time_s=res.wall_time_s, figures=figures, extra=extra)

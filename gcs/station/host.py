@@ -640,7 +640,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
                                     msgs_out_per_s=host.msgs_out / wall if wall > 0 else 0.0, loss=host.loss(),
                                     clock=args.clock))
         reporter.close(interrupted=outcome == "interrupted")
-        extra = {"process": host.process_stats(), "vehicle_links": vehicle_link_stats(st), "outcome": outcome,
+        extra = {"process": host.process_stats(), "vehicle_links": vehicle_link_stats(st, host.wire), "outcome": outcome,
                  "clock": args.clock, "rate_hz": rate,
                  "controller_failures": host.failed_children, "controllers": st.controller_summary()}
         try:

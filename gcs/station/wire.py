@@ -6,11 +6,21 @@ socket host (:class:`gcs.station.host.StationHost`) and the in-process loopback 
 it, so both paths handle every message the same way.
 
 Per vehicle: a HEARTBEAT every second (autopilots stop streaming to a silent peer); until it is identified
-(AUTOPILOT_VERSION, asked with MAV_CMD_REQUEST_MESSAGE) and its streams are set (SET_MESSAGE_INTERVAL:
-LOCAL_POSITION_NED at the frame rate, ADSB_VEHICLE, ATTITUDE, VFR_HUD and GLOBAL_POSITION_INT off on this
-link; with ``mavlink.position: global`` GLOBAL_POSITION_INT at the frame rate and LOCAL_POSITION_NED off), the
-greeting and the requests every 0.5 s; once flying, a TIMESYNC latency probe with each greeting
-(when ``latency_probes``).
+(AUTOPILOT_VERSION, asked with MAV_CMD_REQUEST_MESSAGE) and its streams are set, the greeting and the requests
+every 0.5 s; once flying, a TIMESYNC latency probe with each greeting (when ``latency_probes``).
+
+Streams (:meth:`StationWire.streams`, on the station's own link of each vehicle; ``docs/protocol.md`` "Stream
+configuration"): REQUEST_DATA_STREAM MAV_DATA_STREAM_ALL at rate 0 turns the port's default streams off
+(ArduPilot: every MAVn_* / SRn_* group of the port it arrives on), then SET_MESSAGE_INTERVAL sets the one
+message the station uses -- LOCAL_POSITION_NED at the frame rate, or with ``mavlink.position: global``
+GLOBAL_POSITION_INT -- and turns ADSB_VEHICLE, ATTITUDE, VFR_HUD and the other position message off (checked
+with their COMMAND_ACK). A message the station does not use that still arrives from the autopilot
+:data:`UNUSED_GRACE` s after that (a port whose MAVn_OPTIONS forbid stream overrides, a message outside the
+stream groups) is switched off by itself with SET_MESSAGE_INTERVAL -1, up to :data:`OFF_TRIES` times.
+
+Receiving: every frame passes :func:`protocol.rxfilter.sift_frames` first -- its sequence number counts for
+the link's loss whatever its id, it is counted per (source, message id), and only the ids of
+:attr:`StationWire.wanted` are decoded.
 """
 
 from __future__ import annotations
@@ -29,9 +39,11 @@ from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import scan_traffic_datagram
 from protocol.linkloss import sequence_gap
+from protocol.rxfilter import SiftStats, sift_frames
+from protocol.stream import crc_extra_table
 
-__all__ = ["StationWire", "HELLO_PERIOD", "GREET_PERIOD", "GCS_SYSID", "GCS_COMPID", "overall_loss",
-           "vehicle_link_stats"]
+__all__ = ["StationWire", "HELLO_PERIOD", "GREET_PERIOD", "GCS_SYSID", "GCS_COMPID", "UNUSED_GRACE", "OFF_TRIES",
+           "station_msgids", "message_name", "overall_loss", "vehicle_link_stats"]
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +55,31 @@ HELLO_PERIOD = 0.5
 """Wall seconds between greetings of a vehicle that is not identified and set up yet."""
 GREET_PERIOD = 1.0
 """Wall seconds between heartbeats to every vehicle."""
+UNUSED_GRACE = 3.0
+"""Wall seconds after the streams were set before an unused message that still arrives is switched off alone."""
+OFF_TRIES = 3
+"""SET_MESSAGE_INTERVAL -1 requests per unused message and vehicle, at least :data:`UNUSED_GRACE` s apart."""
+_STREAMS_OFF = mav.MAV_DATA_STREAM_ALL
+_STREAK = 3  # checks in a row in which an unused message arrived before it is switched off alone
+_NEVER_OFF = frozenset({mav.MAVLINK_MSG_ID_STATUSTEXT, mav.MAVLINK_MSG_ID_PARAM_VALUE, mav.MAVLINK_MSG_ID_COMMAND_ACK,
+                        mav.MAVLINK_MSG_ID_HOME_POSITION, mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+                        mav.MAVLINK_MSG_ID_MISSION_ITEM_REACHED, mav.MAVLINK_MSG_ID_MISSION_ACK,
+                        mav.MAVLINK_MSG_ID_MISSION_COUNT, mav.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+                        mav.MAVLINK_MSG_ID_MISSION_REQUEST, mav.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+                        mav.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL})
+
+
+def station_msgids(position_msgid: int) -> frozenset[int]:
+    """The message ids the station decodes from a vehicle: HEARTBEAT, AUTOPILOT_VERSION, COMMAND_ACK, TIMESYNC
+    and its position message (LOCAL_POSITION_NED or GLOBAL_POSITION_INT)."""
+    return frozenset({mav.MAVLINK_MSG_ID_HEARTBEAT, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mav.MAVLINK_MSG_ID_COMMAND_ACK,
+                      mav.MAVLINK_MSG_ID_TIMESYNC, position_msgid})
+
+
+def message_name(msgid: int) -> str:
+    """The name of message ``msgid`` in the fwswarm dialect (ardupilotmega + common), else ``MSG_<id>``."""
+    cls = fwd.mavlink_map.get(msgid)
+    return str(cls.msgname) if cls is not None else f"MSG_{msgid}"
 
 
 class _Seq:
@@ -80,8 +117,12 @@ class StationWire:
         clock_ns: monotonic clock (ns) of the latency probes.
 
     Attributes:
-        msgs_in: MAVLink messages received (vehicles and controllers).
+        msgs_in: MAVLink frames received (vehicles and controllers), decoded or not.
         ctl_seq: sequence-gap loss on the controller link.
+        wanted: message ids decoded from the vehicles (:func:`station_msgids`); the others are dropped unread.
+        rx_counts: per vehicle, (sysid, compid, message id) -> frames received on its link.
+        sift: per vehicle, the receive sieve's counters (frames, kept, dropped, garbage bytes).
+        off_sent: SET_MESSAGE_INTERVAL -1 requests sent for unused messages that kept arriving.
     """
 
     def __init__(self, station: GroundStation, send_vehicle: Callable[[int, Any], None],
@@ -99,6 +140,14 @@ class StationWire:
         self.cparser = Parser(fast=True, dialect=fwd)
         self.ctl_seq = _Seq()
         self.msgs_in = 0
+        self.wanted = station_msgids(station.position_msgid)
+        self.rx_counts: list[dict[tuple[int, int, int], int]] = [{} for _ in range(n)]
+        self.sift = [SiftStats() for _ in range(n)]
+        self.off_sent = 0
+        self._crc_extra = crc_extra_table()
+        self._streams_at = np.full(n, math.inf)  # wall s the streams of a vehicle were last set
+        self._unused_seen: list[dict[int, tuple[int, int]]] = [{} for _ in range(n)]  # msgid -> (count, streak)
+        self._off: list[dict[int, tuple[int, float]]] = [{} for _ in range(n)]  # msgid -> (tries, wall s)
         self._seqs: list[int] = []
         self._started_ns = clock_ns()
 
@@ -120,44 +169,93 @@ class StationWire:
                     int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
                     0, 0, 0, 0, 0, 0))
             if st.known[i] and not self.stream_ok[i]:
-                self.streams(i)
+                self.streams(i, now)
+            elif self.stream_ok[i]:
+                if math.isinf(self._streams_at[i]):  # set on a reply, between two greetings
+                    self._streams_at[i] = now
+                self._unused_off(i, now)
 
-    def streams(self, i: int) -> None:
-        """Set vehicle ``i``'s streams on the station's link."""
+    def streams(self, i: int, now: float | None = None) -> None:
+        """Set vehicle ``i``'s streams on the station's link: the default streams off, the position message at
+        the frame rate, the messages a simulated or real autopilot may stream besides off (``now``: wall s)."""
         sysid = int(self.st.sysid[i])
         rate = self.st.cfg.rate
         pos = self.st.position_msgid  # LOCAL_POSITION_NED, or GLOBAL_POSITION_INT (mavlink.position: global)
         other = (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT if pos == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
                  else mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+        if now is not None:
+            self._streams_at[i] = now
+        # first every default stream off (no ACK; checked by what keeps arriving), then the intervals: on
+        # ArduPilot a REQUEST_DATA_STREAM resets the intervals of every message of the groups it sets
+        self.send_vehicle(i, mav.MAVLink_request_data_stream_message(sysid, 1, _STREAMS_OFF, 0, 0))
         for msgid, interval in ((pos, 1e6 / rate),
                                 (mav.MAVLINK_MSG_ID_ADSB_VEHICLE, -1.0), (mav.MAVLINK_MSG_ID_ATTITUDE, -1.0),
                                 (mav.MAVLINK_MSG_ID_VFR_HUD, -1.0), (other, -1.0)):
             self.send_vehicle(i, mav.MAVLink_command_long_message(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
                                                                   interval, 0, 0, 0, 0, 0))
 
+    def _unused_off(self, i: int, now: float) -> None:
+        """Switch off, one by one, the messages vehicle ``i``'s autopilot still streams that the station does not
+        use: arriving in :data:`_STREAK` checks in a row (about a second apart), :data:`UNUSED_GRACE` s after its
+        streams were set; replies and texts (:data:`_NEVER_OFF`) are left alone."""
+        if now - self._streams_at[i] < UNUSED_GRACE:
+            return
+        sysid = int(self.st.sysid[i])
+        seen = self._unused_seen[i]
+        off = self._off[i]
+        for (src, comp, msgid), c in self.rx_counts[i].items():
+            if src != sysid or comp != 1 or msgid in self.wanted or msgid in _NEVER_OFF:
+                continue
+            before, streak = seen.get(msgid, (0, 0))
+            streak = streak + 1 if c > before else 0
+            seen[msgid] = (c, streak)
+            tries, at = off.get(msgid, (0, -math.inf))
+            if streak < _STREAK or tries >= OFF_TRIES or now - at < UNUSED_GRACE:
+                continue
+            off[msgid] = (tries + 1, now)
+            self.off_sent += 1
+            if tries + 1 == OFF_TRIES:
+                log.warning("vehicle %d still sends %s, which the station does not use, after %d requests to stop",
+                            i, message_name(msgid), OFF_TRIES)
+            self.send_vehicle(i, mav.MAVLink_command_long_message(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
+                                                                  -1.0, 0, 0, 0, 0, 0))
+
     def link_up(self, i: int) -> None:
         """Vehicle ``i``'s link (re)connected: greet it and set its streams again."""
         self.stream_ok[i] = False
         self.hello_at[i] = -math.inf
+        self._off[i].clear()
+        self._unused_seen[i].clear()
+        self._streams_at[i] = math.inf
         self.st.vlink.reset(i)
 
     def on_vehicle_data(self, i: int, data: bytes) -> None:
-        """Whole MAVLink frames received from vehicle ``i``."""
+        """Whole MAVLink frames received from vehicle ``i``: every frame counted (sequence gaps, per message id),
+        the ones the station uses decoded."""
         st = self.st
         seqs = self._seqs
         seqs.clear()
-        _, positions, rest = scan_traffic_datagram(data, seqs)
+        data = sift_frames(data, self.wanted, seqs, self.rx_counts[i], self.sift[i], self._crc_extra)
+        self.msgs_in += len(seqs)
+        known = int(st.sysid[i])
+        if known:
+            st.vlink.note_frames(i, seqs, known)
+        if not data:
+            return
+        _, positions, rest = scan_traffic_datagram(data)
         if not rest:  # the per-frame position report: no message objects
-            self.msgs_in += len(positions)
-            st.vlink.note_frames(i, seqs, int(st.sysid[i]))
             for sysid, compid, (ms, x, y, _z, vx, vy, _vz) in positions:
-                if compid == 1 and sysid == st.sysid[i]:
+                if compid == 1 and sysid == known:
                     st.on_vehicle_position(i, int(ms), x, y, vx, vy)
             return
+        self._decode(i, data)
+        if not known and st.sysid[i]:  # its first HEARTBEAT was in these frames: they count on its link
+            st.vlink.note_frames(i, seqs, int(st.sysid[i]))
+
+    def _decode(self, i: int, data: bytes) -> None:
+        """Decode the frames vehicle ``i``'s link kept (:attr:`wanted`) and act on them."""
+        st = self.st
         for msg in self.vparsers[int(st.group[i])].feed(data):
-            self.msgs_in += 1
-            if msg.get_srcComponent() == 1 and msg.get_srcSystem() == st.sysid[i]:
-                st.note_vehicle_seq(i, msg.get_seq())
             name = msg.get_type()
             if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
                 st.sysid[i] = msg.get_srcSystem()
@@ -207,12 +305,27 @@ def overall_loss(st: GroundStation, wire: StationWire) -> float:
     return lost / total if total else 0.0
 
 
-def vehicle_link_stats(st: GroundStation) -> dict[str, Any]:
+def vehicle_link_stats(st: GroundStation, wire: StationWire | None = None) -> dict[str, Any]:
     """The vehicle links' packet counts for ``metrics.json``: sequence-gap loss, and the per-frame position
-    reports that did not arrive (a frame closed without them)."""
+    reports that did not arrive (a frame closed without them); with ``wire`` also what the autopilots sent: frames
+    per message name (from every vehicle's own autopilot, component 1), how many of them were decoded and how
+    many dropped unread, and the SET_MESSAGE_INTERVAL -1 requests for unused messages that kept coming."""
     vl = st.vlink
     worst = np.divide(vl.lost, vl.lost + vl.received, out=np.zeros(st.n), where=(vl.lost + vl.received) > 0)
-    return {"vehicle_link_packets_received": int(vl.received.sum()), "vehicle_link_packets_lost": int(vl.lost.sum()),
-            "vehicle_link_loss_worst": float(worst.max()) if st.n else 0.0,
-            "vehicle_link_loss_worst_vehicle": int(worst.argmax()) if st.n else -1,
-            "position_reports_missing": st.reports_missing, "position_reports_expected": st.reports_expected}
+    out: dict[str, Any] = {
+        "vehicle_link_packets_received": int(vl.received.sum()), "vehicle_link_packets_lost": int(vl.lost.sum()),
+        "vehicle_link_loss_worst": float(worst.max()) if st.n else 0.0,
+        "vehicle_link_loss_worst_vehicle": int(worst.argmax()) if st.n else -1,
+        "position_reports_missing": st.reports_missing, "position_reports_expected": st.reports_expected}
+    if wire is not None:
+        by_name: dict[str, int] = {}
+        for i, counts in enumerate(wire.rx_counts):
+            for (src, comp, msgid), c in counts.items():
+                if comp == 1 and src == st.sysid[i]:
+                    name = message_name(msgid)
+                    by_name[name] = by_name.get(name, 0) + c
+        out["vehicle_messages_by_type"] = dict(sorted(by_name.items(), key=lambda kv: (-kv[1], kv[0])))
+        out["vehicle_frames_decoded"] = sum(s.kept for s in wire.sift)
+        out["vehicle_frames_dropped_unread"] = sum(s.dropped for s in wire.sift)
+        out["vehicle_unused_off_requests"] = wire.off_sent
+    return out
