@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gcs.dashboard.render import event_line
 from gcs.mission.load import load_mission
 from gcs.station.core import GroundStation, StationConfig
 from protocol.linkloss import LinkLoss
@@ -110,3 +111,24 @@ def test_station_reports_a_lossy_vehicle_link_and_its_recovery() -> None:
     # the window runs from the first closed frame: frames 1..39, drops at 3, 6, .., 39 (the one at 39 shows
     # with the packet of frame 40, in the next window)
     assert d == "sequence gaps: 12 of 38 packets lost in the last 2 s"
+    # an aircraft's link: the event names the aircraft, not the group with its number
+    line = event_line(next(e for e in st.events if e.kind == "link_degraded"))
+    assert f"aircraft {victim}" in line and "group" not in line, line
+
+
+def test_controller_heartbeat_age_is_never_negative() -> None:
+    """A controller's status that already answers a frame the station has not closed (it is ahead by one frame
+    in real time) gives an age of 0, not -0.1 s; one that lags gives its lag."""
+    from protocol.dialects import fwswarm as fwd
+
+    m = load_mission(MINI)
+    st = GroundStation(m, StationConfig(rate=10.0, lockstep=False))
+
+    def status(ms: int) -> object:
+        return fwd.MAVLink_fwswarm_group_status_message(ms, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    st.close_frame(4, 0.0)  # frame 4 closed: 400 ms
+    st.on_controller_message(0, status(500), ("127.0.0.1", 1), 0.0)
+    assert st.group_statuses()[0].controller_age == 0.0
+    st.close_frame(8, 0.1)
+    assert st.group_statuses()[0].controller_age == pytest.approx(0.3)

@@ -21,7 +21,7 @@ EVENT_KINDS: tuple[str, ...] = ("breakdown", "vehicle_lost", "vehicle_back", "co
 """The ``kind`` values of :class:`EventRecord` (and of ``events.jsonl``)."""
 
 GROUP_EVENT_KINDS: frozenset[str] = frozenset({"controller_lost", "controller_back", "planner", "join",
-                                               "link_degraded", "link_ok", "airborne"})
+                                               "airborne"})
 """Event kinds whose :attr:`EventRecord.who` is a group id; in the other kinds it is an aircraft's global
 index (``-1``: swarm-wide, any kind). The dashboard and the log lines name the subject accordingly
 (``group 7``, ``aircraft 157``, ``swarm``)."""

@@ -780,7 +780,8 @@ class GroundStation:
             n_alive = int(alive.sum())
             n_broken = int((mem & (self.state == AIRCRAFT_BROKEN)).sum())
             n_lost = int((mem & (self.state == AIRCRAFT_LOST)).sum())
-            age = (now_ms - self.ctl_last_ms[g]) / 1000.0 if self.ctl_last_ms[g] >= 0 else math.inf
+            # (a controller's status may already answer a frame the station has not closed yet: age 0, not < 0)
+            age = max(0.0, (now_ms - self.ctl_last_ms[g]) / 1000.0) if self.ctl_last_ms[g] >= 0 else math.inf
             ll = float(loss[g]) if loss is not None else 0.0
             if self.ctl_lost[g]:
                 state = "lost"
