@@ -28,16 +28,18 @@ adapter (:mod:`gcs.controller.adapters`), echoing ``ms`` so that the lockstep si
 Broken-down and lost members are answered too (a hold setpoint the autopilot ignores), so that they never
 hold the simulator's clock.
 
-Bring-up (per member, each step checked and retried): wait for its HEARTBEAT, ask AUTOPILOT_VERSION (the
-adapter is chosen from it, unless the mission names one), set the stream intervals (LOCAL_POSITION_NED and
-ADSB_VEHICLE at the control rate, the rest off), switch to GUIDED, arm, and set GUID_SP_TIMEOUT where the
-autopilot has it. With the mission's ``mavlink.start: ground`` (aircraft that start on the ground, as ArduPlane SITL
-instances do; :data:`BRINGUP_GROUND`) the steps that work on the ground come first (heartbeat, version, intervals,
-GUID_SP_TIMEOUT, GUID_CRS_TAU, TKOFF_ALT read back), then: arm, TAKEOFF (custom mode 13: ArduPlane takes off in
-it, not in GUIDED), wait until the member reports at least :data:`CLIMB_SHARE` of TKOFF_ALT (the position stream's
-altitude: GLOBAL_POSITION_INT relative_alt or -LOCAL_POSITION_NED z), then GUIDED. A member is *up* when its last
-step is done, and the controller is *flying* (FWSWARM_CONTROLLER_FLYING) when every member is up: the ground
-station starts the formation flight (tick 0) on that.
+Bring-up (per member, each step checked and retried): wait for its HEARTBEAT, ask AUTOPILOT_VERSION (the adapter
+is chosen from it, unless the mission names one), set the streams on the controller's own link (the autopilot's
+default streams off with REQUEST_DATA_STREAM MAV_DATA_STREAM_ALL at rate 0, then SET_MESSAGE_INTERVAL: the
+position message and ADSB_VEHICLE at the control rate, VFR_HUD at 1 Hz for an airspeed adapter, the rest off),
+switch to GUIDED, arm, and set GUID_SP_TIMEOUT where the autopilot has it. With the mission's ``mavlink.start:
+ground`` (aircraft that start on the ground, as ArduPlane SITL instances do; :data:`BRINGUP_GROUND`) the steps
+that work on the ground come first (heartbeat, version, intervals, GUID_SP_TIMEOUT, GUID_CRS_TAU, TKOFF_ALT read
+back), then: arm, TAKEOFF (custom mode 13: ArduPlane takes off in it, not in GUIDED), wait until the member
+reports at least :data:`CLIMB_SHARE` of TKOFF_ALT (the position stream's altitude: GLOBAL_POSITION_INT
+relative_alt or -LOCAL_POSITION_NED z), then GUIDED. A member is *up* when its last step is done, and the
+controller is *flying* (FWSWARM_CONTROLLER_FLYING) when every member is up: the ground station starts the
+formation flight (tick 0) on that.
 
 Real SITL (the mission's ``mavlink`` keys; ``docs/scale.md``): ``position: global`` -- members are placed from
 GLOBAL_POSITION_INT (degE7, cm/s NED) on the mission's geodetic origin (FWSWARM_ROUTE's), which also ends a
@@ -55,6 +57,9 @@ Nothing here reads a clock or a socket: ``now`` (wall seconds, for retries and t
 argument, and the methods return ``(destination, message)`` pairs for the host (:mod:`gcs.controller.host`)
 to encode and send. Destinations are ``"gcs"``, a peer address on the ground-station socket, or a member
 index.
+
+Receiving from the members: every frame passes :func:`protocol.rxfilter.sift_frames` first (its sequence number
+counts for the member's link whatever its id; only :attr:`GroupController.wanted` is decoded).
 """
 
 from __future__ import annotations
@@ -79,6 +84,8 @@ from protocol.fastpath import scan_traffic_datagram
 from protocol.ftp import ftp_nak
 from protocol.linkloss import LinkLoss
 from protocol.mission_xfer import MissionReceiver, items_to_fence_circles, items_to_route
+from protocol.rxfilter import SiftStats, sift_frames
+from protocol.stream import crc_extra_table
 from swarm.law import N_DIAG, law41_kernel, pack_law_params
 from swarm.olfati import olfati_kernel, pack_olfati_params
 from swarm.params import sigma_norm_scalar
@@ -222,6 +229,11 @@ class GroupController:
         self.members: list[Member | None] = []
         self.member_link = LinkLoss(0)
         """Sequence-gap loss on each member's link to this controller (index: member)."""
+        self.member_counts: dict[tuple[int, int, int], int] = {}
+        """(sysid, compid, message id) -> frames received from the members (every frame, decoded or not)."""
+        self.sift = SiftStats()
+        """The members' links' receive sieve (frames, kept, dropped unread)."""
+        self._crc_extra = crc_extra_table()
         self._seqs: list[int] = []
         self.n_members = 0
         self.block_shape = (0, 0)
@@ -253,6 +265,10 @@ class GroupController:
         self._hold_ms = -1
         # real SITL (module docstring)
         self.position_global = mission.mavlink_position == "global"
+        self.wanted = frozenset({mav.MAVLINK_MSG_ID_HEARTBEAT, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                 mav.MAVLINK_MSG_ID_COMMAND_ACK, mav.MAVLINK_MSG_ID_PARAM_VALUE,
+                                 mav.MAVLINK_MSG_ID_ADSB_VEHICLE, mav.MAVLINK_MSG_ID_VFR_HUD, self._position_ids()[0]})
+        """Message ids decoded from the members; every other frame is counted and dropped unread."""
         self.arrival = mission.mavlink_timing == "arrival" and not lockstep
         self._epoch: float | None = None  # arrival timing: wall time of frame 0
         self._relay_rx: list[tuple[int, int, int, int, int]] = []
@@ -394,7 +410,6 @@ class GroupController:
         m = self.members[k]
         if m is None or msg.get_srcSystem() != m.sysid or msg.get_srcComponent() != 1:
             return []
-        self.member_link.note(k, msg.get_seq())
         name = msg.get_type()
         if name == "GLOBAL_POSITION_INT" and self.position_global:
             ms = int(msg.time_boot_ms)
@@ -450,23 +465,25 @@ class GroupController:
         ``parser`` and :meth:`on_vehicle_message`.
 
         Returns:
-            ``(messages, replies)``: MAVLink messages received and the replies (``(k, msg)`` pairs) in order.
+            ``(frames, replies)``: MAVLink frames received (decoded or not) and the replies (``(k, msg)`` pairs) in
+            order.
         """
         seqs = self._seqs
         seqs.clear()
-        traffic, positions, rest = scan_traffic_datagram(data, seqs)
+        data = sift_frames(data, self.wanted, seqs, self.member_counts, self.sift, self._crc_extra)
+        m = self.members[k] if 0 <= k < len(self.members) else None
+        if m is not None:  # every frame with a valid header counts for the link, decoded or not
+            self.member_link.note_frames(k, seqs, m.sysid)
+        if not data:
+            return len(seqs), []
+        traffic, positions, rest = scan_traffic_datagram(data)
         if not rest:
-            m = self.members[k] if 0 <= k < len(self.members) else None
-            if m is not None:
-                self.member_link.note_frames(k, seqs, m.sysid)
             self.on_member_traffic(k, traffic, positions)
-            return len(traffic) + len(positions), []
-        n = 0
+            return len(seqs), []
         out: list[tuple[Any, Any]] = []
         for msg in parser.feed(data):
-            n += 1
             out += self.on_vehicle_message(k, msg, now)
-        return n, out
+        return len(seqs), out
 
     def on_member_traffic(self, k: int, traffic: list[tuple[int, int, int, int, int]],
                           positions: list[tuple[int, int, tuple[float, ...]]]) -> None:
@@ -562,8 +579,11 @@ class GroupController:
         pos, other = self._position_ids()
         if step in ("interval_pos", "interval_adsb"):
             msgid = pos if step == "interval_pos" else mav.MAVLINK_MSG_ID_ADSB_VEHICLE
-            return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid,
-                                                     1e6 / self.rate, 0, 0, 0, 0, 0)]
+            out: list[Any] = []
+            if step == "interval_pos":  # the default streams off first: on ArduPilot this resets every interval
+                out.append(mav.MAVLink_request_data_stream_message(ts, tc, mav.MAV_DATA_STREAM_ALL, 0, 0))
+            return out + [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid,
+                                                           1e6 / self.rate, 0, 0, 0, 0, 0)]
         if step == "interval_off":  # VFR_HUD at 1 Hz for an airspeed adapter (its groundspeed / airspeed)
             hud = 1e6 if m.adapter is not None and m.adapter.name == "arduplane" else -1.0
             return [mav.MAVLink_command_long_message(ts, tc, mav.MAV_CMD_SET_MESSAGE_INTERVAL, conf, msgid, interval,
