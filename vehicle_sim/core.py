@@ -34,6 +34,7 @@ from numba import njit
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
+from protocol.dialects import fwswarm as fwd
 from protocol.ftp import ftp_nak
 from protocol.signing import SigningConfig
 
@@ -41,6 +42,7 @@ from .autopilot import SP_COURSE, SP_POINT, SP_RATE, Fleet, PlaneMode
 from .config import SimConfig
 from .missions import CMD_CHANGE_SPEED, CMD_LOITER_UNLIM, CMD_RTL, CMD_WAYPOINT, Item, MissionStore, home_item, item_xy
 from .profiles import ARDUPLANE_RESPONSE, heading_response, speed_slew
+from .sitl_telemetry import SITL_ONLY
 from .telemetry import (
     DATA_STREAM_GROUPS,
     STREAM_INDEX,
@@ -321,7 +323,7 @@ class AutopilotCore:
         """A pymavlink message ``name`` describing aircraft ``i`` now (REQUEST_MESSAGE and tests)."""
         idx = np.array([i])
         fields = build_fields(self.fleet, name, idx, self.time_boot_ms)
-        cls = getattr(mav, f"MAVLink_{name.lower()}_message")
+        cls = getattr(mav, f"MAVLink_{name.lower()}_message", None) or getattr(fwd, f"MAVLink_{name.lower()}_message")
         kw = {}
         for key, val in fields.items():
             a = np.asarray(val)
@@ -648,6 +650,8 @@ class AutopilotCore:
                 extra.append(self.message_now(i, name))
         elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             name = self._stream_name(p[0])
+            if name in SITL_ONLY and "sitl_streams" not in self.fleet.quirks:  # ArduPilot's own: SITL profile only
+                name = None
             if name is None or not math.isfinite(p[1]):
                 result = mav.MAV_RESULT_UNSUPPORTED if name is None else mav.MAV_RESULT_DENIED
             else:

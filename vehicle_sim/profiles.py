@@ -45,7 +45,16 @@ from one simulator serving many aircraft (:data:`SITL_QUIRKS`, each switchable w
 * ``shared_uid`` -- AUTOPILOT_VERSION's ``uid`` is 0 and ``uid2`` the machine's id, the same for every
   aircraft: ArduPilot sends ``uid = 0`` and fills ``uid2`` from ``hal.util->get_system_id_unformatted``,
   which SITL reads from ``/etc/machine-id`` -- one file for every instance on a machine
-  (:data:`SITL_MACHINE_ID`, a made-up id, stands for it).
+  (:data:`SITL_MACHINE_ID`, a made-up id, stands for it);
+* ``sitl_streams`` -- ArduPlane's default streams on every link (:data:`SITL_STREAMS`): each peer, the ground
+  station's port as the controller's, gets every message of ArduPlane's stream groups at the group's default
+  rate (1 Hz for every group on ArduPlane: ``AP_MAV_DEFAULT_STREAM_RATE_*`` in ``GCS_MAVLink_Parameters.cpp``),
+  ArduPilot's own messages (AHRS, AHRS2, MEMINFO, SIMSTATE, WIND, AOA_SSA, ESC_TELEMETRY_1_TO_4, ...)
+  included, until that peer turns them off as ArduPilot lets it: REQUEST_DATA_STREAM for a group (rate 0 =
+  off; MAV_DATA_STREAM_ALL for every group) or SET_MESSAGE_INTERVAL per message. The mix and rates are those of
+  the recording in ``tests/data/arduplane-sitl-run`` (``tests/vehicle_sim/test_sitl_streams.py`` holds them
+  within 10 %); the values are plausible (attitude, position, speeds from the model; sensors at rest values),
+  not a sensor model.
 """
 
 from __future__ import annotations
@@ -55,14 +64,44 @@ from dataclasses import dataclass
 
 from swarm.airframe import G0
 
-__all__ = ["PROFILES", "SITL_QUIRKS", "SITL_MACHINE_ID", "GuidedResponse", "ARDUPLANE_RESPONSE", "heading_response",
+__all__ = ["PROFILES", "SITL_QUIRKS", "SITL_MACHINE_ID", "SITL_STREAMS", "SITL_NAV_ONLY", "GuidedResponse",
+           "ARDUPLANE_RESPONSE", "heading_response",
            "speed_slew"]
 
 PROFILES = ("fwswarm", "arduplane", "arduplane-sitl")
-SITL_QUIRKS = ("own_origin", "boot_clock", "no_adsb", "eas2tas", "shared_uid")
+SITL_QUIRKS = ("own_origin", "boot_clock", "no_adsb", "eas2tas", "shared_uid", "sitl_streams")
 """What ``arduplane-sitl`` adds to ``arduplane`` (all of them by default; see the module docstring)."""
 SITL_MACHINE_ID = b"3f0b6c2e9a5d4e71"
 """The ``/etc/machine-id`` the ``shared_uid`` behaviour reports (first 16 of its 32 hex digits, as ASCII)."""
+
+# MAV_DATA_STREAM ids of ArduPilot's stream groups (MAVn_* / SRn_* parameters of a port)
+_RAW_SENSORS, _EXT_STAT, _RC_CHANNELS, _POSITION, _EXTRA1, _EXTRA2, _EXTRA3 = 1, 2, 3, 6, 10, 11, 12
+SITL_STREAMS: dict[str, tuple[int, float]] = {
+    # MAVn_RAW_SENS
+    "RAW_IMU": (_RAW_SENSORS, 1.0), "SCALED_IMU2": (_RAW_SENSORS, 1.0), "SCALED_IMU3": (_RAW_SENSORS, 1.0),
+    "SCALED_PRESSURE": (_RAW_SENSORS, 1.0), "SCALED_PRESSURE2": (_RAW_SENSORS, 1.0), "AIRSPEED": (_RAW_SENSORS, 1.0),
+    # MAVn_EXT_STAT
+    "SYS_STATUS": (_EXT_STAT, 1.0), "POWER_STATUS": (_EXT_STAT, 1.0), "MEMINFO": (_EXT_STAT, 1.0),
+    "MISSION_CURRENT": (_EXT_STAT, 1.0), "GPS_RAW_INT": (_EXT_STAT, 1.0), "NAV_CONTROLLER_OUTPUT": (_EXT_STAT, 1.0),
+    "POSITION_TARGET_GLOBAL_INT": (_EXT_STAT, 1.0),
+    # MAVn_RC_CHAN
+    "SERVO_OUTPUT_RAW": (_RC_CHANNELS, 1.0), "RC_CHANNELS": (_RC_CHANNELS, 1.0),
+    # MAVn_POSITION
+    "GLOBAL_POSITION_INT": (_POSITION, 1.0), "LOCAL_POSITION_NED": (_POSITION, 1.0),
+    # MAVn_EXTRA1
+    "ATTITUDE": (_EXTRA1, 1.0), "SIMSTATE": (_EXTRA1, 1.0), "AHRS2": (_EXTRA1, 1.0), "AOA_SSA": (_EXTRA1, 1.0),
+    "ESC_TELEMETRY_1_TO_4": (_EXTRA1, 1.0),
+    # MAVn_EXTRA2
+    "VFR_HUD": (_EXTRA2, 1.0),
+    # MAVn_EXTRA3 (TERRAIN_REQUEST: SITL asks for terrain blocks nobody serves, about every other second)
+    "AHRS": (_EXTRA3, 1.0), "WIND": (_EXTRA3, 1.0), "SYSTEM_TIME": (_EXTRA3, 1.0), "TERRAIN_REPORT": (_EXTRA3, 1.0),
+    "TERRAIN_REQUEST": (_EXTRA3, 0.5), "BATTERY_STATUS": (_EXTRA3, 1.0), "EKF_STATUS_REPORT": (_EXTRA3, 1.0),
+    "VIBRATION": (_EXTRA3, 1.0),
+}
+"""ArduPlane's default streams (``sitl_streams``): message -> (its MAV_DATA_STREAM group, default rate in Hz).
+HEARTBEAT (1 Hz) is no stream; ADSB_VEHICLE (MAVn_ADSB) is sent only with traffic, which SITL has none of."""
+SITL_NAV_ONLY = frozenset({"NAV_CONTROLLER_OUTPUT", "POSITION_TARGET_GLOBAL_INT"})
+"""Streams ArduPlane sends only in a navigating mode (not in MANUAL: 30 s of the recording's ground phase)."""
 
 
 @dataclass(frozen=True)

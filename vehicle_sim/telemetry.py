@@ -4,7 +4,10 @@ Theory of operation
 -------------------
 *Streams.* Every aircraft streams the messages of :data:`STREAMS`. Each (aircraft, peer) pair has its
 own rate per stream (:class:`PeerTable`): the aircraft's SR0_* parameter unless the peer asked for
-another rate with REQUEST_DATA_STREAM (ArduPilot stream groups) or MAV_CMD_SET_MESSAGE_INTERVAL.
+another rate with REQUEST_DATA_STREAM (ArduPilot stream groups) or MAV_CMD_SET_MESSAGE_INTERVAL. With the
+``sitl_streams`` behaviour (the ``arduplane-sitl`` profile) the defaults are ArduPlane's instead
+(:data:`vehicle_sim.profiles.SITL_STREAMS`: every group at 1 Hz, ArduPilot's own messages included, built by
+:mod:`vehicle_sim.sitl_telemetry`); without it those extra streams are never sent.
 Scheduling is in whole telemetry frames (integers, so it is deterministic): a stream at ``hz`` is
 due every ``max(1, round(rate / hz))`` frames, counted from the frame the pair appeared.
 
@@ -38,12 +41,14 @@ from protocol import frames
 from protocol._layout import x25_table
 from protocol.batch import BatchEncoder, EncodedBatch, restamp_frame, restamp_frames, seq_crc_table
 from protocol.codec import Encoder
+from protocol.dialects import fwswarm as fwd
 from protocol.identity import ARDUPLANE_SITL_SW_VERSION, FWSWARM_PRODUCT_ID, FWSWARM_VENDOR_ID
 from protocol.signing import SigningConfig, resign_frame
 from swarm.neighbors import neighbor_lists
 
 from .autopilot import Fleet, PlaneMode
-from .profiles import SITL_MACHINE_ID
+from .profiles import SITL_MACHINE_ID, SITL_NAV_ONLY, SITL_STREAMS
+from .sitl_telemetry import SITL_ONLY, sitl_fields
 
 __all__ = ["STREAMS", "STREAM_PARAM", "DATA_STREAM_GROUPS", "PeerTable", "Transmitter", "build_fields",
            "traffic_lists", "base_mode", "SENSORS"]
@@ -53,22 +58,27 @@ __all__ = ["STREAMS", "STREAM_PARAM", "DATA_STREAM_GROUPS", "PeerTable", "Transm
 #: the aircraft's frame: a lockstep controller knows that frame k of aircraft i is complete when i's
 #: LOCAL_POSITION_NED (or GLOBAL_POSITION_INT, ATTITUDE, SYSTEM_TIME) of frame k has arrived.
 STREAMS: tuple[str, ...] = ("HEARTBEAT", "SYS_STATUS", "ADSB_VEHICLE", "VFR_HUD", "GLOBAL_POSITION_INT",
-                            "LOCAL_POSITION_NED", "ATTITUDE", "SYSTEM_TIME")
+                            "LOCAL_POSITION_NED", "ATTITUDE", "SYSTEM_TIME", *SITL_ONLY)
 #: Parameter giving each stream's default rate (Hz); HEARTBEAT is fixed at 1 Hz.
 STREAM_PARAM: dict[str, str | None] = {
     "HEARTBEAT": None, "SYS_STATUS": "SR0_EXT_STAT", "GLOBAL_POSITION_INT": "SR0_POSITION",
     "LOCAL_POSITION_NED": "SR0_POSITION", "ATTITUDE": "SR0_EXTRA1", "VFR_HUD": "SR0_EXTRA2",
     "SYSTEM_TIME": "SR0_EXTRA3", "ADSB_VEHICLE": "SR0_ADSB"}
-#: MAV_DATA_STREAM id -> streams it sets (ArduPilot groups restricted to what we send; 0 = ALL).
+#: MAV_DATA_STREAM id -> streams it sets (ArduPilot's groups, restricted to what we send; 0 = ALL: every group,
+#: MAVn_ADSB's too, as ArduPilot's handle_request_data_stream does).
 DATA_STREAM_GROUPS: dict[int, tuple[str, ...]] = {
     mav.MAV_DATA_STREAM_ALL: tuple(n for n in STREAMS if n != "HEARTBEAT"),
-    mav.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS",),
-    mav.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
-    mav.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",), mav.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
-    mav.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME",)}
+    **{g: tuple(n for n in STREAMS if SITL_STREAMS.get(n, (-1, 0.0))[0] == g)
+       for g in (mav.MAV_DATA_STREAM_RAW_SENSORS, mav.MAV_DATA_STREAM_EXTENDED_STATUS, mav.MAV_DATA_STREAM_RC_CHANNELS,
+                 mav.MAV_DATA_STREAM_POSITION, mav.MAV_DATA_STREAM_EXTRA1, mav.MAV_DATA_STREAM_EXTRA2,
+                 mav.MAV_DATA_STREAM_EXTRA3)}}
 STREAM_INDEX = {name: k for k, name in enumerate(STREAMS)}
-#: Message ids of the streams.
-STREAM_MSGID = {name: int(getattr(mav, f"MAVLINK_MSG_ID_{name}")) for name in STREAMS}
+#: Message ids of the streams (ArduPilot's own messages from the fwswarm dialect, which includes ardupilotmega).
+STREAM_MSGID = {name: int(getattr(fwd, f"MAVLINK_MSG_ID_{name}")) for name in STREAMS}
+_SITL_ONLY_COLS = np.array([STREAM_INDEX[n] for n in SITL_ONLY], dtype=np.int64)
+_NAV_ONLY_COLS = np.array([STREAM_INDEX[n] for n in sorted(SITL_NAV_ONLY)], dtype=np.int64)
+_SITL_DEFAULT_HZ = np.array([1.0 if n == "HEARTBEAT" else SITL_STREAMS.get(n, (0, math.nan))[1] for n in STREAMS])
+"""Default rate of every stream with ``sitl_streams`` (NaN: the SR0_* parameter's, i.e. ADSB_VEHICLE)."""
 
 #: SYS_STATUS sensor bits reported present, enabled and (normally) healthy.
 SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -109,6 +119,8 @@ def build_fields(fleet: Fleet, name: str, idx: np.ndarray, time_boot_ms: int) ->
     Returns:
         field name -> array [K] (or scalar).
     """
+    if name in SITL_ONLY:
+        return sitl_fields(fleet, name, idx, time_boot_ms)
     if fleet.quirks and name not in ("HEARTBEAT", "SYS_STATUS"):
         return _sitl_fields(fleet, name, idx, time_boot_ms)
     return _plain_fields(fleet, name, idx, time_boot_ms)
@@ -366,7 +378,7 @@ class Transmitter:
             if be is None:
                 be = self._batch[name] = BatchEncoder(name)
             return be.encode(fields, sysid=self.sysid[owner], compid=1, seq=0, n=r)
-        cls = getattr(mav, f"MAVLink_{name.lower()}_message")
+        cls = getattr(mav, f"MAVLink_{name.lower()}_message", None) or getattr(fwd, f"MAVLink_{name.lower()}_message")
         cols: dict[str, Any] = {
             k: (v if isinstance(v, list) else np.broadcast_to(np.asarray(v), (r,) + np.shape(v)[1:]))
             for k, v in fields.items()}
@@ -499,16 +511,27 @@ class PeerTable:
         return np.flatnonzero(self.active[:p] & (self.veh[:p] == i)).tolist()
 
     def hz(self, fleet: Fleet, rows: np.ndarray | None = None) -> np.ndarray:
-        """[R, M] effective rates (Hz) of the given rows (all rows if None)."""
+        """[R, M] effective rates (Hz) of the given rows (all rows if None): the peer's override, else the
+        default (the SR0_* parameter, or with ``sitl_streams`` ArduPlane's); the SITL-only streams are 0
+        without ``sitl_streams``."""
         p = len(self.peer)
         rows = np.arange(p) if rows is None else np.asarray(rows, dtype=np.int64)
         default = np.empty((rows.size, len(STREAMS)))
         veh = self.veh[rows]
+        sitl = "sitl_streams" in fleet.quirks
         for k, name in enumerate(STREAMS):
-            pname = STREAM_PARAM[name]
-            default[:, k] = 1.0 if pname is None else fleet.params.col(pname)[veh]
+            pname = STREAM_PARAM.get(name)
+            if sitl and not math.isnan(_SITL_DEFAULT_HZ[k]):
+                default[:, k] = _SITL_DEFAULT_HZ[k]
+            elif pname is None:
+                default[:, k] = 1.0 if name == "HEARTBEAT" else 0.0
+            else:
+                default[:, k] = fleet.params.col(pname)[veh]
         ov = self.override[rows]
-        return np.where(np.isnan(ov), default, ov)
+        out = np.where(np.isnan(ov), default, ov)
+        if not sitl:
+            out[:, _SITL_ONLY_COLS] = 0.0
+        return out
 
     def set_rate(self, row: int, names: Sequence[str], hz: float | None, frame: int) -> None:
         """Override (``hz`` >= 0; 0 disables) or reset to default (``None``) the rate of streams for a row."""
@@ -545,4 +568,7 @@ class PeerTable:
         nd = self.next_due[rows]
         nd[due] = frame + step[due]
         self.next_due[rows] = nd
+        if "sitl_streams" in fleet.quirks:  # ArduPlane sends its navigation targets only in a navigating mode
+            manual = fleet.s.mode[self.veh[rows]] == PlaneMode.MANUAL
+            due[np.ix_(manual, _NAV_ONLY_COLS)] = False
         return rows, due
