@@ -12,11 +12,13 @@ vehicle link passes, before any decoding:
 * frames whose id is in ``wanted`` are handed on, in order, for decoding (their CRC is checked there);
   the others are dropped from their header, never decoded.
 
-Garbage (bytes that are no frame start) is skipped. A frame found by hunting after garbage is only believed
-when its CRC checks (ids of ``crc_extra``) or, for an id without CRC_EXTRA, when the next byte starts a
-frame or ends the data -- so a stray 0xFD in garbage cannot invent a sequence number. Frames in the
-normal, contiguous case are taken from their header alone: cheap, and on a TCP link
-:class:`protocol.stream.StreamFramer` has checked their CRC already.
+A frame is believed -- its sequence number counted -- only when its CRC checks (every id of ``crc_extra``:
+ardupilotmega, common and fwswarm) or, for a MAVLink 2 id without CRC_EXTRA, when the data ends with it or the
+frame after it checks (every MAVLink 1 id is in those dialects, so an unknown one is garbage); anything else
+is garbage, skipped to the next start marker. So garbage with a 0xFD in it cannot invent a sequence number or
+swallow the frames behind it (left: a garbage MAVLink 2 header with valid flags, an unknown id and a length
+that ends exactly where a real frame starts). The CRC costs one C call per frame (``fastcrc``); nothing is
+decoded.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from collections.abc import Collection
 from fastcrc import crc16
 
 __all__ = ["SiftStats", "sift_frames"]
+
+_EXTRA = tuple(bytes((k,)) for k in range(256))  # CRC_EXTRA byte -> the one-byte string the CRC is fed
 
 
 class SiftStats:
@@ -68,15 +72,17 @@ def _frame_at(data: bytes, i: int, n: int) -> tuple[int, int, int, int] | None:
     return None
 
 
-def _believable(data: bytes, i: int, flen: int, msgid: int, hlen: int, n: int, crc_extra: dict[int, int]) -> bool:
-    """A frame found after garbage: its CRC checks (or, without CRC_EXTRA, the next byte starts a frame)."""
-    ce = crc_extra.get(msgid)
+def _checks(data: bytes, i: int, n: int, crc_extra: dict[int, int], unknown_ok: bool) -> bool:
+    """The frame at ``i`` has a header that fits and a CRC that checks; an id without CRC_EXTRA passes when
+    ``unknown_ok`` (the look-ahead of an unknown frame goes one frame deep)."""
+    hdr = _frame_at(data, i, n)
+    if hdr is None:
+        return False
+    ce = crc_extra.get(hdr[1])
     if ce is None:
-        nxt = i + flen
-        return nxt == n or data[nxt] in (0xFD, 0xFE)
-    plen = data[i + 1]
-    crc = crc16.mcrf4xx(bytes((ce,)), crc16.mcrf4xx(data[i + 1:i + hlen + plen], 0xFFFF))
-    return crc == (data[i + hlen + plen] | (data[i + hlen + plen + 1] << 8))
+        return unknown_ok
+    c = i + hdr[3] + data[i + 1]  # the CRC follows the payload (before a signature)
+    return crc16.mcrf4xx(_EXTRA[ce], crc16.mcrf4xx(data[i + 1:c], 0xFFFF)) == (data[c] | (data[c + 1] << 8))
 
 
 def sift_frames(data: bytes, wanted: Collection[int], seqs: list[int], counts: dict[tuple[int, int, int], int],
@@ -84,12 +90,12 @@ def sift_frames(data: bytes, wanted: Collection[int], seqs: list[int], counts: d
     """Note every frame of ``data`` and return the frames whose message id is in ``wanted``.
 
     Args:
-        data: whole frames (a UDP datagram, or a chunk of :class:`protocol.stream.StreamFramer`).
+        data: received frames (a UDP datagram, or a chunk of :class:`protocol.stream.StreamFramer`).
         wanted: message ids that somebody decodes.
         seqs: ``seq | sysid << 8 | compid << 16`` of every frame is appended, in order.
         counts: (sysid, compid, message id) -> frames received, updated.
         stats: the link's counters, updated.
-        crc_extra: message id -> CRC_EXTRA, for frames found after garbage (:func:`protocol.stream.crc_extra_table`).
+        crc_extra: message id -> CRC_EXTRA (:func:`protocol.stream.crc_extra_table`).
 
     Returns:
         The kept frames back to back (``data`` itself when every frame is kept, ``b""`` when none is).
@@ -98,30 +104,35 @@ def sift_frames(data: bytes, wanted: Collection[int], seqs: list[int], counts: d
     i = 0
     keep: list[tuple[int, int]] = []
     noted = kept = 0
-    resync = False
+    get = counts.get
     while i < n:
         hdr = _frame_at(data, i, n)
-        if hdr is None or (resync and not _believable(data, i, hdr[0], hdr[1], hdr[3], n, crc_extra)):
+        if hdr is not None:
+            flen, msgid, packed, _ = hdr
+            end = i + flen
+            ce = crc_extra.get(msgid)
+            if ce is None:  # no CRC_EXTRA to check it with: a MAVLink 2 frame followed by a good one (or the end)
+                ok = data[i] == 0xFD and (end == n or _checks(data, end, n, crc_extra, True))
+            else:
+                ok = _checks(data, i, n, crc_extra, False)
+        if hdr is None or not ok:
             j = i + 1
             while j < n and data[j] != 0xFD and data[j] != 0xFE:
                 j += 1
             stats.garbage_bytes += j - i
             i = j
-            resync = True
             continue
-        resync = False
-        flen, msgid, packed, _ = hdr
         seqs.append(packed)
         noted += 1
         key = ((packed >> 8) & 0xFF, packed >> 16, msgid)
-        counts[key] = counts.get(key, 0) + 1
+        counts[key] = get(key, 0) + 1
         if msgid in wanted:
             kept += 1
             if keep and keep[-1][1] == i:
-                keep[-1] = (keep[-1][0], i + flen)
+                keep[-1] = (keep[-1][0], end)
             else:
-                keep.append((i, i + flen))
-        i += flen
+                keep.append((i, end))
+        i = end
     stats.frames += noted
     stats.kept += kept
     stats.dropped += noted - kept
