@@ -43,7 +43,7 @@ def _core(quirks: tuple[str, ...] | None, profile: str = "arduplane-sitl") -> Au
 def test_sitl_profile_reports_each_aircraft_in_its_own_frame_and_clock() -> None:
     core = _core(None)
     fl = core.fleet
-    assert fl.quirks == {"own_origin", "boot_clock", "no_adsb", "eas2tas", "shared_uid"}
+    assert fl.quirks == {"own_origin", "boot_clock", "no_adsb", "eas2tas", "shared_uid", "sitl_streams"}
     for _ in range(20):
         core.step_frame()
     idx = np.arange(fl.n)
