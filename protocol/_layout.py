@@ -88,13 +88,13 @@ def message_class(msg: str | int | type) -> type:
         msg: ``"GLOBAL_POSITION_INT"``, ``33`` or ``MAVLink_global_position_int_message``.
 
     Returns:
-        The pymavlink message class: the common dialect's, else the fwswarm dialect's (ardupilotmega + common +
-        fwswarm: ArduPilot's own messages such as AHRS or SIMSTATE).
+        The pymavlink message class: the common dialect's, else ardupilotmega's (ArduPilot's own messages such
+        as AHRS or SIMSTATE).
 
     Raises:
         InvalidArgumentError: if the message is in neither dialect.
     """
-    from .dialects import fwswarm as _fwd
+    from pymavlink.dialects.v20 import ardupilotmega as _fwd  # (precompiled by pip: cheap to import)
 
     if isinstance(msg, type):
         if not (issubclass(msg, _mav.MAVLink_message) or issubclass(msg, _fwd.MAVLink_message)):
@@ -103,12 +103,12 @@ def message_class(msg: str | int | type) -> type:
     if isinstance(msg, int):
         cls = _mav.mavlink_map.get(msg) or _fwd.mavlink_map.get(msg)
         if cls is None:
-            raise InvalidArgumentError(f"msgid {msg} is not in the common or fwswarm dialect")
+            raise InvalidArgumentError(f"msgid {msg} is not in the common or ardupilotmega dialect")
         return cls
     attr = "MAVLink_" + msg.lower() + "_message"
     cls = getattr(_mav, attr, None) or getattr(_fwd, attr, None)
     if cls is None:
-        raise InvalidArgumentError(f"message {msg!r} is not in the common or fwswarm dialect")
+        raise InvalidArgumentError(f"message {msg!r} is not in the common or ardupilotmega dialect")
     return cls
     attr = "MAVLink_" + msg.lower() + "_message"
     cls = getattr(_mav, attr, None)

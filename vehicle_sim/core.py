@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
-from protocol.dialects import fwswarm as fwd
 from protocol.ftp import ftp_nak
 from protocol.signing import SigningConfig
 
@@ -323,7 +323,7 @@ class AutopilotCore:
         """A pymavlink message ``name`` describing aircraft ``i`` now (REQUEST_MESSAGE and tests)."""
         idx = np.array([i])
         fields = build_fields(self.fleet, name, idx, self.time_boot_ms)
-        cls = getattr(mav, f"MAVLink_{name.lower()}_message", None) or getattr(fwd, f"MAVLink_{name.lower()}_message")
+        cls = getattr(mav, f"MAVLink_{name.lower()}_message", None) or getattr(apm, f"MAVLink_{name.lower()}_message")
         kw = {}
         for key, val in fields.items():
             a = np.asarray(val)

@@ -35,13 +35,13 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
 from protocol._layout import x25_table
 from protocol.batch import BatchEncoder, EncodedBatch, restamp_frame, restamp_frames, seq_crc_table
 from protocol.codec import Encoder
-from protocol.dialects import fwswarm as fwd
 from protocol.identity import ARDUPLANE_SITL_SW_VERSION, FWSWARM_PRODUCT_ID, FWSWARM_VENDOR_ID
 from protocol.signing import SigningConfig, resign_frame
 from swarm.neighbors import neighbor_lists
@@ -73,8 +73,8 @@ DATA_STREAM_GROUPS: dict[int, tuple[str, ...]] = {
                  mav.MAV_DATA_STREAM_POSITION, mav.MAV_DATA_STREAM_EXTRA1, mav.MAV_DATA_STREAM_EXTRA2,
                  mav.MAV_DATA_STREAM_EXTRA3)}}
 STREAM_INDEX = {name: k for k, name in enumerate(STREAMS)}
-#: Message ids of the streams (ArduPilot's own messages from the fwswarm dialect, which includes ardupilotmega).
-STREAM_MSGID = {name: int(getattr(fwd, f"MAVLINK_MSG_ID_{name}")) for name in STREAMS}
+#: Message ids of the streams (ArduPilot's own messages from pymavlink's ardupilotmega dialect).
+STREAM_MSGID = {name: int(getattr(apm, f"MAVLINK_MSG_ID_{name}")) for name in STREAMS}
 _SITL_ONLY_COLS = np.array([STREAM_INDEX[n] for n in SITL_ONLY], dtype=np.int64)
 _NAV_ONLY_COLS = np.array([STREAM_INDEX[n] for n in sorted(SITL_NAV_ONLY)], dtype=np.int64)
 _SITL_DEFAULT_HZ = np.array([1.0 if n == "HEARTBEAT" else SITL_STREAMS.get(n, (0, math.nan))[1] for n in STREAMS])
@@ -378,7 +378,7 @@ class Transmitter:
             if be is None:
                 be = self._batch[name] = BatchEncoder(name)
             return be.encode(fields, sysid=self.sysid[owner], compid=1, seq=0, n=r)
-        cls = getattr(mav, f"MAVLink_{name.lower()}_message", None) or getattr(fwd, f"MAVLink_{name.lower()}_message")
+        cls = getattr(mav, f"MAVLink_{name.lower()}_message", None) or getattr(apm, f"MAVLink_{name.lower()}_message")
         cols: dict[str, Any] = {
             k: (v if isinstance(v, list) else np.broadcast_to(np.asarray(v), (r,) + np.shape(v)[1:]))
             for k, v in fields.items()}
