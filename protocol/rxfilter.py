@@ -6,11 +6,12 @@ loss count: a frame that is not decoded must still count for its link's sequence
 undecoded frame shows as a lost packet. :func:`sift_frames` is the one place every received frame of a
 vehicle link passes, before any decoding:
 
-* every frame with a valid header (MAVLink 2 or 1, known incompat flags, a length that fits) is noted:
+* every frame with a valid header (MAVLink 2 or 1, known incompat flags, a length that fits) and a good CRC
+  (below) is noted:
   ``seq | sysid << 8 | compid << 16`` into ``seqs`` (for :meth:`protocol.linkloss.LinkLoss.note_frames`)
   and one more in ``counts[(sysid, compid, msgid)]``, whatever its message id;
-* frames whose id is in ``wanted`` are handed on, in order, for decoding (their CRC is checked there);
-  the others are dropped from their header, never decoded.
+* frames whose id is in ``wanted`` are handed on, in order, for decoding; the others are dropped, never
+  decoded.
 
 A frame is believed -- its sequence number counted -- only when its CRC checks (every id of ``crc_extra``:
 ardupilotmega, common and fwswarm) or, for a MAVLink 2 id without CRC_EXTRA, when the data ends with it or the
