@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.cli.sitl import sitl_instances, sitl_lines
+from gcs.cli.sitl import sitl_instances, sitl_lines, sitl_params, write_param_file
 from gcs.mission.load import load_mission
 from gcs.mission.vehicles import sim_config_from_mission
 from gcs.station.core import StationConfig
@@ -51,6 +51,13 @@ def test_lines_and_the_gcs_line_agree() -> None:
     for i, (a, b) in enumerate(zip(sv, bins, strict=True)):
         home = re.search(r"--custom-location=(\S+)", a).group(1)  # type: ignore[union-attr]
         assert f"-I{i} " in a and f"--instance {i} " in b and f"--home {home} " in b
+        sysid = int(m.structure.local[i]) + 1
+        # ArduPlane 4.7 answers -P SYSID_THISMAV=N with "Unknown parameter" (it is MAV_SYSID there) and 4.6 does
+        # not know MAV_SYSID: the system id goes as --sysid, which both releases' binary and sim_vehicle.py take
+        assert b.endswith(f" --sysid {sysid}") and f" --sysid {sysid} " in a
+        assert "SYSID_THISMAV" not in a + b and "MAV_SYSID" not in a + b and " -P " not in b
+        # every start line names the parameter file, after ArduPilot's own plane.parm
+        assert "--defaults plane.parm,fwswarm-sitl.parm " in b and a.endswith("--add-param-file=fwswarm-sitl.parm")
     gcs = lines[-1].split()
     assert gcs[:3] == ["fwswarm", "gcs", str(GROUND)] and gcs[3] == "--vehicles"
     conns = expand_vehicle_args(gcs[4:])
@@ -58,13 +65,46 @@ def test_lines_and_the_gcs_line_agree() -> None:
 
 
 def test_cli_prints_them_and_refuses_a_bad_mission(tmp_path: Path) -> None:
-    ok = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sitl-lines", str(GROUND), "--tcp-base", "7000"],
-                        capture_output=True, text=True, timeout=60)
+    pf = str(tmp_path / "p.parm")
+    ok = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sitl-lines", str(GROUND), "--tcp-base", "7000",
+                         "--param-file", pf], capture_output=True, text=True, timeout=60)
     assert ok.returncode == 0 and ok.stdout.splitlines() == sitl_lines(load_mission(GROUND), str(GROUND),
-                                                                         tcp_base=7000)
+                                                                         tcp_base=7000, param_file=pf)
     bad = tmp_path / "bad.yaml"
     bad.write_text(GROUND.read_text().replace("start: ground", "start: runway"))
     no = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sitl-lines", str(bad)], capture_output=True, text=True,
                         timeout=60)
     assert no.returncode == 2 and no.stdout == ""
     assert len(no.stderr.strip().splitlines()) == 1 and "mavlink.start" in no.stderr
+
+
+def test_param_file_holds_what_the_mission_needs(tmp_path: Path) -> None:
+    ground = load_mission(GROUND)
+    field = load_mission(FIELD)
+    got = {n: v for n, v, _ in sitl_params(ground)}
+    assert got["AIRSPEED_MIN"] == ground.airframe.v_min == 10.0 and got["AIRSPEED_MAX"] == ground.airframe.v_max == 30.0
+    assert got["AIRSPEED_CRUISE"] == 22.0 and got["ROLL_LIMIT_DEG"] == 65.0 and got["FS_GCS_ENABL"] == 0.0
+    assert got["FLTMODE_CH"] == 0.0  # a ground start: no RC mode switch may undo the controllers' TAKEOFF / GUIDED
+    assert "FLTMODE_CH" not in {n for n, _, _ in sitl_params(field)}  # the air start leaves the switch alone
+    path = tmp_path / "g.parm"
+    write_param_file(ground, str(path))
+    rows = [ln.split("#")[0].split() for ln in path.read_text().splitlines()]
+    table = {r[0]: float(r[1]) for r in rows if r}
+    assert table == got
+    # names both ArduPlane 4.6 and 4.7 know (ArduPilot's parameter names, no renamed ones)
+    assert not set(table) & {"SYSID_THISMAV", "MAV_SYSID", "ARSPD_FBW_MIN", "ARSPD_FBW_MAX", "LIM_ROLL_CD",
+                             "TRIM_ARSPD_CM"}
+
+
+def test_cli_writes_the_param_file_it_names(tmp_path: Path) -> None:
+    path = tmp_path / "sitl.parm"
+    ok = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sitl-lines", str(GROUND), "--param-file", str(path)],
+                        capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
+    starts = [ln for ln in ok.stdout.splitlines() if ln.startswith(("arduplane ", "sim_vehicle.py"))]
+    assert len(starts) == 36 and all(str(path) in ln for ln in starts)
+    assert "FS_GCS_ENABL 0" in path.read_text()
+    bad = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sitl-lines", str(GROUND), "--param-file",
+                          str(tmp_path / "no" / "such" / "x.parm")], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stdout == "" and len(bad.stderr.strip().splitlines()) == 1
+    assert "--param-file" in bad.stderr

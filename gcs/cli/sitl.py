@@ -1,4 +1,5 @@
-"""``fwswarm sitl-lines MISSION``: the start lines of one ArduPlane SITL instance per aircraft of a mission.
+"""``fwswarm sitl-lines MISSION``: the start lines of one ArduPlane SITL instance per aircraft of a mission, and the
+parameter file they need.
 
 Each aircraft ``i`` (mission order) gets an instance ``i`` whose home is the aircraft's place in the mission's
 initial layout (``gcs.mission.vehicles``: the seeded start; with ``mavlink.start: ground`` facing the route's
@@ -6,8 +7,20 @@ direction) on the mission's geodetic origin at the origin's altitude (the ground
 ``90 - phi`` deg, and system id ``local + 1`` (its slot in its group: the groups are the networks). SITL instance
 ``i`` serves SERIAL0 on TCP ``5760 + 10 i`` (the ground station's link), SERIAL1 on ``+ 2`` (its group
 controller's) and SERIAL2 on ``+ 3`` (free for MAVProxy), which is the layout ``fwswarm gcs --vehicles
-tcp:HOST:P1-P2/10`` expects. Printed: a comment and both start lines (``sim_vehicle.py`` and the ``arduplane``
-binary) per aircraft, then the ``fwswarm gcs`` line. Exit status 0, or 2 for an invalid mission (one line).
+tcp:HOST:P1-P2/10`` expects.
+
+The system id is given with ``--sysid N`` (a command-line option of the SITL binary and of ``sim_vehicle.py``
+in ArduPilot 4.6 and 4.7), never as a parameter: 4.7 renamed SYSID_THISMAV to MAV_SYSID and answers ``-P
+SYSID_THISMAV=N`` with "Unknown parameter", 4.6 does not know MAV_SYSID. The parameter file
+(:func:`sitl_params`, written to ``--param-file``) holds what the mission needs, under names both releases
+share: the airspeed limits and cruise speed of the mission's airframe and route, ROLL_LIMIT_DEG, FS_GCS_ENABL
+0 (a ground station that stops sending HEARTBEAT does not put the swarm into RTL), TKOFF_ALT (the altitude
+the mission flies at), and for a ground start FLTMODE_CH 0 (no RC mode switch: SITL's RC inputs must not
+change the mode the controllers set). Every start line names it after ArduPilot's own ``plane.parm``.
+
+Printed: comments, then both start lines (``sim_vehicle.py`` and the ``arduplane`` binary) per aircraft, then
+the ``fwswarm gcs`` line. Exit status 0, or 2 for an invalid mission or a file that cannot be written (one
+line).
 """
 
 from __future__ import annotations
@@ -20,10 +33,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SitlInstance", "sitl_instances", "sitl_lines", "add_parser", "run"]
+__all__ = ["SitlInstance", "sitl_instances", "sitl_lines", "sitl_params", "write_param_file", "add_parser", "run"]
 
 SITL_TCP_BASE = 5760
 """TCP port of instance 0's SERIAL0 (ArduPilot SITL's base port; instance i adds 10 i)."""
+ROLL_LIMIT_DEG = 65.0
+"""Bank limit (deg) of the parameter file: ArduPilot's SITL ``plane.parm`` value, far above the mission's turns
+(``airframe.w_max`` at ``v_max`` needs atan(w v / g), 34 deg for the field mission)."""
+MISSION_ALTITUDE_M = 100.0
+"""Altitude above home (m) the missions fly at (the simulated vehicles' and the traffic relay's); TKOFF_ALT."""
 
 
 @dataclass(frozen=True)
@@ -73,20 +91,55 @@ def sitl_instances(mission: Any, tcp_base: int = SITL_TCP_BASE) -> list[SitlInst
     return out
 
 
-def sitl_lines(mission: Any, mission_path: str, host: str = "127.0.0.1", tcp_base: int = SITL_TCP_BASE) -> list[str]:
-    """The lines ``fwswarm sitl-lines`` prints for ``mission`` (loaded from ``mission_path``)."""
+def sitl_params(mission: Any) -> list[tuple[str, float, str]]:
+    """The parameters ``mission`` needs on every SITL instance: ``(name, value, why)``, names that ArduPlane 4.6
+    and 4.7 both know (module docstring)."""
+    a = mission.airframe
+    cruise = float(math.hypot(*mission.pr))
+    out = [("AIRSPEED_MIN", float(a.v_min), "airframe.v_min (m/s)"),
+           ("AIRSPEED_MAX", float(a.v_max), "airframe.v_max (m/s)"),
+           ("AIRSPEED_CRUISE", round(cruise, 3), "|p^r|, the route's speed (m/s)"),
+           ("ROLL_LIMIT_DEG", ROLL_LIMIT_DEG, "bank limit (deg), above the mission's turns"),
+           ("FS_GCS_ENABL", 0.0, "no GCS failsafe: the controllers command GUIDED, the station only watches"),
+           ("TKOFF_ALT", MISSION_ALTITUDE_M, "the altitude the mission flies at (m above home)")]
+    if mission.mavlink_start == "ground":
+        out.append(("FLTMODE_CH", 0.0, "no RC mode switch: the controllers set TAKEOFF, then GUIDED"))
+    return out
+
+
+def write_param_file(mission: Any, path: str) -> None:
+    """Write :func:`sitl_params` of ``mission`` as an ArduPilot parameter file (``NAME VALUE`` lines, ``#`` comments).
+
+    Raises:
+        OSError: the file cannot be written.
+    """
+    lines = [f"# fwswarm sitl-lines {mission.source}: the parameters mission {mission.name!r} needs "
+             "(ArduPlane 4.6 and 4.7)"]
+    for name, value, why in sitl_params(mission):
+        lines.append(f"{name} {value:g}  # {why}")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def sitl_lines(mission: Any, mission_path: str, host: str = "127.0.0.1", tcp_base: int = SITL_TCP_BASE,
+               param_file: str = "fwswarm-sitl.parm") -> list[str]:
+    """The lines ``fwswarm sitl-lines`` prints for ``mission`` (loaded from ``mission_path``), naming the parameter
+    file ``param_file`` (written by :func:`write_param_file`) in every start line."""
     inst = sitl_instances(mission, tcp_base)
     start = "on the ground (mavlink.start: ground: the controllers take them off)" if mission.mavlink_start == "ground" \
         else "on the ground: take them off (TAKEOFF, arm) before fwswarm gcs, or fly a copy with mavlink.start: ground"
     lines = [f"# {mission.name}: {len(inst)} ArduPlane SITL instances, {start}",
-             "# parameters that matter: AIRSPEED_MIN/MAX/CRUISE as the mission's airframe, FS_GCS_ENABL 0 "
-             "(docs/scale.md \"Flying it against ArduPlane SITL\")"]
+             f"# parameters: {param_file} (" + ", ".join(f"{n} {v:g}" for n, v, _ in sitl_params(mission))
+             + "); after ArduPilot's Tools/autotest/models/plane.parm",
+             "# these lines start ArduPlane 4.7 and 4.6 alike (--sysid, not -P SYSID_THISMAV / MAV_SYSID); SITL "
+             "listens on every interface: run it in a network namespace with only loopback up"]
     for x in inst:
         lines.append(f"# aircraft {x.i}: group {x.group}, sysid {x.sysid}; SERIAL0 tcp:{host}:{x.port} (ground "
                      f"station), SERIAL1 {x.port + 2} (controller), SERIAL2 {x.port + 3} (MAVProxy)")
-        lines.append(f"sim_vehicle.py -v ArduPlane -I{x.i} --sysid {x.sysid} --no-mavproxy --custom-location={x.home}")
-        lines.append(f"arduplane --model plane --instance {x.i} --home {x.home} --defaults plane.parm "
-                     f"-P SYSID_THISMAV={x.sysid}")
+        lines.append(f"sim_vehicle.py -v ArduPlane -I{x.i} --sysid {x.sysid} --no-mavproxy --custom-location={x.home} "
+                     f"--add-param-file={param_file}")
+        lines.append(f"arduplane --model plane --instance {x.i} --home {x.home} --defaults plane.parm,{param_file} "
+                     f"--sysid {x.sysid}")
     last = inst[-1].port if inst else tcp_base
     lines.append(f"fwswarm gcs {mission_path} --vehicles tcp:{host}:{tcp_base}-{last}/10")
     return lines
@@ -100,6 +153,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--host", default="127.0.0.1", help="host the SITL instances serve on (default 127.0.0.1)")
     p.add_argument("--tcp-base", type=int, default=SITL_TCP_BASE,
                    help=f"TCP port of instance 0's SERIAL0 (default {SITL_TCP_BASE}; instance i adds 10 i)")
+    p.add_argument("--param-file", default=None, metavar="PATH",
+                   help="where to write the parameter file the start lines name (default: <mission name>-sitl.parm "
+                        "in the current folder)")
     p.set_defaults(func=run)
 
 
@@ -120,5 +176,11 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm sitl-lines: --tcp-base {args.tcp_base}: {m.n_uav} instances need ports up to "
                          f"{args.tcp_base + 10 * (m.n_uav - 1) + 3}\n")
         return 2
-    sys.stdout.write("\n".join(sitl_lines(m, args.mission, args.host, args.tcp_base)) + "\n")
+    path = args.param_file or f"{m.name}-sitl.parm"
+    try:
+        write_param_file(m, path)
+    except OSError as exc:
+        sys.stderr.write(f"fwswarm sitl-lines: --param-file {path}: {exc.strerror or exc}\n")
+        return 2
+    sys.stdout.write("\n".join(sitl_lines(m, args.mission, args.host, args.tcp_base, path)) + "\n")
     return 0
