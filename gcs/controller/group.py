@@ -39,6 +39,18 @@ altitude: GLOBAL_POSITION_INT relative_alt or -LOCAL_POSITION_NED z), then GUIDE
 step is done, and the controller is *flying* (FWSWARM_CONTROLLER_FLYING) when every member is up: the ground
 station starts the formation flight (tick 0) on that.
 
+Bring-up that names what is wrong (the mission's ``mavlink.bringup_timeout`` T, :meth:`GroupController.poll`): a
+member that is not up T wall seconds after its first bring-up step is *failed*, with the reason of the step it
+is stuck in -- "no heartbeat for 60 s", "arming refused: PreArm: ..." (the last STATUSTEXT it sent, quoted),
+"take-off reached 31.0 m of 90 % TKOFF_ALT (90 m) in 60 s", ... -- reported to the ground station as a STATUSTEXT
+"aircraft I: REASON" (MAVLink 2 chunks of 50 characters, id I + 1; repeated every few seconds while it lasts).
+A failed member does not hold the controller: the controller is flying once every member is up or failed, and
+flies those that are up. A failed member that still (or again) sends HEARTBEAT is brought up again from the
+first step with a new deadline, and so is a member that was up and reports itself disarmed on the ground (its
+autopilot restarted); when it is up it is reported ("aircraft I: up") and flown into its slot as soon as the
+ground station's notice says it is OK again. A member the ground station never heard (FWSWARM_SLOT with system
+id 0) is failed from the start; the station named it.
+
 Real SITL (the mission's ``mavlink`` keys; ``docs/scale.md``): ``position: global`` -- members are placed from
 GLOBAL_POSITION_INT (degE7, cm/s NED) on the mission's geodetic origin (FWSWARM_ROUTE's), which also ends a
 member's frame, instead of LOCAL_POSITION_NED (a SITL instance's local frame is its own EKF origin);
@@ -85,7 +97,7 @@ from swarm.params import sigma_norm_scalar
 from swarm.structure import block_edges
 
 __all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up",
-           "BRINGUP", "BRINGUP_GROUND", "CLIMB_SHARE", "TKOFF_ALT_DEFAULT"]
+           "BRINGUP", "BRINGUP_GROUND", "CLIMB_SHARE", "TKOFF_ALT_DEFAULT", "statustext_chunks"]
 
 log = logging.getLogger(__name__)
 
@@ -134,6 +146,11 @@ class Member:
         alt: altitude above home from the position stream (m, up; NaN until reported).
         tkoff_alt: the member's TKOFF_ALT (m; ArduPlane's default until it answers).
         up_wall: wall time the member came up (NaN before).
+        bring_t0: wall time its bring-up (or its last new start) began; failed: why it did not come up within
+            the mission's ``bringup_timeout`` ("" while it may); reported, report_at: what was last told to the
+            ground station about it, and when (wall s).
+        text: the last STATUSTEXT it sent (a pre-arm reason); refused: the last result other than ACCEPTED of a
+            bring-up command (-1: none); armed, custom_mode: from its last HEARTBEAT.
     """
 
     index: int
@@ -169,6 +186,14 @@ class Member:
     alt: float = math.nan
     tkoff_alt: float = 50.0
     up_wall: float = math.nan
+    bring_t0: float = math.nan
+    failed: str = ""
+    reported: str = ""
+    report_at: float = -math.inf
+    text: str = ""
+    refused: int = -1
+    armed: bool = False
+    custom_mode: int = -1
 
 
 BRINGUP = ("heartbeat", "version", "interval_pos", "interval_adsb", "interval_off", "mode", "arm", "param", "crs_tau")
@@ -183,6 +208,18 @@ TKOFF_ALT_DEFAULT = 50.0
 """ArduPlane's default TKOFF_ALT (m), used when a member does not answer the read of its own."""
 PLANE_MODE_TAKEOFF = 13
 PLANE_MODE_GUIDED = 15
+_REPORT_PERIOD = 3.0  # wall s between repeats of a member's bring-up report to the ground station
+_TEXT_CHUNK = 50  # characters of STATUSTEXT.text
+
+
+def statustext_chunks(text: str, ident: int, severity: int) -> list[Any]:
+    """``text`` as MAVLink 2 STATUSTEXT chunks of 50 characters (``id`` ``ident``, ``chunk_seq`` 0, 1, ...); the
+    last chunk is shorter than 50 characters (an empty one when the text fills the last chunk)."""
+    raw = text.encode("utf-8", "replace")
+    parts = [raw[k:k + _TEXT_CHUNK] for k in range(0, len(raw), _TEXT_CHUNK)] or [b""]
+    if len(parts[-1]) == _TEXT_CHUNK:
+        parts.append(b"")
+    return [mav.MAVLink_statustext_message(severity, part, ident & 0xFFFF, k & 0xFF) for k, part in enumerate(parts)]
 
 
 class GroupController:
@@ -214,6 +251,9 @@ class GroupController:
         self.ground_start = mission.mavlink_start == "ground"
         self.steps = BRINGUP_GROUND if self.ground_start else BRINGUP
         """The bring-up steps of every member (:data:`BRINGUP` or :data:`BRINGUP_GROUND`)."""
+        self.bringup_timeout = float(mission.mavlink_bringup_timeout)
+        """Wall seconds a member may take to come up before it is failed (``mavlink.bringup_timeout``)."""
+        self._flown = False  # flying was reached once: members brought up again later do not hold the group
         self.sysid = gcs_sysid_of_group(group)
         self.params = ParamTable(mission)
         self._prm_version = -1
@@ -271,8 +311,11 @@ class GroupController:
 
     @property
     def flying(self) -> bool:
-        """Assigned and every member brought up."""
-        return self.assigned and all(m is not None and m.up for m in self.members)
+        """Assigned and every member brought up or failed (module docstring), or that was so once (a member
+        brought up again later flies in when it is up)."""
+        if not self._flown:
+            self._flown = self.assigned and all(m is not None and (m.up or m.failed) for m in self.members)
+        return self._flown
 
     def state(self) -> int:
         """FWSWARM_CONTROLLER_STATE."""
@@ -380,7 +423,7 @@ class GroupController:
             return
         old = self.members[k]
         slot = (float(msg.slot_x), float(msg.slot_y))
-        if old is not None and old.icao == int(msg.icao) and old.slot == slot:
+        if old is not None and old.icao == int(msg.icao) and old.slot == slot and old.sysid == int(msg.sysid):
             return
         self.members[k] = Member(index=k, aircraft=int(msg.aircraft), sysid=int(msg.sysid), icao=int(msg.icao),
                                  slot=slot)
@@ -437,6 +480,16 @@ class GroupController:
             m.heard = True
             m.autopilot, m.mav_type = int(msg.autopilot), int(msg.type)
             m.system_status = int(msg.system_status)
+            m.armed = bool(int(msg.base_mode) & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+            m.custom_mode = int(msg.custom_mode)
+            if m.failed and now - m.bring_t0 >= min(self.bringup_timeout, 5.0):
+                self._restart(m, now, f"heard again after: {m.failed}")
+            elif m.up and self.ground_start and not m.armed and m.alt < 0.5 * CLIMB_SHARE * m.tkoff_alt:
+                self._restart(m, now, "up before, now disarmed on the ground (its autopilot restarted?)")
+        elif name == "STATUSTEXT":
+            text = bytes(msg.text, "latin-1") if isinstance(msg.text, str) else bytes(msg.text)
+            m.text = text.rstrip(b"\x00").decode("utf-8", "replace").strip()
+            return []
         elif name == "AUTOPILOT_VERSION":
             m.vendor_id, m.product_id = int(msg.vendor_id), int(msg.product_id)
         elif name == "COMMAND_ACK" and m.up and int(msg.result) not in (mav.MAV_RESULT_ACCEPTED,
@@ -500,8 +553,20 @@ class GroupController:
         """Advance member ``m``'s bring-up with ``reply`` (or on a timer); returns messages to send."""
         out: list[tuple[Any, Any]] = []
         steps = self.steps
+        if m.failed:
+            return out
+        if math.isnan(m.bring_t0):
+            m.bring_t0 = now
+            if m.sysid == 0:  # the ground station never heard it and named it; nothing to bring up here
+                m.failed = m.reported = "not heard by the ground station"
+                return out
         while not m.up:
             step = steps[m.step]
+            if now - m.bring_t0 >= self.bringup_timeout:
+                m.failed = self._why_not_up(m, step)
+                log.error("group %d: aircraft %d not up: %s", self.group, m.aircraft, m.failed)
+                _ = self.flying  # latch: the others fly now, whatever this one does next
+                break
             if step == "climb":  # no command: done when the member reports the altitude
                 done = m.alt >= CLIMB_SHARE * m.tkoff_alt
                 if done:
@@ -537,6 +602,49 @@ class GroupController:
             break
         return out
 
+    def _why_not_up(self, m: Member, step: str) -> str:
+        """Why member ``m`` is not up after ``bringup_timeout`` in bring-up step ``step`` (one line)."""
+        t = f"{self.bringup_timeout:g} s"
+        said = f": {m.text}" if m.text else (f" (result {m.refused})" if m.refused >= 0 else " (no answer)")
+        if step == "heartbeat" or not m.heard:
+            return f"no heartbeat for {t}"
+        if step == "arm":
+            return f"arming refused{said}"
+        if step == "takeoff":
+            return f"TAKEOFF mode refused{said}"
+        if step == "climb":
+            alt = f"{m.alt:.1f} m" if math.isfinite(m.alt) else "no altitude"
+            return (f"take-off reached {alt} of {CLIMB_SHARE * 100:.0f} % TKOFF_ALT ({CLIMB_SHARE * m.tkoff_alt:.0f} m) "
+                    f"in {t}")
+        if step == "mode":
+            return f"GUIDED refused{said}"
+        return f"no answer to bring-up step {step} in {t}"
+
+    def _restart(self, m: Member, now: float, why: str) -> None:
+        """Bring member ``m`` up again from the first step, with a new deadline."""
+        log.info("group %d: aircraft %d: bringing it up again (%s)", self.group, m.aircraft, why)
+        if m.up:
+            m.reported = "restarted"  # so that "up" is reported when it is up again
+        m.up, m.failed, m.step, m.tries, m.sent_at, m.refused = False, "", 0, 0, -math.inf, -1
+        m.bring_t0 = now
+        m.up_wall = math.nan
+
+    def bringup_reports(self, now: float) -> list[Any]:
+        """STATUSTEXT chunks for the ground station about members that failed or came up again (module
+        docstring), each repeated every few seconds while it is the news."""
+        out: list[Any] = []
+        for m in self._members():
+            news = m.failed or ("up" if m.up and m.reported else "")
+            if not news or (news == m.reported and now - m.report_at < _REPORT_PERIOD) or m.sysid == 0:
+                continue
+            if news == "up" and m.reported == "up" and now - m.up_wall > 4 * _REPORT_PERIOD:
+                continue  # told often enough
+            m.report_at = now
+            m.reported = news
+            sev = mav.MAV_SEVERITY_ERROR if m.failed else mav.MAV_SEVERITY_NOTICE
+            out += statustext_chunks(f"aircraft {m.aircraft}: {news}", m.aircraft + 1, sev)
+        return out
+
     def _member_up(self, m: Member, now: float) -> None:
         m.up = True
         m.up_wall = now
@@ -544,6 +652,8 @@ class GroupController:
                  m.adapter.name if m.adapter else "?")
         if self.flying and self.ground_start:
             log.info("group %d: every member airborne and up (%d aircraft)", self.group, self.n_members)
+        if m.reported and m.reported != "up":
+            m.report_at = -math.inf  # tell the ground station now
 
     def _choose_adapter(self, m: Member) -> None:
         name = self.adapter_choice
@@ -614,6 +724,7 @@ class GroupController:
                 return True  # a stream the autopilot does not have
             log.warning("group %d: member %d answered %s with result %d; retrying", self.group, m.index, step,
                         int(reply.result))
+            m.refused = int(reply.result)
             return False
         if step in ("param", "crs_tau", "tkoff_alt"):
             pid = {"param": "GUID_SP_TIMEOUT", "crs_tau": "GUID_CRS_TAU", "tkoff_alt": "TKOFF_ALT"}[step]
@@ -767,7 +878,8 @@ class GroupController:
             group[:n] = self.group
             states = [m.state for m in members]
             failed[:n] = [st == fwd.FWSWARM_AIRCRAFT_BROKEN for st in states]
-            alive[:n] = np.isfinite(own_rows[:, 0]) & np.array([st != fwd.FWSWARM_AIRCRAFT_LOST for st in states])
+            alive[:n] = np.isfinite(own_rows[:, 0]) & np.array([st != fwd.FWSWARM_AIRCRAFT_LOST and m.up
+                                                                 for st, m in zip(states, members, strict=True)])
             slot[:n, :2] = own_rows[:, 4:6] + self.offset[:2]
             slot[:n, 2:] = self.offset[2:]
         if keys and self.origin is not None:
@@ -808,7 +920,8 @@ class GroupController:
         stall = self.mission.time.stall_turn
         dt = self.mission.time.dt
         for k, m in enumerate(members):
-            assert m.adapter is not None
+            if m.adapter is None or not (m.up or self.lockstep):  # not brought up (yet): not ours to command
+                continue
             v = math.hypot(m.vx, m.vy)
             phi = heading[k]
             if k in uk and v > 0.0:
@@ -886,6 +999,7 @@ class GroupController:
             for m in self._members():
                 if not m.up:
                     out += self._bringup(m, now)
+            out += [("gcs", r) for r in self.bringup_reports(now)]
         out += [("gcs", r) for r in self.fence.poll(now)]
         return out
 

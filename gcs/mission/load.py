@@ -259,7 +259,7 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         raise MissionError(f"{src}: {exc}") from exc
     mv = _section(src, data, "mavlink")
     _check_keys(src, "mavlink", mv, {"signing_passphrase_env", "adapter", "profile", "clock", "position", "traffic",
-                                     "timing", "start"})
+                                     "timing", "start", "bringup_timeout", "require_all"})
     adapter = mv.get("adapter", "auto")
     if adapter not in ("auto", "speed_yawrate", "velocity", "arduplane"):
         raise _err(src, "mavlink.adapter", f"must be auto, speed_yawrate, velocity or arduplane, got {adapter!r}")
@@ -285,6 +285,13 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
                                              "take-off runs on the autopilots' own clocks before the formation's t = 0)")
         if joins:
             raise _err(src, "mavlink.start", "ground cannot be combined with join groups (they launch in the air)")
+    bringup_timeout = mv.get("bringup_timeout", 60.0)
+    if isinstance(bringup_timeout, bool) or not isinstance(bringup_timeout, (int, float)) or not (
+            0.0 < float(bringup_timeout) < math.inf):
+        raise _err(src, "mavlink.bringup_timeout", f"must be a positive number of seconds, got {bringup_timeout!r}")
+    require_all = mv.get("require_all", False)
+    if not isinstance(require_all, bool):
+        raise _err(src, "mavlink.require_all", f"must be true or false, got {require_all!r}")
     sign_env = mv.get("signing_passphrase_env")
     if sign_env is not None and (not isinstance(sign_env, str) or not sign_env.strip()):
         raise _err(src, "mavlink.signing_passphrase_env", f"must be an environment variable name, got {sign_env!r}")
@@ -301,7 +308,8 @@ def mission_from_mapping(data: Any, source: str = "<mapping>") -> Mission:
         metrics=mcfg, airframe=air, law=law, planner=planner, baseline=base, safety=safety,
         signing_passphrase_env=sign_env, mavlink_adapter=adapter, mavlink_profile=profile, mavlink_clock=clock,
         mavlink_position=choices["position"], mavlink_traffic=choices["traffic"], mavlink_timing=choices["timing"],
-        mavlink_start=str(start), observation=observation, source=src, join=joins,
+        mavlink_start=str(start), mavlink_bringup_timeout=float(bringup_timeout), mavlink_require_all=require_all,
+        observation=observation, source=src, join=joins,
     ))
 
 

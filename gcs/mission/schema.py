@@ -276,6 +276,14 @@ class Mission:
     as an ArduPlane SITL instance starts): the controllers arm them, take off in TAKEOFF mode to TKOFF_ALT and
     switch to GUIDED, and the formation flight (t = 0) starts once every aircraft is up (``docs/protocol.md``).
     Real time with ``timing: arrival`` only, and no ``join`` groups (they launch in the air)."""
+    mavlink_bringup_timeout: float = 60.0
+    """``mavlink.bringup_timeout`` (wall s): how long an aircraft may take to be brought up -- heard (HEARTBEAT on
+    the ground station's link), and then from its controller's first bring-up step: armed, in TAKEOFF and at 90 %
+    of TKOFF_ALT, in GUIDED. One that is not is named (an event, the dashboard, the progress line: "aircraft 12
+    (tcp:127.0.0.1:5880): no heartbeat for 60 s") and lost; the mission starts with the others."""
+    mavlink_require_all: bool = False
+    """``mavlink.require_all``: an aircraft not brought up within ``bringup_timeout`` stops the run (exit 1, the
+    line naming it) instead of being left behind."""
     scale: tuple[float, float] = (1.0, 1.0)
     """(L, V) the mission's paper-scale numbers were multiplied by (``scale:``, :mod:`gcs.mission.scale`); a record,
     the fields already hold SI values."""

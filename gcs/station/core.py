@@ -49,6 +49,19 @@ the aircraft are judged (zero ground speed is "down") -- waits until every contr
 start reports FWSWARM_CONTROLLER_FLYING (every member airborne, up and in GUIDED; the controller decides it, the
 station only reads it). Each group's ``airborne`` event is logged then, at the (negative) time it came up.
 
+*Bring-up that names what is wrong* (``mavlink.bringup_timeout`` T, ``mavlink.require_all``): T wall seconds after
+the station started, an aircraft of a group flying from the start that was never heard (no HEARTBEAT on the
+station's link) is named -- "aircraft 12 (tcp:127.0.0.1:5880): no heartbeat for 60 s" (its connection, from
+:attr:`GroundStation.names`) -- in a ``vehicle_lost`` event and :attr:`GroundStation.not_up`, and is lost; one that
+was heard but never identified (AUTOPILOT_VERSION) is taken as it is (its ICAO address given by the station). Its
+group is assigned without it (its FWSWARM_SLOT with system id 0). The controllers name the members they could
+not bring up (arming refused, take-off short of 90 % TKOFF_ALT, ...; :mod:`gcs.controller.group`) in STATUSTEXT
+"aircraft I: REASON" to the station, which names and loses them the same way, and a controller is flying once its
+members are up or failed, so tick 0 comes with the aircraft that are up. A lost aircraft its controller reports
+"up" again (brought up again after its autopilot restarted, or heard late) is OK again (a ``vehicle_back``
+event; the notices tell every controller), and a late-heard one gets its FWSWARM_SLOT again with its system id.
+The host stops the run on the first such line when ``require_all`` is set.
+
 *Real SITL* (the mission's ``mavlink`` keys, ``docs/scale.md``): with ``position: global`` every aircraft is
 placed from GLOBAL_POSITION_INT (degE7, cm/s) on the mission's geodetic origin, not from LOCAL_POSITION_NED
 (a SITL instance's local frame is its own EKF origin). With ``traffic: relay`` every tick carries, before the
@@ -253,6 +266,16 @@ class GroundStation:
         """Range (m) of the traffic relay: the vehicles' ADSB_LIST_RADIUS."""
         self.relayed = 0
         """ADSB_VEHICLE messages relayed so far."""
+        # bring-up (module docstring)
+        self.bringup_timeout = float(mission.mavlink_bringup_timeout)
+        self.require_all = bool(mission.mavlink_require_all)
+        self.names: list[str] = []
+        """Each aircraft's connection string (set by the host; events name an aircraft "aircraft I (CONN)")."""
+        self.not_up: dict[int, str] = {}
+        """Aircraft not brought up -> the line naming it and why (module docstring)."""
+        self._t_start: float | None = None
+        self._texts: dict[tuple[int, int], list[bytes]] = {}  # controllers' STATUSTEXT chunks being reassembled
+        self._reslot: dict[int, float] = {}  # aircraft whose FWSWARM_SLOT goes to their controller again -> until
 
     # ------------------------------------------------------------------ time
     def frame_ms(self, f: int) -> int:
@@ -291,6 +314,70 @@ class GroundStation:
         out, self._new_events = self._new_events, []
         return out
 
+    # ------------------------------------------------------------------ bring-up
+    def aircraft_name(self, i: int) -> str:
+        """``aircraft I (CONN)`` (``aircraft I`` without the host's connection strings)."""
+        return f"aircraft {i} ({self.names[i]})" if i < len(self.names) else f"aircraft {i}"
+
+    def _not_brought_up(self, i: int, why: str) -> None:
+        """Aircraft ``i`` was not brought up: name it (an event, :attr:`not_up`) and lose it (module docstring)."""
+        line = f"{self.aircraft_name(i)}: {why}"
+        if self.not_up.get(i) == line:
+            return
+        first = i not in self.not_up
+        self.not_up[i] = line
+        log.error("%s", line)
+        if self.state[i] != AIRCRAFT_LOST:
+            self._set_state(i, AIRCRAFT_LOST, line, kind="vehicle_lost", record=False)
+        elif first or self._started_ticks:
+            self.event("vehicle_lost", i, line)
+
+    def _bringup_deadline(self, now: float) -> None:
+        """Name the aircraft never heard within ``bringup_timeout`` of the start; take the heard ones as they are."""
+        if self._t_start is None:
+            self._t_start = now
+        if self._started_ticks or now - self._t_start < self.bringup_timeout:
+            return
+        for i in np.flatnonzero(~self.known & ~self.late).tolist():
+            if self.sysid[i] > 0:  # heard, but it did not answer AUTOPILOT_VERSION: the station names it
+                log.warning("%s: no AUTOPILOT_VERSION in %g s; identified as system %d", self.aircraft_name(i),
+                            self.bringup_timeout, int(self.sysid[i]))
+                self.identify(i, int(self.sysid[i]), 0)
+            elif i not in self.not_up:
+                self._not_brought_up(i, f"no heartbeat for {self.bringup_timeout:g} s")
+
+    def _on_controller_text(self, g: int, msg: Any) -> None:
+        """A STATUSTEXT chunk from group ``g``'s controller: "aircraft I: REASON" / "aircraft I: up"."""
+        raw = msg.text.encode("latin-1") if isinstance(msg.text, str) else bytes(msg.text)
+        raw = raw.rstrip(b"\x00")
+        key = (g, int(getattr(msg, "id", 0)))
+        parts = self._texts.setdefault(key, [])
+        if int(getattr(msg, "chunk_seq", 0)) == 0:
+            parts.clear()
+        parts.append(raw)
+        if len(raw) >= 50:
+            return
+        text = b"".join(parts).decode("utf-8", "replace")
+        del self._texts[key]
+        head, _, why = text.partition(": ")
+        if not head.startswith("aircraft ") or not why:
+            log.info("group %d says: %s", g, text)
+            return
+        try:
+            i = int(head.split()[1])
+        except ValueError:
+            log.info("group %d says: %s", g, text)
+            return
+        if not 0 <= i < self.n or self.group[i] != g:
+            log.warning("group %d named aircraft %d, not one of its members: %s", g, i, text)
+        elif why == "up":
+            if self.state[i] == AIRCRAFT_LOST:
+                self.not_up.pop(i, None)
+                self._set_state(i, AIRCRAFT_OK, f"{self.aircraft_name(i)}: brought up again; flying into its slot",
+                                kind="vehicle_back")
+        else:
+            self._not_brought_up(i, why)
+
     # ------------------------------------------------------------------ vehicles
     def identify(self, i: int, sysid: int, icao: int) -> None:
         """Vehicle ``i`` has system id ``sysid`` and ICAO address ``icao`` (from its HEARTBEAT / AUTOPILOT_VERSION).
@@ -311,6 +398,9 @@ class GroundStation:
             log.warning("vehicle %d reported %s; using ICAO %06X", i, why, own)
             icao = own
         self.icao[i] = icao
+        if i in self.not_up and not self.known[i]:  # heard after it was named: its controller gets its slot again
+            self._reslot[i] = math.inf
+            log.info("%s heard after all (system %d); its controller brings it up", self.aircraft_name(i), sysid)
         self.known[i] = True
 
     @property
@@ -418,6 +508,9 @@ class GroundStation:
                 self.ctl_lost[g] = False
                 self.event("controller_back", g, "status received again")
             return []
+        if name == "STATUSTEXT":
+            self._on_controller_text(g, msg)
+            return []
         if name.startswith("MISSION_"):  # each upload takes only the messages of its own mission type
             return [r for up in (self._fence.get(g), self._route.get(g)) if up is not None
                     for r in up.handle(msg, now)]
@@ -445,13 +538,11 @@ class GroundStation:
         sysid = gcs_sysid_of_group(g)
         out: list[Any] = []
         members = np.flatnonzero(self.group == g)
-        if not self.known[members].all():
+        named = np.array([i in self.not_up for i in members.tolist()], dtype=bool)
+        if not (self.known[members] | named).all():
             return []
-        rows, cols = (int(v) for v in self.m.structure.block_shape[g])
         for i in members.tolist():
-            out.append(fwd.MAVLink_fwswarm_slot_message(
-                sysid, CONTROLLER_COMPONENT, g, int(self.local[i]), len(members), rows, cols, int(self.sysid[i]),
-                int(self.icao[i]), i, float(self.slot[i, 0]), float(self.slot[i, 1])))
+            out.append(self._slot_message(i))
         o = self.cfg.origin
         out.append(fwd.MAVLink_fwswarm_route_message(sysid, CONTROLLER_COMPONENT, 0, float(self.m.qr0[0]),
                                                      float(self.m.qr0[1]), float(self.m.pr[0]), float(self.m.pr[1]),
@@ -469,12 +560,30 @@ class GroundStation:
                 out += up.start(now)
         return out
 
+    def _slot_message(self, i: int) -> Any:
+        """FWSWARM_SLOT of aircraft ``i`` (system id 0 and the station's ICAO address while it was never heard)."""
+        g = int(self.group[i])
+        rows, cols = (int(v) for v in self.m.structure.block_shape[g])
+        size = int((self.group == g).sum())
+        icao = int(self.icao[i]) if self.known[i] else 0xF00000 + i
+        return fwd.MAVLink_fwswarm_slot_message(
+            gcs_sysid_of_group(g), CONTROLLER_COMPONENT, g, int(self.local[i]), size, rows, cols,
+            int(self.sysid[i]) if self.known[i] else 0, icao, i, float(self.slot[i, 0]), float(self.slot[i, 1]))
+
     def poll(self, now: float) -> dict[int, list[Any]]:
-        """Periodic work: assignment repeats, fence retries. Returns group -> messages."""
+        """Periodic work: the bring-up deadline, assignment repeats, fence retries. Returns group -> messages."""
         self._now = max(self._now, now)
+        self._bringup_deadline(now)
         out: dict[int, list[Any]] = {}
         if now - self._last_assign >= _ASSIGN_PERIOD:
             self._last_assign = now
+            for i, until in sorted(self._reslot.items()):  # a late-heard aircraft: its slot again, with its sysid
+                g = int(self.group[i])
+                if self.ctl_assigned[g] and now < until:
+                    out.setdefault(g, []).append(self._slot_message(i))
+                    self._reslot[i] = min(until, now + 5.0)  # a few repeats (UDP)
+                elif now >= until:
+                    del self._reslot[i]
             for g in range(self.n_groups):
                 msgs = self.assignment_messages(g, now)
                 if msgs:
@@ -551,11 +660,13 @@ class GroundStation:
         return out
 
     # ------------------------------------------------------------------ aircraft states
-    def _set_state(self, i: int, new: int, why: str, kind: str) -> None:
+    def _set_state(self, i: int, new: int, why: str, kind: str, record: bool = True) -> None:
+        """Aircraft ``i`` is now ``new`` (an event ``kind``, notices to every controller); ``record``: a loss goes
+        into :attr:`lost_events` (the run's collisions and losses; not an aircraft that never came up)."""
         if self.state[i] == new:
             return
         self.state[i] = new
-        if new == AIRCRAFT_LOST:
+        if new == AIRCRAFT_LOST and record:
             self.lost_events.append({"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why})
         self.event(kind, i, why)
         code = {AIRCRAFT_OK: fwd.FWSWARM_AIRCRAFT_OK, AIRCRAFT_BROKEN: fwd.FWSWARM_AIRCRAFT_BROKEN,

@@ -155,6 +155,7 @@ class StationHost:
             for sk in self.net_socks:
                 sk.close()
             raise
+        station.names = [str(c) for c in vehicles]
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
         self.wire = StationWire(station, self.send_vehicle, self.send_controller)
         (out_dir / "tlog").mkdir(parents=True, exist_ok=True)
@@ -372,6 +373,8 @@ class StationHost:
                 for ev in st.drain_events():
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
                     self.events_f.flush()
+                if st.require_all and st.not_up:  # mavlink.require_all: the first aircraft not brought up stops it
+                    return next(iter(st.not_up.values())) + " (mavlink.require_all)"
                 if now - last_children >= 0.25:
                     last_children = now
                     for tl in [*self.tlogs, self.ctl_tlog]:
