@@ -81,8 +81,9 @@ def _assign(st: GroundStation, ctl: GroupController, g: int, now: float, first: 
 
 
 def test_refused_arming_and_a_short_take_off_are_named_and_the_others_fly_then_it_comes_back() -> None:
-    """Group 0 of sitl-ground (9 aircraft), bring-up timeout 45 s (the take-off takes ~30 s): member 0's autopilot refuses to arm (COMMAND_ACK
-    FAILED and its pre-arm STATUSTEXT, as ArduPlane does), member 1 climbs no higher than 30 m. Both are named with
+    """Group 0 of sitl-ground (9 aircraft), bring-up timeout 45 s (the take-off takes ~30 s): member 0's autopilot
+    refuses to arm (COMMAND_ACK FAILED and its pre-arm STATUSTEXT, as ArduPlane does), member 1 climbs no higher
+    than 30 m. Both are named with
     the reason, the controller flies the other 7, the station loses the two (no collision recorded). Then member 0
     arms: it is brought up again, reported up, and the station has it back."""
     m = mission_from_mapping(_mapping(bringup_timeout=45), "g.yaml")
