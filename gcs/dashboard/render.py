@@ -199,7 +199,8 @@ def progress_line(snap: SwarmSnapshot) -> str:
     return (f"[{_bar(frac, 20)}] {pct} t={snap.sim_time:.1f}/{snap.t_end:.1f} s rtf {_plain(snap.realtime_factor)} "
             f"wall {snap.wall_time:.1f} s msg/s in {_rate(snap.msgs_in_per_s)} out {_rate(snap.msgs_out_per_s)} "
             f"loss {_plain(snap.loss, 1, pct=True)} | groups {gc['ok']} ok {gc['degraded']} degraded {gc['broken']} broken "
-            f"{gc['lost']} lost {gc['waiting']} waiting | aircraft {ok} ok {broken} broken {lost} lost {waiting} waiting")
+            f"{gc['lost']} lost {gc['waiting']} waiting | aircraft {ok} ok {broken} broken {lost} lost {waiting} waiting"
+            + "".join(f" | {_clean(n)}" for n in snap.notes))
 
 
 def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
@@ -317,7 +318,9 @@ def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
     if b.width + tail.width <= width:
         b.segs += tail.segs
         b.width += tail.width
-    return [a.fit(width), b.fit(width)]
+    notes = [_text(_clean(n), width, "bold white on red" if n.startswith("OVERLOADED") else "bold red")
+             for n in snap.notes]
+    return [a.fit(width), b.fit(width), *notes]
 
 
 # ------------------------------------------------------------------------------------------ groups

@@ -117,6 +117,8 @@ class SwarmSnapshot:
         area_a: area A as (x_min, x_max, y_min, y_max), m.
         area_b: area B, same form.
         events: the most recent events, oldest first.
+        notes: the ground station's own state, one line each (``OVERLOADED: ...``, ``not up: aircraft 12 ...``),
+            for the header and the progress lines.
     """
 
     mission: str
@@ -137,3 +139,4 @@ class SwarmSnapshot:
     area_a: tuple[float, float, float, float]
     area_b: tuple[float, float, float, float]
     events: tuple[EventRecord, ...] = field(default=())
+    notes: tuple[str, ...] = field(default=())

@@ -257,6 +257,14 @@ class GroundStation:
         self.arrival = (config.timing or mission.mavlink_timing) == "arrival" and not config.lockstep
         self._epoch: float | None = None  # wall time of frame 0 (arrival timing)
         self._now = -math.inf  # the last wall time we were given (arrival timing)
+        self.arrival_time: float | None = None
+        """Wall time (s) the bytes being fed in were read from their socket (set by the host before it feeds
+        them; arrival timing places a report by it, not by when the station got round to it). None: the last
+        ``now`` given to :meth:`poll` / :meth:`closable`."""
+        self.frames_skipped = 0
+        """Frames the station closed too late to close at all (it fell behind: real time skips them)."""
+        self.shed = False
+        """Set by the host while it is overloaded: the planner runs at half its rate (optional work first)."""
         from gcs.mission.vehicles import adsb_radius
 
         self.ground_start = mission.mavlink_start == "ground"
@@ -436,7 +444,8 @@ class GroundStation:
         if self.arrival:  # the frame it arrives in, on our clock; the latest report of a frame wins
             if self._epoch is None:
                 return
-            f = int(math.floor((self._now - self._epoch) * self.cfg.rate))
+            t = self._now if self.arrival_time is None else self.arrival_time
+            f = int(math.floor((t - self._epoch) * self.cfg.rate))
             if f <= self.closed or f < self.last_frame[i]:
                 return
         else:
@@ -698,6 +707,7 @@ class GroundStation:
             if due < f:
                 return -1
             if due - f > FRAME_RING // 2:  # far behind (a stalled host): skip what went by
+                self.frames_skipped += int(due) - f
                 self.closed = int(due) - 1
                 return self.closed + 1
             return f
@@ -705,6 +715,7 @@ class GroundStation:
             # real time: frames that went by while the station was busy are skipped, not waited for
             newer = self._ring_frame[self._ring_frame > self.closed]
             if newer.size and newer.min() > f:
+                self.frames_skipped += int(newer.min()) - f
                 self.closed = int(newer.min()) - 1
                 f = self.closed + 1
                 r = f % FRAME_RING
@@ -819,7 +830,7 @@ class GroundStation:
             for g in np.flatnonzero(bad).tolist():
                 self._controller_lost(g, f"no status for {lag[g] / 1000.0:.2f} s (simulated), {quiet[g]:.1f} s (wall)")
         # (3) planner, from the positions of frame f, for frame f + 1
-        if self.planner_on and (f + 1) % self._plan_every == 0:
+        if self.planner_on and (f + 1) % (self._plan_every * (2 if self.shed else 1)) == 0:
             self._plan(t)
         # (5) record
         if f > 0 and f % self.log_every == 0:
@@ -917,14 +928,14 @@ class GroundStation:
 
     def snapshot(self, *, wall_time: float, realtime_factor: float, msgs_in_per_s: float, msgs_out_per_s: float,
                  loss: float, group_loss: np.ndarray | None = None, clock: str = "lockstep",
-                 max_events: int = 50) -> SwarmSnapshot:
-        """The dashboard's view of the swarm now."""
+                 max_events: int = 50, notes: tuple[str, ...] = ()) -> SwarmSnapshot:
+        """The dashboard's view of the swarm now (``notes``: the host's, e.g. an overload, for the header)."""
         return SwarmSnapshot(
             mission=self.m.name, method=self.m.method, clock=clock, sim_time=self.sim_time, t_end=self.m.time.t_end,
             wall_time=wall_time, realtime_factor=realtime_factor, msgs_in_per_s=msgs_in_per_s,
             msgs_out_per_s=msgs_out_per_s, loss=loss, groups=self.group_statuses(group_loss), pos=self.pos.copy(),
             group=self.group, state=self.state.copy(), obstacles=self.obstacles, area_a=self.m.area_a,
-            area_b=self.m.area_b, events=tuple(self.events[-max_events:]))
+            area_b=self.m.area_b, events=tuple(self.events[-max_events:]), notes=notes)
 
 
 def _min_distance(p: np.ndarray) -> float:

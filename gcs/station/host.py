@@ -33,6 +33,14 @@ The station:
 4. at ``t_end`` (or on SIGINT / SIGTERM) stops the controllers and writes ``metrics.json``,
    ``trajectory.npz`` and the figures from the telemetry it received.
 
+A station that falls behind says so and does not blame its peers: every byte is judged by when it was read off
+its socket (the time of the read, not of the processing; ``GroundStation.arrival_time``), so a peer that kept
+sending while the station was stopped or starved is not silent; signs of overload (the loop stalled, a socket
+backlog, frames closed too late to use; :class:`OverloadWatch`) give an ``overloaded`` event and an OVERLOADED
+note in the dashboard header and the progress lines, and shed the optional work first -- the dashboard refresh
+(1 s), tlog and events flushing (5 s, 1 s) and the planner (half rate) -- before the control loop; 5 s without a
+sign give ``caught_up``.
+
 Exit status: 0 the mission ran to its end; 1 a controller process died or the vehicles went silent; 2
 invalid input (nothing started); 130 interrupted.
 """
@@ -65,11 +73,63 @@ from protocol.links import Link, SelectorSync, open_link
 from protocol.tlog import TlogWriter
 from protocol.udp import nonblocking_udp_socket
 
-__all__ = ["add_parser", "run", "expand_vehicle_args", "StationHost", "write_outputs"]
+__all__ = ["add_parser", "run", "expand_vehicle_args", "StationHost", "OverloadWatch", "write_outputs"]
 
 log = logging.getLogger(__name__)
 
 _SNAPSHOT_PERIOD = 0.25  # wall s
+_FLUSH_PERIOD = 0.25  # wall s between tlog flushes (and the children check)
+_SHED_SNAPSHOT_PERIOD = 1.0  # ... while overloaded (optional work first)
+_SHED_FLUSH_PERIOD = 5.0
+_UDP_BURST = 4096  # datagrams read from one socket per pass; a socket still full after it is a backlog
+
+
+class OverloadWatch:
+    """Whether the ground station keeps up with its traffic (sans-I/O: fed what the host's loop sees).
+
+    Signs of overload: the loop did not come round for ``stall_s`` wall seconds (the process was stopped or
+    starved of CPU), a socket still held datagrams after a burst of reads (a backlog), frames the station
+    closed too late to use (skipped). The first sign makes it *active* (:meth:`sign` returns the event's
+    detail); :attr:`clear_after` seconds without one end it (:meth:`over` returns how long it lasted).
+
+    Args:
+        rate: the frame rate (Hz): a stall is longer than three frames, and at least 0.5 s.
+        clear_after: wall seconds without a sign before the overload is over.
+    """
+
+    def __init__(self, rate: float, clear_after: float = 5.0) -> None:
+        self.stall_s = max(0.5, 3.0 / max(rate, 1e-9))
+        self.clear_after = clear_after
+        self.active = False
+        self.why = ""
+        self.since = math.nan
+        self.last_sign = -math.inf
+        self.count = 0
+        """Overload episodes so far."""
+        self.longest_stall_s = 0.0
+        """The longest the host's loop did not come round (wall s; :meth:`stalled`)."""
+
+    def stalled(self, now: float, gap_s: float) -> str | None:
+        """The loop did not come round for ``gap_s`` wall seconds: a sign when longer than :attr:`stall_s`."""
+        self.longest_stall_s = max(self.longest_stall_s, gap_s)
+        return self.sign(now, f"its loop stalled for {gap_s:.1f} s") if gap_s > self.stall_s else None
+
+    def sign(self, now: float, why: str) -> str | None:
+        """A sign of overload at ``now`` (wall s); the detail of an ``overloaded`` event when one starts."""
+        self.last_sign = now
+        if self.active:
+            return None
+        self.active, self.why, self.since = True, why, now
+        self.count += 1
+        return (f"the ground station cannot keep up ({why}); shedding optional work: dashboard every "
+                f"{_SHED_SNAPSHOT_PERIOD:g} s, tlog flush every {_SHED_FLUSH_PERIOD:g} s, planner at half rate")
+
+    def over(self, now: float) -> float | None:
+        """Seconds the overload lasted, once it is over (``clear_after`` s without a sign); else None."""
+        if not self.active or now - self.last_sign < self.clear_after:
+            return None
+        self.active = False
+        return self.last_sign - self.since
 
 
 def expand_vehicle_args(items: Sequence[str], what: str = "--vehicles") -> list[Connection]:
@@ -167,6 +227,8 @@ class StationHost:
         self.msgs_out = 0
         self.started_wall = time.monotonic()
         self.failed_children: list[str] = []
+        self.overload = OverloadWatch(station.cfg.rate)
+        """Whether the station keeps up (:class:`OverloadWatch`)."""
         self.stopping = False
         """Set when the station itself stops the controllers (their exit is then not a failure)."""
 
@@ -327,28 +389,30 @@ class StationHost:
         rtf = in_s = out_s = 0.0
         last_progress = time.monotonic()
         last_closed = -1
+        last_tlog_flush = -math.inf
+        watch = self.overload
+        last_flush_events = -math.inf
+        prev_loop: float | None = None
         try:
             while True:
                 if stop.get("now"):
                     return "interrupted"
                 now = time.monotonic()
-                for key, events in sel.select(0.01):
-                    if isinstance(key.data, tuple):  # a vehicle's own link (tcp, udpin)
-                        self._on_link(key.data[1], events, sync)
-                        continue
-                    sock = key.fileobj
-                    for _ in range(4096):
-                        try:
-                            data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
-                        except (BlockingIOError, InterruptedError):
-                            break
-                        except OSError:
-                            break
-                        if key.data >= 0:
-                            self._on_vehicle(key.data, data, addr)
-                        else:
-                            self._on_controller(data, addr, now)
+                if prev_loop is not None:
+                    self._overload_event(watch.stalled(now, now - prev_loop))
+                prev_loop = now
+                self._read_ready(sel, sync, 0.01)
+                t = time.monotonic()
+                self._overload_event(watch.stalled(t, t - now - 0.01))  # stopped in the select or the reads
+                if watch.active:  # behind: read everything that is waiting before judging anyone's silence
+                    drain_end = time.monotonic() + 0.2
+                    while self._read_ready(sel, sync, 0.0) and time.monotonic() < drain_end:
+                        pass
+                st.arrival_time = None
                 now = time.monotonic()
+                if now - prev_loop > watch.stall_s + 0.01:  # stopped after the reads: read again first
+                    continue
+                skipped = st.frames_skipped
                 while True:
                     f = st.closable(now)
                     if f < 0:
@@ -356,6 +420,13 @@ class StationHost:
                     self._send_groups(st.close_frame(f, now))
                     if f >= end_frame:
                         return "end"
+                if st.frames_skipped > skipped:
+                    self._overload_sign(now, f"{st.frames_skipped - skipped} frames closed too late to use")
+                lasted = watch.over(now)
+                if lasted is not None:
+                    st.shed = False
+                    st.event("caught_up", -1, f"the ground station keeps up again (overloaded for {lasted:.1f} s)")
+                    log.info("caught up after %.1f s of overload", lasted)
                 if now - last_timer >= 0.02:
                     last_timer = now
                     self._poll_links(now, sync)
@@ -372,19 +443,23 @@ class StationHost:
                     self._send_groups(first)
                 for ev in st.drain_events():
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
-                    self.events_f.flush()
+                    if not watch.active or now - last_flush_events >= _SHED_SNAPSHOT_PERIOD:
+                        last_flush_events = now
+                        self.events_f.flush()
                 if st.require_all and st.not_up:  # mavlink.require_all: the first aircraft not brought up stops it
                     return next(iter(st.not_up.values())) + " (mavlink.require_all)"
-                if now - last_children >= 0.25:
+                if now - last_children >= _FLUSH_PERIOD:
                     last_children = now
-                    for tl in [*self.tlogs, self.ctl_tlog]:
-                        tl.flush()
+                    if not watch.active or now - last_tlog_flush >= _SHED_FLUSH_PERIOD:
+                        last_tlog_flush = now
+                        for tl in [*self.tlogs, self.ctl_tlog]:
+                            tl.flush()
                     self.check_children()
                     if st.closed > last_closed:
                         last_closed, last_progress = st.closed, now
                     elif st._started_ticks and now - last_progress > 30.0:
                         return "the vehicles sent no frame for 30 s"
-                if now - last_snap >= _SNAPSHOT_PERIOD:
+                if now - last_snap >= (_SHED_SNAPSHOT_PERIOD if watch.active else _SNAPSHOT_PERIOD):
                     last_snap = now
                     dt = now - rate_t
                     if dt >= 1.0:
@@ -393,9 +468,59 @@ class StationHost:
                         rate_t, rate_sim, rate_in, rate_out = now, st.sim_time, self.msgs_in, self.msgs_out
                     reporter.update(st.snapshot(
                         wall_time=now - self.started_wall, realtime_factor=rtf, msgs_in_per_s=in_s,
-                        msgs_out_per_s=out_s, loss=self.loss(), clock=self.clock))
+                        msgs_out_per_s=out_s, loss=self.loss(), clock=self.clock, notes=self.notes()))
         finally:
             sel.close()
+
+    def _read_ready(self, sel: selectors.BaseSelector, sync: SelectorSync, timeout: float) -> int:
+        """Read every socket and link that is ready within ``timeout`` s into the station; returns how many were.
+        Every byte is judged by when it was read off its socket (``GroundStation.arrival_time``), not by when it
+        is processed."""
+        st = self.st
+        ready = sel.select(timeout)
+        for key, events in ready:
+            t_read = time.monotonic()
+            st.arrival_time = t_read
+            if isinstance(key.data, tuple):  # a vehicle's own link (tcp, udpin)
+                self._on_link(key.data[1], events, sync)
+                continue
+            sock = key.fileobj
+            for _ in range(_UDP_BURST):
+                try:
+                    data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    break
+                if key.data >= 0:
+                    self._on_vehicle(key.data, data, addr)
+                else:
+                    self._on_controller(data, addr, t_read)
+            else:
+                self._overload_sign(t_read, f"a backlog of more than {_UDP_BURST} datagrams on one socket")
+        st.arrival_time = None
+        return len(ready)
+
+    def _overload_sign(self, now: float, why: str) -> None:
+        """A sign that the station falls behind: the ``overloaded`` event when it starts, and shed optional work."""
+        self._overload_event(self.overload.sign(now, why))
+
+    def _overload_event(self, detail: str | None) -> None:
+        if detail is not None:
+            self.st.shed = True
+            self.st.event("overloaded", -1, detail)
+            log.warning("%s", detail)
+
+    def notes(self) -> tuple[str, ...]:
+        """What the dashboard header and the progress lines say beside the numbers: overload, aircraft not up."""
+        out = []
+        if self.overload.active:
+            out.append(f"OVERLOADED: {self.overload.why}")
+        if self.st.not_up:
+            first = next(iter(self.st.not_up.values()))
+            more = len(self.st.not_up) - 1
+            out.append(f"not up: {first}" + (f" (+{more} more)" if more else ""))
+        return tuple(out)
 
     def loss(self) -> float:
         """Overall loss: the share of packets lost, from sequence gaps, over every link the station hears
@@ -644,6 +769,8 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
                                     clock=args.clock))
         reporter.close(interrupted=outcome == "interrupted")
         extra = {"process": host.process_stats(), "vehicle_links": vehicle_link_stats(st), "outcome": outcome,
+                 "overload": {"episodes": host.overload.count, "frames_skipped": st.frames_skipped,
+                              "longest_stall_s": round(host.overload.longest_stall_s, 3)},
                  "clock": args.clock, "rate_hz": rate,
                  "controller_failures": host.failed_children, "controllers": st.controller_summary()}
         try:
