@@ -54,7 +54,7 @@ def test_lines_and_the_gcs_line_agree() -> None:
         sysid = int(m.structure.local[i]) + 1
         # ArduPlane 4.7 answers -P SYSID_THISMAV=N with "Unknown parameter" (it is MAV_SYSID there) and 4.6 does
         # not know MAV_SYSID: the system id goes as --sysid, which both releases' binary and sim_vehicle.py take
-        assert b.endswith(f" --sysid {sysid}") and f" --sysid {sysid} " in a
+        assert b.endswith(f" --sysid {sysid} --serial0 tcp:0") and f" --sysid {sysid} " in a  # no boot wait
         assert "SYSID_THISMAV" not in a + b and "MAV_SYSID" not in a + b and " -P " not in b
         # every start line names the parameter file, after ArduPilot's own plane.parm
         assert "--defaults plane.parm,fwswarm-sitl.parm " in b and a.endswith("--add-param-file=fwswarm-sitl.parm")

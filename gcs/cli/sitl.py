@@ -16,7 +16,8 @@ SYSID_THISMAV=N`` with "Unknown parameter", 4.6 does not know MAV_SYSID. The par
 share: the airspeed limits and cruise speed of the mission's airframe and route, ROLL_LIMIT_DEG, FS_GCS_ENABL
 0 (a ground station that stops sending HEARTBEAT does not put the swarm into RTL), TKOFF_ALT (the altitude
 the mission flies at), and for a ground start FLTMODE_CH 0 (no RC mode switch: SITL's RC inputs must not
-change the mode the controllers set). Every start line names it after ArduPilot's own ``plane.parm``.
+change the mode the controllers set). Every start line names it after ArduPilot's own ``plane.parm``. The binary's
+line gives ``--serial0 tcp:0``: SITL's default ``tcp:0:wait`` holds the instance's boot until a client connects.
 
 Printed: comments, then both start lines (``sim_vehicle.py`` and the ``arduplane`` binary) per aircraft, then
 the ``fwswarm gcs`` line. Exit status 0, or 2 for an invalid mission or a file that cannot be written (one
@@ -139,7 +140,7 @@ def sitl_lines(mission: Any, mission_path: str, host: str = "127.0.0.1", tcp_bas
         lines.append(f"sim_vehicle.py -v ArduPlane -I{x.i} --sysid {x.sysid} --no-mavproxy --custom-location={x.home} "
                      f"--add-param-file={param_file}")
         lines.append(f"arduplane --model plane --instance {x.i} --home {x.home} --defaults plane.parm,{param_file} "
-                     f"--sysid {x.sysid}")
+                     f"--sysid {x.sysid} --serial0 tcp:0")
     last = inst[-1].port if inst else tcp_base
     lines.append(f"fwswarm gcs {mission_path} --vehicles tcp:{host}:{tcp_base}-{last}/10")
     return lines
