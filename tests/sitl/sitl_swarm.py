@@ -171,6 +171,47 @@ class SitlSwarm:
                 p.wait()
 
 
+_DRAIN = """
+import json, socket, sys, time
+ports, secs = json.loads(sys.argv[1]), float(sys.argv[2])
+socks = []
+for p in ports:
+    for _ in range(200):
+        try:
+            socks.append(socket.create_connection(("127.0.0.1", p), timeout=1.0)); break
+        except OSError:
+            time.sleep(0.1)
+for s in socks:
+    s.setblocking(False)
+got, end = [0] * len(socks), time.monotonic() + secs
+while time.monotonic() < end:
+    time.sleep(0.05)
+    for k, s in enumerate(socks):
+        try:
+            while True:
+                b = s.recv(65536)
+                if not b:
+                    break
+                got[k] += b.count(b"\xfd")
+        except BlockingIOError:
+            pass
+print(json.dumps({"connected": len(socks), "frames_per_s": [g / secs for g in got]}))
+"""
+
+
+def default_streams_phase(ns: Netns, swarm: SitlSwarm, ports: list[int], secs: float) -> dict[str, Any]:
+    """Connect a client that only reads to every port (SERIAL0 and SERIAL1 of every instance) for ``secs`` s: the
+    instances stream their defaults. Returns the instances' CPU share over it (of one core, per instance) and the
+    frames per second each port sent (MAVLink 2 start bytes counted: an upper bound)."""
+    c0, t0 = swarm.cpu(), time.monotonic()
+    out = subprocess.run(ns.cmd([sys.executable, "-c", _DRAIN, json.dumps(ports), str(secs)]), capture_output=True,
+                         text=True, timeout=secs + 120)
+    c1, t1 = swarm.cpu(), time.monotonic()
+    res: dict[str, Any] = json.loads(out.stdout) if out.returncode == 0 else {"error": out.stderr[-500:]}
+    res["sitl_cpu_share"] = sum(c1[i] - c0[i] for i in c1) / (t1 - t0) / max(1, len(c1))
+    return res
+
+
 def mission_copy(src: Path, work: Path, **changes: Any) -> Path:
     """``src`` with ``mavlink.*`` / ``time.t_end`` changes, written to ``work`` (``t_end`` in the pinned times when the
     mission is scaled)."""
@@ -188,7 +229,7 @@ def mission_copy(src: Path, work: Path, **changes: Any) -> Path:
 
 
 def fly(mission: Path, work: Path, *, skip: frozenset[int] = frozenset(), settle_s: float = 20.0,
-        timeout_s: float = 1800.0, extra: list[str] | None = None) -> dict[str, Any]:
+        timeout_s: float = 1800.0, extra: list[str] | None = None, default_streams_s: float = 0.0) -> dict[str, Any]:
     """Fly ``mission`` against real SITL instances in a namespace of its own; returns what was measured:
     ``returncode``, ``out`` (the run's folder), ``stderr`` tail, CPU seconds of every instance (before the ground
     side connected, during the run) and of the ground side (station + controllers), wall times, load average."""
@@ -208,6 +249,12 @@ def fly(mission: Path, work: Path, *, skip: frozenset[int] = frozenset(), settle
         try:
             t0 = time.monotonic()
             time.sleep(settle_s)  # the instances boot with nobody connected: their idle CPU
+            idle = swarm.cpu()
+            res["sitl_cpu_share_idle"] = sum(idle.values()) / (time.monotonic() - t0) / max(1, len(idle))
+            if default_streams_s > 0:  # before fwswarm sets the streams: what the instances send by default
+                ports = [int(a[a.index("--instance") + 1]) * 10 + 5760 + off for i, a in enumerate(starts)
+                         if i not in skip for off in (0, 2)]
+                res["default_streams"] = default_streams_phase(ns, swarm, ports, default_streams_s)
             idle = swarm.cpu()
             t1 = time.monotonic()
             res["sitl_alive_at_start"] = swarm.alive()
@@ -231,7 +278,6 @@ def fly(mission: Path, work: Path, *, skip: frozenset[int] = frozenset(), settle
                idle_s=t1 - t0, run_s=t2 - t1,
                sitl_cpu_idle_s={i: idle[i] for i in idle}, sitl_cpu_run_s={i: during[i] - idle[i] for i in during})
     n = max(1, len(during))
-    res["sitl_cpu_share_idle"] = sum(idle.values()) / (t1 - t0) / n
     res["sitl_cpu_share_run"] = sum(during[i] - idle[i] for i in during) / (t2 - t1) / n
     m = out / "metrics.json"
     if m.exists():
@@ -249,7 +295,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--t-end", type=float, default=None)
     p.add_argument("--bringup-timeout", type=float, default=None)
     p.add_argument("--skip", type=int, action="append", default=[], help="an instance not started")
-    p.add_argument("--count", type=int, default=None, help="fly only the first groups: not supported, use a mission")
+    p.add_argument("--default-streams", type=float, default=0.0, metavar="S",
+                   help="first read every instance's default streams for S s (CPU and frames/s before fwswarm's "
+                        "stream configuration)")
     a = p.parse_args(argv)
     work = Path(a.out).resolve()
     work.mkdir(parents=True, exist_ok=True)
@@ -261,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.bringup_timeout is not None:
         changes["bringup_timeout"] = a.bringup_timeout
     mission = mission_copy(Path(a.mission), work, **changes)
-    res = fly(mission, work, skip=frozenset(a.skip))
+    res = fly(mission, work, skip=frozenset(a.skip), default_streams_s=a.default_streams)
     (work / "sitl_cpu.json").write_text(json.dumps(res, indent=1))
     print(json.dumps({k: v for k, v in res.items() if not k.startswith("sitl_cpu_") or k.startswith("sitl_cpu_share")},
                      indent=1))
