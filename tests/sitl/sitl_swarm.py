@@ -287,6 +287,28 @@ def fly(mission: Path, work: Path, *, skip: frozenset[int] = frozenset(), settle
     return res
 
 
+def formation_error(out: Path, times: tuple[float, ...]) -> dict[str, tuple[float, float, int]]:
+    """Formation error (m: distance of each aircraft alive to q^r(t) + its slot) at the logged times nearest
+    ``times``: t -> (mean, max, aircraft counted), from the station's trajectory."""
+    import numpy as np
+
+    from gcs.report.outputs import load_trajectory
+
+    tr = load_trajectory(out / "trajectory.npz")
+    res: dict[str, tuple[float, float, int]] = {}
+    if tr.t.size == 0:
+        return res
+    alive = tr.f("alive") > 0.5
+    for t in times:
+        k = int(np.argmin(np.abs(tr.t - t)))
+        target = tr.qr[k][None, :] + tr.slot
+        err = np.hypot(*(tr.pos[k] - target).T)
+        ok = alive[k] & np.isfinite(err)
+        res[f"{tr.t[k]:.1f}"] = (float(err[ok].mean()), float(err[ok].max()), int(ok.sum())) if ok.any() else (
+            float("nan"), float("nan"), 0)
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mission")
@@ -310,6 +332,9 @@ def main(argv: list[str] | None = None) -> int:
         changes["bringup_timeout"] = a.bringup_timeout
     mission = mission_copy(Path(a.mission), work, **changes)
     res = fly(mission, work, skip=frozenset(a.skip), default_streams_s=a.default_streams)
+    out = Path(res["out"])
+    if (out / "trajectory.npz").exists():
+        res["formation_error_m"] = formation_error(out, (0.0, 10.0, 30.0, 60.0, 120.0, 180.0, 240.0, 300.0))
     (work / "sitl_cpu.json").write_text(json.dumps(res, indent=1))
     print(json.dumps({k: v for k, v in res.items() if not k.startswith("sitl_cpu_") or k.startswith("sitl_cpu_share")},
                      indent=1))

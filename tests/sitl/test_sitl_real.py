@@ -98,6 +98,7 @@ def _check_flight(out: Path, n: int, missing: tuple[int, ...] = ()) -> dict[str,
     assert metrics["outcome"] == "end" and metrics["collisions"] == []
     links = metrics["vehicle_links"]
     assert links["vehicle_link_packets_lost"] == 0, links  # TCP on loopback loses nothing: neither may we
+    assert all(g["member_packets_lost"] == 0 for g in metrics["controllers"]["groups"].values())
     from gcs.report.outputs import load_trajectory
 
     tr = load_trajectory(out / "trajectory.npz")
