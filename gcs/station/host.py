@@ -410,8 +410,12 @@ class StationHost:
                         pass
                 st.arrival_time = None
                 now = time.monotonic()
-                if now - prev_loop > watch.stall_s + 0.01:  # stopped after the reads: read again first
-                    continue
+                if now - prev_loop > watch.stall_s + 0.01:  # stopped after the reads: what came meanwhile first
+                    self._overload_event(watch.stalled(now, now - prev_loop))
+                    drain_end = now + 0.2
+                    while self._read_ready(sel, sync, 0.0) and time.monotonic() < drain_end:
+                        pass
+                    now = time.monotonic()
                 skipped = st.frames_skipped
                 while True:
                     f = st.closable(now)
@@ -441,8 +445,10 @@ class StationHost:
                                  " and every aircraft airborne" if st.ground_start else "", now - self.started_wall)
                         last_progress = now  # the frames' watchdog starts with tick 0 (a ground start's take-off)
                     self._send_groups(first)
-                for ev in st.drain_events():
+                new_events = st.drain_events()
+                for ev in new_events:
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
+                if new_events or now - last_flush_events >= _SHED_SNAPSHOT_PERIOD:  # shed: at most once a second
                     if not watch.active or now - last_flush_events >= _SHED_SNAPSHOT_PERIOD:
                         last_flush_events = now
                         self.events_f.flush()

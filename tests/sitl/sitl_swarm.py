@@ -192,7 +192,7 @@ while time.monotonic() < end:
                 b = s.recv(65536)
                 if not b:
                     break
-                got[k] += b.count(b"\xfd")
+                got[k] += b.count(bytes([0xFD]))
         except BlockingIOError:
             pass
 print(json.dumps({"connected": len(socks), "frames_per_s": [g / secs for g in got]}))
