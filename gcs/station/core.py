@@ -616,9 +616,11 @@ class GroundStation:
         if self.ground_start:
             for g in np.flatnonzero(~self.late_group).tolist():
                 before = float(self._now - self.up_wall[g])
-                n = int((self.group == g).sum())
-                self.event("airborne", g, f"{n} aircraft took off, reached TKOFF_ALT and are in GUIDED, {before:.1f} s "
-                           "before the formation flight started", t=-round(before, 3))
+                mem = np.flatnonzero(self.group == g).tolist()
+                n = sum(1 for i in mem if i not in self.not_up)
+                left = f" ({len(mem) - n} not brought up)" if n < len(mem) else ""
+                self.event("airborne", g, f"{n} aircraft took off, reached TKOFF_ALT and are in GUIDED{left}, {before:.1f} "
+                           "s before the formation flight started", t=-round(before, 3))
         return self._ticks(0)
 
     def relay_messages(self) -> dict[int, list[Any]]:
