@@ -317,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--t-end", type=float, default=None)
     p.add_argument("--bringup-timeout", type=float, default=None)
     p.add_argument("--skip", type=int, action="append", default=[], help="an instance not started")
+    p.add_argument("--timeout", type=float, default=1800.0, help="wall seconds before fwswarm gcs is stopped")
     p.add_argument("--default-streams", type=float, default=0.0, metavar="S",
                    help="first read every instance's default streams for S s (CPU and frames/s before fwswarm's "
                         "stream configuration)")
@@ -331,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.bringup_timeout is not None:
         changes["bringup_timeout"] = a.bringup_timeout
     mission = mission_copy(Path(a.mission), work, **changes)
-    res = fly(mission, work, skip=frozenset(a.skip), default_streams_s=a.default_streams)
+    res = fly(mission, work, skip=frozenset(a.skip), default_streams_s=a.default_streams, timeout_s=a.timeout)
     out = Path(res["out"])
     if (out / "trajectory.npz").exists():
         res["formation_error_m"] = formation_error(out, (0.0, 10.0, 30.0, 60.0, 120.0, 180.0, 240.0, 300.0))
