@@ -119,6 +119,8 @@ class SwarmSnapshot:
         events: the most recent events, oldest first.
         phase: before t = 0, what the run waits for and how far it is (e.g. "bringing up: 212 / 360 aircraft
             in GUIDED; ..."); empty once flying.
+        notes: the ground station's own state, one line each (``OVERLOADED: ...``, ``not up: aircraft 12 ...``),
+            for the header and the progress lines.
     """
 
     mission: str
@@ -140,3 +142,4 @@ class SwarmSnapshot:
     area_b: tuple[float, float, float, float]
     events: tuple[EventRecord, ...] = field(default=())
     phase: str = ""
+    notes: tuple[str, ...] = field(default=())

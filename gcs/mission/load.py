@@ -97,7 +97,8 @@ def mission_from_file(doc: MissionFile, src: str) -> Mission:
         planner=sections["planner"], baseline=sections["baseline"], safety=sections["safety"],
         signing_passphrase_env=mv.signing_passphrase_env, mavlink_adapter=mv.adapter, mavlink_profile=mv.profile,
         mavlink_clock=mv.clock, mavlink_position=mv.position, mavlink_traffic=mv.traffic, mavlink_timing=mv.timing,
-        mavlink_start=mv.start, observation=doc.observation, source=src, join=joins,
+        mavlink_start=mv.start, mavlink_bringup_timeout=mv.bringup_timeout,
+        mavlink_require_all=mv.require_all, observation=doc.observation, source=src, join=joins,
     ))
     return m if doc.scale is None else apply_scale(m, doc.scale, src)
 

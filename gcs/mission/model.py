@@ -502,6 +502,12 @@ class MavlinkSection(_Section):
     start: _choice_type(("air", "ground"), _mavlink_choice(("air", "ground"))) = Field(  # type: ignore
         "air", description="air (flying at t = 0) or ground (disarmed on the ground: armed, taken off and switched "
                            "to GUIDED before t = 0; needs clock realtime and timing arrival, no join groups).")
+    bringup_timeout: PositiveNumber = Field(
+        60.0, description="How long (wall s) an aircraft may take to be brought up: heard, then armed, in TAKEOFF at "
+                          "90 % of TKOFF_ALT and in GUIDED. One that is not is named and lost; the others fly.")
+    require_all: Annotated[bool, PlainValidator(_boolean), WithJsonSchema(_BOOL)] = Field(
+        False, description="An aircraft not brought up within bringup_timeout stops the run (exit 1) instead of "
+                           "being left behind.")
 
     @_model_validator(mode="after")
     def _ground(self) -> MavlinkSection:

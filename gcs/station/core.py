@@ -49,6 +49,19 @@ the aircraft are judged (zero ground speed is "down") -- waits until every contr
 start reports FWSWARM_CONTROLLER_FLYING (every member airborne, up and in GUIDED; the controller decides it, the
 station only reads it). Each group's ``airborne`` event is logged then, at the (negative) time it came up.
 
+*Bring-up that names what is wrong* (``mavlink.bringup_timeout`` T, ``mavlink.require_all``): T wall seconds after
+the station started, an aircraft of a group flying from the start that was never heard (no HEARTBEAT on the
+station's link) is named -- "aircraft 12 (tcp:127.0.0.1:5880): no heartbeat for 60 s" (its connection, from
+:attr:`GroundStation.names`) -- in a ``vehicle_lost`` event and :attr:`GroundStation.not_up`, and is lost; one that
+was heard but never identified (AUTOPILOT_VERSION) is taken as it is (its ICAO address given by the station). Its
+group is assigned without it (its FWSWARM_SLOT with system id 0). The controllers name the members they could
+not bring up (arming refused, take-off short of 90 % TKOFF_ALT, ...; :mod:`gcs.controller.group`) in STATUSTEXT
+"aircraft I: REASON" to the station, which names and loses them the same way, and a controller is flying once its
+members are up or failed, so tick 0 comes with the aircraft that are up. A lost aircraft its controller reports
+"up" again (brought up again after its autopilot restarted, or heard late) is OK again (a ``vehicle_back``
+event; the notices tell every controller), and a late-heard one gets its FWSWARM_SLOT again with its system id.
+The host stops the run on the first such line when ``require_all`` is set.
+
 *Real SITL* (the mission's ``mavlink`` keys, ``docs/scale.md``): with ``position: global`` every aircraft is
 placed from GLOBAL_POSITION_INT (degE7, cm/s) on the mission's geodetic origin, not from LOCAL_POSITION_NED
 (a SITL instance's local frame is its own EKF origin). With ``traffic: relay`` every tick carries, before the
@@ -246,6 +259,14 @@ class GroundStation:
         self.arrival = (config.timing or mission.mavlink_timing) == "arrival" and not config.lockstep
         self._epoch: float | None = None  # wall time of frame 0 (arrival timing)
         self._now = -math.inf  # the last wall time we were given (arrival timing)
+        self.arrival_time: float | None = None
+        """Wall time (s) the bytes being fed in were read from their socket (set by the host before it feeds
+        them; arrival timing places a report by it, not by when the station got round to it). None: the last
+        ``now`` given to :meth:`poll` / :meth:`closable`."""
+        self.frames_skipped = 0
+        """Frames the station closed too late to close at all (it fell behind: real time skips them)."""
+        self.shed = False
+        """Set by the host while it is overloaded: the planner runs at half its rate (optional work first)."""
         from gcs.mission.vehicles import adsb_radius
 
         self.ground_start = mission.mavlink_start == "ground"
@@ -255,6 +276,16 @@ class GroundStation:
         """Range (m) of the traffic relay: the vehicles' ADSB_LIST_RADIUS."""
         self.relayed = 0
         """ADSB_VEHICLE messages relayed so far."""
+        # bring-up (module docstring)
+        self.bringup_timeout = float(mission.mavlink_bringup_timeout)
+        self.require_all = bool(mission.mavlink_require_all)
+        self.names: list[str] = []
+        """Each aircraft's connection string (set by the host; events name an aircraft "aircraft I (CONN)")."""
+        self.not_up: dict[int, str] = {}
+        """Aircraft not brought up -> the line naming it and why (module docstring)."""
+        self._t_start: float | None = None
+        self._texts: dict[tuple[int, int], list[bytes]] = {}  # controllers' STATUSTEXT chunks being reassembled
+        self._reslot: dict[int, float] = {}  # aircraft whose FWSWARM_SLOT goes to their controller again -> until
 
     # ------------------------------------------------------------------ time
     def frame_ms(self, f: int) -> int:
@@ -293,6 +324,70 @@ class GroundStation:
         out, self._new_events = self._new_events, []
         return out
 
+    # ------------------------------------------------------------------ bring-up
+    def aircraft_name(self, i: int) -> str:
+        """``aircraft I (CONN)`` (``aircraft I`` without the host's connection strings)."""
+        return f"aircraft {i} ({self.names[i]})" if i < len(self.names) else f"aircraft {i}"
+
+    def _not_brought_up(self, i: int, why: str) -> None:
+        """Aircraft ``i`` was not brought up: name it (an event, :attr:`not_up`) and lose it (module docstring)."""
+        line = f"{self.aircraft_name(i)}: {why}"
+        if self.not_up.get(i) == line:
+            return
+        first = i not in self.not_up
+        self.not_up[i] = line
+        log.error("%s", line)
+        if self.state[i] != AIRCRAFT_LOST:
+            self._set_state(i, AIRCRAFT_LOST, line, kind="vehicle_lost", record=False)
+        elif first or self._started_ticks:
+            self.event("vehicle_lost", i, line)
+
+    def _bringup_deadline(self, now: float) -> None:
+        """Name the aircraft never heard within ``bringup_timeout`` of the start; take the heard ones as they are."""
+        if self._t_start is None:
+            self._t_start = now
+        if self._started_ticks or now - self._t_start < self.bringup_timeout:
+            return
+        for i in np.flatnonzero(~self.known & ~self.late).tolist():
+            if self.sysid[i] > 0:  # heard, but it did not answer AUTOPILOT_VERSION: the station names it
+                log.warning("%s: no AUTOPILOT_VERSION in %g s; identified as system %d", self.aircraft_name(i),
+                            self.bringup_timeout, int(self.sysid[i]))
+                self.identify(i, int(self.sysid[i]), 0)
+            elif i not in self.not_up:
+                self._not_brought_up(i, f"no heartbeat for {self.bringup_timeout:g} s")
+
+    def _on_controller_text(self, g: int, msg: Any) -> None:
+        """A STATUSTEXT chunk from group ``g``'s controller: "aircraft I: REASON" / "aircraft I: up"."""
+        raw = msg.text.encode("latin-1") if isinstance(msg.text, str) else bytes(msg.text)
+        raw = raw.rstrip(b"\x00")
+        key = (g, int(getattr(msg, "id", 0)))
+        parts = self._texts.setdefault(key, [])
+        if int(getattr(msg, "chunk_seq", 0)) == 0:
+            parts.clear()
+        parts.append(raw)
+        if len(raw) >= 50:
+            return
+        text = b"".join(parts).decode("utf-8", "replace")
+        del self._texts[key]
+        head, _, why = text.partition(": ")
+        if not head.startswith("aircraft ") or not why:
+            log.info("group %d says: %s", g, text)
+            return
+        try:
+            i = int(head.split()[1])
+        except ValueError:
+            log.info("group %d says: %s", g, text)
+            return
+        if not 0 <= i < self.n or self.group[i] != g:
+            log.warning("group %d named aircraft %d, not one of its members: %s", g, i, text)
+        elif why == "up":
+            if self.state[i] == AIRCRAFT_LOST:
+                self.not_up.pop(i, None)
+                self._set_state(i, AIRCRAFT_OK, f"{self.aircraft_name(i)}: brought up again; flying into its slot",
+                                kind="vehicle_back")
+        else:
+            self._not_brought_up(i, why)
+
     # ------------------------------------------------------------------ vehicles
     def identify(self, i: int, sysid: int, icao: int) -> None:
         """Vehicle ``i`` has system id ``sysid`` and ICAO address ``icao`` (from its HEARTBEAT / AUTOPILOT_VERSION).
@@ -313,6 +408,9 @@ class GroundStation:
             log.warning("vehicle %d reported %s; using ICAO %06X", i, why, own)
             icao = own
         self.icao[i] = icao
+        if i in self.not_up and not self.known[i]:  # heard after it was named: its controller gets its slot again
+            self._reslot[i] = math.inf
+            log.info("%s heard after all (system %d); its controller brings it up", self.aircraft_name(i), sysid)
         self.known[i] = True
 
     @property
@@ -349,7 +447,8 @@ class GroundStation:
         if self.arrival:  # the frame it arrives in, on our clock; the latest report of a frame wins
             if self._epoch is None:
                 return
-            f = int(math.floor((self._now - self._epoch) * self.cfg.rate))
+            t = self._now if self.arrival_time is None else self.arrival_time
+            f = int(math.floor((t - self._epoch) * self.cfg.rate))
             if f <= self.closed or f < self.last_frame[i]:
                 return
         else:
@@ -421,6 +520,9 @@ class GroundStation:
                 self.ctl_lost[g] = False
                 self.event("controller_back", g, "status received again")
             return []
+        if name == "STATUSTEXT":
+            self._on_controller_text(g, msg)
+            return []
         if name.startswith("MISSION_"):  # each upload takes only the messages of its own mission type
             return [r for up in (self._fence.get(g), self._route.get(g)) if up is not None
                     for r in up.handle(msg, now)]
@@ -448,13 +550,11 @@ class GroundStation:
         sysid = gcs_sysid_of_group(g)
         out: list[Any] = []
         members = np.flatnonzero(self.group == g)
-        if not self.known[members].all():
+        named = np.array([i in self.not_up for i in members.tolist()], dtype=bool)
+        if not (self.known[members] | named).all():
             return []
-        rows, cols = (int(v) for v in self.m.structure.block_shape[g])
         for i in members.tolist():
-            out.append(fwd.MAVLink_fwswarm_slot_message(
-                sysid, CONTROLLER_COMPONENT, g, int(self.local[i]), len(members), rows, cols, int(self.sysid[i]),
-                int(self.icao[i]), i, float(self.slot[i, 0]), float(self.slot[i, 1])))
+            out.append(self._slot_message(i))
         o = self.cfg.origin
         out.append(fwd.MAVLink_fwswarm_route_message(sysid, CONTROLLER_COMPONENT, 0, float(self.m.qr0[0]),
                                                      float(self.m.qr0[1]), float(self.m.pr[0]), float(self.m.pr[1]),
@@ -472,12 +572,30 @@ class GroundStation:
                 out += up.start(now)
         return out
 
+    def _slot_message(self, i: int) -> Any:
+        """FWSWARM_SLOT of aircraft ``i`` (system id 0 and the station's ICAO address while it was never heard)."""
+        g = int(self.group[i])
+        rows, cols = (int(v) for v in self.m.structure.block_shape[g])
+        size = int((self.group == g).sum())
+        icao = int(self.icao[i]) if self.known[i] else 0xF00000 + i
+        return fwd.MAVLink_fwswarm_slot_message(
+            gcs_sysid_of_group(g), CONTROLLER_COMPONENT, g, int(self.local[i]), size, rows, cols,
+            int(self.sysid[i]) if self.known[i] else 0, icao, i, float(self.slot[i, 0]), float(self.slot[i, 1]))
+
     def poll(self, now: float) -> dict[int, list[Any]]:
-        """Periodic work: assignment repeats, fence retries. Returns group -> messages."""
+        """Periodic work: the bring-up deadline, assignment repeats, fence retries. Returns group -> messages."""
         self._now = max(self._now, now)
+        self._bringup_deadline(now)
         out: dict[int, list[Any]] = {}
         if now - self._last_assign >= _ASSIGN_PERIOD:
             self._last_assign = now
+            for i, until in sorted(self._reslot.items()):  # a late-heard aircraft: its slot again, with its sysid
+                g = int(self.group[i])
+                if self.ctl_assigned[g] and now < until:
+                    out.setdefault(g, []).append(self._slot_message(i))
+                    self._reslot[i] = min(until, now + 5.0)  # a few repeats (UDP)
+                elif now >= until:
+                    del self._reslot[i]
             for g in range(self.n_groups):
                 msgs = self.assignment_messages(g, now)
                 if msgs:
@@ -501,9 +619,11 @@ class GroundStation:
         if self.ground_start:
             for g in np.flatnonzero(~self.late_group).tolist():
                 before = float(self._now - self.up_wall[g])
-                n = int((self.group == g).sum())
-                self.event("airborne", g, f"{n} aircraft took off, reached TKOFF_ALT and are in GUIDED, {before:.1f} s "
-                           "before the formation flight started", t=-round(before, 3))
+                mem = np.flatnonzero(self.group == g).tolist()
+                n = sum(1 for i in mem if i not in self.not_up)
+                left = f" ({len(mem) - n} not brought up)" if n < len(mem) else ""
+                self.event("airborne", g, f"{n} aircraft took off, reached TKOFF_ALT and are in GUIDED{left}, {before:.1f} "
+                           "s before the formation flight started", t=-round(before, 3))
         return self._ticks(0)
 
     def relay_messages(self) -> dict[int, list[Any]]:
@@ -554,11 +674,13 @@ class GroundStation:
         return out
 
     # ------------------------------------------------------------------ aircraft states
-    def _set_state(self, i: int, new: int, why: str, kind: str) -> None:
+    def _set_state(self, i: int, new: int, why: str, kind: str, record: bool = True) -> None:
+        """Aircraft ``i`` is now ``new`` (an event ``kind``, notices to every controller); ``record``: a loss goes
+        into :attr:`lost_events` (the run's collisions and losses; not an aircraft that never came up)."""
         if self.state[i] == new:
             return
         self.state[i] = new
-        if new == AIRCRAFT_LOST:
+        if new == AIRCRAFT_LOST and record:
             self.lost_events.append({"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why})
         self.event(kind, i, why)
         code = {AIRCRAFT_OK: fwd.FWSWARM_AIRCRAFT_OK, AIRCRAFT_BROKEN: fwd.FWSWARM_AIRCRAFT_BROKEN,
@@ -590,6 +712,7 @@ class GroundStation:
             if due < f:
                 return -1
             if due - f > FRAME_RING // 2:  # far behind (a stalled host): skip what went by
+                self.frames_skipped += int(due) - f
                 self.closed = int(due) - 1
                 return self.closed + 1
             return f
@@ -597,6 +720,7 @@ class GroundStation:
             # real time: frames that went by while the station was busy are skipped, not waited for
             newer = self._ring_frame[self._ring_frame > self.closed]
             if newer.size and newer.min() > f:
+                self.frames_skipped += int(newer.min()) - f
                 self.closed = int(newer.min()) - 1
                 f = self.closed + 1
                 r = f % FRAME_RING
@@ -711,7 +835,7 @@ class GroundStation:
             for g in np.flatnonzero(bad).tolist():
                 self._controller_lost(g, f"no status for {lag[g] / 1000.0:.2f} s (simulated), {quiet[g]:.1f} s (wall)")
         # (3) planner, from the positions of frame f, for frame f + 1
-        if self.planner_on and (f + 1) % self._plan_every == 0:
+        if self.planner_on and (f + 1) % (self._plan_every * (2 if self.shed else 1)) == 0:
             self._plan(t)
         # (5) record
         if f > 0 and f % self.log_every == 0:
@@ -837,14 +961,14 @@ class GroundStation:
 
     def snapshot(self, *, wall_time: float, realtime_factor: float, msgs_in_per_s: float, msgs_out_per_s: float,
                  loss: float, group_loss: np.ndarray | None = None, clock: str = "lockstep",
-                 max_events: int = 50) -> SwarmSnapshot:
-        """The dashboard's view of the swarm now."""
+                 max_events: int = 50, notes: tuple[str, ...] = ()) -> SwarmSnapshot:
+        """The dashboard's view of the swarm now (``notes``: the host's, e.g. an overload, for the header)."""
         return SwarmSnapshot(
             mission=self.m.name, method=self.m.method, clock=clock, sim_time=self.sim_time, t_end=self.m.time.t_end,
             wall_time=wall_time, realtime_factor=realtime_factor, msgs_in_per_s=msgs_in_per_s,
             msgs_out_per_s=msgs_out_per_s, loss=loss, groups=self.group_statuses(group_loss), pos=self.pos.copy(),
             group=self.group, state=self.state.copy(), obstacles=self.obstacles, area_a=self.m.area_a,
-            area_b=self.m.area_b, events=tuple(self.events[-max_events:]), phase=self.startup_phase())
+            area_b=self.m.area_b, events=tuple(self.events[-max_events:]), phase=self.startup_phase(), notes=notes)
 
 
 def _min_distance(p: np.ndarray) -> float:
