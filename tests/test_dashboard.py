@@ -33,7 +33,7 @@ from gcs.dashboard.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, Ev
 SIZES = [(80, 24), (200, 60)]
 STATES = ("ok", "degraded", "broken", "lost", "waiting")
 OBST_COLOUR = PX_COLOUR[dmap.PX_OBSTACLE]
-LOST_COLOUR = PX_COLOUR[dmap.PX_LOST]
+LOST_GLYPH, LOST_STYLE = dmap.MARK_CHAR[dmap.MARK_LOST]
 
 
 def _group(g: int, state: str) -> GroupStatus:
@@ -97,8 +97,34 @@ def test_header_fields_and_fit(width: int, height: int) -> None:
     assert len(lines) == height  # the whole screen is used
     header = "\n".join(lines[:2])
     for part in ("paper-b-test", "olfati-saber", "realtime", "sim 151.2/375.0 s", " 40%", "rtf 0.87x", "wall 61.5 s",
-                 "msg/s in 12.3k out 678", "loss 3.2%"):
+                 "loss 3.2%", "aircraft 349/360 ok · 2 broken · 9 lost"):
         assert part in header, part
+    # the message rates are the first to go when the line is full (80 columns), never the aircraft counts
+    assert ("msg/s in 12.3k out 678" in header) == (width >= 100)
+
+
+def test_header_aircraft_counts_read_as_words_at_80x24() -> None:
+    """ "360/360 ok · 0 broken · 0 lost", not "360/360 ok 0 brk 0 lost" (which reads as "ok 0")."""
+    snap = demo_snapshot(20.0)  # every aircraft flying, none broken or lost yet
+    lines, _ = _print(snap, 80, 24)
+    assert lines[1].startswith("aircraft 360/360 ok · 0 broken · 0 lost  rtf "), lines[1]
+    assert "brk" not in lines[1]
+    waiting = demo_snapshot(2.0)  # the late groups not heard yet
+    lines, _ = _print(waiting, 80, 24)
+    assert lines[1].startswith("aircraft 315/360 ok · 0 broken · 0 lost · 45 waiting"), lines[1]
+
+
+@pytest.mark.parametrize("height", [24, 19])
+def test_events_pane_shows_at_least_three_events_at_80_columns(height: int) -> None:
+    """At 80x24 (and in the final frame, which leaves room for the summary line) the events pane has its title and
+    at least three events, the newest at the bottom."""
+    evs = tuple(EventRecord(10.0 * k, "planner", k, f"event number {k}") for k in range(12))
+    lines, _ = _print(_snapshot(events=evs), 80, height)
+    _fits(lines, 80, height)
+    top = next(i for i, ln in enumerate(lines) if ln.startswith("events ("))
+    shown = [ln for ln in lines[top + 1:] if "event number" in ln]
+    assert len(shown) >= 3, lines[top:]
+    assert shown[-1].rstrip().endswith("event number 11") and "event number 10" in shown[-2]
 
 
 def test_compact_grid_has_every_group_with_its_state_and_colour() -> None:
@@ -147,7 +173,7 @@ def test_events_and_map_marks(width: int, height: int) -> None:
     assert any("x" in t and st.color is not None and st.color.name == "red" for t, st in styles), "broken mark"
     obst = [t for t, st in styles if OBST_COLOUR in (st.color and st.color.name, st.bgcolor and st.bgcolor.name)]
     assert obst and all(set(t) <= set("▀▄█") for t in obst)
-    assert any(LOST_COLOUR in (st.color and st.color.name, st.bgcolor and st.bgcolor.name) for _, st in styles)
+    assert any(LOST_GLYPH in t and st == LOST_STYLE for t, st in styles), "lost mark"
     group_colours = {c for _, st in styles for c in (st.color and st.color.name, st.bgcolor and st.bgcolor.name)}
     assert len(group_colours & set(GROUP_PALETTE)) == len(GROUP_PALETTE)  # 40 groups in flight use every colour
     assert any(t == "A" for t, _ in styles) and any(t == "B" for t, _ in styles)
@@ -260,7 +286,28 @@ def test_map_marks_broken_and_lost() -> None:
                   state=np.array([AIRCRAFT_OK, AIRCRAFT_BROKEN, AIRCRAFT_LOST], dtype=np.int8))
     px, mark, _ = dmap.rasterize(snap, 60, 20)
     assert np.count_nonzero(mark == dmap.MARK_BROKEN) == 1
-    assert np.count_nonzero(px == dmap.PX_LOST) == 1 and np.count_nonzero(px == 1) == 1
+    assert np.count_nonzero(mark == dmap.MARK_LOST) == 1 and np.count_nonzero(px == 1) == 1
+
+
+def test_obstacles_and_lost_aircraft_have_different_glyphs_at_80x24() -> None:
+    """A lost aircraft is a '+' (its own glyph), an obstacle a block: not the same glyph in two greys."""
+    pos = np.array([[10.0, 0.0], [40.0, 30.0], [100.0, 100.0]])
+    snap = _empty(pos=pos, group=np.array([0, 0, 1]),
+                  state=np.array([AIRCRAFT_OK, AIRCRAFT_LOST, AIRCRAFT_OK], dtype=np.int8),
+                  obstacles=np.array([[70.0, 60.0, 3.0], [40.0, 30.0 + 40.0, 1.0]]))
+    lines, segs = _print(snap, 80, 24)
+    styles = [(s.text, s.style) for s in segs if s.style is not None and s.text.strip()]
+    obst = {ch for t, st in styles if OBST_COLOUR in (st.color and st.color.name, st.bgcolor and st.bgcolor.name)
+            for ch in t}
+    lost = {ch for t, st in styles if st == LOST_STYLE for ch in t}
+    assert obst and obst <= set("▀▄█") and lost == {"+"}
+    assert not obst & lost
+    legend = next(ln for ln in lines if "map " in ln)
+    assert "+ lost" in legend and "█ obst" in legend and "x brk" in legend, legend
+    # a lost aircraft under a flying one: the flying one is drawn
+    snap2 = dataclasses.replace(snap, pos=np.array([[10.0, 0.0], [10.0, 0.0], [100.0, 100.0]]))
+    _, mark, _ = dmap.rasterize(snap2, 60, 20)
+    assert np.count_nonzero(mark == dmap.MARK_LOST) == 0
 
 
 # ------------------------------------------------------------------------------------------ plain reporter

@@ -2,11 +2,13 @@
 
 Each terminal cell holds two square pixels (cells are about twice as high as wide): the upper one is
 the character's colour (``▀``), the lower one its background. Pixels carry a code: 0 empty,
-``1 + group % 12`` an aircraft of that group (:data:`GROUP_PALETTE`), or :data:`PX_LOST`,
-:data:`PX_OBSTACLE`, :data:`PX_AREA_A`, :data:`PX_AREA_B`. Cell marks drawn over both pixels:
-a broken-down aircraft (:data:`MARK_BROKEN`, a red ``x``) and the area labels ``A`` and ``B``.
-Painting order: area outlines, obstacles (filled circles, at least one pixel), lost aircraft (dark grey,
-at their last known position), flying aircraft, then the marks. Units: metres, ENU (x east, y north).
+``1 + group % 12`` an aircraft of that group (:data:`GROUP_PALETTE`), or :data:`PX_OBSTACLE`,
+:data:`PX_AREA_A`, :data:`PX_AREA_B`. Cell marks drawn over both pixels, each its own glyph
+(:data:`MARK_CHAR`): a broken-down aircraft (:data:`MARK_BROKEN`, a red ``x``), a lost aircraft
+(:data:`MARK_LOST`, a dim red ``+`` at its last known position, in a cell where no flying aircraft is) and the
+area labels ``A`` and ``B``. Obstacles are drawn only with block glyphs, so no obstacle looks like an aircraft
+mark. Painting order: area outlines, obstacles (filled circles, at least one pixel), flying aircraft, lost
+marks, then broken and area marks. Units: metres, ENU (x east, y north).
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ from rich.style import Style
 
 from gcs.dashboard.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, SwarmSnapshot
 
-__all__ = ["GROUP_PALETTE", "PX_LOST", "PX_OBSTACLE", "PX_AREA_A", "PX_AREA_B", "PX_COLOUR", "MARK_BROKEN", "MARK_A",
-           "MARK_B", "Line", "fit_view", "rasterize", "map_lines"]
+__all__ = ["GROUP_PALETTE", "PX_OBSTACLE", "PX_AREA_A", "PX_AREA_B", "PX_COLOUR", "MARK_BROKEN", "MARK_LOST", "MARK_A",
+           "MARK_B", "MARK_CHAR", "Line", "fit_view", "rasterize", "map_lines"]
 
 GROUP_PALETTE: tuple[str, ...] = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#e377c2",
                                   "#bcbd22", "#8c564b", "#aec7e8", "#ffbb78", "#98df8a", "#c5b0d5")
@@ -28,15 +30,17 @@ GROUP_PALETTE: tuple[str, ...] = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#
 paper's structure (groups numbered row-major over the occupied blocks) neighbouring groups differ by 1, 4, 5,
 6 or 10 ids, none a multiple of 12, so they never share a colour."""
 
-PX_LOST, PX_OBSTACLE, PX_AREA_A, PX_AREA_B = 13, 14, 15, 16
+PX_OBSTACLE, PX_AREA_A, PX_AREA_B = 13, 14, 15
 """Pixel codes after the 12 group colours (1..12); 0 is empty."""
-_N_PX = 17
-PX_COLOUR: tuple[str | None, ...] = (None, *GROUP_PALETTE, "#585858", "#c6c6c6", "#8a8a8a", "#ffd700")
+_N_PX = 16
+PX_COLOUR: tuple[str | None, ...] = (None, *GROUP_PALETTE, "#c6c6c6", "#8a8a8a", "#ffd700")
 """Colour of each pixel code."""
-MARK_BROKEN, MARK_A, MARK_B = 1, 2, 3
+MARK_BROKEN, MARK_A, MARK_B, MARK_LOST = 1, 2, 3, 4
 """Cell marks drawn over the pixels (0: none)."""
-_MARK_CHAR = {MARK_BROKEN: ("x", Style(color="red", bold=True)), MARK_A: ("A", Style(color=PX_COLOUR[PX_AREA_A], bold=True)),
-              MARK_B: ("B", Style(color=PX_COLOUR[PX_AREA_B], bold=True))}
+MARK_CHAR: dict[int, tuple[str, Style]] = {
+    MARK_BROKEN: ("x", Style(color="red", bold=True)), MARK_LOST: ("+", Style(color="#d75f5f")),
+    MARK_A: ("A", Style(color=PX_COLOUR[PX_AREA_A], bold=True)), MARK_B: ("B", Style(color=PX_COLOUR[PX_AREA_B], bold=True))}
+"""Glyph and style of each cell mark."""
 
 Line = list[Segment]
 """One screen line: rich segments."""
@@ -135,11 +139,14 @@ def rasterize(snap: SwarmSnapshot, w: int, h: int) -> tuple[np.ndarray, np.ndarr
         cc, rr = cc[ok].astype(np.int64), rr[ok].astype(np.int64)
         state = np.asarray(snap.state)[ok]
         grp = np.asarray(snap.group)[ok].astype(np.int64)
-        colour = np.where(state == AIRCRAFT_LOST, PX_LOST, 1 + grp % len(GROUP_PALETTE)).astype(np.int16)
-        alive = state != AIRCRAFT_BROKEN
-        lost_first = np.argsort(state[alive] != AIRCRAFT_LOST, kind="stable")  # flying aircraft drawn over lost ones
-        px[rr[alive][lost_first], cc[alive][lost_first]] = colour[alive][lost_first]
-        mark[rr[~alive] // 2, cc[~alive]] = MARK_BROKEN
+        flying = (state != AIRCRAFT_BROKEN) & (state != AIRCRAFT_LOST)
+        px[rr[flying], cc[flying]] = (1 + grp[flying] % len(GROUP_PALETTE)).astype(np.int16)
+        gone = state == AIRCRAFT_LOST  # a lost aircraft's mark only where no flying aircraft shares its cell
+        lr, lc = rr[gone] // 2, cc[gone]
+        aircraft_px = (px >= 1) & (px <= len(GROUP_PALETTE))
+        free = ~(aircraft_px[2 * lr, lc] | aircraft_px[2 * lr + 1, lc])
+        mark[lr[free], lc[free]] = MARK_LOST
+        mark[rr[state == AIRCRAFT_BROKEN] // 2, cc[state == AIRCRAFT_BROKEN]] = MARK_BROKEN
     return px, mark, s
 
 
@@ -154,7 +161,7 @@ def map_lines(snap: SwarmSnapshot, w: int, h: int) -> list[Line]:
         got = styles.get(c)
         if got is None:
             if c >= _N_PX * _N_PX:
-                got = _MARK_CHAR[c - _N_PX * _N_PX]
+                got = MARK_CHAR[c - _N_PX * _N_PX]
             else:
                 top, bot = PX_COLOUR[c // _N_PX], PX_COLOUR[c % _N_PX]
                 if top is None and bot is None:

@@ -15,8 +15,8 @@ that also handles ~20 000 MAVLink messages per second.
 Screen layout (top to bottom)::
 
     header   2 lines: mission, method, clock, sim time / t_end and a progress bar;
-             real-time factor, wall time, MAVLink messages per second in and out, overall loss,
-             aircraft alive/broken/lost
+             aircraft "360/360 ok · 0 broken · 0 lost", then as many as fit of real-time factor, wall
+             time, MAVLink messages per second in and out and overall loss
     middle   groups (left) | map (right)
     events   the most recent events, newest at the bottom
 
@@ -34,8 +34,9 @@ Screen layout (top to bottom)::
 The map (:mod:`gcs.dashboard.mapview`) is drawn with half-block characters (two square "pixels" per
 terminal cell, cells being about twice as high as wide): aircraft coloured by group (a 12-colour
 palette indexed by group id, so neighbouring groups of the checkerboard structure differ), lost
-aircraft dark grey at their last known position, broken-down aircraft as a red ``x``, obstacles as
-filled light-grey circles (at least one pixel), areas A (grey) and B (gold) outlined and labelled.
+aircraft as a dim red ``+`` at their last known position, broken-down aircraft as a red ``x``,
+obstacles as filled light-grey circles of block glyphs (at least one pixel), areas A (grey) and B
+(gold) outlined and labelled.
 The view is the bounding box of the known aircraft, the obstacles and area B (and area A while no
 aircraft has been heard), widened to the map's aspect ratio with north up.
 
@@ -54,6 +55,7 @@ import argparse
 import dataclasses
 import logging
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -69,7 +71,18 @@ from rich.segment import Segment
 from rich.style import Style
 
 from gcs.dashboard.demo import demo_snapshot
-from gcs.dashboard.mapview import PX_AREA_A, PX_AREA_B, PX_COLOUR, PX_LOST, PX_OBSTACLE, Line, fit_view, map_lines
+from gcs.dashboard.mapview import (
+    MARK_BROKEN,
+    MARK_CHAR,
+    MARK_LOST,
+    PX_AREA_A,
+    PX_AREA_B,
+    PX_COLOUR,
+    PX_OBSTACLE,
+    Line,
+    fit_view,
+    map_lines,
+)
 from gcs.dashboard.status import (
     AIRCRAFT_BROKEN,
     AIRCRAFT_LOST,
@@ -98,6 +111,7 @@ _EVENT_STYLE = {"breakdown": "red", "vehicle_lost": "red", "vehicle_back": "gree
 
 _COMPACT_MIN = (112, 34)  # below this width or height: the compact layout
 _TINY = (50, 12)  # below this: no map, no grid
+_EVENTS_MIN = 4  # event lines of the compact layout (an 80x24 terminal shows 4, and 3 in the final frame)
 _DIM = Style(color="grey62")
 _BOLD = Style(bold=True)
 _TITLE = Style(bold=True, color="bright_white")
@@ -202,10 +216,11 @@ def progress_line(snap: SwarmSnapshot) -> str:
             f"{gc['lost']} lost {gc['waiting']} waiting | aircraft {ok} ok {broken} broken {lost} lost {waiting} waiting")
 
 
-def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
-    """The one-line summary printed when a reporter closes."""
+def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False, out_dir: str | None = None) -> str:
+    """The one-line summary printed when a reporter closes (naming the run's output folder ``out_dir``, if given)."""
+    where = f"; outputs in {_clean(str(out_dir))}" if out_dir else ""
     if snap is None:
-        return "fwswarm: interrupted before any status" if interrupted else "fwswarm: no status received"
+        return ("fwswarm: interrupted before any status" if interrupted else "fwswarm: no status received") + where
     gc = _group_counts(snap.groups)
     ok, broken, lost, waiting = _counts(snap)
     head = "interrupted" if interrupted else "finished"
@@ -214,7 +229,7 @@ def summary_line(snap: SwarmSnapshot | None, interrupted: bool = False) -> str:
             f"{snap.wall_time:.1f} s wall (rtf {_plain(snap.realtime_factor)}); groups {gc['ok']} ok, {gc['degraded']} "
             f"degraded, {gc['broken']} broken, {gc['lost']} lost; aircraft {ok} ok, {broken} broken, {lost} lost"
             f"{f', {waiting} waiting' if waiting else ''}; "
-            f"loss {_plain(snap.loss, 1, pct=True)}")
+            f"loss {_plain(snap.loss, 1, pct=True)}{where}")
 
 
 # ------------------------------------------------------------------------------------------ lines
@@ -300,23 +315,35 @@ def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
         f = 0.0 if math.isnan(frac) else min(max(frac, 0.0), 1.0)
         n = int(round(f * room))
         a.add(" ").add("━" * n, "green").add("━" * (room - n), "grey30").add(" " + pct)
-    b = _LineBuilder()
-    rtf = snap.realtime_factor
-    b.add("rtf ", _DIM).add(_plain(rtf) + ("x" if math.isfinite(rtf) else ""), _BOLD)
-    b.add("  wall ", _DIM).add(f"{snap.wall_time:.1f} s", _BOLD)
-    b.add("  msg/s in ", _DIM).add(_rate(snap.msgs_in_per_s), _BOLD).add(" out ", _DIM).add(_rate(snap.msgs_out_per_s), _BOLD)
-    loss_style = "green" if snap.loss < 0.01 else ("yellow" if snap.loss < 0.05 else "bold red")
-    b.add("  loss ", _DIM).add(_plain(snap.loss, 1, pct=True), "grey62" if math.isnan(snap.loss) else loss_style)
+    # line 2: the aircraft first ("360/360 ok · 0 broken · 0 lost"), then as many of rtf, wall time, message
+    # rates and loss as fit the width (in that order on the line, chosen by importance: loss, rtf, wall, rates)
     ok, broken, lost, waiting = _counts(snap)
     n = len(snap.state)
-    tail = _LineBuilder().add("  aircraft ", _DIM).add(f"{ok}/{n}", "green" if ok + waiting == n else "yellow")
-    tail.add(" ok ", _DIM).add(str(broken), "red" if broken else None).add(" brk ", _DIM)
-    tail.add(str(lost), "red" if lost else None).add(" lost", _DIM)
+    b = _LineBuilder().add("aircraft ", _DIM).add(f"{ok}/{n}", "green" if ok + waiting == n else "yellow")
+    b.add(" ok", _DIM).add(" · ", _DIM).add(str(broken), "red" if broken else _BOLD).add(" broken", _DIM)
+    b.add(" · ", _DIM).add(str(lost), "red" if lost else _BOLD).add(" lost", _DIM)
     if waiting:
-        tail.add(f" {waiting}", "grey62").add(" wait", _DIM)
-    if b.width + tail.width <= width:
-        b.segs += tail.segs
-        b.width += tail.width
+        b.add(" · ", _DIM).add(str(waiting), "grey62").add(" waiting", _DIM)
+    rtf = snap.realtime_factor
+    loss_style = "green" if snap.loss < 0.01 else ("yellow" if snap.loss < 0.05 else "bold red")
+    parts = {
+        "rtf": _LineBuilder().add("  rtf ", _DIM).add(_plain(rtf) + ("x" if math.isfinite(rtf) else ""), _BOLD),
+        "wall": _LineBuilder().add("  wall ", _DIM).add(f"{snap.wall_time:.1f} s", _BOLD),
+        "msgs": _LineBuilder().add("  msg/s in ", _DIM).add(_rate(snap.msgs_in_per_s), _BOLD).add(" out ", _DIM)
+        .add(_rate(snap.msgs_out_per_s), _BOLD),
+        "loss": _LineBuilder().add("  loss ", _DIM).add(_plain(snap.loss, 1, pct=True),
+                                                         "grey62" if math.isnan(snap.loss) else loss_style),
+    }
+    room = width - b.width
+    shown: set[str] = set()
+    for key in ("loss", "rtf", "wall", "msgs"):
+        if parts[key].width <= room:
+            shown.add(key)
+            room -= parts[key].width
+    for key in ("rtf", "wall", "msgs", "loss"):
+        if key in shown:
+            b.segs += parts[key].segs
+            b.width += parts[key].width
     return [a.fit(width), b.fit(width)]
 
 
@@ -441,9 +468,10 @@ def _map(snap: SwarmSnapshot, width: int, height: int) -> list[Line]:
     h = height - 1
     body = map_lines(snap, width, h)
     _, _, s = fit_view(snap, width, 2 * h)
-    legend = [("█", PX_COLOUR[PX_OBSTACLE], " obstacle ", " obst "), ("x", "bold red", " broken ", " brk "),
-              ("█", PX_COLOUR[PX_LOST], " lost ", " lost "), ("A", PX_COLOUR[PX_AREA_A], " start ", " "),
-              ("B", PX_COLOUR[PX_AREA_B], " target", "")]
+    legend = [("█", PX_COLOUR[PX_OBSTACLE], " obstacle ", " obst "), (MARK_CHAR[MARK_BROKEN][0], MARK_CHAR[MARK_BROKEN][1],
+                                                                        " broken ", " brk "),
+              (MARK_CHAR[MARK_LOST][0], MARK_CHAR[MARK_LOST][1], " lost ", " lost "),
+              ("A", PX_COLOUR[PX_AREA_A], " start ", " "), ("B", PX_COLOUR[PX_AREA_B], " target", "")]
     title = _LineBuilder().add("map ", _TITLE)
     short = width - title.width < sum(1 + len(lg) for _, _, lg, _ in legend)
     for ch, c, lg, sh in legend:
@@ -497,7 +525,7 @@ def render(snapshot: SwarmSnapshot, width: int, height: int) -> Screen:
         return Screen(lines[:height], width)
     compact = width < _COMPACT_MIN[0] or height < _COMPACT_MIN[1]
     if compact:
-        ev_h = max(3, min(10, rest // 4))
+        ev_h = max(_EVENTS_MIN + 1, min(10, rest // 4))  # its title and at least _EVENTS_MIN events
         mid_h = rest - ev_h
         left_w = min(_COMPACT_W, width - 26)
         left = _groups_compact(snapshot, left_w, mid_h)
@@ -529,7 +557,7 @@ class Dashboard:
     """
 
     def __init__(self, console: Console | None = None, refresh_per_second: float = 4.0, screen: bool = False,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, out_dir: str | None = None) -> None:
         if not refresh_per_second > 0:
             raise ValueError(f"refresh_per_second must be > 0, got {refresh_per_second}")
         self.console = console if console is not None else Console()
@@ -545,6 +573,8 @@ class Dashboard:
         self._handlers: list[tuple[logging.StreamHandler[TextIO], TextIO]] = []
         self.frames = 0
         """Frames rendered so far."""
+        self.out_dir = out_dir
+        """The run's output folder, named in the summary line."""
 
     def __enter__(self) -> Dashboard:
         self._start()
@@ -590,7 +620,7 @@ class Dashboard:
         if self._closed:
             return
         self._closed = True
-        summary = summary_line(self._latest, interrupted)
+        summary = summary_line(self._latest, interrupted, self.out_dir)
         try:
             if self._started and self._latest is not None and (self.console.is_terminal or self._latest is not self._drawn):
                 # the final frame leaves room for the summary and the shell prompt below it
@@ -614,8 +644,10 @@ class PlainReporter:
     """
 
     def __init__(self, stream: TextIO | None = None, progress_every_s: float = 5.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, out_dir: str | None = None) -> None:
         self.stream = stream if stream is not None else sys.stderr
+        self.out_dir = out_dir
+        """The run's output folder, named in the summary line."""
         self._every = float(progress_every_s)
         self._clock = clock
         self._last_progress = -math.inf
@@ -668,16 +700,19 @@ class PlainReporter:
         self._closed = True
         if self._latest is not None and self._latest is not self._progressed:
             self._write(progress_line(self._latest))
-        self._write(summary_line(self._latest, interrupted))
+        self._write(summary_line(self._latest, interrupted, self.out_dir))
         self.stream.flush()
 
 
-def make_reporter(enabled: bool, console: Console | None = None, stream: TextIO | None = None) -> Dashboard | PlainReporter:
-    """The :class:`Dashboard` when ``enabled`` and the console is a terminal, else a :class:`PlainReporter` on ``stream``."""
+def make_reporter(enabled: bool, console: Console | None = None, stream: TextIO | None = None,
+                  out_dir: str | os.PathLike[str] | None = None) -> Dashboard | PlainReporter:
+    """The :class:`Dashboard` when ``enabled`` and the console is a terminal, else a :class:`PlainReporter` on ``stream``;
+    either names ``out_dir`` (the run's output folder) in its summary line."""
     con = console if console is not None else (Console() if enabled else None)
+    where = None if out_dir is None else str(out_dir)
     if enabled and con is not None and con.is_terminal:
-        return Dashboard(con)
-    return PlainReporter(stream)
+        return Dashboard(con, out_dir=where)
+    return PlainReporter(stream, out_dir=where)
 
 
 # ------------------------------------------------------------------------------------------ demo
