@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -93,7 +94,7 @@ def _interrupt(proc: subprocess.Popen[str], out: Path, when: tuple[str, float]) 
 def test_sigint_at_random_moments_never_leaves_a_mixed_or_truncated_folder(tiny_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     # a complete first run, timed: when does the writing start (the first temporary file)?
-    proc = _sim_process(tiny_file, out, 1)
+    proc = _sim_process(tiny_file, out, 1, "--force")
     t0 = time.monotonic()
     writing_at = None
     while proc.poll() is None:
@@ -110,7 +111,7 @@ def test_sigint_at_random_moments_never_leaves_a_mixed_or_truncated_folder(tiny_
     outcomes = []
     for k, when in enumerate(moments):
         seed = 10 + k
-        rc, err = _interrupt(_sim_process(tiny_file, out, seed), out, when)
+        rc, err = _interrupt(_sim_process(tiny_file, out, seed, "--force"), out, when)
         assert "Traceback" not in err, err
         # 130, or killed by SIGINT (-2, which a shell reports as 130): CPython ends that way when the
         # KeyboardInterrupt passed through code run by PyRun_* (e.g. during an import), even if caught later
@@ -126,7 +127,7 @@ def test_sigint_at_random_moments_never_leaves_a_mixed_or_truncated_folder(tiny_
         outcomes.append((when, rc, got))
     assert any(rc != 0 for _, rc, _ in outcomes), outcomes  # the test did interrupt runs
     # a complete run with fewer files replaces the whole set: no figure of an older run stays
-    assert main(["sim", str(tiny_file), "--out", str(out), "--seed", "3", "--no-figures"]) == 0
+    assert main(["sim", str(tiny_file), "--out", str(out), "--seed", "3", "--no-figures", "--force"]) == 0
     assert _check_folder(out) == 3 and not (out / "paths.png").exists()
 
 
@@ -246,3 +247,117 @@ def test_ctrl_c_during_the_renames_is_held_until_the_set_is_complete(tmp_path: P
     assert set(info.value.files) == {"metrics.json", "trajectory.npz", "paths.png"}
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "paths.png", "trajectory.npz"]
     assert (out / "paths.png").read_text() == "new paths.png"
+
+
+# ------------------------------------------------------------------------------------------ run folders (issue 17)
+MINI = Path(__file__).resolve().parent / "mavlink" / "mini.yaml"
+RUN_DIR = re.compile(r"^(?P<stem>.+-seed\d+)-(?P<stamp>\d{8}-\d{6})(-(?P<k>\d+))?$")
+
+
+def _fwswarm(*args: str, cwd: Path, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "gcs.cli.main", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout, start_new_session=True)
+
+
+def test_default_folder_is_new_for_each_run_and_named_in_the_summary(tiny_file: Path, tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["sim", str(tiny_file), "--no-figures", "--seed", "2"]) == 0
+    first = capsys.readouterr().out
+    assert main(["sim", str(tiny_file), "--no-figures", "--seed", "2"]) == 0  # same mission, same seed, same second
+    second = capsys.readouterr().out
+    runs = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    assert len(runs) == 2, runs
+    for name in runs:
+        got = RUN_DIR.match(name)
+        assert got and got.group("stem") == "tiny-robust-ltm-seed2", name
+        assert _check_folder(tmp_path / "runs" / name) == 2
+    # the summary line names the folder it wrote
+    assert f"runs/{runs[0]}" in " ".join(first.split()) and f"runs/{runs[1]}" in " ".join(second.split())
+    # an interrupted or refused run leaves no empty folder behind; the names sort in the order of the runs
+    assert runs == sorted(runs, key=lambda n: (RUN_DIR.match(n).group("stamp"), int(RUN_DIR.match(n).group("k") or 1)))
+
+
+@pytest.mark.parametrize("command", ["sim", "compare", "sweep"])
+def test_an_out_that_holds_a_run_is_refused_unless_force(command: str, tiny_file: Path, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "held"
+    extra = {"sim": ["--no-figures"], "compare": ["--seeds", "1", "--workers", "1"],
+             "sweep": ["--seeds", "1", "--workers", "1", "--set", "law.eta=0.2"]}[command]
+    assert main([command, str(tiny_file), "--out", str(out), *extra]) == 0
+    before = {p.relative_to(out): p.stat().st_mtime_ns for p in out.rglob("*")}
+    capsys.readouterr()
+    assert main([command, str(tiny_file), "--out", str(out), *extra]) == 2
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1 and "--out" in lines[0] and str(out) in lines[0] and "--force" in lines[0], cap.err
+    assert "fly" not in cap.out and "runs" not in cap.out  # refused before anything started
+    assert {p.relative_to(out): p.stat().st_mtime_ns for p in out.rglob("*")} == before  # nothing touched
+    assert main([command, str(tiny_file), "--out", str(out), "--force", *extra]) == 0
+
+
+def test_run_and_gcs_refuse_a_held_out_before_starting_anything(tmp_path: Path) -> None:
+    out = tmp_path / "held"
+    out.mkdir()
+    (out / "metrics.json").write_text("{}")
+    for cmd in (["run", str(MINI), "--no-dashboard"], ["gcs", str(MINI), "--no-dashboard", "--vehicles",
+                                                       "udpout:127.0.0.1:40000-40017"]):
+        t0 = time.monotonic()
+        proc = _fwswarm(*cmd, "--out", str(out), cwd=tmp_path, timeout=60)
+        assert proc.returncode == 2, (cmd, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and str(out) in lines[0] and "--force" in lines[0], proc.stderr
+        assert sorted(p.name for p in out.iterdir()) == ["metrics.json"], cmd  # no logs/, no mission.yaml: no child
+        assert time.monotonic() - t0 < 60
+    assert not (tmp_path / "runs").exists()
+
+
+def test_sim_takes_t_end_as_run_does(tiny_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from gcs.cli.main import build_parser
+
+    assert main(["sim", str(tiny_file), "--t-end", "5", "--no-figures", "--out", str(tmp_path / "a")]) == 0
+    doc = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert doc["sim_time_s"] == pytest.approx(5.0)
+    with np.load(tmp_path / "a" / "trajectory.npz") as z:
+        assert float(z["t"][-1]) == pytest.approx(5.0)
+    capsys.readouterr()
+    for bad in ("-1", "nan", "0"):
+        assert main(["sim", str(tiny_file), "--t-end", bad, "--out", str(tmp_path / "b")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--t-end" in err[0] and str(tiny_file) in err[0], err
+    assert not (tmp_path / "b").exists()
+    # the options of one flight are the same for sim and run
+    parsers = dict(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+
+    def opts(name: str) -> set[str]:
+        return {o for a in parsers[name]._actions for o in a.option_strings}
+
+    shared = {"--seed", "--method", "--t-end", "--out", "--force", "--no-figures"}
+    assert shared <= opts("sim") and shared <= opts("run"), (shared - opts("sim"), shared - opts("run"))
+    assert {"--out", "--force"} <= opts("compare") and {"--out", "--force"} <= opts("sweep")
+    assert {"--out", "--force"} <= opts("gcs")
+
+
+def test_a_short_run_logs_its_bring_up_in_every_process_log(tmp_path: Path) -> None:
+    """``fwswarm run`` (tests/mavlink/mini.yaml, 5 s): logs/gcs.log and each controller log hold the bring-up
+    steps, one line each; the default folder is new and named in the summary line."""
+    proc = _fwswarm("run", str(MINI), "--no-dashboard", "--no-figures", "--t-end", "5", cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (out,) = (tmp_path / "runs").iterdir()
+    assert RUN_DIR.match(out.name) and out.name.startswith("mini-ltm-mavlink-seed1-"), out.name
+    assert f"outputs in runs/{out.name}" in proc.stdout, proc.stdout[-2000:]
+    gcs = (out / "logs" / "gcs.log").read_text()
+    for step in ("ground station: mission mini (ltm, seed 1), 18 aircraft in 2 groups", "links open: 18 vehicles",
+                 "started 1 controller processes" if "started 1 " in gcs else "controller processes for 2 groups",
+                 "every vehicle identified", "every controller assigned", "flight ended (end) at t = 5.00 s",
+                 "outputs written to"):
+        assert step in gcs, (step, gcs[-3000:])
+    assert all(" INFO " in ln or " WARNING " in ln or " ERROR " in ln or ln.startswith("fwswarm")
+               for ln in gcs.splitlines() if ln.strip()), gcs[-3000:]
+    ctl_logs = sorted((out / "logs").glob("controller-*.log"))
+    assert ctl_logs
+    for path in ctl_logs:
+        text = path.read_text()
+        for step in ("mission mini loaded, assignment", "compiled kernels ready after", "hosting ", "stopped ("):
+            assert step in text, (path.name, step, text[-2000:])

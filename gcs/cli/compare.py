@@ -17,16 +17,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import re
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from rich.table import Table
 
 from gcs.cli.runs import add_parallel_arguments, run_specs, table_console
-from gcs.cli.sim import fmt, load_for_cli
+from gcs.cli.sim import add_output_arguments, fmt, load_for_cli
 from swarm.metrics import MIXED_BASES_NOTE, format_improvement, improvement
 
 __all__ = ["add_parser", "run", "ROWS", "Row", "aggregate", "build_table", "render_markdown"]
@@ -86,7 +86,7 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser("compare", help="proposed method vs the Olfati-Saber baseline, Table I",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mission", help="mission YAML file")
-    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-compare-seed<S>-k<K>)")
+    add_output_arguments(p, "runs/<mission>-compare-seed<S>-k<K>-<YYYYMMDD-HHMMSS>")
     p.add_argument("--seeds", default="1", metavar="K|A-B|A,B",
                    help="K seeds from --seed (default 1), an inclusive range A-B (e.g. 101-200) or a list")
     p.add_argument("--seed", type=int, default=None, help="first seed S for --seeds K (default: the mission's)")
@@ -226,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``fwswarm compare``; returns the exit status (1 if a run failed, 2 for bad input)."""
     from gcs.insim.parallel import RunSpec
     from gcs.report.heldout import parse_seeds
-    from gcs.report.outputs import write_json
+    from gcs.report.outputs import claim_output_dir, release_if_empty, write_json
 
     m0 = load_for_cli(args.mission, None, args.seed, ideal_only="compare")
     if m0 is None:
@@ -238,8 +238,11 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         sys.stderr.write(f"fwswarm compare: {exc}\n")
         return 2
-    out = Path(args.out) if args.out else Path("runs") / f"{m0.name}-compare-seed{seeds[0]}-k{len(seeds)}"
-    out.mkdir(parents=True, exist_ok=True)
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m0.name)
+    out, why = claim_output_dir(args.out, args.force, f"{safe}-compare-seed{seeds[0]}-k{len(seeds)}")
+    if out is None:
+        sys.stderr.write(f"fwswarm compare: {why}\n")
+        return 2
     console = table_console()
     def flown(p: str) -> tuple[str, ...]:
         return METHODS if p == "none" or args.perturb_methods == "both" else ("ltm",)
@@ -248,7 +251,10 @@ def run(args: argparse.Namespace) -> int:
     specs = [RunSpec(variants[p].with_seed(s).with_method(meth), "" if p == "none" else f"perturb {p}",
                      str(out / ("" if p == "none" else p) / f"{meth}-seed{s}"), figures=args.save_runs,
                      trajectory=args.save_runs) for p, s, meth in keys]
-    outcomes = run_specs(console, specs, args, "compare")
+    try:
+        outcomes = run_specs(console, specs, args, "compare")
+    finally:
+        release_if_empty(out)
     if outcomes is None:
         return 2
     by_key = dict(zip(keys, outcomes, strict=True))

@@ -2,8 +2,9 @@
 and the ground station with its dashboard, all on loopback, started and stopped here.
 
 Processes: ``fwswarm vehicles --mission`` (every aircraft a MAVLink 2 UDP endpoint), then ``fwswarm gcs``
-against them, which starts the ``fwswarm controller`` processes. Outputs in ``--out`` (default
-``runs/<mission>-<method>-mavlink-seed<N>``): ``metrics.json`` (``fwswarm sim``'s keys plus ``transport``,
+against them, which starts the ``fwswarm controller`` processes. Outputs in ``--out`` (default: a new folder
+for each run, ``runs/<mission>-<method>-mavlink-seed<N>-<YYYYMMDD-HHMMSS>``; an ``--out`` that already holds
+files is refused before anything starts, unless ``--force``): ``metrics.json`` (``fwswarm sim``'s keys plus ``transport``,
 per-process CPU and message counts), ``trajectory.npz``, ``events.jsonl``, ``sim_truth.json`` (the
 simulator's ground truth: collisions, breakdowns), ``tlog/`` (one tlog per network), ``logs/`` (every
 process's log) and the figures.
@@ -33,17 +34,16 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(subparsers: Any) -> None:
     """Register ``fwswarm run``."""
+    from gcs.cli.sim import add_flight_arguments
     from gcs.station.host import add_station_arguments
 
     p = subparsers.add_parser("run", help="fly a mission over MAVLink: vehicles, controllers, ground station",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_station_arguments(p)
+    add_flight_arguments(p)
     p.add_argument("--speedup", type=float, default=1.0, help="real-time factor of the realtime clock")
     p.add_argument("--base-port", type=int, default=0,
                    help="first UDP port of the vehicles (default 0: ports chosen by the system)")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
-    p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None, help="control method")
-    p.add_argument("--t-end", type=float, default=None, help="simulated seconds to fly (default: the mission's)")
     p.add_argument("--profile", choices=("fwswarm", "arduplane", "arduplane-sitl"), default=None,
                    help="autopilot profile of the simulated vehicles (arduplane: only ArduPlane's guided commands; "
                         "arduplane-sitl: also as separate ArduPlane SITL instances behave, docs/scale.md; "
@@ -64,11 +64,10 @@ def _how(code: int) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``fwswarm run``: returns the exit status."""
-    from gcs.cli.sim import load_for_cli
-    from gcs.report.outputs import prepare_output_dir
-    from gcs.station.host import default_out
+    from gcs.cli.sim import load_for_cli, mission_data_as_flown
+    from gcs.report.outputs import claim_output_dir, run_stem
 
-    m = load_for_cli(args.mission, args.method, args.seed)
+    m = load_for_cli(args.mission, args.method, args.seed, t_end=args.t_end)
     if m is None:
         return 2
     args.clock = args.clock or m.mavlink_clock
@@ -84,23 +83,20 @@ def run(args: argparse.Namespace) -> int:
     if args.speedup <= 0 or not math.isfinite(args.speedup):
         sys.stderr.write(f"fwswarm run: --speedup must be a positive number, got {args.speedup}\n")
         return 2
-    out = Path(args.out) if args.out else default_out(m)
-    why = prepare_output_dir(out, subdir="logs")
-    if why:
+    claimed, why = claim_output_dir(args.out, args.force, run_stem(m, "mavlink"), subdir="logs")
+    if claimed is None:
         sys.stderr.write(f"fwswarm run: {why}\n")
         return 2
+    out = claimed
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
     exe = [sys.executable, "-m", "gcs.cli.main", *(["-" + "v" * args.verbose] if getattr(args, "verbose", 0) else [])]
     ports_file = out / "logs" / "vehicle-ports.json"
     if ports_file.exists():
         ports_file.unlink()
-    t_end = m.time.t_end if args.t_end is None else float(args.t_end)
-    if not (t_end > 0 and math.isfinite(t_end)):
-        sys.stderr.write(f"fwswarm run: --t-end must be a positive number of seconds, got {args.t_end}\n")
-        return 2
+    t_end = float(m.time.t_end)  # --t-end applied by load_for_cli
     # the mission as flown (seed, method, t_end applied) for every child
     mission_file = out / "mission.yaml"
-    _write_mission(args.mission, mission_file, m.seed, m.method, t_end)
+    _write_mission(args.mission, mission_file, m.seed, m.method, t_end, mission_data_as_flown)
     from gcs.mission.load import load_mission
     from gcs.mission.schema import MissionError
 
@@ -144,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         links = ([f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}"] if contiguous
                  else [f"udpout:127.0.0.1:{p}" for p in ports])
         gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
-                "--vehicles", *links]
+                "--force", "--vehicles", *links]  # --force: the folder is this run's (logs/, mission.yaml)
         for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter)):
             if val is not None:
                 gcmd += [flag, str(val)]
@@ -163,30 +159,15 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"fwswarm run: interrupted; logs and partial outputs in {out}\n")
 
 
-def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float) -> None:
-    """The mission as flown: seed, method and t_end applied; groups of ``join`` that would take off at or after
-    the end of the run are left out (they would never fly)."""
+def _write_mission(src: str, dst: Path, seed: int, method: str, t_end: float, as_flown: Any) -> None:
+    """The mission as flown: seed, method and t_end applied (``as_flown``: :func:`gcs.cli.sim.mission_data_as_flown`,
+    which also leaves out the groups of ``join`` that would take off at or after the end of the run)."""
     import yaml
 
-    data = yaml.safe_load(Path(src).read_text(encoding="utf-8"))
+    data = as_flown(yaml.safe_load(Path(src).read_text(encoding="utf-8")), t_end)
     data["seed"] = seed
     data["method"] = method
-    if isinstance(data.get("scale"), dict):  # t_end is in SI seconds: pinned, not scaled again
-        pinned = data["scale"].get("pinned") or {}
-        data["scale"]["pinned"] = pinned
-        pinned.setdefault("time", {})["t_end"] = t_end
-    else:
-        data.setdefault("time", {})["t_end"] = t_end
-    if isinstance(data.get("join"), list):  # launch times are in the mission's units (scaled by L/V)
-        sc = data.get("scale") if isinstance(data.get("scale"), dict) else {}
-        try:
-            t_unit = float(sc.get("length", 1.0)) / float(sc.get("speed", 1.0))
-        except (TypeError, ValueError, ZeroDivisionError):
-            t_unit = 1.0  # an invalid scale is reported by the mission loader
-        data["join"] = [j for j in data["join"] if not (isinstance(j, dict) and isinstance(j.get("t"), (int, float))
-                                                        and j["t"] * t_unit >= t_end)]
     dst.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-
 
 
 def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],

@@ -1,9 +1,11 @@
 """``fwswarm sim MISSION``: fly one mission in-process and write its outputs.
 
-Output directory (default ``runs/<mission-name>-<method>-seed<N>``): ``metrics.json``,
-``trajectory.npz`` and, unless ``--no-figures``, ``speed.png``, ``position_error.png``,
-``paths.png``, ``energy.png`` (+ ``energy.npz``), written atomically as a set: a run into an
-existing folder replaces all of its outputs or, if interrupted, none of them.
+Output directory: by default a new folder for every run, ``runs/<mission-name>-<method>-seed<N>-<YYYYMMDD-HHMMSS>``
+(``-loopback-`` before ``seed`` with ``--observation mavlink``); ``--out DIR`` names it, and a DIR that already
+holds files is refused unless ``--force``. Files: ``metrics.json``, ``trajectory.npz`` and, unless
+``--no-figures``, ``speed.png``, ``position_error.png``, ``paths.png``, ``energy.png`` (+ ``energy.npz``),
+written atomically as a set: a run into an existing folder (``--force``) replaces all of its outputs or, if
+interrupted, none of them.
 
 Exit status 0 on success, 2 for an invalid or unreadable mission or an unusable --out (one line on
 stderr naming the file or field, checked before flying), 130 on Ctrl-C (the folder keeps its
@@ -26,7 +28,26 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-__all__ = ["add_parser", "run", "load_for_cli", "summary_table", "fmt", "cli_console"]
+__all__ = ["add_parser", "run", "load_for_cli", "summary_table", "fmt", "cli_console", "add_output_arguments",
+           "mission_data_as_flown"]
+
+
+def add_output_arguments(p: argparse.ArgumentParser, default: str) -> None:
+    """``--out DIR`` and ``--force``, the same for every command that writes a run folder."""
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help=f"output folder (default: a new folder for each run, {default}); refused if it already holds "
+                        "files, unless --force")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it already holds files (a run's outputs are replaced)")
+
+
+def add_flight_arguments(p: argparse.ArgumentParser) -> None:
+    """``--seed``, ``--method`` and ``--t-end``, the same for ``fwswarm sim`` and ``fwswarm run``."""
+    p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None,
+                   help="control method (default: the mission's)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
+    p.add_argument("--t-end", type=float, default=None, metavar="S",
+                   help="simulated seconds to fly (default: the mission's time.t_end)")
 
 
 def add_parser(subparsers: Any) -> None:
@@ -34,10 +55,8 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser("sim", help="fly a mission in-process and write metrics, trajectory and figures",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mission", help="mission YAML file")
-    p.add_argument("--method", choices=("ltm", "olfati-saber"), default=None,
-                   help="control method (default: the mission's)")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: the mission's)")
-    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-<method>-seed<N>)")
+    add_flight_arguments(p)
+    add_output_arguments(p, "runs/<mission>-<method>-seed<N>-<YYYYMMDD-HHMMSS>")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and the energy series")
     p.add_argument("--observation", choices=("ideal", "mavlink"), default=None,
                    help="what the controllers observe (default: the mission's `observation`, else ideal): mavlink "
@@ -49,15 +68,54 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: str | None = None) -> Any:
-    """Load a mission and apply --method/--seed; None (after printing the one-line error to
+def mission_data_as_flown(data: Any, t_end: float) -> Any:
+    """The mission mapping ``data`` (parsed YAML) with its end time set to ``t_end`` (SI seconds: pinned under
+    ``scale`` when the mission is scaled, so it is not scaled again), and without the groups of ``join`` that
+    would take off at or after ``t_end`` (they would never fly). A mapping that is not a mission is returned
+    as it is (the loader reports it)."""
+    import copy
+
+    if not isinstance(data, dict):
+        return data
+    data = copy.deepcopy(data)
+    if isinstance(data.get("scale"), dict):
+        pinned = data["scale"].get("pinned") or {}
+        data["scale"]["pinned"] = pinned
+        if not isinstance(pinned.get("time"), dict):
+            pinned["time"] = {}
+        pinned["time"]["t_end"] = t_end
+    else:
+        if not isinstance(data.get("time"), dict):
+            data["time"] = {}
+        data["time"]["t_end"] = t_end
+    if isinstance(data.get("join"), list):  # launch times are in the mission's units (scaled by L/V)
+        sc = data.get("scale") if isinstance(data.get("scale"), dict) else {}
+        try:
+            t_unit = float(sc.get("length", 1.0)) / float(sc.get("speed", 1.0))
+        except (TypeError, ValueError, ZeroDivisionError):
+            t_unit = 1.0  # an invalid scale is reported by the mission loader
+        data["join"] = [j for j in data["join"] if not (isinstance(j, dict) and isinstance(j.get("t"), (int, float))
+                                                        and j["t"] * t_unit >= t_end)]
+    return data
+
+
+def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: str | None = None,
+                 t_end: float | None = None) -> Any:
+    """Load a mission and apply --method/--seed/--t-end; None (after printing the one-line error to
     stderr) when the mission is invalid or unreadable, or when ``ideal_only`` names a command that
     runs only the ideal compiled path and the mission asks for ``observation: mavlink``."""
-    from gcs.mission.load import load_mission
+    import yaml
+
+    from gcs.mission.load import load_mission, mission_from_mapping
     from gcs.mission.schema import MissionError
 
     try:
         m = load_mission(path)
+        if t_end is not None:
+            if not (t_end > 0 and math.isfinite(t_end)):
+                raise MissionError(f"{path}: --t-end: must be a positive number of seconds, got {t_end:g}")
+            data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))  # read and parsed just above
+            m = mission_from_mapping(mission_data_as_flown(data, float(t_end)), f"{path} (--t-end {t_end:g})")
         if method is not None:
             m = m.with_method(method)
         if seed is not None:
@@ -167,22 +225,14 @@ def cli_console() -> Console:
 def run(args: argparse.Namespace) -> int:
     """Run ``fwswarm sim``; returns the exit status."""
     from gcs.engine.runner import run_mission
-    from gcs.report.outputs import InterruptedAfterCommit, check_output_dir, default_run_dir, write_run
+    from gcs.report.outputs import InterruptedAfterCommit, claim_output_dir, release_if_empty, run_stem, write_run
 
-    m = load_for_cli(args.mission, args.method, args.seed)
+    m = load_for_cli(args.mission, args.method, args.seed, t_end=args.t_end)
     if m is None:
         return 2
     observation = args.observation or m.observation
-    out = Path(args.out) if args.out else default_run_dir(m)
-    if observation == "mavlink" and not args.out:
-        out = out.with_name(out.name.replace(f"-seed{m.seed}", f"-loopback-seed{m.seed}"))
-    why = check_output_dir(out, "--out" if args.out else "output folder")
-    if why:
-        sys.stderr.write(f"fwswarm sim: {why}\n")
-        return 2
-    console = cli_console()
+    profile = args.profile or m.mavlink_profile
     if observation == "mavlink":
-        profile = args.profile or m.mavlink_profile
         if m.mavlink_start == "ground":  # a take-off before t = 0 has no place in the loopback's lockstep frames
             sys.stderr.write(f"fwswarm sim: {m.source}: mavlink.start: ground needs real time (fwswarm run); the "
                              "loopback runs lockstep\n")
@@ -191,10 +241,20 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write("fwswarm sim: mavlink.profile arduplane-sitl needs real time (fwswarm run --clock "
                              "realtime); the loopback runs lockstep: use --profile arduplane\n")
             return 2
-        return _run_loopback(m, out, console, figures=not args.no_figures, profile=profile)
-    if args.profile is not None:
+    elif args.profile is not None:
         sys.stderr.write("fwswarm sim: --profile needs --observation mavlink (the ideal path has no autopilots)\n")
         return 2
+    claimed, why = claim_output_dir(args.out, args.force, run_stem(m, "loopback" if observation == "mavlink" else ""))
+    if claimed is None:
+        sys.stderr.write(f"fwswarm sim: {why}\n")
+        return 2
+    out = claimed
+    console = cli_console()
+    if observation == "mavlink":
+        try:
+            return _run_loopback(m, out, console, figures=not args.no_figures, profile=profile)
+        finally:
+            release_if_empty(out)
     got: list[int] = []
     committed: list[bool] = []
 
@@ -249,6 +309,7 @@ def run(args: argparse.Namespace) -> int:
         return 130
     finally:
         _restore_signals(previous)
+        release_if_empty(out)
     console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
     console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")
     return 0
@@ -257,12 +318,7 @@ def run(args: argparse.Namespace) -> int:
 def _run_loopback(m: Any, out: Path, console: Console, *, figures: bool, profile: str) -> int:
     """``fwswarm sim`` with ``observation: mavlink`` (:mod:`gcs.insim.loopback`); returns the exit status."""
     from gcs.insim.loopback import run_loopback
-    from gcs.report.outputs import prepare_output_dir
 
-    why = prepare_output_dir(out)
-    if why:
-        sys.stderr.write(f"fwswarm sim: {why}\n")
-        return 2
     try:
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                       TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:

@@ -17,15 +17,15 @@ import argparse
 import dataclasses
 import itertools
 import math
+import re
 import sys
-from pathlib import Path
 from typing import Any
 
 import yaml
 from rich.table import Table
 
 from gcs.cli.runs import add_parallel_arguments, run_specs, table_console
-from gcs.cli.sim import load_for_cli
+from gcs.cli.sim import add_output_arguments, load_for_cli
 
 __all__ = ["add_parser", "run", "parse_set", "apply_setting"]
 
@@ -46,7 +46,7 @@ def add_parser(subparsers: Any) -> None:
                         "e.g. --zip time.dt=0.05,0.025 --zip time.control_period=0.05,0.025")
     p.add_argument("--seeds", type=int, default=3, help="number of seeds K (default 3)")
     p.add_argument("--seed", type=int, default=None, help="first seed S (default: the mission's)")
-    p.add_argument("--out", default=None, help="output directory")
+    add_output_arguments(p, "runs/<mission>-<method>-sweep-<YYYYMMDD-HHMMSS>")
     add_parallel_arguments(p)
     p.set_defaults(func=run)
 
@@ -108,7 +108,7 @@ def _stat(values: list[Any], worst: str) -> tuple[float, float]:
 def run(args: argparse.Namespace) -> int:
     """Run ``fwswarm sweep``; returns the exit status (1 if a run failed, 2 for bad input)."""
     from gcs.insim.parallel import RunSpec
-    from gcs.report.outputs import write_json
+    from gcs.report.outputs import claim_output_dir, release_if_empty, write_json
 
     m0 = load_for_cli(args.mission, args.method, args.seed, ideal_only="sweep")
     if m0 is None:
@@ -131,13 +131,19 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm sweep: {exc}\n")
         return 2
     seeds = [m0.seed + i for i in range(args.seeds)]
-    out = Path(args.out) if args.out else Path("runs") / f"{m0.name}-{m0.method}-sweep"
-    out.mkdir(parents=True, exist_ok=True)
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m0.name)
+    out, why = claim_output_dir(args.out, args.force, f"{safe}-{m0.method}-sweep")
+    if out is None:
+        sys.stderr.write(f"fwswarm sweep: {why}\n")
+        return 2
     console = table_console()
     labels = [", ".join(f"{sec}.{key}={v}" for sec, key, v in combo) or "(mission as is)" for combo in combos]
     specs = [RunSpec(m.with_seed(s), labels[c], str(out / f"combo{c:03d}-seed{s}"))
              for c, m in enumerate(missions) for s in seeds]
-    outcomes = run_specs(console, specs, args, "sweep")
+    try:
+        outcomes = run_specs(console, specs, args, "sweep")
+    finally:
+        release_if_empty(out)
     if outcomes is None:
         return 2
     n_failed = sum(1 for o in outcomes if not o.ok)

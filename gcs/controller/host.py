@@ -40,11 +40,83 @@ from protocol.dialects import fwswarm as fwd
 from protocol.links import Link, SelectorSync, open_link
 from protocol.udp import nonblocking_udp_socket
 
-__all__ = ["add_parser", "run", "ControllerHost", "HostedController"]
+__all__ = ["add_parser", "run", "ControllerHost", "HostedController", "FoldRepeats", "process_logging"]
 
 log = logging.getLogger(__name__)
 
 _TIMER_PERIOD = 0.02  # wall s
+
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+"""The log-file line of the station and controller processes (one record a line, wall time first)."""
+
+
+class FoldRepeats(logging.Filter):
+    """Fold repeated warnings and errors: the first record of a kind (logger, level, message template, i.e.
+    ``record.msg`` before its arguments) passes; the next ones within ``window_s`` seconds are counted, not
+    written, and the first one after the window passes with the count appended ("... (and 359 more like this
+    in 5 s)"). INFO and DEBUG records always pass (bring-up steps and events are each their own line).
+    :meth:`pending` says what is still counted, for a last line at exit."""
+
+    def __init__(self, window_s: float = 5.0) -> None:
+        super().__init__()
+        self.window_s = float(window_s)
+        self._kinds: dict[tuple[str, int, str], list[float]] = {}  # kind -> [window start (s), folded count]
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING:
+            return True
+        key = (record.name, record.levelno, str(record.msg))
+        seen = self._kinds.get(key)
+        if seen is not None and record.created - seen[0] < self.window_s:
+            seen[1] += 1
+            return False
+        if seen is not None and seen[1]:
+            record.msg = f"{record.msg} (and {int(seen[1])} more like this in the {self.window_s:g} s before)"
+        self._kinds[key] = [record.created, 0]
+        return True
+
+    def pending(self) -> list[str]:
+        """One line per kind with folded records not yet reported."""
+        return [f"{int(n)} more like '{msg}' ({logging.getLevelName(level)}, {name}) folded"
+                for (name, level, msg), (_, n) in self._kinds.items() if n]
+
+
+def process_logging(log_file: Path | None = None) -> FoldRepeats:
+    """The logging of a station or controller process: INFO and above (at least) written one line each, with
+    :class:`FoldRepeats` on every handler of the root logger.
+
+    Without ``log_file`` the process's stderr is its log (a controller's, ``fwswarm run``'s ground station): the
+    root level is lowered to INFO if it was higher. With ``log_file`` (a ground station started by hand, its
+    stderr the user's terminal) the handlers already there keep their level and INFO and above also go to
+    ``log_file`` (appended) -- unless stderr already is that file, as under ``fwswarm run``.
+    Returns the filter (its :meth:`FoldRepeats.pending` lines belong at the end of the log).
+    """
+    root = logging.getLogger()
+    fold = FoldRepeats()
+    if log_file is not None and not _stderr_is(log_file):
+        for h in root.handlers:
+            if h.level < root.level:
+                h.setLevel(root.level)
+        fh = logging.FileHandler(log_file, encoding="utf-8")
+        fh.setLevel(logging.INFO)
+        fh.setFormatter(logging.Formatter(LOG_FORMAT))
+        root.addHandler(fh)
+    else:
+        for h in root.handlers:
+            if isinstance(h, logging.StreamHandler) and h.formatter is not None:
+                h.setFormatter(logging.Formatter(LOG_FORMAT))
+    if root.level > logging.INFO or root.level == logging.NOTSET:
+        root.setLevel(logging.INFO)
+    for h in root.handlers:
+        h.addFilter(fold)
+    return fold
+
+
+def _stderr_is(path: Path) -> bool:
+    try:
+        return os.path.samestat(os.fstat(sys.stderr.fileno()), os.stat(path))
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 class HostedController:
@@ -289,6 +361,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.mission.load import load_mission
     from gcs.mission.schema import MissionError
 
+    fold = process_logging()
     try:
         mission = load_mission(args.mission)
         assign = json.loads(Path(args.assign).read_text())
@@ -297,8 +370,14 @@ def run(args: argparse.Namespace) -> int:
         hosted = build_controllers(mission, assign, groups)
     except (MissionError, ValueError, KeyError, OSError) as exc:
         sys.stderr.write(f"fwswarm controller: {exc}\n")
+        log.error("invalid arguments: %s", exc)
         return 2
+    log.info("mission %s loaded, assignment %s read: groups %s, gcs %s, rate %g Hz, %s", mission.name, args.assign,
+             groups, assign["gcs"], float(assign.get("rate", 20.0)),
+             "lockstep" if assign.get("lockstep", True) else "real time")
+    t0 = time.monotonic()
     warm_up()  # compiled kernels loaded before the first frame, not during it
+    log.info("compiled kernels ready after %.1f s", time.monotonic() - t0)
     host = ControllerHost(hosted, args.parent_pid)
     status = {"code": 0}
 
@@ -311,4 +390,6 @@ def run(args: argparse.Namespace) -> int:
     log.info("hosting %d group controllers: %s", len(hosted), groups)
     host.run()
     log.info("controllers %s stopped (%s)", groups, host.stop_reason)
+    for line in fold.pending():
+        log.info("%s", line)
     return status["code"]

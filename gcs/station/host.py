@@ -310,6 +310,8 @@ class StationHost:
     # ------------------------------------------------------------------ loop
     def run(self, reporter: Any, stop: dict[str, bool]) -> str:
         """Fly until the mission ends or ``stop['now']``; returns ``"end"``, ``"interrupted"`` or a failure."""
+        from gcs.dashboard.render import event_line
+
         st = self.st
         sel = selectors.DefaultSelector()
         for g, s in enumerate(self.net_socks):
@@ -372,6 +374,7 @@ class StationHost:
                 for ev in st.drain_events():
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
                     self.events_f.flush()
+                    log.info("event %s", event_line(ev))
                 if now - last_children >= 0.25:
                     last_children = now
                     for tl in [*self.tlogs, self.ctl_tlog]:
@@ -552,15 +555,20 @@ def add_station_arguments(p: argparse.ArgumentParser) -> None:
                    help="command adapter (default: the mission's mavlink.adapter, else auto)")
     p.add_argument("--no-dashboard", action="store_true", help="plain log lines and a progress line instead")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-mavlink-seed<N>)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default: a new folder for each run, "
+                        "runs/<mission>-<method>-mavlink-seed<N>-<YYYYMMDD-HHMMSS>); refused if it already holds files, "
+                        "unless --force")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it already holds files (a run's outputs are replaced)")
 
 
 def default_out(m: Any) -> Path:
-    """``runs/<mission>-mavlink-seed<N>``."""
-    import re
+    """``runs/<mission>-<method>-mavlink-seed<N>``: the stem of a run's default folder (a new folder per run is
+    :func:`gcs.report.outputs.new_run_dir` of it)."""
+    from gcs.report.outputs import run_stem
 
-    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
-    return Path("runs") / f"{safe}-{m.method}-mavlink-seed{m.seed}"
+    return Path("runs") / run_stem(m, "mavlink")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -586,11 +594,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm gcs: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
                          "before the formation's t = 0, on the autopilots' own clocks)\n")
         return 2
-    from gcs.report.outputs import prepare_output_dir
+    from gcs.report.outputs import claim_output_dir
 
-    out = Path(args.out) if args.out else default_out(m)
-    why = prepare_output_dir(out)
-    if why:
+    out, why = claim_output_dir(args.out, args.force, default_out(m).name)
+    if out is None:
         sys.stderr.write(f"fwswarm gcs: {why}\n")
         return 2
     return fly(m, args, vehicles, out)
@@ -598,7 +605,26 @@ def run(args: argparse.Namespace) -> int:
 
 def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
     """Run the ground station and its controllers; returns the exit status."""
+    from gcs.controller.host import process_logging
+
+    handlers = list(logging.getLogger().handlers)
+    try:
+        (out / "logs").mkdir(exist_ok=True)
+        fold = process_logging(out / "logs" / "gcs.log")
+        return _fly(m, args, vehicles, out, fold)
+    finally:
+        for h in logging.getLogger().handlers:
+            if h not in handlers:  # the log file of a station started by hand
+                logging.getLogger().removeHandler(h)
+                h.close()
+
+
+def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path, fold: Any) -> int:
+    from gcs.dashboard.render import event_line
+
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
+    log.info("ground station: mission %s (%s, seed %d), %d aircraft in %d groups, %s clock at %g Hz, outputs in %s",
+             m.name, m.method, m.seed, m.n_uav, m.structure.n_groups, args.clock, rate, out)
     lockstep = args.clock == "lockstep"
     # lockstep: generous wall-clock timeouts (a loaded machine must not break the lockstep; a dead process
     # is detected by its exit and its silence in simulated time, not by these)
@@ -608,7 +634,10 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         host = StationHost(st, vehicles, out, args.clock, getattr(args, "controller_conns", None))
     except (ValueError, OSError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
+        log.error("cannot open the links: %s", exc)
         return 2
+    log.info("links open: %d vehicles (%s), controller socket on port %d", len(vehicles),
+             ", ".join(sorted({c.kind for c in vehicles})), host.ctl_sock.getsockname()[1])
     cores = os.cpu_count() or 1
     gpp = args.groups_per_process or max(1, math.ceil(st.n_groups / cores))
     adapter = args.adapter or m.mavlink_adapter
@@ -622,7 +651,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         old[sig] = signal.signal(sig, on_signal)
     from gcs.dashboard.render import make_reporter
 
-    reporter = make_reporter(not args.no_dashboard, stream=sys.stdout)  # fwswarm run: its stderr is the log
+    reporter = make_reporter(not args.no_dashboard, stream=sys.stdout, out_dir=out)  # fwswarm run: stderr is the log
     wall0 = time.monotonic()
     outcome = "interrupted"
     try:
@@ -630,10 +659,12 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         outcome = host.run(reporter, stop)
     finally:
         wall = time.monotonic() - wall0
+        log.info("flight ended (%s) at t = %.2f s after %.1f s wall; stopping the controllers", outcome, st.sim_time, wall)
         host.stop_controllers(0.5 if outcome == "interrupted" else 1.5)
         host.check_children()
         for ev in st.drain_events():
             host.events_f.write(json.dumps(ev.as_dict()) + "\n")
+            log.info("event %s", event_line(ev))
         host.close()
         reporter.update(st.snapshot(wall_time=wall, realtime_factor=st.sim_time / wall if wall > 0 else 0.0,
                                     msgs_in_per_s=host.msgs_in / wall if wall > 0 else 0.0,
@@ -646,9 +677,12 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         try:
             write_outputs(st, out, wall_time_s=wall, figures=not args.no_figures and outcome != "interrupted",
                           extra=extra)
+            log.info("outputs written to %s", out)
         except Exception:  # keep the logs that were written; say what failed
             log.exception("writing the outputs failed")
             outcome = outcome if outcome != "end" else "output writing failed"
+        for line in fold.pending():
+            log.info("%s", line)
         for sig, h in old.items():
             signal.signal(sig, h)
     if outcome == "interrupted":
