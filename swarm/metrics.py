@@ -30,6 +30,13 @@ Choices where the spec leaves room (documented again at each function):
   obstacle), i.e. per-UAV errors, which is what the paper's "min 0 m" implies.
 * k_u_swarm uses the centroid of a fixed set (healthy UAVs alive at T_end) so that the
   centroid does not jump when a UAV is lost.
+* Every k_u is a curvature of a path (m^-1), like the paper's: k_u_traj of each aircraft's flown
+  path, from its logged positions (:func:`path_curvature`: the circle through three consecutive
+  positions; no division by a speed or a time step, so a lost or held report cannot make it
+  large); k_u_cmd of the turn each command asks for *as the airframe can fly it* (the command
+  clipped to the turn-rate limit w_lim(v), :func:`commanded_curvature`), with the share of samples
+  where the law asked for more (``turn_cmd_saturated``); k_u_swarm of the smoothed centroid path.
+  The maximum and the 99th percentile of each come from the same samples.
 * Late groups (``launch_t``, a mission's ``join:``): before its launch an aircraft is not ``alive``
   in the log, so it counts nowhere; after it, every indicator counts it like the others, except the
   formation errors and T_o, which count a joining aircraft only from the first record at which it is
@@ -59,6 +66,9 @@ __all__ = [
     "formation_errors",
     "convergence_time",
     "curvature_stats",
+    "path_curvature",
+    "commanded_curvature",
+    "turn_rate_limit",
     "centroid_curvature",
     "planar_curvature",
     "mean_path_length",
@@ -74,7 +84,7 @@ __all__ = [
 
 HIGHER_IS_BETTER = {"N_u": True, "gamma": True, "T_o": False, "T_p": False, "P_u": False,
                     "k_u_traj": False, "k_u_traj_p99": False, "k_u_cmd": False, "k_u_cmd_p99": False,
-                    "k_u_swarm": False}
+                    "turn_cmd_saturated": False, "k_u_swarm": False}
 """Direction of each Table I indicator (True: larger is better)."""
 
 MIXED_BASES_NOTE = (
@@ -112,6 +122,13 @@ class Tolerances:
     1.5 m spacing, so the UAV is nearer its own slot than any other."""
     proximity_d: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)
     """Distances (m) of the proximity report (not gamma, see :func:`proximity_fractions`)."""
+    r_min: float = 0.5
+    """The airframe's minimum turn radius (m): k_u_cmd clips a command to w_lim(v) = min(w_max, v / r_min,
+    n_max / v) (the saturation of ``swarm.airframe.saturate_s``)."""
+    w_max: float = 2.0
+    """The airframe's maximum heading rate (rad/s), for the same limit."""
+    n_max: float = 98.0665
+    """The airframe's maximum lateral acceleration (m/s^2), for the same limit."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,9 +159,10 @@ class MetricInput:
     wall_time_s: float = math.nan
     """T_p: wall time of the main loop (s)."""
     k_traj_max_full: float = math.nan
-    """Full-rate max of |n_psi|/v for t >= t0 (m^-1), if the engine measured it."""
+    """Full-rate max of |n_psi|/v for t >= t0 (m^-1), if the engine measured it (not used by the indicators: the
+    k_u come from the log records, max and percentiles from the same samples)."""
     k_cmd_max_full: float = math.nan
-    """Full-rate max of |n_psi_cmd|/v for t >= t0 (m^-1), if measured."""
+    """Full-rate max of |n_psi_cmd|/v for t >= t0 (m^-1), if measured (not used, as above)."""
     heading: np.ndarray | None = None
     """[R, N] heading phi (rad, from east); None: the vector N_u uses the window's net displacement."""
     launch_t: np.ndarray | None = None
@@ -186,12 +204,16 @@ class Indicators:
     """Mean path length of UAVs alive at T_end (m)."""
     P_u_healthy: float
     k_u_traj: float
-    """Max |n_psi|/v (m^-1): the engine's full-rate value when available, else from the log."""
-    k_u_traj_log: float
+    """Max curvature of the flown paths (m^-1), :func:`path_curvature` over the log records."""
     k_u_traj_p99: float
+    """Its 99th percentile over the same (aircraft, record) samples."""
     k_u_cmd: float
-    k_u_cmd_log: float
+    """Max curvature of the commanded turns as the airframe can fly them (m^-1), :func:`commanded_curvature`."""
     k_u_cmd_p99: float
+    """Its 99th percentile over the same samples."""
+    turn_cmd_saturated: float
+    """Share of those samples whose turn command exceeded the airframe's limit (how often the law asks for
+    more overload than the aircraft has)."""
     k_u_swarm: float
     """Max curvature of the smoothed centroid path (m^-1)."""
     healthy_survival: float
@@ -413,6 +435,73 @@ def planar_curvature(d1: np.ndarray, d2: np.ndarray, v_floor: float = 1e-9) -> n
     sp = np.hypot(d1[:, 0], d1[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(sp >= v_floor, cross / sp**3, np.nan)
+
+
+def path_curvature(t: np.ndarray, pos: np.ndarray, mask: np.ndarray, t0: float, q: float = 99.0,
+                   min_step: float = 1e-6) -> tuple[float, float]:
+    """k_u_traj (4.6): (max, q-th percentile) of the curvature of every aircraft's flown path (m^-1).
+
+    At each interior record k the curvature is the Menger curvature of the aircraft's positions at records
+    k-1, k, k+1: 1 / (radius of the circle through the three points) = 2 |a x b| / (|a| |b| |a + b|), with
+    a, b the two steps. It needs no speed and no time step (exact on a circular arc, any spacing), so a
+    report that was lost or repeated cannot inflate it: a step shorter than ``min_step`` (m; a held
+    position) drops the samples that use it.
+
+    Args:
+        t: [R] s; pos: [R, N, 2] m; mask: [R, N] bool (the samples that count: healthy, alive; the three
+            records of a sample must all be masked); t0: samples at t < t0 are ignored (s).
+
+    Returns:
+        (NaN, NaN) when no sample is selected.
+    """
+    p = np.asarray(pos, dtype=float)
+    m = np.asarray(mask, dtype=bool)
+    if p.shape[0] < 3:
+        return math.nan, math.nan
+    a = p[1:-1] - p[:-2]
+    b = p[2:] - p[1:-1]
+    la, lb = np.hypot(a[..., 0], a[..., 1]), np.hypot(b[..., 0], b[..., 1])
+    lc = np.hypot(a[..., 0] + b[..., 0], a[..., 1] + b[..., 1])
+    cross = np.abs(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
+    sel = (m[:-2] & m[1:-1] & m[2:] & (np.asarray(t)[1:-1, None] >= t0)
+           & (la >= min_step) & (lb >= min_step) & (lc >= min_step))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = (2.0 * cross[sel]) / (la[sel] * lb[sel] * lc[sel])
+    k = k[np.isfinite(k)]
+    if k.size == 0:
+        return math.nan, math.nan
+    return float(k.max()), float(np.percentile(k, q))
+
+
+def turn_rate_limit(v: np.ndarray, tol: Tolerances) -> np.ndarray:
+    """w_lim(v) = min(w_max, v / r_min, n_max / v) (rad/s) for speeds ``v`` (m/s > 0)."""
+    v = np.asarray(v, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.minimum(np.minimum(tol.w_max, v / tol.r_min), tol.n_max / v)
+
+
+def commanded_curvature(t: np.ndarray, rate_cmd: np.ndarray, speed: np.ndarray, mask: np.ndarray, t0: float,
+                        tol: Tolerances, q: float = 99.0) -> tuple[float, float, float]:
+    """k_u_cmd (4.6): (max, q-th percentile, saturated share) of the curvature of the commanded turns as the
+    airframe can fly them: min(|n_psi_cmd|, w_lim(v)) / v (m^-1, at most 1 / r_min), over masked samples with
+    t >= t0; the share is of the samples with |n_psi_cmd| > w_lim(v).
+
+    The command before the limit is not a path's curvature: the law's barrier terms ask for 1e8 rad/s at
+    single steps, which no aircraft flies, and its maximum measured those spikes, not the flight.
+
+    Returns:
+        (NaN, NaN, NaN) when nothing is selected (e.g. a MAVLink run: the commands are not observed).
+    """
+    sel = np.asarray(mask, dtype=bool) & (np.asarray(t)[:, None] >= t0)
+    r = np.abs(np.asarray(rate_cmd, dtype=float)[sel])
+    v = np.asarray(speed, dtype=float)[sel]
+    ok = np.isfinite(r) & np.isfinite(v) & (v > 0)
+    r, v = r[ok], v[ok]
+    if r.size == 0:
+        return math.nan, math.nan, math.nan
+    lim = turn_rate_limit(v, tol)
+    k = np.minimum(r, lim) / v
+    return float(k.max()), float(np.percentile(k, q)), float(np.count_nonzero(r > lim * (1 + 1e-9)) / r.size)
 
 
 def centroid_curvature(t: np.ndarray, pos: np.ndarray, members: np.ndarray, t0: float, window_s: float = 2.0,
@@ -641,8 +730,8 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
     e_stats = (float(e_win.max()), float(e_win.min()), float(e_win.mean())) if e_win.size else (math.nan,) * 3
 
     # curvature
-    kt_max, kt_p99 = curvature_stats(d.t, d.n_psi, d.speed, mask, tol.t0_curv)
-    kc_max, kc_p99 = curvature_stats(d.t, d.n_psi_cmd, d.speed, mask, tol.t0_curv)
+    kt_max, kt_p99 = path_curvature(d.t, d.pos, mask, tol.t0_curv)
+    kc_max, kc_p99, kc_sat = commanded_curvature(d.t, d.n_psi_cmd, d.speed, mask, tol.t0_curv, tol)
     # the centroid of a fixed set: aircraft flying the whole run (not late groups, which appear later)
     cset = elig if d.launch_t is None else elig & ~np.isfinite(np.asarray(d.launch_t, dtype=float))
     k_swarm = centroid_curvature(d.t, d.pos, cset, tol.t0_curv, tol.sg_window)
@@ -660,10 +749,8 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
         e_pos_final_max=e_final_max, e_vel_final_max=float(fe["e_vel_max"][-1]),
         T_p=float(d.wall_time_s),
         P_u=mean_path_length(d.path, alive_end), P_u_healthy=mean_path_length(d.path, elig),
-        k_u_traj=d.k_traj_max_full if math.isfinite(d.k_traj_max_full) else kt_max,
-        k_u_traj_log=kt_max, k_u_traj_p99=kt_p99,
-        k_u_cmd=d.k_cmd_max_full if math.isfinite(d.k_cmd_max_full) else kc_max,
-        k_u_cmd_log=kc_max, k_u_cmd_p99=kc_p99, k_u_swarm=k_swarm,
+        k_u_traj=kt_max, k_u_traj_p99=kt_p99, k_u_cmd=kc_max, k_u_cmd_p99=kc_p99, turn_cmd_saturated=kc_sat,
+        k_u_swarm=k_swarm,
         healthy_survival=healthy_surv, reached_b=reach_frac, reached_b_count=reach_cnt,
         healthy_goal_met=bool(n_healthy > 0 and healthy_surv == 1.0 and reach_cnt == n_healthy),
         proximity=proximity_fractions(d.pos, alive, tol.proximity_d),

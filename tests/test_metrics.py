@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ from swarm.metrics import (
     MetricInput,
     Tolerances,
     centroid_curvature,
+    commanded_curvature,
     convergence_time,
     count_same_speed,
     curvature_stats,
@@ -19,6 +21,7 @@ from swarm.metrics import (
     improvement,
     mean_path_length,
     obstacle_contact_window,
+    path_curvature,
     planar_curvature,
     proximity_fractions,
     reached_area_in_formation,
@@ -86,7 +89,8 @@ def test_perfect_formation_converges_immediately() -> None:
     assert ind.e_pos_final_max == pytest.approx(0.0, abs=1e-12)
     assert ind.P_u == pytest.approx(0.4 * 30.0)
     assert ind.T_p == 1.5
-    assert ind.k_u_traj == 0.0 and ind.k_u_cmd_p99 == 0.0
+    assert ind.k_u_traj == pytest.approx(0.0, abs=1e-9) and ind.k_u_cmd_p99 == 0.0
+    assert ind.turn_cmd_saturated == 0.0
     assert ind.healthy_survival == 1.0 and ind.reached_b == 1.0 and ind.healthy_goal_met
 
 
@@ -173,6 +177,52 @@ def test_straight_centroid_has_zero_curvature() -> None:
     pos = np.array(d.pos, dtype=float)
     pos[len(d.t) // 2, 1] = np.nan
     assert math.isnan(centroid_curvature(d.t, pos, np.ones(4, dtype=bool), 0.0))
+
+
+@pytest.mark.parametrize("radius", [0.5, 2.0, 20.0])
+def test_flown_path_curvature_is_one_over_r_even_with_held_or_lost_reports(radius: float) -> None:
+    """k_u_traj from positions: exact on a circle at any spacing; a repeated (held) report or a lost one
+    (a double step) does not inflate it, as a heading rate divided by one record's time step did."""
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.05, 0.15, 400))  # uneven spacing (a real-time clock)
+    w = 0.4 / radius
+    pos = np.stack([radius * np.cos(w * t), radius * np.sin(w * t)], axis=-1)[:, None, :].repeat(2, axis=1)
+    pos[:, 1] += 5.0
+    pos[100, 1] = pos[99, 1]  # aircraft 1: a held report (no new position at record 100)
+    pos = np.delete(pos, 200, axis=0)  # every aircraft: record 200 lost (a double step)
+    t = np.delete(t, 200)
+    mask = np.ones(pos.shape[:2], dtype=bool)
+    kmax, k99 = path_curvature(t, pos, mask, 0.0)
+    assert kmax == pytest.approx(1.0 / radius, rel=1e-6) and k99 == pytest.approx(1.0 / radius, rel=1e-6)
+    straight = np.stack([0.4 * t, 0.0 * t], axis=-1)[:, None, :]
+    assert path_curvature(t, straight, np.ones((t.size, 1), dtype=bool), 0.0)[0] == pytest.approx(0.0, abs=1e-9)
+    assert all(math.isnan(x) for x in path_curvature(t, pos, np.zeros_like(mask), 0.0))
+
+
+def test_commanded_curvature_is_the_turn_the_airframe_can_fly() -> None:
+    """A barrier term's 1e8 rad/s spike at one step is clipped to w_lim(v): k_u_cmd <= 1 / r_min, and the
+    share of commands beyond the limit says how often the law asked for more."""
+    tol = Tolerances()
+    t = np.arange(0.0, 20.0, 0.1)
+    speed = np.full((t.size, 2), 0.4)
+    rate = np.full((t.size, 2), 0.1)  # 0.25 1/m
+    rate[150, 0] = 1e8
+    rate[160, 1] = -3.0
+    kmax, k99, sat = commanded_curvature(t, rate, speed, np.ones_like(rate, dtype=bool), 10.0, tol)
+    assert kmax == pytest.approx(1.0 / tol.r_min) and k99 <= kmax
+    assert sat == pytest.approx(2 / (2 * np.count_nonzero(t >= 10.0)))
+    assert all(math.isnan(x) for x in commanded_curvature(t, rate * np.nan, speed, np.ones_like(rate, dtype=bool),
+                                                          10.0, tol))
+
+
+def test_every_k_u_max_is_at_least_its_p99() -> None:
+    rng = np.random.default_rng(5)
+    d = _formation_run()
+    pos = np.array(d.pos, dtype=float) + rng.normal(0.0, 0.01, np.shape(d.pos))
+    run = dataclasses.replace(d, pos=pos, n_psi_cmd=rng.normal(0.0, 3.0, np.shape(d.speed)))
+    ind = table1_indicators(run, Tolerances())
+    assert ind.k_u_traj >= ind.k_u_traj_p99 > 0 and ind.k_u_cmd >= ind.k_u_cmd_p99 > 0
+    assert ind.k_u_cmd <= 1.0 / Tolerances().r_min + 1e-12 and 0 < ind.turn_cmd_saturated < 1
 
 
 def test_curvature_ignores_early_and_masked_samples() -> None:

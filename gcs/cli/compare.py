@@ -59,6 +59,7 @@ ROWS = (
     Row("k_u_traj_p99", "k_u traj, p99 (1/m)", False),
     Row("k_u_cmd", "k_u cmd, max (1/m)", False),
     Row("k_u_cmd_p99", "k_u cmd, p99 (1/m)", False),
+    Row("turn_cmd_saturated", "turn commands beyond the airframe's limit", False, percent=True),
     Row("k_u_swarm", "k_u swarm (1/m)", False, "12 (printed 'Km^-1')", "34", "88.9%"),
     Row("speed_consensus_final", "speed disagreement at T_end (m/s)", False),
     Row("lattice_irregularity_final", "lattice irregularity at T_end (d = 1.5 m)", False),
@@ -158,7 +159,7 @@ def _cell(agg: dict[str, Any], k: int, percent: bool) -> str:
 
 def improvement_text(prop_mean: float, base_mean: float, imp: float) -> str:
     """The improvement cell; a ratio instead of a percentage when the two differ by more than 10x
-    (a k_u cmd maximum is one step's spike: -72 537 637 % says nothing, "7.3e+05x [34]" does)."""
+    (a percentage of -5 000 % says less than "51x [34]")."""
     if math.isfinite(imp) and abs(imp) > 10 and base_mean != 0:
         return f"{prop_mean / base_mean:.3g}x [34]"
     return format_improvement(imp)
@@ -318,6 +319,7 @@ HELDOUT_ROWS = (
     ("T_p", "T_p (s)", False, False),
     ("k_u_traj_p99", "k_u traj p99 (1/m)", False, False),
     ("k_u_cmd_p99", "k_u cmd p99 (1/m)", False, False),
+    ("turn_cmd_saturated", "turn commands beyond the airframe's limit", False, True),
     ("min_separation", "min separation (m)", True, False),
     ("speed_consensus_final", "speed disagreement at T_end (m/s)", False, False),
     ("lattice_irregularity_final", "lattice irregularity at T_end", False, False),

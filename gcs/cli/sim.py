@@ -169,7 +169,8 @@ def summary_table(doc: dict[str, Any], title: str) -> Table:
         ("T_p (s, main loop)", fmt(doc["T_p"]), f"{fmt(doc['sim_seconds_per_wall_second'])} sim s / wall s"),
         ("P_u (m)", fmt(doc["P_u"]), "mean path of UAVs alive at T_end"),
         ("k_u traj (1/m)", fmt(doc["k_u_traj"]), f"p99 {fmt(doc['k_u_traj_p99'])}"),
-        ("k_u cmd (1/m)", fmt(doc["k_u_cmd"]), f"p99 {fmt(doc['k_u_cmd_p99'])}"),
+        ("k_u cmd (1/m)", fmt(doc["k_u_cmd"]), f"p99 {fmt(doc['k_u_cmd_p99'])}; beyond the airframe's turn limit: "
+         + ("NaN" if doc.get("turn_cmd_saturated") is None else f"{100 * doc['turn_cmd_saturated']:.2f}% of samples")),
         ("k_u swarm (1/m)", fmt(doc["k_u_swarm"]), "smoothed centroid path"),
         ("collisions", str(doc["n_collisions"]), ""),
         ("min separation (m)", fmt(doc["min_separation"]), f"min obstacle gap {fmt(doc['min_obstacle_gap'])} m"),

@@ -99,7 +99,8 @@ REQUIRED_KEYS = ("n_uav", "method", "gamma", "N_u", "T_o", "T_p", "P_u", "k_u_tr
 
 UNITS = {
     "gamma": "fraction", "N_u": "UAVs", "T_o": "s", "T_p": "s (wall, main loop only)", "P_u": "m",
-    "k_u_traj": "1/m", "k_u_cmd": "1/m", "k_u_swarm": "1/m", "e_pos": "m", "sim_time_s": "s",
+    "k_u_traj": "1/m", "k_u_cmd": "1/m", "k_u_swarm": "1/m",
+    "turn_cmd_saturated": "fraction of samples", "e_pos": "m", "sim_time_s": "s",
     "wall_time_s": "s", "min_separation": "m", "min_obstacle_gap": "m", "positions": "m, ENU (x east, y north)",
 }
 """Units of the metrics (also written into ``metrics.json``)."""
@@ -352,9 +353,10 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
         "gamma at other collision distances is not recomputable from the log (a UAV removed at d_coll changes "
         "the rest of the run); 'proximity' is the fraction of UAVs that came within d of another live UAV at a "
         "log record, which is not gamma.",
-        "k_u_traj / k_u_cmd are the engine's full-rate maxima for t >= t0 over healthy UAVs; *_log and *_p99 are "
-        "computed from the log records; k_u_swarm is the curvature of the Savitzky-Golay smoothed centroid of "
-        "the healthy UAVs alive at T_end.",
+        "every k_u is a path curvature (1/m) over healthy alive UAVs and t >= t0, its max and p99 from the same "
+        "samples: k_u_traj of the flown paths (circle through three consecutive logged positions), k_u_cmd of the "
+        "commanded turns clipped to the airframe's turn-rate limit (turn_cmd_saturated: share of samples whose "
+        "command exceeded it), k_u_swarm of the Savitzky-Golay smoothed centroid of the healthy UAVs alive at T_end.",
         "e_pos_avoid_* are over per-UAV errors ||q - q^r - o|| with t in [t_enter, t_exit].",
     ]
     return doc

@@ -15,6 +15,7 @@ import numpy as np
 
 from gcs.engine.runner import SimResult
 from gcs.mission.schema import MetricConfig
+from swarm.airframe import G0, AirframeLimits
 from swarm.metrics import Tolerances
 
 __all__ = ["Trajectory", "trajectory_from_result", "tolerances_from", "json_safe", "save_trajectory",
@@ -87,11 +88,14 @@ class Trajectory:
         return np.stack([v * np.cos(phi), v * np.sin(phi)], axis=-1)
 
 
-def tolerances_from(mc: MetricConfig) -> Tolerances:
-    """The :class:`swarm.metrics.Tolerances` of a mission's metric settings."""
+def tolerances_from(mc: MetricConfig, airframe: AirframeLimits | None = None) -> Tolerances:
+    """The :class:`swarm.metrics.Tolerances` of a mission's metric settings (and its airframe's turn limit, which
+    k_u_cmd clips the commands to; default :class:`AirframeLimits`)."""
+    af = airframe if airframe is not None else AirframeLimits()
     return Tolerances(window=mc.window, tol_v=mc.tol_v, e_tol=mc.e_tol, v_tol=mc.v_tol, t_hold=mc.t_hold,
                       t0_curv=mc.t0_curv, d_infl=mc.d_infl, slot_tol=mc.slot_tol, sg_window=mc.sg_window,
-                      proximity_d=mc.proximity_d, tol_v_sweep=mc.tol_v_sweep)
+                      proximity_d=mc.proximity_d, tol_v_sweep=mc.tol_v_sweep, r_min=af.r_min, w_max=af.w_max,
+                      n_max=af.n_max_g * G0)
 
 
 def trajectory_from_result(res: SimResult) -> Trajectory:
@@ -108,7 +112,7 @@ def trajectory_from_result(res: SimResult) -> Trajectory:
         scalars={"k_traj_max": res.k_traj_max, "k_cmd_max": res.k_cmd_max, "min_separation": res.min_separation,
                  "min_obstacle_gap": res.min_obstacle_gap, "wall_time_s": res.wall_time_s,
                  "sim_time_s": res.sim_time_s},
-        tolerances=tolerances_from(m.metrics), detour=res.detour, launch_t=res.launch_t,
+        tolerances=tolerances_from(m.metrics, m.airframe), detour=res.detour, launch_t=res.launch_t,
     )
 
 

@@ -497,7 +497,7 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
         area_b=m.area_b,
         scalars={"k_traj_max": st.k_traj_max, "k_cmd_max": math.nan, "min_separation": st.min_sep,
                  "min_obstacle_gap": math.nan, "wall_time_s": wall_time_s, "sim_time_s": st.sim_time},
-        tolerances=tolerances_from(m.metrics),
+        tolerances=tolerances_from(m.metrics, m.airframe),
         detour=np.stack(st.rec_off) if st.rec_off else np.zeros((0, st.n_groups, 2), dtype=np.float32),
         launch_t=m.launch_times() if m.join else None)
     ind = compute_indicators(tr)
