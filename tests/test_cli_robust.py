@@ -3,7 +3,9 @@ of a real ``fwswarm sim`` process, --out checked before flying, binary mission f
 
 from __future__ import annotations
 
+import io
 import json
+import logging
 import os
 import random
 import re
@@ -361,3 +363,39 @@ def test_a_short_run_logs_its_bring_up_in_every_process_log(tmp_path: Path) -> N
         text = path.read_text()
         for step in ("mission mini loaded, assignment", "compiled kernels ready after", "hosting ", "stopped ("):
             assert step in text, (path.name, step, text[-2000:])
+
+
+def test_repeated_warnings_are_folded_into_one_line_with_a_count() -> None:
+    from gcs.controller.host import FoldRepeats
+
+    fold = FoldRepeats(window_s=5.0)
+    stream = io.StringIO()
+    handler = logging.StreamHandler(stream)
+    handler.addFilter(fold)
+    lg = logging.getLogger("test.fold")
+    lg.propagate = False
+    lg.addHandler(handler)
+    lg.setLevel(logging.INFO)
+    try:
+        t0 = time.time()
+
+        def emit(level: int, msg: str, *args: object, at: float) -> None:
+            rec = lg.makeRecord(lg.name, level, __file__, 0, msg, args, None)
+            rec.created = t0 + at
+            lg.handle(rec)
+
+        for k in range(360):  # 360 aircraft, the same warning within a second
+            emit(logging.WARNING, "aircraft %d: controller silent for 5 s", k, at=k / 360)
+        emit(logging.INFO, "group %d up", 3, at=0.5)  # INFO is never folded
+        emit(logging.INFO, "group %d up", 4, at=0.6)
+        emit(logging.WARNING, "aircraft %d: controller silent for 5 s", 7, at=6.0)
+    finally:
+        lg.removeHandler(handler)
+    lines = stream.getvalue().splitlines()
+    assert lines == ["aircraft 0: controller silent for 5 s", "group 3 up", "group 4 up",
+                     "aircraft 7: controller silent for 5 s (and 359 more like this in the 5 s before)"], lines
+    assert fold.pending() == []
+    emit_more = lg.makeRecord(lg.name, logging.WARNING, __file__, 0, "aircraft %d: controller silent for 5 s", (8,),
+                              None)
+    emit_more.created = t0 + 6.5
+    assert not fold.filter(emit_more) and len(fold.pending()) == 1
