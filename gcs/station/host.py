@@ -594,24 +594,23 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm gcs: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
                          "before the formation's t = 0, on the autopilots' own clocks)\n")
         return 2
-    from gcs.report.outputs import claim_output_dir
+    from gcs.report.outputs import claim_output_dir, release_if_empty
 
     out, why = claim_output_dir(args.out, args.force, default_out(m).name)
     if out is None:
         sys.stderr.write(f"fwswarm gcs: {why}\n")
         return 2
-    return fly(m, args, vehicles, out)
+    try:
+        return fly(m, args, vehicles, out)
+    finally:
+        release_if_empty(out)  # a station that could not start leaves no empty folder
 
 
 def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
     """Run the ground station and its controllers; returns the exit status."""
-    from gcs.controller.host import process_logging
-
     handlers = list(logging.getLogger().handlers)
     try:
-        (out / "logs").mkdir(exist_ok=True)
-        fold = process_logging(out / "logs" / "gcs.log")
-        return _fly(m, args, vehicles, out, fold)
+        return _fly(m, args, vehicles, out)
     finally:
         for h in logging.getLogger().handlers:
             if h not in handlers:  # the log file of a station started by hand
@@ -619,12 +618,11 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
                 h.close()
 
 
-def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path, fold: Any) -> int:
+def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
+    from gcs.controller.host import process_logging
     from gcs.dashboard.render import event_line
 
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
-    log.info("ground station: mission %s (%s, seed %d), %d aircraft in %d groups, %s clock at %g Hz, outputs in %s",
-             m.name, m.method, m.seed, m.n_uav, m.structure.n_groups, args.clock, rate, out)
     lockstep = args.clock == "lockstep"
     # lockstep: generous wall-clock timeouts (a loaded machine must not break the lockstep; a dead process
     # is detected by its exit and its silence in simulated time, not by these)
@@ -634,8 +632,11 @@ def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path
         host = StationHost(st, vehicles, out, args.clock, getattr(args, "controller_conns", None))
     except (ValueError, OSError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
-        log.error("cannot open the links: %s", exc)
-        return 2
+        return 2  # nothing started, nothing written (not even the log)
+    (out / "logs").mkdir(exist_ok=True)
+    fold = process_logging(out / "logs" / "gcs.log")
+    log.info("ground station: mission %s (%s, seed %d), %d aircraft in %d groups, %s clock at %g Hz, outputs in %s",
+             m.name, m.method, m.seed, m.n_uav, m.structure.n_groups, args.clock, rate, out)
     log.info("links open: %d vehicles (%s), controller socket on port %d", len(vehicles),
              ", ".join(sorted({c.kind for c in vehicles})), host.ctl_sock.getsockname()[1])
     cores = os.cpu_count() or 1
