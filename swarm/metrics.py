@@ -31,9 +31,9 @@ Choices where the spec leaves room (documented again at each function):
 * k_u_swarm uses the centroid of a fixed set (healthy UAVs alive at T_end) so that the
   centroid does not jump when a UAV is lost.
 * Every k_u is a curvature of a path (m^-1), like the paper's: k_u_traj of each aircraft's flown
-  path, from its logged positions (:func:`path_curvature`: the circle through three consecutive
-  positions; no division by a speed or a time step, so a lost or held report cannot make it
-  large); k_u_cmd of the turn each command asks for *as the airframe can fly it* (the command
+  path, from its logged headings and positions (:func:`path_curvature`: heading change over distance
+  flown between records; no division by a speed or a time step, so a lost or held report cannot make
+  it large); k_u_cmd of the turn each command asks for *as the airframe can fly it* (the command
   clipped to the turn-rate limit w_lim(v), :func:`commanded_curvature`), with the share of samples
   where the law asked for more (``turn_cmd_saturated``); k_u_swarm of the smoothed centroid path.
   The maximum and the 99th percentile of each come from the same samples.
@@ -204,7 +204,7 @@ class Indicators:
     """Mean path length of UAVs alive at T_end (m)."""
     P_u_healthy: float
     k_u_traj: float
-    """Max curvature of the flown paths (m^-1), :func:`path_curvature` over the log records."""
+    """Max curvature of the flown paths (m^-1), :func:`path_curvature` over the log records (NaN without headings)."""
     k_u_traj_p99: float
     """Its 99th percentile over the same (aircraft, record) samples."""
     k_u_cmd: float
@@ -437,36 +437,34 @@ def planar_curvature(d1: np.ndarray, d2: np.ndarray, v_floor: float = 1e-9) -> n
         return np.where(sp >= v_floor, cross / sp**3, np.nan)
 
 
-def path_curvature(t: np.ndarray, pos: np.ndarray, mask: np.ndarray, t0: float, q: float = 99.0,
-                   min_step: float = 1e-6) -> tuple[float, float]:
+def path_curvature(t: np.ndarray, pos: np.ndarray, heading: np.ndarray, mask: np.ndarray, t0: float,
+                   q: float = 99.0, min_step: float = 1e-6) -> tuple[float, float]:
     """k_u_traj (4.6): (max, q-th percentile) of the curvature of every aircraft's flown path (m^-1).
 
-    At each interior record k the curvature is the Menger curvature of the aircraft's positions at records
-    k-1, k, k+1: 1 / (radius of the circle through the three points) = 2 |a x b| / (|a| |b| |a + b|), with
-    a, b the two steps. It needs no speed and no time step (exact on a circular arc, any spacing), so a
-    report that was lost or repeated cannot inflate it: a step shorter than ``min_step`` (m; a held
-    position) drops the samples that use it.
+    Between consecutive log records k-1 and k the curvature is the heading change over the distance flown,
+    |wrap(phi_k - phi_(k-1))| / |q_k - q_(k-1)|: no speed and no time step in it, so a report that was lost
+    (a double step: twice the turn over twice the distance) or repeated (a zero step, dropped when shorter
+    than ``min_step`` m) cannot inflate it. In-process it is the distance-weighted mean of the flown
+    |n_psi| / v over the record's integration steps (the chord instead of the arc adds under 0.2 % at
+    the airframe's tightest turn), so it never exceeds 1 / R_min by more than that.
 
     Args:
-        t: [R] s; pos: [R, N, 2] m; mask: [R, N] bool (the samples that count: healthy, alive; the three
-            records of a sample must all be masked); t0: samples at t < t0 are ignored (s).
+        t: [R] s; pos: [R, N, 2] m; heading: [R, N] rad (the flown course: the model's phi in-process, the
+            reported velocity's direction over MAVLink); mask: [R, N] bool (samples that count: healthy, alive;
+            both records of a sample must be masked); t0: samples ending before t0 are ignored (s).
 
     Returns:
         (NaN, NaN) when no sample is selected.
     """
     p = np.asarray(pos, dtype=float)
+    phi = np.asarray(heading, dtype=float)
     m = np.asarray(mask, dtype=bool)
-    if p.shape[0] < 3:
+    if p.shape[0] < 2:
         return math.nan, math.nan
-    a = p[1:-1] - p[:-2]
-    b = p[2:] - p[1:-1]
-    la, lb = np.hypot(a[..., 0], a[..., 1]), np.hypot(b[..., 0], b[..., 1])
-    lc = np.hypot(a[..., 0] + b[..., 0], a[..., 1] + b[..., 1])
-    cross = np.abs(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
-    sel = (m[:-2] & m[1:-1] & m[2:] & (np.asarray(t)[1:-1, None] >= t0)
-           & (la >= min_step) & (lb >= min_step) & (lc >= min_step))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k = (2.0 * cross[sel]) / (la[sel] * lb[sel] * lc[sel])
+    step = np.hypot(p[1:, :, 0] - p[:-1, :, 0], p[1:, :, 1] - p[:-1, :, 1])
+    turn = np.abs(np.angle(np.exp(1j * (phi[1:] - phi[:-1]))))
+    sel = m[1:] & m[:-1] & (np.asarray(t)[1:, None] >= t0) & (step >= min_step) & np.isfinite(turn)
+    k = turn[sel] / step[sel]
     k = k[np.isfinite(k)]
     if k.size == 0:
         return math.nan, math.nan
@@ -730,7 +728,8 @@ def table1_indicators(d: MetricInput, tol: Tolerances) -> Indicators:
     e_stats = (float(e_win.max()), float(e_win.min()), float(e_win.mean())) if e_win.size else (math.nan,) * 3
 
     # curvature
-    kt_max, kt_p99 = path_curvature(d.t, d.pos, mask, tol.t0_curv)
+    heading = d.heading if d.heading is not None else np.full(np.shape(d.speed), np.nan)
+    kt_max, kt_p99 = path_curvature(d.t, d.pos, heading, mask, tol.t0_curv)
     kc_max, kc_p99, kc_sat = commanded_curvature(d.t, d.n_psi_cmd, d.speed, mask, tol.t0_curv, tol)
     # the centroid of a fixed set: aircraft flying the whole run (not late groups, which appear later)
     cset = elig if d.launch_t is None else elig & ~np.isfinite(np.asarray(d.launch_t, dtype=float))

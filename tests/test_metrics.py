@@ -181,22 +181,43 @@ def test_straight_centroid_has_zero_curvature() -> None:
 
 @pytest.mark.parametrize("radius", [0.5, 2.0, 20.0])
 def test_flown_path_curvature_is_one_over_r_even_with_held_or_lost_reports(radius: float) -> None:
-    """k_u_traj from positions: exact on a circle at any spacing; a repeated (held) report or a lost one
-    (a double step) does not inflate it, as a heading rate divided by one record's time step did."""
+    """k_u_traj from headings and positions: 1/R on a circle at any spacing; a repeated (held) report or a lost
+    one (a double step) does not inflate it, as a heading rate divided by one record's time step did."""
     rng = np.random.default_rng(3)
     t = np.cumsum(rng.uniform(0.05, 0.15, 400))  # uneven spacing (a real-time clock)
     w = 0.4 / radius
-    pos = np.stack([radius * np.cos(w * t), radius * np.sin(w * t)], axis=-1)[:, None, :].repeat(2, axis=1)
+    ang = w * t
+    pos = np.stack([radius * np.cos(ang), radius * np.sin(ang)], axis=-1)[:, None, :].repeat(2, axis=1)
     pos[:, 1] += 5.0
-    pos[100, 1] = pos[99, 1]  # aircraft 1: a held report (no new position at record 100)
-    pos = np.delete(pos, 200, axis=0)  # every aircraft: record 200 lost (a double step)
-    t = np.delete(t, 200)
+    phi = np.repeat((ang + np.pi / 2)[:, None], 2, axis=1)
+    pos[100, 1], phi[100, 1] = pos[99, 1], phi[99, 1]  # aircraft 1: a held report (no new sample at record 100)
+    pos, phi, t = np.delete(pos, 200, axis=0), np.delete(phi, 200, axis=0), np.delete(t, 200)  # record 200 lost
     mask = np.ones(pos.shape[:2], dtype=bool)
-    kmax, k99 = path_curvature(t, pos, mask, 0.0)
-    assert kmax == pytest.approx(1.0 / radius, rel=1e-6) and k99 == pytest.approx(1.0 / radius, rel=1e-6)
+    kmax, k99 = path_curvature(t, pos, phi, mask, 0.0)
+    h = 0.5 * w * 0.3  # half the turn over the longest step (0.15 s twice, the lost record)
+    chord = h / math.sin(h)  # arc / chord of that step: the estimate's only excess, under 0.3 %
+    assert 1.0 / radius <= k99 <= kmax <= chord / radius * 1.0001, (kmax, k99)
     straight = np.stack([0.4 * t, 0.0 * t], axis=-1)[:, None, :]
-    assert path_curvature(t, straight, np.ones((t.size, 1), dtype=bool), 0.0)[0] == pytest.approx(0.0, abs=1e-9)
-    assert all(math.isnan(x) for x in path_curvature(t, pos, np.zeros_like(mask), 0.0))
+    assert path_curvature(t, straight, np.zeros((t.size, 1)), np.ones((t.size, 1), dtype=bool), 0.0)[0] == 0.0
+    assert all(math.isnan(x) for x in path_curvature(t, pos, phi, np.zeros_like(mask), 0.0))
+
+
+def test_flown_path_curvature_stays_within_the_airframe_limit_when_the_speed_jumps() -> None:
+    """The engine's airframe may change speed within a step (no tangential limit): 1.0 -> 0.2 -> 1.0 m/s at the
+    tightest turn. The flown path's curvature stays 1/R_min; a circle through three logged positions (the first
+    version of this estimator) read 2.83 1/m there on scenario b."""
+    dt, lim = 0.05, 0.5
+    v = np.array([1.0] * 40 + [0.2, 0.2] + [1.0] * 40)
+    x, y, ph = [0.0], [0.0], [0.0]
+    for vi in v:
+        ph.append(ph[-1] + (vi / lim) * dt)  # n_psi = v / R_min: the tightest turn at every speed
+        x.append(x[-1] + vi * math.cos(ph[-1]) * dt)
+        y.append(y[-1] + vi * math.sin(ph[-1]) * dt)
+    pos = np.stack([x, y], axis=-1)[::2, None, :]  # logged every 2 steps
+    phi = np.array(ph)[::2, None]
+    t = np.arange(pos.shape[0]) * 2 * dt
+    kmax, _ = path_curvature(t, pos, phi, np.ones(phi.shape, dtype=bool), 0.0)
+    assert 1.0 / lim <= kmax <= 1.0 / lim * 1.003, kmax
 
 
 def test_commanded_curvature_is_the_turn_the_airframe_can_fly() -> None:
@@ -219,7 +240,8 @@ def test_every_k_u_max_is_at_least_its_p99() -> None:
     rng = np.random.default_rng(5)
     d = _formation_run()
     pos = np.array(d.pos, dtype=float) + rng.normal(0.0, 0.01, np.shape(d.pos))
-    run = dataclasses.replace(d, pos=pos, n_psi_cmd=rng.normal(0.0, 3.0, np.shape(d.speed)))
+    run = dataclasses.replace(d, pos=pos, n_psi_cmd=rng.normal(0.0, 3.0, np.shape(d.speed)),
+                              heading=rng.normal(0.0, 0.01, np.shape(d.speed)))
     ind = table1_indicators(run, Tolerances())
     assert ind.k_u_traj >= ind.k_u_traj_p99 > 0 and ind.k_u_cmd >= ind.k_u_cmd_p99 > 0
     assert ind.k_u_cmd <= 1.0 / Tolerances().r_min + 1e-12 and 0 < ind.turn_cmd_saturated < 1
