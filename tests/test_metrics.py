@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ from swarm.metrics import (
     MetricInput,
     Tolerances,
     centroid_curvature,
+    commanded_curvature,
     convergence_time,
     count_same_speed,
     curvature_stats,
@@ -19,6 +21,7 @@ from swarm.metrics import (
     improvement,
     mean_path_length,
     obstacle_contact_window,
+    path_curvature,
     planar_curvature,
     proximity_fractions,
     reached_area_in_formation,
@@ -86,7 +89,8 @@ def test_perfect_formation_converges_immediately() -> None:
     assert ind.e_pos_final_max == pytest.approx(0.0, abs=1e-12)
     assert ind.P_u == pytest.approx(0.4 * 30.0)
     assert ind.T_p == 1.5
-    assert ind.k_u_traj == 0.0 and ind.k_u_cmd_p99 == 0.0
+    assert ind.k_u_traj == pytest.approx(0.0, abs=1e-9) and ind.k_u_cmd_p99 == 0.0
+    assert ind.turn_cmd_saturated == 0.0
     assert ind.healthy_survival == 1.0 and ind.reached_b == 1.0 and ind.healthy_goal_met
 
 
@@ -173,6 +177,74 @@ def test_straight_centroid_has_zero_curvature() -> None:
     pos = np.array(d.pos, dtype=float)
     pos[len(d.t) // 2, 1] = np.nan
     assert math.isnan(centroid_curvature(d.t, pos, np.ones(4, dtype=bool), 0.0))
+
+
+@pytest.mark.parametrize("radius", [0.5, 2.0, 20.0])
+def test_flown_path_curvature_is_one_over_r_even_with_held_or_lost_reports(radius: float) -> None:
+    """k_u_traj from headings and positions: 1/R on a circle at any spacing; a repeated (held) report or a lost
+    one (a double step) does not inflate it, as a heading rate divided by one record's time step did."""
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.05, 0.15, 400))  # uneven spacing (a real-time clock)
+    w = 0.4 / radius
+    ang = w * t
+    pos = np.stack([radius * np.cos(ang), radius * np.sin(ang)], axis=-1)[:, None, :].repeat(2, axis=1)
+    pos[:, 1] += 5.0
+    phi = np.repeat((ang + np.pi / 2)[:, None], 2, axis=1)
+    pos[100, 1], phi[100, 1] = pos[99, 1], phi[99, 1]  # aircraft 1: a held report (no new sample at record 100)
+    pos, phi, t = np.delete(pos, 200, axis=0), np.delete(phi, 200, axis=0), np.delete(t, 200)  # record 200 lost
+    mask = np.ones(pos.shape[:2], dtype=bool)
+    kmax, k99 = path_curvature(t, pos, phi, mask, 0.0)
+    h = 0.5 * w * 0.3  # half the turn over the longest step (0.15 s twice, the lost record)
+    chord = h / math.sin(h)  # arc / chord of that step: the estimate's only excess, under 0.3 %
+    assert 1.0 / radius <= k99 <= kmax <= chord / radius * 1.0001, (kmax, k99)
+    straight = np.stack([0.4 * t, 0.0 * t], axis=-1)[:, None, :]
+    assert path_curvature(t, straight, np.zeros((t.size, 1)), np.ones((t.size, 1), dtype=bool), 0.0)[0] == 0.0
+    assert all(math.isnan(x) for x in path_curvature(t, pos, phi, np.zeros_like(mask), 0.0))
+
+
+def test_flown_path_curvature_stays_within_the_airframe_limit_when_the_speed_jumps() -> None:
+    """The engine's airframe may change speed within a step (no tangential limit): 1.0 -> 0.2 -> 1.0 m/s at the
+    tightest turn. The flown path's curvature stays 1/R_min; a circle through three logged positions (the first
+    version of this estimator) read 2.83 1/m there on scenario b."""
+    dt, lim = 0.05, 0.5
+    v = np.array([1.0] * 40 + [0.2, 0.2] + [1.0] * 40)
+    x, y, ph = [0.0], [0.0], [0.0]
+    for vi in v:
+        ph.append(ph[-1] + (vi / lim) * dt)  # n_psi = v / R_min: the tightest turn at every speed
+        x.append(x[-1] + vi * math.cos(ph[-1]) * dt)
+        y.append(y[-1] + vi * math.sin(ph[-1]) * dt)
+    pos = np.stack([x, y], axis=-1)[::2, None, :]  # logged every 2 steps
+    phi = np.array(ph)[::2, None]
+    t = np.arange(pos.shape[0]) * 2 * dt
+    kmax, _ = path_curvature(t, pos, phi, np.ones(phi.shape, dtype=bool), 0.0)
+    assert 1.0 / lim <= kmax <= 1.0 / lim * 1.003, kmax
+
+
+def test_commanded_curvature_is_the_turn_the_airframe_can_fly() -> None:
+    """A barrier term's 1e8 rad/s spike at one step is clipped to w_lim(v): k_u_cmd <= 1 / r_min, and the
+    share of commands beyond the limit says how often the law asked for more."""
+    tol = Tolerances()
+    t = np.arange(0.0, 20.0, 0.1)
+    speed = np.full((t.size, 2), 0.4)
+    rate = np.full((t.size, 2), 0.1)  # 0.25 1/m
+    rate[150, 0] = 1e8
+    rate[160, 1] = -3.0
+    kmax, k99, sat = commanded_curvature(t, rate, speed, np.ones_like(rate, dtype=bool), 10.0, tol)
+    assert kmax == pytest.approx(1.0 / tol.r_min) and k99 <= kmax
+    assert sat == pytest.approx(2 / (2 * np.count_nonzero(t >= 10.0)))
+    assert all(math.isnan(x) for x in commanded_curvature(t, rate * np.nan, speed, np.ones_like(rate, dtype=bool),
+                                                          10.0, tol))
+
+
+def test_every_k_u_max_is_at_least_its_p99() -> None:
+    rng = np.random.default_rng(5)
+    d = _formation_run()
+    pos = np.array(d.pos, dtype=float) + rng.normal(0.0, 0.01, np.shape(d.pos))
+    run = dataclasses.replace(d, pos=pos, n_psi_cmd=rng.normal(0.0, 3.0, np.shape(d.speed)),
+                              heading=rng.normal(0.0, 0.01, np.shape(d.speed)))
+    ind = table1_indicators(run, Tolerances())
+    assert ind.k_u_traj >= ind.k_u_traj_p99 > 0 and ind.k_u_cmd >= ind.k_u_cmd_p99 > 0
+    assert ind.k_u_cmd <= 1.0 / Tolerances().r_min + 1e-12 and 0 < ind.turn_cmd_saturated < 1
 
 
 def test_curvature_ignores_early_and_masked_samples() -> None:

@@ -17,16 +17,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import re
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from rich.table import Table
 
 from gcs.cli.runs import add_parallel_arguments, run_specs, table_console
-from gcs.cli.sim import fmt, load_for_cli
+from gcs.cli.sim import add_output_arguments, fmt, load_for_cli
 from swarm.metrics import MIXED_BASES_NOTE, format_improvement, improvement
 
 __all__ = ["add_parser", "run", "ROWS", "Row", "aggregate", "build_table", "render_markdown"]
@@ -59,6 +59,7 @@ ROWS = (
     Row("k_u_traj_p99", "k_u traj, p99 (1/m)", False),
     Row("k_u_cmd", "k_u cmd, max (1/m)", False),
     Row("k_u_cmd_p99", "k_u cmd, p99 (1/m)", False),
+    Row("turn_cmd_saturated", "turn commands beyond the airframe's limit", False, percent=True),
     Row("k_u_swarm", "k_u swarm (1/m)", False, "12 (printed 'Km^-1')", "34", "88.9%"),
     Row("speed_consensus_final", "speed disagreement at T_end (m/s)", False),
     Row("lattice_irregularity_final", "lattice irregularity at T_end (d = 1.5 m)", False),
@@ -86,7 +87,7 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser("compare", help="proposed method vs the Olfati-Saber baseline, Table I",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mission", help="mission YAML file")
-    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-compare-seed<S>-k<K>)")
+    add_output_arguments(p, "runs/<mission>-compare-seed<S>-k<K>-<YYYYMMDD-HHMMSS>")
     p.add_argument("--seeds", default="1", metavar="K|A-B|A,B",
                    help="K seeds from --seed (default 1), an inclusive range A-B (e.g. 101-200) or a list")
     p.add_argument("--seed", type=int, default=None, help="first seed S for --seeds K (default: the mission's)")
@@ -158,7 +159,7 @@ def _cell(agg: dict[str, Any], k: int, percent: bool) -> str:
 
 def improvement_text(prop_mean: float, base_mean: float, imp: float) -> str:
     """The improvement cell; a ratio instead of a percentage when the two differ by more than 10x
-    (a k_u cmd maximum is one step's spike: -72 537 637 % says nothing, "7.3e+05x [34]" does)."""
+    (a percentage of -5 000 % says less than "51x [34]")."""
     if math.isfinite(imp) and abs(imp) > 10 and base_mean != 0:
         return f"{prop_mean / base_mean:.3g}x [34]"
     return format_improvement(imp)
@@ -226,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``fwswarm compare``; returns the exit status (1 if a run failed, 2 for bad input)."""
     from gcs.insim.parallel import RunSpec
     from gcs.report.heldout import parse_seeds
-    from gcs.report.outputs import write_json
+    from gcs.report.outputs import claim_output_dir, release_if_empty, write_json
 
     m0 = load_for_cli(args.mission, None, args.seed, ideal_only="compare")
     if m0 is None:
@@ -238,8 +239,11 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         sys.stderr.write(f"fwswarm compare: {exc}\n")
         return 2
-    out = Path(args.out) if args.out else Path("runs") / f"{m0.name}-compare-seed{seeds[0]}-k{len(seeds)}"
-    out.mkdir(parents=True, exist_ok=True)
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m0.name)
+    out, why = claim_output_dir(args.out, args.force, f"{safe}-compare-seed{seeds[0]}-k{len(seeds)}")
+    if out is None:
+        sys.stderr.write(f"fwswarm compare: {why}\n")
+        return 2
     console = table_console()
     def flown(p: str) -> tuple[str, ...]:
         return METHODS if p == "none" or args.perturb_methods == "both" else ("ltm",)
@@ -248,7 +252,10 @@ def run(args: argparse.Namespace) -> int:
     specs = [RunSpec(variants[p].with_seed(s).with_method(meth), "" if p == "none" else f"perturb {p}",
                      str(out / ("" if p == "none" else p) / f"{meth}-seed{s}"), figures=args.save_runs,
                      trajectory=args.save_runs) for p, s, meth in keys]
-    outcomes = run_specs(console, specs, args, "compare")
+    try:
+        outcomes = run_specs(console, specs, args, "compare")
+    finally:
+        release_if_empty(out)
     if outcomes is None:
         return 2
     by_key = dict(zip(keys, outcomes, strict=True))
@@ -312,6 +319,7 @@ HELDOUT_ROWS = (
     ("T_p", "T_p (s)", False, False),
     ("k_u_traj_p99", "k_u traj p99 (1/m)", False, False),
     ("k_u_cmd_p99", "k_u cmd p99 (1/m)", False, False),
+    ("turn_cmd_saturated", "turn commands beyond the airframe's limit", False, True),
     ("min_separation", "min separation (m)", True, False),
     ("speed_consensus_final", "speed disagreement at T_end (m/s)", False, False),
     ("lattice_irregularity_final", "lattice irregularity at T_end", False, False),

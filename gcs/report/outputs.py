@@ -29,6 +29,7 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,7 @@ import numpy as np
 
 from gcs.engine.runner import SimResult
 from gcs.mission.schema import Mission
-from gcs.report.outdir import check_output_dir, prepare_output_dir
+from gcs.report.outdir import check_output_dir, folder_contents, prepare_output_dir
 from gcs.report.trajectory import (
     Trajectory,
     json_safe,
@@ -67,6 +68,11 @@ __all__ = [
     "save_trajectory",
     "load_trajectory",
     "default_run_dir",
+    "run_stem",
+    "new_run_dir",
+    "claim_output_dir",
+    "release_if_empty",
+    "folder_contents",
     "write_run",
     "OUTPUT_FILES",
     "INCOMPLETE_MARKER",
@@ -93,7 +99,8 @@ REQUIRED_KEYS = ("n_uav", "method", "gamma", "N_u", "T_o", "T_p", "P_u", "k_u_tr
 
 UNITS = {
     "gamma": "fraction", "N_u": "UAVs", "T_o": "s", "T_p": "s (wall, main loop only)", "P_u": "m",
-    "k_u_traj": "1/m", "k_u_cmd": "1/m", "k_u_swarm": "1/m", "e_pos": "m", "sim_time_s": "s",
+    "k_u_traj": "1/m", "k_u_cmd": "1/m", "k_u_swarm": "1/m",
+    "turn_cmd_saturated": "fraction of samples", "e_pos": "m", "sim_time_s": "s",
     "wall_time_s": "s", "min_separation": "m", "min_obstacle_gap": "m", "positions": "m, ENU (x east, y north)",
 }
 """Units of the metrics (also written into ``metrics.json``)."""
@@ -290,9 +297,10 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
         "gamma at other collision distances is not recomputable from the log (a UAV removed at d_coll changes "
         "the rest of the run); 'proximity' is the fraction of UAVs that came within d of another live UAV at a "
         "log record, which is not gamma.",
-        "k_u_traj / k_u_cmd are the engine's full-rate maxima for t >= t0 over healthy UAVs; *_log and *_p99 are "
-        "computed from the log records; k_u_swarm is the curvature of the Savitzky-Golay smoothed centroid of "
-        "the healthy UAVs alive at T_end.",
+        "every k_u is a path curvature (1/m) over healthy alive UAVs and t >= t0, its max and p99 from the same "
+        "samples: k_u_traj of the flown paths (circle through three consecutive logged positions), k_u_cmd of the "
+        "commanded turns clipped to the airframe's turn-rate limit (turn_cmd_saturated: share of samples whose "
+        "command exceeded it), k_u_swarm of the Savitzky-Golay smoothed centroid of the healthy UAVs alive at T_end.",
         "e_pos_avoid_* are over per-UAV errors ||q - q^r - o|| with t in [t_enter, t_exit].",
     ]
     return doc
@@ -341,10 +349,68 @@ def planner_summary(t: np.ndarray, detour: np.ndarray, shifted_m: float = 0.05) 
             "largest_offset_m": float(mag.max()), "active_s": float(shifted.any(axis=1).sum() * dt)}
 
 
-def default_run_dir(m: Mission, root: str | Path = "runs") -> Path:
-    """``runs/<mission-name>-<method>-seed<N>`` (the name made filesystem-safe)."""
+def run_stem(m: Mission, kind: str = "") -> str:
+    """``<mission-name>-<method>[-<kind>]-seed<N>`` (the name made filesystem-safe), e.g.
+    ``paper-b-obstacles-ltm-mavlink-seed1``: the start of a run's default folder name."""
     safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
-    return Path(root) / f"{safe}-{m.method}-seed{m.seed}"
+    return f"{safe}-{m.method}{f'-{kind}' if kind else ''}-seed{m.seed}"
+
+
+def new_run_dir(stem: str, root: str | Path = "runs", now: datetime | None = None) -> Path:
+    """Create and return a new, empty run folder ``<root>/<stem>-<YYYYMMDD-HHMMSS>`` (local time; ``-2``,
+    ``-3``, ... appended when that name is taken, e.g. two runs started in the same second).
+
+    Named this way, ``ls runs`` lists the runs of one mission, method and seed together and in the order they
+    were started. The folder is created here (atomically: two processes never get the same one).
+
+    Raises:
+        OSError: the folder cannot be created (the reason in ``strerror``).
+    """
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / f"{stem}-{stamp}"
+    base.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        path = base if k == 1 else base.with_name(f"{base.name}-{k}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{base}: every numbered variant is taken")
+
+
+def claim_output_dir(out: str | None, force: bool, stem: str, option: str = "--out",
+                     subdir: str | None = None) -> tuple[Path | None, str | None]:
+    """The output folder of a command: ``out`` if given (refused when it already holds files, unless ``force``),
+    else a new folder :func:`new_run_dir` ``(stem)`` under ``runs/``; created (with ``subdir``).
+
+    Returns:
+        (folder, None), or (None, the one-line reason it cannot be used).
+    """
+    if out:
+        why = prepare_output_dir(out, option, subdir=subdir, force=force)
+        return (None, why) if why else (Path(out), None)
+    try:
+        path = new_run_dir(stem)
+        if subdir:
+            (path / subdir).mkdir()
+    except OSError as exc:
+        return None, f"output folder runs/{stem}-*: cannot create it: {exc.strerror or exc}"
+    return path, None
+
+
+def release_if_empty(path: str | Path) -> None:
+    """Remove the folder ``path`` if it is (still) empty: a run that wrote nothing leaves no folder behind."""
+    try:
+        Path(path).rmdir()
+    except OSError:
+        pass
+
+
+def default_run_dir(m: Mission, root: str | Path = "runs") -> Path:
+    """``runs/<mission-name>-<method>-seed<N>`` (the name made filesystem-safe): the fixed name earlier versions
+    wrote every run of a mission to; a command's own default is now a new folder (:func:`new_run_dir`)."""
+    return Path(root) / run_stem(m)
 
 
 def write_run(res: SimResult, out_dir: str | Path, figures: bool = True, trajectory: bool = True,

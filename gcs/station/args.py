@@ -27,7 +27,12 @@ def add_station_arguments(p: argparse.ArgumentParser) -> None:
                    help="command adapter (default: the mission's mavlink.adapter, else auto)")
     p.add_argument("--no-dashboard", action="store_true", help="plain log lines and a progress line instead")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--out", default=None, help="output directory (default runs/<mission>-mavlink-seed<N>)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default: a new folder for each run, "
+                        "runs/<mission>-<method>-mavlink-seed<N>-<YYYYMMDD-HHMMSS>); refused if it already holds files, "
+                        "unless --force")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it already holds files (a run's outputs are replaced)")
     p.add_argument("--tlog", choices=TLOG_CHOICES, default="station",
                    help="MAVLink telemetry logs in OUT/tlog: all (every datagram the station sent and received; "
                         "about 200 MB for paper b), station (default: the controller link and what the station sent "
@@ -35,8 +40,8 @@ def add_station_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def default_out(m: Any) -> Path:
-    """``runs/<mission>-mavlink-seed<N>``."""
-    import re
+    """``runs/<mission>-<method>-mavlink-seed<N>``: the stem of a run's default folder (a new folder per run is
+    :func:`gcs.report.outputs.new_run_dir` of it)."""
+    from gcs.report.outputs import run_stem
 
-    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", m.name)
-    return Path("runs") / f"{safe}-{m.method}-mavlink-seed{m.seed}"
+    return Path("runs") / run_stem(m, "mavlink")

@@ -410,6 +410,8 @@ class StationHost:
     # ------------------------------------------------------------------ loop
     def run(self, reporter: Any, stop: dict[str, bool]) -> str:
         """Fly until the mission ends or ``stop['now']``; returns ``"end"``, ``"interrupted"`` or a failure."""
+        from gcs.dashboard.render import event_line
+
         st = self.st
         sel = selectors.DefaultSelector()
         for g, s in enumerate(self.net_socks):
@@ -485,6 +487,7 @@ class StationHost:
                 new_events = st.drain_events()
                 for ev in new_events:
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
+                    log.info("event %s", event_line(ev))
                 if new_events or now - last_flush_events >= _SHED_SNAPSHOT_PERIOD:  # shed: at most once a second
                     if not watch.active or now - last_flush_events >= _SHED_SNAPSHOT_PERIOD:
                         last_flush_events = now
@@ -668,7 +671,7 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
         area_b=m.area_b,
         scalars={"k_traj_max": st.k_traj_max, "k_cmd_max": math.nan, "min_separation": st.min_sep,
                  "min_obstacle_gap": math.nan, "wall_time_s": wall_time_s, "sim_time_s": st.sim_time},
-        tolerances=tolerances_from(m.metrics),
+        tolerances=tolerances_from(m.metrics, m.airframe),
         detour=np.stack(st.rec_off) if st.rec_off else np.zeros((0, st.n_groups, 2), dtype=np.float32),
         launch_t=m.launch_times() if m.join else None)
     ind = compute_indicators(tr)
@@ -735,18 +738,34 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm gcs: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
                          "before the formation's t = 0, on the autopilots' own clocks)\n")
         return 2
-    from gcs.report.outputs import prepare_output_dir
+    from gcs.report.outputs import claim_output_dir, release_if_empty
 
-    out = Path(args.out) if args.out else default_out(m)
-    why = prepare_output_dir(out)
-    if why:
+    out, why = claim_output_dir(args.out, args.force, default_out(m).name)
+    if out is None:
         sys.stderr.write(f"fwswarm gcs: {why}\n")
         return 2
-    return fly(m, args, vehicles, out)
+    try:
+        return fly(m, args, vehicles, out)
+    finally:
+        release_if_empty(out)  # a station that could not start leaves no empty folder
 
 
 def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
     """Run the ground station and its controllers; returns the exit status."""
+    handlers = list(logging.getLogger().handlers)
+    try:
+        return _fly(m, args, vehicles, out)
+    finally:
+        for h in logging.getLogger().handlers:
+            if h not in handlers:  # the log file of a station started by hand
+                logging.getLogger().removeHandler(h)
+                h.close()
+
+
+def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
+    from gcs.controller.host import process_logging
+    from gcs.dashboard.render import event_line
+
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
     lockstep = args.clock == "lockstep"
     # lockstep: generous wall-clock timeouts (a loaded machine must not break the lockstep; a dead process
@@ -758,7 +777,13 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
                            tlog=getattr(args, "tlog", "station"))
     except (ValueError, OSError) as exc:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
-        return 2
+        return 2  # nothing started, nothing written (not even the log)
+    (out / "logs").mkdir(exist_ok=True)
+    fold = process_logging(out / "logs" / "gcs.log")
+    log.info("ground station: mission %s (%s, seed %d), %d aircraft in %d groups, %s clock at %g Hz, outputs in %s",
+             m.name, m.method, m.seed, m.n_uav, m.structure.n_groups, args.clock, rate, out)
+    log.info("links open: %d vehicles (%s), controller socket on port %d", len(vehicles),
+             ", ".join(sorted({c.kind for c in vehicles})), host.ctl_sock.getsockname()[1])
     cores = os.cpu_count() or 1
     gpp = args.groups_per_process or max(1, math.ceil(st.n_groups / cores))
     adapter = args.adapter or m.mavlink_adapter
@@ -772,7 +797,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         old[sig] = signal.signal(sig, on_signal)
     from gcs.dashboard.render import make_reporter
 
-    reporter = make_reporter(not args.no_dashboard, stream=sys.stdout)  # fwswarm run: its stderr is the log
+    reporter = make_reporter(not args.no_dashboard, stream=sys.stdout, out_dir=out)  # fwswarm run: stderr is the log
     wall0 = time.monotonic()
     outcome = "interrupted"
     try:
@@ -780,10 +805,12 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         outcome = host.run(reporter, stop)
     finally:
         wall = time.monotonic() - wall0
+        log.info("flight ended (%s) at t = %.2f s after %.1f s wall; stopping the controllers", outcome, st.sim_time, wall)
         host.stop_controllers(0.5 if outcome == "interrupted" else 1.5)
         host.check_children()
         for ev in st.drain_events():
             host.events_f.write(json.dumps(ev.as_dict()) + "\n")
+            log.info("event %s", event_line(ev))
         host.close()
         reporter.update(st.snapshot(wall_time=wall, realtime_factor=st.sim_time / wall if wall > 0 else 0.0,
                                     msgs_in_per_s=host.msgs_in / wall if wall > 0 else 0.0,
@@ -798,9 +825,12 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
         try:
             write_outputs(st, out, wall_time_s=wall, figures=not args.no_figures and outcome != "interrupted",
                           extra=extra)
+            log.info("outputs written to %s", out)
         except Exception:  # keep the logs that were written; say what failed
             log.exception("writing the outputs failed")
             outcome = outcome if outcome != "end" else "output writing failed"
+        for line in fold.pending():
+            log.info("%s", line)
         for sig, h in old.items():
             signal.signal(sig, h)
     sys.stdout.write(written_summary(out, host.tlog) + "\n")
