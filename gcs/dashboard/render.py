@@ -367,7 +367,7 @@ def _header(snap: SwarmSnapshot, width: int) -> list[Line]:
     }
     room = width - b.width
     shown: set[str] = set()
-    for key in ("loss", "left", "rtf", "wall", "msgs"):
+    for key in ("loss", "rtf", "wall", "left", "msgs"):
         if parts[key].width <= room:
             shown.add(key)
             room -= parts[key].width
