@@ -15,21 +15,25 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["configure_jit_cache", "jit_source_hash"]
+__all__ = ["configure_jit_cache", "jit_source_hash", "jit_sources"]
 
 _JIT_PACKAGES = ("protocol", "swarm", "vehicle_sim", "gcs")
 
 
+def jit_sources() -> list[Path]:
+    """The source files, in every package and sub-package, that hold compiled code (mention numba)."""
+    root = Path(__file__).resolve().parents[2]  # the folder that holds the packages (gcs/engine/jitcache.py)
+    return [path for pkg in _JIT_PACKAGES for path in sorted((root / pkg).rglob("*.py"))
+            if b"numba" in path.read_bytes()]
+
+
 def jit_source_hash() -> str:
-    """SHA-256 (first 16 hex digits) over the sources that hold compiled code (import numba)."""
-    root = Path(__file__).resolve().parent.parent
+    """SHA-256 (first 16 hex digits) over the sources that hold compiled code (:func:`jit_sources`)."""
+    root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
-    for pkg in _JIT_PACKAGES:
-        for path in sorted((root / pkg).glob("*.py")):
-            data = path.read_bytes()
-            if b"numba" in data:
-                h.update(f"{pkg}/{path.name}".encode())
-                h.update(data)
+    for path in jit_sources():
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
 
