@@ -1,5 +1,87 @@
-"""Test-suite setup: a source-keyed numba cache (see gcs/engine/jitcache.py) before numba loads."""
+"""Test-suite setup.
+
+* A source-keyed numba cache (see gcs/engine/jitcache.py) before numba loads. Parallel workers
+  (pytest-xdist) share it safely: numba writes each cache file to a temporary name and renames it
+  into place, so a worker sees either no entry (and compiles) or a whole one.
+* With pytest-xdist (``./fw test`` runs ``-n auto --dist loadgroup``), every test of a module that uses
+  a module-scoped fixture (a full ``fwswarm run`` shared by several tests, a computed baseline) goes to
+  one worker, so that fixture is built once and not once per worker.
+* The numba cache is filled once before the tests start (:func:`pytest_sessionstart`).
+"""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
 
 from gcs.engine.jitcache import configure_jit_cache
 
 configure_jit_cache()
+logger = logging.getLogger(__name__)
+
+
+def _uses_module_fixture(item: pytest.Item) -> bool:
+    """Whether ``item`` depends on a fixture of module or package scope."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    return any(defs and defs[-1].scope in ("module", "package") for defs in info.name2fixturedefs.values())
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Group the tests that share a module-scoped fixture onto one xdist worker (``--dist loadgroup``)."""
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    for item in items:
+        if _uses_module_fixture(item) and not item.get_closest_marker("xdist_group"):
+            module = item.module.__name__ if isinstance(item, pytest.Function) and item.module else item.nodeid
+            item.add_marker(pytest.mark.xdist_group(f"module-fixture:{module}"))
+
+
+# What compiles every numba kernel the suite's processes use, run once before the tests (in parallel). Without
+# it the first tests of a fresh checkout compile the same kernels in every process they start at once (16 s of
+# CPU each for the controller's law and the simulator's fleet step, measured), and on a loaded machine a run's
+# controllers then miss the simulator's start timeout.
+_WARM_UP = (
+    ("controller kernels", ["-c", "from gcs.controller.group import warm_up; warm_up()"]),
+    ("simulator kernels", ["-c", "from vehicle_sim.cli import _warm_up; from vehicle_sim.config import SimConfig; "
+                                 "_warm_up(SimConfig(count=2))"]),
+    ("in-process engine", ["-m", "gcs.cli.main", "sim", str(Path(__file__).parent / "mavlink" / "mini.yaml"),
+                           "--no-figures", "--out"]),
+)
+WARM_UP_LIMIT = 900.0  # wall s for all of it (measured: 80 s with a cold cache under a load average of 18)
+
+
+def _warm_jit_cache() -> None:
+    """Fill the numba cache (:data:`_WARM_UP`) in child processes; a failure is logged, never fatal (the
+    tests that use the failing part will then say what is wrong)."""
+    with tempfile.TemporaryDirectory(prefix="fwswarm-warm-") as tmp:
+        procs = []
+        for what, args in _WARM_UP:
+            cmd = [sys.executable, *args] + ([str(Path(tmp) / "sim")] if args[-1] == "--out" else [])
+            procs.append((what, subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)))
+        deadline = time.monotonic() + WARM_UP_LIMIT
+        for what, proc in procs:
+            try:
+                _, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+                logger.warning("numba warm-up (%s) took longer than %.0f s; stopped", what, WARM_UP_LIMIT)
+                continue
+            if proc.returncode != 0:
+                logger.warning("numba warm-up (%s) failed (exit %d): %s", what, proc.returncode,
+                               err.strip().splitlines()[-1:] or "")
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Warm the numba cache once, in the main process before any xdist worker starts (not in the workers)."""
+    if hasattr(session.config, "workerinput") or session.config.option.collectonly:
+        return
+    _warm_jit_cache()

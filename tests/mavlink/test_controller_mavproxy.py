@@ -22,6 +22,10 @@ from gcs.controller.params import param_names
 from gcs.mission.load import load_mission
 
 MISSION = Path("missions/paper-b-obstacles.yaml")
+# wall s, generous for a loaded machine: the controller process and MAVProxy start together (measured: the
+# controller was not up after 20 s under a load average of 18 on 2 cores); every other step is a reply
+START_LIMIT = 180.0
+LIMIT = 60.0
 _spec = importlib.util.spec_from_file_location(
     "mavproxy_driver", Path(__file__).parents[1] / "vehicle_sim" / "test_interop_mavproxy.py")
 assert _spec is not None and _spec.loader is not None
@@ -64,7 +68,6 @@ def controller(tmp_path: Path):  # type: ignore[no-untyped-def]
 
 def test_mavproxy_lists_and_sets_a_controller_parameter(controller, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     port, proc = controller
-    t0 = time.monotonic()
     n = len(param_names(load_mission(MISSION)))
     # the driver connects with udpout; point it at a listening MAVProxy targeting system 4 (group 3), component 191
     original = _driver.subprocess.Popen
@@ -77,16 +80,16 @@ def test_mavproxy_lists_and_sets_a_controller_parameter(controller, tmp_path: Pa
     mp = _driver.MavProxy(port, tmp_path, interactive=True)
     monkeypatch.setattr(_driver.subprocess, "Popen", original)
     try:
-        mp.wait_for(r"Detected vehicle 4:191", 20)
+        mp.wait_for(r"Detected vehicle 4:191", START_LIMIT)
         mp.send("param fetch")
-        m = mp.wait_for(r"Received (\d+) parameters", 30)
+        m = mp.wait_for(r"Received (\d+) parameters", LIMIT)
         assert int(m.group(1)) == n
-        mp.wait_for(r"Saved \d+ parameters", 10)
+        mp.wait_for(r"Saved \d+ parameters", LIMIT)
         mark = mp.mark()
         mp.send("param show L_C4")
-        mp.wait_for(r"L_C4\s+1\.0", 10, start=mark)  # the mission's c4
+        mp.wait_for(r"L_C4\s+1\.0", LIMIT, start=mark)  # the mission's c4
         mp.send("param set L_C4 2.5")
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + LIMIT
         while True:  # read it back from the controller until the new value shows (MAVProxy sets asynchronously)
             mark = mp.mark()
             mp.send("param fetch L_C4")
@@ -99,4 +102,3 @@ def test_mavproxy_lists_and_sets_a_controller_parameter(controller, tmp_path: Pa
     finally:
         mp.kill()
     assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
-    assert time.monotonic() - t0 < 60

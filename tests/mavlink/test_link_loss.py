@@ -11,7 +11,12 @@ A second relay drops the same share on another aircraft's link to its group cont
 controller counts the gaps there and reports them in FWSWARM_GROUP_STATUS (``member_packets_lost``), which
 the station puts into ``metrics.json``.
 
-The run is in real time (x4): lockstep would wait for every lost position report.
+The run is in real time (x2): lockstep would wait for every lost position report. Real time is what makes the
+test depend on the machine: a controller starved of CPU answers late and the formation (1.5 m apart) can
+collide. So it flies at x2, not x4 (half the simulated seconds lost for the same starved wall second; the
+flight takes 25 s of wall time), the simulator waits up to 600 s for the controllers to come up (their
+start-up took over 120 s under a load average of 20, with a cold numba cache), and the run's wall limit is
+600 s; the numbers the test checks are counts in simulated time, which do not depend on the speed-up.
 """
 
 from __future__ import annotations
@@ -38,6 +43,8 @@ N = 18
 VICTIM = 7  # its link to the station loses packets
 CTL_VICTIM = 12  # its link to its group controller (group 1) loses packets
 DROP = 0.3
+START_LIMIT = 600  # wall s: the simulator's wait for the controllers (--start-timeout), and for its port file
+RUN_LIMIT = 900.0  # wall s for the ground station's run (25 s of flight at x2 after the bring-up)
 
 
 def _frames(data: bytes) -> int:
@@ -108,8 +115,8 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     ports = out / "vehicle-ports.json"
     sim = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
-         "--clock", "realtime", "--speedup", "4", "--duration", "60", "--udp-client-base", str(base),
-         "--wait-controllers", str(N), "--start-timeout", "120",
+         "--clock", "realtime", "--speedup", "2", "--duration", "60", "--udp-client-base", str(base),
+         "--wait-controllers", str(N), "--start-timeout", str(START_LIMIT),
          "--ports-file", str(ports), "--truth", str(out / "sim_truth.json")],
         stdout=subprocess.DEVNULL, stderr=open(out / "vehicles.log", "wb"), stdin=subprocess.DEVNULL,
         start_new_session=True)
@@ -119,7 +126,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     relay = _LossyRelay(base + 10 * VICTIM, station_port, DROP, seed=11)
     ctl_relay = _LossyRelay(base + 10 * CTL_VICTIM + 2, ctl_port, DROP, seed=12)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + START_LIMIT
         while not ports.exists():
             assert sim.poll() is None and time.monotonic() < deadline, (out / "vehicles.log").read_text()[-2000:]
             time.sleep(0.05)
@@ -128,7 +135,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
         proc = subprocess.run(
             [sys.executable, "-m", "gcs.cli.main", "gcs", str(MINI), "--clock", "realtime", "--no-dashboard",
              "--no-figures", "--out", str(out / "run"), "--vehicles", *links, "--controller-links", *ctl],
-            capture_output=True, text=True, timeout=150, start_new_session=True)
+            capture_output=True, text=True, timeout=RUN_LIMIT, start_new_session=True)
     finally:
         relay.close()
         ctl_relay.close()
@@ -166,9 +173,17 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     # one aircraft's 2 s of simulated time: 40 position reports, 2 heartbeats, 2 TIMESYNC answers; in the first
     # window also the acknowledgements of the stream requests (repeated while the relay drops their answers)
     # and the copies of the held frame 0 (every 0.5 s wall until the controllers take over) -- not the run's
-    assert 30 <= n <= 200, first
+    # (the copies of frame 0 pile up in that window for as long as the bring-up takes, longer on a loaded machine:
+    # the bound takes in every frame the relay saw before the victim's first report of a later frame)
+    t_flying = min(t / 1e6 for t, frame in iter_tlog_records(run / "tlog" / f"net-{VICTIM // 9:02d}.tlog")
+                   if frame[0] == 0xFD and frame[5] == relay.sysid and frame[6] == 1
+                   and frame[7] | frame[8] << 8 | frame[9] << 16 in (30, 32, 33)  # ATTITUDE, LOCAL_/GLOBAL_POSITION
+                   and int.from_bytes(frame[10:14], "little") > 0)  # time_boot_ms, their first field
+    held = sum(k for t, _, k in relay.log if t < t_flying)
+    assert 30 <= n <= 200 + held, (first, held)
     # the aircraft flew on: its position reports keep arriving (70 % of them)
-    assert m["gamma"] == 1.0 and m["outcome"] == "end"
+    truth = json.loads((out / "sim_truth.json").read_text())
+    assert m["gamma"] == 1.0 and m["outcome"] == "end", (m["gamma"], m["outcome"], truth["collisions"])
     # the controller of group 1 counted the gaps on CTL_VICTIM's link (and nothing on its 8 other members'),
     # and the station has it in the controllers' summary
     g1 = m["controllers"]["groups"]["1"]

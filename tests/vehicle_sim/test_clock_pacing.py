@@ -93,9 +93,11 @@ def test_rejected_setpoints_do_not_hold_the_clock(sim_factory):
     assert wait_msg(gcs, "COMMAND_ACK", cond=lambda a: a.command == mav.MAV_CMD_DO_SET_MODE).result == 0
     gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
                                                 0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)
-    time.sleep(0.3)
-    assert sim.clock.controller_keys() == []
+    deadline = time.monotonic() + 30  # until the autopilot has handled (and ignored) it
+    while int(sim.core.fleet.counters["setpoints_not_guided"][0]) < 1 and time.monotonic() < deadline:
+        time.sleep(0.02)
     assert int(sim.core.fleet.counters["setpoints_not_guided"][0]) >= 1
+    assert sim.clock.controller_keys() == []
 
     # control: back in GUIDED the same setpoint is accepted and its sender becomes a controller
     gcs.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15,

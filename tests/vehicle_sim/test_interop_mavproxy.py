@@ -27,7 +27,10 @@ import pytest
 from protocol import frames
 
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
-WALL_LIMIT = 40.0  # s for the whole test
+# Deadlines (wall s) for what depends on the simulator's clock or on MAVProxy's start, generous so that a loaded
+# machine passes: MAVProxy alone takes 10-20 s of wall time to start and fetch the parameters under a load
+# average of 15 on 2 cores (measured); at speed-up 8 the steering below needs 8 s of wall time on an idle one.
+LONG = 90.0
 
 
 class MavProxy:
@@ -117,62 +120,58 @@ def _wait(cond, timeout: float) -> bool:
 
 
 def test_mavproxy_detects_plane_params_and_commands(sim_factory, mavproxy, tmp_path):
-    t0 = time.monotonic()
     sim = sim_factory(count=3, clock="realtime")
     n_params = len(sim.core.fleet.params.table)
     mp = MavProxy(sim.ports[1], tmp_path, interactive=True)
     mavproxy.append(mp)
     sysid = int(sim.core.fleet.ident.sysid[1])
 
-    mp.wait_for(rf"Detected vehicle {sysid}:1 on link 0", 15)
-    mp.wait_for(rf"online system {sysid}", 5)
-    mp.wait_for(r"\bGUIDED\b", 10)  # custom_mode 15 read with the plane map (it is AUTOTUNE for copters)
-    m = mp.wait_for(r"Received (\d+) parameters", 25)
+    mp.wait_for(rf"Detected vehicle {sysid}:1 on link 0", LONG)
+    mp.wait_for(rf"online system {sysid}", LONG)
+    mp.wait_for(r"\bGUIDED\b", LONG)  # custom_mode 15 read with the plane map (it is AUTOTUNE for copters)
+    m = mp.wait_for(r"Received (\d+) parameters", LONG)
     assert int(m.group(1)) == n_params
     assert (tmp_path / "mav.tlog").exists()  # logs went to --state-basedir
 
     # typed commands through stdin
     mark = mp.mark()
     mp.send("mode FBWA")
-    assert _wait(lambda: int(sim.core.fleet.s.mode[1]) == 5, 8), mp.text()
-    mp.wait_for(r"\bFBWA\b", 5, start=mark)
+    assert _wait(lambda: int(sim.core.fleet.s.mode[1]) == 5, LONG), mp.text()
+    mp.wait_for(r"\bFBWA\b", LONG, start=mark)
     assert int(sim.core.fleet.s.mode[0]) == 15 and int(sim.core.fleet.s.mode[2]) == 15  # only aircraft 1
 
     mp.send("param set ADSB_LIST_MAX 7")
-    assert _wait(lambda: sim.core.fleet.params.get(1, "ADSB_LIST_MAX") == 7.0, 8), mp.text()
+    assert _wait(lambda: sim.core.fleet.params.get(1, "ADSB_LIST_MAX") == 7.0, LONG), mp.text()
 
     mark = mp.mark()
     mp.send("status GLOBAL_POSITION_INT")
-    m = mp.wait_for(r"GLOBAL_POSITION_INT \{.*lat : (-?\d+), lon : (-?\d+)", 5, start=mark)
+    m = mp.wait_for(r"GLOBAL_POSITION_INT \{.*lat : (-?\d+), lon : (-?\d+)", LONG, start=mark)
     lat, lon = int(m.group(1)), int(m.group(2))
     east, north = frames.latlon_e7_to_enu(lat, lon, sim.config.origin)
     assert abs(east) < 200 and abs(north) < 200  # near the mission origin
     mark = mp.mark()
     mp.send("status HEARTBEAT")
-    hb = mp.wait_for(r"HEARTBEAT \{type : (\d+), autopilot : (\d+), base_mode : (\d+), custom_mode : (\d+)", 5,
+    hb = mp.wait_for(r"HEARTBEAT \{type : (\d+), autopilot : (\d+), base_mode : (\d+), custom_mode : (\d+)", LONG,
                      start=mark)
     assert (int(hb.group(1)), int(hb.group(2)), int(hb.group(4))) == (1, 3, 5)  # FIXED_WING, ARDUPILOTMEGA, FBWA
     assert int(hb.group(3)) & 128  # armed
     assert sim.stats()["bad_crc"] == 0 and sim.stats()["truncated"] == 0
     mp.kill()
-    assert time.monotonic() - t0 < WALL_LIMIT
 
 
 def test_mavproxy_non_interactive_sees_vehicle(sim_factory, mavproxy, tmp_path):
     """The documented unattended invocation (``--non-interactive``): detection, mode and parameters."""
-    t0 = time.monotonic()
     sim = sim_factory(count=1, clock="realtime")
     mp = MavProxy(sim.ports[0], tmp_path, interactive=False)
     mavproxy.append(mp)
-    mp.wait_for(r"Detected vehicle 1:1 on link 0", 15)
-    mp.wait_for(r"online system 1", 5)
-    mp.wait_for(r"Mode GUIDED", 10)
-    m = mp.wait_for(r"Received (\d+) parameters", 25)
+    mp.wait_for(r"Detected vehicle 1:1 on link 0", LONG)
+    mp.wait_for(r"online system 1", LONG)
+    mp.wait_for(r"Mode GUIDED", LONG)
+    m = mp.wait_for(r"Received (\d+) parameters", LONG)
     assert int(m.group(1)) == len(sim.core.fleet.params.table)
     out = mp.text()
     assert "fence breach" not in out.lower()  # SYS_STATUS reports the geofence healthy
     mp.kill()
-    assert time.monotonic() - t0 < WALL_LIMIT
 
 
 def test_mavproxy_commands_steer_like_arduplane(sim_factory, mavproxy, tmp_path):
@@ -180,13 +179,12 @@ def test_mavproxy_commands_steer_like_arduplane(sim_factory, mavproxy, tmp_path)
     into a real MAVProxy, steer the aircraft as ArduPlane would (speed-up 8, paper-scale airframe)."""
     import numpy as np
 
-    t0 = time.monotonic()
     sim = sim_factory(count=1, clock="realtime", speedup=8.0, sp_timeout=0.0, initial_pos=np.array([[0.0, 0.0]]),
                       initial_phi=np.array([0.0]), initial_v=np.array([0.6]))
     fl = sim.core.fleet
     mp = MavProxy(sim.ports[0], tmp_path, interactive=True)
     mavproxy.append(mp)
-    mp.wait_for(r"Received (\d+) parameters", 25)
+    mp.wait_for(r"Received (\d+) parameters", LONG)
     radius = fl.loiter_radius(0)
 
     lat, lon = frames.enu_to_latlon_e7(np.array([15.0, 10.0]), sim.config.origin)
@@ -195,20 +193,20 @@ def test_mavproxy_commands_steer_like_arduplane(sim_factory, mavproxy, tmp_path)
     def loitering_at(x: float, y: float) -> bool:
         return abs(float(np.hypot(fl.s.pos[0, 0] - x, fl.s.pos[0, 1] - y)) - radius) < 0.1 * radius
 
-    assert _wait(lambda: loitering_at(15.0, 10.0) and sim.core.fleet.t > 60.0, 15), mp.text()
+    assert _wait(lambda: loitering_at(15.0, 10.0) and sim.core.fleet.t > 60.0, LONG), mp.text()
     rel = fl.s.pos[0] - np.array([15.0, 10.0])
     vel = fl.ground_velocity()[0]
     assert rel[0] * vel[1] - rel[1] * vel[0] < 0  # clockwise
 
     mp.send("setspeed 0.9")
-    assert _wait(lambda: abs(float(fl.s.v[0]) - 0.9) < 1e-3, 8), mp.text()
+    assert _wait(lambda: abs(float(fl.s.v[0]) - 0.9) < 1e-3, LONG), mp.text()
 
     mp.send("rtl")
-    assert _wait(lambda: int(fl.s.mode[0]) == 11, 5), mp.text()
-    assert _wait(lambda: loitering_at(0.0, 0.0), 15), mp.text()
+    assert _wait(lambda: int(fl.s.mode[0]) == 11, LONG), mp.text()
+    assert _wait(lambda: loitering_at(0.0, 0.0), LONG), mp.text()
 
     mp.send("loiter")
-    assert _wait(lambda: int(fl.s.mode[0]) == 12, 5), mp.text()
+    assert _wait(lambda: int(fl.s.mode[0]) == 12, LONG), mp.text()
 
     # AUTO: two waypoints, flown in order, then RTL
     wps = [(0.0, 0.0), (-10.0, 0.0), (-10.0, -10.0)]
@@ -219,12 +217,14 @@ def test_mavproxy_commands_steer_like_arduplane(sim_factory, mavproxy, tmp_path)
     (tmp_path / "two.txt").write_text("\n".join(lines) + "\n")
     mark = mp.mark()
     mp.send(f"wp load {tmp_path / 'two.txt'}")
-    mp.wait_for(r"(?i)sent all|loaded \d+ waypoints|Sent waypoint", 10, start=mark)
-    assert _wait(lambda: len(sim.core.store.flown(0)) == 2, 10), mp.text()
+    mp.wait_for(r"(?i)sent all|loaded \d+ waypoints|Sent waypoint", LONG, start=mark)
+    assert _wait(lambda: len(sim.core.store.flown(0)) == 2, LONG), mp.text()
     mp.send("auto")
-    assert _wait(lambda: int(sim.core.store.current[0]) >= 2, 20), mp.text()
-    assert _wait(lambda: int(fl.s.mode[0]) == 11, 20), mp.text()  # mission complete -> RTL
-    assert "Reached waypoint #1" in mp.text() and "Reached waypoint #2" in mp.text()
+    assert _wait(lambda: int(sim.core.store.current[0]) >= 2, LONG), mp.text()
+    assert _wait(lambda: int(fl.s.mode[0]) == 11, LONG), mp.text()  # mission complete -> RTL
+    # MAVProxy prints the STATUSTEXTs some time after the aircraft switched: wait for them (looking at once
+    # failed under load)
+    mp.wait_for(r"Reached waypoint #1", LONG)
+    mp.wait_for(r"Reached waypoint #2", LONG)
     assert mp.text().index("Reached waypoint #1") < mp.text().index("Reached waypoint #2")
     mp.kill()
-    assert time.monotonic() - t0 < 90.0

@@ -24,9 +24,29 @@ def _start(*args: str) -> tuple[subprocess.Popen[str], str]:
     return proc, proc.stderr.readline()
 
 
-def _wait_sim_time(truth_probe: subprocess.Popen[str], wall_s: float) -> None:
-    time.sleep(wall_s)
-    assert truth_probe.poll() is None, "simulator exited early"
+def _wait_sim_time(proc: subprocess.Popen[str], line: str, t_s: float, timeout: float = 120.0) -> None:
+    """Wait (at most ``timeout`` wall s, generous for a loaded machine) until aircraft 0 of the simulator that
+    printed the startup ``line`` reports a simulated time of at least ``t_s``, as a ground station sees it."""
+    from vehicle_sim.testing import connect
+
+    port = int(line.rsplit("udpout:127.0.0.1:", 1)[1].split()[0])
+    deadline = time.monotonic() + timeout
+    m = None
+    try:
+        while time.monotonic() < deadline:
+            assert proc.poll() is None, "simulator exited early"
+            if m is None:
+                try:
+                    m = connect(port)
+                except TimeoutError:
+                    continue
+            msg = m.recv_match(type=["GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME"], blocking=True, timeout=0.5)
+            if msg is not None and msg.time_boot_ms >= 1000 * t_s:
+                return
+        raise AssertionError(f"the simulator did not reach t = {t_s} s within {timeout} s of wall time")
+    finally:
+        if m is not None:
+            m.close()
 
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 0), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
@@ -37,7 +57,7 @@ def test_signal_stops_cleanly_and_writes_truth(tmp_path: Path, sig: signal.Signa
     try:
         assert line.startswith("fwswarm vehicles: 3 aircraft, UDP 127.0.0.1")
         assert "clock realtime x20" in line and "mavproxy.py --master=udpout:127.0.0.1:" in line
-        _wait_sim_time(proc, 1.5)  # >= 0.3 s of sim time even on a slow machine
+        _wait_sim_time(proc, line, 0.5)  # past the breakdown at 0.3 s
         proc.send_signal(sig)
         assert proc.wait(timeout=10) == status
     finally:
