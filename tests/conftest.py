@@ -26,22 +26,32 @@ configure_jit_cache()
 logger = logging.getLogger(__name__)
 
 
-def _uses_module_fixture(item: pytest.Item) -> bool:
-    """Whether ``item`` depends on a fixture of module or package scope."""
+def _shared_fixture_group(item: pytest.Item) -> str | None:
+    """The xdist group of ``item``: the first session-scoped fixture of the test suite's own conftest files it
+    uses (a run several modules check), else its module if it uses a module- or package-scoped fixture."""
     info = getattr(item, "_fixtureinfo", None)
     if info is None:
-        return False
-    return any(defs and defs[-1].scope in ("module", "package") for defs in info.name2fixturedefs.values())
+        return None
+    scopes = {name: defs[-1] for name, defs in info.name2fixturedefs.items() if defs}
+    tests = str(Path(__file__).parent)
+    for name in info.names_closure:
+        d = scopes.get(name)
+        if d is not None and d.scope == "session" and str(getattr(d, "baseid", "")) != "" \
+                and str(Path(str(item.config.rootpath), d.baseid)).startswith(tests):
+            return f"session-fixture:{name}"
+    if any(d.scope in ("module", "package") for d in scopes.values()):
+        return f"module-fixture:{item.nodeid.split('::', 1)[0]}"
+    return None
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Group the tests that share a module-scoped fixture onto one xdist worker (``--dist loadgroup``)."""
+    """Group the tests that share an expensive fixture onto one xdist worker (``--dist loadgroup``)."""
     if not config.pluginmanager.hasplugin("xdist"):
         return
     for item in items:
-        if _uses_module_fixture(item) and not item.get_closest_marker("xdist_group"):
-            module = item.module.__name__ if isinstance(item, pytest.Function) and item.module else item.nodeid
-            item.add_marker(pytest.mark.xdist_group(f"module-fixture:{module}"))
+        group = _shared_fixture_group(item)
+        if group is not None and not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 # What compiles every numba kernel the suite's processes use, run once before the tests (in parallel). Without
@@ -58,9 +68,32 @@ _WARM_UP = (
 WARM_UP_LIMIT = 900.0  # wall s for all of it (measured: 80 s with a cold cache under a load average of 18)
 
 
+def _warm_stamp() -> Path | None:
+    """The file that says the numba cache was filled for these very source files (numba keys its entries by a
+    source file's path, modification time and size): None if the cache folder is not ours."""
+    import hashlib
+    import os
+
+    from gcs.engine.jitcache import jit_sources
+
+    folder = os.environ.get("NUMBA_CACHE_DIR")
+    if not folder:
+        return None
+    h = hashlib.sha256(sys.version.encode())
+    for path in jit_sources():
+        st = path.stat()
+        h.update(f"{path}:{st.st_mtime_ns}:{st.st_size}".encode())
+    return Path(folder) / f".warm-{h.hexdigest()[:16]}"
+
+
 def _warm_jit_cache() -> None:
-    """Fill the numba cache (:data:`_WARM_UP`) in child processes; a failure is logged, never fatal (the
+    """Fill the numba cache (:data:`_WARM_UP`) in child processes unless it was filled for these sources (10 s of
+    CPU even when every kernel is cached: three imports and a flight); a failure is logged, never fatal (the
     tests that use the failing part will then say what is wrong)."""
+    stamp = _warm_stamp()
+    if stamp is not None and stamp.exists():
+        return
+    ok = True
     with tempfile.TemporaryDirectory(prefix="fwswarm-warm-") as tmp:
         procs = []
         for what, args in _WARM_UP:
@@ -74,10 +107,17 @@ def _warm_jit_cache() -> None:
                 proc.kill()
                 proc.communicate()
                 logger.warning("numba warm-up (%s) took longer than %.0f s; stopped", what, WARM_UP_LIMIT)
+                ok = False
                 continue
             if proc.returncode != 0:
                 logger.warning("numba warm-up (%s) failed (exit %d): %s", what, proc.returncode,
                                err.strip().splitlines()[-1:] or "")
+                ok = False
+    if ok and stamp is not None:
+        try:
+            stamp.touch()
+        except OSError:
+            pass
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

@@ -25,14 +25,19 @@ HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
 
 
-def _cli(*args: str, timeout: float = 150.0) -> subprocess.CompletedProcess[str]:
+def _cli(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "gcs.cli.main", *args], capture_output=True, text=True, timeout=timeout,
                           start_new_session=True)
 
 
-def _both_ways(tmp: Path, mission: Path, *run_args: str) -> tuple[Path, Path]:
+def _both_ways(tmp: Path, mission: Path, *run_args: str,
+               udp_run: tuple[Path, subprocess.CompletedProcess[str]] | None = None) -> tuple[Path, Path]:
+    """The run over UDP (``udp_run`` if it was flown already) and the loopback run of ``mission``."""
     udp, loop = tmp / "udp", tmp / "loop"
-    proc = fwswarm_run(mission, udp, *run_args, timeout=150.0)
+    if udp_run is not None:
+        udp, proc = udp_run
+    else:
+        proc = fwswarm_run(mission, udp, *run_args, timeout=300.0)
     assert proc.returncode == 0, proc.stderr[-2000:]
     sim_args = ["--profile", run_args[run_args.index("--profile") + 1]] if "--profile" in run_args else []
     proc = _cli("sim", str(mission), "--observation", "mavlink", "--no-figures", "--out", str(loop), *sim_args)
@@ -61,8 +66,9 @@ def _assert_same(udp: Path, loop: Path) -> None:
     assert mu["transport"] == "mavlink" and ml["transport"] == "loopback" and ml["observation"] == "mavlink"
 
 
-def test_reduced_mission_is_the_same_both_ways(tmp_path: Path) -> None:
-    udp, loop = _both_ways(tmp_path, MINI)
+def test_reduced_mission_is_the_same_both_ways(tmp_path: Path,
+                                              mini_lockstep_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    udp, loop = _both_ways(tmp_path, MINI, udp_run=mini_lockstep_run)  # the run of test_run.py's checks
     _assert_same(udp, loop)
     assert json.loads((loop / "metrics.json").read_text())["gamma"] == 1.0
 

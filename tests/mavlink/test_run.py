@@ -46,9 +46,10 @@ def _read_tlog(path: Path) -> list[object]:
 
 
 @pytest.fixture(scope="module")
-def mini_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
-    out = tmp_path_factory.mktemp("mini-run")
-    return out, _run(out)
+def mini_run(mini_lockstep_run: tuple[Path, subprocess.CompletedProcess[str]],
+             ) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """The reduced mission flown once with the defaults (shared with test_equivalence: conftest.py)."""
+    return mini_lockstep_run
 
 
 def test_reduced_mission_reaches_b_in_formation(mini_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
