@@ -118,8 +118,9 @@ def test_stream_rates_per_peer(sim_factory):
     a.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_EXTRA2, 2, 1)
     a.mav.command_long_send(1, 1, mav.MAV_CMD_GET_MESSAGE_INTERVAL, 0, mav.MAVLINK_MSG_ID_VFR_HUD, 0, 0, 0, 0,
                             0, 0)
+    # no settling wait: both changes were made before the autopilot answered (in order on the same socket), and
+    # wait_msg read and dropped everything sent before the answer
     assert wait_msg(a, "MESSAGE_INTERVAL").interval_us == 500000
-    time.sleep(0.3)
     counts = {id(a): {}, id(b): {}}
     t0 = sim.core.fleet.t
     deadline = time.monotonic() + 1.5
