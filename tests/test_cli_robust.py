@@ -104,7 +104,10 @@ def test_sigint_at_random_moments_never_leaves_a_mixed_or_truncated_folder(tiny_
     assert proc.wait() == 0 and writing_at is not None
     assert _check_folder(out) == 1
     rng = random.Random(8)
-    moments = [("after", 0.2), ("after", 0.9 * writing_at), ("writing", 1), ("writing", 3), ("writing", 6),
+    # the earliest moment is a fifth of the way to the writing, not a fixed 0.2 s: on a loaded machine 0.2 s is
+    # still inside Python's own start-up (`import logging` at the top of gcs/cli/main.py), where a Ctrl-C gives
+    # the interpreter's traceback before the command can handle it (seen at a load average of ~15 on 2 cores)
+    moments = [("after", 0.2 * writing_at), ("after", 0.9 * writing_at), ("writing", 1), ("writing", 3), ("writing", 6),
                ("after", rng.uniform(0.3, 1.0) * total), ("after", rng.uniform(0.3, 1.0) * total)]
     seeds = {1}
     outcomes = []

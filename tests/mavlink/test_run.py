@@ -217,7 +217,10 @@ def test_ctrl_c_stops_everything_and_leaves_readable_logs(tmp_path: Path) -> Non
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode == 130, stderr[-2000:]
-    assert took < 2.0 + 0.5, took
+    # fwswarm run gives its children 1.8 s after a Ctrl-C, then SIGKILLs the rest (5 s after any other end): the
+    # bound is below 5 s, so a stop that waited as after a normal end fails, and above the 2.74 s a loaded machine
+    # took (load average ~15 on 2 cores; the bound was 2.5 s)
+    assert took < 4.5, took
     assert "Traceback" not in stderr
     assert_nothing_left(out)
     for tlog in (out / "tlog").glob("*.tlog"):
