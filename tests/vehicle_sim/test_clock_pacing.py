@@ -93,9 +93,11 @@ def test_rejected_setpoints_do_not_hold_the_clock(sim_factory):
     assert wait_msg(gcs, "COMMAND_ACK", cond=lambda a: a.command == mav.MAV_CMD_DO_SET_MODE).result == 0
     gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
                                                 0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)
-    time.sleep(0.3)
-    assert sim.clock.controller_keys() == []
+    deadline = time.monotonic() + 30  # until the autopilot has handled (and ignored) it
+    while int(sim.core.fleet.counters["setpoints_not_guided"][0]) < 1 and time.monotonic() < deadline:
+        time.sleep(0.02)
     assert int(sim.core.fleet.counters["setpoints_not_guided"][0]) >= 1
+    assert sim.clock.controller_keys() == []
 
     # control: back in GUIDED the same setpoint is accepted and its sender becomes a controller
     gcs.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15,
@@ -155,9 +157,13 @@ def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
             while sim.clock.controlled() < 2 and time.monotonic() < deadline:
                 time.sleep(0.02)
             assert sim.clock.controlled() == 2
+        # the machine's own delay first: a new station's answer time without a flood (the worst of three), a few
+        # ms on an idle machine; the flood may add at most 0.5 s to it (the bound was a flat 0.5 s, which a
+        # loaded machine alone exceeds: 0.65-0.88 s after the flood at a load average of 15-25 on 2 cores)
+        base = max(_answer_time(sim.ports[0]) for _ in range(3))
         _flood(sim.ports[0])
         dt = _answer_time(sim.ports[0])
-        assert dt < 0.5, f"GCS answered after {dt:.2f} s"
+        assert dt < 0.5 + 2.0 * base, f"GCS answered after {dt:.2f} s (without a flood: {base:.3f} s)"
         assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
     finally:
         if ctl is not None:
