@@ -139,9 +139,10 @@ def test_relabelling_a_join_mission_is_refused() -> None:
 
 def test_run_drops_joins_after_its_end(tmp_path: Path) -> None:
     from gcs.cli.run import _write_mission
+    from gcs.cli.sim import mission_data_as_flown
 
     out = tmp_path / "m.yaml"
-    _write_mission(str(ROOT / "missions" / "paper-d-join.yaml"), out, 1, "ltm", 70.0)
+    _write_mission(str(ROOT / "missions" / "paper-d-join.yaml"), out, 1, "ltm", 70.0, mission_data_as_flown)
     m = load_mission(out)
     assert [j.t for j in m.join] == [30.0, 60.0] and m.time.t_end == 70.0
 

@@ -85,6 +85,13 @@ _SHED_FLUSH_PERIOD = 5.0
 _UDP_BURST = 4096  # datagrams read from one socket per pass; a socket still full after it is a backlog
 
 
+_NO_FRAME_S = 30.0
+"""Wall seconds without a new frame, once flying, after which the station ends the flight."""
+_NO_FRAME0_S = 330.0
+"""The same before frame 0: the simulator holds frame 0 until every aircraft's controller has answered it (its
+``--start-timeout``, 300 s), and the controllers' bring-up (heartbeat, version, stream set-up, each ACK-checked and
+retried) of 360 aircraft on a loaded 2-core machine takes longer than 30 s after tick 0."""
+
 class OverloadWatch:
     """Whether the ground station keeps up with its traffic (sans-I/O: fed what the host's loop sees).
 
@@ -504,8 +511,8 @@ class StationHost:
                     self.check_children()
                     if st.closed > last_closed:
                         last_closed, last_progress = st.closed, now
-                    elif st._started_ticks and now - last_progress > 30.0:
-                        return "the vehicles sent no frame for 30 s"
+                    elif st._started_ticks and now - last_progress > (_NO_FRAME_S if st.closed >= 0 else _NO_FRAME0_S):
+                        return f"the vehicles sent no frame for {now - last_progress:.0f} s"
                 if now - last_snap >= (_SHED_SNAPSHOT_PERIOD if watch.active else _SNAPSHOT_PERIOD):
                     last_snap = now
                     dt = now - rate_t
