@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 import yaml
 from pymavlink.dialects.v20 import common as mav
+from run_helpers import free_base
 
 from gcs.controller.group import GroupController, statustext_chunks
 from gcs.dashboard.status import AIRCRAFT_LOST, AIRCRAFT_OK
@@ -209,21 +210,9 @@ def test_a_never_heard_aircraft_is_named_and_its_group_assigned_without_it_then_
 
 # ---------------------------------------------------------------- real processes
 def _free_port_block(n: int) -> int:
-    """A base port P with P .. P + 10 n + 3 free on loopback now (best effort)."""
-    for base in range(21000, 60000, 997):
-        socks = []
-        try:
-            for k in range(n * 10 + 4):
-                s = socket.socket()
-                s.bind(("127.0.0.1", base + k))
-                socks.append(s)
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free port block")
+    """A base port P with P + 10 i + 0..3 (i < n) free on loopback now: a random block (run_helpers.free_base), so
+    two tests started at once on two pytest workers do not pick the same one (a fixed scan from 21000 did)."""
+    return free_base(socket.SOCK_STREAM, (0, 1, 2, 3), n)
 
 
 def _wait_listening(ports: list[int], proc: subprocess.Popen[bytes], deadline_s: float = 180.0) -> None:
