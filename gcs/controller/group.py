@@ -595,11 +595,7 @@ class GroupController:
                 done = reply is not None and self._step_done(m, step, reply)
             if done:
                 reply = None
-                m.step += 1
-                m.tries = 0
-                m.sent_at = -math.inf
-                if m.step == len(steps):
-                    self._member_up(m, now)
+                if self._next_step(m, len(steps), now):
                     break
                 log.debug("group %d: member %d: %s done", self.group, m.index, step)
                 continue
@@ -608,11 +604,7 @@ class GroupController:
             if m.tries >= _STEP_RETRIES and step in _OPTIONAL_STEPS:
                 # optional steps: the autopilot does not answer them
                 log.info("group %d: member %d did not answer %s; going on", self.group, m.index, step)
-                m.step += 1
-                m.tries = 0
-                m.sent_at = -math.inf
-                if m.step == len(steps):
-                    self._member_up(m, now)
+                if self._next_step(m, len(steps), now):
                     break
                 continue
             m.tries += 1
@@ -724,6 +716,17 @@ class GroupController:
         if self.position_global:
             return mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
         return mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+
+    def _next_step(self, m: Member, n_steps: int, now: float) -> bool:
+        """Move member ``m`` to its next bring-up step (fresh tries and send time); True when that was its last
+        of ``n_steps`` and it is now up."""
+        m.step += 1
+        m.tries = 0
+        m.sent_at = -math.inf
+        if m.step == n_steps:
+            self._member_up(m, now)
+            return True
+        return False
 
     def _step_done(self, m: Member, step: str, reply: Any) -> bool:
         name = reply.get_type()
