@@ -271,16 +271,16 @@ class OlfatiParams:
 
 @dataclass(frozen=True, kw_only=True)
 class SafetyParams:
-    """Safety filter on the final (n_v, n_psi) command (:mod:`swarm.safety`). Not in the paper;
-    off by default, measured on the held-out layouts in ``docs/reproducing-the-paper.md``."""
+    """Safety layer on the final (n_v, n_psi) command (:mod:`swarm.safety`). Not in the paper; on by
+    default, measured on the held-out layouts in ``docs/reproducing-the-paper.md``."""
 
-    enabled: bool = False
-    """True: every healthy UAV's command passes the filter (both methods)."""
+    enabled: bool = True
+    """True: every healthy UAV's command passes the layer (both methods, both transports)."""
     horizon: float = 1.0
     """Prediction horizon (s)."""
-    substep: float = 0.1
+    substep: float = 0.05
     """Prediction step (s)."""
-    d_uav: float = 0.5
+    d_uav: float = 0.45
     """Required predicted centre distance to other aircraft (m); the collision distance is 0.4 m."""
     d_obstacle: float = 0.1
     """Required predicted gap (m) between the body (r_uav) and an obstacle surface."""
@@ -288,6 +288,8 @@ class SafetyParams:
     """Turn rates sampled over [-w_lim, w_lim]."""
     speed_tau: float = 0.5
     """Time constant (s) of the sampled speed changes: n_v = (v_target - v) / speed_tau."""
+    refine: int = 4
+    """Bisection steps from the kept grid command back towards the nominal one (0: the grid command)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -297,6 +299,8 @@ class SafetyParams:
         _check_nonnegative("d_obstacle", self.d_obstacle)
         if isinstance(self.n_turn, bool) or not isinstance(self.n_turn, int) or self.n_turn < 2:
             raise ValueError(f"n_turn must be an integer >= 2, got {self.n_turn!r}")
+        if isinstance(self.refine, bool) or not isinstance(self.refine, int) or not 0 <= self.refine <= 20:
+            raise ValueError(f"refine must be an integer in 0..20, got {self.refine!r}")
         if self.substep > self.horizon:
             raise ValueError(f"substep must not exceed horizon={self.horizon}, got {self.substep}")
 

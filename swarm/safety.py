@@ -1,20 +1,37 @@
-"""Safety filter on the final command (optional, ``safety.enabled``; off by default).
+"""Safety layer on the final command (``safety.enabled``).
 
 A sampled velocity-obstacle / dynamic-window filter applied after conversion (50), on the
 (n_v, n_psi) overloads a UAV is about to fly. It predicts the UAV's own unicycle motion under a
 constant command for ``horizon`` seconds (speed clipped to [v_min, v_max] -- a fixed wing cannot
-stop -- and the turn-rate limit at the predicted speed), and every other live aircraft within
-reach flying straight on at its current velocity, and every obstacle circle fixed. The
-command's margin is the smallest predicted clearance over the horizon, less the required one
-(``d_uav`` centre to centre, ``d_obstacle`` from the surface). A command with a non-negative
-margin is left as it is. Otherwise the filter evaluates a grid of turn rates (``n_turn`` values
-over [-w_lim, w_lim]) x target speeds (v_min, between, current, between, v_max) and flies the
-admissible one closest to the nominal command, or, if none is admissible, the one with the
-largest margin. Uses what a UAV's own sensing gives (positions and velocities of the aircraft
-within reach, the obstacle circles); nothing of the formation or the planner.
+stop -- and the turn-rate limit at the predicted speed), every other live aircraft within reach
+flying straight on at its current velocity, and every obstacle circle fixed. The command's
+margin is the smallest predicted clearance over the horizon, less the required one (``d_uav``
+centre to centre, ``d_obstacle`` from the surface to the body of radius ``r_uav``).
 
-Packed parameters (``pack_safety_params``), appended to the airframe limits vector the engine
-passes around (``lim[6:]``).
+The layer is inactive until a conflict is predicted:
+
+1. **Screen** (every UAV, every control step, no prediction): an aircraft j can close on UAV i
+   by at most (v_i,max + |p_j|) horizon over the horizon, where v_i,max is the largest speed the
+   nominal command reaches; an obstacle by v_i,max horizon. If no aircraft and no obstacle is
+   that close to the required clearance, the nominal command's margin is >= 0 and it is flown
+   unchanged. In open air and in formation (1.5 m spacing at 0.4 m/s, 1 s: reach 1.3 m) this is
+   the only work.
+2. **Check**: otherwise the nominal command's margin is predicted; a margin >= 0 is flown as it is.
+3. **Search**: otherwise a grid of turn rates (``n_turn`` values over [-w_lim, w_lim]) x target
+   speeds (v_min, between, current, between, v_max) is evaluated; the admissible command
+   closest to the nominal one is kept, or, if none is admissible, the one with the largest margin.
+4. **Refine**: between the nominal command (inadmissible) and the kept admissible one, a
+   bisection of ``refine`` steps finds the admissible command on that segment closest to the
+   nominal one, so that the layer bends the law's command no more than it must.
+
+Uses what a UAV's own sensing gives (positions and velocities of the aircraft within reach, the
+obstacle circles); nothing of the formation or the planner. The same compiled function serves
+the in-process engine and the MAVLink group controller (from its members' telemetry and the
+ADS-B traffic they hear). Why the clearance cannot fall below the collision distance, and where
+that argument stops holding: ``docs/algorithm.md`` section 5.1.
+
+Parameters are packed by :func:`pack_safety_params`; the airframe limits come as a
+:func:`swarm.airframe.limits_array` row.
 """
 
 from __future__ import annotations
@@ -26,34 +43,157 @@ from numba import njit
 
 from swarm.params import SafetyParams
 
-__all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFETY"]
+__all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFETY", "SAFETY_NOMINAL",
+           "SAFETY_SCREENED", "SAFETY_MODIFIED", "SAFETY_INFEASIBLE", "SAFETY_OUTCOMES", "safety_reach", "filter_lists",
+           "safety_screen_s"]
 
-_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV = range(8)
-N_SAFETY = 8
+_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE = range(9)
+N_SAFETY = 9
+
+SAFETY_SCREENED = 0
+"""Outcome: nothing within reach; the nominal command flown without a prediction."""
+SAFETY_NOMINAL = 1
+"""Outcome: the nominal command predicted and admissible, flown as it is."""
+SAFETY_MODIFIED = 2
+"""Outcome: the nominal command was inadmissible; an admissible one was flown instead."""
+SAFETY_INFEASIBLE = 3
+"""Outcome: no sampled command was admissible; the one with the largest margin was flown."""
+SAFETY_OUTCOMES = ("screened", "nominal", "modified", "infeasible")
+"""Names of the outcomes, indexed by their values."""
 
 
 def pack_safety_params(p: SafetyParams, r_uav: float) -> np.ndarray:
-    """[enabled, horizon s, sub-step s, d_uav m, d_obstacle m, n_turn, speed time constant s, r_uav m]."""
+    """[enabled, horizon s, sub-step s, d_uav m, d_obstacle m, n_turn, speed time constant s, r_uav m,
+    refine steps]."""
     return np.array([1.0 if p.enabled else 0.0, p.horizon, p.substep, p.d_uav, p.d_obstacle, float(p.n_turn),
-                     p.speed_tau, r_uav], dtype=np.float64)
+                     p.speed_tau, r_uav, float(p.refine)], dtype=np.float64)
+
+
+@njit(cache=True)
+def safety_reach(sp: np.ndarray, v_max: float) -> float:
+    """Distance (m) beyond which no aircraft can matter to the layer: d_uav + 2 v_max horizon."""
+    return sp[_DUAV] + 2.0 * v_max * sp[_HOR]
+
+
+@njit(cache=True)
+def filter_lists(pos: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray, reach: float, out_ptr: np.ndarray,
+                 out_idx: np.ndarray) -> None:
+    """Keep the entries of CSR lists (``nb_ptr``, ``nb_idx``) closer than ``reach`` (m) to their owner, in
+    list order, in (``out_ptr``, ``out_idx``) (``out_idx`` at least as long as the entries kept)."""
+    r2 = reach * reach
+    m = 0
+    for i in range(pos.shape[0]):
+        out_ptr[i] = m
+        for e in range(nb_ptr[i], nb_ptr[i + 1]):
+            j = nb_idx[e]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            if dx * dx + dy * dy < r2:
+                out_idx[m] = j
+                m += 1
+    out_ptr[pos.shape[0]] = m
+
+
+@njit(cache=True, inline="always")
+def _speed_bound(v0: float, n_v: float, horizon: float, lim: np.ndarray) -> float:
+    """Largest speed (m/s) of the prediction under tangential acceleration ``n_v`` held for ``horizon``."""
+    v1 = v0 + n_v * horizon
+    if v1 > lim[1]:
+        v1 = lim[1]
+    return v0 if v0 > v1 else v1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _anything_near(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: float, n_psi: float, speed: np.ndarray,
+                   pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray,
+                   obs_c: np.ndarray, obs_r: np.ndarray, lim: np.ndarray, sp: np.ndarray) -> bool:
+    """True if an aircraft or obstacle could come within the required clearance of UAV ``i`` within the horizon
+    under the command (n_v, n_psi) (aircraft straight on); False proves the command's margin >= 0.
+
+    The UAV's predicted path leaves the straight line x0 + t v0 (cos phi0, sin phi0) by at most
+    e = |v_end - v0| H + v_bound min(|n_psi|, w_max) H (H + h) / 2 over the horizon H sampled every h (speed and
+    heading changes summed over the samples);
+    an aircraft j is then harmless if the straight-line relative motion's closest approach over [0, H] is at
+    least d_uav + e (in formation, parallel at the same speed, it is the spacing)."""
+    hor = sp[_HOR]
+    d_uav = sp[_DUAV]
+    v_end = v0 + n_v * hor
+    if v_end > lim[1]:
+        v_end = lim[1]
+    elif v_end < lim[0]:
+        v_end = lim[0]
+    v_bound = v0 if v0 > v_end else v_end
+    w = min(abs(n_psi), lim[3])
+    dev = abs(v_end - v0) * hor + 0.5 * v_bound * w * hor * (hor + sp[_SUB])
+    need = d_uav + dev + 1e-9  # 1e-9 m: round-off of the closed form against the sampled prediction
+    ux = v0 * math.cos(phi0)
+    uy = v0 * math.sin(phi0)
+    reach = d_uav + v_bound * hor + 1e-9
+    for e in range(nb_ptr[i], nb_ptr[i + 1]):
+        j = nb_idx[e]
+        if j == i or not alive[j]:
+            continue
+        dx = pos[j, 0] - x0
+        dy = pos[j, 1] - y0
+        far = reach + speed[j] * hor
+        d2 = dx * dx + dy * dy
+        if d2 >= far * far:
+            continue
+        wx = vel[j, 0] - ux  # relative velocity of j if i flew straight on (m/s)
+        wy = vel[j, 1] - uy
+        ww = wx * wx + wy * wy
+        t = 0.0
+        if ww > 0.0:
+            t = -(dx * wx + dy * wy) / ww
+            if t < 0.0:
+                t = 0.0
+            elif t > hor:
+                t = hor
+        cx = dx + wx * t
+        cy = dy + wy * t
+        if cx * cx + cy * cy < need * need:
+            return True
+    d_obs = sp[_DOBS] + sp[_RUAV] + v_bound * hor
+    for o in range(obs_c.shape[0]):
+        dx = x0 - obs_c[o, 0]
+        dy = y0 - obs_c[o, 1]
+        r = obs_r[o] + d_obs
+        if dx * dx + dy * dy < r * r:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def safety_screen_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel: np.ndarray, alive: np.ndarray,
+                    nb_ptr: np.ndarray, nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray, n_v_cmd: float,
+                    n_psi_cmd: float, lim: np.ndarray, sp: np.ndarray) -> bool:
+    """Step 1 alone (for a caller's hot loop): False when nothing is within reach of UAV ``i`` under the command
+    (n_v_cmd, n_psi_cmd) -- it is flown unchanged (outcome ``SAFETY_SCREENED``) --, True when
+    :func:`safety_filter_s` must look at it. Arguments as for that function."""
+    return _anything_near(i, pos[i, 0], pos[i, 1], phi[i], v[i], n_v_cmd, n_psi_cmd, v, pos, vel, alive, nb_ptr,
+                          nb_idx, obs_c, obs_r, lim, sp)
 
 
 @njit(cache=True, error_model="numpy")
 def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: float, n_psi: float,
                      pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray,
                      obs_c: np.ndarray, obs_r: np.ndarray, lim: np.ndarray, sp: np.ndarray) -> float:
-    """Smallest predicted clearance less the required one (m) for UAV ``i`` flying (n_v, n_psi)."""
+    """Smallest predicted clearance less the required one (m) for UAV ``i`` flying (n_v, n_psi) from
+    (x0, y0) (m, ENU) with heading ``phi0`` (rad) and speed ``v0`` (m/s). Aircraft and obstacles that
+    cannot come within the required clearance over the horizon (see :func:`_anything_near`) are skipped:
+    they would only add margins >= 0, so the sign of the result, all the filter uses, is exact."""
     h = sp[_SUB]
-    steps = max(1, int(round(sp[_HOR] / h)))
+    hor = sp[_HOR]
+    steps = max(1, int(round(hor / h)))
     d_uav = sp[_DUAV]
     d_obs = sp[_DOBS] + sp[_RUAV]
-    reach = d_uav + 2.0 * lim[1] * sp[_HOR]
+    vmax_own = _speed_bound(v0, n_v, hor, lim)
+    path = np.empty((steps, 2))
     x = x0
     y = y0
     ph = phi0
     v = v0
-    worst = math.inf
-    for k in range(1, steps + 1):
+    for k in range(steps):
         v = v + n_v * h
         if v < lim[0]:
             v = lim[0]
@@ -68,23 +208,38 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
         ph = ph + r * h
         x = x + v * math.cos(ph) * h
         y = y + v * math.sin(ph) * h
-        t = k * h
-        for e in range(nb_ptr[i], nb_ptr[i + 1]):
-            j = nb_idx[e]
-            if j == i or not alive[j]:
-                continue
-            dx0 = pos[j, 0] - x0
-            dy0 = pos[j, 1] - y0
-            if dx0 * dx0 + dy0 * dy0 > reach * reach:
-                continue
-            dx = pos[j, 0] + vel[j, 0] * t - x
-            dy = pos[j, 1] + vel[j, 1] * t - y
+        path[k, 0] = x
+        path[k, 1] = y
+    worst = math.inf
+    for e in range(nb_ptr[i], nb_ptr[i + 1]):
+        j = nb_idx[e]
+        if j == i or not alive[j]:
+            continue
+        px = pos[j, 0]
+        py = pos[j, 1]
+        vx = vel[j, 0]
+        vy = vel[j, 1]
+        dx0 = px - x0
+        dy0 = py - y0
+        reach = d_uav + (vmax_own + math.sqrt(vx * vx + vy * vy)) * hor
+        if dx0 * dx0 + dy0 * dy0 >= reach * reach:
+            continue
+        for k in range(steps):
+            t = (k + 1) * h
+            dx = px + vx * t - path[k, 0]
+            dy = py + vy * t - path[k, 1]
             m = math.sqrt(dx * dx + dy * dy) - d_uav
             if m < worst:
                 worst = m
-        for o in range(obs_c.shape[0]):
-            dx = x - obs_c[o, 0]
-            dy = y - obs_c[o, 1]
+    for o in range(obs_c.shape[0]):
+        cx = obs_c[o, 0]
+        cy = obs_c[o, 1]
+        reach = obs_r[o] + d_obs + vmax_own * hor
+        if (x0 - cx) * (x0 - cx) + (y0 - cy) * (y0 - cy) >= reach * reach:
+            continue
+        for k in range(steps):
+            dx = path[k, 0] - cx
+            dy = path[k, 1] - cy
             m = math.sqrt(dx * dx + dy * dy) - obs_r[o] - d_obs
             if m < worst:
                 worst = m
@@ -94,17 +249,22 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
 @njit(cache=True, error_model="numpy")
 def safety_filter_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel: np.ndarray, alive: np.ndarray,
                     nb_ptr: np.ndarray, nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
-                    n_v_cmd: float, n_psi_cmd: float, lim: np.ndarray, sp: np.ndarray) -> tuple[float, float]:
-    """The command UAV ``i`` flies: (n_v_cmd, n_psi_cmd) if its margin is >= 0, else the closest
-    admissible grid command (or the one with the largest margin). ``sp`` = :func:`pack_safety_params`."""
+                    n_v_cmd: float, n_psi_cmd: float, lim: np.ndarray, sp: np.ndarray) -> tuple[float, float, int]:
+    """The command UAV ``i`` flies and the outcome (``SAFETY_*``): (n_v_cmd, n_psi_cmd) if nothing is
+    within reach or its margin is >= 0, else the admissible command closest to it (grid search, then
+    bisection towards the nominal), or, if none is admissible, the grid command with the largest margin.
+    ``sp`` = :func:`pack_safety_params`; ``lim`` = :func:`swarm.airframe.limits_array` row."""
     x0 = pos[i, 0]
     y0 = pos[i, 1]
-    m0 = command_margin_s(i, x0, y0, phi[i], v[i], n_v_cmd, n_psi_cmd, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
+    vi = v[i]
+    if not _anything_near(i, x0, y0, phi[i], vi, n_v_cmd, n_psi_cmd, v, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
+                          lim, sp):
+        return n_v_cmd, n_psi_cmd, SAFETY_SCREENED
+    m0 = command_margin_s(i, x0, y0, phi[i], vi, n_v_cmd, n_psi_cmd, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
                           lim, sp)
     if m0 >= 0.0:
-        return n_v_cmd, n_psi_cmd
-    vi = v[i]
-    w = min(lim[3], vi / lim[2], lim[4] / vi)
+        return n_v_cmd, n_psi_cmd, SAFETY_NOMINAL
+    w = min(lim[3], vi / lim[2], lim[4] / vi)  # the turn-rate limit at the current speed
     nt = int(sp[_NTURN])
     tau = sp[_TSPEED]
     targets = np.array([lim[0], 0.5 * (lim[0] + vi), vi, 0.5 * (vi + lim[1]), lim[1]])
@@ -131,4 +291,17 @@ def safety_filter_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel
                 best_m = m
                 best_v = nv
                 best_p = npsi
-    return best_v, best_p
+    if not found:
+        return best_v, best_p, SAFETY_INFEASIBLE
+    lo = 0.0  # fraction of the way from the nominal to the kept command: lo inadmissible, hi admissible
+    hi = 1.0
+    for _ in range(int(sp[_REFINE])):
+        mid = 0.5 * (lo + hi)
+        nv = n_v_cmd + mid * (best_v - n_v_cmd)
+        npsi = n_psi_cmd + mid * (best_p - n_psi_cmd)
+        if command_margin_s(i, x0, y0, phi[i], vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
+                            lim, sp) >= 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return n_v_cmd + hi * (best_v - n_v_cmd), n_psi_cmd + hi * (best_p - n_psi_cmd), SAFETY_MODIFIED

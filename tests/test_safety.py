@@ -1,4 +1,4 @@
-"""Safety filter on the final command (swarm/safety.py)."""
+"""Safety layer on the final command (swarm/safety.py)."""
 
 from __future__ import annotations
 
@@ -12,53 +12,149 @@ from gcs.engine.runner import run_mission
 from gcs.mission.load import mission_from_mapping
 from gcs.mission.schema import MissionError
 from swarm.params import SafetyParams
-from swarm.safety import command_margin_s, pack_safety_params, safety_filter_s
+from swarm.safety import (
+    SAFETY_INFEASIBLE,
+    SAFETY_MODIFIED,
+    SAFETY_NOMINAL,
+    SAFETY_SCREENED,
+    command_margin_s,
+    filter_lists,
+    pack_safety_params,
+    safety_filter_s,
+)
 from vehicle_sim.airframe import AirframeLimits, limits_array
 
+LIM = limits_array(AirframeLimits())
+SP = pack_safety_params(SafetyParams(enabled=True), 0.2)
 
-def _world(gap: float, heading_b: float = math.pi):
-    """Two aircraft on the x axis, ``gap`` m apart; A flies east, B with ``heading_b``; both at 0.5 m/s."""
+
+def _world(gap: float, heading_b: float = math.pi, speed: float = 0.5):
+    """Two aircraft on the x axis, ``gap`` m apart; A flies east, B with ``heading_b``; both at ``speed`` m/s."""
     pos = np.array([[0.0, 0.0], [gap, 0.0]])
     phi = np.array([0.0, heading_b])
-    v = np.array([0.5, 0.5])
+    v = np.array([speed, speed])
     vel = v[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
     alive = np.ones(2, dtype=np.bool_)
     nb_ptr = np.array([0, 1, 2], dtype=np.int64)
     nb_idx = np.array([1, 0], dtype=np.int64)
-    obs_c = np.zeros((0, 2))
-    obs_r = np.zeros(0)
-    lim = np.concatenate([limits_array(AirframeLimits()), pack_safety_params(SafetyParams(enabled=True), 0.2)])
-    return pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim
+    return pos, phi, v, vel, alive, nb_ptr, nb_idx, np.zeros((0, 2)), np.zeros(0)
 
 
-def test_far_apart_the_command_is_untouched() -> None:
-    pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim = _world(10.0)
-    assert safety_filter_s(0, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, 0.1, -0.2, lim, lim[6:]) == (0.1,
-                                                                                                                   -0.2)
+def _margin(world, i: int, nv: float, npsi: float, sp: np.ndarray = SP) -> float:
+    pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r = world
+    return command_margin_s(i, pos[i, 0], pos[i, 1], phi[i], v[i], nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c,
+                            obs_r, LIM, sp)
 
 
-def test_head_on_the_filter_turns_away_and_keeps_v_min() -> None:
-    pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim = _world(1.2)
-    sp = lim[6:]
-    m_nom = command_margin_s(0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim, sp)
+def _filter(world, i: int, nv: float, npsi: float, sp: np.ndarray = SP):
+    pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r = world
+    return safety_filter_s(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, nv, npsi, LIM, sp)
+
+
+def test_far_apart_the_command_is_untouched_and_nothing_predicted() -> None:
+    assert _filter(_world(10.0), 0, 0.1, -0.2) == (0.1, -0.2, SAFETY_SCREENED)
+
+
+def test_formation_neighbours_at_cruise_are_screened_out() -> None:
+    # 1.5 m spacing, one behind the other at 0.4 m/s: the straight-line closest approach is the spacing
+    world = _world(1.5, heading_b=0.0, speed=0.4)
+    assert _filter(world, 0, 0.0, 0.0)[2] == SAFETY_SCREENED
+    assert _filter(world, 0, 2.0, 0.0)[2] == SAFETY_SCREENED  # speeding up to v_max: 0.6 m closer at most
+    # 0.9 m behind, a hard turn could bend the path by up to 0.5 x 0.4 x 2 x 1 x 1.1 = 0.44 m: not provably
+    # clear (0.5 + 0.44 > 0.9), so it is predicted -- and found harmless
+    assert _filter(_world(0.9, heading_b=0.0, speed=0.4), 0, 0.0, 2.0)[2] == SAFETY_NOMINAL
+
+
+def test_head_on_the_layer_turns_away_minimally_and_keeps_v_min() -> None:
+    world = _world(1.2)
+    m_nom = _margin(world, 0, 0.0, 0.0)
     assert m_nom < 0.0  # straight on: they meet within the 1 s horizon
-    nv, npsi = safety_filter_s(0, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, 0.0, 0.0, lim, sp)
-    assert abs(npsi) > 0.5  # a real turn
-    m = command_margin_s(0, 0.0, 0.0, 0.0, 0.5, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim, sp)
-    assert m > m_nom
-    assert 0.5 + nv * sp[6] >= AirframeLimits().v_min - 1e-12  # never asks for less than v_min
+    nv, npsi, outcome = _filter(world, 0, 0.0, 0.0)
+    assert outcome == SAFETY_MODIFIED
+    assert abs(npsi) > 0.3  # a real turn
+    assert _margin(world, 0, nv, npsi) >= 0.0  # admissible
+    assert 0.5 + nv * 0.5 >= AirframeLimits().v_min - 1e-12  # speed target (tau 0.5 s) never below v_min
+    # the bisection brought it back towards the nominal command: the grid command it started from is
+    # farther from (0, 0) than what is flown, and half-way between them is not admissible
+    sp0 = SP.copy()
+    sp0[8] = 0.0  # refine = 0: the grid command itself
+    nv0, npsi0, _ = _filter(world, 0, 0.0, 0.0, sp0)
+    assert math.hypot(nv, npsi) <= math.hypot(nv0, npsi0) + 1e-12
 
 
-def test_filter_in_a_mission_changes_only_what_it_must(tmp_path) -> None:
+def test_boxed_in_the_largest_margin_is_flown_and_reported() -> None:
+    # four aircraft converge on A from every side, 0.45 m away: no command escapes within 0.5 m
+    pos = np.array([[0.0, 0.0], [0.45, 0.0], [-0.45, 0.0], [0.0, 0.45], [0.0, -0.45]])
+    phi = np.array([0.0, math.pi, 0.0, -math.pi / 2, math.pi / 2])
+    v = np.full(5, 0.5)
+    vel = v[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    nb_ptr = np.array([0, 4, 4, 4, 4, 4], dtype=np.int64)
+    nb_idx = np.array([1, 2, 3, 4], dtype=np.int64)
+    world = (pos, phi, v, vel, np.ones(5, dtype=np.bool_), nb_ptr, nb_idx, np.zeros((0, 2)), np.zeros(0))
+    nv, npsi, outcome = _filter(world, 0, 0.0, 0.0)
+    assert outcome == SAFETY_INFEASIBLE
+    assert _margin(world, 0, nv, npsi) >= _margin(world, 0, 0.0, 0.0)
+
+
+def test_an_obstacle_ahead_is_avoided() -> None:
+    pos, phi, v, vel, alive, nb_ptr, nb_idx, _, _ = _world(50.0)
+    world = (pos, phi, v, vel, alive, nb_ptr, nb_idx, np.array([[1.0, 0.0]]), np.array([0.3]))
+    assert _margin(world, 0, 0.0, 0.0) < 0.0
+    nv, npsi, outcome = _filter(world, 0, 0.0, 0.0)
+    assert outcome in (SAFETY_MODIFIED, SAFETY_INFEASIBLE)
+    assert _margin(world, 0, nv, npsi) > _margin(world, 0, 0.0, 0.0)
+
+
+def test_screening_never_skips_a_conflict() -> None:
+    """The screen's claim: nothing within reach => the nominal command's margin is >= 0. Checked on
+    random neighbourhoods and commands (seeded)."""
+    rng = np.random.default_rng(18)
+    lo, hi = AirframeLimits().v_min, AirframeLimits().v_max
+    for _ in range(3000):
+        k = int(rng.integers(1, 6))
+        pos = rng.uniform(-2.5, 2.5, size=(k + 1, 2))
+        pos[0] = 0.0
+        phi = rng.uniform(-math.pi, math.pi, size=k + 1)
+        v = rng.uniform(lo, hi, size=k + 1)
+        vel = v[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+        nb_ptr = np.zeros(k + 2, dtype=np.int64)
+        nb_ptr[1:] = k
+        nb_idx = np.arange(1, k + 1, dtype=np.int64)
+        obs_c = rng.uniform(-4.0, 4.0, size=(1, 2))
+        obs_r = rng.uniform(0.3, 1.5, size=1)
+        world = (pos, phi, v, vel, np.ones(k + 1, dtype=np.bool_), nb_ptr, nb_idx, obs_c, obs_r)
+        nv, npsi = float(rng.uniform(-2.0, 2.0)), float(rng.uniform(-2.0, 2.0))
+        out = _filter(world, 0, nv, npsi)
+        if out[2] == SAFETY_SCREENED:
+            assert _margin(world, 0, nv, npsi) >= 0.0
+        if out[2] == SAFETY_MODIFIED:
+            assert _margin(world, 0, out[0], out[1]) >= 0.0
+
+
+def test_filter_lists_keeps_the_near_entries_in_order() -> None:
+    pos = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0], [0.0, 2.9]])
+    nb_ptr = np.array([0, 3, 4, 5, 6], dtype=np.int64)
+    nb_idx = np.array([3, 2, 1, 0, 0, 0], dtype=np.int64)
+    out_ptr = np.zeros(5, dtype=np.int64)
+    out_idx = np.full(6, -1, dtype=np.int64)
+    filter_lists(pos, nb_ptr, nb_idx, 3.0, out_ptr, out_idx)
+    assert out_ptr.tolist() == [0, 2, 3, 3, 4]
+    assert out_idx[:4].tolist() == [3, 1, 0, 0]
+
+
+def test_layer_in_a_mission_changes_only_what_it_must(tmp_path) -> None:
     tiny = {"name": "t", "seed": 3, "structure": {"a": 2, "b": 2, "block_size": [3, 3], "spacing": [1.5, 1.5]},
             "reference": {"start_centre": [25.0, -5.0], "velocity": [0.24, 0.32]},
-            "time": {"dt": 0.05, "t_end": 8.0, "log_every": 2}}
+            "time": {"dt": 0.05, "t_end": 8.0, "log_every": 2}, "safety": {"enabled": False}}
     m = mission_from_mapping(tiny)
     off = run_mission(m)
     quiet = run_mission(dataclasses.replace(m, safety=SafetyParams(enabled=True)))
-    np.testing.assert_array_equal(off.log, quiet.log)  # nobody comes within 0.5 m: never triggers
+    np.testing.assert_array_equal(off.log, quiet.log)  # nobody comes within reach: never modifies
+    assert quiet.safety_outcomes[SAFETY_MODIFIED] == quiet.safety_outcomes[SAFETY_INFEASIBLE] == 0
+    assert sum(quiet.safety_outcomes) > 0 and off.safety_outcomes == (0, 0, 0, 0)
     strict = run_mission(dataclasses.replace(m, safety=SafetyParams(enabled=True, d_uav=1.45)))
     assert not np.array_equal(off.log, strict.log)
+    assert strict.safety_outcomes[SAFETY_MODIFIED] > 0
     assert strict.min_separation >= off.min_separation - 1e-9
 
 
@@ -67,4 +163,6 @@ def test_safety_section_is_validated() -> None:
         mission_from_mapping({"safety": {"n_turn": 1}}, "m.yaml")
     with pytest.raises(MissionError, match="safety.nope"):
         mission_from_mapping({"safety": {"nope": 1}}, "m.yaml")
-    assert mission_from_mapping({"safety": {"enabled": True}}, "m.yaml").safety.enabled
+    with pytest.raises(MissionError, match="refine must be an integer"):
+        mission_from_mapping({"safety": {"refine": -1}}, "m.yaml")
+    assert not mission_from_mapping({"safety": {"enabled": False}}, "m.yaml").safety.enabled

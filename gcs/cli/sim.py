@@ -122,6 +122,7 @@ def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: st
             if seed < 0:
                 raise MissionError(f"{path}: --seed: must be a non-negative integer, got {seed}")
             m = m.with_seed(seed)
+        warn_pinches(m, path)
     except MissionError as exc:
         sys.stderr.write(f"fwswarm: {exc}\n")
         return None
@@ -130,6 +131,22 @@ def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: st
                          f"`fwswarm run`; {ideal_only} runs only the ideal in-process path (remove the key)\n")
         return None
     return m
+
+
+def warn_pinches(m: Any, path: str) -> None:
+    """One warning line on stderr when two obstacles leave a gap narrower than the formation's turning corridor
+    (:func:`gcs.mission.initial.turning_corridor`). The flight goes ahead: the safety layer still acts there,
+    but its separation argument (``docs/algorithm.md`` 5.1) does not cover a group pushed through such a gap."""
+    from gcs.mission.initial import obstacle_pinches, turning_corridor
+    from gcs.mission.schema import generate_obstacles
+
+    pinches = obstacle_pinches(m, generate_obstacles(m))
+    if pinches:
+        i, j, gap = min(pinches, key=lambda p: p[2])
+        sys.stderr.write(f"fwswarm: warning: {path} (seed {m.seed}): {len(pinches)} obstacle gap(s) narrower than the "
+                         f"{turning_corridor(m):.2f} m a group needs to turn away in (narrowest: {gap:.2f} m, obstacles "
+                         f"{i} and {j}); the safety layer's separation argument does not cover a group pushed through "
+                         "(docs/algorithm.md 5.1)\n")
 
 
 def fmt(value: Any, digits: int = 3) -> str:

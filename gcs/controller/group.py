@@ -98,9 +98,11 @@ from protocol.linkloss import LinkLoss
 from protocol.mission_xfer import MissionReceiver, items_to_fence_circles, items_to_route
 from protocol.rxfilter import SiftStats, sift_frames
 from protocol.stream import crc_extra_table
+from swarm.airframe import AirframeLimits, limits_array
 from swarm.law import N_DIAG, law41_kernel, pack_law_params
 from swarm.olfati import olfati_kernel, pack_olfati_params
 from swarm.params import sigma_norm_scalar
+from swarm.safety import SAFETY_OUTCOMES, pack_safety_params, safety_filter_s
 from swarm.structure import block_edges
 
 __all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up",
@@ -266,6 +268,10 @@ class GroupController:
         self._prm_version = -1
         self._law_prm = pack_law_params(mission.law)
         self._os_prm = pack_olfati_params(mission.baseline)
+        self._safety_prm = pack_safety_params(mission.safety, mission.metrics.r_uav)
+        self._lim = limits_array(mission.airframe)
+        self.safety_outcomes = [0] * len(SAFETY_OUTCOMES)
+        """Member control steps of the safety layer by outcome (:data:`swarm.safety.SAFETY_OUTCOMES`)."""
         self.members: list[Member | None] = []
         self.member_link = LinkLoss(0)
         """Sequence-gap loss on each member's link to this controller (index: member)."""
@@ -920,6 +926,7 @@ class GroupController:
         ctrl = np.flatnonzero(alive[:n] & ~failed[:n]).astype(np.int64)
         self.n_controlled = int(ctrl.size)
         u = np.zeros((max(1, ctrl.size), 2))
+        cand_ptr = cand_idx = obs_c = obs_r = None
         if ctrl.size:
             assert self.route is not None
             t0_ms, q0x, q0y, vx, vy = self.route
@@ -944,6 +951,9 @@ class GroupController:
         tau_v = self.mission.time.tau_v
         stall = self.mission.time.stall_turn
         dt = self.mission.time.dt
+        safety = self.mission.safety.enabled and cand_ptr is not None
+        if safety:  # the same inputs as the engine's: the view's positions, headings, speeds, velocities
+            speed = np.hypot(p[:, 0], p[:, 1])
         for k, m in enumerate(members):
             if m.adapter is None or not (m.up or self.lockstep):  # not brought up (yet): not ours to command
                 continue
@@ -958,6 +968,10 @@ class GroupController:
                     unmet = -nvc - (v - lim.v_min) / dt
                     if unmet > 0.0:
                         npc = npc - unmet / v if npc < 0.0 else npc + unmet / v
+                if safety:  # swarm.safety's layer on the final command, from what this controller observes
+                    nvc, npc, outcome = safety_filter_s(k, q, heading, speed, p, alive, cand_ptr, cand_idx, obs_c,
+                                                        obs_r, nvc, npc, self._lim, self._safety_prm)
+                    self.safety_outcomes[outcome] += 1
                 v_sp = min(max(v + nvc * tau_v, lim.v_min), lim.v_max)
                 r_sp = min(max(npc, -lim.w_max), lim.w_max)
             else:  # broken down, lost, or not heard: a hold command that answers the frame
@@ -1069,8 +1083,10 @@ def warm_up() -> None:
     qr = np.zeros(2)
     pr = np.array([0.4, 0.0])
     u = np.zeros((2, 2))
-    from swarm.params import LawParams, OlfatiParams
+    from swarm.params import LawParams, OlfatiParams, SafetyParams
 
+    safety_filter_s(0, q, heading, np.hypot(p[:, 0], p[:, 1]), p, alive, cp, ci, obs_c, obs_r, 0.0, 0.0,
+                    limits_array(AirframeLimits()), pack_safety_params(SafetyParams(enabled=True), 0.2))
     law41_kernel(ctrl, q, p, heading, group, flags, alive, slot, mp, mi, one, one, one, cp, ci, obs_c, obs_r, qr, pr,
                  pack_law_params(LawParams()), u, np.zeros((2, _nd)))
     olfati_kernel(ctrl, q, p, alive, cp, ci, obs_c, obs_r, qr, pr, pack_olfati_params(OlfatiParams()), u)

@@ -33,7 +33,7 @@ from swarm.detour import plan_detours
 from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
-from swarm.safety import safety_filter_s
+from swarm.safety import SAFETY_SCREENED, filter_lists, safety_filter_s, safety_reach, safety_screen_s
 from vehicle_sim.layout import Field
 from vehicle_sim.model import (
     REBUILD,
@@ -165,6 +165,9 @@ class Control(NamedTuple):
     diag: Annotated[np.ndarray, Field((_N, N_DIAG), doc="kernel diagnostics, by controlled-UAV order")]
     nb_ptr: Annotated[np.ndarray, Field(("N1",), np.int64, 0, "controller neighbour lists (CSR)")]
     nb_idx: Annotated[np.ndarray, Field(("C",), np.int64, 0)]
+    sf_ptr: Annotated[np.ndarray, Field(("N1",), np.int64, 0, "safety layer's lists (CSR): the controller lists"
+                                                                " within its reach + skin")]
+    sf_idx: Annotated[np.ndarray, Field(("C",), np.int64, 0)]
     plan_state: Annotated[np.ndarray, Field(("G", "P"), doc="detour planner state")]
     grp_off: Annotated[np.ndarray, Field(("G", 4), doc="group detour offsets (m, m/s)")]
     slot_eff: Annotated[np.ndarray, Field((_N, 4), doc="slots law (41) steers to (m, m/s)")]
@@ -177,6 +180,7 @@ class EngineAcc(NamedTuple):
     k_cmd_max: Annotated[np.ndarray, Field((1,), doc="max commanded curvature |n_psi_cmd|/v (1/m)")]
     n_log: Annotated[np.ndarray, Field((1,), np.int64, 0, "log records written")]
     nb_needed: Annotated[np.ndarray, Field((1,), np.int64, 0, "neighbour capacity needed after overflow")]
+    safety: Annotated[np.ndarray, Field((4,), np.int64, 0, "safety layer outcomes (UAV control steps), by SAFETY_*")]
 
 
 class LogBuffers(NamedTuple):
@@ -240,6 +244,7 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
     v_max = fp.lim[0, LIM_V_MAX]
     safety_on = safety_prm.shape[0] > 0 and safety_prm[0] > 0.5
     skin = 2.0 * v_max * dt * REBUILD
+    sf_reach = safety_reach(safety_prm, v_max) if safety_on else 0.0
     pairs_ok = cfg.search >= max(2.0, 5.0 * fp.d_coll)  # the controller lists cover the tracked range
     for k in range(k0, k1):
         t = k * dt
@@ -253,6 +258,8 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
             if cnt < 0:
                 acc.nb_needed[0] = -cnt
                 return k
+            if safety_on:  # the safety layer's shorter lists, filtered from these (a superset)
+                filter_lists(s.pos, c.nb_ptr, c.nb_idx, sf_reach + skin, c.sf_ptr, c.sf_idx)
             if pairs_ok:  # collision pairs filtered from these lists (a superset), not searched again
                 if pw.cl_idx.shape[0] < c.nb_idx.shape[0]:
                     pw.needed[0] = c.nb_idx.shape[0]
@@ -302,8 +309,14 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
                 if cfg.stall_turn:
                     npc = stall_turn_s(nvc, npc, s.v[i], dt, v_min)
                 if safety_on:  # swarm.safety's filter on the final command (packed parameters, [0] = on)
-                    nvc, npc = safety_filter_s(i, s.pos, s.phi, s.v, vel, s.alive, c.nb_ptr, c.nb_idx, obs_c, obs_r,
-                                               nvc, npc, fp.lim[0 if fp.lim.shape[0] == 1 else i], safety_prm)
+                    lim_i = fp.lim[0 if fp.lim.shape[0] == 1 else i]
+                    if safety_screen_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr, c.sf_idx, obs_c, obs_r, nvc,
+                                       npc, lim_i, safety_prm):
+                        nvc, npc, outcome = safety_filter_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr, c.sf_idx,
+                                                            obs_c, obs_r, nvc, npc, lim_i, safety_prm)
+                        acc.safety[outcome] += 1
+                    else:
+                        acc.safety[SAFETY_SCREENED] += 1
                 c.nv_cmd[i] = nvc
                 c.npsi_cmd[i] = npc
                 c.u_cmd[i, 0] = c.u[t2, 0]

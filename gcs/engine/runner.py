@@ -76,6 +76,8 @@ class SimResult:
             UAV-obstacle surface gap (m).
         wall_time_s: wall time of the main loop only (T_p); sim_time_s: simulated seconds.
         launch_t: [N] launch times (s, -inf: flying from the start) when the mission has joins, else None.
+        safety_outcomes: UAV control steps of the safety layer by outcome (screened, nominal checked,
+            modified, infeasible; :mod:`swarm.safety`), all 0 when it is off.
     """
 
     mission: Mission
@@ -97,6 +99,7 @@ class SimResult:
     sim_time_s: float
     n_steps: int
     fields: tuple[str, ...] = field(default=LOG_FIELDS)
+    safety_outcomes: tuple[int, int, int, int] = (0, 0, 0, 0)
     launch_t: np.ndarray | None = None
 
     def f(self, name: str) -> np.ndarray:
@@ -197,7 +200,8 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
         evs += drain_collisions(ev)
         if k_next < k_end:
             if acc.nb_needed[0] > 0:
-                c = c._replace(nb_idx=np.zeros(int(acc.nb_needed[0] * 1.5) + 16, dtype=np.int64))
+                cap = int(acc.nb_needed[0] * 1.5) + 16
+                c = c._replace(nb_idx=np.zeros(cap, dtype=np.int64), sf_idx=np.zeros(cap, dtype=np.int64))
                 acc.nb_needed[0] = 0
             if pw.needed[0] > 0:
                 pw = grow_pair_work(pw)
@@ -212,4 +216,5 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
         min_separation=float(st.min_sep[0]), min_obstacle_gap=float(st.min_obs_gap[0]),
         wall_time_s=wall, sim_time_s=n_steps * dt, n_steps=n_steps,
         launch_t=m.launch_times() if m.join else None,
+        safety_outcomes=(int(acc.safety[0]), int(acc.safety[1]), int(acc.safety[2]), int(acc.safety[3])),
     )

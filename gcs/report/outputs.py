@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from gcs.engine.runner import SimResult
+from gcs.mission.initial import obstacle_pinches, turning_corridor
 from gcs.mission.schema import Mission
 from gcs.report.outdir import check_output_dir, folder_contents, prepare_output_dir
 from gcs.report.trajectory import (
@@ -49,6 +50,7 @@ from gcs.report.trajectory import (
 )
 from swarm.energy import EnergySeries, energy_series
 from swarm.metrics import Indicators, MetricInput, Tolerances, table1_indicators
+from swarm.safety import SAFETY_OUTCOMES
 from swarm.structure import member_lists
 from vehicle_sim.model import CollisionEvent
 
@@ -287,6 +289,12 @@ def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, obj
     }
     for k, v in ind.as_dict().items():
         doc.setdefault(k, v)
+    if "safety_screened" in sc:
+        doc["safety"] = {k: int(sc.get(f"safety_{k}", 0)) for k in SAFETY_OUTCOMES}
+    if mission is not None and tr.obstacles.shape[0] > 1:
+        doc["obstacle_pinches"] = [{"obstacles": [i, j], "gap_m": gap} for i, j, gap in
+                                   obstacle_pinches(mission, tr.obstacles)]
+        doc["turning_corridor_m"] = turning_corridor(mission)
     if tr.detour is not None and tr.method == "ltm":
         doc["planner"] = planner_summary(tr.t, tr.detour)
     if tr.launch_t is not None:

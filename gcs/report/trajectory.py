@@ -17,6 +17,7 @@ from gcs.engine.runner import SimResult
 from gcs.mission.schema import MetricConfig
 from swarm.airframe import G0, AirframeLimits
 from swarm.metrics import Tolerances
+from swarm.safety import SAFETY_OUTCOMES
 
 __all__ = ["Trajectory", "trajectory_from_result", "tolerances_from", "json_safe", "save_trajectory",
            "load_trajectory", "savez"]
@@ -111,7 +112,9 @@ def trajectory_from_result(res: SimResult) -> Trajectory:
         area_a=m.area_a, area_b=m.area_b,
         scalars={"k_traj_max": res.k_traj_max, "k_cmd_max": res.k_cmd_max, "min_separation": res.min_separation,
                  "min_obstacle_gap": res.min_obstacle_gap, "wall_time_s": res.wall_time_s,
-                 "sim_time_s": res.sim_time_s},
+                 "sim_time_s": res.sim_time_s,
+                 **({f"safety_{k}": float(n) for k, n in zip(SAFETY_OUTCOMES, res.safety_outcomes, strict=True)}
+                    if res.mission.safety.enabled else {})},
         tolerances=tolerances_from(m.metrics, m.airframe), detour=res.detour, launch_t=res.launch_t,
     )
 
