@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -190,6 +191,9 @@ CHANGED: dict[str, str] = {
     "law-not-mapping": "m.yaml: law: must be a mapping, got int",
     # the field's type is checked before the dataclass's __post_init__: the message names the key as a path
     "safety-enabled": "m.yaml: safety.enabled: must be true or false, got 'on'",
+    # issue 18 added the safety layer's refine key
+    "safety-unknown": "m.yaml: safety.nope: unknown parameter (known: d_obstacle, d_uav, enabled, horizon, n_turn, "
+                      "refine, speed_tau, substep)",
     # issue 15 added the bring-up keys to the mavlink section: the list of allowed keys names them
     "mavlink-unknown": "m.yaml: mavlink.speed: unknown key (allowed: adapter, bringup_timeout, clock, position, profile, "
                        "require_all, signing_passphrase_env, start, timing, traffic)",
@@ -203,11 +207,18 @@ ADDED_SINCE: dict[str, Any] = {"mavlink_bringup_timeout": 60.0, "mavlink_require
 of the comparison when they hold the default, so every file that does not set them still compares."""
 
 
+CHANGED_SINCE = {"safety"}
+"""Mission sections whose defaults changed on purpose after the baseline was written (issue 18: the safety layer
+on by default, d_uav 0.45 m, 0.05 s samples, and its ``refine`` key): left out of the comparison; how they load
+is tested in ``tests/test_safety.py`` and ``tests/test_mission_schema.py``."""
+
+
 def canonical(x: Any) -> str:
     """A text that changes when any field of ``x`` changes value or Python type (arrays: dtype, shape, bytes)."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         inner = ", ".join(f"{f.name}={canonical(getattr(x, f.name))}" for f in dataclasses.fields(x)
-                          if not (f.name in ADDED_SINCE and getattr(x, f.name) == ADDED_SINCE[f.name]))
+                          if not (f.name in ADDED_SINCE and getattr(x, f.name) == ADDED_SINCE[f.name])
+                          and not (f.name in CHANGED_SINCE and type(x).__name__ == "Mission"))
         return f"{type(x).__name__}({inner})"
     if isinstance(x, np.ndarray):
         return f"ndarray({x.dtype}, {x.shape}, {hashlib.sha256(np.ascontiguousarray(x).tobytes()).hexdigest()[:16]})"
@@ -269,7 +280,8 @@ def baseline() -> dict[str, Any]:
 @pytest.mark.parametrize("path", BASELINE_FILES, ids=_relative)
 def test_every_mission_loads_to_the_same_mission(path: Path, baseline: dict[str, Any]) -> None:
     assert _relative(path) in baseline["missions"], "a new mission file: add it to the baseline"
-    assert _loaded(path) == baseline["missions"][_relative(path)]
+    stored = re.sub(r"safety=SafetyParams\([^()]*\), ", "", baseline["missions"][_relative(path)])  # CHANGED_SINCE
+    assert _loaded(path) == stored
 
 
 @pytest.mark.parametrize("label", sorted(INVALID))

@@ -60,9 +60,9 @@ def test_formation_neighbours_at_cruise_are_screened_out() -> None:
     world = _world(1.5, heading_b=0.0, speed=0.4)
     assert _filter(world, 0, 0.0, 0.0)[2] == SAFETY_SCREENED
     assert _filter(world, 0, 2.0, 0.0)[2] == SAFETY_SCREENED  # speeding up to v_max: 0.6 m closer at most
-    # 0.9 m behind, a hard turn could bend the path by up to 0.5 x 0.4 x 2 x 1 x 1.1 = 0.44 m: not provably
-    # clear (0.5 + 0.44 > 0.9), so it is predicted -- and found harmless
-    assert _filter(_world(0.9, heading_b=0.0, speed=0.4), 0, 0.0, 2.0)[2] == SAFETY_NOMINAL
+    # 0.85 m behind, a hard turn could bend the path by up to 0.5 x 0.4 x 2 x 1 x 1.05 = 0.42 m: not provably
+    # clear (0.45 + 0.42 > 0.85), so it is predicted -- and found harmless
+    assert _filter(_world(0.85, heading_b=0.0, speed=0.4), 0, 0.0, 2.0)[2] == SAFETY_NOMINAL
 
 
 def test_head_on_the_layer_turns_away_minimally_and_keeps_v_min() -> None:
