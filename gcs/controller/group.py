@@ -102,7 +102,7 @@ from swarm.airframe import AirframeLimits, limits_array
 from swarm.law import N_DIAG, law41_kernel, pack_law_params
 from swarm.olfati import olfati_kernel, pack_olfati_params
 from swarm.params import sigma_norm_scalar
-from swarm.safety import SAFETY_OUTCOMES, pack_safety_params, safety_filter_s
+from swarm.safety import SAFETY_INFEASIBLE, SAFETY_MODIFIED, SAFETY_OUTCOMES, pack_safety_params, safety_filter_s
 from swarm.structure import block_edges
 
 __all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up",
@@ -1054,7 +1054,8 @@ class GroupController:
             max(self.last_ms, 0), self.group, self.state(), 1 if self.assigned else 0, self.n_members,
             self.n_controlled, first.adapter.code if first and first.adapter else 0, min(self.n_traffic, 65535),
             self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
-            min(self.rejected, 65535), *(min(x, 2**32 - 1) for x in self.member_link.totals()))
+            min(self.rejected, 65535), *(min(x, 2**32 - 1) for x in self.member_link.totals()),
+            min(self.safety_outcomes[SAFETY_MODIFIED], 2**32 - 1), min(self.safety_outcomes[SAFETY_INFEASIBLE], 2**32 - 1))
 
 
 def warm_up() -> None:

@@ -869,7 +869,8 @@ class GroundStation:
         self._shifted = shifted
 
     def controller_summary(self) -> dict[str, Any]:
-        """What the controllers last reported: frames computed, late frames, compute time (us), rejections."""
+        """What the controllers last reported: frames computed, late frames, compute time (us), rejections, the
+        member commands their safety layer changed (and those with no admissible command)."""
         per: dict[str, dict[str, float]] = {}
         for g, msg in sorted(self.ctl_status.items()):
             per[str(g)] = {"frames": int(msg.frames), "late_frames": int(msg.late_frames),
@@ -877,10 +878,14 @@ class GroundStation:
                            "rejected": int(msg.rejected), "adapter": int(msg.adapter), "traffic": int(msg.traffic),
                            "member_packets": int(msg.member_packets),
                            "member_packets_lost": int(msg.member_packets_lost),
+                           "safety_modified": int(msg.safety_modified),
+                           "safety_infeasible": int(msg.safety_infeasible),
                            "latency_ms": float(self.ctl_rtt_ms[g])}
         frames = [v["frames"] for v in per.values()]
         return {"groups": per, "frames_total": int(sum(frames)),
                 "late_frames_total": int(sum(v["late_frames"] for v in per.values())),
+                "safety_modified_total": int(sum(v["safety_modified"] for v in per.values())),
+                "safety_infeasible_total": int(sum(v["safety_infeasible"] for v in per.values())),
                 "compute_us_max": max((v["compute_us_max"] for v in per.values()), default=0)}
 
     # ------------------------------------------------------------------ monitor

@@ -8437,22 +8437,22 @@ class MAVLink_fwswarm_group_status_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_FWSWARM_GROUP_STATUS
     msgname = "FWSWARM_GROUP_STATUS"
-    fieldnames = ["time_boot_ms", "group_id", "state", "assigned", "members", "controlled", "adapter", "traffic", "frames", "late_frames", "compute_us", "compute_us_max", "rejected", "member_packets", "member_packets_lost"]
-    ordered_fieldnames = ["time_boot_ms", "frames", "late_frames", "compute_us", "compute_us_max", "group_id", "traffic", "rejected", "state", "assigned", "members", "controlled", "adapter", "member_packets", "member_packets_lost"]
-    fieldtypes = ["uint32_t", "uint16_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "uint16_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint16_t", "uint32_t", "uint32_t"]
+    fieldnames = ["time_boot_ms", "group_id", "state", "assigned", "members", "controlled", "adapter", "traffic", "frames", "late_frames", "compute_us", "compute_us_max", "rejected", "member_packets", "member_packets_lost", "safety_modified", "safety_infeasible"]
+    ordered_fieldnames = ["time_boot_ms", "frames", "late_frames", "compute_us", "compute_us_max", "group_id", "traffic", "rejected", "state", "assigned", "members", "controlled", "adapter", "member_packets", "member_packets_lost", "safety_modified", "safety_infeasible"]
+    fieldtypes = ["uint32_t", "uint16_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "uint16_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint16_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {"state": "FWSWARM_CONTROLLER_STATE", "adapter": "FWSWARM_ADAPTER"}
     fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "compute_us": "us", "compute_us_max": "us"}
-    native_format = bytearray(b"<IIIIIHHHBBBBBII")
-    orders = [0, 5, 8, 9, 10, 11, 12, 6, 1, 2, 3, 4, 7, 13, 14]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<IIIIIHHHBBBBBIIII")
+    orders = [0, 5, 8, 9, 10, 11, 12, 6, 1, 2, 3, 4, 7, 13, 14, 15, 16]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 107
-    unpacker = struct.Struct("<IIIIIHHHBBBBBII")
+    unpacker = struct.Struct("<IIIIIHHHBBBBBIIII")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_boot_ms: int, group_id: int, state: int, assigned: int, members: int, controlled: int, adapter: int, traffic: int, frames: int, late_frames: int, compute_us: int, compute_us_max: int, rejected: int, member_packets: int = 0, member_packets_lost: int = 0):
+    def __init__(self, time_boot_ms: int, group_id: int, state: int, assigned: int, members: int, controlled: int, adapter: int, traffic: int, frames: int, late_frames: int, compute_us: int, compute_us_max: int, rejected: int, member_packets: int = 0, member_packets_lost: int = 0, safety_modified: int = 0, safety_infeasible: int = 0):
         MAVLink_message.__init__(self, MAVLink_fwswarm_group_status_message.id, MAVLink_fwswarm_group_status_message.msgname)
         self._fieldnames = MAVLink_fwswarm_group_status_message.fieldnames
         self._instance_field = MAVLink_fwswarm_group_status_message.instance_field
@@ -8472,9 +8472,11 @@ class MAVLink_fwswarm_group_status_message(MAVLink_message):
         self.rejected = rejected
         self.member_packets = member_packets
         self.member_packets_lost = member_packets_lost
+        self.safety_modified = safety_modified
+        self.safety_infeasible = safety_infeasible
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.frames, self.late_frames, self.compute_us, self.compute_us_max, self.group_id, self.traffic, self.rejected, self.state, self.assigned, self.members, self.controlled, self.adapter, self.member_packets, self.member_packets_lost), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.frames, self.late_frames, self.compute_us, self.compute_us_max, self.group_id, self.traffic, self.rejected, self.state, self.assigned, self.members, self.controlled, self.adapter, self.member_packets, self.member_packets_lost, self.safety_modified, self.safety_infeasible), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -23388,7 +23390,7 @@ class MAVLink(object):
         """
         self.send(self.fwswarm_notice_encode(target_system, target_component, effective_ms, seq, icao, aircraft, state), force_mavlink1=force_mavlink1)
 
-    def fwswarm_group_status_encode(self, time_boot_ms: int, group_id: int, state: int, assigned: int, members: int, controlled: int, adapter: int, traffic: int, frames: int, late_frames: int, compute_us: int, compute_us_max: int, rejected: int, member_packets: int = 0, member_packets_lost: int = 0) -> MAVLink_fwswarm_group_status_message:
+    def fwswarm_group_status_encode(self, time_boot_ms: int, group_id: int, state: int, assigned: int, members: int, controlled: int, adapter: int, traffic: int, frames: int, late_frames: int, compute_us: int, compute_us_max: int, rejected: int, member_packets: int = 0, member_packets_lost: int = 0, safety_modified: int = 0, safety_infeasible: int = 0) -> MAVLink_fwswarm_group_status_message:
         """
         Group controller to ground station, a few times per second: what the
         controller is doing.
@@ -23408,11 +23410,13 @@ class MAVLink(object):
         rejected                  : Commands the members answered with a COMMAND_ACK other than ACCEPTED. (type:uint16_t)
         member_packets            : Packets received from the members' autopilots on the controller's own links, so far. (type:uint32_t)
         member_packets_lost        : Packets lost on those links so far, from gaps in their MAVLink sequence numbers. (type:uint32_t)
+        safety_modified           : Member commands the safety layer changed so far (a conflict was predicted within its horizon). (type:uint32_t)
+        safety_infeasible         : Member commands for which the safety layer found no admissible command so far (it flew the one with the largest margin). (type:uint32_t)
 
         """
-        return MAVLink_fwswarm_group_status_message(time_boot_ms, group_id, state, assigned, members, controlled, adapter, traffic, frames, late_frames, compute_us, compute_us_max, rejected, member_packets, member_packets_lost)
+        return MAVLink_fwswarm_group_status_message(time_boot_ms, group_id, state, assigned, members, controlled, adapter, traffic, frames, late_frames, compute_us, compute_us_max, rejected, member_packets, member_packets_lost, safety_modified, safety_infeasible)
 
-    def fwswarm_group_status_send(self, time_boot_ms: int, group_id: int, state: int, assigned: int, members: int, controlled: int, adapter: int, traffic: int, frames: int, late_frames: int, compute_us: int, compute_us_max: int, rejected: int, member_packets: int = 0, member_packets_lost: int = 0, force_mavlink1: bool = False) -> None:
+    def fwswarm_group_status_send(self, time_boot_ms: int, group_id: int, state: int, assigned: int, members: int, controlled: int, adapter: int, traffic: int, frames: int, late_frames: int, compute_us: int, compute_us_max: int, rejected: int, member_packets: int = 0, member_packets_lost: int = 0, safety_modified: int = 0, safety_infeasible: int = 0, force_mavlink1: bool = False) -> None:
         """
         Group controller to ground station, a few times per second: what the
         controller is doing.
@@ -23432,9 +23436,11 @@ class MAVLink(object):
         rejected                  : Commands the members answered with a COMMAND_ACK other than ACCEPTED. (type:uint16_t)
         member_packets            : Packets received from the members' autopilots on the controller's own links, so far. (type:uint32_t)
         member_packets_lost        : Packets lost on those links so far, from gaps in their MAVLink sequence numbers. (type:uint32_t)
+        safety_modified           : Member commands the safety layer changed so far (a conflict was predicted within its horizon). (type:uint32_t)
+        safety_infeasible         : Member commands for which the safety layer found no admissible command so far (it flew the one with the largest margin). (type:uint32_t)
 
         """
-        self.send(self.fwswarm_group_status_encode(time_boot_ms, group_id, state, assigned, members, controlled, adapter, traffic, frames, late_frames, compute_us, compute_us_max, rejected, member_packets, member_packets_lost), force_mavlink1=force_mavlink1)
+        self.send(self.fwswarm_group_status_encode(time_boot_ms, group_id, state, assigned, members, controlled, adapter, traffic, frames, late_frames, compute_us, compute_us_max, rejected, member_packets, member_packets_lost, safety_modified, safety_infeasible), force_mavlink1=force_mavlink1)
 
     def sensor_offsets_encode(self, mag_ofs_x: int, mag_ofs_y: int, mag_ofs_z: int, mag_declination: float, raw_press: int, raw_temp: int, gyro_cal_x: float, gyro_cal_y: float, gyro_cal_z: float, accel_cal_x: float, accel_cal_y: float, accel_cal_z: float) -> MAVLink_sensor_offsets_message:
         """

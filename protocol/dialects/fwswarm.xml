@@ -120,6 +120,8 @@
       <extensions/>
       <field type="uint32_t" name="member_packets">Packets received from the members' autopilots on the controller's own links, so far.</field>
       <field type="uint32_t" name="member_packets_lost">Packets lost on those links so far, from gaps in their MAVLink sequence numbers.</field>
+      <field type="uint32_t" name="safety_modified">Member commands the safety layer changed so far (a conflict was predicted within its horizon).</field>
+      <field type="uint32_t" name="safety_infeasible">Member commands for which the safety layer found no admissible command so far (it flew the one with the largest margin).</field>
     </message>
   </messages>
 </mavlink>

@@ -83,15 +83,47 @@ def test_breakdown_and_planner_are_the_same_both_ways(tmp_path: Path) -> None:
     assert sorted(b["i"] for b in truth["breakdowns"]) == list(range(9, 18))
 
 
+_JAMMED_START = "initial: {position_jitter: 0.7, heading_jitter_deg: 90.0}\n"
+"""Aircraft up to 0.7 m off their slots, headings 90 degrees apart: without the safety layer two collide."""
+
+
+def _jammed(safety: bool) -> str:
+    return (MINI.read_text().replace("t_end: 50.0", "t_end: 8.0").replace("seed: 1", "seed: 3") + _JAMMED_START
+            + ("" if safety else "safety: {enabled: false}\n"))
+
+
 def test_collisions_are_the_same_both_ways(tmp_path: Path) -> None:
-    text = (MINI.read_text().replace("t_end: 50.0", "t_end: 8.0").replace("seed: 1", "seed: 3")
-            + "initial: {position_jitter: 0.7, heading_jitter_deg: 90.0}\n")
-    udp, loop = _both_ways(tmp_path, _mission(tmp_path, text))
+    udp, loop = _both_ways(tmp_path, _mission(tmp_path, _jammed(safety=False)))
     _assert_same(udp, loop)
     a = json.loads((udp / "sim_truth.json").read_text())["collisions"]
     b = json.loads((loop / "sim_truth.json").read_text())["collisions"]
     assert a, "the mission was meant to start with a collision"
     assert a == b
+
+
+def _weak_law(safety: bool) -> str:
+    """Aircraft-aircraft repulsion and approach damping off (only the in-group potential keeps group-mates
+    apart), a jittered start: without the safety layer two group-mates collide at t = 1.6 s."""
+    return (MINI.read_text().replace("t_end: 50.0", "t_end: 10.0").replace("seed: 1", "seed: 8")
+            + "initial: {position_jitter: 0.5, heading_jitter_deg: 90.0}\nlaw: {aircraft_gain: 0.0, k_app: 0.0}\n"
+            + f"safety: {{enabled: {'true' if safety else 'false'}}}\n")
+
+
+def test_safety_layer_runs_in_the_controllers(tmp_path: Path) -> None:
+    """A start that collides without the layer (checked in-process); with it the group controllers change their
+    members' commands from what they observe over MAVLink, nobody collides, and the run over UDP and the
+    loopback run are the same flight."""
+    off = tmp_path / "off"
+    proc = _cli("sim", str(_mission(tmp_path, _weak_law(safety=False))), "--no-figures", "--out", str(off))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads((off / "metrics.json").read_text())["collisions"], "the mission was meant to collide"
+    udp, loop = _both_ways(tmp_path, _mission(tmp_path, _weak_law(safety=True)))
+    _assert_same(udp, loop)
+    for run in (udp, loop):
+        assert json.loads((run / "sim_truth.json").read_text())["collisions"] == []
+        doc = json.loads((run / "metrics.json").read_text())
+        assert doc["controllers"]["safety_modified_total"] > 0, doc["controllers"]
+        assert doc["min_separation"] >= 0.4
 
 
 @pytest.mark.parametrize("profile", ["arduplane"])
