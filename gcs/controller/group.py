@@ -926,16 +926,15 @@ class GroupController:
         ctrl = np.flatnonzero(alive[:n] & ~failed[:n]).astype(np.int64)
         self.n_controlled = int(ctrl.size)
         u = np.zeros((max(1, ctrl.size), 2))
-        cand_ptr = cand_idx = obs_c = obs_r = None
+        cand_ptr, cand_idx = _all_candidates(n, mv)
+        obs_c = np.ascontiguousarray(self.obstacles[:, :2])
+        obs_r = np.ascontiguousarray(self.obstacles[:, 2])
         if ctrl.size:
             assert self.route is not None
             t0_ms, q0x, q0y, vx, vy = self.route
             t = (ms - t0_ms) / 1000.0
             qr = np.array([q0x + vx * t, q0y + vy * t])
             pr = np.array([vx, vy])
-            cand_ptr, cand_idx = _all_candidates(n, mv)
-            obs_c = np.ascontiguousarray(self.obstacles[:, :2])
-            obs_r = np.ascontiguousarray(self.obstacles[:, 2])
             if self.mission.method == "ltm":
                 mp, mi, ma, mpot, mds = self._member_lists(n)
                 diag = np.zeros((ctrl.size, N_DIAG))
@@ -951,7 +950,7 @@ class GroupController:
         tau_v = self.mission.time.tau_v
         stall = self.mission.time.stall_turn
         dt = self.mission.time.dt
-        safety = self.mission.safety.enabled and cand_ptr is not None
+        safety = self.mission.safety.enabled and ctrl.size > 0
         if safety:  # the same inputs as the engine's: the view's positions, headings, speeds, velocities
             speed = np.hypot(p[:, 0], p[:, 1])
         for k, m in enumerate(members):
@@ -1050,11 +1049,12 @@ class GroupController:
     def status_message(self) -> Any:
         """This controller's FWSWARM_GROUP_STATUS."""
         first = next((m for m in self._members() if m.adapter is not None), None)
+        packets, lost = self.member_link.totals()
         return fwd.MAVLink_fwswarm_group_status_message(
             max(self.last_ms, 0), self.group, self.state(), 1 if self.assigned else 0, self.n_members,
             self.n_controlled, first.adapter.code if first and first.adapter else 0, min(self.n_traffic, 65535),
             self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
-            min(self.rejected, 65535), *(min(x, 2**32 - 1) for x in self.member_link.totals()),
+            min(self.rejected, 65535), min(packets, 2**32 - 1), min(lost, 2**32 - 1),
             min(self.safety_outcomes[SAFETY_MODIFIED], 2**32 - 1), min(self.safety_outcomes[SAFETY_INFEASIBLE], 2**32 - 1))
 
 
