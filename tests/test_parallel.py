@@ -111,7 +111,11 @@ def test_baseline_neighbour_reach_follows_its_own_parameters() -> None:
     ltm = neighbour_reach(m)
     assert ltm == pytest.approx(m.law.search_radius(m.airframe.v_max))
     os_m = m.with_method("olfati-saber")
-    assert neighbour_reach(os_m) == pytest.approx(max(m.baseline.r, 2.0))
+    # with the safety layer on (the default), the list also reaches as far as the layer looks
+    layer = m.safety.d_uav + 2.0 * m.airframe.v_max * m.safety.horizon
+    assert neighbour_reach(os_m) == pytest.approx(max(m.baseline.r, 2.0, layer))
+    off = dataclasses.replace(os_m, safety=dataclasses.replace(m.safety, enabled=False))
+    assert neighbour_reach(off) == pytest.approx(max(m.baseline.r, 2.0))
     wide = dataclasses.replace(os_m, baseline=dataclasses.replace(m.baseline, r=3.3))
     assert neighbour_reach(wide) == pytest.approx(3.3)
     # the baseline's range does not widen the proposed method's list any more, and vice versa
