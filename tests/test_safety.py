@@ -166,3 +166,27 @@ def test_safety_section_is_validated() -> None:
     with pytest.raises(MissionError, match="refine must be an integer"):
         mission_from_mapping({"safety": {"refine": -1}}, "m.yaml")
     assert not mission_from_mapping({"safety": {"enabled": False}}, "m.yaml").safety.enabled
+
+
+def test_obstacle_pinches_name_the_gaps_narrower_than_a_groups_turning_corridor() -> None:
+    from gcs.mission.initial import obstacle_pinches, turning_corridor
+
+    m = mission_from_mapping({"structure": {"a": 2, "b": 2, "block_size": [3, 3], "spacing": [1.5, 1.5]}})
+    # a 3 x 3 block at 1.5 m (3 m) + a turning circle (1 m) + the body and the layer's clearance on both sides
+    assert turning_corridor(m) == pytest.approx(3.0 + 2 * 0.5 + 2 * (0.2 + 0.1))
+    obstacles = np.array([[0.0, 0.0, 1.0], [6.0, 0.0, 1.0], [30.0, 0.0, 2.0]])  # gaps 4.0 m, 22 m, 27 m
+    assert [(i, j, round(g, 6)) for i, j, g in obstacle_pinches(m, obstacles)] == [(0, 1, 4.0)]
+
+
+def test_a_mission_with_a_pinch_is_flagged_before_flight(tmp_path, capsys) -> None:
+    from gcs.cli.sim import load_for_cli
+
+    path = tmp_path / "pinch.yaml"
+    path.write_text("name: pinch\nstructure: {a: 2, b: 2, block_size: [3, 3], spacing: [1.5, 1.5]}\n"
+                    "obstacles:\n  circles: [{centre: [40.0, 20.0], radius: 1.0}, {centre: [44.0, 20.0], radius: 1.0}]\n")
+    assert load_for_cli(str(path), None, None) is not None  # flagged, not refused
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "warning" in err and "2.00 m" in err and "obstacles 0 and 1" in err
+    path.write_text(path.read_text().replace("44.0", "60.0"))
+    assert load_for_cli(str(path), None, None) is not None
+    assert capsys.readouterr().err == ""
