@@ -200,6 +200,16 @@ def summary_table(doc: dict[str, Any], title: str) -> Table:
         rows.append(("planner: groups shifted", str(pl["groups_shifted_ever"]),
                      f"at most {pl['groups_shifted_max']} at once, largest offset {fmt(pl['largest_offset_m'])} m, "
                      f"active {fmt(pl['active_s'])} s"))
+    sf = doc.get("safety")
+    if sf:
+        total = max(1, sum(sf.values()))
+        rows.append(("safety layer: commands changed", str(sf["modified"]),
+                     f"{100 * sf['modified'] / total:.3f}% of UAV control steps; no admissible command: "
+                     f"{sf['infeasible']}"))
+    ctl = doc.get("controllers")
+    if isinstance(ctl, dict) and "safety_modified_total" in ctl:
+        rows.append(("safety layer: commands changed", str(ctl["safety_modified_total"]),
+                     f"by the group controllers; no admissible command: {ctl['safety_infeasible_total']}"))
     if doc.get("failed_groups"):
         rows.append(("healthy survival", fmt(doc["healthy_survival"]), f"failed groups {doc['failed_groups']}"))
         rows.append(("reached B in formation", fmt(doc["reached_b"]),
