@@ -50,7 +50,7 @@ def main(argv: list[str]) -> int:
     ax.set_ylabel("share of layouts at or below")
     ax.set_xlim(0.3, 1.2)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(argv[0], dpi=120)
     return 0
