@@ -10,12 +10,12 @@ centre to centre, ``d_obstacle`` from the surface to the body of radius ``r_uav`
 
 The layer is inactive until a conflict is predicted:
 
-1. **Screen** (every UAV, every control step, no prediction): an aircraft j can close on UAV i
-   by at most (v_i,max + |p_j|) horizon over the horizon, where v_i,max is the largest speed the
-   nominal command reaches; an obstacle by v_i,max horizon. If no aircraft and no obstacle is
-   that close to the required clearance, the nominal command's margin is >= 0 and it is flown
-   unchanged. In open air and in formation (1.5 m spacing at 0.4 m/s, 1 s: reach 1.3 m) this is
-   the only work.
+1. **Screen** (every UAV, every control step, no prediction): the predicted path leaves the
+   straight line by a bounded amount e (speed and heading changes of the command); an aircraft
+   whose straight-line closest approach over the horizon is at least d_uav + e, and an obstacle
+   farther than the UAV can fly in the horizon, cannot make the margin negative. If every one is
+   like that, the nominal command is flown unchanged. In open air and in formation (parallel
+   neighbours 1.5 m apart) this is the only work (:func:`safety_screen_s`).
 2. **Check**: otherwise the nominal command's margin is predicted; a margin >= 0 is flown as it is.
 3. **Search**: otherwise a grid of turn rates (``n_turn`` values over [-w_lim, w_lim]) x target
    speeds (v_min, between, current, between, v_max) is evaluated; the admissible command
@@ -45,7 +45,7 @@ from swarm.params import SafetyParams
 
 __all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFETY", "SAFETY_NOMINAL",
            "SAFETY_SCREENED", "SAFETY_MODIFIED", "SAFETY_INFEASIBLE", "SAFETY_OUTCOMES", "safety_reach", "filter_lists",
-           "safety_screen_s"]
+           "safety_screen_s", "safety_resolve_s"]
 
 _EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE = range(9)
 N_SAFETY = 9
@@ -254,12 +254,21 @@ def safety_filter_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel
     within reach or its margin is >= 0, else the admissible command closest to it (grid search, then
     bisection towards the nominal), or, if none is admissible, the grid command with the largest margin.
     ``sp`` = :func:`pack_safety_params`; ``lim`` = :func:`swarm.airframe.limits_array` row."""
+    if not safety_screen_s(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, n_v_cmd, n_psi_cmd, lim, sp):
+        return n_v_cmd, n_psi_cmd, SAFETY_SCREENED
+    return safety_resolve_s(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, n_v_cmd, n_psi_cmd, lim, sp)
+
+
+@njit(cache=True, error_model="numpy")
+def safety_resolve_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel: np.ndarray, alive: np.ndarray,
+                     nb_ptr: np.ndarray, nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
+                     n_v_cmd: float, n_psi_cmd: float, lim: np.ndarray, sp: np.ndarray) -> tuple[float, float, int]:
+    """Steps 2-4 of :func:`safety_filter_s` for a command the screen did not clear (a caller that ran
+    :func:`safety_screen_s` itself calls this): check, search, refine. Returns the command and the outcome
+    (``SAFETY_NOMINAL``, ``SAFETY_MODIFIED`` or ``SAFETY_INFEASIBLE``)."""
     x0 = pos[i, 0]
     y0 = pos[i, 1]
     vi = v[i]
-    if not _anything_near(i, x0, y0, phi[i], vi, n_v_cmd, n_psi_cmd, v, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
-                          lim, sp):
-        return n_v_cmd, n_psi_cmd, SAFETY_SCREENED
     m0 = command_margin_s(i, x0, y0, phi[i], vi, n_v_cmd, n_psi_cmd, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
                           lim, sp)
     if m0 >= 0.0:

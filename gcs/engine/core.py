@@ -33,7 +33,7 @@ from swarm.detour import plan_detours
 from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
-from swarm.safety import SAFETY_SCREENED, filter_lists, safety_filter_s, safety_reach, safety_screen_s
+from swarm.safety import SAFETY_SCREENED, filter_lists, safety_reach, safety_resolve_s, safety_screen_s
 from vehicle_sim.layout import Field
 from vehicle_sim.model import (
     REBUILD,
@@ -312,8 +312,8 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
                     lim_i = fp.lim[0 if fp.lim.shape[0] == 1 else i]
                     if safety_screen_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr, c.sf_idx, obs_c, obs_r, nvc,
                                        npc, lim_i, safety_prm):
-                        nvc, npc, outcome = safety_filter_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr, c.sf_idx,
-                                                            obs_c, obs_r, nvc, npc, lim_i, safety_prm)
+                        nvc, npc, outcome = safety_resolve_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr,
+                                                             c.sf_idx, obs_c, obs_r, nvc, npc, lim_i, safety_prm)
                         acc.safety[outcome] += 1
                     else:
                         acc.safety[SAFETY_SCREENED] += 1

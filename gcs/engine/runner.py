@@ -99,7 +99,7 @@ class SimResult:
     sim_time_s: float
     n_steps: int
     fields: tuple[str, ...] = field(default=LOG_FIELDS)
-    safety_outcomes: tuple[int, int, int, int] = (0, 0, 0, 0)
+    safety_outcomes: tuple[int, ...] = (0, 0, 0, 0)
     launch_t: np.ndarray | None = None
 
     def f(self, name: str) -> np.ndarray:
@@ -216,5 +216,5 @@ def run_mission(m: Mission, progress: ProgressFn | None = None, chunk_s: float =
         min_separation=float(st.min_sep[0]), min_obstacle_gap=float(st.min_obs_gap[0]),
         wall_time_s=wall, sim_time_s=n_steps * dt, n_steps=n_steps,
         launch_t=m.launch_times() if m.join else None,
-        safety_outcomes=(int(acc.safety[0]), int(acc.safety[1]), int(acc.safety[2]), int(acc.safety[3])),
+        safety_outcomes=tuple(int(x) for x in acc.safety),
     )
