@@ -256,6 +256,7 @@ class GroupController:
         self.lockstep = lockstep
         self.frame_timeout = frame_timeout
         self.tick_every = max(1, tick_every)
+        self._end_frame = int(round(mission.time.t_end * rate))  # the ground station's last frame
         self.adapter_choice = adapter
         self.ground_start = mission.mavlink_start == "ground"
         self.steps = BRINGUP_GROUND if self.ground_start else BRINGUP
@@ -984,8 +985,9 @@ class GroupController:
         us = int((time.perf_counter() - t0) * 1e6)
         self.compute_us = us
         self.compute_us_max = max(self.compute_us_max, us)
-        if int(round(ms * self.rate / 1000.0)) % max(1, round(self.rate * _STATUS_SIM_PERIOD)) == 0:
-            out.append(("gcs", self.status_message()))
+        frame = int(round(ms * self.rate / 1000.0))
+        if frame % max(1, round(self.rate * _STATUS_SIM_PERIOD)) == 0 or frame >= self._end_frame:
+            out.append(("gcs", self.status_message()))  # (and at the mission's end: the counts metrics.json keeps)
         return out
 
     def _member_lists(self, n: int) -> tuple[np.ndarray, ...]:

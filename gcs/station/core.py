@@ -868,6 +868,14 @@ class GroundStation:
                 self.event("planner", g, "back on its block")
         self._shifted = shifted
 
+    def controllers_behind(self, ms: int) -> list[int]:
+        """Groups whose controller is still running (not exited, not lost) and whose last
+        FWSWARM_GROUP_STATUS is of a frame before ``ms`` (time_boot_ms of the frame it last computed)."""
+        heard = np.zeros(self.n_groups, dtype=bool)  # (one whose aircraft are all lost computes no frame)
+        heard[self.group[self.state != AIRCRAFT_LOST]] = True
+        return [g for g in range(self.n_groups)
+                if heard[g] and not self.ctl_exited[g] and not self.ctl_lost[g] and self.ctl_last_ms[g] < ms]
+
     def controller_summary(self) -> dict[str, Any]:
         """What the controllers last reported: frames computed, late frames, compute time (us), rejections, the
         member commands their safety layer changed (and those with no admissible command)."""

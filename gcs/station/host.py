@@ -469,6 +469,7 @@ class StationHost:
                         break
                     self._send_groups(st.close_frame(f, now))
                     if f >= end_frame:
+                        self._await_final_status(sel, sync, st.frame_ms(end_frame))
                         return "end"
                 if st.frames_skipped > skipped:
                     self._overload_sign(now, f"{st.frames_skipped - skipped} frames closed too late to use")
@@ -525,6 +526,20 @@ class StationHost:
                         msgs_out_per_s=out_s, loss=self.loss(), clock=self.clock, notes=self.notes()))
         finally:
             sel.close()
+
+    def _await_final_status(self, sel: selectors.BaseSelector, sync: SelectorSync, ms: int,
+                            timeout: float = 2.0) -> None:
+        """Read until every running controller has reported its status at the mission's last frame (``ms``,
+        time_boot_ms), for at most ``timeout`` s: each controller sends one when it computes that frame, so
+        that metrics.json counts every controller's frames to the same frame, not to whichever status
+        happened to arrive before the flight ended."""
+        deadline = time.monotonic() + timeout
+        while self.st.controllers_behind(ms):
+            if time.monotonic() >= deadline:
+                log.warning("no final status from the controllers of groups %s within %.1f s (their counts in "
+                            "metrics.json are from an earlier frame)", self.st.controllers_behind(ms), timeout)
+                return
+            self._read_ready(sel, sync, 0.01)
 
     def _read_ready(self, sel: selectors.BaseSelector, sync: SelectorSync, timeout: float) -> int:
         """Read every socket and link that is ready within ``timeout`` s into the station; returns how many were.
