@@ -132,3 +132,52 @@ def test_controller_heartbeat_age_is_never_negative() -> None:
     assert st.group_statuses()[0].controller_age == 0.0
     st.close_frame(8, 0.1)
     assert st.group_statuses()[0].controller_age == pytest.approx(0.3)
+
+
+def test_silence_loses_an_aircraft_and_its_telemetry_brings_it_back_but_a_stalled_station_loses_nobody() -> None:
+    """Real time, 10 Hz, ``lost_after`` 1 s. Vehicle 3 is silent for 2 s: lost ("no telemetry for 1 s", a loss
+    of the run), then it reports every frame again and after 1 s it is back (``vehicle_back``; the loss is dropped
+    from the run's losses: its link failed, not the aircraft). Vehicle 4 reports zero ground speed (down): lost
+    for good although it keeps reporting. Then the station stalls for 4 s (it reads nothing, then 40 frames
+    late, every report but vehicle 5's): it skips the frames that went by and loses nobody for its own stall."""
+    from gcs.dashboard.status import AIRCRAFT_LOST, AIRCRAFT_OK
+
+    m = load_mission(MINI)
+    rate = 10.0
+    st = GroundStation(m, StationConfig(rate=rate, lockstep=False, frame_timeout=0.05))
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+
+    def report(f: int, skip: tuple[int, ...] = ()) -> None:
+        for i in range(st.n):
+            if i in skip:
+                continue
+            x, y = st.slot[i] + 0.4 * f / rate
+            v = 0.0 if (i == 4 and f >= 40) else 0.4
+            st.on_vehicle_position(i, st.frame_ms(f), float(y), float(x), v, v)  # NED
+
+    for f in range(120):
+        report(f, skip=(3,) if 30 <= f < 50 else ())
+        st._started_ticks = True  # (as after tick 0: the frames before are closed here by hand)
+        st.close_frame(f, 100.0 + f / rate)
+        if f == 45:
+            assert st.state[3] == AIRCRAFT_LOST and [e["i"] for e in st.lost_events] == [4, 3]
+    kinds = [(e.kind, e.who) for e in st.events if e.kind.startswith("vehicle")]
+    assert kinds == [("vehicle_lost", 4), ("vehicle_lost", 3), ("vehicle_back", 3)], kinds
+    lost3 = next(e for e in st.events if e.kind == "vehicle_lost" and e.who == 3)
+    back3 = next(e for e in st.events if e.kind == "vehicle_back")
+    assert lost3.detail == "no telemetry for 1 s" and lost3.t == pytest.approx(4.0)  # last report at frame 29
+    assert back3.t == pytest.approx(5.9) and "telemetry again" in back3.detail  # frames 50..59 reported
+    assert st.state[3] == AIRCRAFT_OK and st.state[4] == AIRCRAFT_LOST
+    assert [e["i"] for e in st.lost_events] == [4]  # the down one stays a loss
+    # the stall: frames 120..159 went by unread; the reports of frame 160 come in, but for vehicle 5's
+    report(160, skip=(5,))
+    now = 200.0
+    assert st.closable(now) == -1 and st.frames_skipped == 40 and st.closed == 159  # skipped; 5 waited for ...
+    assert st.closable(now + 0.1) == 160  # ... for frame_timeout
+    st.close_frame(160, now + 0.1)
+    report(161)
+    assert st.closable(now + 0.2) == 161
+    st.close_frame(161, now + 0.2)
+    assert [(e.kind, e.who) for e in st.events if e.kind.startswith("vehicle")] == kinds  # nobody lost for it
+    assert (st.state[np.arange(st.n) != 4] == AIRCRAFT_OK).all()

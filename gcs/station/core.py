@@ -20,9 +20,11 @@ a lockstep run deterministic:
 
 1. the aircraft states: a HEARTBEAT with MAV_STATE_EMERGENCY while still moving is a breakdown;
    MAV_STATE_FLIGHT_TERMINATION, or a position report with zero ground speed (a fixed wing that is not
-   flying), is a lost aircraft (collided); silence is a lost
-   link; MAV_STATE_CRITICAL is the autopilot's failsafe (an event); each change of state is an event and
-   a FWSWARM_NOTICE to every controller, effective at the next tick frame;
+   flying), is a lost aircraft (collided); silence (``lost_after`` s without a report, not counting frames
+   the station itself skipped while its host stalled) is a lost link, and an aircraft lost for silence alone
+   that reports every frame again for ``lost_after`` s is back (a ``vehicle_back`` event, its loss dropped
+   from the run's losses, its controller flies it again); MAV_STATE_CRITICAL is the autopilot's failsafe (an event);
+   each change of state is an event and a FWSWARM_NOTICE to every controller, effective at the next tick frame;
 2. the controllers: one whose process the host saw exit, or whose FWSWARM_GROUP_STATUS lags frame f by
    more than ``controller_timeout`` simulated seconds while it has also been silent for
    ``controller_wall_timeout`` wall seconds, is lost -- an event, and its members, now uncontrolled,
@@ -264,6 +266,9 @@ class GroundStation:
         them; arrival timing places a report by it, not by when the station got round to it). None: the last
         ``now`` given to :meth:`poll` / :meth:`closable`."""
         self.frames_skipped = 0
+        self._resume_frame = -1  # the last frame skipped by a stalled station: silence counts from after it
+        self._silence_lost = np.zeros(n, dtype=bool)  # lost for silence only (it may come back; module docstring)
+        self._back_run = np.zeros(n, dtype=np.int64)  # frames in a row such an aircraft has reported since
         """Frames the station closed too late to close at all (it fell behind: real time skips them)."""
         self.shed = False
         """Set by the host while it is overloaded: the planner runs at half its rate (optional work first)."""
@@ -681,7 +686,10 @@ class GroundStation:
             return
         self.state[i] = new
         if new == AIRCRAFT_LOST and record:
-            self.lost_events.append({"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why})
+            ev: dict[str, object] = {"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why}
+            if kind == "vehicle_lost" and why.startswith("no telemetry"):
+                ev["silence"] = True  # (dropped again if it comes back)
+            self.lost_events.append(ev)
         self.event(kind, i, why)
         code = {AIRCRAFT_OK: fwd.FWSWARM_AIRCRAFT_OK, AIRCRAFT_BROKEN: fwd.FWSWARM_AIRCRAFT_BROKEN,
                 AIRCRAFT_LOST: fwd.FWSWARM_AIRCRAFT_LOST}[new]
@@ -713,7 +721,7 @@ class GroundStation:
                 return -1
             if due - f > FRAME_RING // 2:  # far behind (a stalled host): skip what went by
                 self.frames_skipped += int(due) - f
-                self.closed = int(due) - 1
+                self.closed = self._resume_frame = int(due) - 1
                 return self.closed + 1
             return f
         if not self.cfg.lockstep and self._ring_frame[r] != f:
@@ -721,7 +729,7 @@ class GroundStation:
             newer = self._ring_frame[self._ring_frame > self.closed]
             if newer.size and newer.min() > f:
                 self.frames_skipped += int(newer.min()) - f
-                self.closed = int(newer.min()) - 1
+                self.closed = self._resume_frame = int(newer.min()) - 1
                 f = self.closed + 1
                 r = f % FRAME_RING
         if self._ring_frame[r] != f or not self.known.all():
@@ -811,10 +819,23 @@ class GroundStation:
         for i in np.flatnonzero(crit).tolist():
             self.event("failsafe", i, "reports MAV_STATE_CRITICAL (autopilot failsafe: no setpoints)")
         self._failsafe |= crit
+        # silence: frames the station skipped itself (a stalled host) are not the vehicle's silence
+        heard_from = np.maximum(np.maximum(self.last_frame, self.first_frame - 1), self._resume_frame)
         silent_long = (self.expected(f) & (self.state != AIRCRAFT_LOST)
-                       & (f - np.maximum(self.last_frame, self.first_frame - 1) > self.cfg.lost_after * self.cfg.rate))
+                       & (f - heard_from > self.cfg.lost_after * self.cfg.rate))
         for i in np.flatnonzero(silent_long).tolist():
             self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
+            self._silence_lost[i] = True
+            self._back_run[i] = 0
+        # ... and one lost for silence alone that reports every frame again for lost_after s is back
+        quiet = self._silence_lost & (self.state == AIRCRAFT_LOST)
+        if quiet.any():
+            self._back_run[quiet] = np.where(valid[quiet], self._back_run[quiet] + 1, 0)
+            for i in np.flatnonzero(quiet & (self._back_run >= max(1, round(self.cfg.lost_after * self.cfg.rate)))).tolist():
+                self._silence_lost[i] = False
+                self.lost_events[:] = [e for e in self.lost_events if not (e["i"] == i and e.get("silence"))]
+                self._set_state(i, AIRCRAFT_OK, f"{self.aircraft_name(i)}: telemetry again; back in its group's "
+                                f"formation", kind="vehicle_back")
         # a late group joins at the first frame its aircraft report (lockstep: its launch frame, waited for)
         if not self.joined.all():
             for g in np.flatnonzero(~self.joined).tolist():
