@@ -11,7 +11,9 @@
 
 from __future__ import annotations
 
+import json
 import logging
+import os
 import subprocess
 import sys
 import tempfile
@@ -44,14 +46,60 @@ def _shared_fixture_group(item: pytest.Item) -> str | None:
     return None
 
 
+# Seconds each test took (setup + call + teardown) in a recorded run of the suite: the longest work units start
+# first (with ``--no-loadscope-reorder`` xdist hands them out in this order), so that the run does not end waiting
+# for one long test started last. Record it again with ``FW_TEST_DURATIONS=write ./fw test``.
+DURATIONS = Path(__file__).parent / "durations.json"
+_DEFAULT_DURATION = 1.0  # s: a test not in the record yet
+
+
+def _group_of(item: pytest.Item) -> str:
+    m = item.get_closest_marker("xdist_group")
+    if m is None:
+        return item.nodeid
+    return str(m.args[0] if m.args else m.kwargs.get("name", item.nodeid))
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Group the tests that share an expensive fixture onto one xdist worker (``--dist loadgroup``)."""
+    """Group the tests that share an expensive fixture onto one xdist worker (``--dist loadgroup``), then order
+    the work units longest first (:data:`DURATIONS`; a unit keeps its tests' order)."""
     if not config.pluginmanager.hasplugin("xdist"):
         return
     for item in items:
         group = _shared_fixture_group(item)
         if group is not None and not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(group))
+    try:
+        known = {str(k): float(v) for k, v in json.loads(DURATIONS.read_text(encoding="utf-8")).items()}
+    except (OSError, ValueError, AttributeError):
+        known = {}
+    unit_s: dict[str, float] = {}
+    first: dict[str, int] = {}
+    for k, item in enumerate(items):
+        g = _group_of(item)
+        unit_s[g] = unit_s.get(g, 0.0) + known.get(item.nodeid, _DEFAULT_DURATION)
+        first.setdefault(g, k)
+    order = {item.nodeid: k for k, item in enumerate(items)}
+    items.sort(key=lambda it: (-unit_s[_group_of(it)], first[_group_of(it)], order[it.nodeid]))
+
+
+class _DurationRecorder:
+    """``FW_TEST_DURATIONS=write``: every test's seconds (all phases) into :data:`DURATIONS` at the end."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
+        self.seconds[report.nodeid] = round(self.seconds.get(report.nodeid, 0.0) + float(report.duration), 2)
+
+    def pytest_sessionfinish(self, session: pytest.Session, exitstatus: int) -> None:
+        if self.seconds:
+            DURATIONS.write_text(json.dumps(dict(sorted(self.seconds.items())), indent=0) + "\n", encoding="utf-8")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if os.environ.get("FW_TEST_DURATIONS") == "write" and not hasattr(config, "workerinput"):
+        config.pluginmanager.register(_DurationRecorder(), "fwswarm-durations")
 
 
 # What compiles every numba kernel the suite's processes use, run once before the tests (in parallel). Without

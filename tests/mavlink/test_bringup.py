@@ -247,7 +247,8 @@ def test_gcs_names_a_vehicle_that_never_answers_and_flies_the_others(tmp_path: P
     base = _free_port_block(9)
     dead = base + 80  # nobody listens there (the vehicles serve base .. base + 73)
     sim = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(mission), "--profile",
-                            "arduplane-sitl", "--clock", "realtime", "--tcp-base", str(base)],
+                            "arduplane-sitl", "--clock", "realtime", "--tcp-base", str(base),
+                            "--base-port", "0"],  # (its UDP ports: the OS picks; tests run side by side)
                            stdout=subprocess.DEVNULL, stderr=open(tmp_path / "vehicles.log", "wb"))
     try:
         _wait_listening([base + 10 * i for i in range(8)], sim)

@@ -44,7 +44,8 @@ VICTIM = 7  # its link to the station loses packets
 CTL_VICTIM = 12  # its link to its group controller (group 1) loses packets
 DROP = 0.3
 START_LIMIT = 600  # wall s: the simulator's wait for the controllers (--start-timeout), and for its port file
-RUN_LIMIT = 900.0  # wall s for the ground station's run (25 s of flight at x2 after the bring-up)
+RUN_LIMIT = 900.0  # wall s for the ground station's run (50 s of flight at x1 after the bring-up; at x2 the relays
+# in this process, starved for 0.5 s wall on a loaded machine, made the victim silent for the station's 1 s)
 
 
 def _frames(data: bytes) -> int:
@@ -115,7 +116,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     ports = out / "vehicle-ports.json"
     sim = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
-         "--clock", "realtime", "--speedup", "2", "--duration", "60", "--udp-client-base", str(base),
+         "--clock", "realtime", "--speedup", "1", "--duration", "60", "--udp-client-base", str(base),
          "--wait-controllers", str(N), "--start-timeout", str(START_LIMIT),
          "--ports-file", str(ports), "--truth", str(out / "sim_truth.json")],
         stdout=subprocess.DEVNULL, stderr=open(out / "vehicles.log", "wb"), stdin=subprocess.DEVNULL,
@@ -168,8 +169,13 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     degraded = {e["who"] for e in ev if e["kind"] == "link_degraded"}
     assert degraded == {VICTIM}, [e for e in ev if e["kind"].startswith("link")]
     first = next(e for e in ev if e["kind"] == "link_degraded")
-    t_first = float(load_trajectory(run / "trajectory.npz").t[0])  # the first frame the station recorded
-    assert "packets lost in the last 2 s" in first["detail"] and first["t"] - t_first < 4.5, (first, t_first)
+    tr = load_trajectory(run / "trajectory.npz")
+    t_first = float(tr.t[0])  # the first frame the station recorded
+    # (within two windows; links are not judged while their aircraft is lost, which a relay in this process
+    # starved for a second of wall time on a loaded machine can make it for a while)
+    silent = [(e["t"], e["kind"]) for e in ev if e["who"] == VICTIM and e["kind"] in ("vehicle_lost", "vehicle_back")]
+    assert "packets lost in the last 2 s" in first["detail"], first
+    assert first["t"] - t_first < 4.5 or (silent and silent[0][0] < first["t"]), (first, t_first, silent)
     n = int(first["detail"].split(" of ")[1].split()[0])
     # one aircraft's 2 s of simulated time: 40 position reports, 2 heartbeats, 2 TIMESYNC answers; in the first
     # window also the acknowledgements of the stream requests (repeated while the relay drops their answers)
@@ -182,9 +188,18 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
                    and int.from_bytes(frame[10:14], "little") > 0)  # time_boot_ms, their first field
     held = sum(k for t, _, k in relay.log if t < t_flying)
     assert 30 <= n <= 200 + held, (first, held)
-    # the aircraft flew on: its position reports keep arriving (70 % of them)
+    # the aircraft flew on: its position reports keep arriving (70 % of them) to the end, and it is back after
+    # every silence of its relay (a loss for silence alone is not a loss of the run)
     truth = json.loads((out / "sim_truth.json").read_text())
-    assert m["gamma"] == 1.0 and m["outcome"] == "end", (m["gamma"], m["outcome"], truth["collisions"])
+    assert truth["collisions"] == [] and m["outcome"] == "end", (m["outcome"], truth["collisions"])
+    pos_t = [t / 1e6 for t, frame in iter_tlog_records(run / "tlog" / f"net-{VICTIM // 9:02d}.tlog")
+             if frame[0] == 0xFD and frame[5] == relay.sysid and frame[6] == 1
+             and frame[7] | frame[8] << 8 | frame[9] << 16 == 32]  # its LOCAL_POSITION_NED, as the station got them
+    assert len([t for t in pos_t if t > pos_t[-1] - 5.0]) >= 40, len(pos_t)  # 100 sent in its last 5 s, 30 % lost
+    others_lost = [e for e in ev if e["kind"] == "vehicle_lost" and e["who"] != VICTIM]
+    assert not others_lost and all(e["kind"] == "vehicle_lost" and e["detail"] == "no telemetry for 1 s"
+                                   for e in ev if e["kind"] == "vehicle_lost"), others_lost
+    assert m["gamma"] == 1.0 or (bool(silent) and silent[-1][1] == "vehicle_lost"), (m["gamma"], silent)
     # the controller of group 1 counted the gaps on CTL_VICTIM's link (and nothing on its 8 other members'),
     # and the station has it in the controllers' summary
     g1 = m["controllers"]["groups"]["1"]

@@ -56,7 +56,8 @@ def test_a_station_stopped_for_2_s_says_so_and_loses_nobody(tmp_path: Path) -> N
     mission = _mission(tmp_path)
     base = free_base(socket.SOCK_STREAM, (0, 2, 3), 18)
     sim = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(mission), "--profile",
-                            "arduplane-sitl", "--clock", "realtime", "--tcp-base", str(base), "--wait-controllers", "18",
+                            "arduplane-sitl", "--clock", "realtime", "--tcp-base", str(base), "--base-port", "0",
+                            "--wait-controllers", "18",
                             "--start-timeout", "300"],
                            stdout=subprocess.DEVNULL, stderr=open(tmp_path / "vehicles.log", "wb"))
     out = tmp_path / "out"
