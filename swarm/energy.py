@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
 from swarm.kernels import bump, sigma_norm_vec, w1, w1_mode_code
 from swarm.params import LawParams, sigma_norm_scalar
@@ -133,7 +132,8 @@ def phi_alpha_table(d_s: np.ndarray, r_alpha_s: float, eta: float, w1_mode: str,
     at_d = np.empty(ds.size)
     for r, d in enumerate(ds):
         f = rho * w1(grid, d, mode, kappa)
-        cum[r] = cumulative_trapezoid(f, grid, initial=0.0)
+        cum[r, 0] = 0.0  # the trapezoid rule's running integral (as scipy's cumulative_trapezoid, initial 0;
+        cum[r, 1:] = np.cumsum(np.diff(grid) * (f[1:] + f[:-1]) / 2.0)  # its 0.9 s import is not worth it)
         at_d[r] = np.interp(d, grid, cum[r])
     return PhiAlphaTable(d_s=ds, grid=grid, cum=cum, at_d=at_d)
 

@@ -136,8 +136,9 @@ def test_controller_heartbeat_age_is_never_negative() -> None:
 
 def test_silence_loses_an_aircraft_and_its_telemetry_brings_it_back_but_a_stalled_station_loses_nobody() -> None:
     """Real time, 10 Hz, ``lost_after`` 1 s. Vehicle 3 is silent for 2 s: lost ("no telemetry for 1 s", a loss
-    of the run), then it reports every frame again and after 1 s it is back (``vehicle_back``; the loss is dropped
-    from the run's losses: its link failed, not the aircraft). Vehicle 4 reports zero ground speed (down): lost
+    of the run), then it reports again over a lossy link (every third report lost) and once it has reported 5 frames
+    (half of 1 s) it is back (``vehicle_back``; the loss is dropped from the run's losses: its link failed, not the
+    aircraft). Vehicle 4 reports zero ground speed (down): lost
     for good although it keeps reporting. Then the station stalls for 4 s (it reads nothing, then 40 frames
     late, every report but vehicle 5's): it skips the frames that went by and loses nobody for its own stall."""
     from gcs.dashboard.status import AIRCRAFT_LOST, AIRCRAFT_OK
@@ -157,7 +158,7 @@ def test_silence_loses_an_aircraft_and_its_telemetry_brings_it_back_but_a_stalle
             st.on_vehicle_position(i, st.frame_ms(f), float(y), float(x), v, v)  # NED
 
     for f in range(120):
-        report(f, skip=(3,) if 30 <= f < 50 else ())
+        report(f, skip=(3,) if 30 <= f < 50 or (f >= 50 and f % 3 == 0) else ())
         st._started_ticks = True  # (as after tick 0: the frames before are closed here by hand)
         st.close_frame(f, 100.0 + f / rate)
         if f == 45:
@@ -167,7 +168,7 @@ def test_silence_loses_an_aircraft_and_its_telemetry_brings_it_back_but_a_stalle
     lost3 = next(e for e in st.events if e.kind == "vehicle_lost" and e.who == 3)
     back3 = next(e for e in st.events if e.kind == "vehicle_back")
     assert lost3.detail == "no telemetry for 1 s" and lost3.t == pytest.approx(4.0)  # last report at frame 29
-    assert back3.t == pytest.approx(5.9) and "telemetry again" in back3.detail  # frames 50..59 reported
+    assert back3.t == pytest.approx(5.6) and "telemetry again" in back3.detail  # 50, 52, 53, 55, 56 reported
     assert st.state[3] == AIRCRAFT_OK and st.state[4] == AIRCRAFT_LOST
     assert [e["i"] for e in st.lost_events] == [4]  # the down one stays a loss
     # the stall: frames 120..159 went by unread; the reports of frame 160 come in, but for vehicle 5's

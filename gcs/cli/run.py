@@ -65,7 +65,7 @@ def _how(code: int) -> str:
 def run(args: argparse.Namespace) -> int:
     """``fwswarm run``: returns the exit status."""
     from gcs.cli.sim import load_for_cli, mission_data_as_flown
-    from gcs.report.outputs import claim_output_dir, run_stem
+    from gcs.report.outdir import claim_output_dir, run_stem
 
     m = load_for_cli(args.mission, args.method, args.seed, t_end=args.t_end)
     if m is None:

@@ -17,7 +17,7 @@ __all__ = ["EVENT_KINDS", "GROUP_EVENT_KINDS", "GROUP_STATES", "AIRCRAFT_STATES"
 
 EVENT_KINDS: tuple[str, ...] = ("breakdown", "vehicle_lost", "vehicle_back", "controller_lost", "controller_back",
                                 "collision", "planner", "link_degraded", "link_ok", "join", "failsafe", "info",
-                                "airborne")
+                                "airborne", "overloaded", "caught_up")
 """The ``kind`` values of :class:`EventRecord` (and of ``events.jsonl``)."""
 
 GROUP_EVENT_KINDS: frozenset[str] = frozenset({"controller_lost", "controller_back", "planner", "join",

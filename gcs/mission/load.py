@@ -29,8 +29,8 @@ from gcs.mission.schema import (
     TimeConfig,
     realise_breakdown,
 )
+from swarm.limits import AirframeLimits
 from swarm.structure import Structure, block_is_occupied, build_structure, reserved_blocks
-from vehicle_sim.airframe import AirframeLimits
 
 __all__ = ["load_mission", "mission_from_mapping", "mission_from_file", "resolve_join_blocks", "apply_scale"]
 

@@ -45,6 +45,7 @@ from pydantic_core import PydanticCustomError
 
 from gcs.mission.scale import UNITS
 from gcs.mission.schema import OBSERVATIONS, InitialConfig, MetricConfig, TimeConfig
+from swarm.limits import AirframeLimits
 from swarm.params import (
     D_MODES,
     LTM_FRAMES,
@@ -57,7 +58,6 @@ from swarm.params import (
     SafetyParams,
     params_from_mapping,
 )
-from vehicle_sim.airframe import AirframeLimits
 
 __all__ = ["MissionFile", "SectionError", "fail", "first_error", "build_section", "mission_json_schema",
            "section_models", "CHOICES", "PINNED"]

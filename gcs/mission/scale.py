@@ -34,7 +34,7 @@ from gcs.mission.schema import (
     ObstacleConfig,
     TimeConfig,
 )
-from swarm.airframe import AirframeLimits
+from swarm.limits import AirframeLimits
 from swarm.params import LawParams, OlfatiParams, PlannerParams, SafetyParams
 from swarm.structure import Structure
 

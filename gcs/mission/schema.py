@@ -17,9 +17,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from swarm.limits import AirframeLimits
 from swarm.params import LawParams, OlfatiParams, PlannerParams, SafetyParams
 from swarm.structure import Structure, build_structure, middle_groups
-from vehicle_sim.airframe import AirframeLimits
 
 __all__ = [
     "OBSERVATIONS",

@@ -7,7 +7,8 @@ them ``sim_truth.json``, ``events.jsonl`` and ``metrics.json``):
   the positions differ at all and the first where they differ by more than the tolerance (time, aircraft,
   both values), and the first differing value of any logged field;
 * collisions (``sim_truth.json``, else the trajectory's collision list): the same list of (aircraft, time)?
-* events (``events.jsonl``): the same (t, kind, who) sequence? the first that differs;
+* events (``events.jsonl``): the same (t, kind, who) sequence? the first that differs (the station's
+  ``overloaded`` / ``caught_up`` are about its host's load, not the flight, and are left out);
 * Table I (``metrics.json``): the indicators that differ.
 
 Exit status 0 when the trajectories agree within the tolerance and the collision lists are equal, 1 when not,
@@ -102,6 +103,11 @@ def _collisions(run: Path, npz: Any) -> list[tuple[int, float]]:
     return sorted((int(r[1]), round(float(r[0]), 6)) for r in coll)
 
 
+HOST_EVENT_KINDS: frozenset[str] = frozenset({"overloaded", "caught_up"})
+"""Event kinds about the ground station's own host (its loop fell behind, it keeps up again), not about the
+flight: they depend on the machine's load, so two runs of one flight are compared without them."""
+
+
 def _events(run: Path) -> list[tuple[float, str, int]] | None:
     path = run / "events.jsonl"
     if not path.is_file():
@@ -110,7 +116,8 @@ def _events(run: Path) -> list[tuple[float, str, int]] | None:
     for line in path.read_text().splitlines():
         if line.strip():
             e = json.loads(line)
-            out.append((round(float(e["t"]), 6), str(e["kind"]), int(e["who"])))
+            if str(e["kind"]) not in HOST_EVENT_KINDS:
+                out.append((round(float(e["t"]), 6), str(e["kind"]), int(e["who"])))
     return out
 
 

@@ -22,7 +22,8 @@ def add_station_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None,
                    help="telemetry and control rate in Hz (default: 1 / the mission's control_period)")
     p.add_argument("--groups-per-process", type=int, default=None,
-                   help="group controllers per controller process (default: spread over as many processes as cores)")
+                   help="group controllers per controller process (default: spread over as many processes as cores, "
+                        "at least 4 groups in each)")
     p.add_argument("--adapter", default=None, choices=("auto", "speed_yawrate", "velocity", "arduplane"),
                    help="command adapter (default: the mission's mavlink.adapter, else auto)")
     p.add_argument("--no-dashboard", action="store_true", help="plain log lines and a progress line instead")

@@ -22,7 +22,7 @@ a lockstep run deterministic:
    MAV_STATE_FLIGHT_TERMINATION, or a position report with zero ground speed (a fixed wing that is not
    flying), is a lost aircraft (collided); silence (``lost_after`` s without a report, not counting frames
    the station itself skipped while its host stalled) is a lost link, and an aircraft lost for silence alone
-   that reports every frame again for ``lost_after`` s is back (a ``vehicle_back`` event, its loss dropped
+   that has reported half the frames of ``lost_after`` s again is back (a ``vehicle_back`` event, its loss dropped
    from the run's losses, its controller flies it again); MAV_STATE_CRITICAL is the autopilot's failsafe (an event);
    each change of state is an event and a FWSWARM_NOTICE to every controller, effective at the next tick frame;
 2. the controllers: one whose process the host saw exit, or whose FWSWARM_GROUP_STATUS lags frame f by
@@ -89,6 +89,7 @@ from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
+from scipy.spatial import cKDTree  # (at start-up: imported at the first frame, it stalled the loop 0.7 s)
 
 from gcs.controller.group import CONTROLLER_COMPONENT, gcs_sysid_of_group
 from gcs.dashboard.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
@@ -266,9 +267,12 @@ class GroundStation:
         them; arrival timing places a report by it, not by when the station got round to it). None: the last
         ``now`` given to :meth:`poll` / :meth:`closable`."""
         self.frames_skipped = 0
+        self.final_ms: int | None = None  # the mission's last frame (time_boot_ms) once it is closed
+        self._ctl_recent: dict[int, dict[int, Any]] = {}  # group -> time_boot_ms -> its newest statuses
         self._resume_frame = -1  # the last frame skipped by a stalled station: silence counts from after it
         self._silence_lost = np.zeros(n, dtype=bool)  # lost for silence only (it may come back; module docstring)
-        self._back_run = np.zeros(n, dtype=np.int64)  # frames in a row such an aircraft has reported since
+        self._back_run = np.zeros(n, dtype=np.int64)  # frames such an aircraft has reported since (no long gap)
+        self._back_gap = np.zeros(n, dtype=np.int64)  # frames since its last report
         """Frames the station closed too late to close at all (it fell behind: real time skips them)."""
         self.shed = False
         """Set by the host while it is overloaded: the planner runs at half its rate (optional work first)."""
@@ -510,6 +514,10 @@ class GroundStation:
         name = msg.get_type()
         if name == "FWSWARM_GROUP_STATUS":
             self.ctl_status[g] = msg
+            recent = self._ctl_recent.setdefault(g, {})  # by the frame it answers: the last frame's for the summary
+            recent[int(msg.time_boot_ms)] = msg
+            while len(recent) > 16:
+                del recent[min(recent)]
             pk = np.array([int(msg.member_packets), int(msg.member_packets_lost)], dtype=np.int64)
             if np.all(pk >= self._ctl_pk[g]):  # (a restarted controller counts from 0 again)
                 self._ctl_pend[g] += pk - self._ctl_pk[g]
@@ -826,12 +834,15 @@ class GroundStation:
         for i in np.flatnonzero(silent_long).tolist():
             self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
             self._silence_lost[i] = True
-            self._back_run[i] = 0
-        # ... and one lost for silence alone that reports every frame again for lost_after s is back
+            self._back_run[i] = self._back_gap[i] = 0
+        # ... and one lost for silence alone is back once it has reported half the frames of lost_after s again
+        # (a lossy link's reports count; a silence of lost_after s starts the count again)
         quiet = self._silence_lost & (self.state == AIRCRAFT_LOST)
         if quiet.any():
-            self._back_run[quiet] = np.where(valid[quiet], self._back_run[quiet] + 1, 0)
-            for i in np.flatnonzero(quiet & (self._back_run >= max(1, round(self.cfg.lost_after * self.cfg.rate)))).tolist():
+            window = max(1, round(self.cfg.lost_after * self.cfg.rate))
+            self._back_gap[quiet] = np.where(valid[quiet], 0, self._back_gap[quiet] + 1)
+            self._back_run[quiet] = np.where(self._back_gap[quiet] >= window, 0, self._back_run[quiet] + valid[quiet])
+            for i in np.flatnonzero(quiet & (self._back_run >= (window + 1) // 2)).tolist():
                 self._silence_lost[i] = False
                 self.lost_events[:] = [e for e in self.lost_events if not (e["i"] == i and e.get("silence"))]
                 self._set_state(i, AIRCRAFT_OK, f"{self.aircraft_name(i)}: telemetry again; back in its group's "
@@ -898,10 +909,12 @@ class GroundStation:
                 if heard[g] and not self.ctl_exited[g] and not self.ctl_lost[g] and self.ctl_last_ms[g] < ms]
 
     def controller_summary(self) -> dict[str, Any]:
-        """What the controllers last reported: frames computed, late frames, compute time (us), rejections, the
-        member commands their safety layer changed (and those with no admissible command)."""
+        """What the controllers reported: frames computed, late frames, compute time (us), rejections, the
+        member commands their safety layer changed (and those with no admissible command) -- from each one's
+        status of the mission's last frame (:attr:`final_ms`) when it sent one, else from its last status."""
         per: dict[str, dict[str, float]] = {}
-        for g, msg in sorted(self.ctl_status.items()):
+        for g, last in sorted(self.ctl_status.items()):
+            msg = self._ctl_recent.get(g, {}).get(self.final_ms, last) if self.final_ms is not None else last
             per[str(g)] = {"frames": int(msg.frames), "late_frames": int(msg.late_frames),
                            "compute_us_last": int(msg.compute_us), "compute_us_max": int(msg.compute_us_max),
                            "rejected": int(msg.rejected), "adapter": int(msg.adapter), "traffic": int(msg.traffic),
@@ -1007,16 +1020,12 @@ class GroundStation:
 
 def _min_distance(p: np.ndarray) -> float:
     """Smallest pairwise distance of points [M, 2] (m)."""
-    from scipy.spatial import cKDTree
-
     d, _ = cKDTree(p).query(p, k=2)
     return float(d[:, 1].min())
 
 
 def _nearest_distances(pos: np.ndarray, live: np.ndarray) -> np.ndarray:
     """[N] distance from each live aircraft to the nearest other live one (inf where none)."""
-    from scipy.spatial import cKDTree
-
     out = np.full(pos.shape[0], math.inf)
     idx = np.flatnonzero(live)
     if idx.size > 1:

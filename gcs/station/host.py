@@ -92,6 +92,16 @@ _NO_FRAME0_S = 330.0
 ``--start-timeout``, 300 s), and the controllers' bring-up (heartbeat, version, stream set-up, each ACK-checked and
 retried) of 360 aircraft on a loaded 2-core machine takes longer than 30 s after tick 0."""
 
+
+MIN_GROUPS_PER_PROCESS = 4  # a controller process costs ~2 s of CPU to start (imports, compiled kernels), more
+# than four groups of nine cost it per 50 s of lockstep flight (measured on mini.yaml: 1.9 s per process)
+
+
+def default_groups_per_process(n_groups: int, cores: int) -> int:
+    """Groups per controller process when ``--groups-per-process`` is not given: spread over as many processes
+    as cores, but at least :data:`MIN_GROUPS_PER_PROCESS` groups in each (one process for a small mission)."""
+    return max(1, math.ceil(n_groups / max(1, cores)), min(n_groups, MIN_GROUPS_PER_PROCESS))
+
 class OverloadWatch:
     """Whether the ground station keeps up with its traffic (sans-I/O: fed what the host's loop sees).
 
@@ -469,7 +479,8 @@ class StationHost:
                         break
                     self._send_groups(st.close_frame(f, now))
                     if f >= end_frame:
-                        self._await_final_status(sel, sync, st.frame_ms(end_frame))
+                        st.final_ms = st.frame_ms(end_frame)
+                        self._await_final_status(sel, sync, st.final_ms)
                         return "end"
                 if st.frames_skipped > skipped:
                     self._overload_sign(now, f"{st.frames_skipped - skipped} frames closed too late to use")
@@ -806,8 +817,7 @@ def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path
              m.name, m.method, m.seed, m.n_uav, m.structure.n_groups, args.clock, rate, out)
     log.info("links open: %d vehicles (%s), controller socket on port %d", len(vehicles),
              ", ".join(sorted({c.kind for c in vehicles})), host.ctl_sock.getsockname()[1])
-    cores = os.cpu_count() or 1
-    gpp = args.groups_per_process or max(1, math.ceil(st.n_groups / cores))
+    gpp = args.groups_per_process or default_groups_per_process(st.n_groups, os.cpu_count() or 1)
     adapter = args.adapter or m.mavlink_adapter
     stop = {"now": False}
     old = {}

@@ -84,3 +84,11 @@ def fwswarm_run(mission: Path, out: Path, *extra: str, timeout: float) -> subpro
 def events(run: Path) -> list[dict[str, Any]]:
     """The objects of ``run/events.jsonl``."""
     return [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines() if line.strip()]
+
+
+def flight_events(run: Path) -> list[dict[str, Any]]:
+    """:func:`events` without the station's host-load ones (``overloaded``, ``caught_up``: they depend on the
+    machine, not the flight), for comparing two runs of one flight."""
+    from gcs.report.diff import HOST_EVENT_KINDS
+
+    return [e for e in events(run) if e["kind"] not in HOST_EVENT_KINDS]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import events, fwswarm_run
+from run_helpers import events, flight_events, fwswarm_run
 
 from gcs.report.outputs import load_trajectory
 
@@ -82,4 +82,4 @@ def test_a_lockstep_join_is_deterministic(join_run: tuple[Path, subprocess.Compl
     a = load_trajectory(out / "trajectory.npz")
     b = load_trajectory(tmp_path / "trajectory.npz")
     assert np.array_equal(a.log, b.log, equal_nan=True)
-    assert events(out) == events(tmp_path)
+    assert flight_events(out) == flight_events(tmp_path)

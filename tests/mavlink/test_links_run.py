@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from run_helpers import assert_nothing_left, events, free_base, stop
+from run_helpers import assert_nothing_left, events, flight_events, free_base, stop
 
 from gcs.report.outputs import load_trajectory
 
@@ -166,7 +166,7 @@ def test_trajectories_do_not_depend_on_the_transport(tcp_run: tuple[Path, subpro
     b = load_trajectory(udpin_run[0] / "trajectory.npz")
     assert np.array_equal(a.t, b.t)
     assert np.array_equal(a.log, b.log, equal_nan=True)
-    assert events(tcp_run[0]) == events(udpin_run[0])
+    assert flight_events(tcp_run[0]) == flight_events(udpin_run[0])
     sim = subprocess.run([sys.executable, "-m", "gcs.cli.main", "sim", str(MINI), "--no-figures", "--out",
                           str(tmp_path / "sim")], capture_output=True, text=True, timeout=120)
     assert sim.returncode == 0, sim.stderr

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import assert_nothing_left, events, fwswarm_run
+from run_helpers import assert_nothing_left, events, flight_events, fwswarm_run
 
 from gcs.report.outputs import load_trajectory
 
@@ -112,7 +113,7 @@ def test_lockstep_is_deterministic(mini_run: tuple[Path, subprocess.CompletedPro
     a = load_trajectory(out / "trajectory.npz")
     b = load_trajectory(tmp_path / "trajectory.npz")
     assert np.array_equal(a.log, b.log, equal_nan=True)
-    assert events(out) == events(tmp_path)
+    assert flight_events(out) == flight_events(tmp_path)
 
 
 def _mission_with(tmp: Path, extra: str, t_end: float | None = None) -> Path:
@@ -179,7 +180,8 @@ def _wait_flying_controller(out: Path, group: int, timeout: float) -> int:
         if _sim_time_seen(out) >= 5.0:
             res = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True)
             for ln in res.stdout.splitlines():
-                if str(out) in ln and " controller " in ln and f"--groups {group} " in ln + " ":
+                hosted = re.search(r"--groups ([0-9,]+)", ln)  # (one process may host several groups)
+                if str(out) in ln and " controller " in ln and hosted and str(group) in hosted[1].split(","):
                     return int(ln.split()[0])
         time.sleep(0.05)
     raise AssertionError(f"the run in {out} did not start flying within {timeout} s")
