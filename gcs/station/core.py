@@ -21,7 +21,7 @@ a lockstep run deterministic:
 1. the aircraft states: a HEARTBEAT with MAV_STATE_EMERGENCY while still moving is a breakdown;
    MAV_STATE_FLIGHT_TERMINATION, or a position report with zero ground speed (a fixed wing that is not
    flying), is a lost aircraft (collided); silence (``lost_after`` s without a report, not counting frames
-   the station itself skipped while its host stalled) is a lost link, and an aircraft lost for silence alone
+   the station itself skipped or closed late while its host stalled) is a lost link, and an aircraft lost for silence alone
    that has reported half the frames of ``lost_after`` s again is back (a ``vehicle_back`` event, its loss dropped
    from the run's losses, its controller flies it again); MAV_STATE_CRITICAL is the autopilot's failsafe (an event);
    each change of state is an event and a FWSWARM_NOTICE to every controller, effective at the next tick frame;
@@ -106,6 +106,7 @@ __all__ = ["GroundStation", "StationConfig", "FRAME_RING"]
 log = logging.getLogger(__name__)
 
 FRAME_RING = 16
+_LATE_FRAMES = 3  # arrival timing: a frame closed this many frames after it was due does not count as silence
 """Frames of telemetry the station buffers while it waits to close the oldest one."""
 _ASSIGN_PERIOD = 0.5  # wall s between repeats of the assignment
 _UP_STATES = (fwd.FWSWARM_CONTROLLER_FLYING, fwd.FWSWARM_CONTROLLER_DEGRADED)  # every member brought up
@@ -731,6 +732,8 @@ class GroundStation:
                 self.frames_skipped += int(due) - f
                 self.closed = self._resume_frame = int(due) - 1
                 return self.closed + 1
+            if due - f >= _LATE_FRAMES:  # closed late (the host stalled): the reports of f may be unread yet,
+                self._resume_frame = max(self._resume_frame, f)  # and their absence is not the vehicles' silence
             return f
         if not self.cfg.lockstep and self._ring_frame[r] != f:
             # real time: frames that went by while the station was busy are skipped, not waited for
