@@ -870,7 +870,9 @@ class GroundStation:
             for g in np.flatnonzero(bad).tolist():
                 self._controller_lost(g, f"no status for {lag[g] / 1000.0:.2f} s (simulated), {quiet[g]:.1f} s (wall)")
         # (3) planner, from the positions of frame f, for frame f + 1
-        if self.planner_on and (f + 1) % (self._plan_every * (2 if self.shed else 1)) == 0:
+        # (shed to half rate when the host falls behind in real time; never in lockstep, where the planner's
+        # period is part of the deterministic flight)
+        if self.planner_on and (f + 1) % (self._plan_every * (2 if self.shed and not self.cfg.lockstep else 1)) == 0:
             self._plan(t)
         # (5) record
         if f > 0 and f % self.log_every == 0:

@@ -38,7 +38,7 @@ its socket (the time of the read, not of the processing; ``GroundStation.arrival
 sending while the station was stopped or starved is not silent; signs of overload (the loop stalled, a socket
 backlog, frames closed too late to use; :class:`OverloadWatch`) give an ``overloaded`` event and an OVERLOADED
 note in the dashboard header and the progress lines, and shed the optional work first -- the dashboard refresh
-(1 s), tlog and events flushing (5 s, 1 s) and the planner (half rate) -- before the control loop; 5 s without a
+(1 s), tlog and events flushing (5 s, 1 s) and, in real time, the planner (half rate) -- before the control loop; 5 s without a
 sign give ``caught_up``.
 
 Exit status: 0 the mission ran to its end; 1 a controller process died or the vehicles went silent; 2
@@ -115,8 +115,9 @@ class OverloadWatch:
         clear_after: wall seconds without a sign before the overload is over.
     """
 
-    def __init__(self, rate: float, clear_after: float = 5.0) -> None:
+    def __init__(self, rate: float, clear_after: float = 5.0, shed_planner: bool = True) -> None:
         self.stall_s = max(0.5, 3.0 / max(rate, 1e-9))
+        self.shed_planner = shed_planner  # (never in lockstep: the planner's period is part of the flight there)
         self.clear_after = clear_after
         self.active = False
         self.why = ""
@@ -140,7 +141,8 @@ class OverloadWatch:
         self.active, self.why, self.since = True, why, now
         self.count += 1
         return (f"the ground station cannot keep up ({why}); shedding optional work: dashboard every "
-                f"{_SHED_SNAPSHOT_PERIOD:g} s, tlog flush every {_SHED_FLUSH_PERIOD:g} s, planner at half rate")
+                f"{_SHED_SNAPSHOT_PERIOD:g} s, tlog flush every {_SHED_FLUSH_PERIOD:g} s"
+                + (", planner at half rate" if self.shed_planner else ""))
 
     def over(self, now: float) -> float | None:
         """Seconds the overload lasted, once it is over (``clear_after`` s without a sign); else None."""
@@ -276,7 +278,7 @@ class StationHost:
         self.msgs_out = 0
         self.started_wall = time.monotonic()
         self.failed_children: list[str] = []
-        self.overload = OverloadWatch(station.cfg.rate)
+        self.overload = OverloadWatch(station.cfg.rate, shed_planner=not station.cfg.lockstep)
         """Whether the station keeps up (:class:`OverloadWatch`)."""
         self.stopping = False
         """Set when the station itself stops the controllers (their exit is then not a failure)."""

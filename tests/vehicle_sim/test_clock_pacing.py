@@ -158,12 +158,14 @@ def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
                 time.sleep(0.02)
             assert sim.clock.controlled() == 2
         # the machine's own delay first: a new station's answer time without a flood (the worst of three), a few
-        # ms on an idle machine; the flood may add at most 0.5 s to it (the bound was a flat 0.5 s, which a
-        # loaded machine alone exceeds: 0.65-0.88 s after the flood at a load average of 15-25 on 2 cores)
+        # ms on an idle machine; the flood may add at most 1 s to it (the bound was a flat 0.5 s, which a
+        # loaded machine alone exceeds: 0.65-0.88 s after the flood at a load average of 15-25 on 2 cores; then
+        # 0.5 s + twice the base, exceeded by 0.02 s with 4 test workers beside a paper run; a flood that held
+        # the endpoint would take seconds)
         base = max(_answer_time(sim.ports[0]) for _ in range(3))
         _flood(sim.ports[0])
         dt = _answer_time(sim.ports[0])
-        assert dt < 0.5 + 2.0 * base, f"GCS answered after {dt:.2f} s (without a flood: {base:.3f} s)"
+        assert dt < 1.0 + 2.0 * base, f"GCS answered after {dt:.2f} s (without a flood: {base:.3f} s)"
         assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
     finally:
         if ctl is not None:
