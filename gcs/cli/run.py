@@ -252,9 +252,10 @@ def _supervise(procs: dict[str, subprocess.Popen[bytes]], vlog: Path, glog: Path
             return _gcs_result(gc, glog)
         vc = v.poll()
         if vc is not None:
-            # the simulator ends on its own just after t_end; give the ground station time to finish
+            # the simulator ends on its own just after t_end; give the ground station time to finish (its
+            # outputs and figures of 360 aircraft took more than 30 s beside a test suite: exit 1 after a full run)
             try:
-                gc = g.wait(30.0)
+                gc = g.wait(300.0)
             except subprocess.TimeoutExpired:
                 gc = None
             if vc == 0 and gc is not None:
