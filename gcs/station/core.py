@@ -106,8 +106,8 @@ __all__ = ["GroundStation", "StationConfig", "FRAME_RING"]
 log = logging.getLogger(__name__)
 
 FRAME_RING = 16
-_LATE_FRAMES = 3  # arrival timing: a frame closed this many frames after it was due does not count as silence
 """Frames of telemetry the station buffers while it waits to close the oldest one."""
+_LATE_FRAMES = 3  # arrival timing: a frame closed this many frames after it was due does not count as silence
 _ASSIGN_PERIOD = 0.5  # wall s between repeats of the assignment
 _UP_STATES = (fwd.FWSWARM_CONTROLLER_FLYING, fwd.FWSWARM_CONTROLLER_DEGRADED)  # every member brought up
 _PLANE_GUIDED = 15  # ArduPlane's GUIDED custom_mode (the simulated autopilots' too)
@@ -268,13 +268,13 @@ class GroundStation:
         them; arrival timing places a report by it, not by when the station got round to it). None: the last
         ``now`` given to :meth:`poll` / :meth:`closable`."""
         self.frames_skipped = 0
+        """Frames the station closed too late to close at all (it fell behind: real time skips them)."""
         self.final_ms: int | None = None  # the mission's last frame (time_boot_ms) once it is closed
         self._ctl_recent: dict[int, dict[int, Any]] = {}  # group -> time_boot_ms -> its newest statuses
-        self._resume_frame = -1  # the last frame skipped by a stalled station: silence counts from after it
+        self._resume_frame = -1  # the last frame skipped or closed late by a stalled station: silence counts after it
         self._silence_lost = np.zeros(n, dtype=bool)  # lost for silence only (it may come back; module docstring)
         self._back_run = np.zeros(n, dtype=np.int64)  # frames such an aircraft has reported since (no long gap)
         self._back_gap = np.zeros(n, dtype=np.int64)  # frames since its last report
-        """Frames the station closed too late to close at all (it fell behind: real time skips them)."""
         self.shed = False
         """Set by the host while it is overloaded: the planner runs at half its rate (optional work first)."""
         from gcs.mission.vehicles import adsb_radius
@@ -695,10 +695,7 @@ class GroundStation:
             return
         self.state[i] = new
         if new == AIRCRAFT_LOST and record:
-            ev: dict[str, object] = {"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why}
-            if kind == "vehicle_lost" and why.startswith("no telemetry"):
-                ev["silence"] = True  # (dropped again if it comes back)
-            self.lost_events.append(ev)
+            self.lost_events.append({"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why})
         self.event(kind, i, why)
         code = {AIRCRAFT_OK: fwd.FWSWARM_AIRCRAFT_OK, AIRCRAFT_BROKEN: fwd.FWSWARM_AIRCRAFT_BROKEN,
                 AIRCRAFT_LOST: fwd.FWSWARM_AIRCRAFT_LOST}[new]
@@ -836,6 +833,7 @@ class GroundStation:
                        & (f - heard_from > self.cfg.lost_after * self.cfg.rate))
         for i in np.flatnonzero(silent_long).tolist():
             self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
+            self.lost_events[-1]["silence"] = True  # (the loss just recorded: dropped again if it comes back)
             self._silence_lost[i] = True
             self._back_run[i] = self._back_gap[i] = 0
         # ... and one lost for silence alone is back once it has reported half the frames of lost_after s again

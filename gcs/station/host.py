@@ -92,7 +92,6 @@ _NO_FRAME0_S = 330.0
 ``--start-timeout``, 300 s), and the controllers' bring-up (heartbeat, version, stream set-up, each ACK-checked and
 retried) of 360 aircraft on a loaded 2-core machine takes longer than 30 s after tick 0."""
 
-
 MIN_GROUPS_PER_PROCESS = 4  # a controller process costs ~2 s of CPU to start (imports, compiled kernels), more
 # than four groups of nine cost it per 50 s of lockstep flight (measured on mini.yaml: 1.9 s per process)
 
@@ -101,6 +100,7 @@ def default_groups_per_process(n_groups: int, cores: int) -> int:
     """Groups per controller process when ``--groups-per-process`` is not given: spread over as many processes
     as cores, but at least :data:`MIN_GROUPS_PER_PROCESS` groups in each (one process for a small mission)."""
     return max(1, math.ceil(n_groups / max(1, cores)), min(n_groups, MIN_GROUPS_PER_PROCESS))
+
 
 class OverloadWatch:
     """Whether the ground station keeps up with its traffic (sans-I/O: fed what the host's loop sees).
