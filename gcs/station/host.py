@@ -199,6 +199,26 @@ def _write_datagram(tlog: TlogWriter | None, data: bytes, t_us: int) -> None:
         i += flen
 
 
+class _ChildExit:
+    """Selector key data of a controller process's pidfd: readable once the process has exited."""
+
+    __slots__ = ("index",)
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+
+
+def _pidfd(pid: int) -> int | None:
+    """A pidfd for ``pid`` (Linux 5.3+), or None where there is none (the periodic check then finds the exit)."""
+    opener = getattr(os, "pidfd_open", None)
+    if opener is None:
+        return None
+    try:
+        return int(opener(pid))
+    except OSError:
+        return None
+
+
 class StationHost:
     """The ground station's sockets, processes and files.
 
@@ -275,6 +295,8 @@ class StationHost:
             self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False, buffered=True)
         self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")
         self.procs: list[tuple[subprocess.Popen[bytes], list[int], Path]] = []
+        self.pidfds: list[int] = []
+        """One pidfd per controller process where the kernel has them: the loop learns of an exit at once."""
         self.msgs_out = 0
         self.started_wall = time.monotonic()
         self.failed_children: list[str] = []
@@ -396,6 +418,9 @@ class StationHost:
             with open(logf, "wb") as lf:
                 p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
             self.procs.append((p, chunk, logf))
+            fd = _pidfd(p.pid)
+            if fd is not None:
+                self.pidfds.append(fd)
         log.info("started %d controller processes for %d groups", len(self.procs), len(groups))
 
     def check_children(self) -> None:
@@ -436,6 +461,8 @@ class StationHost:
         for g, s in enumerate(self.net_socks):
             sel.register(s, selectors.EVENT_READ, g)
         sel.register(self.ctl_sock, selectors.EVENT_READ, -1)
+        for k, fd in enumerate(self.pidfds):
+            sel.register(fd, selectors.EVENT_READ, _ChildExit(k))
         sync = SelectorSync(sel)
         self._poll_links(time.monotonic(), sync)
         end_frame = int(round(st.m.time.t_end * st.cfg.rate))
@@ -563,6 +590,10 @@ class StationHost:
         for key, events in ready:
             t_read = time.monotonic()
             st.arrival_time = t_read
+            if isinstance(key.data, _ChildExit):  # a controller process exited: judged now, not at the next check
+                sel.unregister(key.fileobj)
+                self.check_children()
+                continue
             if isinstance(key.data, tuple):  # a vehicle's own link (tcp, udpin)
                 self._on_link(key.data[1], events, sync)
                 continue
@@ -614,6 +645,9 @@ class StationHost:
         for s in [*self.net_socks, self.ctl_sock]:
             s.close()
         self.net_socks = []
+        for fd in self.pidfds:
+            os.close(fd)
+        self.pidfds = []
         for link in self.links.values():
             link.close()
         for t in [*self.tlogs, self.ctl_tlog]:
