@@ -86,6 +86,8 @@ def test_param_file_holds_what_the_mission_needs(tmp_path: Path) -> None:
     assert got["AIRSPEED_CRUISE"] == 22.0 and got["ROLL_LIMIT_DEG"] == 65.0 and got["FS_GCS_ENABL"] == 0.0
     assert got["FLTMODE_CH"] == 0.0  # a ground start: no RC mode switch may undo the controllers' TAKEOFF / GUIDED
     assert "FLTMODE_CH" not in {n for n, _, _ in sitl_params(field)}  # the air start leaves the switch alone
+    assert got["TKOFF_DIST"] == 500.0  # the take-off climbs straight on, no loiter before GUIDED (ArduPlane's maximum)
+    assert "TKOFF_DIST" not in {n for n, _, _ in sitl_params(field)}
     path = tmp_path / "g.parm"
     write_param_file(ground, str(path))
     rows = [ln.split("#")[0].split() for ln in path.read_text().splitlines()]

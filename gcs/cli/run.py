@@ -41,7 +41,6 @@ def add_parser(subparsers: Any) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_station_arguments(p)
     add_flight_arguments(p)
-    p.add_argument("--speedup", type=float, default=1.0, help="real-time factor of the realtime clock")
     p.add_argument("--base-port", type=int, default=0,
                    help="first UDP port of the vehicles (default 0: ports chosen by the system)")
     p.add_argument("--profile", choices=("fwswarm", "arduplane", "arduplane-sitl"), default=None,
@@ -140,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
         links = ([f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}"] if contiguous
                  else [f"udpout:127.0.0.1:{p}" for p in ports])
         gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
-                "--force", "--vehicles", *links]  # --force: the folder is this run's (logs/, mission.yaml)
+                "--speedup", f"{args.speedup:g}", "--force",  # --force: the folder is this run's (logs/, mission.yaml)
+                "--vehicles", *links]
         for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter),
                           ("--tlog", args.tlog)):
             if val is not None:

@@ -16,7 +16,8 @@ SYSID_THISMAV=N`` with "Unknown parameter", 4.6 does not know MAV_SYSID. The par
 share: the airspeed limits and cruise speed of the mission's airframe and route, ROLL_LIMIT_DEG, FS_GCS_ENABL
 0 (a ground station that stops sending HEARTBEAT does not put the swarm into RTL), TKOFF_ALT (the altitude
 the mission flies at), and for a ground start FLTMODE_CH 0 (no RC mode switch: SITL's RC inputs must not
-change the mode the controllers set). Every start line names it after ArduPilot's own ``plane.parm``. The binary's
+change the mode the controllers set) and TKOFF_DIST 500 (the take-off climbs straight ahead, without the loiter it
+starts at 200 m). Every start line names it after ArduPilot's own ``plane.parm``. The binary's
 line gives ``--serial0 tcp:0``: SITL's default ``tcp:0:wait`` holds the instance's boot until a client connects.
 
 Printed: comments, then both start lines (``sim_vehicle.py`` and the ``arduplane`` binary) per aircraft, then
@@ -41,6 +42,11 @@ SITL_TCP_BASE = 5760
 ROLL_LIMIT_DEG = 65.0
 """Bank limit (deg) of the parameter file: ArduPilot's SITL ``plane.parm`` value, far above the mission's turns
 (``airframe.w_max`` at ``v_max`` needs atan(w v / g), 34 deg for the field mission)."""
+TKOFF_DIST_M = 500.0
+"""TKOFF_DIST (m) of a ground start, the largest ArduPlane takes: TAKEOFF mode loiters about the point this far
+ahead once it gets there, and at the default 200 m an ArduPlane SITL got there at 65 m of its 100 m climb, so that
+the aircraft circled on overlapping circles, each at its own phase, before the controllers took them to GUIDED
+(``docs/scale.md``); at 500 m they are still climbing straight on their parallel runs at 90 % of TKOFF_ALT."""
 MISSION_ALTITUDE_M = 100.0
 """Altitude above home (m) the missions fly at (the simulated vehicles' and the traffic relay's); TKOFF_ALT."""
 
@@ -105,6 +111,8 @@ def sitl_params(mission: Any) -> list[tuple[str, float, str]]:
            ("TKOFF_ALT", MISSION_ALTITUDE_M, "the altitude the mission flies at (m above home)")]
     if mission.mavlink_start == "ground":
         out.append(("FLTMODE_CH", 0.0, "no RC mode switch: the controllers set TAKEOFF, then GUIDED"))
+        out.append(("TKOFF_DIST", TKOFF_DIST_M, "the take-off climbs straight ahead until GUIDED (it loiters "
+                                                "once it has flown this far, m)"))
     return out
 
 

@@ -213,6 +213,10 @@ BRINGUP_GROUND = ("heartbeat", "version", "interval_pos", "interval_adsb", "inte
 _OPTIONAL_STEPS = ("version", "param", "crs_tau", "interval_off", "tkoff_alt")
 CLIMB_SHARE = 0.9
 """A member taking off is switched to GUIDED once it reports this share of its TKOFF_ALT."""
+HOLD_PERIOD = 0.5
+"""Wall seconds between the course-hold commands of a ground start before t = 0 (:meth:`GroupController._hold_course`)."""
+HOLD_TAU = 8.0
+"""Seconds over which the course hold asks to close its course error (ArduPlane's heading loop at 22 m/s: ~7 s)."""
 TKOFF_ALT_DEFAULT = 50.0
 """ArduPlane's default TKOFF_ALT (m), used when a member does not answer the read of its own."""
 PLANE_MODE_TAKEOFF = 13
@@ -298,6 +302,7 @@ class GroupController:
         self._notice_seqs: set[int] = set()
         self._icao_state: dict[int, int] = {}
         self.last_ms = -1
+        self._last_hold = -math.inf
         self._frame_wait_start: float | None = None
         self._last_hb = -math.inf
         self._last_status = -math.inf
@@ -1040,7 +1045,42 @@ class GroupController:
                 if not m.up:
                     out += self._bringup(m, now)
             out += [("gcs", r) for r in self.bringup_reports(now)]
+            if self.ground_start and self.last_ms < 0:
+                out += self._hold_course(now)
         out += [("gcs", r) for r in self.fence.poll(now)]
+        return out
+
+    def _hold_course(self, now: float) -> list[tuple[Any, Any]]:
+        """Ground start, before the formation's t = 0: every member that is up (in GUIDED at the take-off's
+        altitude) is turned onto the route's course at the route's speed, every :data:`HOLD_PERIOD` s.
+
+        ArduPlane starts a loiter about the point where it enters GUIDED (and TAKEOFF mode loiters once it has
+        flown TKOFF_DIST): aircraft 60 m apart circling on overlapping circles, each at its own phase, start the
+        formation flight with scrambled headings, which no law can sort out without near misses against an
+        autopilot that takes seconds to turn (``docs/scale.md``). Held on the route's course, the members fly on
+        parallel lines from their parallel take-off runs until t = 0. The turn rate asked for is the course
+        error over :data:`HOLD_TAU` s, at most half the airframe's: a gentle turn, through the same adapter as the
+        law's commands."""
+        out: list[tuple[Any, Any]] = []
+        if now - self._last_hold < HOLD_PERIOD:
+            return out
+        self._last_hold = now
+        lim = self.mission.airframe
+        pr = self.mission.pr
+        course = math.atan2(float(pr[1]), float(pr[0]))
+        speed = min(max(math.hypot(float(pr[0]), float(pr[1])), lim.v_min), lim.v_max)
+        for m in self._members():
+            if not m.up or m.adapter is None:
+                continue
+            v = math.hypot(m.vx, m.vy)
+            phi = math.atan2(m.vy, m.vx) if v > 1.0 else course
+            err = math.remainder(course - phi, math.tau)
+            r_sp = min(max(err / HOLD_TAU, -0.5 * lim.w_max), 0.5 * lim.w_max)
+            v_sp = speed
+            if m.gs_ratio != 1.0 and m.adapter.name == "arduplane":  # it commands airspeed, we want ground speed
+                v_sp = min(max(v_sp / m.gs_ratio, lim.v_min), lim.v_max)
+            out += [(m.index, msg) for msg in m.adapter.commands(max(m.frame_ms, 0), m.sysid, phi, v_sp, r_sp,
+                                                                   m.crs_tau)]
         return out
 
     def _heartbeat(self) -> Any:

@@ -19,6 +19,9 @@ def add_station_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clock", choices=("lockstep", "realtime"), default=None,
                    help="how the vehicles' clock runs (the ground station and controllers adapt; default: the "
                         "mission's mavlink.clock, else lockstep)")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="real-time factor of the vehicles' realtime clock (the station's own frame clock with "
+                        "mavlink.timing: arrival runs at it; SITL's --speedup)")
     p.add_argument("--rate", type=float, default=None,
                    help="telemetry and control rate in Hz (default: 1 / the mission's control_period)")
     p.add_argument("--groups-per-process", type=int, default=None,

@@ -133,6 +133,8 @@ class StationConfig:
         link_degraded: a vehicle link that lost at least this share of its packets in a window is degraded
             (event ``link_degraded``) ...
         link_recovered: ... and ok again (``link_ok``) after a window with less than this share lost.
+        speedup: simulated seconds per wall second of the vehicles' real-time clock (``--speedup``): the rate of
+            the station's own frame clock with ``timing: arrival`` (SITL's ``--speedup``, fwswarm's).
     """
 
     rate: float = 20.0
@@ -150,6 +152,7 @@ class StationConfig:
     link_window: float = 2.0
     link_degraded: float = 0.2
     link_recovered: float = 0.1
+    speedup: float = 1.0
     """``position``, ``traffic``, ``timing``: the mission's ``mavlink.*`` keys unless given here (``timing:
     arrival`` applies only when not ``lockstep``)."""
 
@@ -458,7 +461,7 @@ class GroundStation:
             if self._epoch is None:
                 return
             t = self._now if self.arrival_time is None else self.arrival_time
-            f = int(math.floor((t - self._epoch) * self.cfg.rate))
+            f = int(math.floor((t - self._epoch) * self.cfg.rate * self.cfg.speedup))
             if f <= self.closed or f < self.last_frame[i]:
                 return
         else:
@@ -722,7 +725,7 @@ class GroundStation:
         r = f % FRAME_RING
         if self.arrival:  # our own frame clock: frame f closes half a frame after its end
             assert self._epoch is not None
-            due = (now - self._epoch) * self.cfg.rate - 1.5
+            due = (now - self._epoch) * self.cfg.rate * self.cfg.speedup - 1.5
             if due < f:
                 return -1
             if due - f > FRAME_RING // 2:  # far behind (a stalled host): skip what went by

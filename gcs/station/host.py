@@ -803,6 +803,9 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm gcs: {exc}\n")
         return 2
     args.clock = args.clock or m.mavlink_clock
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        sys.stderr.write(f"fwswarm gcs: --speedup must be a positive number, got {args.speedup}\n")
+        return 2
     if m.mavlink_start == "ground" and args.clock != "realtime":
         sys.stderr.write(f"fwswarm gcs: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
                          "before the formation's t = 0, on the autopilots' own clocks)\n")
@@ -839,7 +842,8 @@ def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path
     lockstep = args.clock == "lockstep"
     # lockstep: generous wall-clock timeouts (a loaded machine must not break the lockstep; a dead process
     # is detected by its exit and its silence in simulated time, not by these)
-    cfg = StationConfig(rate=rate, lockstep=lockstep, frame_timeout=10.0 if lockstep else 2.0 / rate)
+    cfg = StationConfig(rate=rate, lockstep=lockstep, frame_timeout=10.0 if lockstep else 2.0 / rate,
+                        speedup=args.speedup)
     st = GroundStation(m, cfg)
     try:
         host = StationHost(st, vehicles, out, args.clock, getattr(args, "controller_conns", None),

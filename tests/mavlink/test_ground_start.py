@@ -158,6 +158,49 @@ def test_controller_takes_off_then_switches_to_guided_retrying_lost_acks() -> No
     assert not ctl.ready(now) >= 0  # no formation frame before the station's tick 0
 
 
+def test_members_up_before_t0_fly_the_routes_course_not_a_loiter() -> None:
+    """ArduPlane loiters where it enters GUIDED: aircraft 60 m apart on overlapping circles start the formation
+    with scrambled headings. Until tick 0 the controller turns each member that is up onto the route's course."""
+    m = load_mission(GROUND)
+    ctl, _ = _assigned_controller(m)
+    core = AutopilotCore(sim_config_from_mission(m, profile="arduplane-sitl", clock="realtime"))
+    fl = core.fleet
+    members = ctl._members()
+    glob = {mem.index: mem.aircraft for mem in members}
+    headings: list[int] = []
+    now, pending, up_at = 0.0, [], None
+    for _ in range(2000):
+        pending += ctl.poll(now)
+        while pending:
+            k, msg = pending.pop(0)
+            if not isinstance(k, int):
+                continue
+            dec = _wire(msg, 250, 191)
+            if dec.get_type() == "COMMAND_INT" and int(dec.command) == mav.MAV_CMD_GUIDED_CHANGE_HEADING:
+                headings.append(k)
+            for r in core.handle_message(glob[k], dec, "ctl", now):
+                pending += ctl.on_vehicle_message(k, _wire(r, int(fl.ident.sysid[glob[k]]), 1), now)
+        core.step_frame()
+        now += 0.1
+        for mem in members:
+            i = glob[mem.index]
+            for name in ("HEARTBEAT", "GLOBAL_POSITION_INT"):
+                pending += ctl.on_vehicle_message(mem.index, _wire(core.message_now(i, name), int(fl.ident.sysid[i]),
+                                                                   1), now)
+        if ctl.flying and up_at is None:
+            up_at = now
+        if up_at is not None and now - up_at >= 60.0:
+            break
+    assert up_at is not None and now - up_at >= 60.0
+    assert sorted(set(headings)) == sorted(glob)  # every member was sent the course
+    route = np.degrees(np.arctan2(m.pr[1], m.pr[0]))
+    idx = list(glob.values())
+    course = np.degrees(np.arctan2(fl.s.v[idx] * np.sin(fl.s.phi[idx]), fl.s.v[idx] * np.cos(fl.s.phi[idx])))
+    off = (course - route + 180.0) % 360.0 - 180.0
+    assert np.abs(off).max() < 5.0, off  # on the route's course after a minute, not circling
+    assert ctl.ready(now) < 0  # and still no formation frame before the station's tick 0
+
+
 # ---------------------------------------------------------------- the station: flight starts when all are up
 def _status(g: int, state: int) -> Any:
     return fwd.MAVLink_fwswarm_group_status_message(0, g, state, 1, 9, 0, 0, 0, 0, 0, 0, 0, 0)
