@@ -71,6 +71,9 @@ _STOP_POLL = 0.1
 """Longest single wait (s) between two checks of :meth:`VehicleSim.stop`."""
 _PACE_MAX_LAG = 0.25
 """A paced lockstep frame this late (s) restarts the pacing schedule instead of catching up."""
+_LATE_SEND = 0.25
+"""Real-time clock: a frame sent this many wall seconds (or more) after it was due is counted late (the process
+got too little CPU), and logged once per episode: what the peers saw as the vehicles' silence."""
 _HOLD_RESEND = 0.5
 """Wall seconds between two sends of the held frame 0 (real-time clock, waiting for the controllers)."""
 
@@ -112,6 +115,11 @@ class VehicleSim:
         self._stop = threading.Event()
         self._frame_sent = -1
         self._rt_start: float | None = None
+        self.late_frames = 0
+        """Real-time clock: frames sent :data:`_LATE_SEND` s or more after they were due."""
+        self.max_lag = 0.0
+        """Real-time clock: the latest a frame was sent after it was due (wall s)."""
+        self._late_episode = False
         self._paced_until: float | None = None
         self._hot: set[int] = set()
         self._broken: set[int] = set()
@@ -487,6 +495,16 @@ class VehicleSim:
         if self._rt_start is None:
             self._rt_start = self._now() - self.core.frame * cfg.frame_period / cfg.speedup
         deadline = self._rt_start + (self.core.frame + 1) * cfg.frame_period / cfg.speedup
+        lag = self._now() - (deadline - cfg.frame_period / cfg.speedup)  # how late this frame went out
+        if lag >= _LATE_SEND:
+            self.late_frames += 1
+            self.max_lag = max(self.max_lag, lag)
+            if not self._late_episode:
+                log.warning("real time: frame %d (t=%.2f s) went out %.2f s late: this process got too little CPU, "
+                            "and every peer heard nothing meanwhile", self.core.frame, self.core.fleet.t, lag)
+            self._late_episode = True
+        else:
+            self._late_episode = False
         while not self._stop.is_set():
             left = deadline - self._now()
             self._pump(min(max(left, 0.0), _STOP_POLL))
@@ -690,6 +708,8 @@ class VehicleSim:
         out["messages_out"] = self.messages_out + self.core.frames_out
         out["controllers_silenced"] = self.clock.silenced
         out["input_errors"] = self.input_errors
+        out["realtime_late_frames"] = self.late_frames
+        out["realtime_max_lag_ms"] = int(round(self.max_lag * 1000.0))
         return out
 
 

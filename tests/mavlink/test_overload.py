@@ -49,6 +49,12 @@ def _mission(tmp_path: Path) -> Path:
     return path
 
 
+def _simulator_stalls(log: str) -> list[tuple[float, float]]:
+    """``(t s, lag s)`` of every late-frame episode the vehicle simulator logged (``vehicle_sim.server``)."""
+    return [(float(m.group(1)), float(m.group(2)))
+            for m in re.finditer(r"frame \d+ \(t=([0-9.]+) s\) went out ([0-9.]+) s late", log)]
+
+
 def test_a_station_stopped_for_2_s_says_so_and_loses_nobody(tmp_path: Path) -> None:
     import socket
     import stat
@@ -106,7 +112,14 @@ def test_a_station_stopped_for_2_s_says_so_and_loses_nobody(tmp_path: Path) -> N
     assert code == 0, log[-3000:]
     events: list[dict[str, Any]] = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
     kinds = [e["kind"] for e in events]
-    assert "vehicle_lost" not in kinds and "controller_lost" not in kinds, events
+    assert "controller_lost" not in kinds, events
+    # no aircraft lost while the vehicles kept sending: a loss is allowed only where the simulator itself was
+    # starved of CPU (it logs each frame it sent late, beside the other test workers) and the aircraft is back after
+    stalls = _simulator_stalls((tmp_path / "vehicles.log").read_text())
+    for e in events:
+        if e["kind"] == "vehicle_lost":
+            assert any(t - lag - 2.0 <= e["t"] <= t + 2.0 for t, lag in stalls if lag >= 0.5), (e, stalls)
+            assert any(b["kind"] == "vehicle_back" and b["who"] == e["who"] and b["t"] > e["t"] for b in events), e
     # the stop was seen as the station's own stall (a loaded machine may show shorter ones besides)
     assert "overloaded" in kinds and "caught_up" in kinds, events
     assert any("OVERLOADED" in ln for ln in lines) or "overloaded swarm" in "".join(lines)

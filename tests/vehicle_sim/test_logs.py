@@ -105,3 +105,37 @@ def test_vehicles_log_has_bring_up_at_info_and_ends_without_repeats(tmp_path: Pa
     assert len(silent) == 1 and silent[0].startswith("WARNING vehicle_sim.clock: 9 aircraft (0-8): controller silent "
                                                      "for 0.50 s at frame"), err
     assert len(lines) < 20, err  # no per-aircraft repeats
+
+
+def test_a_starved_real_time_simulator_says_how_late_its_frames_went_out(tmp_path: Path) -> None:
+    """Stopped for 1 s (SIGSTOP, as a process that gets no CPU), the real-time simulator logs one warning for the
+    episode, naming the first late frame and its lag, and counts the late frames: what a peer saw as silence."""
+    import os
+    import re
+    import signal
+
+    ports_file = tmp_path / "ports.json"
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--count", "2", "--base-port", "0",
+                             "--clock", "realtime", "--ports-file", str(ports_file), "--duration", "6"],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 120
+        while not ports_file.exists():
+            assert proc.poll() is None and time.monotonic() < end, "the simulator did not bind its ports"
+            time.sleep(0.05)
+        time.sleep(1.5)
+        os.kill(proc.pid, signal.SIGSTOP)
+        time.sleep(1.0)
+        os.kill(proc.pid, signal.SIGCONT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGCONT)
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    late = re.findall(r"WARNING vehicle_sim.server: real time: frame \d+ \(t=[0-9.]+ s\) went out ([0-9.]+) s late", err)
+    assert late and 0.8 <= max(map(float, late)) < 5.0, err
+    counters = re.search(r"'realtime_late_frames': (\d+), 'realtime_max_lag_ms': (\d+)", err)
+    assert counters is not None, err
+    assert int(counters.group(1)) >= 4 and int(counters.group(2)) >= 800, err  # the 1 s stop's frames, caught up
