@@ -41,7 +41,10 @@ scale:
     # diverged, docs/scale.md "Tuning"): the in-group terms run on a 40 s time unit (potential 1/1600 s^-2,
     # consensus <= 6 edges x 1/40 s), the aircraft barrier keeps the strength of a 5 s unit (64 = 40^2/5^2),
     # slot tracking at 0.09 rad/s (slot_gain) with c4 = 0.2/s damping, the linear pull out to 200 m, and a
-    # 7.5 s look-ahead (165 m at cruise: ArduPlane needs seconds to turn away).
+    # 7.5 s look-ahead (165 m at cruise: ArduPlane needs seconds to turn away). A group-mate joins the obstacle
+    # set when its look-ahead point comes within 30 m (mate_radius; 48 m = r_o at this scale before): real
+    # ArduPlanes' speeds wander by 1-3 m/s, which over 7.5 s brought mates 60 m apart "within 48 m" hundreds of
+    # times a minute, and the barrier's pushes at gain 64 kept the formation weaving (docs/scale.md).
     law: {unit_time: 40.0, aircraft_gain: 64.0, c4: 0.2, slot_gain: 0.008, slot_gain_radius: 200.0, k_app: 1.0,
-          u_r_max: 0.8, lookahead_tau: 7.5}
+          u_r_max: 0.8, lookahead_tau: 7.5, mate_radius: 30.0}
     planner: {offset_rate: 2.4}

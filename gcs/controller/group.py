@@ -160,6 +160,7 @@ class Member:
             ground station about it, and when (wall s).
         text: the last STATUSTEXT it sent (a pre-arm reason); refused: the last result other than ACCEPTED of a
             bring-up command (-1: none); armed, custom_mode: from its last HEARTBEAT.
+        safety_logged: wall time of the last log line about the safety layer changing its command.
     """
 
     index: int
@@ -203,6 +204,7 @@ class Member:
     refused: int = -1
     armed: bool = False
     custom_mode: int = -1
+    safety_logged: float = -math.inf
 
 
 BRINGUP = ("heartbeat", "version", "interval_pos", "interval_adsb", "interval_off", "mode", "arm", "param", "crs_tau")
@@ -213,6 +215,8 @@ BRINGUP_GROUND = ("heartbeat", "version", "interval_pos", "interval_adsb", "inte
 _OPTIONAL_STEPS = ("version", "param", "crs_tau", "interval_off", "tkoff_alt")
 CLIMB_SHARE = 0.9
 """A member taking off is switched to GUIDED once it reports this share of its TKOFF_ALT."""
+_SAFETY_LOG_PERIOD = 1.0
+"""Wall seconds between two log lines about the safety layer changing one member's command."""
 HOLD_PERIOD = 0.5
 """Wall seconds between the course-hold commands of a ground start before t = 0 (:meth:`GroupController._hold_course`)."""
 HOLD_TAU = 8.0
@@ -977,6 +981,9 @@ class GroupController:
                     nvc, npc, outcome = safety_filter_s(k, q, heading, speed, p, alive, cand_ptr, cand_idx, obs_c,
                                                         obs_r, nvc, npc, self._lim, self._safety_prm)
                     self.safety_outcomes[outcome] += 1
+                    if outcome >= SAFETY_MODIFIED and now - m.safety_logged >= _SAFETY_LOG_PERIOD:
+                        m.safety_logged = now
+                        self._log_safety(ms, k, m, outcome, q, p, alive, keys, relayed, n, nvc, npc)
                 v_sp = min(max(v + nvc * tau_v, lim.v_min), lim.v_max)
                 r_sp = min(max(npc, -lim.w_max), lim.w_max)
             else:  # broken down, lost, or not heard: a hold command that answers the frame
@@ -994,6 +1001,28 @@ class GroupController:
         if frame % max(1, round(self.rate * _STATUS_SIM_PERIOD)) == 0 or frame >= self._end_frame:
             out.append(("gcs", self.status_message()))  # (and at the mission's end: the counts metrics.json keeps)
         return out
+
+    def _log_safety(self, ms: int, k: int, m: Member, outcome: int, q: np.ndarray, p: np.ndarray, alive: np.ndarray,
+                    keys: list[int], relayed: set[int], n: int, nvc: float, npc: float) -> None:
+        """One INFO line when the safety layer changed member ``k``'s command (at most every
+        :data:`_SAFETY_LOG_PERIOD` s per member): the nearest aircraft it observed, how it observed it (a member's
+        own report, traffic it heard, the ground station's relay) and how fast they close."""
+        d = np.hypot(q[:, 0] - q[k, 0], q[:, 1] - q[k, 1])
+        d[k] = np.inf
+        d[~alive] = np.inf
+        j = int(np.argmin(d)) if d.size > 1 else k
+        if j == k or not math.isfinite(float(d[j])):
+            return
+        rel = q[j] - q[k]
+        closing = -float(np.dot(p[j] - p[k], rel)) / max(float(d[j]), 1e-9)
+        if j < n:
+            who = f"member {j} (aircraft {self._members()[j].aircraft})"
+        else:
+            icao = keys[j - n]
+            who = f"traffic {icao:06X} ({'relayed' if icao in relayed else 'heard'})"
+        log.info("group %d: frame %d ms: safety layer %s the command of member %d (aircraft %d) to n_v %.2f m/s^2, "
+                 "turn %.3f rad/s: nearest %s at %.1f m, closing at %.1f m/s", self.group, ms, SAFETY_OUTCOMES[outcome],
+                 k, m.aircraft, nvc, npc, who, float(d[j]), closing)
 
     def _member_lists(self, n: int) -> tuple[np.ndarray, ...]:
         """In-group lists of (16) and (42) over view indices 0..n-1 (as :func:`swarm.structure.member_lists`)."""

@@ -27,5 +27,5 @@ scale:
     initial: {speed: [20.0, 24.0]}
     airframe: {v_min: 10.0, v_max: 30.0, r_min: 100.0, w_max: 0.22, n_max_g: 1.0, a_v_max: 0.5}
     law: {unit_time: 40.0, aircraft_gain: 64.0, c4: 0.2, slot_gain: 0.008, slot_gain_radius: 200.0, k_app: 1.0,
-          u_r_max: 0.8, lookahead_tau: 7.5}
+          u_r_max: 0.8, lookahead_tau: 7.5, mate_radius: 30.0}
     planner: {offset_rate: 2.4}
