@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from gcs.mission.vehicles import GROUND_TKOFF_DIST_M
+
 __all__ = ["SitlInstance", "sitl_instances", "sitl_lines", "sitl_params", "write_param_file", "add_parser", "run"]
 
 SITL_TCP_BASE = 5760
@@ -42,11 +44,8 @@ SITL_TCP_BASE = 5760
 ROLL_LIMIT_DEG = 65.0
 """Bank limit (deg) of the parameter file: ArduPilot's SITL ``plane.parm`` value, far above the mission's turns
 (``airframe.w_max`` at ``v_max`` needs atan(w v / g), 34 deg for the field mission)."""
-TKOFF_DIST_M = 500.0
-"""TKOFF_DIST (m) of a ground start, the largest ArduPlane takes: TAKEOFF mode loiters about the point this far
-ahead once it gets there, and at the default 200 m an ArduPlane SITL got there at 65 m of its 100 m climb, so that
-the aircraft circled on overlapping circles, each at its own phase, before the controllers took them to GUIDED
-(``docs/scale.md``); at 500 m they are still climbing straight on their parallel runs at 90 % of TKOFF_ALT."""
+TKOFF_DIST_M = GROUND_TKOFF_DIST_M
+"""TKOFF_DIST (m) of a ground start (:data:`gcs.mission.vehicles.GROUND_TKOFF_DIST_M`)."""
 MISSION_ALTITUDE_M = 100.0
 """Altitude above home (m) the missions fly at (the simulated vehicles' and the traffic relay's); TKOFF_ALT."""
 

@@ -421,16 +421,20 @@ class GroupController:
 
     def _check_route(self) -> None:
         """Compare the uploaded route mission with FWSWARM_ROUTE (once both are here): its first waypoint is
-        q^r(0), its last q^r(t_end) (within the ~1 cm of degE7), its speed |p^r| (float32). The controller
+        q^r(0) or, after a ground start's shift (the reference starts further along its line), a point of q^r's
+        line, its last that plus p^r t_end (within the ~1 cm of degE7), its speed |p^r| (float32). The controller
         flies by FWSWARM_ROUTE's doubles; a disagreement is a configuration error, logged and reported."""
         if self.route is None or self.origin is None or self._route_version == 0:
             return
         got = items_to_route(self.fence.lists.get(mav.MAV_MISSION_TYPE_MISSION, []), self.origin)
         t0_ms, q0x, q0y, vx, vy = self.route
         t_end = self.mission.time.t_end
-        want_a = (q0x - vx * t0_ms / 1000.0, q0y - vy * t0_ms / 1000.0)
-        want_b = (want_a[0] + vx * t_end, want_a[1] + vy * t_end)
         speed = math.hypot(vx, vy)
+        want_a = (q0x - vx * t0_ms / 1000.0, q0y - vy * t0_ms / 1000.0)
+        if got is not None and speed > 0.0:  # a ground start's reference starts further along the same line
+            s = ((want_a[0] - got.start[0]) * vx + (want_a[1] - got.start[1]) * vy) / (speed * speed)
+            want_a = (want_a[0] - vx * s, want_a[1] - vy * s)
+        want_b = (want_a[0] + vx * t_end, want_a[1] + vy * t_end)
         why = ""
         if got is None:
             why = "the route mission has no two waypoints and a speed"

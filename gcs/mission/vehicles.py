@@ -17,7 +17,14 @@ import numpy as np
 from gcs.mission.initial import initial_state, neighbour_reach
 from gcs.mission.schema import Mission, generate_obstacles
 
-__all__ = ["sim_config_from_mission", "ADSB_RADIUS_PAPER", "adsb_radius"]
+__all__ = ["GROUND_TKOFF_DIST_M", "sim_config_from_mission", "ADSB_RADIUS_PAPER", "adsb_radius"]
+
+GROUND_TKOFF_DIST_M = 500.0
+"""TKOFF_DIST (m) of a ground start, the largest ArduPlane takes, on the simulated autopilots and in the parameter
+file of ``fwswarm sitl-lines``: TAKEOFF mode loiters about the point this far ahead once it gets there, and at the
+default 200 m an ArduPlane SITL got there at 65 m of its 100 m climb, so that the aircraft circled on overlapping
+circles, each at its own phase, before the controllers took them to GUIDED (``docs/scale.md``); at 500 m they are
+still climbing straight on their parallel runs at 90 % of TKOFF_ALT."""
 
 ADSB_RADIUS_PAPER = 5.0
 """ADSB_LIST_RADIUS (m) at the paper's scale, where the controllers' reach is 4.2 m. A mission's vehicles get
@@ -75,5 +82,6 @@ def sim_config_from_mission(m: Mission, **overrides: Any) -> Any:
                      initial_pos=pos, initial_phi=phi, initial_v=v, d_coll=m.metrics.d_coll,
                      r_uav=m.metrics.r_uav, obstacles=obstacles, breakdown=breakdown, tau_v=m.time.tau_v,
                      launch=launch, ground_start=m.mavlink_start == "ground",
+                     params=(("TKOFF_DIST", GROUND_TKOFF_DIST_M),) if m.mavlink_start == "ground" else (),
                      adsb_radius=adsb_radius(m))
     return dataclasses.replace(base, **overrides)

@@ -265,6 +265,11 @@ class GroundStation:
         self.relay = (config.traffic or mission.mavlink_traffic) == "relay"
         self.arrival = (config.timing or mission.mavlink_timing) == "arrival" and not config.lockstep
         self._epoch: float | None = None  # wall time of frame 0 (arrival timing)
+        self.last_fix = np.full((self.n, 2), np.nan)
+        """[N, 2] m ENU: every vehicle's latest reported position, whatever frame it belongs to (also before t = 0)."""
+        self.route_shift_s = 0.0
+        """Ground start: how far along its line (in seconds of p^r) the reference starts, set at tick 0 from where
+        the take-off left the aircraft (:meth:`_shift_route`); 0 otherwise. FWSWARM_ROUTE's q0 is then q^r(shift)."""
         self._now = -math.inf  # the last wall time we were given (arrival timing)
         self.arrival_time: float | None = None
         """Wall time (s) the bytes being fed in were read from their socket (set by the host before it feeds
@@ -457,6 +462,7 @@ class GroundStation:
 
     def _position(self, i: int, ms: int, east: float, north: float, v_east: float, v_north: float) -> None:
         """Vehicle ``i``'s position (m, ENU) and velocity (m/s, ENU) reported with ``time_boot_ms`` ``ms``."""
+        self.last_fix[i] = (east, north)
         if self.arrival:  # the frame it arrives in, on our clock; the latest report of a frame wins
             if self._epoch is None:
                 return
@@ -573,9 +579,7 @@ class GroundStation:
         for i in members.tolist():
             out.append(self._slot_message(i))
         o = self.cfg.origin
-        out.append(fwd.MAVLink_fwswarm_route_message(sysid, CONTROLLER_COMPONENT, 0, float(self.m.qr0[0]),
-                                                     float(self.m.qr0[1]), float(self.m.pr[0]), float(self.m.pr[1]),
-                                                     o.lat0, o.lon0, o.alt0))
+        out.append(self._route_message(g))
         for kind, ups, make in (
                 ("fence", self._fence, lambda: fence_circles_to_items(self.obstacles)),
                 ("route", self._route, lambda: route_to_items(self.m.qr0, self.m.pr, self.m.time.t_end, o))):
@@ -588,6 +592,36 @@ class GroundStation:
                 log.warning("group %d: %s upload failed (%s); retrying", g, kind, up.error)
                 out += up.start(now)
         return out
+
+    def _route_message(self, g: int) -> Any:
+        """FWSWARM_ROUTE for group ``g``: q^r(t) = q0 + p^r t with q0 = :meth:`qr` (0) (the mission's q^r(0) moved
+        along its line by a ground start's :attr:`route_shift_s`)."""
+        o = self.cfg.origin
+        q0 = self.qr(0.0)
+        return fwd.MAVLink_fwswarm_route_message(gcs_sysid_of_group(g), CONTROLLER_COMPONENT, 0, float(q0[0]),
+                                                 float(q0[1]), float(self.m.pr[0]), float(self.m.pr[1]),
+                                                 o.lat0, o.lon0, o.alt0)
+
+    def qr(self, t: float) -> np.ndarray:
+        """The reference q^r at formation time ``t`` (s): [2] m, ENU (shifted by :attr:`route_shift_s`)."""
+        return np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * (t + self.route_shift_s)
+
+    def _shift_route(self) -> None:
+        """Ground start, at tick 0: the formation flight starts where the take-off left the aircraft. The
+        reference is moved along its own line by the median of the aircraft's along-track errors (the
+        take-off runs and the course hold put them hundreds of metres ahead of q^r(0) + slot, the more the
+        longer a missing aircraft was waited for); the same line, the same speed, reached earlier by
+        :attr:`route_shift_s` s."""
+        pr = np.asarray(self.m.pr, dtype=float)
+        speed = float(np.hypot(pr[0], pr[1]))
+        up = np.isfinite(self.last_fix[:, 0]) & self.known & ~self.late_group[self.group]
+        up &= np.array([i not in self.not_up for i in range(self.n)], dtype=bool)
+        if speed <= 0.0 or not up.any():
+            return
+        along = (self.last_fix[up] - np.asarray(self.m.qr0, dtype=float) - self.slot[up]) @ (pr / speed)
+        self.route_shift_s = round(float(np.median(along)) / speed, 3)
+        log.info("ground start: the reference starts %.0f m along its line (%.1f s; the aircraft's along-track "
+                 "errors %.0f .. %.0f m)", self.route_shift_s * speed, self.route_shift_s, along.min(), along.max())
 
     def _slot_message(self, i: int) -> Any:
         """FWSWARM_SLOT of aircraft ``i`` (system id 0 and the station's ICAO address while it was never heard)."""
@@ -634,6 +668,7 @@ class GroundStation:
         self._started_ticks = True
         self._epoch = self._now
         if self.ground_start:
+            self._shift_route()
             for g in np.flatnonzero(~self.late_group).tolist():
                 before = float(self._now - self.up_wall[g])
                 mem = np.flatnonzero(self.group == g).tolist()
@@ -682,6 +717,8 @@ class GroundStation:
         for g in range(self.n_groups):  # lost controllers too: one that comes back must find its ticks
             sysid = gcs_sysid_of_group(g)
             msgs = list(self._pending_notices.pop(g, []))
+            if self.route_shift_s and f <= 2 * self.cfg.tick_every:  # the shifted route, before frame 0's tick
+                msgs.append(self._route_message(g))
             msgs += relay.get(g, [])
             off = self.offset[g]
             msgs.append(fwd.MAVLink_fwswarm_tick_message(sysid, CONTROLLER_COMPONENT, ms, g, len(self._notices[g]),
@@ -892,7 +929,7 @@ class GroundStation:
     def _plan(self, t: float) -> None:
         alive = np.isfinite(self.pos[:, 0]) & (self.state != AIRCRAFT_LOST)
         failed = self.state == AIRCRAFT_BROKEN
-        qr = np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * (t + 1.0 / self.cfg.rate)
+        qr = self.qr(t + 1.0 / self.cfg.rate)
         pr = np.asarray(self.m.pr, dtype=float)
         pos = np.where(np.isfinite(self.pos), self.pos, 0.0)
         plan_detours(np.ascontiguousarray(pos), np.ascontiguousarray(self.vel), alive, failed, self.group,
@@ -946,7 +983,7 @@ class GroundStation:
         if loss is None:
             loss = self.link_loss
         t = self.sim_time
-        qr = np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * t
+        qr = self.qr(t)
         target = qr + self.slot + self.offset[self.group, :2]
         err = np.hypot(*(self.pos - target).T)
         speed = np.hypot(self.vel[:, 0], self.vel[:, 1])

@@ -232,6 +232,53 @@ def test_station_starts_the_formation_only_when_every_group_is_airborne() -> Non
     assert not [e for e in st.events if e.kind == "vehicle_lost"]
 
 
+def test_the_formation_flight_starts_where_the_take_off_left_the_aircraft() -> None:
+    """At tick 0 of a ground start the reference moves along its own line by the aircraft's median along-track
+    error (the take-off runs and the course hold leave them hundreds of metres ahead), so that the formation does
+    not start 300-800 m off its slots; the controllers get the moved FWSWARM_ROUTE with the tick and accept it
+    against the route mission uploaded before the take-off."""
+    from protocol import frames
+
+    m = load_mission(GROUND)
+    st = GroundStation(m, StationConfig(rate=10.0, lockstep=False, timing="arrival", position="global"))
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    u = np.asarray(m.pr) / np.hypot(*m.pr)
+    ahead = 300.0 + 20.0 * np.arange(st.n) / st.n  # 300-320 m ahead of its slot, 7 m to the side
+    pos = np.asarray(m.qr0) + st.slot + ahead[:, None] * u + 7.0 * np.array([-u[1], u[0]])
+    lat, lon = frames.enu_to_latlon_e7(pos, st.cfg.origin)
+    for g in range(st.n_groups):
+        st.on_controller_message(g, _status(g, fwd.FWSWARM_CONTROLLER_BRINGUP), "ctl", 1.0)
+    for i in range(st.n):
+        st.on_vehicle_message(i, mav.MAVLink_global_position_int_message(1000, int(lat[i]), int(lon[i]), 588000,
+                                                                         100000, 1760, 1320, 0, 3690))
+    for g in range(st.n_groups):
+        st.on_controller_message(g, _status(g, fwd.FWSWARM_CONTROLLER_FLYING), "ctl", 10.0)
+    st.poll(10.5)
+    ticks = st.first_ticks()
+    assert sorted(ticks) == [0, 1]
+    speed = float(np.hypot(*m.pr))
+    assert st.route_shift_s * speed == pytest.approx(float(np.median(ahead)), abs=0.1)
+    route = [x for x in ticks[0] if x.get_type() == "FWSWARM_ROUTE"]
+    assert len(route) == 1 and route[0].t0_ms == 0
+    q0 = np.array([route[0].q0_x, route[0].q0_y])
+    assert np.allclose(q0, np.asarray(m.qr0) + np.asarray(m.pr) * st.route_shift_s)
+    err = np.hypot(*(pos - (st.qr(0.0) + st.slot)).T)
+    assert err.max() < 15.0  # against 300-320 m before the shift
+    # the controller takes the moved route with the tick, and it agrees with the route mission of the assignment
+    ctl, _ = _assigned_controller(m)
+    assert ctl.route_mismatch == ""
+    gcs_end, ctl_end = fwd.MAVLink(None, 255, 190), fwd.MAVLink(None, ctl.sysid, 191)
+    ctl.on_gcs_message(ctl_end.decode(bytearray(route[0].pack(gcs_end))), "gcs", 11.0)
+    assert ctl.route is not None and ctl.route[1:3] == pytest.approx(tuple(q0))
+    assert ctl.route_mismatch == ""
+    moved = fwd.MAVLink_fwswarm_route_message(ctl.sysid, 191, 0, float(q0[0]) + 5.0, float(q0[1]) - 5.0,
+                                              float(m.pr[0]), float(m.pr[1]), st.cfg.origin.lat0,
+                                              st.cfg.origin.lon0, st.cfg.origin.alt0)
+    ctl.on_gcs_message(ctl_end.decode(bytearray(moved.pack(gcs_end))), "gcs", 11.1)
+    assert "not q^r(0)" in ctl.route_mismatch  # off the line: still a configuration error
+
+
 # ---------------------------------------------------------------- the whole mission, real processes
 @pytest.fixture(scope="module")
 def ground_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
@@ -285,7 +332,7 @@ def test_the_swarm_takes_off_from_the_ground_and_flies(
             names = [c for c, _, _ in seq]
             assert names.index(13) < names.index(15) and names[-1] == 15, (net, s, seq)
             assert alts[s][0] == 0.0 and 89.5 <= max(alts[s]) <= 100.5 and alts[s][-1] >= 89.5, (net, s)
-    # the formation flight: 30 s, the swarm closes up on its slots without coming near a collision
+    # the formation flight: 30 s in formation, never near a collision
     mission = load_mission(GROUND)
     tr = load_trajectory(out / "trajectory.npz")
     assert tr.t[-1] > 29.0
@@ -293,4 +340,5 @@ def test_the_swarm_takes_off_from_the_ground_and_flies(
     d[:, np.arange(18), np.arange(18)] = np.inf
     assert np.nanmin(d) > 1.5 * mission.metrics.d_coll
     err = np.linalg.norm(tr.pos - tr.qr[:, None, :] - tr.slot[None], axis=2).mean(axis=1)
-    assert err[-1] < err[0] - 50.0, (err[0], err[-1])
+    # it starts where the take-off left it (the reference moved ~300 m along its line) and keeps its slots
+    assert err[0] < 40.0 and err.max() < 60.0 and err[-1] <= err[0] + 5.0, (err[0], err.max(), err[-1])
