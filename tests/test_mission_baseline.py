@@ -213,6 +213,21 @@ on by default, d_uav 0.45 m, 0.05 s samples, and its ``refine`` key): left out o
 is tested in ``tests/test_safety.py`` and ``tests/test_mission_schema.py``."""
 
 
+EDITED_SINCE: dict[str, dict[str, float]] = {
+    "missions/arduplane-field.yaml": {"mate_radius": 30.0},
+    "tests/mavlink/sitl-ground.yaml": {"mate_radius": 30.0},
+}
+"""Mission files edited on purpose after the baseline was written: the law fields each one now pins (issue 15: a
+group-mate joins the obstacle set within 30 m against real ArduPlane, ``docs/scale.md``), left out of the
+comparison and checked for their new values instead."""
+
+
+def _without_law_fields(dump: str, names: Any) -> str:
+    for name in names:
+        dump = re.sub(rf"{name}=[a-z]+:[^,)]*, ", "", dump)
+    return dump
+
+
 def canonical(x: Any) -> str:
     """A text that changes when any field of ``x`` changes value or Python type (arrays: dtype, shape, bytes)."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
@@ -281,7 +296,12 @@ def baseline() -> dict[str, Any]:
 def test_every_mission_loads_to_the_same_mission(path: Path, baseline: dict[str, Any]) -> None:
     assert _relative(path) in baseline["missions"], "a new mission file: add it to the baseline"
     stored = re.sub(r"safety=SafetyParams\([^()]*\), ", "", baseline["missions"][_relative(path)])  # CHANGED_SINCE
-    assert _loaded(path) == stored
+    edited = EDITED_SINCE.get(_relative(path), {})
+    assert _without_law_fields(_loaded(path), edited) == _without_law_fields(stored, edited)
+    if edited:
+        load, _, _ = _loader()
+        law = load(path).law
+        assert {k: getattr(law, k) for k in edited} == edited
 
 
 @pytest.mark.parametrize("label", sorted(INVALID))

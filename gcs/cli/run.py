@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         code = _supervise(procs, vlog, glog, interrupted)
         return code
     finally:
-        _stop_all(procs, 1.8 if interrupted["flag"] else 5.0)
+        _stop_all(procs, 1.8 if interrupted["flag"] else 5.0, settle=1.8 if interrupted["flag"] else 15.0)
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)
         if interrupted["flag"]:
@@ -266,9 +266,11 @@ def _supervise(procs: dict[str, subprocess.Popen[bytes]], vlog: Path, glog: Path
         time.sleep(0.1)
 
 
-def _stop_all(procs: dict[str, subprocess.Popen[bytes]], grace: float) -> None:
-    """Stop every child within ``grace`` seconds: SIGINT to the ground station (it writes its outputs and
-    stops its controllers), SIGTERM to the simulator (it writes its ground truth), SIGKILL to what is left."""
+def _stop_all(procs: dict[str, subprocess.Popen[bytes]], grace: float, settle: float = 2.0) -> None:
+    """Stop every child: SIGINT to the ground station (it writes its outputs and stops its controllers), after
+    ``grace`` - 2 s SIGTERM to the simulator (it writes its ground truth), SIGKILL to what is left ``settle`` s
+    later (on a normal end 15 s: beside a test suite the simulator's sim_truth.json took more than 2 s and was
+    lost)."""
     g = procs.get("gcs")
     v = procs.get("vehicles")
     if g is not None and g.poll() is None:
@@ -281,7 +283,7 @@ def _stop_all(procs: dict[str, subprocess.Popen[bytes]], grace: float) -> None:
             except subprocess.TimeoutExpired:
                 pass
         v.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + min(grace, 2.0)
+    deadline = time.monotonic() + settle
     for p in procs.values():
         try:
             p.wait(max(0.01, deadline - time.monotonic()))

@@ -985,11 +985,11 @@ class GroupController:
                     nvc, npc, outcome = safety_filter_s(k, q, heading, speed, p, alive, cand_ptr, cand_idx, obs_c,
                                                         obs_r, nvc, npc, self._lim, self._safety_prm)
                     self.safety_outcomes[outcome] += 1
-                    if outcome >= SAFETY_MODIFIED and now - m.safety_logged >= _SAFETY_LOG_PERIOD:
-                        m.safety_logged = now
-                        self._log_safety(ms, k, m, outcome, q, p, alive, keys, relayed, n, nvc, npc)
                 v_sp = min(max(v + nvc * tau_v, lim.v_min), lim.v_max)
                 r_sp = min(max(npc, -lim.w_max), lim.w_max)
+                if safety and outcome >= SAFETY_MODIFIED and now - m.safety_logged >= _SAFETY_LOG_PERIOD:
+                    m.safety_logged = now
+                    self._log_safety(ms, k, m, outcome, q, p, alive, keys, relayed, n, v_sp, r_sp)
             else:  # broken down, lost, or not heard: a hold command that answers the frame
                 v_sp = min(max(v, lim.v_min), lim.v_max)
                 r_sp = 0.0
@@ -1007,10 +1007,11 @@ class GroupController:
         return out
 
     def _log_safety(self, ms: int, k: int, m: Member, outcome: int, q: np.ndarray, p: np.ndarray, alive: np.ndarray,
-                    keys: list[int], relayed: set[int], n: int, nvc: float, npc: float) -> None:
+                    keys: list[int], relayed: set[int], n: int, v_sp: float, r_sp: float) -> None:
         """One INFO line when the safety layer changed member ``k``'s command (at most every
-        :data:`_SAFETY_LOG_PERIOD` s per member): the nearest aircraft it observed, how it observed it (a member's
-        own report, traffic it heard, the ground station's relay) and how fast they close."""
+        :data:`_SAFETY_LOG_PERIOD` s per member): the speed (m/s) and turn rate (rad/s, ENU) sent, the nearest
+        aircraft it observed, how it observed it (a member's own report, traffic it heard, the ground station's
+        relay) and how fast they close."""
         d = np.hypot(q[:, 0] - q[k, 0], q[:, 1] - q[k, 1])
         d[k] = np.inf
         d[~alive] = np.inf
@@ -1024,9 +1025,10 @@ class GroupController:
         else:
             icao = keys[j - n]
             who = f"traffic {icao:06X} ({'relayed' if icao in relayed else 'heard'})"
-        log.info("group %d: frame %d ms: safety layer %s the command of member %d (aircraft %d) to n_v %.2f m/s^2, "
-                 "turn %.3f rad/s: nearest %s at %.1f m, closing at %.1f m/s", self.group, ms, SAFETY_OUTCOMES[outcome],
-                 k, m.aircraft, nvc, npc, who, float(d[j]), closing)
+        what = "changed" if outcome == SAFETY_MODIFIED else "found no admissible command for"
+        log.info("group %d: frame %d ms: the safety layer %s member %d (aircraft %d): %.1f m/s, turn %.3f rad/s "
+                 "sent; nearest %s at %.1f m, closing at %.1f m/s", self.group, ms, what, k, m.aircraft, v_sp, r_sp,
+                 who, float(d[j]), closing)
 
     def _member_lists(self, n: int) -> tuple[np.ndarray, ...]:
         """In-group lists of (16) and (42) over view indices 0..n-1 (as :func:`swarm.structure.member_lists`)."""
