@@ -150,6 +150,7 @@ def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         victim = _wait_flying_controller(out, group=1, timeout=60.0)
+        killed_at = time.time()
         os.kill(victim, signal.SIGKILL)
         stdout, stderr = proc.communicate(timeout=RUN_LIMIT)
     finally:
@@ -164,13 +165,25 @@ def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path
     assert [e["who"] for e in lost] == [1]
     failsafe = {e["who"]: e["t"] for e in ev if e["kind"] == "failsafe"}
     assert sorted(failsafe) == list(range(9, 18)), ev
-    # the autopilots fail safe GUID_SP_TIMEOUT (1 s) after the last setpoint, i.e. after the kill
-    t_kill = min(failsafe.values()) - 1.0
-    assert lost[0]["t"] - t_kill <= 1.0 + 0.1, (lost[0], t_kill)
+    # the station saw the exit at once (the process's pidfd in its select loop), measured on the wall clock: in
+    # simulated time the kill cannot be placed (a controller starved beside the suite stops sending before it is
+    # killed, and its aircraft then fail safe GUID_SP_TIMEOUT after its last setpoint, before the kill)
+    seen = _event_wall_time(out / "logs" / "gcs.log", "controller_lost group 1")
+    assert 0.0 <= seen - killed_at <= 2.0, (seen - killed_at, lost[0])
     m = json.loads((out / "metrics.json").read_text())
     assert m["outcome"] == "end" and m["sim_time_s"] >= 29.9
     # the other group flew on under control
     assert not any(e["who"] < 9 for e in ev if e["kind"] in ("failsafe", "breakdown", "vehicle_lost"))
+
+
+def _event_wall_time(log: Path, words: str) -> float:
+    """Wall time (s since the epoch) of the ground station's log line of the event with ``words``."""
+    import datetime
+
+    for ln in log.read_text(encoding="utf-8", errors="replace").splitlines():
+        if f" {words}" in ln and " event t=" in ln:
+            return datetime.datetime.strptime(ln[:23], "%Y-%m-%d %H:%M:%S,%f").timestamp()
+    raise AssertionError(f"no event {words!r} in {log}")
 
 
 def _wait_flying_controller(out: Path, group: int, timeout: float) -> int:
