@@ -11,6 +11,7 @@ import pytest
 from gcs.dashboard.render import event_line
 from gcs.mission.load import load_mission
 from gcs.station.core import GroundStation, StationConfig
+from protocol.dialects import fwswarm as fwd
 from protocol.linkloss import LinkLoss
 
 MINI = Path(__file__).parent / "mavlink" / "mini.yaml"
@@ -171,6 +172,10 @@ def test_silence_loses_an_aircraft_and_its_telemetry_brings_it_back_but_a_stalle
     assert back3.t == pytest.approx(5.6) and "telemetry again" in back3.detail  # 50, 52, 53, 55, 56 reported
     assert st.state[3] == AIRCRAFT_OK and st.state[4] == AIRCRAFT_LOST
     assert [e["i"] for e in st.lost_events] == [4]  # the down one stays a loss
+    # the controllers hear of the down one, not of the silent one: the station's own link went quiet, and told
+    # "lost", their laws would stop avoiding an aircraft that may still fly
+    told = [(int(n.aircraft), int(n.state)) for g in range(st.n_groups) for n in st._notices[g]]
+    assert set(told) == {(4, fwd.FWSWARM_AIRCRAFT_LOST)}, told
     # the stall: frames 120..159 went by unread; the reports of frame 160 come in, but for vehicle 5's
     report(160, skip=(5,))
     now = 200.0

@@ -23,8 +23,11 @@ a lockstep run deterministic:
    flying), is a lost aircraft (collided); silence (``lost_after`` s without a report, not counting frames
    the station itself skipped or closed late while its host stalled) is a lost link, and an aircraft lost for silence alone
    that has reported half the frames of ``lost_after`` s again is back (a ``vehicle_back`` event, its loss dropped
-   from the run's losses, its controller flies it again); MAV_STATE_CRITICAL is the autopilot's failsafe (an event);
-   each change of state is an event and a FWSWARM_NOTICE to every controller, effective at the next tick frame;
+   from the run's losses); MAV_STATE_CRITICAL is the autopilot's failsafe (an event); each change of state is an
+   event and a FWSWARM_NOTICE to every controller, effective at the next tick frame -- except a loss for silence
+   and its return: that is the station's own link, and the controllers, on their own links, keep commanding and
+   avoiding the aircraft (told "lost", they would drop it from the law while it may still fly: a collision beside
+   the suite, ``tests/mavlink/test_links_run.py``);
 2. the controllers: one whose process the host saw exit, or whose FWSWARM_GROUP_STATUS lags frame f by
    more than ``controller_timeout`` simulated seconds while it has also been silent for
    ``controller_wall_timeout`` wall seconds, is lost -- an event, and its members, now uncontrolled,
@@ -728,15 +731,18 @@ class GroundStation:
         return out
 
     # ------------------------------------------------------------------ aircraft states
-    def _set_state(self, i: int, new: int, why: str, kind: str, record: bool = True) -> None:
-        """Aircraft ``i`` is now ``new`` (an event ``kind``, notices to every controller); ``record``: a loss goes
-        into :attr:`lost_events` (the run's collisions and losses; not an aircraft that never came up)."""
+    def _set_state(self, i: int, new: int, why: str, kind: str, record: bool = True, notify: bool = True) -> None:
+        """Aircraft ``i`` is now ``new`` (an event ``kind``, and unless not ``notify`` a notice to every controller);
+        ``record``: a loss goes into :attr:`lost_events` (the run's collisions and losses; not an aircraft that never
+        came up)."""
         if self.state[i] == new:
             return
         self.state[i] = new
         if new == AIRCRAFT_LOST and record:
             self.lost_events.append({"t": round(self.sim_time, 6), "i": int(i), "kind": "lost", "detail": why})
         self.event(kind, i, why)
+        if not notify:
+            return
         code = {AIRCRAFT_OK: fwd.FWSWARM_AIRCRAFT_OK, AIRCRAFT_BROKEN: fwd.FWSWARM_AIRCRAFT_BROKEN,
                 AIRCRAFT_LOST: fwd.FWSWARM_AIRCRAFT_LOST}[new]
         eff = self.frame_ms(self.next_tick_frame())
@@ -872,7 +878,10 @@ class GroundStation:
         silent_long = (self.expected(f) & (self.state != AIRCRAFT_LOST)
                        & (f - heard_from > self.cfg.lost_after * self.cfg.rate))
         for i in np.flatnonzero(silent_long).tolist():
-            self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost")
+            # the station's own link went quiet: the controllers, on their own links, are not told (told "lost",
+            # they would stop commanding it and every law would stop avoiding an aircraft that may still fly)
+            self._set_state(i, AIRCRAFT_LOST, f"no telemetry for {self.cfg.lost_after:g} s", kind="vehicle_lost",
+                            notify=False)
             self.lost_events[-1]["silence"] = True  # (the loss just recorded: dropped again if it comes back)
             self._silence_lost[i] = True
             self._back_run[i] = self._back_gap[i] = 0
@@ -887,7 +896,7 @@ class GroundStation:
                 self._silence_lost[i] = False
                 self.lost_events[:] = [e for e in self.lost_events if not (e["i"] == i and e.get("silence"))]
                 self._set_state(i, AIRCRAFT_OK, f"{self.aircraft_name(i)}: telemetry again; back in its group's "
-                                f"formation", kind="vehicle_back")
+                                f"formation", kind="vehicle_back", notify=False)
         # a late group joins at the first frame its aircraft report (lockstep: its launch frame, waited for)
         if not self.joined.all():
             for g in np.flatnonzero(~self.joined).tolist():
