@@ -993,9 +993,7 @@ class GroupController:
             else:  # broken down, lost, or not heard: a hold command that answers the frame
                 v_sp = min(max(v, lim.v_min), lim.v_max)
                 r_sp = 0.0
-            if m.gs_ratio != 1.0 and m.adapter.name == "arduplane":  # it commands airspeed, we want ground speed
-                v_sp = min(max(v_sp / m.gs_ratio, lim.v_min), lim.v_max)
-            for msg in m.adapter.commands(ms, m.sysid, phi, v_sp, r_sp, m.crs_tau):
+            for msg in m.adapter.commands(ms, m.sysid, phi, _commanded_speed(m, v_sp, lim), r_sp, m.crs_tau):
                 out.append((k, msg))
         self.frames += 1
         us = int((time.perf_counter() - t0) * 1e6)
@@ -1111,11 +1109,8 @@ class GroupController:
             phi = math.atan2(m.vy, m.vx) if v > 1.0 else course
             err = math.remainder(course - phi, math.tau)
             r_sp = min(max(err / HOLD_TAU, -0.5 * lim.w_max), 0.5 * lim.w_max)
-            v_sp = speed
-            if m.gs_ratio != 1.0 and m.adapter.name == "arduplane":  # it commands airspeed, we want ground speed
-                v_sp = min(max(v_sp / m.gs_ratio, lim.v_min), lim.v_max)
-            out += [(m.index, msg) for msg in m.adapter.commands(max(m.frame_ms, 0), m.sysid, phi, v_sp, r_sp,
-                                                                   m.crs_tau)]
+            out += [(m.index, msg) for msg in m.adapter.commands(max(m.frame_ms, 0), m.sysid, phi,
+                                                                   _commanded_speed(m, speed, lim), r_sp, m.crs_tau)]
         return out
 
     def _heartbeat(self) -> Any:
@@ -1133,6 +1128,14 @@ class GroupController:
             self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
             min(self.rejected, 65535), min(packets, 2**32 - 1), min(lost, 2**32 - 1),
             min(self.safety_outcomes[SAFETY_MODIFIED], 2**32 - 1), min(self.safety_outcomes[SAFETY_INFEASIBLE], 2**32 - 1))
+
+
+def _commanded_speed(m: Member, v_sp: float, lim: Any) -> float:
+    """The speed setpoint (m/s) member ``m``'s adapter sends for ground speed ``v_sp``: the ArduPlane adapter
+    commands airspeed, so ``v_sp`` / the member's VFR_HUD groundspeed-to-airspeed ratio, within the limits."""
+    if m.gs_ratio != 1.0 and m.adapter is not None and m.adapter.name == "arduplane":
+        return min(max(v_sp / m.gs_ratio, lim.v_min), lim.v_max)
+    return v_sp
 
 
 def warm_up() -> None:

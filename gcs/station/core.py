@@ -605,9 +605,11 @@ class GroundStation:
                                                  float(q0[1]), float(self.m.pr[0]), float(self.m.pr[1]),
                                                  o.lat0, o.lon0, o.alt0)
 
-    def qr(self, t: float) -> np.ndarray:
-        """The reference q^r at formation time ``t`` (s): [2] m, ENU (shifted by :attr:`route_shift_s`)."""
-        return np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * (t + self.route_shift_s)
+    def qr(self, t: Any) -> np.ndarray:
+        """The reference q^r at formation time ``t`` (s, a number or [T]): [2] or [T, 2] m, ENU (shifted by
+        :attr:`route_shift_s`)."""
+        dt = np.asarray(t, dtype=float)[..., None] + self.route_shift_s
+        return np.asarray(self.m.qr0, dtype=float) + np.asarray(self.m.pr, dtype=float) * dt
 
     def _shift_route(self) -> None:
         """Ground start, at tick 0: the formation flight starts where the take-off left the aircraft. The
@@ -732,7 +734,7 @@ class GroundStation:
 
     # ------------------------------------------------------------------ aircraft states
     def _set_state(self, i: int, new: int, why: str, kind: str, record: bool = True, notify: bool = True) -> None:
-        """Aircraft ``i`` is now ``new`` (an event ``kind``, and unless not ``notify`` a notice to every controller);
+        """Aircraft ``i`` is now ``new``: an event ``kind`` and, when ``notify``, a notice to every controller;
         ``record``: a loss goes into :attr:`lost_events` (the run's collisions and losses; not an aircraft that never
         came up)."""
         if self.state[i] == new:

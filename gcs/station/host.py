@@ -730,8 +730,7 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
         ever_failed = np.maximum.accumulate(state == AIRCRAFT_BROKEN, axis=0)
         logarr[:, :, f_idx["failed"]] = ever_failed.astype(np.float32)
     t = np.asarray(st.rec_t, dtype=float)
-    qr = np.asarray(m.qr0, dtype=float)[None, :] + np.asarray(m.pr, dtype=float)[None, :] * (t[:, None]
-                                                                                             + st.route_shift_s)
+    qr = st.qr(t)
     failed_groups = np.unique(st.group[st.state == AIRCRAFT_BROKEN]) if r else np.zeros(0, dtype=np.int64)
     coll = np.array([[e["t"], e["i"], 0, -1, -1, 0.0] for e in st.lost_events], dtype=float).reshape(-1, 6)
     tr = Trajectory(

@@ -96,6 +96,15 @@ def _assigned_controller(m: Any, g: int = 0) -> tuple[GroupController, GroundSta
     return ctl, st
 
 
+def _member_streams(ctl: GroupController, core: AutopilotCore, glob: dict[int, int], now: float) -> list[Any]:
+    """Every member's streams of one frame, heartbeat and position (with its altitude), fed to ``ctl``: replies."""
+    out: list[Any] = []
+    for k, i in glob.items():
+        for name in ("HEARTBEAT", "GLOBAL_POSITION_INT"):
+            out += ctl.on_vehicle_message(k, _wire(core.message_now(i, name), int(core.fleet.ident.sysid[i]), 1), now)
+    return out
+
+
 def test_controller_takes_off_then_switches_to_guided_retrying_lost_acks() -> None:
     m = load_mission(GROUND)
     ctl, st = _assigned_controller(m)
@@ -136,11 +145,7 @@ def test_controller_takes_off_then_switches_to_guided_retrying_lost_acks() -> No
                 pending += to_member(k, msg, now)
         core.step_frame()
         now += 0.1
-        for mem in members:  # the member streams: heartbeat and the position (with its altitude)
-            i = glob[mem.index]
-            for name in ("HEARTBEAT", "GLOBAL_POSITION_INT"):
-                pending += ctl.on_vehicle_message(mem.index, _wire(core.message_now(i, name), int(fl.ident.sysid[i]),
-                                                                   1), now)
+        pending += _member_streams(ctl, core, glob, now)
         if ctl.flying:
             break
     assert ctl.flying and ctl.state() == fwd.FWSWARM_CONTROLLER_FLYING
@@ -182,11 +187,7 @@ def test_members_up_before_t0_fly_the_routes_course_not_a_loiter() -> None:
                 pending += ctl.on_vehicle_message(k, _wire(r, int(fl.ident.sysid[glob[k]]), 1), now)
         core.step_frame()
         now += 0.1
-        for mem in members:
-            i = glob[mem.index]
-            for name in ("HEARTBEAT", "GLOBAL_POSITION_INT"):
-                pending += ctl.on_vehicle_message(mem.index, _wire(core.message_now(i, name), int(fl.ident.sysid[i]),
-                                                                   1), now)
+        pending += _member_streams(ctl, core, glob, now)
         if ctl.flying and up_at is None:
             up_at = now
         if up_at is not None and now - up_at >= 60.0:
