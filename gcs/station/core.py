@@ -32,7 +32,9 @@ a lockstep run deterministic:
    more than ``controller_timeout`` simulated seconds while it has also been silent for
    ``controller_wall_timeout`` wall seconds, is lost -- an event, and its members, now uncontrolled,
    become obstacles (BROKEN) for everyone else;
-3. the planner (:func:`swarm.detour.plan_detours`) every ``planner.period`` from the positions of frame f;
+3. the planner (:func:`swarm.detour.plan_detours`) every ``planner.period`` from the positions of frame f
+   (:meth:`estimated_positions`: an aircraft whose report of frame f is missing is placed where its last report
+   says it is by now, as the traffic relay places it);
 4. FWSWARM_TICK for frame f+1 (when it is a tick frame) to every controller (the slot offset of its group and the number of
    notices so far): a controller computes frame f+1 only with it, so offsets and notices take effect at a
    defined frame;
@@ -223,6 +225,8 @@ class GroundStation:
         self._told = False  # the frame being waited for was already reported as waiting
         self.pos = np.full((n, 2), np.nan)
         self.vel = np.zeros((n, 2))
+        self.pos_frame = np.full(n, -1, dtype=np.int64)
+        """[N] the frame of each aircraft's record in :attr:`pos` / :attr:`vel` (-1: none yet)."""
         # controllers
         self.ctl_status: dict[int, Any] = {}
         self.ctl_last_ms = np.full(self.n_groups, -1, dtype=np.int64)
@@ -688,7 +692,7 @@ class GroundStation:
         closed frame: every aircraft of another group, not lost, within :attr:`relay_radius` of a member that
         is not lost, sorted by ICAO address."""
         out: dict[int, list[Any]] = {}
-        pos, vel = self.pos, self.vel
+        pos, vel = self.estimated_positions(), self.vel
         ok = np.isfinite(pos[:, 0]) & (self.state != AIRCRAFT_LOST) & self.known
         if not ok.any():
             return out
@@ -714,6 +718,14 @@ class GroundStation:
                 out[g] = msgs
                 self.relayed += len(msgs)
         return out
+
+    def estimated_positions(self) -> np.ndarray:
+        """[N, 2] positions (m, ENU) at the last closed frame: an aircraft's report of that frame, or, when it is
+        missing (a link that drops or lags), its last report moved on by its last velocity (dead reckoning over the
+        gap; NaN for one never heard). What the planner and the traffic relay work from, so that a gap of a few
+        frames on one link hardly moves anybody else's plan."""
+        age = np.where(self.pos_frame >= 0, (self.closed - self.pos_frame) / self.cfg.rate, 0.0)
+        return self.pos + self.vel * np.maximum(age, 0.0)[:, None]
 
     def _ticks(self, f: int) -> dict[int, list[Any]]:
         ms = self.frame_ms(f)
@@ -829,6 +841,7 @@ class GroundStation:
             self.path += np.where(np.isfinite(step), step, 0.0)
         self.pos = new_pos
         self.vel = np.where(valid[:, None], d[:, 2:], self.vel)
+        self.pos_frame[valid] = f
         speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
         phi = np.arctan2(self.vel[:, 1], self.vel[:, 0])
         healthy = self.state == AIRCRAFT_OK
@@ -942,7 +955,8 @@ class GroundStation:
         failed = self.state == AIRCRAFT_BROKEN
         qr = self.qr(t + 1.0 / self.cfg.rate)
         pr = np.asarray(self.m.pr, dtype=float)
-        pos = np.where(np.isfinite(self.pos), self.pos, 0.0)
+        est = self.estimated_positions()
+        pos = np.where(np.isfinite(est), est, 0.0)
         plan_detours(np.ascontiguousarray(pos), np.ascontiguousarray(self.vel), alive, failed, self.group,
                      self._centre, qr, pr, np.ascontiguousarray(self.obstacles[:, :2]),
                      np.ascontiguousarray(self.obstacles[:, 2]), self._plan_prm, self._plan_state, self.offset)

@@ -299,16 +299,23 @@ def test_a_tcp_link_that_closes_mid_run_reconnects_and_the_run_goes_on(
     lost = [e["who"] for e in events(run) if e["kind"] == "vehicle_lost"]
     assert set(lost) <= {victim}
     assert m["gamma"] >= (N - len(lost)) / N
-    # the flight itself did not change: only the station's record of the victim is stale while its link was
-    # down (the others' records, and the victim's once it is back, equal the undisturbed TCP run's bit for bit)
+    # the flight itself hardly changed: only the station's record of the victim is stale while its link was down,
+    # and the others' flight equals the undisturbed TCP run's bit for bit up to the first frame the station missed;
+    # after it, only as closely as the planner's dead-reckoned estimate of the victim over the gap matched where it
+    # was (the planner works from the station's records: GroundStation.estimated_positions)
     tr = load_trajectory(run / "trajectory.npz")
     ref = load_trajectory(tcp_run[0] / "trajectory.npz")
     others = [i for i in range(N) if i != victim]
     if not lost:  # (a vehicle reported lost is an obstacle for the others from then on: they fly otherwise)
-        assert np.array_equal(tr.pos[:, others], ref.pos[:, others])
-        same = np.all(tr.pos[:, victim] == ref.pos[:, victim], axis=1)
-        # a gap of well under 4 s of records (none at all when the reconnection beat the next frame)
-        assert same[-1] and (~same).sum() < 40, (~same).sum()
+        # the victim's record stood still while its link was down: a gap of well under 4 s of records (none at
+        # all when the reconnection beat the next frame), and it is fresh again at the end
+        stale = np.all(tr.pos[1:, victim] == tr.pos[:-1, victim], axis=1)
+        assert stale.sum() < 40 and not stale[-1], stale.sum()
+        gap = int(np.argmax(stale)) + 1 if stale.any() else len(tr.pos)
+        assert np.array_equal(tr.pos[:gap], ref.pos[:gap])
+        drift = float(np.abs(tr.pos[:, others] - ref.pos[:, others]).max())
+        assert float(np.abs(tr.pos[-1, victim] - ref.pos[-1, victim]).max()) < 0.01
+        assert drift < 0.01, drift  # (metres; the aircraft are 1.5 m apart in their blocks)
     truth = json.loads((out / "sim_truth.json").read_text())
     assert truth["collisions"] == []
 

@@ -142,11 +142,13 @@ def test_breakdown_is_detected_within_a_second(tmp_path: Path) -> None:
 
 
 def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path) -> None:
-    mission = _mission_with(tmp_path, "", t_end=30.0)
+    mission = _mission_with(tmp_path, "", t_end=20.0)
     out = tmp_path / "out"
-    # real time at 4x: the flight lasts long enough (7.5 s of wall time) to kill a controller in it
+    # real time at 2x: the flight lasts long enough (10 s of wall time) to kill a controller in it, and the other
+    # controller may be descheduled for half a wall second (the suite beside it) before its aircraft's
+    # GUID_SP_TIMEOUT of 1 s (simulated) fires: at 4x, a quarter of a second was enough, and group 0 failed safe
     cmd = [sys.executable, "-m", "gcs.cli.main", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
-           "--groups-per-process", "1", "--clock", "realtime", "--speedup", "4"]
+           "--groups-per-process", "1", "--clock", "realtime", "--speedup", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         victim = _wait_flying_controller(out, group=1, timeout=60.0)
@@ -171,7 +173,7 @@ def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path
     seen = _event_wall_time(out / "logs" / "gcs.log", "controller_lost group 1")
     assert 0.0 <= seen - killed_at <= 2.0, (seen - killed_at, lost[0])
     m = json.loads((out / "metrics.json").read_text())
-    assert m["outcome"] == "end" and m["sim_time_s"] >= 29.9
+    assert m["outcome"] == "end" and m["sim_time_s"] >= 19.9
     # the other group flew on under control
     assert not any(e["who"] < 9 for e in ev if e["kind"] in ("failsafe", "breakdown", "vehicle_lost"))
 

@@ -182,6 +182,31 @@ def test_station_places_aircraft_from_global_position_and_relays_traffic() -> No
     assert any(t.get_type() == "ADSB_VEHICLE" for t in ticks[0]) and ticks[0][-1].get_type() == "FWSWARM_TICK"
 
 
+def test_a_missing_report_is_dead_reckoned_for_the_relay_and_the_planner() -> None:
+    st = _station(position="global", traffic="relay")
+    st.ctl_assigned[:] = True
+    st.first_ticks()
+    want = st.slot + np.array([3.0, -2.0])
+    for i in range(st.n):
+        st.on_vehicle_message(i, _global_msg(0, *want[i], 22.0, 0.0, st.cfg.origin))
+    st.close_frame(0, 0.0)
+    j = 4  # frame 1 comes from everyone but aircraft 4 (a link that dropped it)
+    for i in range(st.n):
+        if i != j:
+            st.on_vehicle_message(i, _global_msg(100, want[i, 0] + 2.2, want[i, 1], 22.0, 0.0, st.cfg.origin))
+    st.close_frame(1, 0.1)
+    assert abs(st.pos[j, 0] - want[j, 0]) < 0.02  # (the record: its last report)
+    assert st.pos_frame[j] == 0 and st.pos_frame[j + 1] == 1
+    est = st.estimated_positions()
+    assert abs(est[j, 0] - (want[j, 0] + 2.2)) < 0.02 and abs(est[j, 1] - want[j, 1]) < 0.02
+    others = np.arange(st.n) != j
+    assert np.array_equal(est[others], st.pos[others])  # (reported this frame: exactly the report)
+    relayed = {int(r.ICAO_address) - 0xF10000: r for msgs in st.relay_messages().values() for r in msgs}
+    assert j in relayed
+    e, n = frames.latlon_e7_to_enu(int(relayed[j].lat), int(relayed[j].lon), st.cfg.origin)
+    assert math.hypot(e - want[j, 0] - 2.2, n - want[j, 1]) < 0.03
+
+
 def test_station_arrival_timing_uses_its_own_frame_clock() -> None:
     m = load_mission(MISSION)
     st = GroundStation(m, StationConfig(rate=10.0, lockstep=False, timing="arrival", position="global"))
