@@ -60,8 +60,12 @@ station only reads it). Each group's ``airborne`` event is logged then, at the (
 the station started, an aircraft of a group flying from the start that was never heard (no HEARTBEAT on the
 station's link) is named -- "aircraft 12 (tcp:127.0.0.1:5880): no heartbeat for 60 s" (its connection, from
 :attr:`GroundStation.names`) -- in a ``vehicle_lost`` event and :attr:`GroundStation.not_up`, and is lost; one that
-was heard but never identified (AUTOPILOT_VERSION) is taken as it is (its ICAO address given by the station). Its
-group is assigned without it (its FWSWARM_SLOT with system id 0). The controllers name the members they could
+was heard but never identified (AUTOPILOT_VERSION) is taken as it is (its ICAO address given by the station). A
+group does not wait that long for a silent member: :data:`ASSIGN_GRACE_S` after the station started it is assigned
+without the members still silent (their FWSWARM_SLOT with system id 0), so that its other aircraft take off with
+everyone else's (waiting, they took off a minute late, and the groups were kilometres apart at t = 0 in a real SITL
+run); tick 0 waits until every silent aircraft is heard or named, and never starts with a named one under
+``require_all``. The controllers name the members they could
 not bring up (arming refused, take-off short of 90 % TKOFF_ALT, ...; :mod:`gcs.controller.group`) in STATUSTEXT
 "aircraft I: REASON" to the station, which names and loses them the same way, and a controller is flying once its
 members are up or failed, so tick 0 comes with the aircraft that are up. A lost aircraft its controller reports
@@ -114,6 +118,9 @@ FRAME_RING = 16
 """Frames of telemetry the station buffers while it waits to close the oldest one."""
 _LATE_FRAMES = 3  # arrival timing: a frame closed this many frames after it was due does not count as silence
 _ASSIGN_PERIOD = 0.5  # wall s between repeats of the assignment
+ASSIGN_GRACE_S = 10.0
+"""Wall s after the station started (at most ``bringup_timeout``) that a group flying from the start waits for its
+members to be heard before it is assigned without those still silent (module docstring, "Bring-up")."""
 _UP_STATES = (fwd.FWSWARM_CONTROLLER_FLYING, fwd.FWSWARM_CONTROLLER_DEGRADED)  # every member brought up
 _PLANE_GUIDED = 15  # ArduPlane's GUIDED custom_mode (the simulated autopilots' too)
 
@@ -311,6 +318,7 @@ class GroundStation:
         self._t_start: float | None = None
         self._texts: dict[tuple[int, int], list[bytes]] = {}  # controllers' STATUSTEXT chunks being reassembled
         self._reslot: dict[int, float] = {}  # aircraft whose FWSWARM_SLOT goes to their controller again -> until
+        self._slotted_silent: set[int] = set()  # aircraft assigned to their controller before they were heard
 
     # ------------------------------------------------------------------ time
     def frame_ms(self, f: int) -> int:
@@ -366,6 +374,12 @@ class GroundStation:
             self._set_state(i, AIRCRAFT_LOST, line, kind="vehicle_lost", record=False)
         elif first or self._started_ticks:
             self.event("vehicle_lost", i, line)
+
+    def silent_aircraft(self) -> np.ndarray:
+        """Aircraft of the groups flying from the start not heard (identified) yet and not named either: [K] ids."""
+        named = np.zeros(self.n, dtype=bool)
+        named[list(self.not_up)] = True
+        return np.flatnonzero(~self.known & ~self.late & ~named)
 
     def _bringup_deadline(self, now: float) -> None:
         """Name the aircraft never heard within ``bringup_timeout`` of the start; take the heard ones as they are."""
@@ -433,7 +447,8 @@ class GroundStation:
             log.warning("vehicle %d reported %s; using ICAO %06X", i, why, own)
             icao = own
         self.icao[i] = icao
-        if i in self.not_up and not self.known[i]:  # heard after it was named: its controller gets its slot again
+        if (i in self.not_up or i in self._slotted_silent) and not self.known[i]:
+            # heard after its group was assigned without it: its controller gets its slot again, with its sysid
             self._reslot[i] = math.inf
             log.info("%s heard after all (system %d); its controller brings it up", self.aircraft_name(i), sysid)
         self.known[i] = True
@@ -581,8 +596,19 @@ class GroundStation:
         out: list[Any] = []
         members = np.flatnonzero(self.group == g)
         named = np.array([i in self.not_up for i in members.tolist()], dtype=bool)
-        if not (self.known[members] | named).all():
-            return []
+        silent = ~(self.known[members] | named)
+        if silent.any():
+            # a group flying from the start does not wait for a silent member beyond the grace: it is assigned and
+            # brought up without it (its slot with system id 0), so that it takes off with the others; the silent
+            # one is named at the bring-up deadline, and re-slotted if it is heard after all
+            if (self.late_group[g] or self._t_start is None or not self.known[members].any()
+                    or now - self._t_start < min(ASSIGN_GRACE_S, self.bringup_timeout)):
+                return []
+            if not self._slotted_silent.issuperset(members[silent].tolist()):
+                log.info("group %d: assigned without aircraft %s, not heard after %.0f s (named at %g s unless "
+                         "heard)", g, ", ".join(str(i) for i in members[silent].tolist()), now - self._t_start,
+                         self.bringup_timeout)
+            self._slotted_silent.update(members[silent].tolist())
         for i in members.tolist():
             out.append(self._slot_message(i))
         o = self.cfg.origin
@@ -672,6 +698,8 @@ class GroundStation:
         of late groups get the ticks too, and are assigned when their aircraft appear)."""
         if self._started_ticks or not self.ctl_assigned[~self.late_group].all():
             return {}
+        if self.silent_aircraft().size or (self.require_all and self.not_up):
+            return {}  # an aircraft neither heard nor named yet (its deadline); or named, and the run stops for it
         if self.ground_start and np.isnan(self.up_wall[~self.late_group]).any():
             return {}  # not every aircraft has taken off yet (module docstring, "Ground start")
         self._started_ticks = True
@@ -1061,17 +1089,25 @@ class GroundStation:
         assigned = int((self.ctl_assigned & groups).sum())
         guided = int(((self._hb_mode == _PLANE_GUIDED) & first).sum())
         known = int((self.known & first).sum())
-        if known < n:
+        silent = self.silent_aircraft()
+        grace = self._t_start is not None and self._now - self._t_start >= min(ASSIGN_GRACE_S, self.bringup_timeout)
+        if known < n and not (grace and known):
             return f"identifying vehicles: {known} / {n}; controllers heard {heard} / {n_g}"
+        wait = ""
+        if silent.size:  # the mission waits for them until they are heard or named (bringup_timeout)
+            ids = ", ".join(str(i) for i in silent[:5].tolist()) + (", ..." if silent.size > 5 else "")
+            left = max(0.0, self.bringup_timeout - (self._now - (self._now if self._t_start is None else self._t_start)))
+            wait = f"; {silent.size} not heard yet (aircraft {ids}; named in {left:.0f} s)"
         if heard < n_g:
             return (f"starting controllers: {heard} / {n_g} heard (each loads its compiled kernels first; "
                     "the first run after an install compiles them)"
-                    f"; {known} / {n} vehicles identified")
+                    f"; {known} / {n} vehicles identified{wait}")
         if assigned == n_g and not self._started_ticks and self.ground_start:
             up = int(np.isfinite(self.up_wall[groups]).sum())
-            return f"taking off: {up} / {n_g} groups airborne and up; {guided} / {n} aircraft in GUIDED"
+            return f"taking off: {up} / {n_g} groups airborne and up; {guided} / {n} aircraft in GUIDED{wait}"
         if assigned < n_g or not self._started_ticks:
-            return f"assigning blocks: {assigned} / {n_g} controllers assigned; {guided} / {n} aircraft in GUIDED"
+            return (f"assigning blocks: {assigned} / {n_g} controllers assigned; {guided} / {n} aircraft in "
+                    f"GUIDED{wait}")
         return f"bringing up: {guided} / {n} aircraft in GUIDED; waiting for frame 0 (every controller answering it)"
 
     def snapshot(self, *, wall_time: float, realtime_factor: float, msgs_in_per_s: float, msgs_out_per_s: float,

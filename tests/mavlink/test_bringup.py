@@ -28,7 +28,7 @@ from gcs.dashboard.status import AIRCRAFT_LOST, AIRCRAFT_OK
 from gcs.mission.load import mission_from_mapping
 from gcs.mission.schema import MissionError
 from gcs.mission.vehicles import sim_config_from_mission
-from gcs.station.core import GroundStation, StationConfig
+from gcs.station.core import ASSIGN_GRACE_S, GroundStation, StationConfig
 from protocol.dialects import fwswarm as fwd
 from vehicle_sim.core import AutopilotCore
 
@@ -185,20 +185,29 @@ def test_a_never_heard_aircraft_is_named_and_its_group_assigned_without_it_then_
             st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
     st.on_controller_message(0, fwd.MAVLink_fwswarm_group_status_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
                              "ctl", 0.0)
-    assert st.assignment_messages(0, 29.0) == []  # waits for its members ...
-    sent = st.poll(30.0)  # ... until the deadline
+    assert st.assignment_messages(0, ASSIGN_GRACE_S - 0.5) == []  # waits for its members a little ...
+    assert st.startup_phase().startswith(f"identifying vehicles: {st.n - 1} / {st.n}")
+    sent = st.poll(ASSIGN_GRACE_S)  # ... then is assigned without the silent one, so the others take off now
+    assert st.not_up == {} and st.events == [] and st.silent_aircraft().tolist() == [missing]
+    ctl = GroupController(0, m, rate=10.0, lockstep=False, tick_every=st.cfg.tick_every)
+    slots = [x for x in _assign(st, ctl, 0, ASSIGN_GRACE_S, sent[0]) if x.get_type() == "FWSWARM_SLOT"]
+    assert len(slots) == 9 and [int(x.sysid) for x in slots if int(x.aircraft) == missing] == [0]
+    assert ctl.assigned
+    ctl.poll(ASSIGN_GRACE_S)
+    gone = next(mem for mem in ctl._members() if mem.aircraft == missing)
+    assert gone.failed == "not heard by the ground station" and not ctl.flying  # the others: still to bring up
+    st.on_controller_message(0, _wire(ctl.status_message(), ctl.sysid, 191, fwd), "ctl", ASSIGN_GRACE_S + 0.5)
+    assert st.ctl_assigned[0]
+    st.ctl_assigned[:] = True  # (the other group, too)
+    st.up_wall[:] = 12.0  # every group airborne and up: tick 0 still waits for the silent one's deadline
+    assert st.first_ticks() == {} and "1 not heard yet (aircraft 4; named in 20 s)" in st.startup_phase()
+    st.poll(29.0)
+    assert st.not_up == {}
+    st.poll(30.0)  # the deadline names it
     line = f"aircraft {missing} (tcp:127.0.0.1:{5760 + 10 * missing}): no heartbeat for 30 s"
     assert st.not_up == {missing: line} and st.state[missing] == AIRCRAFT_LOST
     assert [(e.kind, e.who, e.detail) for e in st.events] == [("vehicle_lost", missing, line)]
-    ctl = GroupController(0, m, rate=10.0, lockstep=False, tick_every=st.cfg.tick_every)
-    slots = [x for x in _assign(st, ctl, 0, 30.0, sent[0]) if x.get_type() == "FWSWARM_SLOT"]
-    assert len(slots) == 9 and [int(x.sysid) for x in slots if int(x.aircraft) == missing] == [0]
-    assert ctl.assigned
-    ctl.poll(30.0)
-    gone = next(mem for mem in ctl._members() if mem.aircraft == missing)
-    assert gone.failed == "not heard by the ground station" and not ctl.flying  # the others: still to bring up
-    st.on_controller_message(0, _wire(ctl.status_message(), ctl.sysid, 191, fwd), "ctl", 30.5)
-    assert st.ctl_assigned[0]
+    assert st.silent_aircraft().size == 0
     # it is heard at last: identified, and its controller gets its slot again with its system id
     st.identify(missing, int(st.local[missing]) + 1, 0)
     again = [x for x in st.poll(31.0).get(0, []) if x.get_type() == "FWSWARM_SLOT"]
