@@ -187,3 +187,45 @@ def test_silence_loses_an_aircraft_and_its_telemetry_brings_it_back_but_a_stalle
     st.close_frame(161, now + 0.2)
     assert [(e.kind, e.who) for e in st.events if e.kind.startswith("vehicle")] == kinds  # nobody lost for it
     assert (st.state[np.arange(st.n) != 4] == AIRCRAFT_OK).all()
+
+
+def test_arrival_timing_does_not_lose_vehicles_held_at_their_frame_0_but_loses_one_silent_after() -> None:
+    """Arrival timing (real time, 10 Hz, ``lost_after`` 1 s): after tick 0 the vehicles' clocks stand still for
+    3 s (a simulator holding frame 0 until every controller has answered it re-sends that frame, late or not at
+    all on a loaded machine): nobody is lost for it. Once their clocks run, vehicle 3 falls silent for 2 s: lost."""
+    from gcs.dashboard.status import AIRCRAFT_LOST
+
+    m = load_mission(MINI)
+    st = GroundStation(m, StationConfig(rate=10.0, lockstep=False, timing="arrival", frame_timeout=0.05))
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    st.ctl_assigned[:] = True
+
+    def report(ms: int, skip: tuple[int, ...] = ()) -> None:
+        for i in range(st.n):
+            if i not in skip:
+                x, y = st.slot[i] + 0.4 * ms / 1000.0
+                st.on_vehicle_position(i, ms, float(y), float(x), 0.4, 0.4)  # NED
+
+    def run_until(end: float, now: float, ms: int | None, step_ms: int = 0, skip: tuple[int, ...] = ()) -> float:
+        while now < end:
+            st.poll(now)
+            if ms is not None:
+                report(ms, skip)
+                ms += step_ms
+            while (f := st.closable(now)) >= 0:
+                st.close_frame(f, now)
+            now = round(now + 0.1, 6)
+        return now
+
+    st.poll(100.0)
+    report(0)  # the held frame 0, before tick 0
+    assert st.first_ticks() != {}
+    now = run_until(101.5, 100.0, None)  # 1.5 s of nothing at all ...
+    now = run_until(103.0, now, 0)  # ... then the held frame again, every 0.1 s
+    assert not [e for e in st.events if e.kind == "vehicle_lost"] and st.frames_skipped == 0
+    now = run_until(106.0, now, 100, 100)  # the clocks run
+    assert not [e for e in st.events if e.kind == "vehicle_lost"]
+    now = run_until(108.0, now, 3100, 100, skip=(3,))
+    lost = [(e.kind, e.who, e.detail) for e in st.events if e.kind == "vehicle_lost"]
+    assert lost == [("vehicle_lost", 3, "no telemetry for 1 s")] and st.state[3] == AIRCRAFT_LOST

@@ -21,7 +21,9 @@ a lockstep run deterministic:
 1. the aircraft states: a HEARTBEAT with MAV_STATE_EMERGENCY while still moving is a breakdown;
    MAV_STATE_FLIGHT_TERMINATION, or a position report with zero ground speed (a fixed wing that is not
    flying), is a lost aircraft (collided); silence (``lost_after`` s without a report, not counting frames
-   the station itself skipped or closed late while its host stalled) is a lost link, and an aircraft lost for silence alone
+   the station itself skipped or closed late while its host stalled, nor, with arrival timing, the first
+   :data:`FIRST_FRESH_GRACE_S` s after tick 0 of a vehicle whose time_boot_ms has not moved since tick 0: a
+   simulator holding frame 0 for its controllers) is a lost link, and an aircraft lost for silence alone
    that has reported half the frames of ``lost_after`` s again is back (a ``vehicle_back`` event, its loss dropped
    from the run's losses); MAV_STATE_CRITICAL is the autopilot's failsafe (an event); each change of state is an
    event and a FWSWARM_NOTICE to every controller, effective at the next tick frame -- except a loss for silence
@@ -118,6 +120,9 @@ FRAME_RING = 16
 """Frames of telemetry the station buffers while it waits to close the oldest one."""
 _LATE_FRAMES = 3  # arrival timing: a frame closed this many frames after it was due does not count as silence
 _ASSIGN_PERIOD = 0.5  # wall s between repeats of the assignment
+FIRST_FRESH_GRACE_S = 10.0
+"""Arrival timing: simulated seconds after tick 0 during which a vehicle whose time_boot_ms has not advanced since
+tick 0 (held at its frame 0) is not lost for silence."""
 ASSIGN_GRACE_S = 10.0
 """Wall s after the station started (at most ``bringup_timeout``) that a group flying from the start waits for its
 members to be heard before it is assigned without those still silent (module docstring, "Bring-up")."""
@@ -279,6 +284,8 @@ class GroundStation:
         self.relay = (config.traffic or mission.mavlink_traffic) == "relay"
         self.arrival = (config.timing or mission.mavlink_timing) == "arrival" and not config.lockstep
         self._epoch: float | None = None  # wall time of frame 0 (arrival timing)
+        self._ms_before = np.full(self.n, -1, dtype=np.int64)  # arrival: each one's last time_boot_ms before tick 0
+        self._fresh = np.full(self.n, not self.arrival)  # arrival: its clock has moved on since tick 0
         self.last_fix = np.full((self.n, 2), np.nan)
         """[N, 2] m ENU: every vehicle's latest reported position, whatever frame it belongs to (also before t = 0)."""
         self.route_shift_s = 0.0
@@ -487,7 +494,10 @@ class GroundStation:
         self.last_fix[i] = (east, north)
         if self.arrival:  # the frame it arrives in, on our clock; the latest report of a frame wins
             if self._epoch is None:
+                self._ms_before[i] = max(int(self._ms_before[i]), ms)
                 return
+            if ms > self._ms_before[i]:
+                self._fresh[i] = True
             t = self._now if self.arrival_time is None else self.arrival_time
             f = int(math.floor((t - self._epoch) * self.cfg.rate * self.cfg.speedup))
             if f <= self.closed or f < self.last_frame[i]:
@@ -920,6 +930,11 @@ class GroundStation:
         heard_from = np.maximum(np.maximum(self.last_frame, self.first_frame - 1), self._resume_frame)
         silent_long = (self.expected(f) & (self.state != AIRCRAFT_LOST)
                        & (f - heard_from > self.cfg.lost_after * self.cfg.rate))
+        if not self._fresh.all() and f < FIRST_FRESH_GRACE_S * self.cfg.rate:
+            # arrival timing: a vehicle whose clock has not moved since tick 0 is still held at its frame 0 (a
+            # simulator waiting for every controller's first answer re-sends it, late on a loaded machine): its
+            # silence counts once its own clock runs, or after FIRST_FRESH_GRACE_S
+            silent_long &= self._fresh
         for i in np.flatnonzero(silent_long).tolist():
             # the station's own link went quiet: the controllers, on their own links, are not told (told "lost",
             # they would stop commanding it and every law would stop avoiding an aircraft that may still fly)

@@ -62,11 +62,12 @@ def test_a_station_stopped_for_2_s_says_so_and_loses_nobody(tmp_path: Path) -> N
     mission = _mission(tmp_path)
     base = free_base(socket.SOCK_STREAM, (0, 2, 3), 18)
     sim = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(mission), "--profile",
-                            "arduplane-sitl", "--clock", "realtime", "--tcp-base", str(base), "--base-port", "0"],
-                           # no frame-0 hold (--wait-controllers), as SITL has none: a held frame 0 sent again every
-                           # 0.5 s while the station's own frame clock already runs is 1 s of silence of every
-                           # aircraft when the controllers are slow to answer their first frame (two busy loops
-                           # beside the suite: all 18 lost at t = 1.7 s and back at 3.2 s)
+                            "arduplane-sitl", "--clock", "realtime", "--tcp-base", str(base), "--base-port", "0",
+                            "--wait-controllers", "18", "--start-timeout", "300"],
+                           # the aircraft wait at frame 0 for their controllers (started in the air, flying on
+                           # uncontrolled while a loaded machine starts the ground side for 15 s, they collided); the
+                           # held frame 0 is not silence to the station (arrival timing: their clocks stand still,
+                           # tests/test_linkloss.py)
                            stdout=subprocess.DEVNULL, stderr=open(tmp_path / "vehicles.log", "wb"))
     out = tmp_path / "out"
     lines: list[str] = []

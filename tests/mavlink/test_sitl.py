@@ -313,9 +313,13 @@ def test_controller_uses_relayed_traffic_dead_reckoned_after_its_members_reports
 
 @pytest.fixture(scope="module")
 def sitl_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
-    """The field mission, unchanged, against the SITL-like vehicles, in real time for 60 s (~70 s of wall time)."""
+    """The field mission, unchanged, against the SITL-like vehicles, in real time for 75 s (~85 s of wall time).
+
+    (75 s, not 60: beside the suite and two busy loops the simulator fell 4.3 s behind real time at ~45 s and flew
+    the missed frames on the last setpoints; the formation was 11 m ahead of its slots at 48 s and closed at
+    ~0.45 m/s, to 5.8 m at 60 s.)"""
     out = tmp_path_factory.mktemp("sitl") / "out"
-    return out, fwswarm_run(MISSION, out, "--profile", "arduplane-sitl", "--t-end", "60", timeout=240)
+    return out, fwswarm_run(MISSION, out, "--profile", "arduplane-sitl", "--t-end", "75", timeout=300)
 
 
 def test_the_field_mission_flies_unchanged_against_sitl_like_vehicles(
@@ -331,12 +335,13 @@ def test_the_field_mission_flies_unchanged_against_sitl_like_vehicles(
     assert truth["collisions"] == [] and m["gamma"] == 1.0 and m["n_survived"] == 36
     mission = load_mission(MISSION)
     tr = load_trajectory(out / "trajectory.npz")
-    assert tr.t[-1] > 59.0
+    assert tr.t[-1] > 74.0
     d = np.linalg.norm(tr.pos[:, :, None, :] - tr.pos[:, None, :, :], axis=3)
     d[:, np.arange(36), np.arange(36)] = np.inf
     assert np.nanmin(d) > 1.5 * mission.metrics.d_coll
     # the station's positions are in the mission's frame (GLOBAL_POSITION_INT), and the groups close up on
-    # their slots: measured at 60 s, mean ~1 m, max ~3 m (the seeded start is 10 m / 37 m off)
+    # their slots: measured at 60 s, mean 1.3 m, max 2.5 m, and at 75 s 2.1 / 8.3 m (the seeded start is 10 m / 37 m
+    # off; 2026-12-21, load 3.5)
     err = np.linalg.norm(tr.pos[-1] - tr.qr[-1] - tr.slot, axis=1)
     assert err.max() < 15.0 and err.mean() < 5.0, (err.max(), err.mean())
     # and the ground speed is the reference's 22 m/s although the vehicles fly 1.066 x the airspeed commanded
