@@ -73,16 +73,6 @@ def test_reduced_mission_is_the_same_both_ways(tmp_path: Path,
     assert json.loads((loop / "metrics.json").read_text())["gamma"] == 1.0
 
 
-def test_breakdown_and_planner_are_the_same_both_ways(tmp_path: Path) -> None:
-    text = MINI.read_text().replace("t_end: 50.0", "t_end: 25.0") + "breakdown: {t: 6.0, groups: [1]}\n"
-    udp, loop = _both_ways(tmp_path, _mission(tmp_path, text))
-    _assert_same(udp, loop)
-    kinds = {json.loads(ln)["kind"] for ln in (loop / "events.jsonl").read_text().splitlines()}
-    assert "breakdown" in kinds
-    truth = json.loads((loop / "sim_truth.json").read_text())
-    assert sorted(b["i"] for b in truth["breakdowns"]) == list(range(9, 18))
-
-
 _JAMMED_START = "initial: {position_jitter: 0.7, heading_jitter_deg: 90.0}\n"
 """Aircraft up to 0.7 m off their slots, headings 90 degrees apart: without the safety layer two collide."""
 
@@ -161,17 +151,11 @@ def test_ideal_only_commands_refuse_a_mavlink_observation(tmp_path: Path) -> Non
     assert proc.returncode == 2 and "--observation mavlink" in proc.stderr
 
 
-def test_late_joining_group_is_the_same_both_ways(tmp_path: Path) -> None:
-    text = (HERE / "mini-join.yaml").read_text().replace("t_end: 50.0", "t_end: 20.0")
-    udp, loop = _both_ways(tmp_path, _mission(tmp_path, text))
-    _assert_same(udp, loop)
-    joins = [json.loads(ln) for ln in (loop / "events.jsonl").read_text().splitlines() if '"join"' in ln]
-    assert [e["who"] for e in joins] == [2]
-
-
 def test_breakdown_with_a_late_join_is_the_same_both_ways(tmp_path: Path) -> None:
     """A group breaks down while another is joining: over UDP and through the loopback the same flight, both
-    events, the planner's give-way, and no healthy aircraft lost; in-process (ideal observation) too."""
+    events, the planner's give-way, and no healthy aircraft lost; in-process (ideal observation) too. (This one
+    run holds what a breakdown alone, a join alone and the planner were flown for separately before: 43 CPU
+    seconds of the suite.)"""
     text = (HERE / "mini-join.yaml").read_text().replace("t_end: 50.0", "t_end: 25.0").replace(
         "join:", "breakdown: {t: 8.0, groups: [1]}\njoin:")
     mission = _mission(tmp_path, text)
@@ -181,6 +165,9 @@ def test_breakdown_with_a_late_join_is_the_same_both_ways(tmp_path: Path) -> Non
     assert [e["who"] for e in ev if e["kind"] == "join"] == [2]
     broke = {e["who"]: e["t"] for e in ev if e["kind"] == "breakdown"}
     assert sorted(broke) == list(range(9, 18)) and all(8.0 < t <= 9.0 for t in broke.values()), broke
+    for run in (udp, loop):  # the simulator broke down the aircraft the station reported
+        truth = json.loads((run / "sim_truth.json").read_text())
+        assert sorted(b["i"] for b in truth["breakdowns"]) == list(range(9, 18)), run.name
     assert any(e["kind"] == "planner" for e in ev)
     ideal = tmp_path / "ideal"
     proc = _cli("sim", str(mission), "--no-figures", "--out", str(ideal))
