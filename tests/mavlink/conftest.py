@@ -10,7 +10,7 @@ import pytest
 from run_helpers import fwswarm_run
 
 MINI = Path(__file__).parent / "mini.yaml"
-RUN_LIMIT = 300.0  # wall s for the run (measured: 60-190 s under a load average of 15-20 on 2 cores)
+RUN_LIMIT = 600.0  # wall s for the run (measured: 60-190 s under a load average of 15-20 on 2 cores)
 
 
 @pytest.fixture(scope="session")

@@ -1,5 +1,11 @@
 """What the tests of real ``fwswarm`` processes share: free port ranges, stopping a process group, checking
-that nothing of a run is left running, and reading a run's events."""
+that nothing of a run is left running, reading a run's events, and the priority of the runs that only need CPU.
+
+*Priority.* A lockstep run (and an in-process ``fwswarm sim``) waits for nothing but the CPU, so the suite starts
+it at nice :data:`BACKGROUND_NICE`; a real-time run (simulated autopilots on the wall clock) keeps the normal
+priority. Beside two busy loops and the other pytest workers on 2 cores, the real-time simulator of the field
+mission got so little CPU that it fell 14 s behind the wall clock (every aircraft lost for silence, the formation
+262 m off its slots); lockstep runs are only slower for it, never wrong."""
 
 from __future__ import annotations
 
@@ -13,6 +19,24 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+
+import yaml
+
+BACKGROUND_NICE = 10
+"""Niceness of the runs that only need CPU (lockstep, in-process), below the real-time ones."""
+
+
+def background_priority() -> None:
+    """``preexec_fn`` of a process that only needs CPU: lower its priority (:data:`BACKGROUND_NICE`)."""
+    os.nice(BACKGROUND_NICE)
+
+
+def _lockstep(mission: Path, extra: tuple[str, ...]) -> bool:
+    """Whether ``fwswarm run MISSION *extra`` flies in lockstep (``--clock``, else the mission's ``mavlink.clock``)."""
+    if "--clock" in extra:
+        return extra[extra.index("--clock") + 1] == "lockstep"
+    doc = yaml.safe_load(Path(mission).read_text(encoding="utf-8")) or {}
+    return ((doc.get("mavlink") or {}).get("clock") or "lockstep") == "lockstep"
 
 
 def free_base(kind: int, offsets: tuple[int, ...], count: int) -> int:
@@ -73,10 +97,12 @@ def assert_nothing_left(out: Path, wait: float = 3.0) -> None:
 
 def fwswarm_run(mission: Path, out: Path, *extra: str, timeout: float) -> subprocess.CompletedProcess[str]:
     """``fwswarm run MISSION --no-dashboard --no-figures --out OUT *extra`` as a real process (its own session,
-    bounded by ``timeout`` wall seconds); fails if a process of the run is still running afterwards."""
+    bounded by ``timeout`` wall seconds; a lockstep run at :data:`BACKGROUND_NICE`); fails if a process of the run
+    is still running afterwards."""
     cmd = [sys.executable, "-m", "gcs.cli.main", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out),
            *extra]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, start_new_session=True,
+                          preexec_fn=background_priority if _lockstep(mission, extra) else None)
     assert_nothing_left(out)
     return proc
 

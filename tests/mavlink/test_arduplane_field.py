@@ -48,7 +48,7 @@ def test_the_field_mission_is_at_arduplane_scale() -> None:
 
 def test_the_field_mission_flies_over_mavlink_with_the_arduplane_adapter(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    proc = fwswarm_run(MISSION, out, "--clock", "lockstep", "--t-end", "120", timeout=300)
+    proc = fwswarm_run(MISSION, out, "--clock", "lockstep", "--t-end", "120", timeout=720)
     assert proc.returncode == 0, proc.stderr[-2000:]
     m = json.loads((out / "metrics.json").read_text())
     assert m["transport"] == "mavlink" and m["clock"] == "lockstep" and m["n_uav"] == 36

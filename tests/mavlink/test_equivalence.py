@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import fwswarm_run
+from run_helpers import background_priority, fwswarm_run
 
 from gcs.report.diff import diff_runs
 
@@ -27,7 +27,7 @@ MINI = HERE / "mini.yaml"
 
 def _cli(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "gcs.cli.main", *args], capture_output=True, text=True, timeout=timeout,
-                          start_new_session=True)
+                          start_new_session=True, preexec_fn=background_priority)  # (in-process: CPU only)
 
 
 def _both_ways(tmp: Path, mission: Path, *run_args: str,
@@ -37,7 +37,7 @@ def _both_ways(tmp: Path, mission: Path, *run_args: str,
     if udp_run is not None:
         udp, proc = udp_run
     else:
-        proc = fwswarm_run(mission, udp, *run_args, timeout=300.0)
+        proc = fwswarm_run(mission, udp, *run_args, timeout=600.0)
     assert proc.returncode == 0, proc.stderr[-2000:]
     sim_args = ["--profile", run_args[run_args.index("--profile") + 1]] if "--profile" in run_args else []
     proc = _cli("sim", str(mission), "--observation", "mavlink", "--no-figures", "--out", str(loop), *sim_args)

@@ -285,7 +285,7 @@ def test_the_formation_flight_starts_where_the_take_off_left_the_aircraft() -> N
 def ground_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
     """sitl-ground.yaml against SITL-like vehicles: ~25 s of take-off, then 30 s of formation (~60 s of wall time)."""
     out = tmp_path_factory.mktemp("ground") / "out"
-    return out, fwswarm_run(GROUND, out, "--profile", "arduplane-sitl", "--tlog", "all", timeout=300)
+    return out, fwswarm_run(GROUND, out, "--profile", "arduplane-sitl", "--tlog", "all", timeout=600)
 
 
 def _tlog_states(path: Path) -> tuple[dict[int, list[tuple[int, bool, int]]], dict[int, list[float]]]:

@@ -24,7 +24,7 @@ from gcs.report.outputs import load_trajectory
 
 HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
-RUN_LIMIT = 150.0  # wall s for one run
+RUN_LIMIT = 600.0  # wall s for one run (generous: a loaded machine; pytest-timeout stops a hang at 900 s)
 
 
 def _run(tmp: Path, *extra: str, mission: Path = MINI, timeout: float = RUN_LIMIT) -> subprocess.CompletedProcess[str]:

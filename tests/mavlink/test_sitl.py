@@ -319,7 +319,7 @@ def sitl_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess
     the missed frames on the last setpoints; the formation was 11 m ahead of its slots at 48 s and closed at
     ~0.45 m/s, to 5.8 m at 60 s.)"""
     out = tmp_path_factory.mktemp("sitl") / "out"
-    return out, fwswarm_run(MISSION, out, "--profile", "arduplane-sitl", "--t-end", "75", timeout=300)
+    return out, fwswarm_run(MISSION, out, "--profile", "arduplane-sitl", "--t-end", "75", timeout=600)
 
 
 def test_the_field_mission_flies_unchanged_against_sitl_like_vehicles(
