@@ -290,6 +290,9 @@ class SafetyParams:
     """Time constant (s) of the sampled speed changes: n_v = (v_target - v) / speed_tau."""
     refine: int = 4
     """Bisection steps from the kept grid command back towards the nominal one (0: the grid command)."""
+    escape_horizon: float = 0.0
+    """Escape horizon (s; 0: off, else > ``horizon``): when the nominal command is inadmissible, the search
+    prefers commands whose margin stays >= 0 over this longer prediction (room for the next steps)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -297,6 +300,9 @@ class SafetyParams:
         for name in ("horizon", "substep", "d_uav", "speed_tau"):
             _check_positive(name, getattr(self, name))
         _check_nonnegative("d_obstacle", self.d_obstacle)
+        _check_nonnegative("escape_horizon", self.escape_horizon)
+        if self.escape_horizon != 0.0 and self.escape_horizon <= self.horizon:
+            raise ValueError(f"escape_horizon must be 0 (off) or > horizon={self.horizon}, got {self.escape_horizon}")
         if isinstance(self.n_turn, bool) or not isinstance(self.n_turn, int) or self.n_turn < 2:
             raise ValueError(f"n_turn must be an integer >= 2, got {self.n_turn!r}")
         if isinstance(self.refine, bool) or not isinstance(self.refine, int) or not 0 <= self.refine <= 20:

@@ -47,8 +47,8 @@ __all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFET
            "SAFETY_SCREENED", "SAFETY_MODIFIED", "SAFETY_INFEASIBLE", "SAFETY_OUTCOMES", "safety_reach", "filter_lists",
            "safety_screen_s", "safety_resolve_s"]
 
-_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE = range(9)
-N_SAFETY = 9
+_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC = range(10)
+N_SAFETY = 10
 
 SAFETY_SCREENED = 0
 """Outcome: nothing within reach; the nominal command flown without a prediction."""
@@ -64,15 +64,16 @@ SAFETY_OUTCOMES = ("screened", "nominal", "modified", "infeasible")
 
 def pack_safety_params(p: SafetyParams, r_uav: float) -> np.ndarray:
     """[enabled, horizon s, sub-step s, d_uav m, d_obstacle m, n_turn, speed time constant s, r_uav m,
-    refine steps]."""
+    refine steps, escape horizon s (0: off)]."""
     return np.array([1.0 if p.enabled else 0.0, p.horizon, p.substep, p.d_uav, p.d_obstacle, float(p.n_turn),
-                     p.speed_tau, r_uav, float(p.refine)], dtype=np.float64)
+                     p.speed_tau, r_uav, float(p.refine), p.escape_horizon], dtype=np.float64)
 
 
 @njit(cache=True)
 def safety_reach(sp: np.ndarray, v_max: float) -> float:
-    """Distance (m) beyond which no aircraft can matter to the layer: d_uav + 2 v_max horizon."""
-    return sp[_DUAV] + 2.0 * v_max * sp[_HOR]
+    """Distance (m) beyond which no aircraft can matter to the layer: d_uav + 2 v_max max(horizon, escape
+    horizon)."""
+    return sp[_DUAV] + 2.0 * v_max * max(sp[_HOR], sp[_ESC])
 
 
 @njit(cache=True)
@@ -182,9 +183,20 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
     (x0, y0) (m, ENU) with heading ``phi0`` (rad) and speed ``v0`` (m/s). Aircraft and obstacles that
     cannot come within the required clearance over the horizon (see :func:`_anything_near`) are skipped:
     they would only add margins >= 0, so the sign of the result, all the filter uses, is exact."""
+    steps = max(1, int(round(sp[_HOR] / sp[_SUB])))
+    return _margins(i, x0, y0, phi0, v0, n_v, n_psi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim, sp,
+                    steps, steps, sp[_HOR])[0]
+
+
+@njit(cache=True, error_model="numpy")
+def _margins(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: float, n_psi: float,
+             pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray,
+             obs_c: np.ndarray, obs_r: np.ndarray, lim: np.ndarray, sp: np.ndarray, steps1: int,
+             steps: int, hor: float) -> tuple[float, float]:
+    """(margin over the first ``steps1`` samples, margin over all ``steps`` samples) (m) of the command
+    (n_v, n_psi), as :func:`command_margin_s` (``steps1 <= steps``; samples every ``substep`` s; ``hor`` (s)
+    the horizon of the ``steps`` samples, for the reach tests)."""
     h = sp[_SUB]
-    hor = sp[_HOR]
-    steps = max(1, int(round(hor / h)))
     d_uav = sp[_DUAV]
     d_obs = sp[_DOBS] + sp[_RUAV]
     vmax_own = _speed_bound(v0, n_v, hor, lim)
@@ -210,6 +222,7 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
         y = y + v * math.sin(ph) * h
         path[k, 0] = x
         path[k, 1] = y
+    worst1 = math.inf
     worst = math.inf
     for e in range(nb_ptr[i], nb_ptr[i + 1]):
         j = nb_idx[e]
@@ -231,6 +244,8 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
             m = math.sqrt(dx * dx + dy * dy) - d_uav
             if m < worst:
                 worst = m
+            if k < steps1 and m < worst1:
+                worst1 = m
     for o in range(obs_c.shape[0]):
         cx = obs_c[o, 0]
         cy = obs_c[o, 1]
@@ -243,7 +258,9 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
             m = math.sqrt(dx * dx + dy * dy) - obs_r[o] - d_obs
             if m < worst:
                 worst = m
-    return worst
+            if k < steps1 and m < worst1:
+                worst1 = m
+    return worst1, worst
 
 
 @njit(cache=True, error_model="numpy")
@@ -273,6 +290,9 @@ def safety_resolve_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, ve
                           lim, sp)
     if m0 >= 0.0:
         return n_v_cmd, n_psi_cmd, SAFETY_NOMINAL
+    if sp[_ESC] > sp[_HOR]:
+        return _resolve_escape(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, n_v_cmd, n_psi_cmd, m0,
+                               lim, sp)
     w = min(lim[3], vi / lim[2], lim[4] / vi)  # the turn-rate limit at the current speed
     nt = int(sp[_NTURN])
     tau = sp[_TSPEED]
@@ -314,3 +334,78 @@ def safety_resolve_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, ve
         else:
             lo = mid
     return n_v_cmd + hi * (best_v - n_v_cmd), n_psi_cmd + hi * (best_p - n_psi_cmd), SAFETY_MODIFIED
+
+
+@njit(cache=True, error_model="numpy")
+def _resolve_escape(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel: np.ndarray, alive: np.ndarray,
+                    nb_ptr: np.ndarray, nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray, n_v_cmd: float,
+                    n_psi_cmd: float, m0: float, lim: np.ndarray, sp: np.ndarray) -> tuple[float, float, int]:
+    """Steps 3-4 with the escape horizon E = ``escape_horizon`` > H (s), for a nominal command whose margin
+    ``m0`` (m) over H is < 0: every grid command is predicted over E. A command admissible over H whose
+    margin stays >= 0 over E too (*viable*: it leaves room for the next steps) is preferred; the viable one
+    closest to the nominal is kept and bisected towards the nominal (keeping it viable). If none is viable,
+    the admissible one (over H) with the largest margin over E is flown as it is; if none is admissible,
+    the one with the largest margin over H (outcome infeasible)."""
+    x0 = pos[i, 0]
+    y0 = pos[i, 1]
+    vi = v[i]
+    h = sp[_SUB]
+    s1 = max(1, int(round(sp[_HOR] / h)))
+    s2 = max(s1, int(round(sp[_ESC] / h)))
+    e_hor = sp[_ESC]
+    w = min(lim[3], vi / lim[2], lim[4] / vi)  # the turn-rate limit at the current speed
+    nt = int(sp[_NTURN])
+    tau = sp[_TSPEED]
+    targets = np.array([lim[0], 0.5 * (lim[0] + vi), vi, 0.5 * (vi + lim[1]), lim[1]])
+    inf_v = n_v_cmd  # largest margin over H (no admissible command)
+    inf_p = n_psi_cmd
+    inf_m = m0
+    adm_v = n_v_cmd  # admissible over H, largest margin over E
+    adm_p = n_psi_cmd
+    adm_m2 = -math.inf
+    adm_cost = math.inf
+    found = False
+    via_v = n_v_cmd  # viable (admissible over E), closest to the nominal
+    via_p = n_psi_cmd
+    via_cost = math.inf
+    viable = False
+    for a in range(nt):
+        npsi = -w + 2.0 * w * a / (nt - 1) if nt > 1 else 0.0
+        for b in range(targets.shape[0]):
+            nv = (targets[b] - vi) / tau
+            m1, m2 = _margins(i, x0, y0, phi[i], vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim,
+                              sp, s1, s2, e_hor)
+            cost = ((npsi - n_psi_cmd) / w) ** 2 + ((nv - n_v_cmd) * tau / (lim[1] - lim[0])) ** 2
+            if m2 >= 0.0:
+                if cost < via_cost:
+                    viable = True
+                    via_cost = cost
+                    via_v = nv
+                    via_p = npsi
+            elif m1 >= 0.0:
+                if not found or m2 > adm_m2 or (m2 == adm_m2 and cost < adm_cost):
+                    found = True
+                    adm_m2 = m2
+                    adm_cost = cost
+                    adm_v = nv
+                    adm_p = npsi
+            elif m1 > inf_m:
+                inf_m = m1
+                inf_v = nv
+                inf_p = npsi
+    if not viable:
+        if found:
+            return adm_v, adm_p, SAFETY_MODIFIED
+        return inf_v, inf_p, SAFETY_INFEASIBLE
+    lo = 0.0  # fraction of the way from the nominal to the kept command: lo not viable, hi viable
+    hi = 1.0
+    for _ in range(int(sp[_REFINE])):
+        mid = 0.5 * (lo + hi)
+        nv = n_v_cmd + mid * (via_v - n_v_cmd)
+        npsi = n_psi_cmd + mid * (via_p - n_psi_cmd)
+        if _margins(i, x0, y0, phi[i], vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim, sp, s1, s2,
+                    e_hor)[1] >= 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return n_v_cmd + hi * (via_v - n_v_cmd), n_psi_cmd + hi * (via_p - n_psi_cmd), SAFETY_MODIFIED
