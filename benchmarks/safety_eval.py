@@ -60,7 +60,14 @@ def main(argv: list[str] | None = None) -> int:
             m = perturbed(dataclasses.replace(m0, seed=s), p)
             specs.append(RunSpec(mission=m, label=p, out_dir="/tmp/unused"))
     t0 = time.time()
-    outs = run_all(specs, workers=a.workers)
+    def line(o: Any) -> None:  # one line per finished run (stderr), so that a long evaluation shows its progress
+        d = o.metrics or {}
+        lost = d.get("n_uav", 0) - d.get("n_survived", 0) if d else None
+        sys.stderr.write(f"{o.label} seed {o.seed}: lost {lost} min_sep {d.get('min_separation')} "
+                         f"safety {d.get('safety')} {o.error or ''}\n")
+        sys.stderr.flush()
+
+    outs = run_all(specs, workers=a.workers, on_outcome=line)
     rows: list[dict[str, Any]] = []
     for o in outs:
         d = o.metrics or {}

@@ -293,6 +293,9 @@ class SafetyParams:
     escape_horizon: float = 0.0
     """Escape horizon (s; 0: off, else > ``horizon``): when the nominal command is inadmissible, the search
     prefers commands whose margin stays >= 0 over this longer prediction (room for the next steps)."""
+    fine_turn: int = 0
+    """Turn rates of a finer second grid (x 9 target speeds over [v_min, v_max]) searched only when no command
+    of the first grid is admissible (0: off)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -305,6 +308,9 @@ class SafetyParams:
             raise ValueError(f"escape_horizon must be 0 (off) or > horizon={self.horizon}, got {self.escape_horizon}")
         if isinstance(self.n_turn, bool) or not isinstance(self.n_turn, int) or self.n_turn < 2:
             raise ValueError(f"n_turn must be an integer >= 2, got {self.n_turn!r}")
+        if isinstance(self.fine_turn, bool) or not isinstance(self.fine_turn, int) or not (
+                self.fine_turn == 0 or 2 <= self.fine_turn <= 201):
+            raise ValueError(f"fine_turn must be 0 (off) or an integer in 2..201, got {self.fine_turn!r}")
         if isinstance(self.refine, bool) or not isinstance(self.refine, int) or not 0 <= self.refine <= 20:
             raise ValueError(f"refine must be an integer in 0..20, got {self.refine!r}")
         if self.substep > self.horizon:

@@ -47,8 +47,8 @@ __all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFET
            "SAFETY_SCREENED", "SAFETY_MODIFIED", "SAFETY_INFEASIBLE", "SAFETY_OUTCOMES", "safety_reach", "filter_lists",
            "safety_screen_s", "safety_resolve_s"]
 
-_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC = range(10)
-N_SAFETY = 10
+_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC, _FINE = range(11)
+N_SAFETY = 11
 
 SAFETY_SCREENED = 0
 """Outcome: nothing within reach; the nominal command flown without a prediction."""
@@ -64,9 +64,9 @@ SAFETY_OUTCOMES = ("screened", "nominal", "modified", "infeasible")
 
 def pack_safety_params(p: SafetyParams, r_uav: float) -> np.ndarray:
     """[enabled, horizon s, sub-step s, d_uav m, d_obstacle m, n_turn, speed time constant s, r_uav m,
-    refine steps, escape horizon s (0: off)]."""
+    refine steps, escape horizon s (0: off), fine turn rates (0: off)]."""
     return np.array([1.0 if p.enabled else 0.0, p.horizon, p.substep, p.d_uav, p.d_obstacle, float(p.n_turn),
-                     p.speed_tau, r_uav, float(p.refine), p.escape_horizon], dtype=np.float64)
+                     p.speed_tau, r_uav, float(p.refine), p.escape_horizon, float(p.fine_turn)], dtype=np.float64)
 
 
 @njit(cache=True)
@@ -320,6 +320,27 @@ def safety_resolve_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, ve
                 best_m = m
                 best_v = nv
                 best_p = npsi
+    nf = int(sp[_FINE])
+    if not found and nf > 1:  # step 3b: no grid command admissible, a finer grid (nf turn rates x 9 speeds)
+        for a in range(nf):
+            npsi = -w + 2.0 * w * a / (nf - 1)
+            for b in range(9):
+                vt = lim[0] + (lim[1] - lim[0]) * b / 8.0
+                nv = (vt - vi) / tau
+                m = command_margin_s(i, x0, y0, phi[i], vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c,
+                                     obs_r, lim, sp)
+                cost = ((npsi - n_psi_cmd) / w) ** 2 + ((nv - n_v_cmd) * tau / (lim[1] - lim[0])) ** 2
+                if m >= 0.0:
+                    if not found or cost < best_cost:
+                        found = True
+                        best_cost = cost
+                        best_v = nv
+                        best_p = npsi
+                        best_m = m
+                elif not found and m > best_m:
+                    best_m = m
+                    best_v = nv
+                    best_p = npsi
     if not found:
         return best_v, best_p, SAFETY_INFEASIBLE
     lo = 0.0  # fraction of the way from the nominal to the kept command: lo inadmissible, hi admissible

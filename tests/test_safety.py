@@ -96,6 +96,22 @@ def test_boxed_in_the_largest_margin_is_flown_and_reported() -> None:
     assert _margin(world, 0, nv, npsi) >= _margin(world, 0, 0.0, 0.0)
 
 
+def test_escape_horizon_prefers_a_command_that_stays_clear_longer() -> None:
+    """With ``escape_horizon`` E the kept command is admissible over H and, when one exists, over E too; the
+    screen and the check are the same (a command admissible over H is flown as it is)."""
+    sp_e = pack_safety_params(SafetyParams(enabled=True, escape_horizon=2.0), 0.2)
+    sp_long = pack_safety_params(SafetyParams(enabled=True, horizon=2.0), 0.2)
+    world = _world(1.2, speed=0.5)  # head-on, 1.2 m apart
+    assert _margin(world, 0, 0.0, 0.0) < 0.0
+    nv, npsi, outcome = _filter(world, 0, 0.0, 0.0, sp_e)
+    assert outcome == SAFETY_MODIFIED
+    assert _margin(world, 0, nv, npsi) >= 0.0
+    assert _margin(world, 0, nv, npsi, sp_long) >= 0.0
+    assert _filter(_world(10.0), 0, 0.1, -0.2, sp_e) == (0.1, -0.2, SAFETY_SCREENED)
+    with pytest.raises(ValueError, match="escape_horizon"):
+        SafetyParams(escape_horizon=0.5)
+
+
 def test_an_obstacle_ahead_is_avoided() -> None:
     pos, phi, v, vel, alive, nb_ptr, nb_idx, _, _ = _world(50.0)
     world = (pos, phi, v, vel, alive, nb_ptr, nb_idx, np.array([[1.0, 0.0]]), np.array([0.3]))
