@@ -191,9 +191,9 @@ CHANGED: dict[str, str] = {
     "law-not-mapping": "m.yaml: law: must be a mapping, got int",
     # the field's type is checked before the dataclass's __post_init__: the message names the key as a path
     "safety-enabled": "m.yaml: safety.enabled: must be true or false, got 'on'",
-    # issue 18 added the safety layer's refine key
-    "safety-unknown": "m.yaml: safety.nope: unknown parameter (known: d_obstacle, d_uav, enabled, horizon, n_turn, "
-                      "refine, speed_tau, substep)",
+    # issue 18 added the safety layer's refine, escape_horizon and fine_turn keys
+    "safety-unknown": "m.yaml: safety.nope: unknown parameter (known: d_obstacle, d_uav, enabled, escape_horizon, "
+                      "fine_turn, horizon, n_turn, refine, speed_tau, substep)",
     # issue 15 added the bring-up keys to the mavlink section: the list of allowed keys names them
     "mavlink-unknown": "m.yaml: mavlink.speed: unknown key (allowed: adapter, bringup_timeout, clock, position, profile, "
                        "require_all, signing_passphrase_env, start, timing, traffic)",
