@@ -101,7 +101,11 @@ def test_escape_horizon_prefers_a_command_that_stays_clear_longer() -> None:
     screen and the check are the same (a command admissible over H is flown as it is)."""
     sp_e = pack_safety_params(SafetyParams(enabled=True, escape_horizon=2.0), 0.2)
     sp_long = pack_safety_params(SafetyParams(enabled=True, horizon=2.0), 0.2)
-    world = _world(1.2, speed=0.5)  # head-on, 1.2 m apart
+    # A at 0.5 m/s closes on B 0.7 m ahead, same heading, at v_min: a command that stays clear for 2 s exists
+    pos = np.array([[0.0, 0.0], [0.7, 0.0]])
+    v = np.array([0.5, 0.2])
+    world = (pos, np.zeros(2), v, np.stack([v, np.zeros(2)], axis=1), np.ones(2, dtype=np.bool_),
+             np.array([0, 1, 2], dtype=np.int64), np.array([1, 0], dtype=np.int64), np.zeros((0, 2)), np.zeros(0))
     assert _margin(world, 0, 0.0, 0.0) < 0.0
     nv, npsi, outcome = _filter(world, 0, 0.0, 0.0, sp_e)
     assert outcome == SAFETY_MODIFIED
