@@ -276,6 +276,36 @@ def safety_filter_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel
     return safety_resolve_s(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, n_v_cmd, n_psi_cmd, lim, sp)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _grid_search(i: int, x0: float, y0: float, phi0: float, vi: float, turns: np.ndarray, speeds: np.ndarray,
+                 w: float, tau: float, pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, nb_ptr: np.ndarray,
+                 nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray, n_v_cmd: float, n_psi_cmd: float,
+                 lim: np.ndarray, sp: np.ndarray, found: bool, best_cost: float, best_v: float, best_p: float,
+                 best_m: float) -> tuple[bool, float, float, float, float]:
+    """Step 3 of :func:`safety_filter_s` over the grid ``turns`` (rad/s) x ``speeds`` (target speeds, m/s, reached
+    with time constant ``tau`` s; ``w`` the turn-rate limit): the admissible command closest to the nominal one,
+    else the one with the largest margin, carried on from the state given (found, cost, n_v, n_psi, margin)."""
+    for a in range(turns.shape[0]):
+        npsi = turns[a]
+        for b in range(speeds.shape[0]):
+            nv = (speeds[b] - vi) / tau
+            m = command_margin_s(i, x0, y0, phi0, vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
+                                 lim, sp)
+            cost = ((npsi - n_psi_cmd) / w) ** 2 + ((nv - n_v_cmd) * tau / (lim[1] - lim[0])) ** 2
+            if m >= 0.0:
+                if not found or cost < best_cost:
+                    found = True
+                    best_cost = cost
+                    best_v = nv
+                    best_p = npsi
+                    best_m = m
+            elif not found and m > best_m:
+                best_m = m
+                best_v = nv
+                best_p = npsi
+    return found, best_cost, best_v, best_p, best_m
+
+
 @njit(cache=True, error_model="numpy")
 def safety_resolve_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel: np.ndarray, alive: np.ndarray,
                      nb_ptr: np.ndarray, nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
@@ -297,50 +327,23 @@ def safety_resolve_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, ve
     nt = int(sp[_NTURN])
     tau = sp[_TSPEED]
     targets = np.array([lim[0], 0.5 * (lim[0] + vi), vi, 0.5 * (vi + lim[1]), lim[1]])
-    best_v = n_v_cmd
-    best_p = n_psi_cmd
-    best_m = m0
-    best_cost = math.inf
-    found = False
-    for a in range(nt):
-        npsi = -w + 2.0 * w * a / (nt - 1) if nt > 1 else 0.0
-        for b in range(targets.shape[0]):
-            nv = (targets[b] - vi) / tau
-            m = command_margin_s(i, x0, y0, phi[i], vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
-                                 lim, sp)
-            cost = ((npsi - n_psi_cmd) / w) ** 2 + ((nv - n_v_cmd) * tau / (lim[1] - lim[0])) ** 2
-            if m >= 0.0:
-                if not found or cost < best_cost:
-                    found = True
-                    best_cost = cost
-                    best_v = nv
-                    best_p = npsi
-                    best_m = m
-            elif not found and m > best_m:
-                best_m = m
-                best_v = nv
-                best_p = npsi
+    turns = np.empty(nt)
+    for a in range(turns.shape[0]):
+        turns[a] = -w + 2.0 * w * a / (nt - 1) if nt > 1 else 0.0
+    found, best_cost, best_v, best_p, best_m = _grid_search(
+        i, x0, y0, phi[i], vi, turns, targets, w, tau, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, n_v_cmd,
+        n_psi_cmd, lim, sp, False, math.inf, n_v_cmd, n_psi_cmd, m0)
     nf = int(sp[_FINE])
     if not found and nf > 1:  # step 3b: no grid command admissible, a finer grid (nf turn rates x 9 speeds)
+        fine = np.empty(nf)
         for a in range(nf):
-            npsi = -w + 2.0 * w * a / (nf - 1)
-            for b in range(9):
-                vt = lim[0] + (lim[1] - lim[0]) * b / 8.0
-                nv = (vt - vi) / tau
-                m = command_margin_s(i, x0, y0, phi[i], vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c,
-                                     obs_r, lim, sp)
-                cost = ((npsi - n_psi_cmd) / w) ** 2 + ((nv - n_v_cmd) * tau / (lim[1] - lim[0])) ** 2
-                if m >= 0.0:
-                    if not found or cost < best_cost:
-                        found = True
-                        best_cost = cost
-                        best_v = nv
-                        best_p = npsi
-                        best_m = m
-                elif not found and m > best_m:
-                    best_m = m
-                    best_v = nv
-                    best_p = npsi
+            fine[a] = -w + 2.0 * w * a / (nf - 1)
+        speeds = np.empty(9)
+        for b in range(9):
+            speeds[b] = lim[0] + (lim[1] - lim[0]) * b / 8.0
+        found, best_cost, best_v, best_p, best_m = _grid_search(
+            i, x0, y0, phi[i], vi, fine, speeds, w, tau, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, n_v_cmd,
+            n_psi_cmd, lim, sp, found, best_cost, best_v, best_p, best_m)
     if not found:
         return best_v, best_p, SAFETY_INFEASIBLE
     lo = 0.0  # fraction of the way from the nominal to the kept command: lo inadmissible, hi admissible
