@@ -172,7 +172,7 @@ def test_signing(sim_factory):
     sim = sim_factory(signing_passphrase="swarm-secret", initial_armed=False)
     s = mavutil.mavlink_connection(f"udpout:127.0.0.1:{sim.ports[0]}", source_system=255)
     s.mav.command_long_send(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)  # unsigned
-    deadline = time.monotonic() + 3
+    deadline = time.monotonic() + 30  # (generous: a loaded machine; the loop ends on the condition)
     while sim.endpoint_stats(0)["unsigned_rejected"] < 1 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert sim.endpoint_stats(0)["unsigned_rejected"] >= 1 and not sim.core.fleet.s.armed[0]
@@ -180,7 +180,7 @@ def test_signing(sim_factory):
 
     s.setup_signing(hashlib.sha256(b"swarm-secret").digest(), sign_outgoing=True)
     s.mav.command_long_send(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-    ack = wait_msg(s, "COMMAND_ACK")
+    ack = wait_msg(s, "COMMAND_ACK", timeout=30)  # (3 s was too short beside the first kernel compile of a fresh clone)
     assert ack.result == mav.MAV_RESULT_ACCEPTED and ack.get_signed()
     assert sim.core.fleet.s.armed[0]
     s.close()
