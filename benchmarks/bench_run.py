@@ -9,10 +9,17 @@ per clock at the end. The in-process ``fwswarm sim`` of the same mission and T i
 baseline the ratio is given against; with ``--loopback`` also ``fwswarm sim --observation mavlink`` (the same
 autopilots, ground station and controllers in one process, MAVLink bytes through memory).
 
+``--variant NAME=ARGS`` (repeatable) flies each named set of extra ``fwswarm run`` arguments in turn inside every
+repeat (A, B, A, B, ...) and prints the ratio of their medians; ``tree_cpu_s`` is the CPU of the whole process
+tree (simulator, station, controllers and the parent), ``sim_cpu_s`` what is left of it after the station and
+the controllers (the simulator's, with the parent's ~1 s).
+
 Example::
 
     python benchmarks/bench_run.py missions/paper-b-obstacles.yaml --t-end 375 --repeats 3
     python benchmarks/bench_run.py missions/paper-b-obstacles.yaml --t-end 60 --clocks lockstep,realtime
+    python benchmarks/bench_run.py missions/paper-b-obstacles.yaml --t-end 60 --no-sim \
+        --variant network=--endpoints=network --variant aircraft=--endpoints=aircraft
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -35,15 +43,20 @@ def run_once(mission: str, clock: str, t_end: float, speedup: float, extra: list
         cmd = [sys.executable, "-m", "gcs.cli.main", "run", mission, "--t-end", str(t_end), "--no-dashboard",
                "--no-figures", "--out", str(out), "--clock", clock, "--speedup", str(speedup), *extra]
         t0 = time.perf_counter()
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         proc = subprocess.run(cmd, capture_output=True, text=True)
         total = time.perf_counter() - t0
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         if proc.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
         m = json.loads((out / "metrics.json").read_text())
     p = m["process"]
     wall = float(m["wall_time_s"])
     ctl = m["controllers"]
-    return {"wall_s": wall, "total_s": total, "rtf": float(m["sim_time_s"]) / wall, "gcs_cpu_s": p["gcs"]["cpu_s"],
+    tree = (ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)  # every descendant, once waited for
+    return {"wall_s": wall, "tree_cpu_s": tree,
+            "sim_cpu_s": tree - p["gcs"]["cpu_s"] - p["controllers"]["cpu_s"], "total_s": total,
+            "rtf": float(m["sim_time_s"]) / wall, "gcs_cpu_s": p["gcs"]["cpu_s"],
             "controllers_cpu_s": p["controllers"]["cpu_s"], "msgs_in_per_s": p["gcs"]["messages_in"] / wall,
             "msgs_out_per_s": p["gcs"]["messages_out"] / wall, "late_frames": ctl["late_frames_total"],
             "compute_ms_max": ctl["compute_us_max"] / 1000.0, "gamma": float(m["gamma"])}
@@ -89,8 +102,13 @@ def main() -> int:
     ap.add_argument("--clocks", default="lockstep")
     ap.add_argument("--speedup", type=float, default=2.5, help="speed-up of the realtime runs")
     ap.add_argument("--loopback", action="store_true", help="also time fwswarm sim --observation mavlink")
+    ap.add_argument("--variant", action="append", default=[], metavar="NAME=ARGS",
+                    help="a named set of extra fwswarm run arguments (space-separated; repeat for A/B, interleaved)")
+    ap.add_argument("--no-sim", action="store_true", help="do not time the in-process fwswarm sim alongside")
     ap.add_argument("extra", nargs="*", help="more fwswarm run arguments (after --)")
     a = ap.parse_args()
+    if a.variant:
+        return compare_variants(a)
     clocks = [c.strip() for c in a.clocks.split(",") if c.strip()]
     print(f"# {platform.node()} {platform.processor() or platform.machine()} cores={os.cpu_count()} "
           f"python={platform.python_version()} mission={a.mission} t_end={a.t_end}")
@@ -116,6 +134,39 @@ def main() -> int:
         lock = [x["wall_s"] for x in res.get("lockstep", [])]
         vs = f"; ratio to the lockstep run (median) {statistics.median(loops) / statistics.median(lock):.2f}x" if lock else ""
         print(f"loopback: wall fastest {min(loops):.2f} s median {statistics.median(loops):.2f} s{vs}")
+    return 0
+
+
+def compare_variants(a: argparse.Namespace) -> int:
+    """``--variant``: every variant once per repeat and clock, interleaved; fastest, median and the ratios."""
+    variants = []
+    for v in a.variant:
+        name, sep, args = v.partition("=")
+        if not sep:
+            raise SystemExit(f"--variant {v!r}: want NAME=ARGS")
+        variants.append((name, args.split()))
+    clocks = [c.strip() for c in a.clocks.split(",") if c.strip()]
+    print(f"# {platform.node()} {platform.processor() or platform.machine()} cores={os.cpu_count()} "
+          f"python={platform.python_version()} mission={a.mission} t_end={a.t_end} load={os.getloadavg()[0]:.1f}")
+    res: dict[tuple[str, str], list[dict[str, float]]] = {}
+    for r in range(a.repeats):
+        for c in clocks:
+            for name, args in variants:
+                row = run_once(a.mission, c, a.t_end, a.speedup, [*a.extra, *args])
+                res.setdefault((c, name), []).append(row)
+                print(f"run {r + 1} {c:9s} {name:10s} " + " ".join(f"{k}={v:.3g}" for k, v in row.items()), flush=True)
+    keys = ("wall_s", "total_s", "tree_cpu_s", "sim_cpu_s", "gcs_cpu_s", "controllers_cpu_s")
+    for c in clocks:
+        base = variants[0][0]
+        for name, _ in variants:
+            rows = res[(c, name)]
+            parts = []
+            for k in keys:
+                vals = [x[k] for x in rows]
+                ratio = statistics.median(vals) / statistics.median([x[k] for x in res[(c, base)]])
+                parts.append(f"{k} fastest {min(vals):.1f} median {statistics.median(vals):.1f}"
+                             + (f" ({ratio:.2f}x {base})" if name != base else ""))
+            print(f"{c} {name}: " + "; ".join(parts))
     return 0
 
 

@@ -10,6 +10,10 @@ ports are TCP servers: SERIAL0 on 5760 + 10 i for instance i, SERIAL1 on 5762 + 
 :func:`expand_connections` also takes ranges, one connection per port: ``KIND:HOST:P1-P2`` (every port)
 and ``KIND:HOST:P1-P2/STEP`` (every STEP-th, e.g. ``tcp:127.0.0.1:5760-5790/10`` for four SITL
 instances); :func:`companion_link` is the link a group controller uses beside the ground station's.
+
+Several vehicles behind one address (``fwswarm vehicles --endpoints network``: one UDP endpoint per MAVLink
+network, as vehicles behind one radio or router) are told apart by system id: ``udpout:HOST:PORT#S`` is the vehicle
+with system id S at that address, and ``udpout:HOST:PORT#S1-S2`` one connection per system id S1..S2.
 """
 
 from __future__ import annotations
@@ -29,9 +33,11 @@ class Connection:
     kind: str
     host: str
     port: int
+    sysid: int = 0
+    """The vehicle's system id where several vehicles share the address (``#S``); 0: the only one there."""
 
     def __str__(self) -> str:
-        return f"{self.kind}:{self.host}:{self.port}"
+        return f"{self.kind}:{self.host}:{self.port}" + (f"#{self.sysid}" if self.sysid else "")
 
     @property
     def address(self) -> tuple[str, int]:
@@ -40,12 +46,18 @@ class Connection:
 
 
 def parse_connection(text: str) -> Connection:
-    """Parse ``KIND:HOST:PORT``.
+    """Parse ``KIND:HOST:PORT`` or ``KIND:HOST:PORT#SYSID``.
 
     Raises:
         ValueError: naming the string and the expected form.
     """
-    parts = str(text).strip().split(":")
+    body, hash_, sys_s = str(text).strip().partition("#")
+    sysid = 0
+    if hash_:
+        if not sys_s.isdigit() or not 1 <= int(sys_s) <= 255:
+            raise ValueError(f"connection {text!r}: the system id after '#' must be a number 1..255")
+        sysid = int(sys_s)
+    parts = body.split(":")
     if len(parts) == 3 and parts[0] == "udp":
         parts[0] = "udpin"
     if len(parts) != 3 or parts[0] not in _KINDS:
@@ -56,7 +68,9 @@ def parse_connection(text: str) -> Connection:
         raise ValueError(f"connection {text!r}: port {parts[2]!r} is not a number") from None
     if not 0 < port < 65536 or not parts[1]:
         raise ValueError(f"connection {text!r}: needs a host and a port 1..65535")
-    return Connection(parts[0], parts[1], port)
+    if sysid and parts[0] != "udpout":
+        raise ValueError(f"connection {text!r}: '#SYSID' names one of several vehicles behind a udpout address")
+    return Connection(parts[0], parts[1], port, sysid)
 
 
 def expand_connections(items: Sequence[str], what: str = "--vehicles") -> list[Connection]:
@@ -72,8 +86,18 @@ def expand_connections(items: Sequence[str], what: str = "--vehicles") -> list[C
             part = part.strip()
             if not part:
                 continue
+            body, hash_, sys_s = part.partition("#")
+            if hash_ and "-" in sys_s:
+                lo_s, _, hi_s = sys_s.partition("-")
+                if not (lo_s.isdigit() and hi_s.isdigit() and 1 <= int(lo_s) <= int(hi_s) <= 255):
+                    raise ValueError(f"{what} {part!r}: a system id range is #S1-S2 with 1 <= S1 <= S2 <= 255")
+                try:
+                    out += [parse_connection(f"{body}#{s}") for s in range(int(lo_s), int(hi_s) + 1)]
+                except ValueError as exc:
+                    raise ValueError(f"{what} {part!r}: {exc}") from None
+                continue
             head, _, ports = part.rpartition(":")
-            if "-" in ports or "/" in ports:
+            if not hash_ and ("-" in ports or "/" in ports):
                 span, _, step_s = ports.partition("/")
                 lo_s, _, hi_s = span.partition("-")
                 try:

@@ -28,7 +28,7 @@ from collections.abc import Collection
 
 from fastcrc import crc16
 
-__all__ = ["SiftStats", "sift_frames"]
+__all__ = ["SiftStats", "sift_frames", "split_by_source"]
 
 _EXTRA = tuple(bytes((k,)) for k in range(256))  # CRC_EXTRA byte -> the one-byte string the CRC is fed
 
@@ -71,6 +71,34 @@ def _frame_at(data: bytes, i: int, n: int) -> tuple[int, int, int, int] | None:
             return None
         return flen, data[i + 5], data[i + 2] | (data[i + 3] << 8) | (data[i + 4] << 16), 6
     return None
+
+
+def split_by_source(data: bytes) -> list[tuple[int, bytes]]:
+    """A datagram from an address several vehicles share, cut into ``(system id, bytes)`` runs of consecutive
+    frames from one sender system, in order (headers only: the CRCs are for :func:`sift_frames` of each run).
+
+    A byte where no frame header fits (garbage, a truncated frame) goes with the run it follows, so that the
+    sieve of that sender counts it; garbage before any frame is a run of system id -1.
+    """
+    out: list[tuple[int, bytes]] = []
+    n = len(data)
+    i = 0
+    start = 0
+    cur = -1
+    while i < n:
+        hdr = _frame_at(data, i, n)
+        if hdr is None:
+            i += 1
+            continue
+        sysid = (hdr[2] >> 8) & 0xFF
+        if sysid != cur:
+            if i > start:
+                out.append((cur, data[start:i]))
+            start, cur = i, sysid
+        i += hdr[0]
+    if n > start:
+        out.append((cur, data[start:n] if start else data))
+    return out
 
 
 def _checks(data: bytes, i: int, n: int, crc_extra: dict[int, int], unknown_ok: bool) -> bool:

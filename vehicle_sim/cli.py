@@ -40,7 +40,7 @@ from typing import Any
 from protocol.errors import PortInUseError
 
 from .autopilot import PlaneMode
-from .config import Obstacle, SimConfig, parse_networks
+from .config import ENDPOINT_CHOICES, Obstacle, SimConfig, parse_networks
 from .profiles import PROFILES, SITL_QUIRKS
 from .server import VehicleSim
 
@@ -60,6 +60,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--base-port", type=int, default=14600, help="aircraft i listens on base-port + i (0 = any)")
     p.add_argument("--networks", default=None,
                    help="MAVLink networks: K (groups of K consecutive aircraft) or ranges '0-8,9-17'")
+    p.add_argument("--endpoints", choices=ENDPOINT_CHOICES, default="aircraft",
+                   help="aircraft: one UDP endpoint per aircraft, as SITL instances (default); network: one per MAVLink "
+                        "network, its aircraft behind one address (network k on base-port + k), every datagram "
+                        "routed by target system and the telemetry to a peer joined into one datagram per frame")
     p.add_argument("--host", default="127.0.0.1", help="address to bind")
     p.add_argument("--dt", type=float, default=0.05, help="physics step (s)")
     p.add_argument("--rate", type=float, default=10.0, help="telemetry frame rate (Hz)")
@@ -119,6 +123,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     breakdown = [_parse_breakdown(item) for item in args.breakdown]
     obstacles = [parse_obstacle(item) for item in args.obstacle]
     return SimConfig(count=args.count, host=args.host, base_port=args.base_port, networks=args.networks,
+                     endpoints=args.endpoints,
                      dt=args.dt, rate=args.rate, clock=args.clock, speedup=args.speedup, seed=args.seed,
                      signing_passphrase=args.signing_passphrase, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, start_timeout=args.start_timeout,
@@ -176,7 +181,14 @@ def startup_line(config: SimConfig, ports: list[int], tcp_ports: list[list[int]]
         net = f"{len(nets)} networks of {sizes.pop()} (sysids 1-{len(nets[0])} in each)"
     else:
         net = f"{len(nets)} networks ({','.join(f'{r.start}-{r.stop - 1}' for r in nets)})"
-    if len(ports) == 1:
+    eps = list(dict.fromkeys(ports)) if config.endpoints == "network" else ports
+    if config.endpoints == "network" and len(eps) == len(nets):
+        where = (f"UDP {config.host}:{eps[0]}" if len(eps) == 1 else
+                 f"UDP {config.host}:{eps[0]}-{eps[-1]} (network k on port {eps[0]}+k)"
+                 if eps == list(range(eps[0], eps[0] + len(eps))) else
+                 f"UDP {config.host}, OS-assigned ports (network 0 on {eps[0]}, {len(eps) - 1} more)")
+        where += ", one endpoint per network"
+    elif len(ports) == 1:
         where = f"UDP {config.host}:{ports[0]}"
     elif ports == list(range(ports[0], ports[0] + len(ports))):
         where = f"UDP {config.host}:{ports[0]}-{ports[-1]} (aircraft i on port {ports[0]}+i)"
@@ -303,7 +315,8 @@ def _run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], 
     if getattr(args, "ports_file", None):
         ports_path = Path(args.ports_file)
         tmp = ports_path.with_name(ports_path.name + ".tmp")
-        tmp.write_text(json.dumps({"ports": sim.ports, "host": config.host, "tcp": sim.tcp_ports}))
+        tmp.write_text(json.dumps({"ports": sim.ports, "host": config.host, "tcp": sim.tcp_ports,
+                                   "sysid": sim.core.fleet.ident.sysid.tolist(), "endpoints": config.endpoints}))
         os.replace(tmp, ports_path)
     got: list[int] = []
 

@@ -18,9 +18,11 @@ from protocol.frames import MissionOrigin
 
 from .airframe import AirframeLimits
 
-__all__ = ["Obstacle", "SimConfig", "Identity", "parse_networks", "make_identity"]
+__all__ = ["Obstacle", "SimConfig", "Identity", "parse_networks", "make_identity", "ENDPOINT_CHOICES"]
 
 _MAX_SYSID = 254
+ENDPOINT_CHOICES = ("aircraft", "network")
+"""``SimConfig.endpoints``: one UDP endpoint per aircraft, or one per MAVLink network."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,14 @@ class SimConfig:
     Attributes:
         count: number of aircraft N (>= 1).
         host: IP address every endpoint binds.
-        base_port: aircraft i listens on ``base_port + i`` (0 = let the OS choose every port).
+        base_port: aircraft i listens on ``base_port + i`` (0 = let the OS choose every port); with
+            ``endpoints="network"`` network k listens on ``base_port + k``.
+        endpoints: ``"aircraft"`` (default): every aircraft is its own UDP endpoint, as separate SITL
+            instances are; ``"network"``: the aircraft of one MAVLink network share one UDP endpoint (as
+            vehicles behind one telemetry radio or router): a datagram to it may hold frames for several of them,
+            each handled by the aircraft its target system names (every aircraft of the network for a message
+            without a target or with target 0), and the telemetry of all its aircraft to one peer leaves in as
+            few datagrams as fit (one per frame for a group of 9). Not with ``tcp_base`` / ``udp_client_base``.
         networks: network spec, see :func:`parse_networks` (``None``: one network if N <= 254,
             else consecutive networks of 254).
         dt: physics step (s).
@@ -124,6 +133,7 @@ class SimConfig:
     host: str = "127.0.0.1"
     base_port: int = 14600
     networks: str | None = None
+    endpoints: str = "aircraft"
     dt: float = 0.05
     rate: float = 10.0
     clock: str = "lockstep"
@@ -178,8 +188,14 @@ class SimConfig:
             raise ValueError(f"clock must be 'lockstep' or 'realtime', got {self.clock!r}")
         if not self.speedup > 0:
             raise ValueError(f"speedup must be > 0, got {self.speedup}")
-        if not 0 <= self.base_port <= 65535 or (self.base_port and self.base_port + self.count - 1 > 65535):
-            raise ValueError(f"ports {self.base_port}..{self.base_port + self.count - 1} do not fit 1..65535")
+        if self.endpoints not in ENDPOINT_CHOICES:
+            raise ValueError(f"endpoints must be one of {', '.join(ENDPOINT_CHOICES)}, got {self.endpoints!r}")
+        n_ep = self.count if self.endpoints == "aircraft" else len(parse_networks(self.networks, self.count))
+        if not 0 <= self.base_port <= 65535 or (self.base_port and self.base_port + n_ep - 1 > 65535):
+            raise ValueError(f"ports {self.base_port}..{self.base_port + n_ep - 1} do not fit 1..65535")
+        if self.endpoints == "network" and (self.tcp_base is not None or self.udp_client_base is not None):
+            raise ValueError("endpoints='network' shares one UDP endpoint per network; it does not combine with "
+                             "tcp_base / udp_client_base (the serial ports are per aircraft)")
         if self.d_coll < 0 or self.r_uav < 0:
             raise ValueError(f"d_coll and r_uav must be >= 0, got {self.d_coll}, {self.r_uav}")
         if not (0 <= self.icao_base and self.icao_base + self.count - 1 <= 0xFFFFFF):

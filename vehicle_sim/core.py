@@ -149,6 +149,12 @@ class AutopilotCore:
         self.frame = 0
         self.frames_out = 0
         """MAVLink frames in the telemetry datagrams built so far (a frame sent to two peers counts twice)."""
+        self.traffic_once_per_network = config.endpoints == "network"
+        """Each traffic aircraft is reported once per frame, network and peer (by the first of the network's
+        aircraft, in peer-row order, that hears it) instead of by every aircraft that hears it: the aircraft of a
+        network share one endpoint, and a receiver of the whole network's traffic needs each report once (a group
+        controller takes the union of its members' traffic; the reports of one aircraft in one frame are the
+        same bytes whoever heard it)."""
         self._outbox: list[tuple[int, Any]] = []
         self._last_warn = np.full(config.count, -math.inf)
         self._warned_mode = np.zeros(config.count, dtype=np.bool_)
@@ -275,6 +281,7 @@ class AutopilotCore:
         offs: list[np.ndarray] = []
         g0 = 0  # global index of the next stream's first frame
         b0 = 0  # byte offset of the next stream's buffer in the joined buffer
+        adsb_g0, adsb_icao = 0, np.zeros(0, dtype=np.int64)  # global frames adsb_g0.. are traffic reports of these
         for k, name in enumerate(STREAMS):
             sel = kk == k
             if not sel.any():
@@ -286,6 +293,7 @@ class AutopilotCore:
                 ptr, heard = traffic_lists(self.fleet, senders)
                 owner = np.repeat(senders, np.diff(ptr))
                 enc = self.tx.encode_batch(name, traffic_fields(self.fleet, heard), owner)
+                adsb_g0, adsb_icao = g0, self.fleet.ident.icao[heard]
                 start[sel] = g0 + ptr[where]
                 count[sel] = ptr[where + 1] - ptr[where]
                 nf = int(ptr[-1])
@@ -308,6 +316,12 @@ class AutopilotCore:
         # global frame index of every output frame, rows' frames contiguous and in order
         fidx = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)
         frow = np.repeat(rr, count)
+        if self.traffic_once_per_network and adsb_icao.size:
+            keep = self._first_reports(fidx, frow, prow, veh, adsb_g0, adsb_icao)
+            if keep is not None:
+                fidx, frow = fidx[keep], frow[keep]
+                total = int(fidx.size)
+                self.frames_out -= int(keep.size - total)
         flen = glen[fidx]
         fend = np.cumsum(flen)
         fpos = fend - flen
@@ -326,6 +340,29 @@ class AutopilotCore:
         pl = prow.tolist()
         peer = self.peers.peer
         return [(vl[r], peer[pl[r]], data[a:b]) for r, a, b in zip(d_row, d_start, d_end, strict=True)]
+
+    def _first_reports(self, fidx: np.ndarray, frow: np.ndarray, prow: np.ndarray, veh: np.ndarray, adsb_g0: int,
+                       adsb_icao: np.ndarray) -> np.ndarray | None:
+        """:attr:`traffic_once_per_network`: the output frames to keep (a bool mask over ``fidx``), or None to keep
+        all. A traffic report is dropped when the same aircraft was reported earlier in this frame to the same
+        peer by an aircraft of the same network."""
+        g = fidx - adsb_g0
+        is_adsb = (g >= 0) & (g < adsb_icao.size)
+        if not is_adsb.any():
+            return None
+        f = np.flatnonzero(is_adsb)
+        peers = self.peers.peer
+        pid: dict[Hashable, int] = {}
+        row_pid = np.array([pid.setdefault(peers[r], len(pid)) for r in prow.tolist()], dtype=np.int64)
+        r = frow[f]
+        net = self.fleet.ident.network[veh[r]]
+        key = (net * len(pid) + row_pid[r]) * (1 << 24) + adsb_icao[g[f]]
+        _, first = np.unique(key, return_index=True)
+        if first.size == f.size:
+            return None
+        keep = ~is_adsb
+        keep[f[first]] = True
+        return keep
 
     def encode_for(self, row: int, msg: Any) -> bytes:
         """Encode ``msg`` from the aircraft of peer row ``row``, numbered on that link."""

@@ -57,7 +57,7 @@ from protocol.udp import UdpMux
 
 from .autopilot import CollisionEvent
 from .clock import LockstepClock
-from .config import SimConfig
+from .config import SimConfig, parse_networks
 from .core import AutopilotCore
 from .serial_links import SerialLinks, SerialPeer
 
@@ -110,6 +110,21 @@ class VehicleSim:
         (a client that connected before it knew what to listen for, e.g. a controller not yet assigned)."""
         self._sp_layout = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
         self._sp_extra = bytes([self._sp_layout.crc_extra])
+        sp_fields = self._sp_layout.dtype.fields
+        assert sp_fields is not None
+        self._sp_target_at = int(sp_fields["target_system"][1])
+        """Byte offset of target_system in the SET_POSITION_TARGET_LOCAL_NED payload."""
+        self._shared = config.endpoints == "network"
+        """One UDP endpoint per network (``SimConfig.endpoints``): datagrams are routed by target system."""
+        nets = (parse_networks(config.networks, config.count) if self._shared
+                else [range(i, i + 1) for i in range(config.count)])
+        sysid = self.core.fleet.ident.sysid.tolist()
+        self._ep_of: list[int] = [e for e, r in enumerate(nets) for _ in r]
+        """[N] the endpoint of every aircraft (the aircraft itself unless endpoints are shared)."""
+        self._ep_members: list[list[int]] = [list(r) for r in nets]
+        """Per endpoint: its aircraft, ascending."""
+        self._ep_sys: list[dict[int, int]] = [{sysid[i]: i for i in r} for r in nets]
+        """Per endpoint: system id -> aircraft."""
         self._pending: list[tuple[int, bytes, Hashable, int]] = []
         self._pending_idx: set[int] = set()
         self._stop = threading.Event()
@@ -145,19 +160,21 @@ class VehicleSim:
         Raises:
             PortInUseError: if a ``host:port`` is taken (nothing stays bound).
         """
-        serial = (3 * 2 if self.config.tcp_base is not None else 0)  # a listener and a client per TCP port
-        _raise_fd_limit((2 + serial) * self.config.count + 64)
-        mux = UdpMux()
         cfg = self.config
-        ports = [cfg.base_port + i if cfg.base_port else 0 for i in range(cfg.count)]
+        n_ep = len(self._ep_members)
+        serial = (3 * 2 if self.config.tcp_base is not None else 0)  # a listener and a client per TCP port
+        _raise_fd_limit((2 + serial) * n_ep + 64)
+        mux = UdpMux()
+        ports = [cfg.base_port + e if cfg.base_port else 0 for e in range(n_ep)]
         try:
             mux.bind_many(cfg.host, ports)
         except BaseException:
             mux.close()
             raise
         self._mux = mux
-        self.ports = [mux[i].address[1] for i in range(cfg.count)]
-        self._eps = [mux[i] for i in range(cfg.count)]
+        ep_ports = [mux[e].address[1] for e in range(n_ep)]
+        self.ports = [ep_ports[e] for e in self._ep_of]
+        self._eps = [mux[e] for e in range(n_ep)]
         try:
             # Receive side: one duplicate of every endpoint's socket (the mux keeps owning the
             # originals) in our own epoll; one recvfrom per readable socket and poll (level-triggered),
@@ -175,9 +192,9 @@ class VehicleSim:
             self._close_rx()
             mux.close()
             raise
-        self._parsers = [Parser(self.signing, fast=True) for _ in range(cfg.count)]
-        log.debug("%d autopilots on %s:%d..%d (%s clock)", cfg.count, cfg.host, self.ports[0], self.ports[-1],
-                 cfg.clock)
+        self._parsers = [Parser(self.signing, fast=True) for _ in range(n_ep)]
+        log.debug("%d autopilots on %d endpoints %s:%d..%d (%s clock)", cfg.count, n_ep, cfg.host, ep_ports[0],
+                  ep_ports[-1], cfg.clock)
 
     def close(self) -> None:
         """Close every socket (idempotent) and log the counters."""
@@ -208,7 +225,8 @@ class VehicleSim:
         self._fd_index = {}
 
     def _poll(self, timeout: float) -> list[tuple[int, bytes, Hashable]]:
-        """Wait up to ``timeout`` s for data; then one datagram from every readable endpoint."""
+        """Wait up to ``timeout`` s for data; then one datagram from every readable endpoint, as ``(endpoint,
+        data, sender)`` (a serial port's chunks as ``(aircraft, data, peer)``)."""
         if self._epoll is None:
             return []
         events = self._epoll.poll(max(timeout, 0.0))
@@ -389,9 +407,27 @@ class VehicleSim:
         self._flush_outbox()
 
     def _send_telemetry(self, rows: list[int] | None, need_time: set[int] | None = None) -> None:
-        """Send the telemetry due now to peer ``rows`` (all active pairs if None; :meth:`AutopilotCore.telemetry_due`)."""
-        for i, peer, data in self.core.telemetry_due(rows=rows, need_time=need_time):
-            self._send(i, data, peer)
+        """Send the telemetry due now to peer ``rows`` (all active pairs if None; :meth:`AutopilotCore.telemetry_due`).
+        With shared endpoints the datagrams of one endpoint to one peer are joined, in order, into datagrams of
+        up to :data:`NETWORK_DATAGRAM` bytes."""
+        due = self.core.telemetry_due(rows=rows, need_time=need_time)
+        if not self._shared:
+            for i, peer, data in due:
+                self._send(i, data, peer)
+            return
+        joined: dict[tuple[int, Hashable], list[bytes]] = {}
+        ep_of = self._ep_of
+        for i, peer, data in due:
+            key = (ep_of[i], peer)
+            lst = joined.get(key)
+            if lst is None:
+                joined[key] = [data]
+            else:
+                lst.append(data)
+        for (e, peer), chunks in joined.items():
+            for data in _join_datagrams(chunks, NETWORK_DATAGRAM):
+                self.datagrams_out += 1
+                self._eps[e].send_to(data, peer)
 
     def _controller_rows(self) -> set[int]:
         rows = self.core.peers.rows
@@ -531,6 +567,9 @@ class VehicleSim:
         pidx = self._pending_idx
         for idx, data, addr in self._poll(timeout):
             try:
+                if self._shared:
+                    self._take_shared(idx, data, addr, batching)
+                    continue
                 if idx in pidx:  # keep this aircraft's arrival order
                     self._flush_setpoints()
                 if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
@@ -548,6 +587,58 @@ class VehicleSim:
                 self._flush_setpoints()
             except Exception as exc:
                 self._input_error(-1, None, exc)
+
+    def _take_shared(self, e: int, data: bytes, addr: Hashable, batching: bool) -> None:
+        """A datagram on shared endpoint ``e``: if it is nothing but unsigned SET_POSITION_TARGET_LOCAL_NED
+        frames, each to an aircraft of ``e`` that has ``addr`` as an active peer, each frame joins the setpoint
+        batch as if its aircraft had received it alone; anything else is handled message by message
+        (:meth:`_feed_endpoint`) after the batch collected so far, so every aircraft sees its messages in
+        arrival order."""
+        pending = self._pending
+        if batching:
+            frames = _setpoint_frames(data, self._sp_target_at)
+            if frames is not None:
+                peers = self.core.peers
+                rows = peers.rows
+                active = peers.active
+                sysmap = self._ep_sys[e]
+                take: list[tuple[int, bytes, Hashable, int]] = []
+                for t, a, b in frames:
+                    i = sysmap.get(t, -1)
+                    row = rows.get((i, addr)) if i >= 0 else None
+                    if row is None or not active[row]:
+                        break
+                    take.append((i, data[a:b], addr, row))
+                else:
+                    self.datagrams_in += 1
+                    pidx = self._pending_idx
+                    for item in take:
+                        if item[0] in pidx:
+                            self._flush_setpoints()
+                        pending.append(item)
+                        pidx.add(item[0])
+                    return
+        if pending:
+            self._flush_setpoints()
+        self._feed_endpoint(e, data, addr)
+
+    def _feed_endpoint(self, e: int, data: bytes, addr: Hashable) -> None:
+        """Handle one datagram received on shared endpoint ``e`` from ``addr``: each message by the aircraft its
+        target system names (every aircraft of the endpoint for none or 0; a system id not on this endpoint is
+        counted as a drop by the endpoint's first aircraft, as one aircraft counts a message for another)."""
+        self.datagrams_in += 1
+        now = self._now()
+        members = self._ep_members[e]
+        sysmap = self._ep_sys[e]
+        for msg in self._parsers[e].feed(data):
+            t = getattr(msg, "target_system", 0)
+            if t:
+                i = sysmap.get(int(t))
+                self._handle(members[0] if i is None else i, msg, addr, now)
+            else:
+                for i in members:
+                    self._handle(i, msg, addr, now)
+        self._flush_outbox()
 
     def _input_error(self, i: int, addr: Hashable, exc: Exception) -> None:
         """A datagram whose handling raised (a bug, never expected): counted in ``stats()["input_errors"]``;
@@ -586,7 +677,7 @@ class VehicleSim:
                 payloads.append(data[10 : 10 + plen] + pad[plen:])
                 good.append((i, data, addr, row))
             else:
-                self.feed(i, data, addr)  # counts the bad CRC
+                self.feed(i, data, addr, counted=self._shared)  # counts the bad CRC
         if not good:
             return
         rec = np.frombuffer(b"".join(payloads), dtype=lay.dtype)
@@ -598,49 +689,63 @@ class VehicleSim:
         note = self.clock.note_fields
         parsers = self._parsers
         rest = []
+        shared = self._shared
+        ep_of = self._ep_of
         for k, (i, data, addr, row) in enumerate(good):
             if not ok[k]:
                 rest.append((i, data, addr))
                 continue
-            self.datagrams_in += 1
-            st = parsers[i].stats
+            if not shared:  # a shared endpoint's datagram was counted once for all its frames
+                self.datagrams_in += 1
+            st = parsers[ep_of[i]].stats
             st.ok += 1
             st.bytes_in += len(data)
             last_heard[row] = now
             note(i, addr, True, tbs[k])
         for i, data, addr in rest:
-            self.feed(i, data, addr)
+            self.feed(i, data, addr, counted=shared)
 
-    def feed(self, i: int, data: bytes, addr: Hashable) -> None:
-        """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets)."""
-        self.datagrams_in += 1
+    def feed(self, i: int, data: bytes, addr: Hashable, *, counted: bool = False) -> None:
+        """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets; with shared
+        endpoints every message is taken as aircraft ``i``'s, through its endpoint's parser). ``counted``: the
+        datagram was already counted in ``datagrams_in``."""
+        if not counted:
+            self.datagrams_in += 1
         core = self.core
         if not core.fleet.powered(i):  # not launched yet: the autopilot is off, nobody becomes its peer
             core.fleet.counters["unpowered_dropped"][i] += 1
             return
         now = self._now()
-        accepted = core.fleet.counters["accepted_setpoints"]  # a setpoint applied counts here
-        for msg in self._parsers[i].feed(data):
-            if not core.target_ok(i, msg):
-                core.handle_message(i, msg, addr, now)  # counts the drop
-                continue
-            _, new = core.peers.touch(i, addr, now, core.frame)
-            if self._serial_fresh and addr in self._serial_fresh:  # its first words since it connected:
-                self._serial_fresh.discard(addr)  # everything due again, as for a new UDP peer
-                core.peers.next_due[core.peers.rows[(i, addr)]] = core.frame
-                new = True
-            before = int(accepted[i])
-            replies = core.handle_message(i, msg, addr, now)
-            self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
-            if replies:
-                row = core.peers.rows[(i, addr)]
-                for r in replies:
-                    self._send(i, core.encode_for(row, r), addr)
-                    self.messages_out += 1
-            if new and self._frame_sent == core.frame:
-                row = core.peers.rows[(i, addr)]
-                self._send_telemetry([row])
+        for msg in self._parsers[self._ep_of[i]].feed(data):
+            self._handle(i, msg, addr, now)
         self._flush_outbox()
+
+    def _handle(self, i: int, msg: Any, addr: Hashable, now: float) -> None:
+        """One decoded message for aircraft ``i`` from ``addr``: peer bookkeeping, the core, replies, the clock."""
+        core = self.core
+        if not core.fleet.powered(i):  # not launched yet: the autopilot is off, nobody becomes its peer
+            core.fleet.counters["unpowered_dropped"][i] += 1
+            return
+        if not core.target_ok(i, msg):
+            core.handle_message(i, msg, addr, now)  # counts the drop
+            return
+        accepted = core.fleet.counters["accepted_setpoints"]  # a setpoint applied counts here
+        _, new = core.peers.touch(i, addr, now, core.frame)
+        if self._serial_fresh and addr in self._serial_fresh:  # its first words since it connected:
+            self._serial_fresh.discard(addr)  # everything due again, as for a new UDP peer
+            core.peers.next_due[core.peers.rows[(i, addr)]] = core.frame
+            new = True
+        before = int(accepted[i])
+        replies = core.handle_message(i, msg, addr, now)
+        self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
+        if replies:
+            row = core.peers.rows[(i, addr)]
+            for r in replies:
+                self._send(i, core.encode_for(row, r), addr)
+                self.messages_out += 1
+        if new and self._frame_sent == core.frame:
+            row = core.peers.rows[(i, addr)]
+            self._send_telemetry([row])
 
     def _flush_outbox(self) -> None:
         core = self.core
@@ -660,7 +765,7 @@ class VehicleSim:
                 assert self._serial is not None
                 self._serial.send(addr, data)
             else:
-                self._eps[i].send_to(data, addr)
+                self._eps[self._ep_of[i]].send_to(data, addr)
 
     # ------------------------------------------------------------------ introspection
     @property
@@ -691,7 +796,7 @@ class VehicleSim:
 
     def endpoint_stats(self, i: int) -> dict[str, int]:
         """Decode counters of aircraft ``i``'s endpoint (bad CRC, garbage, truncated, unsigned, ...)."""
-        out = self._parsers[i].stats.as_dict() if self._parsers else {}
+        out = self._parsers[self._ep_of[i]].stats.as_dict() if self._parsers else {}
         for k, arr in self.core.fleet.counters.items():
             out[k] = int(arr[i])
         return out
@@ -711,6 +816,50 @@ class VehicleSim:
         out["realtime_late_frames"] = self.late_frames
         out["realtime_max_lag_ms"] = int(round(self.max_lag * 1000.0))
         return out
+
+
+NETWORK_DATAGRAM = 16384
+"""Largest datagram a shared endpoint joins its aircraft's telemetry into (bytes; loopback's MTU is 64 kB, so one
+datagram per peer and frame for a group of 9 there; a LAN fragments it at the IP level)."""
+
+
+def _join_datagrams(chunks: list[bytes], limit: int) -> list[bytes]:
+    """``chunks`` (whole frames each) joined in order into as few datagrams of at most ``limit`` bytes as
+    possible without splitting a chunk (a chunk longer than ``limit`` goes alone)."""
+    if len(chunks) == 1:
+        return chunks
+    out: list[bytes] = []
+    cur: list[bytes] = []
+    size = 0
+    for c in chunks:
+        if cur and size + len(c) > limit:
+            out.append(b"".join(cur))
+            cur, size = [], 0
+        cur.append(c)
+        size += len(c)
+    if cur:
+        out.append(b"".join(cur))
+    return out
+
+
+def _setpoint_frames(data: bytes, target_at: int) -> list[tuple[int, int, int]] | None:
+    """``(target_system, start, end)`` of every frame if ``data`` is nothing but whole unsigned MAVLink 2
+    SET_POSITION_TARGET_LOCAL_NED frames (CRC not checked here), else None. ``target_at``: the byte offset of
+    target_system in the payload (a truncated payload that ends before it targets 0)."""
+    out: list[tuple[int, int, int]] = []
+    i = 0
+    n = len(data)
+    while i < n:
+        if (n - i < 12 or data[i] != 0xFD or data[i + 2] != 0 or data[i + 7] != 84 or data[i + 8] != 0
+                or data[i + 9] != 0):
+            return None
+        plen = data[i + 1]
+        end = i + 12 + plen
+        if end > n:
+            return None
+        out.append((data[i + 10 + target_at] if target_at < plen else 0, i, end))
+        i = end
+    return out or None
 
 
 def _raise_fd_limit(want: int) -> None:

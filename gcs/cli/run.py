@@ -43,6 +43,11 @@ def add_parser(subparsers: Any) -> None:
     add_flight_arguments(p)
     p.add_argument("--base-port", type=int, default=0,
                    help="first UDP port of the vehicles (default 0: ports chosen by the system)")
+    p.add_argument("--endpoints", choices=("aircraft", "network"), default=None,
+                   help="network: one UDP port per group's network, its aircraft told apart by system id "
+                        "(udpout:HOST:PORT#SYSID), one datagram per network and frame each way (default); aircraft: "
+                        "every simulated aircraft on its own UDP port, as separate SITL instances (the default with "
+                        "--profile arduplane-sitl); the flight is the same either way")
     p.add_argument("--profile", choices=("fwswarm", "arduplane", "arduplane-sitl"), default=None,
                    help="autopilot profile of the simulated vehicles (arduplane: only ArduPlane's guided commands; "
                         "arduplane-sitl: also as separate ArduPlane SITL instances behave, docs/scale.md; "
@@ -71,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     args.clock = args.clock or m.mavlink_clock
     args.profile = args.profile or m.mavlink_profile
+    args.endpoints = args.endpoints or ("aircraft" if args.profile == "arduplane-sitl" else "network")
     if m.mavlink_start == "ground" and args.clock != "realtime":
         sys.stderr.write(f"fwswarm run: {m.source}: mavlink.start: ground needs --clock realtime (the take-off runs "
                          "before the formation's t = 0, on the autopilots' own clocks)\n")
@@ -112,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
     vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
             "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
             str(n_start), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{duration:.6f}",
-            "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile]
+            "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile,
+            "--endpoints", args.endpoints]
     vlog = out / "logs" / "vehicles.log"
     glog = out / "logs" / "gcs.log"
     procs: dict[str, subprocess.Popen[bytes]] = {}
@@ -135,9 +142,7 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"fwswarm run: the vehicle simulator failed to start ({_how(p.poll() or 0)}):\n"
                              f"{_tail(vlog)}\n")
             return 1
-        contiguous = ports == list(range(ports[0], ports[0] + len(ports)))
-        links = ([f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}"] if contiguous
-                 else [f"udpout:127.0.0.1:{p}" for p in ports])
+        links = vehicle_links(ports, _read_sysids(ports_file) if args.endpoints == "network" else None)
         gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
                 "--speedup", f"{args.speedup:g}", "--force",  # --force: the folder is this run's (logs/, mission.yaml)
                 "--vehicles", *links]
@@ -203,6 +208,29 @@ def _starting_lines(n: int) -> Any:
         return f"fwswarm run: starting the vehicle simulator ({n} aircraft): {what}; {elapsed:.0f} s"
 
     return line
+
+
+def vehicle_links(ports: list[int], sysids: list[int] | None = None, host: str = "127.0.0.1") -> list[str]:
+    """The ground station's ``--vehicles`` for the simulator's per-aircraft ``ports`` (aircraft order): one range
+    where they are consecutive; with ``sysids`` (vehicles sharing a port, told apart by system id) one
+    ``udpout:HOST:PORT#S1-S2`` per run of consecutive system ids on one port."""
+    if sysids is None:
+        if ports == list(range(ports[0], ports[0] + len(ports))):
+            return [f"udpout:{host}:{ports[0]}-{ports[-1]}"]
+        return [f"udpout:{host}:{p}" for p in ports]
+    out: list[str] = []
+    k = 0
+    while k < len(ports):
+        j = k
+        while j + 1 < len(ports) and ports[j + 1] == ports[k] and sysids[j + 1] == sysids[j] + 1:
+            j += 1
+        out.append(f"udpout:{host}:{ports[k]}#{sysids[k]}" + (f"-{sysids[j]}" if j > k else ""))
+        k = j + 1
+    return out
+
+
+def _read_sysids(path: Path) -> list[int]:
+    return [int(s) for s in json.loads(path.read_text())["sysid"]]
 
 
 def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],

@@ -48,7 +48,8 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     if args.count is not None and args.count != m.n_uav:
         raise ValueError(f"--count {args.count} disagrees with the mission's {m.n_uav} aircraft")
     extra_obstacles = [vcli.parse_obstacle(item) for item in args.obstacle]
-    overrides = dict(host=args.host, base_port=args.base_port, rate=args.rate, clock=args.clock,
+    overrides = dict(host=args.host, base_port=args.base_port, endpoints=args.endpoints, rate=args.rate,
+                     clock=args.clock,
                      speedup=args.speedup, lockstep_timeout=args.lockstep_timeout,
                      wait_controllers=args.wait_controllers, adsb_include_own_network=args.adsb_own_network,
                      start_timeout=args.start_timeout, profile=args.profile or m.mavlink_profile, **vcli.serial_args(args))

@@ -38,6 +38,7 @@ from protocol.codec import Encoder, Parser
 from protocol.connstr import Connection, parse_connection
 from protocol.dialects import fwswarm as fwd
 from protocol.links import Link, SelectorSync, open_link
+from protocol.rxfilter import split_by_source
 from protocol.udp import nonblocking_udp_socket
 
 __all__ = ["add_parser", "run", "ControllerHost", "HostedController", "FoldRepeats", "process_logging"]
@@ -132,6 +133,8 @@ class HostedController:
         self.conns = links
         self.udp_sock: socket.socket | None = None
         self.udp_addr: dict[tuple[str, int], int] = {}
+        self.udp_shared: dict[tuple[str, int], dict[int, int]] = {}
+        """Addresses several members share (``udpout:HOST:PORT#SYSID``): system id -> member."""
         self.udp_parser = Parser(fast=True)
         self.links: dict[int, Link] = {}
         """Per-member links (tcp, udpin); udpout members share :attr:`udp_sock`."""
@@ -145,7 +148,10 @@ class HostedController:
                         local = "127.0.0.1" if c.host in ("127.0.0.1", "localhost") else "0.0.0.0"
                         self.udp_sock = nonblocking_udp_socket(local)
                     addr = (socket.gethostbyname(c.host), c.port)
-                    self.udp_addr[addr] = k
+                    if c.sysid:
+                        self.udp_shared.setdefault(addr, {})[c.sysid] = k
+                    else:
+                        self.udp_addr[addr] = k
                     self.member_addr[k] = addr
                 else:
                     self.links[k] = open_link(c, name=f"group {ctl.group} member {k} link {c}")
@@ -229,9 +235,17 @@ class HostedController:
                     for dest, r in ctl.on_gcs_message(msg, addr, now):
                         self.send(dest, r)
                 continue
-            member = self.udp_addr.get((addr[0], addr[1]))
+            key = (addr[0], addr[1])
+            member = self.udp_addr.get(key)
             if member is not None:
                 self._member_data(member, data, now)
+                continue
+            by_sys = self.udp_shared.get(key)
+            if by_sys is not None:  # members behind one address (one endpoint per network): by system id
+                for sysid, chunk in split_by_source(data):
+                    member = by_sys.get(sysid)
+                    if member is not None:
+                        self._member_data(member, chunk, now)
 
     def _member_data(self, member: int, data: bytes, now: float) -> None:
         """Whole MAVLink frames from member ``member``'s link."""
@@ -247,12 +261,32 @@ class HostedController:
             batch: dict[Any, list[Any]] = {}
             for dest, msg in self.ctl.compute(ms, now):
                 batch.setdefault(dest, []).append(msg)
+            joined: dict[tuple[str, int], list[bytes]] = {}
             for dest, msgs in batch.items():
-                self.send_many(dest, msgs)
+                addr = self.member_addr.get(dest) if self.udp_shared and type(dest) is int else None
+                if addr is not None and addr in self.udp_shared:  # one datagram for every member behind it
+                    enc = self.veh_enc.encode
+                    joined.setdefault(addr, []).extend(enc(m) for m in msgs)
+                    self.msgs_out += len(msgs)
+                else:
+                    self.send_many(dest, msgs)
+            for addr, frames in joined.items():
+                try:
+                    assert self.udp_sock is not None
+                    self.udp_sock.sendto(b"".join(frames), addr)
+                except OSError as exc:  # the simulator went away: the monitor sees it
+                    log.debug("group %d: send to %s failed: %s", self.ctl.group, addr, exc)
 
     def timers(self, now: float) -> None:
         """Heartbeats, status, bring-up retries."""
+        greeted: set[tuple[str, int]] = set()
         for dest, msg in self.ctl.poll(now):
+            if self.udp_shared and type(dest) is int and msg.get_type() == "HEARTBEAT":
+                addr = self.member_addr.get(dest)
+                if addr in self.udp_shared:  # one HEARTBEAT reaches every member behind a shared address
+                    if addr in greeted:
+                        continue
+                    greeted.add(addr)
             self.send(dest, msg)
 
     def close(self) -> None:

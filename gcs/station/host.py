@@ -71,6 +71,7 @@ from protocol.codec import Encoder
 from protocol.connstr import Connection, companion_link, expand_connections
 from protocol.dialects import fwswarm as fwd
 from protocol.links import Link, SelectorSync, open_link
+from protocol.rxfilter import split_by_source
 from protocol.tlog import TlogWriter
 from protocol.udp import nonblocking_udp_socket
 
@@ -258,6 +259,8 @@ class StationHost:
         self.ctl_links = controller_links
         self.n_groups = station.n_groups
         self.addr_vehicle: dict[tuple[str, int], int] = {}
+        self.addr_shared: dict[tuple[str, int], dict[int, int]] = {}
+        """Addresses several vehicles share (``udpout:HOST:PORT#SYSID``): system id -> vehicle."""
         self.vaddr: dict[int, tuple[str, int]] = {}
         self.links: dict[int, Link] = {}
         """Per-vehicle links (tcp, udpin); udpout vehicles share their network's socket."""
@@ -267,7 +270,19 @@ class StationHost:
                 try:
                     if c.kind == "udpout":
                         addr = (socket.gethostbyname(c.host), c.port)
-                        self.addr_vehicle[addr] = i
+                        if c.sysid:
+                            by_sys = self.addr_shared.setdefault(addr, {})
+                            if c.sysid in by_sys:
+                                raise ValueError(f"vehicles {by_sys[c.sysid]} and {i} are both {c}")
+                            by_sys[c.sysid] = i
+                        else:
+                            if addr in self.addr_vehicle:
+                                raise ValueError(f"vehicles {self.addr_vehicle[addr]} and {i} share {c}: name each "
+                                                 "one's system id (udpout:HOST:PORT#SYSID)")
+                            self.addr_vehicle[addr] = i
+                        if addr in self.addr_vehicle and addr in self.addr_shared:
+                            raise ValueError(f"vehicle {i} ({c}): an address is either one vehicle's or shared by "
+                                             "vehicles named with #SYSID, not both")
                         self.vaddr[i] = addr
                     else:
                         self.links[i] = open_link(c, name=f"vehicle {i} link {c}")
@@ -284,6 +299,9 @@ class StationHost:
         station.names = [str(c) for c in vehicles]
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
         self.wire = StationWire(station, self.send_vehicle, self.send_controller)
+        if self.addr_shared:
+            first = {addr: min(by_sys.values()) for addr, by_sys in self.addr_shared.items()}
+            self.wire.shared_with = [first.get(self.vaddr.get(i, ("", -1)), i) for i in range(n)]
         self.tlogs: list[TlogWriter | None] = [None] * self.n_groups
         """Per vehicle network: what the station sent (``station``), and received (``all``)."""
         self.ctl_tlog: TlogWriter | None = None
@@ -298,6 +316,8 @@ class StationHost:
         self.pidfds: list[int] = []
         """One pidfd per controller process where the kernel has them: the loop learns of an exit at once."""
         self.msgs_out = 0
+        self.foreign_frames = 0
+        """Runs of frames from a shared vehicle address whose system id names none of its vehicles (dropped)."""
         self.started_wall = time.monotonic()
         self.failed_children: list[str] = []
         self.overload = OverloadWatch(station.cfg.rate, shed_planner=not station.cfg.lockstep)
@@ -354,10 +374,23 @@ class StationHost:
         return self.wire.msgs_in
 
     def _on_vehicle(self, g: int, data: bytes, addr: tuple[str, int]) -> None:
-        i = self.addr_vehicle.get((addr[0], addr[1]))
-        if i is None:
+        key = (addr[0], addr[1])
+        i = self.addr_vehicle.get(key)
+        if i is not None:
+            self._on_vehicle_data(i, g, data)
             return
-        self._on_vehicle_data(i, g, data)
+        by_sys = self.addr_shared.get(key)
+        if by_sys is None:
+            return
+        if self._tlog_rx:
+            _write_datagram(self.tlogs[g], data, self._now_us())
+        on_data = self.wire.on_vehicle_data
+        for sysid, chunk in split_by_source(data):  # the vehicles behind one address, told apart by system id
+            j = by_sys.get(sysid)
+            if j is not None:
+                on_data(j, chunk)
+            else:
+                self.foreign_frames += 1
 
     def _on_link(self, i: int, events: int, sync: SelectorSync) -> None:
         """Vehicle ``i``'s own link is ready: its whole frames into the station, then its state changes."""

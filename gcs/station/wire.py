@@ -144,6 +144,10 @@ class StationWire:
         self.rx_counts: list[dict[tuple[int, int, int], int]] = [{} for _ in range(n)]
         self.sift = [SiftStats() for _ in range(n)]
         self.off_sent = 0
+        self.shared_with: list[int] | None = None
+        """Per vehicle, the first vehicle of the address it shares with others (itself if it has its own), or None
+        when no address is shared: a HEARTBEAT or TIMESYNC (no target) to a shared address reaches every vehicle
+        behind it, so a greeting round sends them once per address."""
         self._crc_extra = crc_extra_table()
         self._streams_at = np.full(n, math.inf)  # wall s the streams of a vehicle were last set
         self._unused_seen: list[dict[int, tuple[int, int]]] = [{} for _ in range(n)]  # msgid -> (count, streak)
@@ -159,11 +163,16 @@ class StationWire:
         due = np.flatnonzero((~(st.known & self.stream_ok) & (now - self.hello_at >= HELLO_PERIOD))
                              | (now - self.hello_at >= GREET_PERIOD))
         ts1 = self.clock_ns()
+        shared = self.shared_with
+        greeted: set[int] = set()
         for i in due.tolist():
             self.hello_at[i] = now
-            self.send_vehicle(i, hb)
-            if self.latency_probes and st.known[i] and st.flying:  # once flying: start-up is not the link
-                self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
+            addr = i if shared is None else shared[i]
+            if addr not in greeted:
+                greeted.add(addr)
+                self.send_vehicle(i, hb)
+                if self.latency_probes and st.known[i] and st.flying:  # once flying: start-up is not the link
+                    self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
             if not st.known[i] and st.sysid[i] > 0:
                 self.send_vehicle(i, mav.MAVLink_command_long_message(
                     int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,

@@ -82,8 +82,12 @@ def _jammed(safety: bool) -> str:
             + ("" if safety else "safety: {enabled: false}\n"))
 
 
-def test_collisions_are_the_same_both_ways(tmp_path: Path) -> None:
-    udp, loop = _both_ways(tmp_path, _mission(tmp_path, _jammed(safety=False)))
+@pytest.mark.parametrize("endpoints", ["network", "aircraft"])
+def test_collisions_are_the_same_both_ways(tmp_path: Path, endpoints: str) -> None:
+    """Also with every aircraft on its own port (``--endpoints aircraft``, as SITL instances): the same flight as
+    the default one port per network, where each traffic report reaches a controller once instead of from every
+    member that heard it."""
+    udp, loop = _both_ways(tmp_path, _mission(tmp_path, _jammed(safety=False)), "--endpoints", endpoints)
     _assert_same(udp, loop)
     a = json.loads((udp / "sim_truth.json").read_text())["collisions"]
     b = json.loads((loop / "sim_truth.json").read_text())["collisions"]
