@@ -48,7 +48,10 @@ def run_once(mission: str, clock: str, t_end: float, speedup: float, extra: list
         total = time.perf_counter() - t0
         ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+            keep = Path(tempfile.mkdtemp(prefix="bench_run-failed-"))
+            for log in (out / "logs").glob("*.log"):
+                (keep / log.name).write_bytes(log.read_bytes())
+            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}; its logs in {keep}):\n{proc.stderr[-3000:]}")
         m = json.loads((out / "metrics.json").read_text())
     p = m["process"]
     wall = float(m["wall_time_s"])
