@@ -20,7 +20,6 @@ Nothing is cached at module level: callers (Encoder/Decoder objects) keep their 
 
 from __future__ import annotations
 
-import inspect
 import struct
 from dataclasses import dataclass, field
 from typing import Any
@@ -121,10 +120,14 @@ def _encode_defaults(name: str) -> dict[str, Any]:
     fn = getattr(_mav.MAVLink, name.lower() + "_encode", None)
     if fn is None:
         return {}
-    out: dict[str, Any] = {}
-    for p in inspect.signature(fn).parameters.values():
-        if p.name != "self" and p.default is not inspect.Parameter.empty:
-            out[p.name] = p.default
+    # the parameters with a default, as inspect.signature lists them, read off the code object (inspect.signature
+    # cost 0.1 ms a call: 0.3 s of the simulator's start, which builds 12 layouts for each of its 360 parsers)
+    code = fn.__code__
+    names = code.co_varnames[:code.co_argcount]
+    defaults = fn.__defaults__ or ()
+    out: dict[str, Any] = dict(zip(names[len(names) - len(defaults):], defaults, strict=True))
+    out.update(fn.__kwdefaults__ or {})
+    out.pop("self", None)
     return out
 
 

@@ -27,14 +27,12 @@ _MAX_FRAME = 280  # MAVLink 2: 10 header + 255 payload + 2 CRC + 13 signature
 
 
 def crc_extra_table(*dialects: Any) -> dict[int, int]:
-    """message id -> CRC_EXTRA over pymavlink dialect modules (default: ardupilotmega + fwswarm, which
-    include common)."""
+    """message id -> CRC_EXTRA over pymavlink dialect modules (default: fwswarm, which includes ardupilotmega and
+    common with the same CRC_EXTRA; tested)."""
     if not dialects:
-        from pymavlink.dialects.v20 import ardupilotmega
-
         from protocol.dialects import fwswarm
 
-        dialects = (ardupilotmega, fwswarm)
+        dialects = (fwswarm,)
     out: dict[int, int] = {}
     for d in dialects:
         for msgid, cls in d.mavlink_map.items():

@@ -60,19 +60,34 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ``argv`` None means the process's own command line: once the command has returned, SIGINTs are
     ignored while the process exits (no traceback or signal death from interpreter shutdown)."""
-    status = _main(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    if words[:1] == ["--prestart"] and len(words) >= 2:  # started before its command line: gcs.cli.prestart
+        try:
+            status = _prestart(words[1])
+        except KeyboardInterrupt:
+            status = 130
+    else:
+        status = _main(words)
     if argv is None:
         _quiet_exit()
     return status
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def _prestart(command: str) -> int:
+    from gcs.cli.prestart import prestart_main
+    from gcs.engine.jitcache import configure_jit_cache
+
+    configure_jit_cache()
+    return prestart_main(command, _main)
+
+
+def _main(words: Sequence[str]) -> int:
     command = "fwswarm"
     try:
         from gcs.engine.jitcache import configure_jit_cache
 
         configure_jit_cache()
-        words = list(sys.argv[1:] if argv is None else argv)
+        words = list(words)
         parser = build_parser(_command_of(words))
         args = parser.parse_args(words)
         command = f"fwswarm {args.command}"

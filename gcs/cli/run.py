@@ -63,7 +63,7 @@ def _how(code: int) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``fwswarm run``: returns the exit status."""
-    from gcs.cli.sim import load_for_cli, mission_data_as_flown
+    from gcs.cli.sim import load_for_cli
     from gcs.report.outdir import claim_output_dir, run_stem
 
     m = load_for_cli(args.mission, args.method, args.seed, t_end=args.t_end)
@@ -87,8 +87,52 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm run: {why}\n")
         return 2
     out = claimed
+    vlog = out / "logs" / "vehicles.log"
+    glog = out / "logs" / "gcs.log"
+    # the simulator's and the station's interpreters start now, and import and load their kernels while this
+    # process writes the mission and the simulator opens its ports (gcs.cli.prestart); their command lines follow
+    base = [sys.executable, "-m", "gcs.cli.main"]
+    verbose = ["-" + "v" * args.verbose] if getattr(args, "verbose", 0) else []
+    pre: dict[str, subprocess.Popen[bytes]] = {}
+    try:
+        return _run(args, m, out, vlog, glog, base, verbose, pre)
+    finally:
+        for p in pre.values():  # never given their command line (a failure before): nothing to wait for
+            if p.poll() is None:
+                p.terminate()
+            p.wait()
+
+
+def _prestart(pre: dict[str, subprocess.Popen[bytes]], kind: str, mission: str, base: list[str], log: Path,
+              **popen: Any) -> None:
+    from gcs.cli.prestart import start
+
+    with open(log, "wb") as lf:
+        pre[kind] = start(kind, mission, base, stderr=lf, **popen)
+
+
+def _launch(pre: dict[str, subprocess.Popen[bytes]], kind: str, base: list[str], argv: list[str], log: Path,
+            **popen: Any) -> subprocess.Popen[bytes]:
+    """The process of ``fwswarm ARGV``: the prestarted one of ``kind`` given its command line, or (it is gone) a new
+    one."""
+    from gcs.cli.prestart import hand_over
+
+    p = pre.pop(kind, None)
+    if p is not None and hand_over(p, argv):
+        return p
+    if p is not None:
+        p.wait()
+    with open(log, "ab") as lf:
+        return subprocess.Popen([*base, *argv], stderr=lf, stdin=subprocess.DEVNULL, **popen)
+
+
+def _run(args: argparse.Namespace, m: Any, out: Path, vlog: Path, glog: Path, base: list[str], verbose: list[str],
+         pre: dict[str, subprocess.Popen[bytes]]) -> int:
+    from gcs.cli.sim import mission_data_as_flown
+
+    _prestart(pre, "vehicles", args.mission, base, vlog, stdout=subprocess.DEVNULL)
+    _prestart(pre, "gcs", args.mission, base, glog)
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
-    exe = [sys.executable, "-m", "gcs.cli.main", *(["-" + "v" * args.verbose] if getattr(args, "verbose", 0) else [])]
     ports_file = out / "logs" / "vehicle-ports.json"
     if ports_file.exists():
         ports_file.unlink()
@@ -109,12 +153,10 @@ def run(args: argparse.Namespace) -> int:
     duration = t_end + 2.0 / rate + (TAKEOFF_ALLOWANCE if m.mavlink_start == "ground" else 0.0)
     if m.mavlink_start == "ground":
         n_start = 0
-    vcmd = [*exe, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
+    vcmd = [*verbose, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
             "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
             str(n_start), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{duration:.6f}",
             "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile]
-    vlog = out / "logs" / "vehicles.log"
-    glog = out / "logs" / "gcs.log"
     procs: dict[str, subprocess.Popen[bytes]] = {}
     interrupted = {"flag": False}
 
@@ -125,8 +167,7 @@ def run(args: argparse.Namespace) -> int:
     old_term = signal.signal(signal.SIGTERM, on_sigint)
     code = 1
     try:
-        with open(vlog, "wb") as lf:
-            procs["vehicles"] = subprocess.Popen(vcmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
+        procs["vehicles"] = _launch(pre, "vehicles", base, vcmd, vlog, stdout=subprocess.DEVNULL)
         ports = _wait_ports(ports_file, procs["vehicles"], interrupted, say=_starting_lines(m.n_uav))
         if ports is None:
             if interrupted["flag"]:
@@ -138,7 +179,7 @@ def run(args: argparse.Namespace) -> int:
         contiguous = ports == list(range(ports[0], ports[0] + len(ports)))
         links = ([f"udpout:127.0.0.1:{ports[0]}-{ports[-1]}"] if contiguous
                  else [f"udpout:127.0.0.1:{p}" for p in ports])
-        gcmd = [*exe, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
+        gcmd = [*verbose, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
                 "--speedup", f"{args.speedup:g}", "--force",  # --force: the folder is this run's (logs/, mission.yaml)
                 "--vehicles", *links]
         for flag, val in (("--groups-per-process", args.groups_per_process), ("--adapter", args.adapter),
@@ -148,8 +189,7 @@ def run(args: argparse.Namespace) -> int:
         for flag in ("no_dashboard", "no_figures"):
             if getattr(args, flag):
                 gcmd.append("--" + flag.replace("_", "-"))
-        with open(glog, "wb") as lf:
-            procs["gcs"] = subprocess.Popen(gcmd, stderr=lf, stdin=subprocess.DEVNULL)
+        procs["gcs"] = _launch(pre, "gcs", base, gcmd, glog)
         code = _supervise(procs, vlog, glog, interrupted)
         return code
     finally:

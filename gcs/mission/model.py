@@ -636,6 +636,20 @@ def _description(cls: type, name: str, doc: str) -> str:
     return doc if unit == "-" or f"({unit})" in doc else f"{doc} Units: {unit}."
 
 
+def _describer(cls: type) -> Callable[[dict[str, Any]], None]:
+    """The ``json_schema_extra`` of the models generated from dataclass ``cls``: it gives every field of the schema
+    its description (the field's attribute docstring, with its units). The docstrings are read from the source only
+    when a schema is made (``fwswarm schema``), not when the models are built: that took ~0.1 s of every process's
+    start (``inspect.getsource`` parses the whole module of each dataclass)."""
+
+    def describe(schema: dict[str, Any]) -> None:
+        docs = _docstrings(cls)
+        for name, prop in schema.get("properties", {}).items():
+            prop["description"] = _description(cls, name, docs.get(name, ""))
+
+    return describe
+
+
 def section_models(key: str, cls: type, coerced: bool) -> tuple[type[_Section], type[_Section]]:
     """The models of mission section ``key`` generated from its runtime dataclass ``cls``.
 
@@ -645,15 +659,14 @@ def section_models(key: str, cls: type, coerced: bool) -> tuple[type[_Section], 
         checks run, and names an unknown key as the section's loader did (``unknown parameter (known: ...)``
         for the parameter sets).
     """
-    docs = _docstrings(cls)
     fields: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else None
-        fields[f.name] = (_field_type(cls, f, coerced), Field(default, description=_description(cls, f.name,
-                                                                                                 docs.get(f.name, ""))))
+        fields[f.name] = (_field_type(cls, f, coerced), Field(default))
     title = key.capitalize()
     doc = " ".join((cls.__doc__ or "").split())
-    plain: type[_Section] = create_model(f"{title}Fields", __base__=_Section, __doc__=doc, **fields)
+    plain: type[_Section] = create_model(f"{title}Fields", __base__=_Section, __doc__=doc,
+                                         __config__=ConfigDict(json_schema_extra=_describer(cls)), **fields)
 
     def _build(self: _Section) -> _Section:
         try:

@@ -112,7 +112,7 @@ from protocol.linkloss import LinkLoss
 from protocol.mission_xfer import MissionSender, fence_circles_to_items, route_to_items
 from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params, plan_detours
 
-__all__ = ["GroundStation", "StationConfig", "FRAME_RING"]
+__all__ = ["GroundStation", "StationConfig", "FRAME_RING", "warm_up"]
 
 log = logging.getLogger(__name__)
 
@@ -261,9 +261,7 @@ class GroundStation:
         self._centre = group_centres(self.group, self.slot, self.n_groups)
         self._plan_every = max(1, round(mission.planner.period * config.rate))
         if self.planner_on:  # compile / load the planner now, not in the middle of a frame
-            plan_detours(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_),
-                         np.zeros(1, dtype=np.int64), np.zeros((1, 2)), np.zeros(2), np.zeros(2), np.zeros((0, 2)),
-                         np.zeros(0), self._plan_prm, np.zeros((1, N_PLAN_STATE)), np.zeros((1, 4)))
+            warm_up(self._plan_prm)
         self._shifted = np.zeros(self.n_groups, dtype=bool)
         # record
         self.log_every = max(1, round(mission.time.log_every * mission.time.dt * config.rate))
@@ -872,6 +870,8 @@ class GroundStation:
         if self.closed < 0:  # the first frame: links are judged over windows of frames from here
             self.vlink.restart_window()
         self.closed = f
+        if f == 1:  # frame 0 was answered by every controller and stepped: the start-up is over (bench_startup.py)
+            log.info("frame 1 closed: the flight runs")
         t = f / self.cfg.rate
         new_pos = np.where(valid[:, None], d[:, :2], self.pos)
         if self._prev_pos is not None:
@@ -1135,6 +1135,18 @@ class GroundStation:
             msgs_out_per_s=msgs_out_per_s, loss=loss, groups=self.group_statuses(group_loss), pos=self.pos.copy(),
             group=self.group, state=self.state.copy(), obstacles=self.obstacles, area_a=self.m.area_a,
             area_b=self.m.area_b, events=tuple(self.events[-max_events:]), phase=self.startup_phase(), notes=notes)
+
+
+def warm_up(planner_params: np.ndarray | None = None) -> None:
+    """Compile (or load from the cache) the planner's kernel on a one-aircraft input (``planner_params``: packed
+    by :func:`swarm.detour.pack_planner_params`, default the defaults'), so that no frame waits for it."""
+    if planner_params is None:
+        from swarm.params import PlannerParams
+
+        planner_params = pack_planner_params(PlannerParams())
+    plan_detours(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_),
+                 np.zeros(1, dtype=np.int64), np.zeros((1, 2)), np.zeros(2), np.zeros(2), np.zeros((0, 2)),
+                 np.zeros(0), planner_params, np.zeros((1, N_PLAN_STATE)), np.zeros((1, 4)))
 
 
 def _min_distance(p: np.ndarray) -> float:

@@ -162,3 +162,25 @@ def test_pymavlink_message_helper_consistency() -> None:
     row = {"type": 1, "autopilot": 3, "base_mode": 0, "custom_mode": 0, "system_status": 4,
            "mavlink_version": 3}
     assert pymavlink_message(layout, row).get_type() == "HEARTBEAT"
+
+
+def test_encode_defaults_as_inspect_signature_lists_them() -> None:
+    """The layouts' encode defaults (read off the code objects) equal what inspect.signature gives, for every
+    message of the common dialect; and the default CRC_EXTRA table is fwswarm's, which holds ardupilotmega's."""
+    import inspect
+
+    from pymavlink.dialects.v20 import ardupilotmega
+    from pymavlink.dialects.v20 import common as mav
+
+    from protocol._layout import _encode_defaults
+    from protocol.dialects import fwswarm
+    from protocol.stream import crc_extra_table
+
+    for cls in mav.mavlink_map.values():
+        fn = getattr(mav.MAVLink, str(cls.msgname).lower() + "_encode")
+        want = {p.name: p.default for p in inspect.signature(fn).parameters.values()
+                if p.name != "self" and p.default is not inspect.Parameter.empty}
+        got = _encode_defaults(str(cls.msgname))
+        assert got == want and list(got) == list(want), cls.msgname
+    old = {int(k): int(c.crc_extra) for d in (ardupilotmega, fwswarm) for k, c in d.mavlink_map.items()}
+    assert crc_extra_table() == old
