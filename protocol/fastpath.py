@@ -32,7 +32,7 @@ from typing import Any
 from fastcrc import crc16
 from pymavlink.dialects.v20 import common as _mav
 
-from ._layout import MessageLayout, build_layout
+from ._layout import MessageLayout, build_layout, message_class
 from .errors import (
     BadCRCError,
     FrameError,
@@ -191,10 +191,13 @@ class FastDecoder:
 
     def __init__(self, messages: Iterable[str | int | type] | None = None) -> None:
         names = HOT_MESSAGES if messages is None else tuple(messages)
-        self._types: dict[int, _FastType] = {}
+        # a message's decode table is built when the first one arrives: the simulator has one parser per aircraft,
+        # and each sees a few of the hot messages (building all 12 for 360 parsers took 0.15 s of its start)
+        self._classes: dict[int, Any] = {}
         for m in names:
-            t = _FastType(build_layout(m))
-            self._types[t.msgid] = t
+            cls: Any = message_class(m)
+            self._classes[int(cls.id)] = cls
+        self._types: dict[int, _FastType] = {}
         self._header = struct.Struct("<BBBBBBBHB")
         self._crc = struct.Struct("<H")
         self._mav = _mav.MAVLink(None)
@@ -202,12 +205,22 @@ class FastDecoder:
 
     def supports(self, msgid: int) -> bool:
         """Return True if ``msgid`` is decoded on the fast path."""
-        return msgid in self._types
+        return msgid in self._classes
 
     @property
     def msgids(self) -> frozenset[int]:
         """Message ids decoded on the fast path."""
-        return frozenset(self._types)
+        return frozenset(self._classes)
+
+    def _type(self, msgid: int) -> _FastType | None:
+        """The decode table of fast-path id ``msgid`` (built on first use), else None."""
+        t = self._types.get(msgid)
+        if t is None:
+            cls = self._classes.get(msgid)
+            if cls is None:
+                return None
+            t = self._types[msgid] = _FastType(build_layout(cls))
+        return t
 
     def decode_verified(
         self, buf: bytes | bytearray | memoryview, pos: int, plen: int, msgid: int, sysid: int, compid: int,
@@ -227,7 +240,9 @@ class FastDecoder:
         Returns:
             The decoded :class:`FastMessage`.
         """
-        t = self._types[msgid]
+        t = self._types.get(msgid) or self._type(msgid)
+        if t is None:
+            raise KeyError(msgid)
         full = t.unpacker.size
         if plen >= full:
             flat = t.unpacker.unpack_from(buf, pos + 10)
@@ -239,7 +254,7 @@ class FastDecoder:
 
     def crc_extra(self, msgid: int) -> bytes | None:
         """Return the CRC_EXTRA byte (as 1-byte ``bytes``) of a fast-path id, else None."""
-        t = self._types.get(msgid)
+        t = self._types.get(msgid) or self._type(msgid)
         return None if t is None else t.crc_extra
 
     def decode(self, frame: bytes | bytearray) -> Any:
@@ -269,7 +284,7 @@ class FastDecoder:
             need = plen + 12 + (13 if iflags & 1 else 0)
             if n < need:
                 raise TruncatedFrameError(need, n, 0)
-            t = self._types.get(msgid)
+            t = self._types.get(msgid) or self._type(msgid)
             if t is not None and not iflags & 1:
                 crc = crc16.mcrf4xx(t.crc_extra, crc16.mcrf4xx(memoryview(frame)[1 : 10 + plen], 0xFFFF))
                 got = self._crc.unpack_from(frame, 10 + plen)[0]

@@ -3,6 +3,7 @@
 Modules:
     params     -- frozen parameter sets for law (41) and the Olfati-Saber baseline
     kernels    -- sigma-norm, bump, w1, potentials and their gradients (elementwise)
+    ufuncs     -- the same as numpy ufuncs (tests, energy logs, plots)
     structure  -- structure matrix Xi, checkerboard blocks, slot offsets, topology (42)
     ltm        -- light transmission model (reference numpy implementation)
     neighbors  -- cell-list (spatial hash) neighbour search, O(N) per step

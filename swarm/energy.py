@@ -30,9 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm.kernels import bump, sigma_norm_vec, w1, w1_mode_code
+from swarm.kernels import sigma_norm_vec, w1_mode_code
 from swarm.params import LawParams, sigma_norm_scalar
 from swarm.structure import MemberLists
+from swarm.ufuncs import bump, w1
 
 __all__ = [
     "PhiAlphaTable",

@@ -6,7 +6,8 @@ Theory of operation: every formula is written once as a scalar Python function
 * ``name_s`` -- a numba ``njit`` scalar function, called from the fused step kernels
   in :mod:`swarm.law` and :mod:`swarm.olfati`;
 * ``name`` -- a numba ``vectorize`` ufunc with numpy broadcasting, for tests, energy
-  logs and plotting.
+  logs and plotting, in :mod:`swarm.ufuncs` (making the ten ufuncs took 0.1 s of every
+  process that imports this module, the controllers among them, which never call them).
 
 So the compiled step and the reference/test path run the same source. Distances are
 Euclidean metres unless called ``s`` (a sigma-norm value, also in metres-ish units of
@@ -18,27 +19,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, vectorize
+from numba import njit
 
 __all__ = [
     "W1_HYBRID",
     "W1_PLUS",
     "W1_LITERAL",
     "w1_mode_code",
-    "sigma_norm",
     "sigma_norm_vec",
     "sigma_grad",
-    "sigma_norm_inverse",
-    "bump",
-    "w1",
-    "psi_o",
-    "psi_o_grad_scale",
     "psi_r",
     "psi_r_grad",
-    "psi_alpha_unit",
-    "phi_action",
-    "phi_alpha",
-    "phi_beta",
 ]
 
 W1_HYBRID = 0
@@ -154,20 +145,6 @@ sigma1_s = njit(cache=True, inline="always")(_sigma1)
 phi_action_s = njit(cache=True, inline="always")(_phi_action)
 phi_alpha_s = njit(cache=True, inline="always")(_phi_alpha)
 phi_beta_s = njit(cache=True, inline="always")(_phi_beta)
-
-# --- numpy ufuncs (lazy DUFuncs: compiled on first call per dtype) -----------------------
-
-sigma_norm = vectorize(cache=True)(_sigma_norm)
-sigma_norm_inverse = vectorize(cache=True)(_sigma_norm_inverse)
-bump = vectorize(cache=True)(_bump)
-w1 = vectorize(cache=True)(_w1)
-psi_o = vectorize(cache=True)(_psi_o)
-psi_o_grad_scale = vectorize(cache=True)(_psi_o_grad_scale)
-psi_alpha_unit = vectorize(cache=True)(_psi_alpha_unit)
-phi_action = vectorize(cache=True)(_phi_action)
-phi_alpha = vectorize(cache=True)(_phi_alpha)
-phi_beta = vectorize(cache=True)(_phi_beta)
-
 
 def sigma_norm_vec(z: np.ndarray, eps: float) -> np.ndarray:
     """Sigma-norm of vectors.

@@ -7,9 +7,10 @@ import pytest
 from scipy.integrate import quad
 
 from swarm.energy import energy_series, energy_terms, pair_list, phi_alpha_table, phi_o, w2
-from swarm.kernels import bump, psi_alpha_unit, psi_o, w1, w1_mode_code
+from swarm.kernels import w1_mode_code
 from swarm.params import LawParams, sigma_norm_scalar
 from swarm.structure import build_structure, member_lists
+from swarm.ufuncs import bump, psi_alpha_unit, psi_o, w1
 
 LAW = LawParams()
 D_S = np.array([sigma_norm_scalar(d, LAW.eps) for d in (1.5, 2.1213, 3.0, 3.3541, 4.2426)])

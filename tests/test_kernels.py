@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarm import kernels as k
+from swarm import ufuncs as uf
 
 EPS = 0.1
 
@@ -15,15 +16,15 @@ EPS = 0.1
 def test_sigma_norm_table_values():
     # algorithm.md 2.4 [VERIFIED] table
     z = np.array([1.2, 1.5, 2.1213, 3.0, 10.0])
-    np.testing.assert_allclose(k.sigma_norm(z, EPS), [0.6958, 1.0680, 2.0416, 3.784, 23.166], atol=6e-4)
-    assert k.sigma_norm_inverse(1.2, EPS) == pytest.approx(1.595, abs=1e-3)
-    assert k.sigma_norm_inverse(10.0, EPS) == pytest.approx(5.477, abs=1e-3)
+    np.testing.assert_allclose(uf.sigma_norm(z, EPS), [0.6958, 1.0680, 2.0416, 3.784, 23.166], atol=6e-4)
+    assert uf.sigma_norm_inverse(1.2, EPS) == pytest.approx(1.595, abs=1e-3)
+    assert uf.sigma_norm_inverse(10.0, EPS) == pytest.approx(5.477, abs=1e-3)
 
 
 @settings(deadline=None, max_examples=200)
 @given(st.floats(0.0, 50.0), st.floats(0.01, 2.0))
 def test_sigma_norm_inverse_roundtrip(z, eps):
-    assert k.sigma_norm_inverse(k.sigma_norm(z, eps), eps) == pytest.approx(z, rel=1e-6, abs=1e-6)
+    assert uf.sigma_norm_inverse(uf.sigma_norm(z, eps), eps) == pytest.approx(z, rel=1e-6, abs=1e-6)
 
 
 @settings(deadline=None, max_examples=100)
@@ -42,46 +43,46 @@ def test_sigma_grad_is_gradient_of_sigma_norm(x, y):
 
 def test_bump_piecewise():
     h = 0.2
-    assert k.bump(0.0, h) == 1.0 and k.bump(0.19, h) == 1.0
-    assert k.bump(0.6, h) == pytest.approx(0.5)
-    assert k.bump(1.0, h) == pytest.approx(0.0, abs=1e-15)
-    assert k.bump(1.01, h) == 0.0 and k.bump(-0.1, h) == 0.0
+    assert uf.bump(0.0, h) == 1.0 and uf.bump(0.19, h) == 1.0
+    assert uf.bump(0.6, h) == pytest.approx(0.5)
+    assert uf.bump(1.0, h) == pytest.approx(0.0, abs=1e-15)
+    assert uf.bump(1.01, h) == 0.0 and uf.bump(-0.1, h) == 0.0
     zs = np.linspace(0, 1, 200)
-    assert np.all(np.diff(k.bump(zs, h)) <= 1e-15)  # non-increasing
+    assert np.all(np.diff(uf.bump(zs, h)) <= 1e-15)  # non-increasing
 
 
 @pytest.mark.parametrize("mode", [k.W1_HYBRID, k.W1_PLUS, k.W1_LITERAL])
 def test_w1_sign_properties(mode):
     d_s = 1.068
-    assert k.w1(d_s, d_s, mode, 0.05) == 0.0
-    assert k.w1(d_s - 0.5, d_s, mode, 0.05) < 0  # repulsive below d
-    assert k.w1(d_s + 0.5, d_s, mode, 0.05) > 0  # attractive above d
+    assert uf.w1(d_s, d_s, mode, 0.05) == 0.0
+    assert uf.w1(d_s - 0.5, d_s, mode, 0.05) < 0  # repulsive below d
+    assert uf.w1(d_s + 0.5, d_s, mode, 0.05) > 0  # attractive above d
 
 
 def test_w1_modes_closed_forms():
     d_s, kap = 1.068, 0.05
     x = -0.6
-    assert k.w1(d_s + x, d_s, k.W1_HYBRID, kap) == pytest.approx(x / math.sqrt(1 - x * x))
-    assert k.w1(d_s - x, d_s, k.W1_HYBRID, kap) == pytest.approx(-x / math.sqrt(1 + x * x))
-    assert k.w1(d_s + x, d_s, k.W1_PLUS, kap) == pytest.approx(x / math.sqrt(1 + x * x))
+    assert uf.w1(d_s + x, d_s, k.W1_HYBRID, kap) == pytest.approx(x / math.sqrt(1 - x * x))
+    assert uf.w1(d_s - x, d_s, k.W1_HYBRID, kap) == pytest.approx(-x / math.sqrt(1 + x * x))
+    assert uf.w1(d_s + x, d_s, k.W1_PLUS, kap) == pytest.approx(x / math.sqrt(1 + x * x))
     # literal: clamped beyond the band edge
-    assert k.w1(d_s + 2.0, d_s, k.W1_LITERAL, kap) == pytest.approx(2.0 / kap)
+    assert uf.w1(d_s + 2.0, d_s, k.W1_LITERAL, kap) == pytest.approx(2.0 / kap)
 
 
 def test_psi_o_closed_form_and_gradient():
-    r = k.sigma_norm(1.2, EPS)
+    r = uf.sigma_norm(1.2, EPS)
     s = np.linspace(0.05, 1.0, 400)
     # closed form (s - r)^2 / (2 r s^2) equals the integral of w2 = (x - r)/x^3 from r to s
     for si in (0.1, 0.3, 0.6):
         xs = np.linspace(si, r, 20001)
         integral = -np.trapezoid((xs - r) / xs**3, xs)
-        assert k.psi_o(si, r) == pytest.approx(integral, rel=1e-6)
+        assert uf.psi_o(si, r) == pytest.approx(integral, rel=1e-6)
     h = 1e-7
-    num = (k.psi_o(s + h, r) - k.psi_o(s - h, r)) / (2 * h)
+    num = (uf.psi_o(s + h, r) - uf.psi_o(s - h, r)) / (2 * h)
     inside = s < r - 1e-3
-    np.testing.assert_allclose(k.psi_o_grad_scale(s, r)[inside], num[inside], rtol=1e-5, atol=1e-6)
-    assert k.psi_o(r, r) == 0.0 and k.psi_o(r + 0.1, r) == 0.0
-    assert k.psi_o(1e-3, r) > 1e5  # unbounded near contact
+    np.testing.assert_allclose(uf.psi_o_grad_scale(s, r)[inside], num[inside], rtol=1e-5, atol=1e-6)
+    assert uf.psi_o(r, r) == 0.0 and uf.psi_o(r + 0.1, r) == 0.0
+    assert uf.psi_o(1e-3, r) > 1e5  # unbounded near contact
 
 
 def test_psi_r_gradient_numerical_and_cap():
@@ -103,17 +104,17 @@ def test_psi_alpha_gradient_equals_rho_w1():
     # d/ds of C1 (sqrt(1 + (s - d)^2) - 1) is w1 "plus" in the rho = 1 region
     d_s = 1.068
     s = np.linspace(0.2, 4.0, 500)
-    num = np.gradient(k.psi_alpha_unit(s, d_s), s)
-    np.testing.assert_allclose(num[2:-2], k.w1(s, d_s, k.W1_PLUS, 0.05)[2:-2], atol=1e-4)
+    num = np.gradient(uf.psi_alpha_unit(s, d_s), s)
+    np.testing.assert_allclose(num[2:-2], uf.w1(s, d_s, k.W1_PLUS, 0.05)[2:-2], atol=1e-4)
 
 
 def test_olfati_action_functions():
     a = b = 5.0
-    assert k.phi_action(0.0, a, b) == pytest.approx(0.0)
-    assert k.phi_action(0.0, 1.0, 5.0) == pytest.approx(0.0, abs=1e-12)  # c makes phi(0) = 0
-    r_a, d_a = k.sigma_norm(1.8, EPS), k.sigma_norm(1.5, EPS)
-    assert k.phi_alpha(d_a, r_a, d_a, 0.2, a, b) == pytest.approx(0.0, abs=1e-12)
-    assert k.phi_alpha(r_a * 1.01, r_a, d_a, 0.2, a, b) == 0.0
-    d_b = k.sigma_norm(1.0, EPS)
-    assert k.phi_beta(0.5 * d_b, d_b, 0.9) < 0  # purely repulsive
-    assert k.phi_beta(d_b, d_b, 0.9) == pytest.approx(0.0, abs=1e-12)
+    assert uf.phi_action(0.0, a, b) == pytest.approx(0.0)
+    assert uf.phi_action(0.0, 1.0, 5.0) == pytest.approx(0.0, abs=1e-12)  # c makes phi(0) = 0
+    r_a, d_a = uf.sigma_norm(1.8, EPS), uf.sigma_norm(1.5, EPS)
+    assert uf.phi_alpha(d_a, r_a, d_a, 0.2, a, b) == pytest.approx(0.0, abs=1e-12)
+    assert uf.phi_alpha(r_a * 1.01, r_a, d_a, 0.2, a, b) == 0.0
+    d_b = uf.sigma_norm(1.0, EPS)
+    assert uf.phi_beta(0.5 * d_b, d_b, 0.9) < 0  # purely repulsive
+    assert uf.phi_beta(d_b, d_b, 0.9) == pytest.approx(0.0, abs=1e-12)

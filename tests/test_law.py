@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from swarm import kernels as kn
+from swarm import ufuncs as uf
 from swarm.law import DIAG_C1, DIAG_C2, DIAG_INB, DIAG_P, N_DIAG, law41_kernel, pack_law_params
 from swarm.ltm import ltm_eval
 from swarm.neighbors import neighbor_lists_py
@@ -31,23 +32,23 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
     c1 = 1 + prm.tau1 * pp
     c2 = 1 + prm.tau2 / max(pp, prm.p_min)
     u = np.zeros(2)
-    ra_s = kn.sigma_norm(prm.r_alpha, eps)
+    ra_s = uf.sigma_norm(prm.r_alpha, eps)
     for e in range(ml.ptr[i], ml.ptr[i + 1]):
         j = ml.idx[e]
         z = q[i] - q[j]
         s = kn.sigma_norm_vec(z, eps)
         if ml.pot[e]:
-            u -= c1 * kn.bump(s / ra_s, prm.eta) * kn.w1(s, kn.sigma_norm(ml.d[e], eps), kn.w1_mode_code(prm.w1_mode),
+            u -= c1 * uf.bump(s / ra_s, prm.eta) * uf.w1(s, uf.sigma_norm(ml.d[e], eps), kn.w1_mode_code(prm.w1_mode),
                                                          prm.kappa) * kn.sigma_grad(z, eps)
         u += ml.adj[e] * (p[j] - p[i])
 
     obs_push = np.zeros(2)
 
     def push(z, dist_eff, gain, cut):
-        s = max(kn.sigma_norm(max(dist_eff, 0.0), eps), prm.s_floor)
-        de = kn.sigma_norm_inverse(s, eps)
+        s = max(uf.sigma_norm(max(dist_eff, 0.0), eps), prm.s_floor)
+        de = uf.sigma_norm_inverse(s, eps)
         zeff = z / np.linalg.norm(z) * de
-        return -gain * kn.psi_o_grad_scale(s, kn.sigma_norm(cut, eps)) * kn.sigma_grad(zeff, eps)
+        return -gain * uf.psi_o_grad_scale(s, uf.sigma_norm(cut, eps)) * kn.sigma_grad(zeff, eps)
 
     for j in others:
         mate = group[j] == group[i] and not failed[j]
@@ -62,7 +63,7 @@ def _reference_u(i, q, p, hdg, group, failed, slot, ml, obs, qr, pr, prm: LawPar
                     perp = z_gw - along * w
                     if np.linalg.norm(perp) < 1e-6:
                         perp = np.array([-w[1], w[0]])
-                    gain = prm.give_way_gain * min(1.0, wn / 0.4) * kn.bump(np.linalg.norm(z_gw) / prm.give_way_radius,
+                    gain = prm.give_way_gain * min(1.0, wn / 0.4) * uf.bump(np.linalg.norm(z_gw) / prm.give_way_radius,
                                                                            0.5)
                     u += gain * perp / np.linalg.norm(perp)
         if mate and not prm.all_aircraft_obstacles:
@@ -157,7 +158,7 @@ def test_kernel_matches_reference(seed, params):
     n = s.n_uav
     failed = np.zeros(n, dtype=bool)
     ml = member_lists(s, params.d_mode, params.d_single, params.neighbour_set, params.r_alpha)
-    mem_ds = kn.sigma_norm(ml.d, params.eps)
+    mem_ds = uf.sigma_norm(ml.d, params.eps)
     ptr, idx = neighbor_lists_py(q, params.search_radius(1.0) + 5.0)
     qr = np.array([0.1, -0.2])
     pr = np.array([0.24, 0.32])
@@ -190,7 +191,7 @@ def test_ideal_formation_is_an_equilibrium():
     u = np.ones((n, 2))
     diag = np.zeros((n, N_DIAG))
     law41_kernel(np.arange(n), q, p, hdg, s.group, np.zeros(n, dtype=bool), np.ones(n, dtype=bool), s.slot,
-                 ml.ptr, ml.idx, ml.adj, ml.pot, kn.sigma_norm(ml.d, prm.eps), ptr, idx, np.zeros((0, 2)), np.zeros(0),
+                 ml.ptr, ml.idx, ml.adj, ml.pot, uf.sigma_norm(ml.d, prm.eps), ptr, idx, np.zeros((0, 2)), np.zeros(0),
                  qr, pr, pack_law_params(prm), u, diag)
     np.testing.assert_allclose(u, 0.0, atol=1e-12)
 

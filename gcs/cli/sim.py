@@ -22,11 +22,12 @@ import sys
 import threading
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-from rich.table import Table
+if TYPE_CHECKING:  # (rich is imported where it is used: `fwswarm run`'s parent process never needs it)
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
 
 __all__ = ["add_parser", "run", "load_for_cli", "summary_table", "fmt", "cli_console", "add_output_arguments",
            "mission_data_as_flown"]
@@ -167,12 +168,16 @@ def fmt(value: Any, digits: int = 3) -> str:
 
 def percent_progress(console: Console) -> Progress:
     """The progress bar of the multi-run commands (compare, sweep): description, bar, percent, time."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
                     TimeElapsedColumn(), console=console)
 
 
 def summary_table(doc: dict[str, Any], title: str) -> Table:
     """Rich table of the Table I indicators of one ``metrics.json`` document."""
+    from rich.table import Table
+
     tab = Table(title=title, show_lines=False)
     tab.add_column("indicator")
     tab.add_column("value", justify="right")
@@ -247,6 +252,8 @@ def _restore_signals(previous: dict[signal.Signals, Any]) -> None:
 def cli_console() -> Console:
     """The console of a command's tables and progress: the terminal's width, or wide enough for every
     table when stdout is a pipe or a file (rich would cut it to 80 columns)."""
+    from rich.console import Console
+
     return Console() if sys.stdout.isatty() else Console(width=240)
 
 
@@ -309,6 +316,8 @@ def run(args: argparse.Namespace) -> int:
 
     previous = _install_signals({signal.SIGINT: on_sigint, signal.SIGALRM: on_alarm})
     try:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                       TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
             task = prog.add_task(f"{m.name} {m.method} seed {m.seed}", total=m.time.t_end, t="")
@@ -348,6 +357,8 @@ def _run_loopback(m: Any, out: Path, console: Console, *, figures: bool, profile
     from gcs.insim.loopback import run_loopback
 
     try:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                       TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as prog:
             task = prog.add_task(f"{m.name} {m.method} seed {m.seed} (observation: mavlink)", total=m.time.t_end,
