@@ -31,7 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _command(tree: Path) -> tuple[list[str], dict[str, str]]:
     py = tree / ".venv" / "bin" / "python"
-    env = dict(os.environ)
+    # every tree with its compiled bytecode (./fw keeps it; a PYTHONDONTWRITEBYTECODE shell would make the tree that
+    # has no __pycache__ yet compile every module in every process, seconds of CPU per run)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     if not py.exists():
         py = Path(sys.executable)
         env["PYTHONPATH"] = str(tree)

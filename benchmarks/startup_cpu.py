@@ -81,7 +81,8 @@ def run_once(tree: Path, mission: str, t_end: float, nice: int) -> dict[str, flo
         cmd = ["nice", "-n", str(nice), str(py), "-m", "gcs.cli.main", "run", str(Path(mission).resolve()),
                "--t-end", str(t_end), "--no-dashboard", "--no-figures", "--out", str(out)]
         t0 = time.time()
-        proc = subprocess.Popen(cmd, cwd=tree, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # (as ./fw: bytecode kept)
+        proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         last: dict[int, tuple[str, float]] = {}
         while proc.poll() is None:
             kids = _children()
@@ -123,11 +124,17 @@ def main() -> int:
     res: dict[Path, list[dict[str, float]]] = {t: [] for t in trees}
     for r in range(a.rounds):
         for t in (trees if r % 2 == 0 else trees[::-1]):
-            row = run_once(t, a.mission, a.t_end, a.nice)
+            try:
+                row = run_once(t, a.mission, a.t_end, a.nice)
+            except RuntimeError as exc:  # a failed run is reported, and left out of the summary
+                print(f"round {r + 1} {t}: FAILED: {str(exc)[-300:]}", flush=True)
+                continue
             res[t].append(row)
             print(f"round {r + 1} {t}: " + " ".join(f"{k}={v:.2f}" for k, v in row.items())
                   + f" load={os.getloadavg()[0]:.1f}", flush=True)
     for t, rows in res.items():
+        if not rows:
+            continue
         print(f"{t}: " + " ".join(f"{k} min {min(x[k] for x in rows):.2f} med {statistics.median(x[k] for x in rows):.2f}"
                                   for k in rows[0]))
     return 0

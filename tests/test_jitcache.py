@@ -29,3 +29,27 @@ def test_a_fresh_process_uses_the_folder_of_this_source(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, env=env,
                          timeout=120, check=True).stdout.strip()
     assert out == str(tmp_path / f"numba-{jit_source_hash()}") and Path(out).is_dir()
+
+
+def test_the_blas_probe_loaded_alone_serves_numba_and_scipy() -> None:
+    """preload_blas_probe: numba still finds its BLAS (a kernel with np.dot runs), without scipy.linalg imported;
+    scipy.linalg imported afterwards works and has the same cython_blas module."""
+    code = """
+import sys
+from gcs.engine.jitcache import preload_blas_probe
+assert preload_blas_probe()
+import numba, numpy as np
+from numba.np import arraymath
+assert arraymath._HAVE_BLAS and "scipy.linalg" not in sys.modules
+f = numba.njit(lambda a, b: np.dot(a, b))
+assert f(np.eye(3), np.arange(3.0)).tolist() == [0.0, 1.0, 2.0]
+assert "scipy.linalg" not in sys.modules
+import scipy.linalg, scipy.spatial
+from scipy.linalg import cython_blas
+assert cython_blas is sys.modules["scipy.linalg.cython_blas"]
+assert scipy.linalg.solve(np.eye(2), np.ones(2)).tolist() == [1.0, 1.0]
+assert scipy.spatial.cKDTree(np.eye(2)).query(np.zeros((1, 2)), k=1)[0][0] == 1.0
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]

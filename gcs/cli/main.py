@@ -75,18 +75,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _prestart(command: str) -> int:
     from gcs.cli.prestart import prestart_main
-    from gcs.engine.jitcache import configure_jit_cache
+    from gcs.engine.jitcache import configure_jit_cache, preload_blas_probe
 
     configure_jit_cache()
+    preload_blas_probe()
     return prestart_main(command, _main)
 
 
 def _main(words: Sequence[str]) -> int:
     command = "fwswarm"
     try:
-        from gcs.engine.jitcache import configure_jit_cache
+        from gcs.engine.jitcache import configure_jit_cache, preload_blas_probe
 
         configure_jit_cache()
+        preload_blas_probe()  # numba's BLAS check without all of scipy.linalg: 0.25 s of CPU per process
         words = list(words)
         parser = build_parser(_command_of(words))
         args = parser.parse_args(words)

@@ -15,7 +15,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["configure_jit_cache", "jit_source_hash", "jit_sources"]
+__all__ = ["configure_jit_cache", "jit_source_hash", "jit_sources", "preload_blas_probe"]
 
 _JIT_PACKAGES = ("protocol", "swarm", "vehicle_sim", "gcs")
 
@@ -58,3 +58,47 @@ def configure_jit_cache(base: str | os.PathLike[str] | None = None) -> Path | No
         return None
     os.environ["NUMBA_CACHE_DIR"] = str(path)
     return path
+
+
+def preload_blas_probe() -> bool:
+    """Load ``scipy.linalg.cython_blas`` by itself, without the ``scipy.linalg`` package, before numba needs it.
+
+    Numba's first compile or cache load (every process that runs a kernel) imports ``numba.np.arraymath``, which
+    checks that a BLAS exists with ``import scipy.linalg.cython_blas``: that imports all of ``scipy.linalg`` first,
+    0.23-0.28 s of CPU in a process that never uses it (the simulator, every controller host; measured). Loaded
+    here as the extension module it is, the check finds it in ``sys.modules`` and costs 0.02 s; numba's answer
+    and the module are the same (a later ``import scipy.linalg`` picks it up as its submodule). Does nothing when
+    numba or ``scipy.linalg`` is already imported or scipy is not installed.
+
+    Returns:
+        True when the module was loaded here.
+    """
+    name = "scipy.linalg.cython_blas"
+    if "numba" in sys.modules or "scipy.linalg" in sys.modules or name in sys.modules:
+        return False
+    import importlib.machinery
+    import importlib.util
+
+    try:
+        import scipy
+    except ImportError:
+        return False
+    folder = Path(scipy.__file__).parent / "linalg"
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = folder / f"cython_blas{suffix}"
+        if path.is_file():
+            break
+    else:
+        return False
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        return False
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception:  # (then numba's own import does it the usual way)
+        del sys.modules[name]
+        return False
+    return True
+
