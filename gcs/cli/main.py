@@ -32,6 +32,11 @@ _SUBCOMMANDS = {
 }
 
 
+_KERNEL_COMMANDS = frozenset({"sim", "compare", "sweep", "vehicles", "gcs", "controller"})
+"""The commands whose process runs compiled kernels (the others, ``fwswarm run``'s parent among them, never load
+numba)."""
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """Build the top-level parser with every registered subcommand, or only with ``command``'s when it is one
     (a process started for one command -- the simulator, the station, each controller host -- then imports
@@ -88,8 +93,9 @@ def _main(words: Sequence[str]) -> int:
         from gcs.engine.jitcache import configure_jit_cache, preload_blas_probe
 
         configure_jit_cache()
-        preload_blas_probe()  # numba's BLAS check without all of scipy.linalg: 0.25 s of CPU per process
         words = list(words)
+        if _command_of(words) in _KERNEL_COMMANDS:
+            preload_blas_probe()  # numba's BLAS check without all of scipy.linalg: 0.1-0.25 s of CPU per process
         parser = build_parser(_command_of(words))
         args = parser.parse_args(words)
         command = f"fwswarm {args.command}"
