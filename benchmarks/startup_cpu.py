@@ -78,7 +78,8 @@ def run_once(tree: Path, mission: str, t_end: float, nice: int) -> dict[str, flo
     py = tree / ".venv" / "bin" / "python"
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
-        cmd = ["nice", "-n", str(nice), str(py), "-m", "gcs.cli.main", "run", str(Path(mission).resolve()),
+        module = "gcs.cli.main" if (tree / "gcs" / "cli" / "main.py").exists() else "gcs.cli"  # (older trees)
+        cmd = ["nice", "-n", str(nice), str(py), "-m", module, "run", str(Path(mission).resolve()),
                "--t-end", str(t_end), "--no-dashboard", "--no-figures", "--out", str(out)]
         t0 = time.time()
         env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # (as ./fw: bytecode kept)
