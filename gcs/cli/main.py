@@ -32,6 +32,11 @@ _SUBCOMMANDS = {
 }
 
 
+_KERNEL_COMMANDS = frozenset({"sim", "compare", "sweep", "vehicles", "gcs", "controller"})
+"""The commands whose process runs compiled kernels (the others, ``fwswarm run``'s parent among them, never load
+numba)."""
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """Build the top-level parser with every registered subcommand, or only with ``command``'s when it is one
     (a process started for one command -- the simulator, the station, each controller host -- then imports
@@ -60,19 +65,37 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ``argv`` None means the process's own command line: once the command has returned, SIGINTs are
     ignored while the process exits (no traceback or signal death from interpreter shutdown)."""
-    status = _main(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    if words[:1] == ["--prestart"] and len(words) >= 2:  # started before its command line: gcs.cli.prestart
+        try:
+            status = _prestart(words[1])
+        except KeyboardInterrupt:
+            status = 130
+    else:
+        status = _main(words)
     if argv is None:
         _quiet_exit()
     return status
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def _prestart(command: str) -> int:
+    from gcs.cli.prestart import prestart_main
+    from gcs.engine.jitcache import configure_jit_cache, preload_blas_probe
+
+    configure_jit_cache()
+    preload_blas_probe()
+    return prestart_main(command, _main)
+
+
+def _main(words: Sequence[str]) -> int:
     command = "fwswarm"
     try:
-        from gcs.engine.jitcache import configure_jit_cache
+        from gcs.engine.jitcache import configure_jit_cache, preload_blas_probe
 
         configure_jit_cache()
-        words = list(sys.argv[1:] if argv is None else argv)
+        words = list(words)
+        if _command_of(words) in _KERNEL_COMMANDS:
+            preload_blas_probe()  # numba's BLAS check without all of scipy.linalg: 0.1-0.25 s of CPU per process
         parser = build_parser(_command_of(words))
         args = parser.parse_args(words)
         command = f"fwswarm {args.command}"
