@@ -60,6 +60,24 @@ from .signing import SigningConfig, apply_signing
 
 __all__ = ["Encoder", "Parser", "ParserStats", "Message"]
 
+
+def _scalar_packer(cls: type) -> tuple[Any, tuple[str, ...], bytes, int] | None:
+    """``(payload struct, field names in wire order, CRC_EXTRA byte, message id)`` of a pymavlink message class whose
+    fields are all scalars (no arrays, no strings), or None (pymavlink packs those)."""
+    try:
+        lengths = list(cls.array_lengths)  # type: ignore[attr-defined]
+        fmt = bytes(cls.native_format).decode().lstrip("<")  # type: ignore[attr-defined]
+        names = tuple(cls.ordered_fieldnames)  # type: ignore[attr-defined]
+        unpacker = cls.unpacker  # type: ignore[attr-defined]
+        extra = bytes([int(cls.crc_extra)])  # type: ignore[attr-defined]
+        msgid = int(cls.id)  # type: ignore[attr-defined]
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if (not names or any(lengths) or "c" in fmt or "s" in fmt or len(names) != len(fmt)
+            or unpacker.format.lstrip("<") != fmt):
+        return None
+    return unpacker, names, extra, msgid
+
 log = logging.getLogger(__name__)
 
 #: A decoded message: a pymavlink message object or a :class:`protocol.fastpath.FastMessage`.
@@ -103,6 +121,9 @@ class Encoder:
         self.system_id = system_id
         self.component_id = component_id
         self.signing = signing
+        self._packers: dict[type, tuple[Any, tuple[str, ...], bytes, int] | None] | None = (
+            {} if signing is None else None)
+        """Unsigned: per message class, what :meth:`encode` packs it with (None: through pymavlink)."""
 
     @property
     def seq(self) -> int:
@@ -133,6 +154,17 @@ class Encoder:
             EncodeError: if a field value cannot be packed (out of range, wrong type); the message
                 includes the field values.
         """
+        packers = self._packers
+        if packers is not None:
+            cls = type(msg)
+            if cls in packers:
+                spec = packers[cls]
+            else:
+                spec = packers[cls] = _scalar_packer(cls)
+            if spec is not None:
+                frame = self._pack_scalars(msg, spec)
+                if frame is not None:
+                    return frame
         try:
             buf = msg.pack(self._mav)
         except (struct.error, OverflowError, TypeError, AttributeError, ValueError) as exc:
@@ -144,6 +176,24 @@ class Encoder:
             raise EncodeError(name, None, f"{exc} (values {values})") from exc
         self._mav.seq = (self._mav.seq + 1) & 0xFF
         return bytes(buf)
+
+    def _pack_scalars(self, msg: Any, spec: tuple[Any, tuple[str, ...], bytes, int]) -> bytes | None:
+        """The unsigned MAVLink 2 frame of ``msg`` (a message of scalar fields only), byte for byte what pymavlink's
+        ``pack`` gives (payload packed in wire order, trailing zero bytes cut to at least one, CRC with CRC_EXTRA),
+        without its per-message objects; None if a value does not pack (pymavlink's path then says why)."""
+        unpacker, names, extra, msgid = spec
+        try:
+            payload = unpacker.pack(*[getattr(msg, n) for n in names])
+        except (struct.error, OverflowError, TypeError, AttributeError, ValueError):
+            return None
+        body = payload.rstrip(b"\x00") or payload[:1]
+        mav = self._mav
+        seq = mav.seq
+        frame = _HDR2.pack(0xFD, len(body), 0, 0, seq, self.system_id, self.component_id, msgid & 0xFFFF,
+                           msgid >> 16) + body
+        crc = crc16.mcrf4xx(extra, crc16.mcrf4xx(frame[1:], 0xFFFF))
+        mav.seq = (seq + 1) & 0xFF
+        return frame + _CRC.pack(crc)
 
     def encode_many(self, msgs: Iterable[Any]) -> bytes:
         """Encode several messages into one coalesced datagram payload (frames back to back).
