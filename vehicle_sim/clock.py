@@ -75,6 +75,11 @@ class LockstepClock:
         self.frame_ms = 0
         self.started_at = 0.0
         self._ctl: dict[tuple[int, Hashable], _Controller] = {}
+        self._order: list[_Controller] = []
+        """The controllers in the order they appeared (new ones go last)."""
+        self._scan = 0
+        """:meth:`ready`: every controller before this index in :attr:`_order` has answered the current frame or
+        is silent (answers only accumulate within a frame; a new controller is appended after the index)."""
         self.silenced = 0
         """How many times a controller was marked silent."""
         self._log = FoldedLog(log, window=_LOG_WINDOW)
@@ -84,6 +89,7 @@ class LockstepClock:
         """Frame ``frame`` (time_boot_ms ``frame_ms``) has been sent at wall time ``now``."""
         self._log.flush(now)
         self.frame, self.frame_ms, self.started_at = frame, frame_ms, now
+        self._scan = 0
 
     def flush_log(self) -> None:
         """Write the controller events gathered since the frame began (folded; also done by :meth:`begin_frame`)."""
@@ -111,6 +117,7 @@ class LockstepClock:
             if not (setpoint and accepted):
                 return False
             c = self._ctl[key] = _Controller()
+            self._order.append(c)
             self._log.add(logging.INFO, i, "a controlling peer holds the clock from {frame}", _peer_text(peer),
                           frame=self.frame, now=self.started_at)
         answers = (time_boot_ms == self.frame_ms) if time_boot_ms is not None else setpoint
@@ -125,7 +132,17 @@ class LockstepClock:
     def ready(self) -> bool:
         """True when every live controller has answered the current frame."""
         f = self.frame
-        return all(c.answered >= f for c in self._ctl.values() if c.live)
+        order = self._order
+        k = self._scan
+        n = len(order)
+        while k < n:
+            c = order[k]
+            if c.live and c.answered < f:
+                self._scan = k
+                return False
+            k += 1
+        self._scan = k
+        return True
 
     def answered(self, i: int) -> bool:
         """True when aircraft ``i`` has a live controller that answered the current frame."""

@@ -148,6 +148,8 @@ class StationWire:
         """Per vehicle, the first vehicle of the address it shares with others (itself if it has its own), or None
         when no address is shared: a HEARTBEAT or TIMESYNC (no target) to a shared address reaches every vehicle
         behind it, so a greeting round sends them once per address."""
+        self._addr_hb_at: dict[int, float] = {}  # shared addresses (by :attr:`shared_with`): last HEARTBEAT, wall s
+        self._addr_ts_at: dict[int, float] = {}  # and last TIMESYNC probe
         self._crc_extra = crc_extra_table()
         self._streams_at = np.full(n, math.inf)  # wall s the streams of a vehicle were last set
         self._unused_seen: list[dict[int, tuple[int, int]]] = [{} for _ in range(n)]  # msgid -> (count, streak)
@@ -164,15 +166,19 @@ class StationWire:
                              | (now - self.hello_at >= GREET_PERIOD))
         ts1 = self.clock_ns()
         shared = self.shared_with
-        greeted: set[int] = set()
+        hb_at, ts_at = self._addr_hb_at, self._addr_ts_at
         for i in due.tolist():
             self.hello_at[i] = now
             addr = i if shared is None else shared[i]
-            if addr not in greeted:
-                greeted.add(addr)
+            # one HEARTBEAT reaches every vehicle behind a shared address: at most every HELLO_PERIOD there (what a
+            # vehicle not yet set up needs), a TIMESYNC probe at most every GREET_PERIOD
+            if shared is None or now - hb_at.get(addr, -math.inf) >= HELLO_PERIOD:
+                hb_at[addr] = now
                 self.send_vehicle(i, hb)
-                if self.latency_probes and st.known[i] and st.flying:  # once flying: start-up is not the link
-                    self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
+            if (self.latency_probes and st.known[i] and st.flying  # once flying: start-up is not the link
+                    and (shared is None or now - ts_at.get(addr, -math.inf) >= GREET_PERIOD)):
+                ts_at[addr] = now
+                self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
             if not st.known[i] and st.sysid[i] > 0:
                 self.send_vehicle(i, mav.MAVLink_command_long_message(
                     int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
