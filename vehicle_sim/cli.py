@@ -93,7 +93,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--adsb-own-network", action="store_true",
                    help="also report aircraft of the receiver's own network as ADSB traffic")
     p.add_argument("--start-timeout", type=float, default=10.0,
-                   help="lockstep: wall seconds to hold frame 0 for --wait-controllers before starting anyway")
+                   help="lockstep: wall seconds to hold frame 0 for --wait-controllers before starting anyway "
+                        "(counted again from each aircraft whose controller answers)")
     p.add_argument("--tcp-base", type=int, default=None, metavar="PORT",
                    help="also serve aircraft i on TCP PORT+10i (SERIAL0), PORT+10i+2 (SERIAL1), PORT+10i+3 (SERIAL2), "
                         "one client per port at a time, as ArduPilot SITL (5760); 0 = ports chosen by the system")

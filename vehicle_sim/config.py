@@ -69,7 +69,8 @@ class SimConfig:
             marked silent (it stops holding the clock until it answers again).
         wait_controllers: hold frame 0 (either clock) until this many aircraft have a controlling
             peer (0 = start at once). Makes runs deterministic from the first frame.
-        start_timeout: wall-clock seconds to wait for ``wait_controllers`` before starting anyway.
+        start_timeout: wall-clock seconds to wait for ``wait_controllers`` before starting anyway, counted from the
+            start and again from each aircraft that gets its controller (a slow start that progresses is waited for).
         peer_timeout: wall-clock seconds after which a silent peer stops receiving telemetry.
         seed: seed of the initial-condition generator.
         limits: airframe limits (12)-(13); parameters may only tighten them.

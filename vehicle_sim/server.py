@@ -439,11 +439,12 @@ class VehicleSim:
         stop = self._stop
         hold_start = self.core.frame == 0 and cfg.wait_controllers > 0
         start_deadline = self._now() + cfg.start_timeout
+        seen_ctl = 0
         launching = list(self._launching)
         launch_deadline = self._now() + cfg.launch_timeout
         if hold_start:
-            log.info("frame 0 held until %d aircraft have a controller (at most %.0f s)", cfg.wait_controllers,
-                     cfg.start_timeout)
+            log.info("frame 0 held until %d aircraft have a controller (at most %.0f s without one more)",
+                     cfg.wait_controllers, cfg.start_timeout)
         self._pump(0.0)
         while not stop.is_set():
             now = self._now()
@@ -462,14 +463,18 @@ class VehicleSim:
                 self._pump(min(_STOP_POLL, launch_deadline - now))
                 continue
             if hold_start:
-                if clock.controlled() >= cfg.wait_controllers and clock.ready():
+                n_ctl = clock.controlled()
+                if n_ctl > seen_ctl:  # progress: the wait for the others starts again
+                    seen_ctl = n_ctl
+                    start_deadline = max(start_deadline, now + cfg.start_timeout)
+                if n_ctl >= cfg.wait_controllers and clock.ready():
                     self._paced_until = None
                     log.info("frame 0: %d aircraft have a controller after %.1f s; the clock runs", clock.controlled(),
                              now - start_deadline + cfg.start_timeout)
                     return
                 if now >= start_deadline:
-                    log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
-                                clock.controlled(), cfg.start_timeout)
+                    log.warning("starting without %d controllers (%d, none more for %.1f s)", cfg.wait_controllers,
+                                n_ctl, cfg.start_timeout)
                     hold_start = False
                     continue
                 self._pump(min(0.05, start_deadline - now))
@@ -493,19 +498,24 @@ class VehicleSim:
 
     def _hold_start(self) -> None:
         """Hold frame 0 until ``wait_controllers`` aircraft have a controller that answered it (or
-        ``start_timeout`` wall seconds passed); the real-time clock starts after it. The held frame goes to
+        ``start_timeout`` wall seconds passed without one more); the real-time clock starts after it. The held frame goes to
         every peer again every :data:`_HOLD_RESEND` wall seconds: one lost datagram must not hold the start."""
         cfg = self.config
         deadline = self._now() + cfg.start_timeout
+        seen_ctl = 0
         resent = self._now()
         core = self.core
         while not self._stop.is_set():
             now = self._now()
-            if self.clock.controlled() >= cfg.wait_controllers:
+            n_ctl = self.clock.controlled()
+            if n_ctl >= cfg.wait_controllers:
                 return
+            if n_ctl > seen_ctl:  # progress: the wait for the others starts again
+                seen_ctl = n_ctl
+                deadline = max(deadline, now + cfg.start_timeout)
             if now >= deadline:
-                log.warning("starting without %d controllers (%d after %.1f s)", cfg.wait_controllers,
-                            self.clock.controlled(), cfg.start_timeout)
+                log.warning("starting without %d controllers (%d, none more for %.1f s)", cfg.wait_controllers,
+                            n_ctl, cfg.start_timeout)
                 return
             if now - resent >= _HOLD_RESEND:
                 resent = now

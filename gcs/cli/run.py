@@ -29,6 +29,11 @@ TAKEOFF_ALLOWANCE = 600.0
 """Simulated seconds the vehicle simulator runs beyond ``t_end`` with ``mavlink.start: ground`` (the bring-up and
 take-off happen before the formation's t = 0; the run still ends when the ground station does)."""
 
+PORTS_TIMEOUT_S = 900.0
+"""Wall seconds ``fwswarm run`` waits for the vehicle simulator's ports while the simulator runs: its start includes
+loading its compiled kernels, and the first run after an install compiles them (measured 116 s and more on a
+2-core machine beside a test suite; 120 s was the limit once and the run failed with an unclear message)."""
+
 __all__ = ["add_parser", "run"]
 
 
@@ -161,7 +166,7 @@ def _run(args: argparse.Namespace, m: Any, out: Path, vlog: Path, glog: Path, ba
         n_start = 0
     vcmd = [*verbose, "vehicles", "--mission", str(mission_file), "--rate", f"{rate:g}", "--clock", args.clock,
             "--speedup", f"{args.speedup:g}", "--base-port", str(args.base_port), "--wait-controllers",
-            str(n_start), "--start-timeout", "300", "--lockstep-timeout", "5", "--duration", f"{duration:.6f}",
+            str(n_start), "--start-timeout", "600", "--lockstep-timeout", "5", "--duration", f"{duration:.6f}",
             "--ports-file", str(ports_file), "--truth", str(out / "sim_truth.json"), "--profile", args.profile,
             "--endpoints", args.endpoints]
     procs: dict[str, subprocess.Popen[bytes]] = {}
@@ -180,8 +185,11 @@ def _run(args: argparse.Namespace, m: Any, out: Path, vlog: Path, glog: Path, ba
             if interrupted["flag"]:
                 return 130
             p = procs["vehicles"]
-            sys.stderr.write(f"fwswarm run: the vehicle simulator failed to start ({_how(p.poll() or 0)}):\n"
-                             f"{_tail(vlog)}\n")
+            code = p.poll()
+            why = (_how(code) if code is not None else
+                   f"no ports opened within {PORTS_TIMEOUT_S:g} s, stopped; a first run compiles its kernels, which on "
+                   "a loaded machine can take minutes")
+            sys.stderr.write(f"fwswarm run: the vehicle simulator failed to start ({why}):\n{_tail(vlog)}\n")
             return 1
         links = vehicle_links(ports, _read_sysids(ports_file) if args.endpoints == "network" else None)
         gcmd = [*verbose, "gcs", str(mission_file), "--clock", args.clock, "--rate", f"{rate:g}", "--out", str(out),
@@ -274,7 +282,7 @@ def _read_sysids(path: Path) -> list[int]:
 
 
 def _wait_ports(path: Path, proc: subprocess.Popen[bytes], interrupted: dict[str, bool],
-                timeout: float = 120.0, say: Any = None, every: float = 5.0) -> list[int] | None:
+                timeout: float = PORTS_TIMEOUT_S, say: Any = None, every: float = 5.0) -> list[int] | None:
     """The vehicles' UDP ports once the simulator has written them (None: it exited, or ``timeout``); with
     ``say`` (elapsed s -> line) a progress line on stdout at once and every ``every`` wall seconds."""
     t0 = time.monotonic()

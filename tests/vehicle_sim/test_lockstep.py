@@ -98,3 +98,31 @@ def test_a_late_aircraft_is_silent_until_launched_and_its_launch_frame_is_held(t
     assert abs(sim.core.fleet.s.v[1] - 0.5) < 1e-6  # _policy(1, .) flies 0.5 m/s
     b, _ = _run_with_launch(30, t_launch)
     assert a == b  # deterministic, launch included
+
+
+def test_start_timeout_counts_again_from_each_new_controller():
+    """``start_timeout`` is a wait without progress: controllers that come one after another, each within the
+    timeout of the one before, all fly from frame 0 although the last comes after the first timeout."""
+    import threading
+
+    sim = VehicleSim(SimConfig(count=2, base_port=0, seed=7, wait_controllers=2, lockstep_timeout=5.0,
+                               start_timeout=1.5))
+    sim.open()
+    ctls = [EchoController([p], policy=_policy) for p in sim.ports]
+    timers = [threading.Timer(delay, c.start) for delay, c in zip((1.0, 2.0), ctls, strict=True)]
+    try:
+        t0 = time.monotonic()
+        for t in timers:
+            t.start()
+        sim.run_for(frames=5)
+        held = time.monotonic() - t0
+        # the second controller came 2.0 s in, after the first 1.5 s had passed: waited for, not started without
+        assert held >= 1.9
+        assert sim.core.fleet.counters["accepted_setpoints"].min() >= 4
+    finally:
+        for t in timers:
+            t.cancel()
+        for c in ctls:
+            if c._thread is not None:
+                c.stop()
+        sim.close()
