@@ -61,3 +61,18 @@ def test_written_summary_counts_outputs_tlogs_and_logs(tmp_path: Path) -> None:
     assert written_summary(tmp_path, "all") == (
         f"fwswarm gcs: wrote 0.1 MB of outputs in {tmp_path}, 2.5 MB of tlogs (--tlog all) in {tmp_path / 'tlog'}, "
         f"3 kB of logs in {tmp_path / 'logs'}")
+
+
+def test_outputs_of_a_flight_that_recorded_nothing(tmp_path: Path) -> None:
+    """A flight that ends before its first record (the vehicles never started the clock) still writes its
+    metrics.json, with what is known and a note, instead of failing on the empty log."""
+    import json
+
+    from gcs.station.host import write_outputs
+
+    st = GroundStation(load_mission(MINI), StationConfig(rate=20.0, lockstep=True))
+    doc = write_outputs(st, tmp_path, wall_time_s=42.0, figures=True, extra={"outcome": "no frame"})
+    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    assert on_disk == doc
+    assert doc["records"] == 0 and doc["outcome"] == "no frame" and "no frame was recorded" in doc["note"]
+    assert not (tmp_path / "trajectory.npz").exists()

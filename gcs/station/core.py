@@ -1125,6 +1125,10 @@ class GroundStation:
                     f"GUIDED{wait}")
         return f"bringing up: {guided} / {n} aircraft in GUIDED; waiting for frame 0 (every controller answering it)"
 
+    def guided_count(self) -> int:
+        """Aircraft whose last HEARTBEAT said GUIDED (the bring-up's progress)."""
+        return int((self._hb_mode == _PLANE_GUIDED).sum())
+
     def snapshot(self, *, wall_time: float, realtime_factor: float, msgs_in_per_s: float, msgs_out_per_s: float,
                  loss: float, group_loss: np.ndarray | None = None, clock: str = "lockstep",
                  max_events: int = 50, notes: tuple[str, ...] = ()) -> SwarmSnapshot:

@@ -88,10 +88,12 @@ _UDP_BURST = 4096  # datagrams read from one socket per pass; a socket still ful
 
 _NO_FRAME_S = 30.0
 """Wall seconds without a new frame, once flying, after which the station ends the flight."""
-_NO_FRAME0_S = 330.0
-"""The same before frame 0: the simulator holds frame 0 until every aircraft's controller has answered it (its
-``--start-timeout``, 300 s), and the controllers' bring-up (heartbeat, version, stream set-up, each ACK-checked and
-retried) of 360 aircraft on a loaded 2-core machine takes longer than 30 s after tick 0."""
+_NO_FRAME0_S = 630.0
+"""The same before frame 1 (the flight runs), counted again from each aircraft that reaches GUIDED: the simulator
+holds frame 0 until every aircraft's controller has answered it (its ``--start-timeout``, 600 s under ``fwswarm run``,
+also counted from the last controller that answered), and the controllers' bring-up (heartbeat, version, stream
+set-up, each ACK-checked and retried) of 360 aircraft on a loaded 2-core machine takes longer than 30 s after tick 0
+(and of 1 980 aircraft more than 30 s on a quiet one: frame 0 had closed, the flight had not started)."""
 
 MIN_GROUPS_PER_PROCESS = 4  # a controller process costs ~2 s of CPU to start (imports, compiled kernels), more
 # than four groups of nine cost it per 50 s of lockstep flight (measured on mini.yaml: 1.9 s per process)
@@ -507,6 +509,7 @@ class StationHost:
         rtf = in_s = out_s = 0.0
         last_progress = time.monotonic()
         last_closed = -1
+        last_guided = 0
         last_tlog_flush = -math.inf
         watch = self.overload
         last_flush_events = -math.inf
@@ -583,9 +586,13 @@ class StationHost:
                             if tl is not None:
                                 tl.flush()
                     self.check_children()
+                    if st.closed < 1:  # until the flight runs, the bring-up is progress too
+                        guided = st.guided_count()
+                        if guided > last_guided:
+                            last_guided, last_progress = guided, now
                     if st.closed > last_closed:
                         last_closed, last_progress = st.closed, now
-                    elif st._started_ticks and now - last_progress > (_NO_FRAME_S if st.closed >= 0 else _NO_FRAME0_S):
+                    elif st._started_ticks and now - last_progress > (_NO_FRAME_S if st.closed >= 1 else _NO_FRAME0_S):
                         return f"the vehicles sent no frame for {now - last_progress:.0f} s"
                 if now - last_snap >= (_SHED_SNAPSHOT_PERIOD if watch.active else _SNAPSHOT_PERIOD):
                     last_snap = now
@@ -742,6 +749,17 @@ def write_outputs(st: GroundStation, out: Path, *, wall_time_s: float, figures: 
 
     m = st.m
     r = len(st.rec_t)
+    if r == 0:  # the flight ended before its first record: what is known, no indicators (nothing to measure)
+        doc = {"name": m.name, "method": m.method, "seed": m.seed, "transport": "mavlink", "records": 0,
+               "sim_time_s": st.sim_time, "wall_time_s": wall_time_s,
+               "note": "no frame was recorded: no trajectory, figures or Table I indicators", **extra}
+        staging = OutputStaging(out)
+        try:
+            write_json(staging.path("metrics.json"), doc)
+            staging.commit()
+        finally:
+            staging.discard()
+        return doc
     f_idx = {name: k for k, name in enumerate(LOG_FIELDS)}
     logarr = np.full((r, st.n, len(LOG_FIELDS)), np.nan, dtype=np.float32)
     if r:
