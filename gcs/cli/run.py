@@ -185,8 +185,8 @@ def _run(args: argparse.Namespace, m: Any, out: Path, vlog: Path, glog: Path, ba
             if interrupted["flag"]:
                 return 130
             p = procs["vehicles"]
-            code = p.poll()
-            why = (_how(code) if code is not None else
+            status = p.poll()
+            why = (_how(status) if status is not None else
                    f"no ports opened within {PORTS_TIMEOUT_S:g} s, stopped; a first run compiles its kernels, which on "
                    "a loaded machine can take minutes")
             sys.stderr.write(f"fwswarm run: the vehicle simulator failed to start ({why}):\n{_tail(vlog)}\n")
