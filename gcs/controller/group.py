@@ -282,6 +282,8 @@ class GroupController:
         self.safety_outcomes = [0] * len(SAFETY_OUTCOMES)
         """Member control steps of the safety layer by outcome (:data:`swarm.safety.SAFETY_OUTCOMES`)."""
         self.members: list[Member | None] = []
+        self._mlist: list[Member] | None = None  # the members assigned so far (cache of _members())
+        self._assigned = False  # latched: every condition of assigned only becomes true
         self.member_link = LinkLoss(0)
         """Sequence-gap loss on each member's link to this controller (index: member)."""
         self.member_counts: dict[tuple[int, int, int], int] = {}
@@ -340,8 +342,10 @@ class GroupController:
     @property
     def assigned(self) -> bool:
         """Every member's slot, the route (FWSWARM_ROUTE and its mission) and the fence are known."""
-        return (self.n_members > 0 and all(m is not None for m in self.members) and self.route is not None
-                and self._fence_version > 0 and self._route_version > 0)
+        if not self._assigned:
+            self._assigned = (self.n_members > 0 and all(m is not None for m in self.members)
+                              and self.route is not None and self._fence_version > 0 and self._route_version > 0)
+        return self._assigned
 
     @property
     def flying(self) -> bool:
@@ -362,7 +366,10 @@ class GroupController:
         return fwd.FWSWARM_CONTROLLER_FLYING
 
     def _members(self) -> list[Member]:
-        return [m for m in self.members if m is not None]
+        """The members assigned so far, in block order (a list kept until the next FWSWARM_SLOT changes one)."""
+        if self._mlist is None:
+            self._mlist = [m for m in self.members if m is not None]
+        return self._mlist
 
     # ------------------------------------------------------------------ ground-station link
     def on_gcs_message(self, msg: Any, peer: Hashable, now: float) -> list[tuple[Any, Any]]:
@@ -452,6 +459,7 @@ class GroupController:
         if n != self.n_members:
             self.n_members = n
             self.members = [None] * n
+            self._mlist, self._assigned = None, False
             self.member_link = LinkLoss(n)
             self.block_shape = (int(msg.block_rows), int(msg.block_cols))
             self._mem_lists = None
@@ -466,6 +474,7 @@ class GroupController:
         self.members[k] = Member(index=k, aircraft=int(msg.aircraft), sysid=int(msg.sysid), icao=int(msg.icao),
                                  slot=slot)
         self._mem_lists = None
+        self._mlist = None
 
     # ------------------------------------------------------------------ vehicle link
     def on_vehicle_message(self, k: int, msg: Any, now: float) -> list[tuple[Any, Any]]:

@@ -45,7 +45,10 @@ __all__ = ["add_parser", "run", "ControllerHost", "HostedController", "FoldRepea
 
 log = logging.getLogger(__name__)
 
-_TIMER_PERIOD = 0.02  # wall s
+_TIMER_PERIOD = 0.02  # wall s: frames that became ready by a timeout are computed at least this often
+_POLL_PERIOD = 0.1
+"""Wall s between two calls of each controller's timers (heartbeats 1 s, status 0.2 s, bring-up retries 0.5 s):
+every 20 ms before, which cost 110 controllers of a 1 980-aircraft host about as much as their frames."""
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 """The log-file line of the station and controller processes (one record a line, wall time first)."""
@@ -324,7 +327,7 @@ class ControllerHost:
             for s, role, k in h.sockets():
                 sel.register(s, selectors.EVENT_READ, (h, role, k))
             h.sync_links(sync, time.monotonic())
-        last_timer = 0.0
+        last_timer = last_poll = 0.0
         last_parent = time.monotonic()
         try:
             while not self._stop:
@@ -344,8 +347,12 @@ class ControllerHost:
                         h.sync_links(sync)
                 if now - last_timer >= _TIMER_PERIOD:
                     last_timer = now
+                    polling = now - last_poll >= _POLL_PERIOD
+                    if polling:
+                        last_poll = now
                     for h in self.controllers:
-                        h.timers(now)
+                        if polling:
+                            h.timers(now)
                         h.step(now)  # frames that became ready by timeout
                         if h.links:
                             h.sync_links(sync, now)
