@@ -41,7 +41,8 @@ from .errors import (
     UnknownMessageError,
 )
 
-__all__ = ["FastMessage", "FastDecoder", "HOT_MESSAGES", "scan_traffic_datagram"]
+__all__ = ["FastMessage", "FastDecoder", "HOT_MESSAGES", "scan_traffic_datagram", "scan_network_datagram",
+           "SourceRun"]
 
 #: Names of the messages decoded on the fast path by default.
 HOT_MESSAGES: tuple[str, ...] = (
@@ -367,6 +368,69 @@ def scan_traffic_datagram(data: bytes, seqs: list[int] | None = None
             positions.append((data[i + 5], data[i + 6], _LPN.unpack_from(payload)))
         i = end
     return traffic, positions, False
+
+
+SourceRun = tuple[int, list[tuple[int, int, int, int, int]], list[tuple[int, int, tuple[float, ...]]], list[int],
+                  dict[tuple[int, int, int], int]]
+"""One run of :func:`scan_network_datagram`: ``(sysid, traffic, positions, seqs, counts)``."""
+
+
+def scan_network_datagram(data: bytes) -> list[SourceRun] | None:
+    """:func:`protocol.rxfilter.split_by_source` and :func:`scan_traffic_datagram` of every run in one walk, for a
+    datagram from an address several vehicles share (one endpoint per network).
+
+    Returns the runs of consecutive frames from one sender system, in order, each ``(sysid, traffic, positions,
+    seqs, counts)``: the run's :func:`scan_traffic_datagram` rows, ``seq | sysid << 8 | compid << 16`` of each of
+    its frames, and its frames per ``(sysid, compid, message id)``. None when any frame is not an unsigned MAVLink
+    2 ADSB_VEHICLE or LOCAL_POSITION_NED with a correct CRC (or there are bytes outside frames): the caller then
+    splits and sifts the datagram the normal way, so that every frame is still accounted for exactly once.
+    """
+    runs: list[SourceRun] = []
+    i = 0
+    n = len(data)
+    crc = crc16.mcrf4xx
+    cur = -1
+    traffic: list[tuple[int, int, int, int, int]] = []
+    positions: list[tuple[int, int, tuple[float, ...]]] = []
+    seqs: list[int] = []
+    counts: dict[tuple[int, int, int], int] = {}
+    while i < n:
+        if data[i] != 0xFD or i + 12 > n or data[i + 2] != 0:
+            return None
+        plen = data[i + 1]
+        end = i + 12 + plen
+        if end > n:
+            return None
+        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        if msgid == _ADSB_ID:
+            extra = _ADSB_EXTRA
+        elif msgid == _LPN_ID:
+            extra = _LPN_EXTRA
+        else:
+            return None
+        if crc(extra, crc(data[i + 1:i + 10 + plen], 0xFFFF)) != (data[end - 2] | (data[end - 1] << 8)):
+            return None
+        sysid = data[i + 5]
+        if sysid != cur:
+            traffic, positions, seqs, counts = [], [], [], {}
+            runs.append((sysid, traffic, positions, seqs, counts))
+            cur = sysid
+        compid = data[i + 6]
+        seqs.append(data[i + 4] | (sysid << 8) | (compid << 16))
+        key = (sysid, compid, msgid)
+        counts[key] = counts.get(key, 0) + 1
+        payload = data[i + 10:i + 10 + plen]
+        if msgid == _ADSB_ID:
+            if plen < 20:
+                payload = payload + bytes(20 - plen)
+            icao, lat, lon, _, hdg, hv = _ADSB_HEAD.unpack_from(payload)
+            traffic.append((icao, lat, lon, hdg, hv))
+        else:
+            if plen < 28:
+                payload = payload + bytes(28 - plen)
+            positions.append((sysid, compid, _LPN.unpack_from(payload)))
+        i = end
+    return runs
 
 
 def _gave_up(seqs: list[int] | None, mark: int) -> tuple[list[Any], list[Any], bool]:

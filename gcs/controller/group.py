@@ -92,7 +92,7 @@ from gcs.mission.schema import Mission
 from protocol import frames
 from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
-from protocol.fastpath import scan_traffic_datagram
+from protocol.fastpath import scan_network_datagram, scan_traffic_datagram
 from protocol.ftp import ftp_nak
 from protocol.linkloss import LinkLoss
 from protocol.mission_xfer import MissionReceiver, items_to_fence_circles, items_to_route
@@ -568,6 +568,35 @@ class GroupController:
         for msg in parser.feed(data):
             out += self.on_vehicle_message(k, msg, now)
         return len(seqs), out
+
+    def on_network_data(self, by_sysid: dict[int, int], data: bytes) -> int | None:
+        """A datagram from an address several members share (``by_sysid``: system id -> member) that holds only
+        the per-frame telemetry (:func:`protocol.fastpath.scan_network_datagram`): counted, noted per member's link
+        and applied as :meth:`on_member_data` does for each sender's run, in one walk. Returns the frames taken
+        (the runs of system ids that are no member's are dropped, as the split does), or None: the datagram holds
+        something else, and the caller splits it and hands each run to :meth:`on_member_data`."""
+        if self.position_global:  # LOCAL_POSITION_NED is not wanted then: the sieve drops it
+            return None
+        runs = scan_network_datagram(data)
+        if runs is None:
+            return None
+        taken = 0
+        counts = self.member_counts
+        for sysid, traffic, positions, seqs, run_counts in runs:
+            k = by_sysid.get(sysid)
+            if k is None:
+                continue
+            for key, c in run_counts.items():
+                counts[key] = counts.get(key, 0) + c
+            n = len(seqs)
+            taken += n
+            self.sift.frames += n
+            self.sift.kept += n
+            m = self.members[k] if 0 <= k < len(self.members) else None
+            if m is not None:
+                self.member_link.note_frames(k, seqs, m.sysid)
+            self.on_member_traffic(k, traffic, positions)
+        return taken
 
     def on_member_traffic(self, k: int, traffic: list[tuple[int, int, int, int, int]],
                           positions: list[tuple[int, int, tuple[float, ...]]]) -> None:

@@ -245,6 +245,10 @@ class HostedController:
                 continue
             by_sys = self.udp_shared.get(key)
             if by_sys is not None:  # members behind one address (one endpoint per network): by system id
+                taken = ctl.on_network_data(by_sys, data)  # the per-frame telemetry, in one walk
+                if taken is not None:
+                    self.msgs_in += taken
+                    continue
                 for sysid, chunk in split_by_source(data):
                     member = by_sys.get(sysid)
                     if member is not None:
