@@ -70,6 +70,7 @@ from gcs.station.wire import GCS_COMPID, GCS_SYSID, StationWire, overall_loss, v
 from protocol.codec import Encoder
 from protocol.connstr import Connection, companion_link, expand_connections
 from protocol.dialects import fwswarm as fwd
+from protocol.fastpath import scan_network_datagram
 from protocol.links import Link, SelectorSync, open_link
 from protocol.rxfilter import split_by_source
 from protocol.tlog import TlogWriter
@@ -386,6 +387,10 @@ class StationHost:
             return
         if self._tlog_rx:
             _write_datagram(self.tlogs[g], data, self._now_us())
+        runs = scan_network_datagram(data)  # the per-frame telemetry, in one walk
+        if runs is not None:
+            self.foreign_frames += self.wire.on_network_runs(runs, by_sys)
+            return
         on_data = self.wire.on_vehicle_data
         for sysid, chunk in split_by_source(data):  # the vehicles behind one address, told apart by system id
             j = by_sys.get(sysid)

@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import common as mav
 from gcs.station.core import GroundStation
 from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
-from protocol.fastpath import scan_traffic_datagram
+from protocol.fastpath import SourceRun, scan_traffic_datagram
 from protocol.linkloss import sequence_gap
 from protocol.rxfilter import SiftStats, sift_frames
 from protocol.stream import crc_extra_table
@@ -266,6 +266,40 @@ class StationWire:
         self._decode(i, data)
         if not known and st.sysid[i]:  # its first HEARTBEAT was in these frames: they count on its link
             st.vlink.note_frames(i, seqs, int(st.sysid[i]))
+
+    def on_network_runs(self, runs: list[SourceRun], by_sysid: dict[int, int]) -> int:
+        """The runs of :func:`protocol.fastpath.scan_network_datagram` of a datagram from an address several vehicles
+        share (``by_sysid``: system id -> vehicle): each counted, noted and applied as :meth:`on_vehicle_data` does
+        with the same frames. Returns the runs from a system id that is no vehicle's there (dropped)."""
+        st = self.st
+        wanted = self.wanted
+        lpn_kept = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED in wanted
+        adsb_kept = mav.MAVLINK_MSG_ID_ADSB_VEHICLE in wanted
+        foreign = 0
+        for sysid, _traffic, positions, seqs, counts in runs:
+            i = by_sysid.get(sysid)
+            if i is None:
+                foreign += 1
+                continue
+            rc = self.rx_counts[i]
+            for key, c in counts.items():
+                rc[key] = rc.get(key, 0) + c
+            n = len(seqs)
+            n_lpn = len(positions)
+            kept = (n_lpn if lpn_kept else 0) + ((n - n_lpn) if adsb_kept else 0)
+            sift = self.sift[i]
+            sift.frames += n
+            sift.kept += kept
+            sift.dropped += n - kept
+            self.msgs_in += n
+            known = int(st.sysid[i])
+            if known:
+                st.vlink.note_frames(i, seqs, known)
+            if lpn_kept:
+                for src, compid, (ms, x, y, _z, vx, vy, _vz) in positions:
+                    if compid == 1 and src == known:
+                        st.on_vehicle_position(i, int(ms), x, y, vx, vy)
+        return foreign
 
     def _decode(self, i: int, data: bytes) -> None:
         """Decode the frames vehicle ``i``'s link kept (:attr:`wanted`) and act on them."""

@@ -87,3 +87,62 @@ def test_anything_else_in_the_datagram_takes_the_normal_path() -> None:
         ctl = _controller()
         assert ctl.on_network_data({1: 0}, data) is None
         assert ctl.sift.frames == 0 and not ctl.member_counts  # nothing counted: the normal path counts it
+
+
+def test_station_one_walk_equals_split_and_sift(tmp_path: Path) -> None:
+    """The ground station's side: a network's datagram through ``StationHost._on_vehicle`` (one walk) leaves the
+    same positions, frame counts, sieve counters and link statistics as the split-and-sift path."""
+    from gcs.station.core import GroundStation, StationConfig
+    from gcs.station.host import StationHost
+    from protocol.connstr import parse_connection
+
+    def host(out: Path) -> StationHost:
+        st = GroundStation(load_mission(MINI), StationConfig(rate=20.0, lockstep=True))
+        local = [int((st.group[:i] == st.group[i]).sum()) for i in range(st.n)]
+        for i in range(st.n):
+            st.identify(i, local[i] + 1, 0xB00000 + i)
+        links = [parse_connection(f"udpout:127.0.0.1:{41000 + int(st.group[i])}#{local[i] + 1}") for i in range(st.n)]
+        out.mkdir()
+        return StationHost(st, links, out, "lockstep", tlog="none")
+
+    fast, slow = host(tmp_path / "a"), host(tmp_path / "b")
+    try:
+        g = 0
+        addr = ("127.0.0.1", 41000 + g)
+        by_sys = slow.addr_shared[addr]
+        rng = random.Random(11)
+        ids = sorted(by_sys)
+        encoders = {s: Encoder(s, 1) for s in (*ids, 77)}
+        for f in range(200):
+            frames = []
+            for _ in range(rng.randint(1, 5)):
+                s = rng.choice((*ids, 77))
+                for _ in range(rng.randint(1, 3)):
+                    msg = (mav.MAVLink_adsb_vehicle_message(rng.randint(1, 0xFFFFFF), 1, 2, 0, 100000, 0, 0, 0, b"X",
+                                                            0, 1, 0, 0) if rng.random() < 0.5 else
+                           mav.MAVLink_local_position_ned_message(50 * f, *(rng.uniform(-50, 50) for _ in range(6))))
+                    frames.append(encoders[s].encode(msg))
+            data = b"".join(frames)
+            assert scan_network_datagram(data) is not None
+            fast._on_vehicle(g, data, addr)
+            for s, chunk in split_by_source(data):
+                j = by_sys.get(s)
+                if j is not None:
+                    slow.wire.on_vehicle_data(j, chunk)
+                else:
+                    slow.foreign_frames += 1
+        for h in (fast, slow):
+            h.st.vlink.take()
+        a, b = fast.wire, slow.wire
+        assert a.rx_counts == b.rx_counts and a.msgs_in == b.msgs_in > 0
+        assert [(x.frames, x.kept, x.dropped) for x in a.sift] == [(x.frames, x.kept, x.dropped) for x in b.sift]
+        assert fast.foreign_frames == slow.foreign_frames > 0
+        assert (fast.st.vlink.received == slow.st.vlink.received).all()
+        assert (fast.st.vlink.lost == slow.st.vlink.lost).all() and fast.st.vlink.received.sum() > 0
+        import numpy as np
+
+        assert np.array_equal(fast.st.last_fix, slow.st.last_fix, equal_nan=True)
+        assert np.isfinite(np.asarray(fast.st.last_fix, dtype=float)).any()
+    finally:
+        fast.close()
+        slow.close()
