@@ -715,6 +715,17 @@ class GroupController:
         return out
 
     def _member_up(self, m: Member, now: float) -> None:
+        if m.adapter is None:  # AUTOPILOT_VERSION never came (an optional step): never left without commands
+            mate = next((o for o in self._members() if o is not m and o.adapter is not None and o.vendor_id is not None
+                         and (o.autopilot, o.mav_type) == (m.autopilot, m.mav_type)), None)
+            if mate is not None and self.adapter_choice == "auto":  # a group-mate of the same HEARTBEAT told more
+                m.adapter = make_adapter(mate.adapter.name)  # type: ignore[union-attr]
+                how = f"group-mate {mate.index}'s, the same HEARTBEAT identity"
+            else:
+                self._choose_adapter(m)
+                how = "from its HEARTBEAT alone"
+            log.info("group %d: member %d (aircraft %d): no AUTOPILOT_VERSION; adapter %s (%s)", self.group, m.index,
+                     m.aircraft, m.adapter.name if m.adapter else "?", how)
         m.up = True
         m.up_wall = now
         log.info("group %d: member %d (aircraft %d) up, adapter %s", self.group, m.index, m.aircraft,

@@ -25,7 +25,7 @@ from run_helpers import free_base
 
 from gcs.controller.group import GroupController, statustext_chunks
 from gcs.dashboard.status import AIRCRAFT_LOST, AIRCRAFT_OK
-from gcs.mission.load import mission_from_mapping
+from gcs.mission.load import load_mission, mission_from_mapping
 from gcs.mission.schema import MissionError
 from gcs.mission.vehicles import sim_config_from_mission
 from gcs.station.core import ASSIGN_GRACE_S, GroundStation, StationConfig
@@ -296,3 +296,60 @@ def test_gcs_names_a_vehicle_that_never_answers_and_flies_the_others(tmp_path: P
     alive = tr.f("alive")[-1] > 0.5
     assert alive.sum() == 7 and not alive[5]
     assert np.isfinite(tr.pos[-1][alive]).all()
+
+
+def test_a_member_that_never_answers_autopilot_version_is_still_commanded() -> None:
+    """AUTOPILOT_VERSION is optional in the bring-up (many autopilots do not answer REQUEST_MESSAGE): a member
+    whose answer never comes goes on without it, gets its adapter from its HEARTBEAT and is commanded like the
+    others. (Found at 1 008 and 1 980 aircraft: the answers lost under load left 355 and 1 369 members without an
+    adapter; the controller never commanded them and the simulator held frame 0 for them for good.)"""
+    m = load_mission(ROOT / "tests" / "mavlink" / "mini.yaml")
+    st = GroundStation(m, StationConfig(rate=20.0, lockstep=True))
+    for i in range(st.n):
+        st.identify(i, int(st.local[i]) + 1, 0xF10000 + i)
+    ctl = GroupController(0, m, rate=20.0, lockstep=True, tick_every=st.cfg.tick_every)
+    _assign(st, ctl, 0, 0.0)
+    assert ctl.assigned
+    core = AutopilotCore(sim_config_from_mission(m, clock="lockstep"))
+    fl = core.fleet
+    members = ctl._members()
+    glob = {mem.index: mem.aircraft for mem in members}
+    silent_version = glob[0]
+
+    def to_member(k: int, msg: Any, now: float) -> list[tuple[Any, Any]]:
+        i = glob[k]
+        dec = _wire(msg, 250, 191)
+        if (i == silent_version and dec.get_type() == "COMMAND_LONG"
+                and int(dec.command) == mav.MAV_CMD_REQUEST_MESSAGE):
+            return []  # the request is lost, every time
+        out = []
+        for r in core.handle_message(i, dec, "ctl", now):
+            out += ctl.on_vehicle_message(k, _wire(r, int(fl.ident.sysid[i]), 1), now)
+        return out
+
+    now = 0.0
+    while not ctl.flying and now < 40.0:
+        pending = ctl.poll(now)
+        while pending:
+            k, msg = pending.pop(0)
+            if isinstance(k, int):
+                pending += to_member(k, msg, now)
+        for mem in members:
+            i = glob[mem.index]
+            ctl.on_vehicle_message(mem.index, _wire(core.message_now(i, "HEARTBEAT"), int(fl.ident.sysid[i]), 1), now)
+        now += 0.1
+    assert ctl.flying and all(mem.up for mem in members), now
+    by = {mem.aircraft: mem for mem in members}
+    assert by[silent_version].vendor_id is None  # it never said
+    assert {mem.adapter.name for mem in members if mem.adapter} == {"speed_yawrate"}
+    assert all(mem.adapter is not None for mem in members)
+    for mem in members:  # the frame: every member reports it
+        i = glob[mem.index]
+        ctl.on_vehicle_message(mem.index, _wire(core.message_now(i, "LOCAL_POSITION_NED"), int(fl.ident.sysid[i]), 1),
+                               now)
+    st.ctl_assigned[:] = True  # (the other groups are not part of this test)
+    ctl.on_gcs_message(_wire(st.first_ticks()[0][-1], 255, 190, fwd), "gcs", now)
+    ms = ctl.ready(now)
+    assert ms >= 0
+    cmds = ctl.compute(ms, now)
+    assert {k for k, _ in cmds if isinstance(k, int)} == {mem.index for mem in members}
