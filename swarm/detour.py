@@ -42,6 +42,10 @@ q^r(t) + B_g the nominal centre of its block, B_g = mean slot offset of its memb
    velocity along the detour (the damping term then steers toward |p^r| u_rot);
    ``let_through_error`` makes the groups on a lagging group's way step aside
    (:func:`_let_through`).
+7. Gap rules (issue 18, off by default, measured not to help: ``docs/reproducing-the-paper.md``, "Issue 18:
+   planner rules for gaps"): ``pinch_gap`` closes gaps between obstacle circles narrower than it to every
+   detour (:func:`gap_circles`), ``gap_single`` leaves a narrower gap open only to the group nearest it,
+   ``pinch_lane`` opens give-way lanes around an obstacle pair closer than it, as for a broken-down group.
 
 Everything here is a pure function of its array arguments (numba-compiled); the per-group state
 (side, clear time, reference error, stall time, rejoin flag) lives in arrays the caller owns.
@@ -60,8 +64,8 @@ from swarm.params import PlannerParams
 __all__ = ["pack_planner_params", "plan_detours", "group_centres", "N_PLAN_STATE", "PLAN_NPARAM"]
 
 (_EN, _PERIOD, _CLEAR, _MINERR, _LOOK, _RANGE, _DTH, _RELEASE, _INSIDE, _STUCK, _PROGRESS, _VEL, _RATE, _AIR_R,
- _GW_CLEAR, _GW_H, _GW_PITCH, _LAG, _REJOIN) = range(19)
-PLAN_NPARAM = 19
+ _GW_CLEAR, _GW_H, _GW_PITCH, _LAG, _REJOIN, _PINCH, _GAP1, _GAP1_R, _PLANE) = range(23)
+PLAN_NPARAM = 23
 """Length of the packed planner parameter vector."""
 _S_SIDE, _S_CLEAR, _S_ERR_REF, _S_STALL, _S_REJOIN = range(5)
 N_PLAN_STATE = 5
@@ -92,6 +96,10 @@ def pack_planner_params(p: PlannerParams) -> np.ndarray:
     v[_GW_PITCH] = p.give_way_pitch
     v[_LAG] = p.let_through_error
     v[_REJOIN] = p.rejoin_error
+    v[_PINCH] = p.pinch_gap
+    v[_GAP1] = p.gap_single
+    v[_GAP1_R] = p.gap_single_range
+    v[_PLANE] = p.pinch_lane
     return v
 
 
@@ -362,6 +370,36 @@ def _let_through(pos: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: 
 
 
 @njit(cache=True)
+def gap_circles(obs_c: np.ndarray, obs_r: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Planner-only circles (centres [M, 2] m, radii [M] m) that close the gaps between obstacle circles whose
+    surface gap is below ``width`` (m): one circle per such pair, centred on the gap's midpoint on the line of
+    the centres, radius half the gap (it touches both surfaces), so that :func:`_ray_blocked` treats the pair as
+    one obstacle. Pairs are taken in index order (a < b)."""
+    k = obs_c.shape[0]
+    n = 0
+    for a in range(k):
+        for b in range(a + 1, k):
+            if math.hypot(obs_c[b, 0] - obs_c[a, 0], obs_c[b, 1] - obs_c[a, 1]) - obs_r[a] - obs_r[b] < width:
+                n += 1
+    cc = np.empty((n, 2))
+    rr = np.empty(n)
+    n = 0
+    for a in range(k):
+        for b in range(a + 1, k):
+            dx = obs_c[b, 0] - obs_c[a, 0]
+            dy = obs_c[b, 1] - obs_c[a, 1]
+            dd = math.hypot(dx, dy)
+            gap = dd - obs_r[a] - obs_r[b]
+            if gap < width:
+                f = (obs_r[a] + 0.5 * gap) / dd
+                cc[n, 0] = obs_c[a, 0] + f * dx
+                cc[n, 1] = obs_c[a, 1] + f * dy
+                rr[n] = max(0.5 * gap, 0.0)
+                n += 1
+    return cc, rr
+
+
+@njit(cache=True)
 def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np.ndarray, group: np.ndarray,
                  centre: np.ndarray, qr: np.ndarray, pr: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray,
                  prm: np.ndarray, state: np.ndarray, offset: np.ndarray) -> None:
@@ -411,6 +449,42 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
     gw = np.zeros((n_groups, 2))
     if prm[_GW_CLEAR] > 0.0 and n_air > 0:
         _give_way(centre, cnt > 0, qr, pr, air, air_v, air_g, n_air, prm[_GW_CLEAR], prm[_GW_H], prm[_GW_PITCH], gw)
+    if prm[_PLANE] > 0.0 and prm[_GW_CLEAR] > 0.0 and obs_c.shape[0] > 1:
+        # pinch lanes: a pair of obstacle circles closer than pinch_lane is, in the formation's frame, a fixed
+        # blob sweeping through it at -p^r; the rows it will cross open a lane around the pair as for a
+        # broken-down group (its points: the four axis extremes of both circles), so that no group's track
+        # runs into the pinch. Groups already giving way to broken-down aircraft keep that shift.
+        k_obs = obs_c.shape[0]
+        n_pp = 0
+        for a in range(k_obs):
+            for b in range(a + 1, k_obs):
+                if math.hypot(obs_c[b, 0] - obs_c[a, 0], obs_c[b, 1] - obs_c[a, 1]) - obs_r[a] - obs_r[b] < prm[_PLANE]:
+                    n_pp += 1
+        if 0 < n_pp <= n_groups:
+            pp = np.empty((8 * n_pp, 2))
+            pp_v = np.zeros((8 * n_pp, 2))
+            pp_g = np.empty(8 * n_pp, dtype=np.int64)
+            q = 0
+            for a in range(k_obs):
+                for b in range(a + 1, k_obs):
+                    if math.hypot(obs_c[b, 0] - obs_c[a, 0], obs_c[b, 1] - obs_c[a, 1]) - obs_r[a] - obs_r[b] >= \
+                            prm[_PLANE]:
+                        continue
+                    m8 = 0
+                    for o in (a, b):
+                        for ex, ey in ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)):
+                            pp[8 * q + m8, 0] = obs_c[o, 0] + ex * obs_r[o]
+                            pp[8 * q + m8, 1] = obs_c[o, 1] + ey * obs_r[o]
+                            pp_g[8 * q + m8] = q
+                            m8 += 1
+                    q += 1
+            gw2 = np.zeros((n_groups, 2))
+            _give_way(centre, cnt > 0, qr, pr, pp, pp_v, pp_g, 8 * n_pp, prm[_GW_CLEAR], prm[_GW_H], prm[_GW_PITCH],
+                      gw2)
+            for g in range(n_groups):
+                if gw[g, 0] == 0.0 and gw[g, 1] == 0.0:
+                    gw[g, 0] = gw2[g, 0]
+                    gw[g, 1] = gw2[g, 1]
     # lagging groups: farther than let_through_error from their block (any time), or rejoining: stalled
     # for stuck_s with no detour active and farther than rejoin_error, until back within min_error
     lagging = np.zeros(n_groups, dtype=np.bool_)
@@ -436,7 +510,40 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
             n_lag += 1
     if n_lag > 0:
         _let_through(pos, alive, failed, group, centre, cnt, sx, sy, qr, lagging, prm[_GW_CLEAR], prm[_GW_PITCH], gw)
+    # closed gaps (planner-only circles between obstacle pairs): narrower than pinch_gap for every group; narrower
+    # than gap_single for every group but the one whose centre is nearest the gap (within gap_single_range)
+    n_obs = obs_c.shape[0]
+    gap_c, gap_r = gap_circles(obs_c, obs_r, max(prm[_PINCH], prm[_GAP1], 0.0) if prm[_PINCH] > 0.0 or prm[_GAP1] > 0.0
+                               else -math.inf)
+    n_gap = gap_r.shape[0]
+    gap_owner = np.full(n_gap, -1, dtype=np.int64)
+    for q in range(n_gap):
+        if 2.0 * gap_r[q] < prm[_PINCH]:
+            continue  # a pinch: closed for everyone
+        best_d = prm[_GAP1_R] if prm[_GAP1_R] > 0.0 else prm[_LOOK]
+        for g in range(n_groups):
+            if cnt[g] == 0:
+                continue
+            dq = math.hypot(sx[g] / cnt[g] - gap_c[q, 0], sy[g] / cnt[g] - gap_c[q, 1])
+            if dq < best_d:
+                best_d = dq
+                gap_owner[q] = g
+    plan_c = np.empty((n_obs + n_gap, 2))
+    plan_r = np.empty(n_obs + n_gap)
+    for o in range(n_obs):
+        plan_c[o, 0] = obs_c[o, 0]
+        plan_c[o, 1] = obs_c[o, 1]
+        plan_r[o] = obs_r[o]
     for g in range(n_groups):
+        n_pc = n_obs  # this group's planning circles: the obstacles and the gaps closed to it
+        for q in range(n_gap):
+            if gap_owner[q] != g:
+                plan_c[n_pc, 0] = gap_c[q, 0]
+                plan_c[n_pc, 1] = gap_c[q, 1]
+                plan_r[n_pc] = gap_r[q]
+                n_pc += 1
+        pl_c = plan_c[:n_pc]
+        pl_r = plan_r[:n_pc]
         if cnt[g] == 0:
             for c in range(N_PLAN_STATE):
                 state[g, c] = 0.0
@@ -465,7 +572,7 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
         active = state[g, _S_SIDE] != 0.0
         if not active and state[g, _S_STALL] < prm[_STUCK]:
             continue
-        if dist < prm[_MINERR] or not _ray_blocked(cx, cy, dx / dist, dy / dist, dist, obs_c, obs_r,
+        if dist < prm[_MINERR] or not _ray_blocked(cx, cy, dx / dist, dy / dist, dist, pl_c, pl_r,
                                                     clearance, plan_range, inside, air, n_air_obs, air_r):
             state[g, _S_CLEAR] += prm[_PERIOD]
             if state[g, _S_CLEAR] >= prm[_RELEASE]:
@@ -478,20 +585,20 @@ def plan_detours(pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, failed: np
         side = state[g, _S_SIDE]
         if side == 0.0:  # the smaller rotation wins, left on a tie
             best_s = 1.0
-            best_k = _first_free_rotation(1.0, n_rot, dth, cx, cy, ux, uy, length, obs_c, obs_r, clearance,
+            best_k = _first_free_rotation(1.0, n_rot, dth, cx, cy, ux, uy, length, pl_c, pl_r, clearance,
                                           plan_range, inside, air, n_air_obs, air_r)
             k_right = _first_free_rotation(-1.0, best_k - 1 if best_k > 0 else n_rot, dth, cx, cy, ux, uy, length,
-                                           obs_c, obs_r, clearance, plan_range, inside, air, n_air_obs, air_r)
+                                           pl_c, pl_r, clearance, plan_range, inside, air, n_air_obs, air_r)
             if k_right > 0:
                 best_k = k_right
                 best_s = -1.0
         else:  # keep the side; only if it is closed, try the other one
             best_s = side
-            best_k = _first_free_rotation(side, n_rot, dth, cx, cy, ux, uy, length, obs_c, obs_r, clearance,
+            best_k = _first_free_rotation(side, n_rot, dth, cx, cy, ux, uy, length, pl_c, pl_r, clearance,
                                           plan_range, inside, air, n_air_obs, air_r)
             if best_k < 0:
                 best_s = -side
-                best_k = _first_free_rotation(-side, n_rot, dth, cx, cy, ux, uy, length, obs_c, obs_r, clearance,
+                best_k = _first_free_rotation(-side, n_rot, dth, cx, cy, ux, uy, length, pl_c, pl_r, clearance,
                                               plan_range, inside, air, n_air_obs, air_r)
         if best_k < 0:  # boxed in: no offset, the local law (41) alone
             continue

@@ -296,10 +296,14 @@ class SafetyParams:
     fine_turn: int = 0
     """Turn rates of a finer second grid (x 9 target speeds over [v_min, v_max]) searched only when no command
     of the first grid is admissible (0: off)."""
+    turn_bias: float = 0.0
+    """Right-hand rule (0: off, issue 18): the search adds this x (left deviation from the nominal turn rate /
+    the turn-rate limit) to a command's cost, so that of two aircraft in conflict each prefers to turn right."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
+        _check_nonnegative("turn_bias", self.turn_bias)
         for name in ("horizon", "substep", "d_uav", "speed_tau"):
             _check_positive(name, getattr(self, name))
         _check_nonnegative("d_obstacle", self.d_obstacle)
@@ -374,13 +378,28 @@ class PlannerParams:
     seeds 1..100 of scenario b (3 and 5 tried), measured on 101..300 (docs/reproducing-the-paper.md)."""
     detour_velocity: bool = False
     """Also steer the damping term toward |p^r| along the planned leg."""
+    pinch_gap: float = 0.0
+    """Closed gaps (m; 0 off, issue 18): the gap between two obstacle circles whose surfaces are closer than this is
+    closed to every group's detour (a planner-only circle fills it, :func:`swarm.detour.gap_circles`); e.g. the
+    formation's turning corridor, 4.6 m (``docs/algorithm.md`` 5.1, "Pinches")."""
+    gap_single: float = 0.0
+    """One group per gap (m; 0 off, issue 18): a gap narrower than this (and not closed by ``pinch_gap``) is open to
+    one group's detour only, the group whose centre is nearest the gap (within ``gap_single_range``); closed to
+    every other group."""
+    gap_single_range: float = 0.0
+    """Distance (m) from a gap's midpoint within which a group can hold the gap (``gap_single``); 0: ``look``."""
+    pinch_lane: float = 0.0
+    """Pinch lanes (m; 0 off, issue 18): a pair of obstacle circles whose surfaces are closer than this is treated
+    like a broken-down group sweeping through the formation at -p^r: the block rows it will cross within
+    ``give_way_horizon`` open a lane around the pair (``give_way_clear``, ``give_way_pitch``), so that no group's
+    track runs into the gap; e.g. 4.6 m, the formation's turning corridor."""
 
     def __post_init__(self) -> None:
         for name in ("period", "clearance", "look", "plan_range", "angle_step_deg", "offset_rate", "give_way_horizon",
                      "give_way_pitch"):
             _check_positive(name, getattr(self, name))
         for name in ("min_error", "release_s", "stuck_s", "progress", "failed_radius", "give_way_clear",
-                     "let_through_error", "rejoin_error"):
+                     "let_through_error", "rejoin_error", "pinch_gap", "gap_single", "gap_single_range", "pinch_lane"):
             _check_nonnegative(name, getattr(self, name))
         for name in ("enabled", "detour_velocity", "avoid_failed"):
             if not isinstance(getattr(self, name), bool):

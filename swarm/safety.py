@@ -47,8 +47,8 @@ __all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFET
            "SAFETY_SCREENED", "SAFETY_MODIFIED", "SAFETY_INFEASIBLE", "SAFETY_OUTCOMES", "safety_reach", "filter_lists",
            "safety_screen_s", "safety_resolve_s"]
 
-_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC, _FINE = range(11)
-N_SAFETY = 11
+_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC, _FINE, _TBIAS = range(12)
+N_SAFETY = 12
 
 SAFETY_SCREENED = 0
 """Outcome: nothing within reach; the nominal command flown without a prediction."""
@@ -64,9 +64,10 @@ SAFETY_OUTCOMES = ("screened", "nominal", "modified", "infeasible")
 
 def pack_safety_params(p: SafetyParams, r_uav: float) -> np.ndarray:
     """[enabled, horizon s, sub-step s, d_uav m, d_obstacle m, n_turn, speed time constant s, r_uav m,
-    refine steps, escape horizon s (0: off), fine turn rates (0: off)]."""
+    refine steps, escape horizon s (0: off), fine turn rates (0: off), turn bias (0: off)]."""
     return np.array([1.0 if p.enabled else 0.0, p.horizon, p.substep, p.d_uav, p.d_obstacle, float(p.n_turn),
-                     p.speed_tau, r_uav, float(p.refine), p.escape_horizon, float(p.fine_turn)], dtype=np.float64)
+                     p.speed_tau, r_uav, float(p.refine), p.escape_horizon, float(p.fine_turn), p.turn_bias],
+                    dtype=np.float64)
 
 
 @njit(cache=True)
@@ -285,6 +286,7 @@ def _grid_search(i: int, x0: float, y0: float, phi0: float, vi: float, turns: np
     """Step 3 of :func:`safety_filter_s` over the grid ``turns`` (rad/s) x ``speeds`` (target speeds, m/s, reached
     with time constant ``tau`` s; ``w`` the turn-rate limit): the admissible command closest to the nominal one,
     else the one with the largest margin, carried on from the state given (found, cost, n_v, n_psi, margin)."""
+    bias = sp[_TBIAS]
     for a in range(turns.shape[0]):
         npsi = turns[a]
         for b in range(speeds.shape[0]):
@@ -292,6 +294,8 @@ def _grid_search(i: int, x0: float, y0: float, phi0: float, vi: float, turns: np
             m = command_margin_s(i, x0, y0, phi0, vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
                                  lim, sp)
             cost = ((npsi - n_psi_cmd) / w) ** 2 + ((nv - n_v_cmd) * tau / (lim[1] - lim[0])) ** 2
+            if bias > 0.0 and npsi > n_psi_cmd:  # a left deviation costs more: the right-hand rule
+                cost += bias * (npsi - n_psi_cmd) / w
             if m >= 0.0:
                 if not found or cost < best_cost:
                     found = True

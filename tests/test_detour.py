@@ -211,3 +211,33 @@ def test_rejoin_error_is_validated_and_scales_as_a_length():
     with pytest.raises(ValueError, match="rejoin_error"):
         PlannerParams(rejoin_error=-1.0)
     assert factor_of(PlannerParams, "rejoin_error", 50.0, 20.0) == pytest.approx(50.0)
+
+
+def test_gap_circles_close_only_the_gaps_narrower_than_the_width() -> None:
+    from swarm.detour import gap_circles
+
+    # radii 1 and 2, centres 7 m apart: a 4 m gap between x = 1 and x = 5
+    obs_c = np.array([[0.0, 0.0], [7.0, 0.0], [30.0, 0.0]])
+    obs_r = np.array([1.0, 2.0, 1.0])
+    cc, rr = gap_circles(obs_c, obs_r, 4.6)
+    np.testing.assert_allclose(cc, [[3.0, 0.0]])
+    np.testing.assert_allclose(rr, [2.0])  # it touches both surfaces
+    assert gap_circles(obs_c, obs_r, 4.0)[1].shape == (0,)
+    assert gap_circles(obs_c, obs_r, -np.inf)[1].shape == (0,)
+
+
+def test_a_pinch_closed_to_the_planner_blocks_the_ray_through_it() -> None:
+    from swarm.detour import gap_circles
+
+    obs_c = np.array([[0.0, 10.0], [7.0, 10.0]])
+    obs_r = np.array([1.0, 2.0])
+    args = (3.0, 15.0, 0.8, NO_AIR, 0, 0.2)
+    # straight up through the middle of the 4 m gap (x = 3): 2 m from both surfaces, already blocked by the
+    # 3 m clearance; from inside the inflated circles (1.5 m below the gap) only a ray that gets deeper is blocked
+    start = (3.0, 8.5)
+    assert not _ray_blocked(*start, 0.0, 1.0, 8.0, obs_c, obs_r, *args)  # the inside rule lets it through
+    cc, rr = gap_circles(obs_c, obs_r, 4.6)
+    assert _ray_blocked(*start, 0.0, 1.0, 8.0, np.vstack([obs_c, cc]), np.concatenate([obs_r, rr]), *args)
+    assert PlannerParams().pinch_gap == 0.0 and PlannerParams().pinch_lane == 0.0 and PlannerParams().gap_single == 0.0
+    with pytest.raises(ValueError, match="pinch_lane"):
+        PlannerParams(pinch_lane=-1.0)

@@ -191,9 +191,15 @@ CHANGED: dict[str, str] = {
     "law-not-mapping": "m.yaml: law: must be a mapping, got int",
     # the field's type is checked before the dataclass's __post_init__: the message names the key as a path
     "safety-enabled": "m.yaml: safety.enabled: must be true or false, got 'on'",
-    # issue 18 added the safety layer's refine, escape_horizon and fine_turn keys
+    # issue 18 added the safety layer's refine, escape_horizon, fine_turn and turn_bias keys
     "safety-unknown": "m.yaml: safety.nope: unknown parameter (known: d_obstacle, d_uav, enabled, escape_horizon, "
-                      "fine_turn, horizon, n_turn, refine, speed_tau, substep)",
+                      "fine_turn, horizon, n_turn, refine, speed_tau, substep, turn_bias)",
+    # issue 18 added the planner's gap keys (pinch_gap, gap_single, gap_single_range, pinch_lane; all off)
+    "planner-unknown": "m.yaml: planner.nope: unknown parameter (known: angle_step_deg, avoid_failed, clearance, "
+                       "detour_velocity, enabled, failed_radius, gap_single, gap_single_range, give_way_clear, "
+                       "give_way_horizon, give_way_pitch, inside_gain, let_through_error, look, min_error, "
+                       "offset_rate, period, pinch_gap, pinch_lane, plan_range, progress, rejoin_error, release_s, "
+                       "stuck_s)",
     # issue 15 added the bring-up keys to the mavlink section: the list of allowed keys names them
     "mavlink-unknown": "m.yaml: mavlink.speed: unknown key (allowed: adapter, bringup_timeout, clock, position, profile, "
                        "require_all, signing_passphrase_env, start, timing, traffic)",
@@ -202,9 +208,11 @@ CHANGED: dict[str, str] = {
 the test's comment)."""
 
 
-ADDED_SINCE: dict[str, Any] = {"mavlink_bringup_timeout": 60.0, "mavlink_require_all": False}
-"""Mission fields added after the baseline was written (issue 15's bring-up keys), with their defaults: left out
-of the comparison when they hold the default, so every file that does not set them still compares."""
+ADDED_SINCE: dict[str, Any] = {"mavlink_bringup_timeout": 60.0, "mavlink_require_all": False, "pinch_gap": 0.0,
+                               "gap_single": 0.0, "gap_single_range": 0.0, "pinch_lane": 0.0}
+"""Fields added after the baseline was written (issue 15's bring-up keys; issue 18's planner gap keys), with their
+defaults: left out of the comparison when they hold the default, so every file that does not set them still
+compares."""
 
 
 CHANGED_SINCE = {"safety"}

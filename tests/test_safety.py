@@ -210,3 +210,17 @@ def test_a_mission_with_a_pinch_is_flagged_before_flight(tmp_path, capsys) -> No
     path.write_text(path.read_text().replace("44.0", "60.0"))
     assert load_for_cli(str(path), None, None) is not None
     assert capsys.readouterr().err == ""
+
+
+def test_turn_bias_makes_a_symmetric_head_on_turn_right() -> None:
+    """``turn_bias`` (the right-hand rule, off by default): head-on, exactly symmetric, the kept command turns
+    right (negative turn rate); without it the tie goes to the first grid command found."""
+    world = _world(1.2)
+    sp_b = pack_safety_params(SafetyParams(enabled=True, turn_bias=0.5), 0.2)
+    nv, npsi, outcome = _filter(world, 0, 0.0, 0.0, sp_b)
+    assert outcome == SAFETY_MODIFIED
+    assert npsi < 0.0
+    assert _margin(world, 0, nv, npsi) >= 0.0
+    assert pack_safety_params(SafetyParams(), 0.2)[-1] == 0.0  # off by default
+    with pytest.raises(ValueError, match="turn_bias"):
+        SafetyParams(turn_bias=-1.0)

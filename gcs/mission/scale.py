@@ -196,13 +196,14 @@ UNITS: dict[type, dict[str, tuple[Unit, str]]] = {
         "stuck_s": (S, "time"), "progress": (M, "distance"), "offset_rate": (MPS, "rate of a slot offset"),
         "avoid_failed": (NONE, _CHOICE), "failed_radius": (M, "radius"), "give_way_clear": (M, "distance"),
         "give_way_horizon": (S, "time"), "give_way_pitch": (M, "distance"), "let_through_error": (M, "distance"),
-        "rejoin_error": (M, "distance"), "detour_velocity": (NONE, _CHOICE),
+        "rejoin_error": (M, "distance"), "detour_velocity": (NONE, _CHOICE), "pinch_gap": (M, "distance"),
+        "gap_single": (M, "distance"), "gap_single_range": (M, "distance"), "pinch_lane": (M, "distance"),
     },
     SafetyParams: {
         "enabled": (NONE, _CHOICE), "horizon": (S, "prediction horizon"), "substep": (S, "prediction step"),
         "d_uav": (M, "required distance"), "d_obstacle": (M, "required gap"), "n_turn": (NONE, _COUNT),
         "speed_tau": (S, "time constant"), "refine": (NONE, _COUNT), "escape_horizon": (S, "prediction horizon"),
-        "fine_turn": (NONE, _COUNT),
+        "fine_turn": (NONE, _COUNT), "turn_bias": (NONE, "weight"),
     },
 }
 """Units of every field of every mission dataclass: ``UNITS[cls][field] = (Unit, why)``."""
