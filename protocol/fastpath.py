@@ -332,41 +332,16 @@ def scan_traffic_datagram(data: bytes, seqs: list[int] | None = None
         with the sender's system id dropped (the caller knows the link), positions
         ``(sysid, compid, (time_boot_ms, x, y, z, vx, vy, vz))`` in NED metres and m/s, and ``rest``.
     """
+    runs = scan_network_datagram(data)
+    if runs is None:
+        return [], [], True
     traffic: list[tuple[int, int, int, int, int]] = []
     positions: list[tuple[int, int, tuple[float, ...]]] = []
-    mark = 0 if seqs is None else len(seqs)
-    i = 0
-    n = len(data)
-    crc = crc16.mcrf4xx
-    while i < n:
-        if data[i] != 0xFD or i + 12 > n or data[i + 2] != 0:
-            return _gave_up(seqs, mark)
-        plen = data[i + 1]
-        end = i + 12 + plen
-        if end > n:
-            return _gave_up(seqs, mark)
-        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
-        if msgid == _ADSB_ID:
-            extra = _ADSB_EXTRA
-        elif msgid == _LPN_ID:
-            extra = _LPN_EXTRA
-        else:
-            return _gave_up(seqs, mark)
-        if crc(extra, crc(data[i + 1:i + 10 + plen], 0xFFFF)) != (data[end - 2] | (data[end - 1] << 8)):
-            return _gave_up(seqs, mark)
-        payload = data[i + 10:i + 10 + plen]
+    for _, run_traffic, run_positions, run_seqs, _ in runs:
+        traffic += run_traffic
+        positions += run_positions
         if seqs is not None:
-            seqs.append(data[i + 4] | (data[i + 5] << 8) | (data[i + 6] << 16))
-        if msgid == _ADSB_ID:
-            if plen < 20:
-                payload = payload + bytes(20 - plen)
-            icao, lat, lon, _, hdg, hv = _ADSB_HEAD.unpack_from(payload)
-            traffic.append((icao, lat, lon, hdg, hv))
-        else:
-            if plen < 28:
-                payload = payload + bytes(28 - plen)
-            positions.append((data[i + 5], data[i + 6], _LPN.unpack_from(payload)))
-        i = end
+            seqs += run_seqs
     return traffic, positions, False
 
 
@@ -431,10 +406,3 @@ def scan_network_datagram(data: bytes) -> list[SourceRun] | None:
             positions.append((sysid, compid, _LPN.unpack_from(payload)))
         i = end
     return runs
-
-
-def _gave_up(seqs: list[int] | None, mark: int) -> tuple[list[Any], list[Any], bool]:
-    """``scan_traffic_datagram``'s answer when the datagram must be parsed the normal way."""
-    if seqs is not None:
-        del seqs[mark:]
-    return [], [], True
