@@ -57,6 +57,18 @@ def _messages(datagrams: list[bytes]) -> list[object]:
     return [m for d in datagrams for m in p.feed(d)]
 
 
+def _greeted(port: int) -> _Client:
+    """A client of the endpoint on ``port`` that has said hello and heard its first datagram back."""
+    c = _Client(port)
+    try:
+        c.send(_hello())
+        c.collect(time.monotonic() + 10.0, lambda got: len(got) > 0)
+    except BaseException:
+        c.close()
+        raise
+    return c
+
+
 def _hello() -> object:
     return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
 
@@ -85,10 +97,8 @@ def test_one_port_per_network_and_joined_telemetry(sim_factory) -> None:
 
 def test_targeted_command_reaches_its_aircraft_only(sim_factory) -> None:
     sim = sim_factory(count=9, networks="9", endpoints="network", rate=10.0)
-    c = _Client(sim.ports[0])
+    c = _greeted(sim.ports[0])
     try:
-        c.send(_hello())
-        c.collect(time.monotonic() + 10.0, lambda got: len(got) > 0)
         c.send(mav.MAVLink_command_long_message(4, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
                                                 mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
         c.collect(time.monotonic() + 30.0, lambda got: any(
@@ -120,10 +130,8 @@ def test_targeted_command_reaches_its_aircraft_only(sim_factory) -> None:
 
 def test_setpoint_datagram_for_several_aircraft_is_taken_by_each(sim_factory) -> None:
     sim = sim_factory(count=9, networks="9", endpoints="network", rate=10.0)
-    c = _Client(sim.ports[0])
+    c = _greeted(sim.ports[0])
     try:
-        c.send(_hello())
-        c.collect(time.monotonic() + 10.0, lambda got: len(got) > 0)
         targets = [2, 5, 9]
         c.send(*[body_rate_setpoint(0, 0.5, 0.0, target_system=t) for t in targets])
 
