@@ -519,8 +519,6 @@ def centroid_curvature(t: np.ndarray, pos: np.ndarray, members: np.ndarray, t0: 
         the filter extrapolates), or NaN (empty set, too few records for the window, or a record without
         the position of a member: a MAVLink run whose frames were never closed).
     """
-    from scipy.signal import savgol_filter
-
     m = np.asarray(members, dtype=bool)
     if not m.any() or len(t) < 3:
         return math.nan
@@ -531,15 +529,30 @@ def centroid_curvature(t: np.ndarray, pos: np.ndarray, members: np.ndarray, t0: 
         wl += 1
     if wl > len(t) or not np.isfinite(c).all():
         return math.nan
-    d1 = savgol_filter(c, wl, polyorder, deriv=1, delta=dt, axis=0, mode="interp")
-    d2 = savgol_filter(c, wl, polyorder, deriv=2, delta=dt, axis=0, mode="interp")
-    keep = np.asarray(t) >= t0
+    d1 = _savgol_interior(c, wl, polyorder, 1, dt)
+    d2 = _savgol_interior(c, wl, polyorder, 2, dt)
     half = wl // 2
-    keep[:half] = False  # the filter's edge values are polynomial extrapolations
-    keep[len(keep) - half:] = False
+    keep = (np.asarray(t) >= t0)[half:len(t) - half]  # the filter's edge values would be extrapolations: left out
     kap = planar_curvature(d1, d2)[keep]
     kap = kap[np.isfinite(kap)]
     return float(kap.max()) if kap.size else math.nan
+
+
+def _savgol_interior(x: np.ndarray, window: int, polyorder: int, deriv: int, delta: float) -> np.ndarray:
+    """The Savitzky-Golay filter's ``deriv``-th derivative of ``x`` [R, D] along axis 0 (records ``delta`` s apart),
+    on the [R - window + 1, D] records whose whole window lies inside (records ``window // 2`` ..
+    ``R - 1 - window // 2``): at each, the derivative at its centre of the least-squares polynomial of degree
+    ``polyorder`` through the ``window`` (odd) records around it. The same coefficients as
+    ``scipy.signal.savgol_coeffs`` (without importing scipy.signal, which cost each ground station 0.7 s)."""
+    half = window // 2
+    offsets = np.arange(-half, half + 1, dtype=float)
+    vander = offsets ** np.arange(polyorder + 1).reshape(-1, 1)  # [P + 1, W]
+    rhs = np.zeros(polyorder + 1)
+    rhs[deriv] = math.factorial(deriv) / delta ** deriv
+    coeffs = np.linalg.lstsq(vander, rhs, rcond=None)[0]  # [W]: weight of the record at each offset
+    x = np.asarray(x, dtype=float)
+    windows = np.lib.stride_tricks.sliding_window_view(x, window, axis=0)  # [R - W + 1, D, W]
+    return windows @ coeffs
 
 
 def mean_path_length(path: np.ndarray, members: np.ndarray) -> float:

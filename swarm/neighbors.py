@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["neighbor_lists", "neighbor_lists_py"]
+__all__ = ["neighbor_lists", "neighbor_lists_py", "nearest_distances"]
 
 
 @njit(cache=True, inline="always")
@@ -112,3 +112,79 @@ def neighbor_lists_py(pos: np.ndarray, radius: float, active: np.ndarray | None 
         idx = np.empty(-k, dtype=np.int64)
         k = neighbor_lists(pos, act, float(radius), ptr, idx)
     return ptr, idx[:k].copy()
+
+
+@njit(cache=True)
+def _nearest_kernel(pos: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
+    """For each point ``idx[a]`` of ``pos`` [N, 2] (m), ``out[idx[a]]`` = the distance (m) to the nearest other point
+    of ``idx``. A dense grid over the points' bounding box, about one point per cell, points counting-sorted by cell;
+    each query scans rings of cells outward and stops once no cell further out can hold a closer point."""
+    m = idx.size
+    x0 = pos[idx[0], 0]
+    x1 = x0
+    y0 = pos[idx[0], 1]
+    y1 = y0
+    for a in range(1, m):
+        x = pos[idx[a], 0]
+        y = pos[idx[a], 1]
+        x0 = min(x0, x)
+        x1 = max(x1, x)
+        y0 = min(y0, y)
+        y1 = max(y1, y)
+    side = max(x1 - x0, y1 - y0)
+    g = max(1, int(math.sqrt(m)))
+    h = side / g if side > 0.0 else 1.0
+    cell = np.empty(m, dtype=np.int64)
+    start = np.zeros(g * g + 1, dtype=np.int64)
+    for a in range(m):
+        cx = min(g - 1, int((pos[idx[a], 0] - x0) / h))
+        cy = min(g - 1, int((pos[idx[a], 1] - y0) / h))
+        cell[a] = cy * g + cx
+        start[cell[a] + 1] += 1
+    for c in range(g * g):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(m, dtype=np.int64)
+    for a in range(m):
+        order[fill[cell[a]]] = a
+        fill[cell[a]] += 1
+    for a in range(m):
+        px = pos[idx[a], 0]
+        py = pos[idx[a], 1]
+        cx = cell[a] % g
+        cy = cell[a] // g
+        best = math.inf
+        r = 0
+        while r < g:
+            for yy in range(max(0, cy - r), min(g - 1, cy + r) + 1):
+                ring_row = yy == cy - r or yy == cy + r
+                xx = max(0, cx - r)
+                while xx <= min(g - 1, cx + r):
+                    c = yy * g + xx
+                    for s in range(start[c], start[c + 1]):
+                        b = order[s]
+                        if b != a:
+                            d = math.hypot(pos[idx[b], 0] - px, pos[idx[b], 1] - py)
+                            if d < best:
+                                best = d
+                    # inside the ring only its two end cells of a middle row are new
+                    if ring_row or xx == cx + r:
+                        xx += 1
+                    else:
+                        xx = cx + r
+            if best <= r * h:  # every cell further out is at least r h away
+                break
+            r += 1
+        out[idx[a]] = best
+
+
+def nearest_distances(pos: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+    """[N] distance (m) from each active point of ``pos`` [N, 2] (m, finite where active) to the nearest other
+    active one; inf where a point is inactive or has no other active point. Exact, O(N) for a bounded density
+    (compiled; it replaces a k-d tree, whose library took half a second of each ground station's start)."""
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    out = np.full(pos.shape[0], math.inf)
+    idx = np.flatnonzero(np.ones(pos.shape[0], dtype=np.bool_) if active is None else active).astype(np.int64)
+    if idx.size > 1:
+        _nearest_kernel(pos, idx, out)
+    return out

@@ -9,7 +9,7 @@ from swarm import kernels as kn
 from swarm import ufuncs as uf
 from swarm.law import DIAG_C1, DIAG_C2, DIAG_INB, DIAG_P, N_DIAG, law41_kernel, pack_law_params
 from swarm.ltm import ltm_eval
-from swarm.neighbors import neighbor_lists_py
+from swarm.neighbors import nearest_distances, neighbor_lists_py
 from swarm.params import LawParams
 from swarm.structure import build_structure, member_lists
 
@@ -201,3 +201,31 @@ def test_consensus_sign_flag():
     assert pack_law_params(prm_lit)[19] == -1.0
     with pytest.raises(ValueError):
         LawParams(consensus_sign=2)
+
+
+@pytest.mark.parametrize("layout", ["uniform", "clusters", "flat", "duplicates", "outlier"])
+def test_nearest_distances_are_the_brute_force_ones(layout: str) -> None:
+    """The station's separation check (``nearest_distances``, a grid of rings) against all pairs, on layouts that
+    stress its grid: clustered groups far apart, a degenerate flat box, repeated points, one far outlier."""
+    rng = np.random.default_rng(len(layout))
+    for n in (2, 3, 17, 360, 1000):
+        if layout == "uniform":
+            p = rng.uniform(-100.0, 100.0, (n, 2))
+        elif layout == "clusters":
+            p = rng.uniform(-1e4, 1e4, (n, 2)).round(-3) + rng.normal(0.0, 1.0, (n, 2))
+        elif layout == "flat":
+            p = rng.uniform(0.0, 1.0, (n, 2)) * [1e5, 1e-3]
+        elif layout == "duplicates":
+            p = rng.integers(0, 3, (n, 2)).astype(float)
+        else:
+            p = rng.uniform(-10.0, 10.0, (n, 2))
+            p[0] = (1e6, -1e6)
+        act = rng.random(n) < 0.8
+        act[:2] = True
+        ref = np.full(n, np.inf)
+        ii = np.flatnonzero(act)
+        d = np.hypot(p[ii, None, 0] - p[None, ii, 0], p[ii, None, 1] - p[None, ii, 1])
+        np.fill_diagonal(d, np.inf)
+        ref[ii] = d.min(axis=1)
+        assert np.array_equal(nearest_distances(p, act), ref)
+    assert np.array_equal(nearest_distances(np.zeros((1, 2))), [np.inf])

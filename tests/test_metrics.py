@@ -305,3 +305,20 @@ def test_failed_aircraft_count_as_moving_obstacles_for_t_exit() -> None:
     alive = np.ones((t.size, 2), dtype=bool)
     assert failed_contact_window(t, pos, alive, failed, 2.5) == (4.0, 6.0)
     assert all(math.isnan(x) for x in failed_contact_window(t, pos, alive, np.zeros_like(failed), 2.5))
+
+
+@pytest.mark.parametrize(("window", "order", "dt"), [(41, 3, 0.05), (5, 3, 0.1), (21, 2, 0.5)])
+def test_savgol_interior_is_scipys_filter_where_its_window_fits(window: int, order: int, dt: float) -> None:
+    """k_u_swarm's smoothing without scipy.signal: the same values as scipy's filter on every record whose window
+    lies inside the log (the edges are left out of k_u_swarm)."""
+    from scipy.signal import savgol_filter
+
+    from swarm.metrics import _savgol_interior
+
+    x = np.cumsum(np.random.default_rng(window).normal(size=(300, 2)), axis=0)
+    half = window // 2
+    for deriv in (1, 2):
+        ref = savgol_filter(x, window, order, deriv=deriv, delta=dt, axis=0, mode="interp")[half:300 - half]
+        got = _savgol_interior(x, window, order, deriv, dt)
+        assert got.shape == ref.shape
+        assert np.allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())

@@ -100,7 +100,6 @@ from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
-from scipy.spatial import cKDTree  # (at start-up: imported at the first frame, it stalled the loop 0.7 s)
 
 from gcs.controller.group import CONTROLLER_COMPONENT, gcs_sysid_of_group
 from gcs.dashboard.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
@@ -111,6 +110,7 @@ from protocol.frames import MissionOrigin
 from protocol.linkloss import LinkLoss
 from protocol.mission_xfer import MissionSender, fence_circles_to_items, route_to_items
 from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params, plan_detours
+from swarm.neighbors import nearest_distances
 
 __all__ = ["GroundStation", "StationConfig", "FRAME_RING", "warm_up"]
 
@@ -1143,7 +1143,8 @@ class GroundStation:
 
 def warm_up(planner_params: np.ndarray | None = None) -> None:
     """Compile (or load from the cache) the planner's kernel on a one-aircraft input (``planner_params``: packed
-    by :func:`swarm.detour.pack_planner_params`, default the defaults'), so that no frame waits for it."""
+    by :func:`swarm.detour.pack_planner_params`, default the defaults') and the separation check's, so that no
+    frame waits for them."""
     if planner_params is None:
         from swarm.params import PlannerParams
 
@@ -1151,19 +1152,14 @@ def warm_up(planner_params: np.ndarray | None = None) -> None:
     plan_detours(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_),
                  np.zeros(1, dtype=np.int64), np.zeros((1, 2)), np.zeros(2), np.zeros(2), np.zeros((0, 2)),
                  np.zeros(0), planner_params, np.zeros((1, N_PLAN_STATE)), np.zeros((1, 4)))
+    nearest_distances(np.zeros((2, 2)))
 
 
 def _min_distance(p: np.ndarray) -> float:
-    """Smallest pairwise distance of points [M, 2] (m)."""
-    d, _ = cKDTree(p).query(p, k=2)
-    return float(d[:, 1].min())
+    """Smallest pairwise distance of points [M, 2] (m), M >= 2."""
+    return float(nearest_distances(p).min())
 
 
 def _nearest_distances(pos: np.ndarray, live: np.ndarray) -> np.ndarray:
     """[N] distance from each live aircraft to the nearest other live one (inf where none)."""
-    out = np.full(pos.shape[0], math.inf)
-    idx = np.flatnonzero(live)
-    if idx.size > 1:
-        d, _ = cKDTree(pos[idx]).query(pos[idx], k=2)
-        out[idx] = d[:, 1]
-    return out
+    return nearest_distances(pos, live)
