@@ -66,6 +66,7 @@ import numpy as np
 
 from gcs.station.args import TLOG_CHOICES, add_station_arguments, default_out
 from gcs.station.core import GroundStation, StationConfig
+from gcs.station.spawn import ForkedProcess, fork_controller
 from gcs.station.wire import GCS_COMPID, GCS_SYSID, StationWire, overall_loss, vehicle_link_stats
 from protocol.codec import Encoder
 from protocol.connstr import Connection, companion_link, expand_connections
@@ -315,7 +316,7 @@ class StationHost:
                           for g in range(self.n_groups)]
             self.ctl_tlog = TlogWriter(out_dir / "tlog" / "controllers.tlog", append=False, buffered=True)
         self.events_f = open(out_dir / "events.jsonl", "w", encoding="utf-8")
-        self.procs: list[tuple[subprocess.Popen[bytes], list[int], Path]] = []
+        self.procs: list[tuple[ForkedProcess, list[int], Path]] = []
         self.pidfds: list[int] = []
         """One pidfd per controller process where the kernel has them: the loop learns of an exit at once."""
         self.msgs_out = 0
@@ -455,8 +456,7 @@ class StationHost:
             logf = self.out / "logs" / f"controller-{chunk[0]:02d}-{chunk[-1]:02d}.log"
             cmd = [*exe, "controller", mission_path, "--assign", str(path), "--groups", ",".join(map(str, chunk)),
                    "--parent-pid", str(os.getpid())]
-            with open(logf, "wb") as lf:
-                p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=lf, stdin=subprocess.DEVNULL)
+            p = fork_controller(cmd[3:], logf, cmd)  # (the words after `python -m gcs.cli.main`)
             self.procs.append((p, chunk, logf))
             fd = _pidfd(p.pid)
             if fd is not None:
