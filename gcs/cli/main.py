@@ -67,14 +67,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ignored while the process exits (no traceback or signal death from interpreter shutdown)."""
     words = list(sys.argv[1:] if argv is None else argv)
     if words[:1] == ["--prestart"] and len(words) >= 2:  # started before its command line: gcs.cli.prestart
+        command = words[1]
         try:
-            status = _prestart(words[1])
+            status = _prestart(command)
         except KeyboardInterrupt:
             status = 130
     else:
+        command = _command_of(words)
         status = _main(words)
     if argv is None:
         _quiet_exit()
+        if command in _FAST_EXIT_COMMANDS:
+            _exit_now(status)
     return status
 
 
@@ -105,6 +109,24 @@ def _main(words: Sequence[str]) -> int:
     except KeyboardInterrupt:
         sys.stderr.write(f"{command}: interrupted\n")
         return 130
+
+
+_FAST_EXIT_COMMANDS = frozenset({"run", "vehicles", "gcs", "controller"})
+"""The processes of a MAVLink run, which end without the interpreter's clean-up once their command has returned
+(:func:`_exit_now`): every file they write is closed by then, and tearing down numpy, numba and LLVM took each
+of them about 0.35 s of CPU, one after the other at the end of every run."""
+
+
+def _exit_now(status: int) -> None:
+    """Flush the logs and the standard streams and end the process with ``status`` at once (:func:`os._exit`)."""
+    import os
+
+    try:
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(status)
 
 
 def _quiet_exit() -> None:
