@@ -42,7 +42,7 @@ from .errors import (
 )
 
 __all__ = ["FastMessage", "FastDecoder", "HOT_MESSAGES", "scan_traffic_datagram", "scan_network_datagram",
-           "SourceRun"]
+           "SourceRun", "scan_records", "Record", "RecordRun", "RECORD_IDS", "scan_command_int", "CommandFrame"]
 
 #: Names of the messages decoded on the fast path by default.
 HOT_MESSAGES: tuple[str, ...] = (
@@ -406,3 +406,132 @@ def scan_network_datagram(data: bytes) -> list[SourceRun] | None:
             positions.append((sysid, compid, _LPN.unpack_from(payload)))
         i = end
     return runs
+
+
+# ---------------------------------------------------------------- records: what a group controller and the simulator
+# take without message objects beyond the two telemetry messages above (issue 16, the ArduPlane adapter's traffic)
+
+_GPI_ID = int(_mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+_VFR_ID = int(_mav.MAVLINK_MSG_ID_VFR_HUD)
+_ACK_ID = int(_mav.MAVLINK_MSG_ID_COMMAND_ACK)
+_HB_ID = int(_mav.MAVLINK_MSG_ID_HEARTBEAT)
+_CMD_INT_ID = int(_mav.MAVLINK_MSG_ID_COMMAND_INT)
+
+
+def _record_table() -> dict[int, tuple[bytes, struct.Struct | None, int]]:
+    """msgid -> (CRC_EXTRA byte, payload struct or None for ADSB_VEHICLE's head, full payload length)."""
+    out: dict[int, tuple[bytes, struct.Struct | None, int]] = {}
+    for cls in (_mav.MAVLink_adsb_vehicle_message, _mav.MAVLink_local_position_ned_message,
+                _mav.MAVLink_global_position_int_message, _mav.MAVLink_vfr_hud_message,
+                _mav.MAVLink_command_ack_message, _mav.MAVLink_heartbeat_message):
+        unpacker = struct.Struct(cls.unpacker.format)
+        out[int(cls.id)] = (bytes([cls.crc_extra]), None if cls.id == _ADSB_ID else unpacker, unpacker.size)
+    return out
+
+
+_RECORDS = _record_table()
+RECORD_IDS: frozenset[int] = frozenset(_RECORDS)
+"""Message ids :func:`scan_records` takes: ADSB_VEHICLE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD,
+COMMAND_ACK, HEARTBEAT."""
+
+Record = tuple[int, int, int, int, int, tuple[Any, ...]]
+"""One frame of :func:`scan_records`: ``(msgid, compid, seq, start, plen, values)``: values in wire order as
+pymavlink's payload struct unpacks them (ADSB_VEHICLE: the traffic row ``(icao, lat_e7, lon_e7, heading_cdeg,
+hor_velocity_cms)`` of :func:`scan_traffic_datagram`), ``start`` the frame's offset and ``plen`` its payload length
+(for :meth:`FastDecoder.decode_verified` of a frame the caller hands on as a message)."""
+
+RecordRun = tuple[int, list[Record], list[int], dict[tuple[int, int, int], int]]
+"""One run of :func:`scan_records`: ``(sysid, records, seqs, counts)`` as :data:`SourceRun`'s."""
+
+
+def scan_records(data: bytes) -> list[RecordRun] | None:
+    """:func:`scan_network_datagram` for the messages of :data:`RECORD_IDS`: the runs of consecutive frames from
+    one sender system, in order, each frame unpacked into a :data:`Record`.
+
+    None when any frame is not an unsigned MAVLink 2 frame of those ids with a correct CRC (or there are bytes
+    outside frames): the caller then takes the datagram the normal way (split, sift, parse), so that every frame
+    is still accounted for exactly once.
+    """
+    runs: list[RecordRun] = []
+    i = 0
+    n = len(data)
+    crc = crc16.mcrf4xx
+    table = _RECORDS
+    cur = -1
+    records: list[Record] = []
+    seqs: list[int] = []
+    counts: dict[tuple[int, int, int], int] = {}
+    while i < n:
+        if data[i] != 0xFD or i + 12 > n or data[i + 2] != 0:
+            return None
+        plen = data[i + 1]
+        end = i + 12 + plen
+        if end > n:
+            return None
+        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        entry = table.get(msgid)
+        if entry is None:
+            return None
+        extra, unpacker, full = entry
+        if crc(extra, crc(data[i + 1:i + 10 + plen], 0xFFFF)) != (data[end - 2] | (data[end - 1] << 8)):
+            return None
+        sysid = data[i + 5]
+        if sysid != cur:
+            records, seqs, counts = [], [], {}
+            runs.append((sysid, records, seqs, counts))
+            cur = sysid
+        compid = data[i + 6]
+        seq = data[i + 4]
+        seqs.append(seq | (sysid << 8) | (compid << 16))
+        key = (sysid, compid, msgid)
+        counts[key] = counts.get(key, 0) + 1
+        payload = data[i + 10:i + 10 + plen]
+        if unpacker is None:  # ADSB_VEHICLE: the head a controller uses
+            if plen < 20:
+                payload = payload + bytes(20 - plen)
+            icao, lat, lon, _, hdg, hv = _ADSB_HEAD.unpack_from(payload)
+            values: tuple[Any, ...] = (icao, lat, lon, hdg, hv)
+        else:
+            if plen < full:
+                payload = payload + bytes(full - plen)
+            values = unpacker.unpack_from(payload)
+        records.append((msgid, compid, seq, i, plen, values))
+        i = end
+    return runs
+
+
+_CMD_INT = struct.Struct(_mav.MAVLink_command_int_message.unpacker.format)  # param1..4, x, y, z, command, ts, tc,
+# frame, current, autocontinue
+_CMD_INT_EXTRA = bytes([_mav.MAVLink_command_int_message.crc_extra])
+
+CommandFrame = tuple[int, int, int, int, int, tuple[Any, ...]]
+"""One frame of :func:`scan_command_int`: ``(sysid, compid, seq, start, plen, values)``, values in wire order
+``(param1, param2, param3, param4, x, y, z, command, target_system, target_component, frame, current,
+autocontinue)``."""
+
+
+def scan_command_int(data: bytes) -> list[CommandFrame] | None:
+    """Every frame of ``data`` if it is nothing but whole unsigned MAVLink 2 COMMAND_INT frames with a correct CRC
+    (what the ArduPlane adapter sends a network each frame), unpacked without message objects; else None (the
+    caller parses the datagram the normal way)."""
+    out: list[CommandFrame] = []
+    i = 0
+    n = len(data)
+    crc = crc16.mcrf4xx
+    full = _CMD_INT.size
+    while i < n:
+        if data[i] != 0xFD or i + 12 > n or data[i + 2] != 0 or data[i + 7] != _CMD_INT_ID or data[i + 8] != 0 \
+                or data[i + 9] != 0:
+            return None
+        plen = data[i + 1]
+        end = i + 12 + plen
+        if end > n:
+            return None
+        if crc(_CMD_INT_EXTRA, crc(data[i + 1:i + 10 + plen], 0xFFFF)) != (data[end - 2] | (data[end - 1] << 8)):
+            return None
+        payload = data[i + 10:i + 10 + plen]
+        if plen < full:
+            payload = payload + bytes(full - plen)
+        out.append((data[i + 5], data[i + 6], data[i + 4], i, plen, _CMD_INT.unpack_from(payload)))
+        i = end
+    return out or None

@@ -749,6 +749,31 @@ class AutopilotCore:
             self._say_refused(i, cmd, result)
         return [self._ack(msg, cmd, result), *extra]
 
+    def guided_command_int(self, i: int, peer: Hashable, row: int, cmd: int, p: list[float], z: float,
+                           cframe: int) -> int | None:
+        """:meth:`handle_message` of a COMMAND_INT GUIDED_CHANGE_* (``cmd`` in :data:`GUIDED_COMMANDS`) already
+        decoded, for aircraft ``i`` from ``peer``, that the caller checked is powered, addressed to ``i`` and from
+        the active peer row ``row`` it has touched: applied as :meth:`_h_command` does (refusals counted and said).
+
+        Args:
+            p: param1..param4 as floats; z: the frame's z; cframe: its frame field.
+
+        Returns:
+            The MAV_RESULT of the COMMAND_ACK :meth:`_h_command` would answer with (from the requester as
+            :meth:`_ack` takes it), or None when the handler raised (logged, no answer, as :meth:`handle_message`).
+        """
+        self._row = row
+        self._peer = peer
+        try:
+            self._why = None
+            result = self._guided_command(i, None, cmd, p, z, cframe)
+            if result in (mav.MAV_RESULT_FAILED, mav.MAV_RESULT_DENIED) or self._why is not None:
+                self._say_refused(i, cmd, result)
+            return result
+        except Exception:  # a handler bug must not stop the simulation
+            log.exception("error handling %s for aircraft %d", "COMMAND_INT", i)
+            return None
+
     def _say_refused(self, i: int, command: int, result: int) -> None:
         """STATUSTEXT (WARNING) to every peer of aircraft ``i``: why ``command`` got ``result``. The GUIDED_CHANGE_*
         commands are streamed setpoints (the arduplane adapter sends them every frame): their refusals are said

@@ -52,19 +52,22 @@ from fastcrc.crc16 import mcrf4xx
 
 from protocol.batch import BatchEncoder
 from protocol.codec import Parser
+from protocol.fastpath import CommandFrame, FastDecoder, scan_command_int
 from protocol.signing import SigningConfig
 from protocol.udp import UdpMux
 
 from .autopilot import CollisionEvent
 from .clock import LockstepClock
 from .config import SimConfig, parse_networks
-from .core import AutopilotCore
+from .core import GUIDED_COMMANDS, AutopilotCore
 from .serial_links import SerialLinks, SerialPeer
 
 __all__ = ["VehicleSim"]
 
 log = logging.getLogger(__name__)
 
+_COMMAND_INT = 75
+"""MAVLINK_MSG_ID_COMMAND_INT."""
 _BURST = 256
 """Datagrams read at once from an endpoint that stayed readable since the previous poll."""
 _STOP_POLL = 0.1
@@ -114,6 +117,11 @@ class VehicleSim:
         assert sp_fields is not None
         self._sp_target_at = int(sp_fields["target_system"][1])
         """Byte offset of target_system in the SET_POSITION_TARGET_LOCAL_NED payload."""
+        self._cmd_decoder = FastDecoder(["COMMAND_INT"])
+        """Decodes a COMMAND_INT of a command datagram that the batch path hands on (:meth:`_take_commands`)."""
+        self._ack_frames: dict[tuple[int, int, int, int, int], bytes] = {}
+        """(aircraft, command, result, requester system, component) -> its COMMAND_ACK encoded with sequence
+        number 0 (:meth:`_take_commands`)."""
         self._shared = config.endpoints == "network"
         """One UDP endpoint per network (``SimConfig.endpoints``): datagrams are routed by target system."""
         nets = (parse_networks(config.networks, config.count) if self._shared
@@ -589,6 +597,11 @@ class VehicleSim:
                         pending.append((idx, data, addr, row))
                         pidx.add(idx)
                         continue
+                if batching and data[:1] == b"\xfd" and self.core.fleet.powered(idx):
+                    cmds = scan_command_int(data)
+                    if cmds is not None:
+                        self._take_commands(idx, data, addr, cmds)
+                        continue
                 self.feed(idx, data, addr)
             except Exception as exc:  # no datagram may end the simulator: log it, drop it, fly on
                 self._input_error(idx, addr, exc)
@@ -630,7 +643,77 @@ class VehicleSim:
                     return
         if pending:
             self._flush_setpoints()
+        if batching:
+            cmds = scan_command_int(data)
+            if cmds is not None:
+                self._take_commands(e, data, addr, cmds)
+                return
         self._feed_endpoint(e, data, addr)
+
+    def _take_commands(self, e: int, data: bytes, addr: Hashable, cmds: list[CommandFrame]) -> None:
+        """A datagram on endpoint ``e`` from ``addr`` that is nothing but unsigned COMMAND_INT frames with correct
+        CRCs (:func:`protocol.fastpath.scan_command_int`; the ArduPlane adapter's GUIDED_CHANGE_HEADING and _SPEED),
+        handled as :meth:`_feed_endpoint` (shared endpoints) or :meth:`feed` (one endpoint per aircraft, which the
+        caller checked is powered) would, without message objects: each GUIDED_CHANGE_* addressed to an aircraft
+        of ``e`` that has ``addr`` as an active peer goes to :meth:`AutopilotCore.guided_command_int` and is answered
+        with the same COMMAND_ACK bytes (encoded once per aircraft, command, result and requester, then numbered on
+        the link), the same counters and clock notes; every other frame is decoded as the parser would and handled
+        message by message (:meth:`_route`), in the datagram's order."""
+        self.datagrams_in += 1
+        parser = self._parsers[e]
+        st = parser.stats  # what Parser.feed counts for whole frames with good CRCs
+        st.bytes_in += len(data)
+        st.ok += len(cmds)
+        parser.last_errors = []
+        now = self._now()
+        core = self.core
+        fl = core.fleet
+        peers = core.peers
+        rows = peers.rows
+        sysmap = self._ep_sys[e]
+        fresh = self._serial_fresh
+        note = self.clock.note_fields
+        acks = self._ack_frames
+        for sysid, compid, seq, start, plen, v in cmds:
+            cmd = v[7]
+            i = sysmap.get(v[8], -1) if cmd in GUIDED_COMMANDS else -1
+            row = rows.get((i, addr)) if i >= 0 and fl.s.launched[i] and v[9] in (0, 1) else None
+            if row is None or not peers.active[row] or (fresh and addr in fresh):
+                msg = self._cmd_decoder.decode_verified(data, start, plen, _COMMAND_INT, sysid, compid, seq)
+                self._route(e, msg, addr, now)
+                continue
+            peers.last_heard[row] = now  # PeerTable.touch of an active pair
+            accepted = fl.counters["accepted_setpoints"]
+            before = int(accepted[i])
+            result = core.guided_command_int(i, addr, row, cmd, [v[0], v[1], v[2], v[3]], v[6], v[10])
+            note(i, addr, True, None, int(accepted[i]) > before)
+            if result is None:
+                continue
+            key = (i, cmd, result, sysid, compid)
+            frame = acks.get(key)
+            if frame is None:
+                if len(acks) >= 65536:
+                    acks.clear()
+                msg = self._cmd_decoder.decode_verified(data, start, plen, _COMMAND_INT, sysid, compid, seq)
+                frame = acks[key] = core.tx.encode_one(i, core._ack(msg, cmd, result))
+            self._send(i, core.number_for(row, frame), addr)
+            self.messages_out += 1
+        self._flush_outbox()
+
+    def _route(self, e: int, msg: Any, addr: Hashable, now: float) -> None:
+        """One decoded message received on endpoint ``e``, to the aircraft it is for (:meth:`_feed_endpoint`); on
+        an endpoint of one aircraft, to that aircraft (:meth:`feed`)."""
+        if not self._shared:
+            self._handle(e, msg, addr, now)
+            return
+        t = getattr(msg, "target_system", 0)
+        members = self._ep_members[e]
+        if t:
+            i = self._ep_sys[e].get(int(t))
+            self._handle(members[0] if i is None else i, msg, addr, now)
+        else:
+            for i in members:
+                self._handle(i, msg, addr, now)
 
     def _feed_endpoint(self, e: int, data: bytes, addr: Hashable) -> None:
         """Handle one datagram received on shared endpoint ``e`` from ``addr``: each message by the aircraft its
@@ -638,16 +721,8 @@ class VehicleSim:
         counted as a drop by the endpoint's first aircraft, as one aircraft counts a message for another)."""
         self.datagrams_in += 1
         now = self._now()
-        members = self._ep_members[e]
-        sysmap = self._ep_sys[e]
         for msg in self._parsers[e].feed(data):
-            t = getattr(msg, "target_system", 0)
-            if t:
-                i = sysmap.get(int(t))
-                self._handle(members[0] if i is None else i, msg, addr, now)
-            else:
-                for i in members:
-                    self._handle(i, msg, addr, now)
+            self._route(e, msg, addr, now)
         self._flush_outbox()
 
     def _input_error(self, i: int, addr: Hashable, exc: Exception) -> None:

@@ -92,7 +92,7 @@ from gcs.mission.schema import Mission
 from protocol import frames
 from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
-from protocol.fastpath import scan_network_datagram, scan_traffic_datagram
+from protocol.fastpath import FastDecoder, Record, scan_network_datagram, scan_records, scan_traffic_datagram
 from protocol.ftp import ftp_nak
 from protocol.linkloss import LinkLoss
 from protocol.mission_xfer import MissionReceiver, items_to_fence_circles, items_to_route
@@ -115,6 +115,11 @@ CONTROLLER_COMPONENT = mav.MAV_COMP_ID_ONBOARD_COMPUTER
 VEHICLE_LINK_SYSID = 250
 """System id a controller uses on its members' network."""
 
+_GPI_ID = mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_LPN_ID = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_ADSB_ID = mav.MAVLINK_MSG_ID_ADSB_VEHICLE
+_VFR_ID = mav.MAVLINK_MSG_ID_VFR_HUD
+_ACK_ID = mav.MAVLINK_MSG_ID_COMMAND_ACK
 _STEP_TIMEOUT = 0.5  # wall s before a bring-up step is re-sent
 _STEP_RETRIES = 20
 _HEARTBEAT_PERIOD = 1.0  # wall s
@@ -292,6 +297,9 @@ class GroupController:
         """The members' links' receive sieve (frames, kept, dropped unread)."""
         self._crc_extra = crc_extra_table()
         self._seqs: list[int] = []
+        self._decoder = FastDecoder()
+        """Decodes a frame of :func:`protocol.fastpath.scan_records` that :meth:`_take_records` hands on as a message
+        (the hot messages, as the host's parser decodes them)."""
         self.n_members = 0
         self.block_shape = (0, 0)
         self.route: tuple[int, float, float, float, float] | None = None
@@ -565,9 +573,116 @@ class GroupController:
             self.on_member_traffic(k, traffic, positions)
             return len(seqs), []
         out: list[tuple[Any, Any]] = []
+        runs = scan_records(data)
+        if runs is not None:  # the ArduPlane profile's telemetry and COMMAND_ACKs: no message objects
+            for sysid, records, _, _ in runs:
+                out += self._take_records(k, sysid, data, records, now)
+            return len(seqs), out
         for msg in parser.feed(data):
             out += self.on_vehicle_message(k, msg, now)
         return len(seqs), out
+
+    def on_network_frames(self, by_sysid: dict[int, int], data: bytes, now: float
+                          ) -> tuple[int, list[tuple[Any, Any]]] | None:
+        """A datagram from an address several members share (``by_sysid``: system id -> member) that
+        :meth:`on_network_data` did not take, if it holds nothing but the messages of
+        :func:`protocol.fastpath.scan_records` (ArduPlane's telemetry with ``position: global``, VFR_HUD, HEARTBEAT,
+        COMMAND_ACK): counted, sifted, noted per member's link and handled as splitting it by source and handing
+        each run to :meth:`on_member_data` would, in order (:meth:`_take_records`). Returns ``(frames, replies)``
+        as :meth:`on_member_data`, or None: the caller splits the datagram and hands each run to
+        :meth:`on_member_data`."""
+        runs = scan_records(data)
+        if runs is None:
+            return None
+        taken = 0
+        out: list[tuple[Any, Any]] = []
+        counts = self.member_counts
+        wanted = self.wanted
+        sift = self.sift
+        for sysid, records, seqs, run_counts in runs:
+            k = by_sysid.get(sysid)
+            if k is None:
+                continue
+            for key, c in run_counts.items():
+                counts[key] = counts.get(key, 0) + c
+            n = len(seqs)
+            taken += n
+            kept = [r for r in records if r[0] in wanted]
+            sift.frames += n
+            sift.kept += len(kept)
+            sift.dropped += n - len(kept)
+            m = self.members[k] if 0 <= k < len(self.members) else None
+            if m is not None:
+                self.member_link.note_frames(k, seqs, m.sysid)
+            if not kept:
+                continue
+            if all(r[0] == _ADSB_ID or r[0] == _LPN_ID for r in kept):  # on_member_data's scan_traffic_datagram
+                self.on_member_traffic(k, [r[5] for r in kept if r[0] == _ADSB_ID],
+                                       [(sysid, r[1], r[5]) for r in kept if r[0] == _LPN_ID])
+                continue
+            out += self._take_records(k, sysid, data, kept, now)
+        return taken, out
+
+    def _take_records(self, k: int, sysid: int, data: bytes, records: list[Record], now: float
+                      ) -> list[tuple[Any, Any]]:
+        """:meth:`on_vehicle_message` of each of ``records`` (frames of ``data`` from system ``sysid``, sifted and
+        wanted), in order, for member ``k``: GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ADSB_VEHICLE, VFR_HUD and a
+        COMMAND_ACK that no bring-up step waits for are applied from their values, as that method applies them;
+        anything else (HEARTBEAT, an ACK during a bring-up) is decoded as the host's parser would and handed to
+        it. Returns the replies."""
+        out: list[tuple[Any, Any]] = []
+        if not 0 <= k < len(self.members):
+            return out
+        m = self.members[k]
+        if m is None or sysid != m.sysid:
+            return out
+        glob = self.position_global
+        for msgid, compid, seq, start, plen, v in records:
+            if compid != 1:
+                continue
+            if msgid == _GPI_ID and glob:
+                ms = int(v[0])
+                if ms > m.frame_ms and self.origin is not None:
+                    m.frame_ms = ms
+                    e, n = frames.latlon_e7_to_enu(int(v[1]), int(v[2]), self.origin).reshape(2)
+                    m.x, m.y = float(e), float(n)
+                    m.vx, m.vy = float(v[6]) / 100.0, float(v[5]) / 100.0
+                    m.alt = float(v[4]) / 1000.0
+                    m.traffic, m.traffic_rx = m.traffic_rx, []
+                    m.silent = False
+                else:
+                    m.traffic_rx = []
+                continue
+            if msgid == _VFR_ID:
+                a, gs = float(v[0]), float(v[1])
+                if a > 1.0 and gs > 1.0 and 0.8 <= gs / a <= 1.5:
+                    r = gs / a
+                    m.gs_ratio = 1.0 if abs(r - 1.0) < 0.002 else r
+                continue
+            if msgid == _LPN_ID:
+                if glob:
+                    continue
+                ms = int(v[0])
+                if ms > m.frame_ms:
+                    m.frame_ms = ms
+                    m.x, m.y = float(v[2]), float(v[1])
+                    m.vx, m.vy = float(v[5]), float(v[4])
+                    m.alt = -float(v[3])
+                    m.traffic, m.traffic_rx = m.traffic_rx, []
+                    m.silent = False
+                else:
+                    m.traffic_rx = []
+                continue
+            if msgid == _ADSB_ID:
+                m.traffic_rx.append(v)
+                continue
+            if msgid == _ACK_ID and (m.failed or (m.up and not math.isnan(m.bring_t0))):  # _bringup does nothing
+                if m.up and int(v[1]) not in (mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_IN_PROGRESS):
+                    self.rejected += 1
+                continue
+            msg = self._decoder.decode_verified(data, start, plen, msgid, sysid, compid, seq)
+            out += self.on_vehicle_message(k, msg, now)
+        return out
 
     def on_network_data(self, by_sysid: dict[int, int], data: bytes) -> int | None:
         """A datagram from an address several members share (``by_sysid``: system id -> member) that holds only

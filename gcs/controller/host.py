@@ -249,6 +249,12 @@ class HostedController:
                 if taken is not None:
                     self.msgs_in += taken
                     continue
+                got = ctl.on_network_frames(by_sys, data, now)  # ArduPlane's telemetry, COMMAND_ACKs, ...
+                if got is not None:
+                    self.msgs_in += got[0]
+                    for dest, r in got[1]:
+                        self.send(dest, r)
+                    continue
                 for sysid, chunk in split_by_source(data):
                     member = by_sys.get(sysid)
                     if member is not None:
