@@ -132,7 +132,7 @@ def test_scan_records_decodes_as_pymavlink() -> None:
                 want = (ref.ICAO_address, ref.lat, ref.lon, ref.heading, ref.hor_velocity)
             assert values == want
             assert data[start + 1] == plen
-        for sysid, recs, seqs, counts in runs:
+        for _, recs, seqs, counts in runs:
             assert len(seqs) == len(recs) == sum(counts.values())
     assert taken > 100
     one = encs[1].encode(mav.MAVLink_command_ack_message(HEADING, 0, 0, 0, 250, 191))
