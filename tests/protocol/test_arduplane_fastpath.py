@@ -147,10 +147,14 @@ class _Wire(list):  # type: ignore[type-arg]
     """What a VehicleSim without sockets sends: ``(aircraft, bytes, address)`` in order."""
 
 
+_WALL = [100.0]
+"""The simulators' wall clock (s): the test moves it on before each datagram."""
+
+
 def _sim(shared: bool) -> tuple[VehicleSim, _Wire]:
     cfg = SimConfig(count=18, networks="9", endpoints="network" if shared else "aircraft", profile="arduplane",
                     rate=10.0, base_port=0, seed=2)
-    sim = VehicleSim(cfg, wall_clock=lambda: 100.0)
+    sim = VehicleSim(cfg, wall_clock=lambda: _WALL[0])
     sim._parsers = [Parser(None, fast=True) for _ in range(len(sim._ep_members))]
     wire = _Wire()
 
@@ -238,6 +242,7 @@ def _fly_both(shared: bool, seed: int, random_share: float) -> VehicleSim:
         ids = [sysid[i] for i in members]
         data = (_random_sim_datagram(enc, rng, ids) if rng.random() < random_share
                 else _adapter_datagram(enc, rng, ids))
+        _WALL[0] = 100.0 + 0.01 * f
         if shared:
             fast._take_shared(e, data, addrs[a], True)
             if fast._pending:  # a datagram of setpoints only: collected, flushed at the end of _pump
