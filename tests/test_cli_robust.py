@@ -162,6 +162,35 @@ def test_staging_commit_and_discard(tmp_path: Path) -> None:
     assert (out / "metrics.json").read_text() == "newer" and len(list(out.iterdir())) == 1
 
 
+def test_a_ctrl_c_during_the_clean_up_removes_every_temporary_file(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """A second Ctrl-C while the staged files of an interrupted write are removed (``fwswarm sim`` re-raises a
+    held one 50 ms later): every temporary file is still removed. (Seen under load: two left behind.)"""
+    out = tmp_path / "o"
+    st = OutputStaging(out)
+    for name in ("metrics.json", "trajectory.npz", "energy.npz"):
+        st.path(name).write_text("partial")
+    real_unlink = Path.unlink
+    sent: list[str] = []
+
+    def unlink_then_ctrl_c(self: Path, missing_ok: bool = False) -> None:
+        real_unlink(self, missing_ok=missing_ok)
+        if not sent:
+            sent.append(self.name)
+            os.kill(os.getpid(), signal.SIGINT)  # (Python runs the handler at the next bytecode)
+
+    monkeypatch.setattr(Path, "unlink", unlink_then_ctrl_c)
+    escaped = False
+    try:
+        st.discard()
+    except KeyboardInterrupt:  # (without the hold: raised after the first file, the others left)
+        escaped = True
+    finally:
+        monkeypatch.undo()
+    left = sorted(p.name for p in out.iterdir())
+    assert sent and left == [], (escaped, left)
+
+
 @pytest.mark.parametrize("make", ["file", "under-a-file", "proc"])
 def test_bad_out_is_refused_before_flying(tiny_file: Path, tmp_path: Path, make: str,
                                           capsys: pytest.CaptureFixture[str],

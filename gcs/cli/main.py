@@ -64,8 +64,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fwswarm`` console script; returns the exit status.
 
     ``argv`` None means the process's own command line: once the command has returned, SIGINTs are
-    ignored while the process exits (no traceback or signal death from interpreter shutdown)."""
+    ignored while the process exits (no traceback or signal death from interpreter shutdown), and the processes
+    of a MAVLink run end at once (:data:`_FAST_EXIT_COMMANDS`)."""
     words = list(sys.argv[1:] if argv is None else argv)
+    command: str | None = None
     if words[:1] == ["--prestart"] and len(words) >= 2:  # started before its command line: gcs.cli.prestart
         command = words[1]
         try:

@@ -258,10 +258,15 @@ class OutputStaging:
         return out
 
     def discard(self) -> None:
-        """Remove the staged files that were not committed."""
-        for tmp in self._tmp.values():
-            tmp.unlink(missing_ok=True)
-        self._tmp.clear()
+        """Remove the staged files that were not committed. A Ctrl-C meanwhile is held and dropped: this runs
+        while a failure or an earlier Ctrl-C is on its way out, and a second one (``fwswarm sim`` re-raises a
+        held one 50 ms later) cut the clean-up short and left temporary files behind (seen under load)."""
+        if not self._tmp:
+            return
+        with _sigint_deferred():
+            for tmp in self._tmp.values():
+                tmp.unlink(missing_ok=True)
+            self._tmp.clear()
 
 
 def metrics_dict(tr: Trajectory, ind: Indicators, collisions: list[dict[str, object]] | None = None,
@@ -429,6 +434,7 @@ def write_run(res: SimResult, out_dir: str | Path, figures: bool = True, traject
         tell(total, total, "done")
         return RunOutputs(directory=out, files=files, metrics=doc, indicators=ind)
     finally:
-        if saver is not None:  # interrupted: let the writer finish before its file is removed
-            saver.join()
+        if saver is not None:  # interrupted: let the writer finish before its file is removed (Ctrl-C held)
+            with _sigint_deferred():
+                saver.join()
         st.discard()
