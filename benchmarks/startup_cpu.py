@@ -57,7 +57,8 @@ def _cpu(pid: int) -> float | None:
 
 def _kind(pid: int) -> str:
     try:
-        words = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        # (split on blanks too: a controller forked by the station shows its command line as one string)
+        words = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").replace("\0", " ").split()
     except OSError:
         return "?"
     for w in words:
