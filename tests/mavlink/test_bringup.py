@@ -252,7 +252,10 @@ def _small_ground(tmp_path: Path, **mavlink: Any) -> Path:
 @pytest.mark.parametrize("require_all", [False, True])
 def test_gcs_names_a_vehicle_that_never_answers_and_flies_the_others(tmp_path: Path, require_all: bool) -> None:
     """Real processes: 8 SITL-like vehicles on TCP, aircraft 5's connection points at a closed port."""
-    mission = _small_ground(tmp_path, bringup_timeout=45, require_all=require_all)  # a take-off takes ~30 s
+    # a take-off takes ~30 s, within the deadline (45 s) when the others are to fly; when the run is to stop at the
+    # deadline (require_all), a short one (15 s: after the 10 s at which a group goes on without a silent member)
+    timeout = 15 if require_all else 45
+    mission = _small_ground(tmp_path, bringup_timeout=timeout, require_all=require_all)
     base = _free_port_block(9)
     dead = base + 80  # nobody listens there (the vehicles serve base .. base + 73)
     sim = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(mission), "--profile",
@@ -273,7 +276,7 @@ def test_gcs_names_a_vehicle_that_never_answers_and_flies_the_others(tmp_path: P
     finally:
         sim.terminate()
         sim.wait(10)
-    line = f"aircraft 5 (tcp:127.0.0.1:{dead}): no heartbeat for 45 s"
+    line = f"aircraft 5 (tcp:127.0.0.1:{dead}): no heartbeat for {timeout} s"
     events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
     named = [e for e in events if e["kind"] == "vehicle_lost"]
     assert [(e["who"], e["detail"]) for e in named] == [(5, line)], proc.stderr[-2000:]
@@ -281,7 +284,7 @@ def test_gcs_names_a_vehicle_that_never_answers_and_flies_the_others(tmp_path: P
     if require_all:
         assert proc.returncode == 1
         assert proc.stderr.strip().splitlines()[-1] == f"fwswarm gcs: {line} (mavlink.require_all)"
-        assert wall < 90.0  # stopped at the deadline, not after a take-off and 6 s of flight
+        assert wall < 60.0  # stopped at the deadline, not after a take-off and 6 s of flight
         assert not [e for e in events if e["kind"] == "airborne"]
         return
     assert proc.returncode == 0, proc.stderr[-2000:]
