@@ -39,12 +39,13 @@ def test_overload_watch_starts_once_and_ends_after_quiet() -> None:
 
 
 def _mission(tmp_path: Path) -> Path:
-    """sitl-ground (2 groups of 9) started in the air, 16 s of formation flight, real time (the station is stopped
-    at t = 4 s for 2 s: 10 s of flight left to catch up in)."""
+    """sitl-ground (2 groups of 9) started in the air, 24 s of formation flight, real time. (16 s was too short
+    beside two busy loops: the stop comes at the first progress line past t = 4 s, up to 5 s of wall later, and no
+    overload episode was recorded before the end.)"""
     data = yaml.safe_load(GROUND.read_text(encoding="utf-8"))
     data["name"] = "overload"
     data["mavlink"]["start"] = "air"
-    data["scale"]["pinned"]["time"]["t_end"] = 16.0
+    data["scale"]["pinned"]["time"]["t_end"] = 24.0
     path = tmp_path / "overload.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
