@@ -113,10 +113,11 @@ def _main(words: Sequence[str]) -> int:
         return 130
 
 
-_FAST_EXIT_COMMANDS = frozenset({"run", "vehicles", "gcs", "controller"})
-"""The processes of a MAVLink run, which end without the interpreter's clean-up once their command has returned
-(:func:`_exit_now`): every file they write is closed by then, and tearing down numpy, numba and LLVM took each
-of them about 0.35 s of CPU, one after the other at the end of every run."""
+_FAST_EXIT_COMMANDS = frozenset({"run", "vehicles", "gcs", "controller", "sim"})
+"""The processes of a MAVLink run and ``fwswarm sim`` (no worker pools), which end without the interpreter's
+clean-up once their command has returned (:func:`_exit_now`): every file they write is closed by then (the trajectory
+writer's thread joined), and tearing down numpy, numba and LLVM took each of them about 0.35 s of CPU, one after the
+other at the end of every run."""
 
 
 def _exit_now(status: int) -> None:
