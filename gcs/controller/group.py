@@ -494,37 +494,17 @@ class GroupController:
             return []
         name = msg.get_type()
         if name == "GLOBAL_POSITION_INT" and self.position_global:
-            ms = int(msg.time_boot_ms)
-            if ms > m.frame_ms and self.origin is not None:
-                m.frame_ms = ms
-                e, n = frames.latlon_e7_to_enu(int(msg.lat), int(msg.lon), self.origin).reshape(2)
-                m.x, m.y = float(e), float(n)
-                m.vx, m.vy = float(msg.vy) / 100.0, float(msg.vx) / 100.0
-                m.alt = float(msg.relative_alt) / 1000.0
-                m.traffic, m.traffic_rx = m.traffic_rx, []
-                m.silent = False
-            else:
-                m.traffic_rx = []
+            self._take_global(m, int(msg.time_boot_ms), int(msg.lat), int(msg.lon), float(msg.vx), float(msg.vy),
+                              float(msg.relative_alt))
             return []
         if name == "VFR_HUD":
-            a, gs = float(msg.airspeed), float(msg.groundspeed)
-            if a > 1.0 and gs > 1.0 and 0.8 <= gs / a <= 1.5:
-                r = gs / a
-                m.gs_ratio = 1.0 if abs(r - 1.0) < 0.002 else r
+            _take_speeds(m, float(msg.airspeed), float(msg.groundspeed))
             return []
         if name == "LOCAL_POSITION_NED" and self.position_global:
             return []
         if name == "LOCAL_POSITION_NED":
-            ms = int(msg.time_boot_ms)
-            if ms > m.frame_ms:
-                m.frame_ms = ms
-                m.x, m.y = float(msg.y), float(msg.x)
-                m.vx, m.vy = float(msg.vy), float(msg.vx)
-                m.alt = -float(msg.z)
-                m.traffic, m.traffic_rx = m.traffic_rx, []
-                m.silent = False
-            else:  # a frame again (a link that repeats one): the traffic before it was that frame's, not the next
-                m.traffic_rx = []
+            _take_position(m, int(msg.time_boot_ms), float(msg.y), float(msg.x), float(msg.vy), float(msg.vx),
+                           -float(msg.z))
             return []
         if name == "ADSB_VEHICLE":
             m.traffic_rx.append((int(msg.ICAO_address), int(msg.lat), int(msg.lon), int(msg.heading),
@@ -596,24 +576,13 @@ class GroupController:
             return None
         taken = 0
         out: list[tuple[Any, Any]] = []
-        counts = self.member_counts
         wanted = self.wanted
-        sift = self.sift
         for sysid, records, seqs, run_counts in runs:
             k = by_sysid.get(sysid)
             if k is None:
                 continue
-            for key, c in run_counts.items():
-                counts[key] = counts.get(key, 0) + c
-            n = len(seqs)
-            taken += n
             kept = [r for r in records if r[0] in wanted]
-            sift.frames += n
-            sift.kept += len(kept)
-            sift.dropped += n - len(kept)
-            m = self.members[k] if 0 <= k < len(self.members) else None
-            if m is not None:
-                self.member_link.note_frames(k, seqs, m.sysid)
+            taken += self._note_run(k, seqs, run_counts, len(kept))
             if not kept:
                 continue
             if all(r[0] == _ADSB_ID or r[0] == _LPN_ID for r in kept):  # on_member_data's scan_traffic_datagram
@@ -640,38 +609,15 @@ class GroupController:
         for msgid, compid, seq, start, plen, v in records:
             if compid != 1:
                 continue
-            if msgid == _GPI_ID and glob:
-                ms = int(v[0])
-                if ms > m.frame_ms and self.origin is not None:
-                    m.frame_ms = ms
-                    e, n = frames.latlon_e7_to_enu(int(v[1]), int(v[2]), self.origin).reshape(2)
-                    m.x, m.y = float(e), float(n)
-                    m.vx, m.vy = float(v[6]) / 100.0, float(v[5]) / 100.0
-                    m.alt = float(v[4]) / 1000.0
-                    m.traffic, m.traffic_rx = m.traffic_rx, []
-                    m.silent = False
-                else:
-                    m.traffic_rx = []
+            if msgid == _GPI_ID and glob:  # (time_boot_ms, lat, lon, alt, relative_alt, vx, vy, vz, hdg)
+                self._take_global(m, int(v[0]), int(v[1]), int(v[2]), float(v[5]), float(v[6]), float(v[4]))
                 continue
-            if msgid == _VFR_ID:
-                a, gs = float(v[0]), float(v[1])
-                if a > 1.0 and gs > 1.0 and 0.8 <= gs / a <= 1.5:
-                    r = gs / a
-                    m.gs_ratio = 1.0 if abs(r - 1.0) < 0.002 else r
+            if msgid == _VFR_ID:  # (airspeed, groundspeed, ...)
+                _take_speeds(m, float(v[0]), float(v[1]))
                 continue
-            if msgid == _LPN_ID:
-                if glob:
-                    continue
-                ms = int(v[0])
-                if ms > m.frame_ms:
-                    m.frame_ms = ms
-                    m.x, m.y = float(v[2]), float(v[1])
-                    m.vx, m.vy = float(v[5]), float(v[4])
-                    m.alt = -float(v[3])
-                    m.traffic, m.traffic_rx = m.traffic_rx, []
-                    m.silent = False
-                else:
-                    m.traffic_rx = []
+            if msgid == _LPN_ID:  # (time_boot_ms, x, y, z, vx, vy, vz), NED
+                if not glob:
+                    _take_position(m, int(v[0]), float(v[2]), float(v[1]), float(v[5]), float(v[4]), -float(v[3]))
                 continue
             if msgid == _ADSB_ID:
                 m.traffic_rx.append(v)
@@ -696,22 +642,39 @@ class GroupController:
         if runs is None:
             return None
         taken = 0
-        counts = self.member_counts
         for sysid, traffic, positions, seqs, run_counts in runs:
             k = by_sysid.get(sysid)
             if k is None:
                 continue
-            for key, c in run_counts.items():
-                counts[key] = counts.get(key, 0) + c
-            n = len(seqs)
-            taken += n
-            self.sift.frames += n
-            self.sift.kept += n
-            m = self.members[k] if 0 <= k < len(self.members) else None
-            if m is not None:
-                self.member_link.note_frames(k, seqs, m.sysid)
+            taken += self._note_run(k, seqs, run_counts, len(seqs))
             self.on_member_traffic(k, traffic, positions)
         return taken
+
+    def _note_run(self, k: int, seqs: list[int], run_counts: dict[tuple[int, int, int], int], kept: int) -> int:
+        """Account for one sender's run of a shared datagram, as :func:`protocol.rxfilter.sift_frames` and the
+        link's count would for the run handed to :meth:`on_member_data`: its frames per ``(sysid, compid, msgid)``,
+        the sieve's ``kept`` of its frames, its sequence numbers on member ``k``'s link. Returns its frames."""
+        counts = self.member_counts
+        for key, c in run_counts.items():
+            counts[key] = counts.get(key, 0) + c
+        n = len(seqs)
+        self.sift.frames += n
+        self.sift.kept += kept
+        self.sift.dropped += n - kept
+        m = self.members[k] if 0 <= k < len(self.members) else None
+        if m is not None:
+            self.member_link.note_frames(k, seqs, m.sysid)
+        return n
+
+    def _take_global(self, m: Member, ms: int, lat_e7: int, lon_e7: int, vn_cms: float, ve_cms: float,
+                     rel_alt_mm: float) -> None:
+        """Member ``m``'s GLOBAL_POSITION_INT of frame ``ms`` (its position from the mission's origin, in ENU):
+        as :func:`_take_position`, but not before the origin is known."""
+        if ms > m.frame_ms and self.origin is not None:
+            e, n = frames.latlon_e7_to_enu(lat_e7, lon_e7, self.origin).reshape(2)
+            _take_position(m, ms, float(e), float(n), ve_cms / 100.0, vn_cms / 100.0, rel_alt_mm / 1000.0)
+        else:
+            m.traffic_rx = []
 
     def on_member_traffic(self, k: int, traffic: list[tuple[int, int, int, int, int]],
                           positions: list[tuple[int, int, tuple[float, ...]]]) -> None:
@@ -727,18 +690,8 @@ class GroupController:
         if self.position_global:  # LOCAL_POSITION_NED is not this member's position
             return
         for sysid, compid, (ms_f, x, y, z, vx, vy, _vz) in positions:
-            if sysid != m.sysid or compid != 1:
-                continue
-            ms = int(ms_f)
-            if ms > m.frame_ms:
-                m.frame_ms = ms
-                m.x, m.y = float(y), float(x)
-                m.vx, m.vy = float(vy), float(vx)
-                m.alt = -float(z)
-                m.traffic, m.traffic_rx = m.traffic_rx, []
-                m.silent = False
-            else:  # a frame again (a link that repeats one): its traffic is not the next frame's
-                m.traffic_rx = []
+            if sysid == m.sysid and compid == 1:
+                _take_position(m, int(ms_f), float(y), float(x), float(vy), float(vx), -float(z))
 
     # ------------------------------------------------------------------ bring-up
     def _bringup(self, m: Member, now: float, reply: Any = None) -> list[tuple[Any, Any]]:
@@ -1292,6 +1245,29 @@ class GroupController:
             self.frames, self.late_frames, min(self.compute_us, 2**32 - 1), min(self.compute_us_max, 2**32 - 1),
             min(self.rejected, 65535), min(packets, 2**32 - 1), min(lost, 2**32 - 1),
             min(self.safety_outcomes[SAFETY_MODIFIED], 2**32 - 1), min(self.safety_outcomes[SAFETY_INFEASIBLE], 2**32 - 1))
+
+
+def _take_position(m: Member, ms: int, x: float, y: float, vx: float, vy: float, alt: float) -> None:
+    """Member ``m``'s report of frame ``ms`` (x, y, vx, vy ENU in m and m/s; alt m up): a new frame is its position,
+    and the traffic heard since its last report is that frame's; a frame again (a link that repeats one) leaves the
+    member as it was and drops that traffic (it was the repeated frame's, not the next)."""
+    if ms > m.frame_ms:
+        m.frame_ms = ms
+        m.x, m.y = x, y
+        m.vx, m.vy = vx, vy
+        m.alt = alt
+        m.traffic, m.traffic_rx = m.traffic_rx, []
+        m.silent = False
+    else:
+        m.traffic_rx = []
+
+
+def _take_speeds(m: Member, airspeed: float, groundspeed: float) -> None:
+    """VFR_HUD's airspeed and groundspeed (m/s): member ``m``'s groundspeed-to-airspeed ratio when both are
+    plausible (1.0 within 0.2 %)."""
+    if airspeed > 1.0 and groundspeed > 1.0 and 0.8 <= groundspeed / airspeed <= 1.5:
+        r = groundspeed / airspeed
+        m.gs_ratio = 1.0 if abs(r - 1.0) < 0.002 else r
 
 
 def _commanded_speed(m: Member, v_sp: float, lim: Any) -> float:
