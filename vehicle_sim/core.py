@@ -745,8 +745,7 @@ class AutopilotCore:
             extra.append(mav.MAVLink_message_interval_message(0, 0) if name is None else self._interval_message(name))
         else:
             result = mav.MAV_RESULT_UNSUPPORTED
-        if result in (mav.MAV_RESULT_FAILED, mav.MAV_RESULT_DENIED) or self._why is not None:
-            self._say_refused(i, cmd, result)
+        self._say_if_refused(i, cmd, result)
         return [self._ack(msg, cmd, result), *extra]
 
     def guided_command_int(self, i: int, peer: Hashable, row: int, cmd: int, p: list[float], z: float,
@@ -767,12 +766,16 @@ class AutopilotCore:
         try:
             self._why = None
             result = self._guided_command(i, None, cmd, p, z, cframe)
-            if result in (mav.MAV_RESULT_FAILED, mav.MAV_RESULT_DENIED) or self._why is not None:
-                self._say_refused(i, cmd, result)
+            self._say_if_refused(i, cmd, result)
             return result
         except Exception:  # a handler bug must not stop the simulation
             log.exception("error handling %s for aircraft %d", "COMMAND_INT", i)
             return None
+
+    def _say_if_refused(self, i: int, command: int, result: int) -> None:
+        """:meth:`_say_refused` when ``command``'s ``result`` is a refusal or a handler gave a reason (``_why``)."""
+        if result in (mav.MAV_RESULT_FAILED, mav.MAV_RESULT_DENIED) or self._why is not None:
+            self._say_refused(i, command, result)
 
     def _say_refused(self, i: int, command: int, result: int) -> None:
         """STATUSTEXT (WARNING) to every peer of aircraft ``i``: why ``command`` got ``result``. The GUIDED_CHANGE_*
