@@ -40,10 +40,6 @@ __all__ = ["ForkedProcess", "fork_controller"]
 
 log = logging.getLogger(__name__)
 
-_LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
-"""What ``fwswarm``'s entry point configures (gcs.cli.main): the controller's own format replaces it."""
-
-
 class ForkedProcess:
     """A child of this process made by :func:`fork_controller`: the :class:`subprocess.Popen` calls the station uses."""
 
@@ -158,7 +154,9 @@ def _become_controller(log_fd: int, title: Sequence[str]) -> None:
     root.handlers = []  # the station's: dropped, not closed (their files are the station's)
     root.filters = []
     root.setLevel(logging.NOTSET)
-    logging.basicConfig(level=level, format=_LOG_FORMAT, stream=sys.stderr)
+    from gcs.controller.host import LOG_FORMAT
+
+    logging.basicConfig(level=level, format=LOG_FORMAT, stream=sys.stderr)
     from setproctitle import setproctitle
 
     setproctitle(" ".join(title))
