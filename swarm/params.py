@@ -299,11 +299,20 @@ class SafetyParams:
     turn_bias: float = 0.0
     """Right-hand rule (0: off, issue 18): the search adds this x (left deviation from the nominal turn rate /
     the turn-rate limit) to a command's cost, so that of two aircraft in conflict each prefers to turn right."""
+    horizon_path: float = 0.0
+    """Path (m) the prediction covers at least (0: off, issue 18): a UAV at speed v predicts over
+    max(horizon, horizon_path / v), since at the fixed turn radius a slow aircraft needs longer to turn away."""
+    shrink: int = 0
+    """Fallback when no grid command is admissible over ``horizon`` (0: off, the largest margin; issue 18): the
+    command admissible over the longest of horizon/2, horizon/4, ... (this many halvings) closest to the nominal."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
         _check_nonnegative("turn_bias", self.turn_bias)
+        _check_nonnegative("horizon_path", self.horizon_path)
+        if isinstance(self.shrink, bool) or not isinstance(self.shrink, int) or not 0 <= self.shrink <= 6:
+            raise ValueError(f"shrink must be an integer in 0..6, got {self.shrink!r}")
         for name in ("horizon", "substep", "d_uav", "speed_tau"):
             _check_positive(name, getattr(self, name))
         _check_nonnegative("d_obstacle", self.d_obstacle)

@@ -45,10 +45,10 @@ from swarm.params import SafetyParams
 
 __all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFETY", "SAFETY_NOMINAL",
            "SAFETY_SCREENED", "SAFETY_MODIFIED", "SAFETY_INFEASIBLE", "SAFETY_OUTCOMES", "safety_reach", "filter_lists",
-           "safety_screen_s", "safety_resolve_s"]
+           "safety_screen_s", "safety_resolve_s", "horizon_s"]
 
-_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC, _FINE, _TBIAS = range(12)
-N_SAFETY = 12
+_EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC, _FINE, _TBIAS, _SHRINK, _HPATH = range(14)
+N_SAFETY = 14
 
 SAFETY_SCREENED = 0
 """Outcome: nothing within reach; the nominal command flown without a prediction."""
@@ -64,17 +64,29 @@ SAFETY_OUTCOMES = ("screened", "nominal", "modified", "infeasible")
 
 def pack_safety_params(p: SafetyParams, r_uav: float) -> np.ndarray:
     """[enabled, horizon s, sub-step s, d_uav m, d_obstacle m, n_turn, speed time constant s, r_uav m,
-    refine steps, escape horizon s (0: off), fine turn rates (0: off), turn bias (0: off)]."""
+    refine steps, escape horizon s (0: off), fine turn rates (0: off), turn bias (0: off), horizon halvings of
+    the fallback (0: off), horizon path m (0: off)]."""
     return np.array([1.0 if p.enabled else 0.0, p.horizon, p.substep, p.d_uav, p.d_obstacle, float(p.n_turn),
-                     p.speed_tau, r_uav, float(p.refine), p.escape_horizon, float(p.fine_turn), p.turn_bias],
-                    dtype=np.float64)
+                     p.speed_tau, r_uav, float(p.refine), p.escape_horizon, float(p.fine_turn), p.turn_bias,
+                     float(p.shrink), p.horizon_path], dtype=np.float64)
 
 
 @njit(cache=True)
-def safety_reach(sp: np.ndarray, v_max: float) -> float:
+def safety_reach(sp: np.ndarray, v_max: float, v_min: float) -> float:
     """Distance (m) beyond which no aircraft can matter to the layer: d_uav + 2 v_max max(horizon, escape
-    horizon)."""
-    return sp[_DUAV] + 2.0 * v_max * max(sp[_HOR], sp[_ESC])
+    horizon), the horizon the longest a UAV at ``v_min`` (m/s) predicts over (:func:`horizon_s`)."""
+    return sp[_DUAV] + 2.0 * v_max * max(horizon_s(sp, v_min), sp[_ESC])
+
+
+@njit(cache=True, inline="always")
+def horizon_s(sp: np.ndarray, v0: float) -> float:
+    """Prediction horizon (s) of a UAV flying at ``v0`` (m/s): ``horizon``, or, with ``horizon_path`` L > 0, the
+    longer of it and L / v0 (a slow aircraft turns slowly: the turn radius is the same at every speed, so the time
+    to turn out of a conflict grows as the speed falls)."""
+    hor = sp[_HOR]
+    if sp[_HPATH] > 0.0 and v0 > 0.0 and sp[_HPATH] / v0 > hor:
+        hor = sp[_HPATH] / v0
+    return hor
 
 
 @njit(cache=True)
@@ -117,7 +129,7 @@ def _anything_near(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: fl
     heading changes summed over the samples);
     an aircraft j is then harmless if the straight-line relative motion's closest approach over [0, H] is at
     least d_uav + e (in formation, parallel at the same speed, it is the spacing)."""
-    hor = sp[_HOR]
+    hor = horizon_s(sp, v0)
     d_uav = sp[_DUAV]
     v_end = v0 + n_v * hor
     if v_end > lim[1]:
@@ -184,9 +196,10 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
     (x0, y0) (m, ENU) with heading ``phi0`` (rad) and speed ``v0`` (m/s). Aircraft and obstacles that
     cannot come within the required clearance over the horizon (see :func:`_anything_near`) are skipped:
     they would only add margins >= 0, so the sign of the result, all the filter uses, is exact."""
-    steps = max(1, int(round(sp[_HOR] / sp[_SUB])))
+    hor = horizon_s(sp, v0)
+    steps = max(1, int(round(hor / sp[_SUB])))
     return _margins(i, x0, y0, phi0, v0, n_v, n_psi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim, sp,
-                    steps, steps, sp[_HOR])[0]
+                    steps, steps, hor)[0]
 
 
 @njit(cache=True, error_model="numpy")
@@ -349,6 +362,9 @@ def safety_resolve_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, ve
             i, x0, y0, phi[i], vi, fine, speeds, w, tau, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, n_v_cmd,
             n_psi_cmd, lim, sp, found, best_cost, best_v, best_p, best_m)
     if not found:
+        if int(sp[_SHRINK]) > 0:
+            return _shrink_fallback(i, x0, y0, phi[i], vi, turns, targets, tau, pos, vel, alive, nb_ptr, nb_idx,
+                                    obs_c, obs_r, lim, sp, best_v, best_p)
         return best_v, best_p, SAFETY_INFEASIBLE
     lo = 0.0  # fraction of the way from the nominal to the kept command: lo inadmissible, hi admissible
     hi = 1.0
@@ -437,3 +453,41 @@ def _resolve_escape(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel
         else:
             lo = mid
     return n_v_cmd + hi * (via_v - n_v_cmd), n_psi_cmd + hi * (via_p - n_psi_cmd), SAFETY_MODIFIED
+
+
+@njit(cache=True, error_model="numpy")
+def _shrink_fallback(i: int, x0: float, y0: float, phi0: float, vi: float, turns: np.ndarray, speeds: np.ndarray,
+                     tau: float, pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, nb_ptr: np.ndarray,
+                     nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray, lim: np.ndarray, sp: np.ndarray,
+                     best_v: float, best_p: float) -> tuple[float, float, int]:
+    """No grid command is admissible over the horizon H: of the grid commands admissible over the longest of
+    H/2, H/4, ... (``shrink`` halvings: the margin over the first samples of the same prediction), the one with
+    the largest margin over H -- the layer keeps clear for as long as it still can, and among those commands
+    takes the best margin over the whole horizon; if none is admissible even over the shortest, the largest
+    margin over H (``best_v``, ``best_p``, as without ``shrink``). Outcome ``SAFETY_INFEASIBLE``."""
+    h = sp[_SUB]
+    hor = horizon_s(sp, vi)
+    steps = max(1, int(round(hor / h)))
+    n_sh = int(sp[_SHRINK])
+    best_lvl = n_sh + 1
+    best_m = -math.inf
+    kv = best_v
+    kp = best_p
+    for a in range(turns.shape[0]):
+        npsi = turns[a]
+        for b in range(speeds.shape[0]):
+            nv = (speeds[b] - vi) / tau
+            for lvl in range(1, n_sh + 1):  # the longest horizon first
+                if lvl > best_lvl:
+                    break
+                s1 = max(1, steps >> lvl)
+                m1, m_all = _margins(i, x0, y0, phi0, vi, nv, npsi, pos, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
+                                     lim, sp, s1, steps, hor)
+                if m1 >= 0.0:
+                    if lvl < best_lvl or m_all > best_m:
+                        best_lvl = lvl
+                        best_m = m_all
+                        kv = nv
+                        kp = npsi
+                    break
+    return kv, kp, SAFETY_INFEASIBLE

@@ -191,9 +191,9 @@ CHANGED: dict[str, str] = {
     "law-not-mapping": "m.yaml: law: must be a mapping, got int",
     # the field's type is checked before the dataclass's __post_init__: the message names the key as a path
     "safety-enabled": "m.yaml: safety.enabled: must be true or false, got 'on'",
-    # issue 18 added the safety layer's refine, escape_horizon, fine_turn and turn_bias keys
+    # issue 18 added the safety layer's refine, escape_horizon, fine_turn, turn_bias, horizon_path and shrink keys
     "safety-unknown": "m.yaml: safety.nope: unknown parameter (known: d_obstacle, d_uav, enabled, escape_horizon, "
-                      "fine_turn, horizon, n_turn, refine, speed_tau, substep, turn_bias)",
+                      "fine_turn, horizon, horizon_path, n_turn, refine, shrink, speed_tau, substep, turn_bias)",
     # issue 18 added the planner's gap keys (pinch_gap, gap_single, gap_single_range, pinch_lane; all off)
     "planner-unknown": "m.yaml: planner.nope: unknown parameter (known: angle_step_deg, avoid_failed, clearance, "
                        "detour_velocity, enabled, failed_radius, gap_single, gap_single_range, give_way_clear, "

@@ -19,8 +19,10 @@ from swarm.safety import (
     SAFETY_SCREENED,
     command_margin_s,
     filter_lists,
+    horizon_s,
     pack_safety_params,
     safety_filter_s,
+    safety_reach,
 )
 from vehicle_sim.airframe import AirframeLimits, limits_array
 
@@ -221,6 +223,56 @@ def test_turn_bias_makes_a_symmetric_head_on_turn_right() -> None:
     assert outcome == SAFETY_MODIFIED
     assert npsi < 0.0
     assert _margin(world, 0, nv, npsi) >= 0.0
-    assert pack_safety_params(SafetyParams(), 0.2)[-1] == 0.0  # off by default
+    assert pack_safety_params(SafetyParams(), 0.2)[11] == 0.0  # off by default
     with pytest.raises(ValueError, match="turn_bias"):
         SafetyParams(turn_bias=-1.0)
+
+
+def _world_ab(gap: float, speed_a: float, speed_b: float):
+    """Head-on: A at the origin flying east at ``speed_a``, B ``gap`` m east of it flying west at ``speed_b``."""
+    pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r = _world(gap)
+    v = np.array([speed_a, speed_b])
+    vel = v[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    return pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r
+
+
+def test_horizon_path_sees_a_slow_head_on_while_there_is_room_to_turn() -> None:
+    """``horizon_path`` L (off by default): a UAV at speed v predicts over max(horizon, L / v). Head-on, both at
+    v_min (closing at 0.4 m/s) and 1.2 m apart: over 1 s the straight-line closest approach is 0.8 m, so the layer
+    screens the pair out and would see the conflict only at 0.85 m, less than the ~1.1 m two turns of radius
+    R_min need; with L = 0.4 m (2 s at v_min) it is seen now, and the kept command is admissible over 2 s. At
+    0.4 m/s and above the horizon is the 1 s of the default."""
+    sp_l = pack_safety_params(SafetyParams(enabled=True, horizon_path=0.4), 0.2)
+    world = _world(1.2, speed=0.2)
+    assert _filter(world, 0, 0.0, 0.0) == (0.0, 0.0, SAFETY_SCREENED)
+    nv, npsi, outcome = _filter(world, 0, 0.0, 0.0, sp_l)
+    assert outcome == SAFETY_MODIFIED
+    assert _margin(world, 0, 0.0, 0.0, sp_l) < 0.0 <= _margin(world, 0, nv, npsi, sp_l)
+    assert horizon_s(sp_l, 0.2) == pytest.approx(2.0) and horizon_s(SP, 0.2) == 1.0
+    assert horizon_s(sp_l, 0.4) == horizon_s(sp_l, 1.0) == 1.0
+    # the layer's lists must reach what a slow UAV predicts: 2 v_max x 2 s beyond d_uav
+    assert safety_reach(sp_l, 1.0, 0.2) == pytest.approx(0.45 + 4.0) and safety_reach(SP, 1.0, 0.2) == 2.45
+    assert pack_safety_params(SafetyParams(), 0.2)[13] == 0.0  # off by default
+    with pytest.raises(ValueError, match="horizon_path"):
+        SafetyParams(horizon_path=-0.1)
+
+
+def test_shrink_keeps_clear_for_longest_when_nothing_is_admissible() -> None:
+    """``shrink`` n (off by default): when no grid command is admissible over H, the layer flies, of the commands
+    admissible over the longest of H/2 .. H/2^n, the one with the largest margin over H. A at v_min head-on with
+    B at v_max 1.2 m away: nothing is admissible over 1 s; the default's largest-margin command is already
+    inadmissible over 0.5 s, the kept one is not."""
+    sp_s = pack_safety_params(SafetyParams(enabled=True, shrink=3), 0.2)
+    sp_half = pack_safety_params(SafetyParams(enabled=True, horizon=0.5), 0.2)
+    world = _world_ab(1.2, 0.2, 1.0)
+    nv0, npsi0, out0 = _filter(world, 0, 0.0, 0.0)
+    nv, npsi, out = _filter(world, 0, 0.0, 0.0, sp_s)
+    assert out0 == out == SAFETY_INFEASIBLE
+    assert _margin(world, 0, nv0, npsi0, sp_half) < 0.0 <= _margin(world, 0, nv, npsi, sp_half)
+    assert _margin(world, 0, nv, npsi) < 0.0  # still infeasible over the whole horizon
+    # where a command admissible over 1 s exists (head-on at 0.5 m/s each, 1.2 m apart), shrink changes nothing
+    kept = _filter(_world(1.2), 0, 0.0, 0.0)
+    assert kept[2] == SAFETY_MODIFIED and _filter(_world(1.2), 0, 0.0, 0.0, sp_s) == kept
+    assert pack_safety_params(SafetyParams(), 0.2)[12] == 0.0
+    with pytest.raises(ValueError, match="shrink"):
+        SafetyParams(shrink=7)

@@ -244,7 +244,7 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
     v_max = fp.lim[0, LIM_V_MAX]
     safety_on = safety_prm.shape[0] > 0 and safety_prm[0] > 0.5
     skin = 2.0 * v_max * dt * REBUILD
-    sf_reach = safety_reach(safety_prm, v_max) if safety_on else 0.0
+    sf_reach = safety_reach(safety_prm, v_max, v_min) if safety_on else 0.0
     pairs_ok = cfg.search >= max(2.0, 5.0 * fp.d_coll)  # the controller lists cover the tracked range
     for k in range(k0, k1):
         t = k * dt

@@ -203,7 +203,8 @@ UNITS: dict[type, dict[str, tuple[Unit, str]]] = {
         "enabled": (NONE, _CHOICE), "horizon": (S, "prediction horizon"), "substep": (S, "prediction step"),
         "d_uav": (M, "required distance"), "d_obstacle": (M, "required gap"), "n_turn": (NONE, _COUNT),
         "speed_tau": (S, "time constant"), "refine": (NONE, _COUNT), "escape_horizon": (S, "prediction horizon"),
-        "fine_turn": (NONE, _COUNT), "turn_bias": (NONE, "weight"),
+        "fine_turn": (NONE, _COUNT), "turn_bias": (NONE, "weight"), "shrink": (NONE, _COUNT),
+        "horizon_path": (M, "path length"),
     },
 }
 """Units of every field of every mission dataclass: ``UNITS[cls][field] = (Unit, why)``."""
