@@ -24,6 +24,11 @@ The layer is inactive until a conflict is predicted:
    bisection of ``refine`` steps finds the admissible command on that segment closest to the
    nominal one, so that the layer bends the law's command no more than it must.
 
+Two keys, off by default, change the horizon and the fallback (issue 18): ``horizon_path`` L makes a UAV at speed v
+predict over max(horizon, L / v) in every step (:func:`horizon_s`: at the fixed turn radius a slow aircraft needs
+longer to turn away), and ``shrink`` n replaces the largest-margin fallback of step 3 by the command admissible over
+the longest of horizon / 2 .. horizon / 2^n with the largest margin over the horizon.
+
 Uses what a UAV's own sensing gives (positions and velocities of the aircraft within reach, the
 obstacle circles); nothing of the formation or the planner. The same compiled function serves
 the in-process engine and the MAVLink group controller (from its members' telemetry and the
@@ -394,9 +399,9 @@ def _resolve_escape(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel
     y0 = pos[i, 1]
     vi = v[i]
     h = sp[_SUB]
-    s1 = max(1, int(round(sp[_HOR] / h)))
+    s1 = max(1, int(round(horizon_s(sp, vi) / h)))
     s2 = max(s1, int(round(sp[_ESC] / h)))
-    e_hor = sp[_ESC]
+    e_hor = max(sp[_ESC], horizon_s(sp, vi))
     w = min(lim[3], vi / lim[2], lim[4] / vi)  # the turn-rate limit at the current speed
     nt = int(sp[_NTURN])
     tau = sp[_TSPEED]
