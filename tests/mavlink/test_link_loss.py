@@ -11,12 +11,13 @@ A second relay drops the same share on another aircraft's link to its group cont
 controller counts the gaps there and reports them in FWSWARM_GROUP_STATUS (``member_packets_lost``), which
 the station puts into ``metrics.json``.
 
-The run is in real time (x2): lockstep would wait for every lost position report. Real time is what makes the
+The run is in real time (x1): lockstep would wait for every lost position report. Real time is what makes the
 test depend on the machine: a controller starved of CPU answers late and the formation (1.5 m apart) can
-collide. So it flies at x2, not x4 (half the simulated seconds lost for the same starved wall second; the
-flight takes 25 s of wall time), the simulator waits up to 600 s for the controllers to come up (their
-start-up took over 120 s under a load average of 20, with a cold numba cache), and the run's wall limit is
-600 s; the numbers the test checks are counts in simulated time, which do not depend on the speed-up.
+collide. So it flies at x1, not faster (at x2 the relays in this process, starved for 0.5 s of wall time, made
+the victim silent; the flight, :data:`FLIGHT_S`, takes 30 s of wall time), the simulator waits up to 600 s for
+the controllers to come up (their start-up took over 120 s under a load average of 20, with a cold numba cache),
+and the run's wall limit is 900 s; the numbers the test checks are counts in simulated time, which do not depend
+on the speed-up.
 """
 
 from __future__ import annotations
@@ -43,8 +44,12 @@ N = 18
 VICTIM = 7  # its link to the station loses packets
 CTL_VICTIM = 12  # its link to its group controller (group 1) loses packets
 DROP = 0.3
+FLIGHT_S = 30.0
+"""Seconds of formation flight (simulated = wall: x1): mini.yaml's t_end, 50 s, shortened (the suite's wall time;
+measured at 30 s: 716-723 frames relayed from the victim, 216-221 of them dropped, 199 dropped on the controller
+link, 70 position reports in the victim's last 5 s)."""
 START_LIMIT = 600  # wall s: the simulator's wait for the controllers (--start-timeout), and for its port file
-RUN_LIMIT = 900.0  # wall s for the ground station's run (50 s of flight at x1 after the bring-up; at x2 the relays
+RUN_LIMIT = 900.0  # wall s for the ground station's run (FLIGHT_S at x1 after the bring-up; at x2 the relays
 # in this process, starved for 0.5 s wall on a loaded machine, made the victim silent for the station's 1 s)
 
 
@@ -109,15 +114,17 @@ class _LossyRelay:
 
 def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path) -> None:
     out = tmp_path
+    mission = out / "mini.yaml"  # the reduced mission, FLIGHT_S long
+    mission.write_text(MINI.read_text(encoding="utf-8").replace("t_end: 50.0", f"t_end: {FLIGHT_S}"), encoding="utf-8")
     base = free_base(socket.SOCK_DGRAM, (0, 2), N)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # the station's port for the victim
         s.bind(("127.0.0.1", 0))
         station_port = s.getsockname()[1]
     ports = out / "vehicle-ports.json"
     sim = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(MINI), "--rate", "20", "--base-port", "0",
-         "--clock", "realtime", "--speedup", "1", "--duration", "60", "--udp-client-base", str(base),
-         "--wait-controllers", str(N), "--start-timeout", str(START_LIMIT),
+        [sys.executable, "-m", "gcs.cli.main", "vehicles", "--mission", str(mission), "--rate", "20",
+         "--base-port", "0", "--clock", "realtime", "--speedup", "1", "--duration", str(FLIGHT_S + 10),
+         "--udp-client-base", str(base), "--wait-controllers", str(N), "--start-timeout", str(START_LIMIT),
          "--ports-file", str(ports), "--truth", str(out / "sim_truth.json")],
         stdout=subprocess.DEVNULL, stderr=open(out / "vehicles.log", "wb"), stdin=subprocess.DEVNULL,
         start_new_session=True)
@@ -134,7 +141,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
         links = [f"udpin:127.0.0.1:{base + 10 * i if i != VICTIM else station_port}" for i in range(N)]
         ctl = [f"udpin:127.0.0.1:{base + 10 * i + 2 if i != CTL_VICTIM else ctl_port}" for i in range(N)]
         proc = subprocess.run(
-            [sys.executable, "-m", "gcs.cli.main", "gcs", str(MINI), "--clock", "realtime", "--no-dashboard",
+            [sys.executable, "-m", "gcs.cli.main", "gcs", str(mission), "--clock", "realtime", "--no-dashboard",
              "--no-figures", "--tlog", "all", "--out", str(out / "run"), "--vehicles", *links, "--controller-links",
              *ctl],
             capture_output=True, text=True, timeout=RUN_LIMIT, start_new_session=True)
@@ -160,7 +167,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
     seen = [(t, drop, k) for t, drop, k in relay.log if t0 < t < t1]
     dropped = sum(k for _, drop, k in seen if drop)
     sent = sum(k for _, _, k in seen)
-    assert sent > 800 and dropped > 150, (sent, dropped)
+    assert sent > 480 and dropped > 150, (sent, dropped)  # (> 16 frames a second, as > 800 in 50 s)
     lost = vl["vehicle_link_packets_lost"]
     assert abs(lost - dropped) <= 20 + 0.01 * vl["vehicle_link_packets_received"], (lost, dropped)
     assert abs(vl["vehicle_link_loss_worst"] - dropped / sent) < 0.02, (vl, dropped, sent)
@@ -207,7 +214,7 @@ def test_the_station_measures_the_loss_of_one_lossy_vehicle_link(tmp_path: Path)
               if frame[0] == 0xFD and frame[5] == 2 and frame[6] == 191
               and frame[7] | frame[8] << 8 | frame[9] << 16 == 54804]  # FWSWARM_GROUP_STATUS of group 1
     dropped = sum(k for t, drop, k in ctl_relay.log if drop and status[0] < t < status[-1])
-    assert dropped > 150, dropped
+    assert dropped > 90, dropped  # (> 3 a second, as > 150 in 50 s)
     assert 0.8 * dropped <= g1["member_packets_lost"] <= dropped + 20, (g1, dropped)
     g0 = m["controllers"]["groups"]["0"]
     assert g0["member_packets_lost"] <= 0.01 * g0["member_packets"], g0
