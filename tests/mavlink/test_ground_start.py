@@ -281,11 +281,17 @@ def test_the_formation_flight_starts_where_the_take_off_left_the_aircraft() -> N
 
 
 # ---------------------------------------------------------------- the whole mission, real processes
+FORMATION_S = 15.0
+"""Seconds of formation flight after the take-off (the mission's t_end is 30 s: shortened for the suite's wall time)."""
+
+
 @pytest.fixture(scope="module")
 def ground_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
-    """sitl-ground.yaml against SITL-like vehicles: ~25 s of take-off, then 30 s of formation (~60 s of wall time)."""
+    """sitl-ground.yaml against SITL-like vehicles: ~25 s of take-off, then :data:`FORMATION_S` of formation (~45 s
+    of wall time)."""
     out = tmp_path_factory.mktemp("ground") / "out"
-    return out, fwswarm_run(GROUND, out, "--profile", "arduplane-sitl", "--tlog", "all", timeout=600)
+    return out, fwswarm_run(GROUND, out, "--profile", "arduplane-sitl", "--tlog", "all", "--t-end", str(FORMATION_S),
+                            timeout=600)
 
 
 def _tlog_states(path: Path) -> tuple[dict[int, list[tuple[int, bool, int]]], dict[int, list[float]]]:
@@ -333,10 +339,10 @@ def test_the_swarm_takes_off_from_the_ground_and_flies(
             names = [c for c, _, _ in seq]
             assert names.index(13) < names.index(15) and names[-1] == 15, (net, s, seq)
             assert alts[s][0] == 0.0 and 89.5 <= max(alts[s]) <= 100.5 and alts[s][-1] >= 89.5, (net, s)
-    # the formation flight: 30 s in formation, never near a collision
+    # the formation flight: FORMATION_S in formation, never near a collision
     mission = load_mission(GROUND)
     tr = load_trajectory(out / "trajectory.npz")
-    assert tr.t[-1] > 29.0
+    assert tr.t[-1] > FORMATION_S - 1.0
     d = np.linalg.norm(tr.pos[:, :, None, :] - tr.pos[:, None, :, :], axis=3)
     d[:, np.arange(18), np.arange(18)] = np.inf
     assert np.nanmin(d) > 1.5 * mission.metrics.d_coll
