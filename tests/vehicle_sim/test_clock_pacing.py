@@ -158,14 +158,20 @@ def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
                 time.sleep(0.02)
             assert sim.clock.controlled() == 2
         # the machine's own delay first: a new station's answer time without a flood (the worst of three), a few
-        # ms on an idle machine; the flood may add at most 1 s to it (the bound was a flat 0.5 s, which a
+        # ms on an idle machine; the flood may add at most 1 s to it, and the time the flood itself took to send
+        # (the simulator reads it meanwhile, in this process: what it has not read by the flood's end takes about
+        # as long again on a loaded machine; 0.1-0.2 s on an idle one). The bound was a flat 0.5 s, which a
         # loaded machine alone exceeds: 0.65-0.88 s after the flood at a load average of 15-25 on 2 cores; then
-        # 0.5 s + twice the base, exceeded by 0.02 s with 4 test workers beside a paper run; a flood that held
-        # the endpoint would take seconds)
+        # 0.5 s + twice the base, exceeded by 0.02 s with 4 test workers beside a paper run; then 1 s + twice
+        # the base, exceeded (1.25-1.83 s) in the suite beside the other tenant's sweeps or two busy loops; a
+        # flood that held the endpoint would take seconds
         base = max(_answer_time(sim.ports[0]) for _ in range(3))
+        t0 = time.monotonic()
         _flood(sim.ports[0])
+        sending = time.monotonic() - t0
         dt = _answer_time(sim.ports[0])
-        assert dt < 1.0 + 2.0 * base, f"GCS answered after {dt:.2f} s (without a flood: {base:.3f} s)"
+        assert dt < 1.0 + 2.0 * base + sending, \
+            f"GCS answered after {dt:.2f} s (without a flood: {base:.3f} s; the flood took {sending:.2f} s to send)"
         assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
     finally:
         if ctl is not None:
