@@ -56,10 +56,13 @@ class EchoController:
         system_id: our MAVLink system id.
         signing: sign our messages with this config.
         record: keep every datagram received, per aircraft, in :attr:`received`.
+        until_ms: answer only frames up to this simulated time (ms; None: every frame), then fall silent while
+            still sending HEARTBEATs -- a silence at a fixed frame however fast the simulator runs.
     """
 
     def __init__(self, ports: Sequence[int], host: str = "127.0.0.1", policy: Policy | None = None,
-                 system_id: int = 250, signing: SigningConfig | None = None, record: bool = False) -> None:
+                 system_id: int = 250, signing: SigningConfig | None = None, record: bool = False,
+                 until_ms: int | None = None) -> None:
         self.addrs = [(host, int(p)) for p in ports]
         self._index = {a: k for k, a in enumerate(self.addrs)}
         self.policy: Policy = policy or (lambda k, ms: body_rate_setpoint(ms, 0.6, 0.0))
@@ -74,6 +77,7 @@ class EchoController:
         self.received: list[list[bytes]] = [[] for _ in ports]
         self.messages: list[list[Any]] = [[] for _ in ports]
         self.record = record
+        self.until_ms = until_ms
         self.answers = 0
 
     def start(self) -> EchoController:
@@ -125,7 +129,7 @@ class EchoController:
                     if self.record:
                         self.messages[k].append(m)
                     tb = getattr(m, "time_boot_ms", None)
-                    if tb is not None and tb > self.last_ms[k]:
+                    if tb is not None and tb > self.last_ms[k] and (self.until_ms is None or tb <= self.until_ms):
                         self.last_ms[k] = tb
                         self._sock.sendto(self._enc.encode(self.policy(k, tb)), self.addrs[k])
                         self.answers += 1

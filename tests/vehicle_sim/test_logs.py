@@ -72,7 +72,9 @@ def test_fleet_failsafe_of_360_aircraft_is_one_line(caplog: pytest.LogCaptureFix
 
 def test_vehicles_log_has_bring_up_at_info_and_ends_without_repeats(tmp_path: Path) -> None:
     """``fwswarm vehicles`` (no -v) with 9 aircraft whose controller answers 1 s of simulated time, then falls
-    silent: its stderr has the bring-up steps at INFO and one line for the 9 silent controllers."""
+    silent: its stderr has the bring-up steps at INFO and one line for the 9 silent controllers. (The controller
+    stops answering at 1 s itself: a test thread that closed it on seeing 1 s was too late on a loaded machine,
+    where the free-running clock flew all 3 s first.)"""
     ports_file = tmp_path / "ports.json"
     proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "vehicles", "--count", "9", "--base-port", "0",
                              "--wait-controllers", "9", "--lockstep-timeout", "0.5", "--speedup", "4",
@@ -82,7 +84,7 @@ def test_vehicles_log_has_bring_up_at_info_and_ends_without_repeats(tmp_path: Pa
         while not ports_file.exists():
             assert proc.poll() is None and time.monotonic() < end, "the simulator did not bind its ports"
             time.sleep(0.05)
-        with EchoController(json.loads(ports_file.read_text())["ports"]) as ctl:
+        with EchoController(json.loads(ports_file.read_text())["ports"], until_ms=1000) as ctl:
             end = time.monotonic() + 120
             while min(ctl.last_ms) < 1000 and time.monotonic() < end:
                 time.sleep(0.05)
