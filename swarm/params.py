@@ -303,8 +303,9 @@ class SafetyParams:
     """Path (m) the prediction covers at least (0: off, issue 18): a UAV at speed v predicts over
     max(horizon, horizon_path / v), since at the fixed turn radius a slow aircraft needs longer to turn away."""
     shrink: int = 0
-    """Fallback when no grid command is admissible over ``horizon`` (0: off, the largest margin; issue 18): the
-    command admissible over the longest of horizon/2, horizon/4, ... (this many halvings) closest to the nominal."""
+    """Fallback when no grid command is admissible over ``horizon`` (0: off, the largest margin; issue 18): of the
+    commands admissible over the longest of horizon/2, horizon/4, ... (this many halvings), the one with the largest
+    margin over the horizon."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
