@@ -15,7 +15,7 @@ The layer is inactive until a conflict is predicted:
    whose straight-line closest approach over the horizon is at least d_uav + e, and an obstacle
    farther than the UAV can fly in the horizon, cannot make the margin negative. If every one is
    like that, the nominal command is flown unchanged. In open air and in formation (parallel
-   neighbours 1.5 m apart) this is the only work (:func:`safety_screen_s`).
+   neighbours 1.5 m apart) this is the only work (:func:`safety_screen_many`).
 2. **Check**: otherwise the nominal command's margin is predicted; a margin >= 0 is flown as it is.
 3. **Search**: otherwise a grid of turn rates (``n_turn`` values over [-w_lim, w_lim]) x target
    speeds (v_min, between, current, between, v_max) is evaluated; the admissible command
@@ -50,7 +50,7 @@ from swarm.params import SafetyParams
 
 __all__ = ["pack_safety_params", "safety_filter_s", "command_margin_s", "N_SAFETY", "SAFETY_NOMINAL",
            "SAFETY_SCREENED", "SAFETY_MODIFIED", "SAFETY_INFEASIBLE", "SAFETY_OUTCOMES", "safety_reach", "filter_lists",
-           "safety_screen_s", "safety_resolve_s", "horizon_s"]
+           "safety_screen_s", "safety_screen_many", "safety_resolve_s", "horizon_s"]
 
 _EN, _HOR, _SUB, _DUAV, _DOBS, _NTURN, _TSPEED, _RUAV, _REFINE, _ESC, _FINE, _TBIAS, _SHRINK, _HPATH = range(14)
 N_SAFETY = 14
@@ -122,75 +122,122 @@ def _speed_bound(v0: float, n_v: float, horizon: float, lim: np.ndarray) -> floa
     return v0 if v0 > v1 else v1
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _anything_near(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: float, n_psi: float, speed: np.ndarray,
-                   pos: np.ndarray, vel: np.ndarray, alive: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray,
-                   obs_c: np.ndarray, obs_r: np.ndarray, lim: np.ndarray, sp: np.ndarray) -> bool:
-    """True if an aircraft or obstacle could come within the required clearance of UAV ``i`` within the horizon
-    under the command (n_v, n_psi) (aircraft straight on); False proves the command's margin >= 0.
+@njit(cache=True, error_model="numpy")
+def safety_screen_many(rows: np.ndarray, n_v_cmd: np.ndarray, n_psi_cmd: np.ndarray, pos: np.ndarray, phi: np.ndarray,
+                       v: np.ndarray, vel: np.ndarray, alive: np.ndarray, nb_ptr: np.ndarray, nb_idx: np.ndarray,
+                       obs_c: np.ndarray, obs_r: np.ndarray, lim: np.ndarray, sp: np.ndarray, near: np.ndarray) -> int:
+    """Step 1 for many UAVs in one call: ``near[t]`` = True if an aircraft or obstacle could come within the
+    required clearance of UAV ``i = rows[t]`` within the horizon under its command (``n_v_cmd[i]``,
+    ``n_psi_cmd[i]``; [N] arrays indexed by aircraft) with every other aircraft straight on -- then
+    :func:`safety_resolve_s` must look at it --, False when that is proved impossible (the command's margin is
+    >= 0: it is flown unchanged, outcome ``SAFETY_SCREENED``). Returns how many are True. ``lim``: [1, 6] (every
+    UAV) or [N, 6] :func:`swarm.airframe.limits_array` rows; the other arguments as for :func:`safety_filter_s`.
 
     The UAV's predicted path leaves the straight line x0 + t v0 (cos phi0, sin phi0) by at most
     e = |v_end - v0| H + v_bound min(|n_psi|, w_max) H (H + h) / 2 over the horizon H sampled every h (speed and
     heading changes summed over the samples);
     an aircraft j is then harmless if the straight-line relative motion's closest approach over [0, H] is at
-    least d_uav + e (in formation, parallel at the same speed, it is the spacing)."""
-    hor = horizon_s(sp, v0)
+    least d_uav + e (in formation, parallel at the same speed, it is the spacing).
+
+    The loop over UAVs is here, in one compiled function, rather than one call per UAV: each call of a compiled
+    function with array arguments pays reference counting per array, which cost more than the screen itself
+    (paper b: 2.7 million screens)."""
     d_uav = sp[_DUAV]
-    v_end = v0 + n_v * hor
-    if v_end > lim[1]:
-        v_end = lim[1]
-    elif v_end < lim[0]:
-        v_end = lim[0]
-    v_bound = v0 if v0 > v_end else v_end
-    w = min(abs(n_psi), lim[3])
-    dev = abs(v_end - v0) * hor + 0.5 * v_bound * w * hor * (hor + sp[_SUB])
-    need = d_uav + dev + 1e-9  # 1e-9 m: round-off of the closed form against the sampled prediction
-    ux = v0 * math.cos(phi0)
-    uy = v0 * math.sin(phi0)
-    reach = d_uav + v_bound * hor + 1e-9
-    for e in range(nb_ptr[i], nb_ptr[i + 1]):
-        j = nb_idx[e]
-        if j == i or not alive[j]:
-            continue
-        dx = pos[j, 0] - x0
-        dy = pos[j, 1] - y0
-        far = reach + speed[j] * hor
-        d2 = dx * dx + dy * dy
-        if d2 >= far * far:
-            continue
-        wx = vel[j, 0] - ux  # relative velocity of j if i flew straight on (m/s)
-        wy = vel[j, 1] - uy
-        ww = wx * wx + wy * wy
-        t = 0.0
-        if ww > 0.0:
-            t = -(dx * wx + dy * wy) / ww
-            if t < 0.0:
-                t = 0.0
-            elif t > hor:
-                t = hor
-        cx = dx + wx * t
-        cy = dy + wy * t
-        if cx * cx + cy * cy < need * need:
-            return True
-    d_obs = sp[_DOBS] + sp[_RUAV] + v_bound * hor
-    for o in range(obs_c.shape[0]):
-        dx = x0 - obs_c[o, 0]
-        dy = y0 - obs_c[o, 1]
-        r = obs_r[o] + d_obs
-        if dx * dx + dy * dy < r * r:
-            return True
-    return False
+    sub = sp[_SUB]
+    hor0 = sp[_HOR]
+    hpath = sp[_HPATH]
+    d_obs0 = sp[_DOBS] + sp[_RUAV]
+    one_lim = lim.shape[0] == 1
+    count = 0
+    for t in range(rows.shape[0]):
+        i = rows[t]
+        x0 = pos[i, 0]
+        y0 = pos[i, 1]
+        v0 = v[i]
+        n_v = n_v_cmd[i]
+        lr = 0 if one_lim else i
+        hor = hor0  # horizon_s(sp, v0), written out: a call with array arguments costs more than this loop
+        if hpath > 0.0 and v0 > 0.0 and hpath / v0 > hor:
+            hor = hpath / v0
+        v_end = v0 + n_v * hor
+        if v_end > lim[lr, 1]:
+            v_end = lim[lr, 1]
+        elif v_end < lim[lr, 0]:
+            v_end = lim[lr, 0]
+        v_bound = v0 if v0 > v_end else v_end
+        w = min(abs(n_psi_cmd[i]), lim[lr, 3])
+        dev = abs(v_end - v0) * hor + 0.5 * v_bound * w * hor * (hor + sub)
+        need = d_uav + dev + 1e-9  # 1e-9 m: round-off of the closed form against the sampled prediction
+        nn = need * need
+        ux = v0 * math.cos(phi[i])
+        uy = v0 * math.sin(phi[i])
+        reach = d_uav + v_bound * hor + 1e-9
+        hit = False
+        for e in range(nb_ptr[i], nb_ptr[i + 1]):
+            j = nb_idx[e]
+            if j == i or not alive[j]:
+                continue
+            dx = pos[j, 0] - x0
+            dy = pos[j, 1] - y0
+            far = reach + v[j] * hor
+            d2 = dx * dx + dy * dy
+            if d2 >= far * far:
+                continue
+            wx = vel[j, 0] - ux  # relative velocity of j if i flew straight on (m/s)
+            wy = vel[j, 1] - uy
+            dot = dx * wx + dy * wy
+            if dot >= 0.0:  # moving apart: the closest approach is now (tc = 0 below, without the division)
+                if d2 < nn:
+                    hit = True
+                    break
+                continue
+            if d2 + 2.0 * hor * dot >= nn * (1.0 + 1e-12):  # |d + w t|^2 >= d2 + 2 t dot for t in [0, H]
+                continue
+            ww = wx * wx + wy * wy
+            tc = 0.0
+            if ww > 0.0:
+                tc = -dot / ww
+                if tc < 0.0:
+                    tc = 0.0
+                elif tc > hor:
+                    tc = hor
+            cx = dx + wx * tc
+            cy = dy + wy * tc
+            if cx * cx + cy * cy < nn:
+                hit = True
+                break
+        if not hit:
+            d_obs = d_obs0 + v_bound * hor
+            for o in range(obs_c.shape[0]):
+                dx = x0 - obs_c[o, 0]
+                dy = y0 - obs_c[o, 1]
+                r = obs_r[o] + d_obs
+                if dx * dx + dy * dy < r * r:
+                    hit = True
+                    break
+        near[t] = hit
+        if hit:
+            count += 1
+    return count
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def safety_screen_s(i: int, pos: np.ndarray, phi: np.ndarray, v: np.ndarray, vel: np.ndarray, alive: np.ndarray,
                     nb_ptr: np.ndarray, nb_idx: np.ndarray, obs_c: np.ndarray, obs_r: np.ndarray, n_v_cmd: float,
                     n_psi_cmd: float, lim: np.ndarray, sp: np.ndarray) -> bool:
-    """Step 1 alone (for a caller's hot loop): False when nothing is within reach of UAV ``i`` under the command
-    (n_v_cmd, n_psi_cmd) -- it is flown unchanged (outcome ``SAFETY_SCREENED``) --, True when
-    :func:`safety_filter_s` must look at it. Arguments as for that function."""
-    return _anything_near(i, pos[i, 0], pos[i, 1], phi[i], v[i], n_v_cmd, n_psi_cmd, v, pos, vel, alive, nb_ptr,
-                          nb_idx, obs_c, obs_r, lim, sp)
+    """Step 1 alone for one UAV (:func:`safety_screen_many` with one row): False when nothing is within reach of UAV
+    ``i`` under the command (n_v_cmd, n_psi_cmd) -- it is flown unchanged (outcome ``SAFETY_SCREENED``) --, True
+    when :func:`safety_resolve_s` must look at it. Arguments as for :func:`safety_filter_s`."""
+    n = pos.shape[0]
+    nv = np.empty(n)
+    npsi = np.empty(n)
+    nv[i] = n_v_cmd
+    npsi[i] = n_psi_cmd
+    rows = np.empty(1, dtype=np.int64)
+    rows[0] = i
+    near = np.empty(1, dtype=np.bool_)
+    return safety_screen_many(rows, nv, npsi, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r,
+                              lim.reshape((1, lim.shape[0])), sp, near) > 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -199,7 +246,7 @@ def command_margin_s(i: int, x0: float, y0: float, phi0: float, v0: float, n_v: 
                      obs_c: np.ndarray, obs_r: np.ndarray, lim: np.ndarray, sp: np.ndarray) -> float:
     """Smallest predicted clearance less the required one (m) for UAV ``i`` flying (n_v, n_psi) from
     (x0, y0) (m, ENU) with heading ``phi0`` (rad) and speed ``v0`` (m/s). Aircraft and obstacles that
-    cannot come within the required clearance over the horizon (see :func:`_anything_near`) are skipped:
+    cannot come within the required clearance over the horizon (see :func:`safety_screen_many`) are skipped:
     they would only add margins >= 0, so the sign of the result, all the filter uses, is exact."""
     hor = horizon_s(sp, v0)
     steps = max(1, int(round(hor / sp[_SUB])))

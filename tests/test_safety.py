@@ -23,6 +23,8 @@ from swarm.safety import (
     pack_safety_params,
     safety_filter_s,
     safety_reach,
+    safety_screen_many,
+    safety_screen_s,
 )
 from vehicle_sim.airframe import AirframeLimits, limits_array
 
@@ -151,6 +153,77 @@ def test_screening_never_skips_a_conflict() -> None:
             assert _margin(world, 0, nv, npsi) >= 0.0
         if out[2] == SAFETY_MODIFIED:
             assert _margin(world, 0, out[0], out[1]) >= 0.0
+
+
+def _screen_reference(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, nv, npsi, lim, sp_obj, r_uav):
+    """The screen as docs/algorithm.md 5.1 states it, in plain Python: the straight-line closest approach over
+    [0, H] of every live neighbour against d_uav + e, and every obstacle against v_bound H + r_uav + d_obstacle."""
+    hor = sp_obj.horizon
+    v0 = v[i]
+    v_end = min(max(v0 + nv * hor, lim[0]), lim[1])
+    v_bound = max(v0, v_end)
+    dev = abs(v_end - v0) * hor + 0.5 * v_bound * min(abs(npsi), lim[3]) * hor * (hor + sp_obj.substep)
+    need = sp_obj.d_uav + dev + 1e-9
+    u = v0 * np.array([math.cos(phi[i]), math.sin(phi[i])])
+    for e in range(nb_ptr[i], nb_ptr[i + 1]):
+        j = nb_idx[e]
+        if j == i or not alive[j]:
+            continue
+        d = pos[j] - pos[i]
+        if d @ d >= (sp_obj.d_uav + v_bound * hor + 1e-9 + v[j] * hor) ** 2:
+            continue
+        w = vel[j] - u
+        t = 0.0 if w @ w == 0.0 else min(max(-(d @ w) / (w @ w), 0.0), hor)
+        c = d + w * t
+        if c @ c < need * need:
+            return True
+    for o in range(obs_c.shape[0]):
+        d = pos[i] - obs_c[o]
+        if d @ d < (obs_r[o] + sp_obj.d_obstacle + r_uav + v_bound * hor) ** 2:
+            return True
+    return False
+
+
+def test_screen_of_many_uavs_is_the_screen_of_each() -> None:
+    """safety_screen_many (the engine's one call per control step, with its shortcuts that skip the closest-approach
+    division) flags exactly the UAVs the plain closest-approach screen flags, and the one-UAV safety_screen_s agrees,
+    with one limits row for all and one per UAV; seeded random swarms, commands and obstacles."""
+    rng = np.random.default_rng(1801)
+    lo, hi = AirframeLimits().v_min, AirframeLimits().v_max
+    sp_obj = SafetyParams(enabled=True)
+    flagged = cleared = 0
+    for _ in range(200):
+        n = int(rng.integers(2, 30))
+        pos = rng.uniform(-4.0, 4.0, size=(n, 2))
+        phi = rng.uniform(-math.pi, math.pi, size=n)
+        v = rng.uniform(lo, hi, size=n)
+        vel = v[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+        alive = rng.uniform(size=n) > 0.1
+        nb_ptr = np.arange(n + 1, dtype=np.int64) * (n - 1)
+        nb_idx = np.array([j for i in range(n) for j in range(n) if j != i], dtype=np.int64)
+        k = int(rng.integers(0, 3))
+        obs_c = rng.uniform(-6.0, 6.0, size=(k, 2))
+        obs_r = rng.uniform(0.3, 1.5, size=k)
+        nv = rng.uniform(-3.0, 3.0, size=n)
+        npsi = rng.uniform(-2.5, 2.5, size=n)
+        rows = np.flatnonzero(alive).astype(np.int64)
+        lims = np.repeat(LIM[None, :], n, axis=0)  # one row per UAV: different top speeds and turn rates
+        lims[:, 1] = rng.uniform(0.6, hi, size=n)
+        lims[:, 3] = rng.uniform(1.0, 2.0, size=n)
+        for lim2 in (LIM[None, :], lims):
+            near = np.zeros(rows.size, dtype=np.bool_)
+            count = safety_screen_many(rows, nv, npsi, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, lim2,
+                                       SP, near)
+            row = [lim2[0 if lim2.shape[0] == 1 else i] for i in range(n)]
+            want = [_screen_reference(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, nv[i], npsi[i],
+                                      row[i], sp_obj, 0.2) for i in rows]
+            assert near.tolist() == want
+            assert count == sum(want)
+            assert [safety_screen_s(i, pos, phi, v, vel, alive, nb_ptr, nb_idx, obs_c, obs_r, nv[i], npsi[i],
+                                    row[i], SP) for i in rows] == want
+        flagged += sum(want)
+        cleared += len(want) - sum(want)
+    assert flagged > 100 and cleared > 100  # both outcomes exercised
 
 
 def test_filter_lists_keeps_the_near_entries_in_order() -> None:

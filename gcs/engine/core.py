@@ -33,7 +33,7 @@ from swarm.detour import plan_detours
 from swarm.law import N_DIAG, law41_kernel
 from swarm.neighbors import neighbor_lists
 from swarm.olfati import olfati_kernel
-from swarm.safety import SAFETY_SCREENED, filter_lists, safety_reach, safety_resolve_s, safety_screen_s
+from swarm.safety import SAFETY_SCREENED, filter_lists, safety_reach, safety_resolve_s, safety_screen_many
 from vehicle_sim.layout import Field
 from vehicle_sim.model import (
     REBUILD,
@@ -308,17 +308,24 @@ def run_steps(k0: int, k1: int, cfg: EngineConfig, s: VehicleState, fp: FleetPar
                 nvc, npc = accel_to_unicycle_cs_s(c.u[t2, 0], c.u[t2, 1], s.cph[i], s.sph[i], s.v[i])
                 if cfg.stall_turn:
                     npc = stall_turn_s(nvc, npc, s.v[i], dt, v_min)
-                if safety_on:  # swarm.safety's filter on the final command (packed parameters, [0] = on)
-                    lim_i = fp.lim[0 if fp.lim.shape[0] == 1 else i]
-                    if safety_screen_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr, c.sf_idx, obs_c, obs_r, nvc,
-                                       npc, lim_i, safety_prm):
-                        nvc, npc, outcome = safety_resolve_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr,
-                                                             c.sf_idx, obs_c, obs_r, nvc, npc, lim_i, safety_prm)
-                        acc.safety[outcome] += 1
-                    else:
-                        acc.safety[SAFETY_SCREENED] += 1
                 c.nv_cmd[i] = nvc
                 c.npsi_cmd[i] = npc
+            near = np.zeros(m, dtype=np.bool_)
+            if safety_on:  # swarm.safety's filter on the final commands (packed parameters, [0] = on): one screen
+                n_near = safety_screen_many(ctrl, c.nv_cmd, c.npsi_cmd, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr,
+                                            c.sf_idx, obs_c, obs_r, fp.lim, safety_prm, near)
+                acc.safety[SAFETY_SCREENED] += m - n_near
+            for t2 in range(m):
+                i = ctrl[t2]
+                nvc = c.nv_cmd[i]
+                npc = c.npsi_cmd[i]
+                if near[t2]:  # not cleared by the screen: check, search, refine
+                    lim_i = fp.lim[0 if fp.lim.shape[0] == 1 else i]
+                    nvc, npc, outcome = safety_resolve_s(i, s.pos, s.phi, s.v, vel, s.alive, c.sf_ptr, c.sf_idx,
+                                                         obs_c, obs_r, nvc, npc, lim_i, safety_prm)
+                    acc.safety[outcome] += 1
+                    c.nv_cmd[i] = nvc
+                    c.npsi_cmd[i] = npc
                 c.u_cmd[i, 0] = c.u[t2, 0]
                 c.u_cmd[i, 1] = c.u[t2, 1]
                 for q in range(N_DIAG):
