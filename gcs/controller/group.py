@@ -102,7 +102,15 @@ from swarm.airframe import AirframeLimits, limits_array
 from swarm.law import N_DIAG, law41_kernel, pack_law_params
 from swarm.olfati import olfati_kernel, pack_olfati_params
 from swarm.params import sigma_norm_scalar
-from swarm.safety import SAFETY_INFEASIBLE, SAFETY_MODIFIED, SAFETY_OUTCOMES, pack_safety_params, safety_filter_s
+from swarm.safety import (
+    SAFETY_INFEASIBLE,
+    SAFETY_MODIFIED,
+    SAFETY_OUTCOMES,
+    SAFETY_SCREENED,
+    pack_safety_params,
+    safety_resolve_s,
+    safety_screen_many,
+)
 from swarm.structure import block_edges
 
 __all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up",
@@ -284,6 +292,7 @@ class GroupController:
         self._os_prm = pack_olfati_params(mission.baseline)
         self._safety_prm = pack_safety_params(mission.safety, mission.metrics.r_uav)
         self._lim = limits_array(mission.airframe)
+        self._lim2 = self._lim.reshape(1, -1)  # the same row for every member (safety_screen_many)
         self.safety_outcomes = [0] * len(SAFETY_OUTCOMES)
         """Member control steps of the safety layer by outcome (:data:`swarm.safety.SAFETY_OUTCOMES`)."""
         self.members: list[Member | None] = []
@@ -1082,25 +1091,45 @@ class GroupController:
         stall = self.mission.time.stall_turn
         dt = self.mission.time.dt
         safety = self.mission.safety.enabled and ctrl.size > 0
-        if safety:  # the same inputs as the engine's: the view's positions, headings, speeds, velocities
-            speed = np.hypot(p[:, 0], p[:, 1])
+        nominal: dict[int, tuple[float, float]] = {}  # member -> the law's (n_v, n_psi) after (50)
         for k, m in enumerate(members):
-            if m.adapter is None or not (m.up or self.lockstep):  # not brought up (yet): not ours to command
+            if m.adapter is None or not (m.up or self.lockstep) or k not in uk:
                 continue
             v = math.hypot(m.vx, m.vy)
-            phi = heading[k]
-            if k in uk and v > 0.0:
+            if v > 0.0:
                 ux, uy = float(uk[k][0]), float(uk[k][1])
-                c, s = math.cos(phi), math.sin(phi)
+                c, s = math.cos(heading[k]), math.sin(heading[k])
                 nvc = c * ux + s * uy
                 npc = (-s * ux + c * uy) / v
                 if stall:
                     unmet = -nvc - (v - lim.v_min) / dt
                     if unmet > 0.0:
                         npc = npc - unmet / v if npc < 0.0 else npc + unmet / v
-                if safety:  # swarm.safety's layer on the final command, from what this controller observes
-                    nvc, npc, outcome = safety_filter_s(k, q, heading, speed, p, alive, cand_ptr, cand_idx, obs_c,
-                                                        obs_r, nvc, npc, self._lim, self._safety_prm)
+                nominal[k] = (nvc, npc)
+        near_rows: set[int] = set()
+        if safety and nominal:  # swarm.safety's layer, from what this controller observes: one screen for all
+            speed = np.hypot(p[:, 0], p[:, 1])  # the same inputs as the engine's
+            rows = np.fromiter(nominal, dtype=np.int64, count=len(nominal))
+            nv_all = np.zeros(q.shape[0])
+            npsi_all = np.zeros(q.shape[0])
+            nv_all[rows] = [nominal[k][0] for k in rows.tolist()]
+            npsi_all[rows] = [nominal[k][1] for k in rows.tolist()]
+            near = np.zeros(rows.size, dtype=np.bool_)
+            n_near = safety_screen_many(rows, nv_all, npsi_all, q, heading, speed, p, alive, cand_ptr, cand_idx,
+                                        obs_c, obs_r, self._lim2, self._safety_prm, near)
+            self.safety_outcomes[SAFETY_SCREENED] += rows.size - n_near
+            near_rows = set(rows[near].tolist())
+        for k, m in enumerate(members):
+            if m.adapter is None or not (m.up or self.lockstep):  # not brought up (yet): not ours to command
+                continue
+            v = math.hypot(m.vx, m.vy)
+            phi = heading[k]
+            if k in nominal:
+                nvc, npc = nominal[k]
+                outcome = SAFETY_SCREENED
+                if k in near_rows:  # not cleared by the screen: check, search, refine
+                    nvc, npc, outcome = safety_resolve_s(k, q, heading, speed, p, alive, cand_ptr, cand_idx, obs_c,
+                                                         obs_r, nvc, npc, self._lim, self._safety_prm)
                     self.safety_outcomes[outcome] += 1
                 v_sp = min(max(v + nvc * tau_v, lim.v_min), lim.v_max)
                 r_sp = min(max(npc, -lim.w_max), lim.w_max)
@@ -1306,8 +1335,13 @@ def warm_up() -> None:
     u = np.zeros((2, 2))
     from swarm.params import LawParams, OlfatiParams, SafetyParams
 
-    safety_filter_s(0, q, heading, np.hypot(p[:, 0], p[:, 1]), p, alive, cp, ci, obs_c, obs_r, 0.0, 0.0,
-                    limits_array(AirframeLimits()), pack_safety_params(SafetyParams(enabled=True), 0.2))
+    lim = limits_array(AirframeLimits())
+    sp = pack_safety_params(SafetyParams(enabled=True), 0.2)
+    speed = np.hypot(p[:, 0], p[:, 1])
+    rows = np.array([0, 1], dtype=np.int64)
+    safety_screen_many(rows, np.zeros(m), np.zeros(m), q, heading, speed, p, alive, cp, ci, obs_c, obs_r,
+                       lim.reshape(1, -1), sp, np.zeros(2, dtype=np.bool_))
+    safety_resolve_s(0, q, heading, speed, p, alive, cp, ci, obs_c, obs_r, 0.0, 0.0, lim, sp)
     law41_kernel(ctrl, q, p, heading, group, flags, alive, slot, mp, mi, one, one, one, cp, ci, obs_c, obs_r, qr, pr,
                  pack_law_params(LawParams()), u, np.zeros((2, _nd)))
     olfati_kernel(ctrl, q, p, alive, cp, ci, obs_c, obs_r, qr, pr, pack_olfati_params(OlfatiParams()), u)
