@@ -320,13 +320,17 @@ def _run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], 
                                    "sysid": sim.core.fleet.ident.sysid.tolist(), "endpoints": config.endpoints}))
         os.replace(tmp, ports_path)
     got: list[int] = []
+    finishing: list[bool] = []
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
-        if got and signum == signal.SIGINT:  # a second Ctrl-C while stopping: stop now
+        if got and signum == signal.SIGINT and not finishing:  # a second Ctrl-C while stopping: stop now
             raise KeyboardInterrupt
         got.append(signum)
         sim.stop()
 
+    # our handlers stay until the last line is written: `fwswarm run` sends a SIGTERM right after a Ctrl-C reached
+    # every process, and under the default handler one that came before --truth was in place ended the process
+    # without it (seen under load: no sim_truth.json after a Ctrl-C); meanwhile a signal is only noted
     previous = _install(on_signal)
     status = 0
     try:
@@ -343,20 +347,24 @@ def _run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], 
     except KeyboardInterrupt:
         got.append(signal.SIGINT)
     finally:
-        sim.close()
-        _restore(previous)
-        if truth_path is not None:
-            try:
-                write_truth(truth_path, sim.ground_truth())
-            except OSError as exc:
-                sys.stderr.write(f"fwswarm vehicles: cannot write --truth {truth_path}: {exc.strerror or exc}\n")
-                status = 1
-        why = f"stopped by {signal.Signals(got[0]).name}" if got else "ended"
-        if got and status == 0:
-            status = 130 if got[0] == signal.SIGINT else 0
-        sys.stderr.write(f"fwswarm vehicles: {why} at t={sim.core.fleet.t:.2f} s, {len(sim.collisions)} collisions, "
-                         f"{len(sim.breakdowns)} breakdowns" + (f"; truth in {truth_path}" if truth_path else "")
-                         + "\n")
+        stopped_by = list(got)  # (a signal that comes after the run ended changes nothing)
+        finishing.append(True)
+        try:
+            sim.close()
+            if truth_path is not None:
+                try:
+                    write_truth(truth_path, sim.ground_truth())
+                except OSError as exc:
+                    sys.stderr.write(f"fwswarm vehicles: cannot write --truth {truth_path}: {exc.strerror or exc}\n")
+                    status = 1
+            why = f"stopped by {signal.Signals(stopped_by[0]).name}" if stopped_by else "ended"
+            if stopped_by and status == 0:
+                status = 130 if stopped_by[0] == signal.SIGINT else 0
+            sys.stderr.write(f"fwswarm vehicles: {why} at t={sim.core.fleet.t:.2f} s, {len(sim.collisions)} "
+                             f"collisions, {len(sim.breakdowns)} breakdowns"
+                             + (f"; truth in {truth_path}" if truth_path else "") + "\n")
+        finally:
+            _restore(previous)
     return status
 
 

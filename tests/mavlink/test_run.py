@@ -25,6 +25,9 @@ from gcs.report.outputs import load_trajectory
 HERE = Path(__file__).parent
 MINI = HERE / "mini.yaml"
 RUN_LIMIT = 600.0  # wall s for one run (generous: a loaded machine; pytest-timeout stops a hang at 900 s)
+START_LIMIT = 300.0
+"""Wall s for a run to fly its first simulated seconds (was 60 s: with the kernels to compile and beside a suite the
+bring-up alone took 40 s; it is seconds with a warm cache on an idle machine)."""
 
 
 def _run(tmp: Path, *extra: str, mission: Path = MINI, timeout: float = RUN_LIMIT) -> subprocess.CompletedProcess[str]:
@@ -151,7 +154,7 @@ def test_killed_controller_is_detected_and_its_aircraft_fail_safe(tmp_path: Path
            "--groups-per-process", "1", "--clock", "realtime", "--speedup", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        victim = _wait_flying_controller(out, group=1, timeout=60.0)
+        victim = _wait_flying_controller(out, group=1, timeout=START_LIMIT)
         killed_at = time.time()
         os.kill(victim, signal.SIGKILL)
         stdout, stderr = proc.communicate(timeout=RUN_LIMIT)
@@ -224,7 +227,7 @@ def test_ctrl_c_stops_everything_and_leaves_readable_logs(tmp_path: Path) -> Non
     cmd = [sys.executable, "-m", "gcs.cli.main", "run", str(mission), "--no-dashboard", "--no-figures", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        _wait_flying_controller(out, group=0, timeout=60.0)
+        _wait_flying_controller(out, group=0, timeout=START_LIMIT)
         t0 = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
         _, stderr = proc.communicate(timeout=10.0)

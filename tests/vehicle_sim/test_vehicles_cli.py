@@ -76,6 +76,36 @@ def test_signal_stops_cleanly_and_writes_truth(tmp_path: Path, sig: signal.Signa
     assert not [p for p in tmp_path.iterdir() if p.name != "truth.json"]  # no temporary file left
 
 
+def test_a_sigterm_while_the_truth_is_written_does_not_lose_it(tmp_path: Path) -> None:
+    """After a Ctrl-C, ``fwswarm run`` sends the simulator a SIGTERM as well; one that arrives while --truth is being
+    written (here: sent by the process to itself at that moment, with a second Ctrl-C) is noted, not fatal. (The
+    handlers were put back before the writing, so such a SIGTERM ended the process without its truth: 1 in 100
+    Ctrl-C + SIGTERM pairs on an idle machine, and the missing sim_truth.json of a run interrupted under load.)"""
+    truth = tmp_path / "truth.json"
+    driver = ("import os, signal, sys\nimport vehicle_sim.cli as cli\n_real = cli.write_truth\n"
+              "def write_truth(path, doc):\n"
+              "    os.kill(os.getpid(), signal.SIGTERM)\n    os.kill(os.getpid(), signal.SIGINT)\n"
+              "    _real(path, doc)\n"
+              "cli.write_truth = write_truth\nfrom gcs.cli.main import main\nsys.exit(main())\n")
+    proc = subprocess.Popen([sys.executable, "-c", driver, "vehicles", "--base-port", "0", "--count", "2",
+                             "--speedup", "20", "--truth", str(truth)], stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr is not None
+        line = proc.stderr.readline()
+        _wait_sim_time(proc, line, 0.5)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = proc.stderr.read() if proc.stderr else ""
+    assert "Traceback" not in err
+    assert "stopped by SIGINT" in err
+    assert json.loads(truth.read_text())["t_end"] > 0.4  # (flown to 0.5 s: a sum of steps, 0.49999...)
+    assert not [p for p in tmp_path.iterdir() if p.name != "truth.json"]  # no temporary file left
+
+
 def test_duration_end_writes_truth_and_lockstep_startup_line(tmp_path: Path) -> None:
     truth = tmp_path / "truth.json"
     proc, line = _start("--count", "2", "--speedup", "50", "--duration", "2", "--truth", str(truth))
