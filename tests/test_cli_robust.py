@@ -136,6 +136,55 @@ def test_sigint_at_random_moments_never_leaves_a_mixed_or_truncated_folder(tiny_
     assert _check_folder(out) == 3 and not (out / "paths.png").exists()
 
 
+# Code run where a real Ctrl-C landed and ended `fwswarm sim` with a traceback (found by sending SIGINT at 260 random
+# moments: 3 of them): the process sends itself the SIGINT from inside the place, at the first figure.
+_CTRL_C_INSIDE = {
+    # a descriptor's __set_name__ while a module is imported (pyparsing's cached_property, in matplotlib's import):
+    # the KeyboardInterrupt became "RuntimeError: Error calling __set_name__", exit 1
+    "set_name-in-an-import": ("module", "class _D:\n"
+                                        "    def __set_name__(self, owner, name):\n"
+                                        "        os.kill(os.getpid(), signal.SIGINT)\n"
+                                        "class _C:\n"
+                                        "    d = _D()\n"),
+    # a weakref callback (WeakKeyDictionary's, while drawing): "Exception ignored in ... Traceback", then exit 130;
+    # a lambda, which no frame test recognises: the interpreter's unraisable hook has to
+    "weakref-callback": ("call", "class _O:\n"
+                                 "    pass\n"
+                                 "_o = _O()\n"
+                                 "_r = weakref.ref(_o, lambda _: os.kill(os.getpid(), signal.SIGINT))\n"
+                                 "del _o\n"),
+    "__del__": ("call", "class _O:\n"
+                        "    def __del__(self):\n"
+                        "        os.kill(os.getpid(), signal.SIGINT)\n"
+                        "_O()\n"),
+}
+
+
+@pytest.mark.parametrize("where", sorted(_CTRL_C_INSIDE))
+def test_a_ctrl_c_where_python_does_not_pass_it_on_still_ends_in_one_line(tmp_path: Path, where: str) -> None:
+    """A Ctrl-C inside an interpreter callback or an import ends ``fwswarm sim`` as any other: exit 130, one line,
+    no folder left (gcs.cli.interrupt). (Its own mission file, not the module's: these runs need not wait for the
+    module's other tests on one worker.)"""
+    tiny_file = tmp_path / "tiny.yaml"
+    tiny_file.write_text(yaml.safe_dump(TINY))
+    out = tmp_path / "run"
+    how, code = _CTRL_C_INSIDE[where]
+    probe = tmp_path / "ctrl_c_probe.py"
+    probe.write_text("import os, signal, weakref\n" + code)
+    run_probe = "import ctrl_c_probe" if how == "module" else f"exec({code!r})"
+    driver = (f"import os, signal, sys, weakref\nsys.path.insert(0, {str(tmp_path)!r})\n"
+              "from gcs.engine.jitcache import configure_jit_cache\nconfigure_jit_cache()\n"
+              "import gcs.report.figures as figures\n_real = figures._pyplot\n"
+              f"def _pyplot():\n    {run_probe}\n    return _real()\n"
+              "figures._pyplot = _pyplot\nfrom gcs.cli.main import main\nsys.exit(main())\n")
+    proc = subprocess.run([sys.executable, "-c", driver, "sim", str(tiny_file), "--out", str(out), "--seed", "2"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=300)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 130, proc.stderr
+    assert len(lines) == 1 and "interrupted" in lines[0] and "were not changed" in lines[0], proc.stderr
+    assert not out.exists()  # (the folder this run made, empty: removed)
+
+
 def test_staging_commit_and_discard(tmp_path: Path) -> None:
     out = tmp_path / "o"
     out.mkdir()

@@ -8,13 +8,18 @@ Exit status: 0 success, 1 run failure, 2 invalid input (mission, arguments, port
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import logging
+# first the Ctrl-C handling (installed by main() before anything else is imported); argparse, importlib and logging
+# where they are used: a Ctrl-C during `import logging` here gave the interpreter's traceback
+from gcs.cli.interrupt import SafeInterrupt  # isort: skip
+
 import signal
 import sys
 import threading
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
 
 __all__ = ["main", "build_parser"]
 
@@ -41,6 +46,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """Build the top-level parser with every registered subcommand, or only with ``command``'s when it is one
     (a process started for one command -- the simulator, the station, each controller host -- then imports
     only what that command needs: importing every command's module cost each process seconds at start-up)."""
+    import argparse
+    import importlib
+
     parser = argparse.ArgumentParser(prog="fwswarm", description="Large fixed-wing UAV swarm SITL (MAVLink 2)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -68,15 +76,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     of a MAVLink run end at once (:data:`_FAST_EXIT_COMMANDS`)."""
     words = list(sys.argv[1:] if argv is None else argv)
     command: str | None = None
-    if words[:1] == ["--prestart"] and len(words) >= 2:  # started before its command line: gcs.cli.prestart
-        command = words[1]
-        try:
-            status = _prestart(command)
-        except KeyboardInterrupt:
-            status = 130
-    else:
-        command = _command_of(words)
-        status = _main(words)
+    # as a program: a Ctrl-C is raised only where it can be caught, from the first import of the command on (a
+    # command with its own signal handlers installs them meanwhile); gcs.cli.interrupt
+    interrupts = SafeInterrupt().install() if argv is None else None
+    try:
+        if words[:1] == ["--prestart"] and len(words) >= 2:  # started before its command line: gcs.cli.prestart
+            command = words[1]
+            try:
+                status = _prestart(command)
+            except KeyboardInterrupt:
+                status = 130
+        else:
+            command = _command_of(words)
+            status = _main(words)
+    finally:
+        if interrupts is not None:
+            interrupts.restore()
     if argv is None:
         _quiet_exit()
         if command in _FAST_EXIT_COMMANDS:
@@ -105,6 +120,8 @@ def _main(words: Sequence[str]) -> int:
         parser = build_parser(_command_of(words))
         args = parser.parse_args(words)
         command = f"fwswarm {args.command}"
+        import logging
+
         level = logging.WARNING - 10 * min(args.verbose, 2)
         logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
         return int(args.func(args))
@@ -122,6 +139,7 @@ other at the end of every run."""
 
 def _exit_now(status: int) -> None:
     """Flush the logs and the standard streams and end the process with ``status`` at once (:func:`os._exit`)."""
+    import logging
     import os
 
     try:

@@ -16,12 +16,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import signal
 import sys
-import threading
 from pathlib import Path
-from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # (rich is imported where it is used: `fwswarm run`'s parent process never needs it)
@@ -224,31 +220,6 @@ def summary_table(doc: dict[str, Any], title: str) -> Table:
     return tab
 
 
-def _in_compiler(frame: FrameType | None) -> bool:
-    """True if ``frame`` or a caller of it runs numba's or llvmlite's Python code."""
-    sep = os.sep
-    while frame is not None:
-        name = frame.f_code.co_filename
-        if f"{sep}llvmlite{sep}" in name or f"{sep}numba{sep}" in name:
-            return True
-        frame = frame.f_back
-    return False
-
-
-def _install_signals(handlers: dict[signal.Signals, Any]) -> dict[signal.Signals, Any]:
-    """Install signal handlers (main thread only); return the previous ones."""
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-    return {sig: signal.signal(sig, h) for sig, h in handlers.items()}
-
-
-def _restore_signals(previous: dict[signal.Signals, Any]) -> None:
-    if signal.SIGALRM in previous:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
-    for sig, h in previous.items():
-        signal.signal(sig, h)
-
-
 def cli_console() -> Console:
     """The console of a command's tables and progress: the terminal's width, or wide enough for every
     table when stdout is a pipe or a file (rich would cut it to 80 columns)."""
@@ -259,6 +230,7 @@ def cli_console() -> Console:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``fwswarm sim``; returns the exit status."""
+    from gcs.cli.interrupt import SafeInterrupt
     from gcs.engine.runner import run_mission
     from gcs.report.outputs import InterruptedAfterCommit, claim_output_dir, release_if_empty, run_stem, write_run
 
@@ -290,31 +262,13 @@ def run(args: argparse.Namespace) -> int:
             return _run_loopback(m, out, console, figures=not args.no_figures, profile=profile)
         finally:
             release_if_empty(out)
-    got: list[int] = []
     committed: list[bool] = []
-
-    def raise_when_safe(frame: FrameType | None) -> None:
-        # Inside numba's compiler or llvmlite an exception is dropped ("Exception ignored" from a
-        # ctypes callback) or leaves half-built objects whose __del__ prints a traceback: retry 50 ms
-        # later (SIGALRM) until the interrupted code is our own or a library's plain Python.
-        if _in_compiler(frame):
-            signal.setitimer(signal.ITIMER_REAL, 0.05)
-            return
-        raise KeyboardInterrupt
-
-    def on_sigint(signum: int, frame: FrameType | None) -> None:
-        got.append(signum)
-        raise_when_safe(frame)
-
-    def on_alarm(signum: int, frame: FrameType | None) -> None:
-        if got:
-            raise_when_safe(frame)
-
-    def checkpoint() -> None:
-        if got:  # belt and braces: a Ctrl-C that was swallowed anyway stops the run here
-            raise KeyboardInterrupt
-
-    previous = _install_signals({signal.SIGINT: on_sigint, signal.SIGALRM: on_alarm})
+    # a Ctrl-C is raised only where it can be caught (gcs.cli.interrupt): the one fwswarm installed for the
+    # command, or one of our own when run() is called in-process
+    own = SafeInterrupt.current() is None
+    interrupts = SafeInterrupt().install() if own else SafeInterrupt.current()
+    assert interrupts is not None
+    checkpoint = interrupts.checkpoint  # at every progress step: a Ctrl-C that library code swallowed stops here
     try:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -345,7 +299,8 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"fwswarm sim: interrupted; {what}\n")
         return 130
     finally:
-        _restore_signals(previous)
+        if own:
+            interrupts.restore()
         release_if_empty(out)
     console.print(summary_table(outputs.metrics, f"{m.name} - {m.method}, seed {m.seed}, N = {m.n_uav}"))
     console.print(f"outputs written to [bold]{outputs.directory}[/bold]: {', '.join(sorted(outputs.files))}")
