@@ -206,7 +206,13 @@ def test_controllers_got_the_route_as_mission_items(tcp_run: tuple[Path, subproc
 
 class _CuttingProxy:
     """A TCP proxy in front of one aircraft's SERIAL0 that closes the connection once, after ``cut_after`` bytes
-    from the aircraft (about 10 s of simulated telemetry), then serves the reconnection."""
+    from the aircraft (about 10 s of simulated telemetry), then serves the reconnection.
+
+    Its thread owns every socket and closes them as it ends (:meth:`close` only asks it to); a socket it closed
+    while handling one ``select`` batch is skipped in the rest of that batch (it used to raise ``ValueError:
+    Invalid file descriptor`` there and end the thread); an exception that ends the thread is raised again by
+    :meth:`close`. ``gate``: held by a caller, the thread waits before its next ``select`` (a test lines up a
+    batch)."""
 
     def __init__(self, upstream: int, cut_after: int) -> None:
         self.listener = socket.socket()
@@ -218,8 +224,10 @@ class _CuttingProxy:
         self.cut_after = cut_after
         self.cuts = 0
         self.accepted = 0
+        self.gate = threading.Lock()
+        self.error: BaseException | None = None
         self._stop = threading.Event()
-        self._th = threading.Thread(target=self._run, daemon=True)
+        self._th = threading.Thread(target=self._run, name="cutting-proxy", daemon=True)
         self._th.start()
 
     def _run(self) -> None:
@@ -229,7 +237,9 @@ class _CuttingProxy:
         down = 0
         try:
             while not self._stop.is_set():
-                for key, _ in sel.select(0.05):
+                with self.gate:
+                    ready = sel.select(0.05)
+                for key, _ in ready:
                     s = key.fileobj
                     if s is self.listener:
                         c, _ = self.listener.accept()
@@ -240,18 +250,19 @@ class _CuttingProxy:
                         self.accepted += 1
                         continue
                     assert isinstance(s, socket.socket)
+                    other = pair.get(s)
+                    if other is None:  # closed earlier in this batch, with its partner
+                        continue
                     try:
                         data = s.recv(65536)
                     except OSError:  # reset by the peer (a process that exited): as closed
                         data = b""
-                    other = pair.get(s)
                     cut = key.data == "up" and self.cuts == 0 and down + len(data) > self.cut_after
-                    if not data or other is None or cut:
+                    if not data or cut:
                         for x in (s, other):
-                            if x is not None:
-                                sel.unregister(x)
-                                pair.pop(x, None)
-                                x.close()
+                            sel.unregister(x)
+                            pair.pop(x, None)
+                            x.close()
                         if cut:
                             self.cuts += 1
                         continue
@@ -261,6 +272,8 @@ class _CuttingProxy:
                         other.sendall(data)
                     except OSError:  # the other side is gone; its own read ends the pair
                         pass
+        except BaseException as exc:  # raised again by close(): the test fails, not just a warning
+            self.error = exc
         finally:
             for x in list(pair):
                 x.close()
@@ -268,8 +281,38 @@ class _CuttingProxy:
             sel.close()
 
     def close(self) -> None:
+        """Stop the thread (it closes every socket) and wait for it; raise what ended it, if anything did."""
         self._stop.set()
-        self._th.join(5)
+        self._th.join(30)
+        assert not self._th.is_alive(), "the proxy thread did not stop"
+        if self.error is not None:
+            raise self.error
+
+
+def test_the_cutting_proxy_survives_a_cut_with_both_sides_readable() -> None:
+    """The batch that used to end the proxy's thread: the aircraft's side and the station's both readable in one
+    ``select``, the aircraft's first; its bytes pass ``cut_after``, so both sockets are closed while the station's
+    event is still to be handled."""
+    server = socket.create_server(("127.0.0.1", 0))
+    proxy = _CuttingProxy(server.getsockname()[1], cut_after=100)
+    client = None
+    try:
+        client = socket.create_connection(("127.0.0.1", proxy.port))
+        server.settimeout(30)
+        up, _ = server.accept()
+        with up:
+            with proxy.gate:  # both sides readable before the proxy's next select: one batch
+                up.sendall(b"a" * 200)  # (loopback: readable when sendall returns, so in this order)
+                client.sendall(b"b" * 10)
+            deadline = time.monotonic() + 30
+            while proxy.cuts == 0 and proxy.error is None and time.monotonic() < deadline:
+                time.sleep(0.01)
+    finally:
+        if client is not None:
+            client.close()
+        server.close()
+        proxy.close()  # raises what ended the thread
+    assert proxy.cuts == 1 and proxy.accepted == 1
 
 
 def test_a_tcp_link_that_closes_mid_run_reconnects_and_the_run_goes_on(
@@ -285,9 +328,11 @@ def test_a_tcp_link_that_closes_mid_run_reconnects_and_the_run_goes_on(
         ctl = [f"tcp:127.0.0.1:{base + 10 * i + 2}" for i in range(N)]
         proc = _gcs(out, "--vehicles", *vehicles, "--controller-links", *ctl)
     finally:
-        proxy.close()
-        stop(sim)
-        assert_nothing_left(out)
+        try:
+            proxy.close()  # (raises what ended its thread)
+        finally:
+            stop(sim)
+            assert_nothing_left(out)
     run = out / "run"
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proxy.cuts == 1 and proxy.accepted == 2
