@@ -9,6 +9,7 @@ import select
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -124,13 +125,16 @@ def _flood(port: int, n: int = 20000) -> None:
     s.close()
 
 
-def _answer_time(port: int, timeout: float = 5.0, every: float = 0.1) -> float:
-    """Wall seconds from a new ground station's first HEARTBEAT to the first datagram back.
+def _answer_time(port: int, timeout: float = 30.0, every: float = 0.1,
+                 sock: socket.socket | None = None) -> float:
+    """Wall seconds from a new ground station's first HEARTBEAT to the first datagram back (``sock``: the station's
+    bound socket, else a new one).
 
     The station repeats its HEARTBEAT every ``every`` s: right after a burst the kernel's receive
     buffer of the port may still be full and drop it, which no simulator can prevent."""
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
+    s = sock or socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    if sock is None:
+        s.bind(("127.0.0.1", 0))
     hb = Encoder(254, 190).encode(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID,
                                                                 0, 0, 0, 4))
     t0 = time.monotonic()
@@ -145,34 +149,84 @@ def _answer_time(port: int, timeout: float = 5.0, every: float = 0.1) -> float:
         s.close()
 
 
+def _sched(tid: int) -> tuple[float, float]:
+    """(seconds on a CPU, seconds runnable but waiting for one) of thread ``tid`` of this process so far."""
+    run, wait = Path(f"/proc/self/task/{tid}/schedstat").read_text().split()[:2]
+    return int(run) / 1e9, int(wait) / 1e9
+
+
+ANSWER_DEADLINE = 30.0
+"""Wall s within which a new station must be answered after the flood (0.1-0.6 s measured, idle or beside other
+work): only a dead or stalled simulator misses it."""
+ANSWER_CPU = 1.5
+"""The simulator's own CPU seconds from the flood's start to its answer: reading and rejecting what the flood put
+in its socket (0.26-0.47 s measured beside other work); a simulator that spins instead of reading exceeds it on any
+machine."""
+ANSWER_IDLE = 1.0
+"""Seconds in that time when the simulator neither ran nor waited for a CPU (measured: 0.00-0.04 s, the station's
+HEARTBEAT dropped by the full socket buffer and sent again): the time it stalled (slept, waited) while the flood's
+datagrams and the station's HEARTBEAT waited for it. A loaded machine only adds time waiting for a CPU, which the
+kernel counts apart (``/proc/self/task/TID/schedstat``)."""
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs /proc (Linux)")
 @pytest.mark.parametrize("clock, held", [("lockstep", False), ("lockstep", True), ("realtime", False)],
                          ids=["lockstep-paced", "lockstep-held-by-controller", "realtime"])
 def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
+    """After 20 000 malformed datagrams the endpoint answers a new ground station and its clock runs on.
+
+    "Quickly" is measured in what the simulator did, not in wall time alone (a wall-time bound failed beside other
+    work: 3.36 s against 2.68 s; there the simulator waited for a CPU): between the flood's start and its answer the
+    simulator spent at most :data:`ANSWER_CPU` of CPU and at most :data:`ANSWER_IDLE` neither running nor waiting
+    for a CPU, answered within the generous :data:`ANSWER_DEADLINE`, and its clock runs on. A 2 s sleep in its
+    receive loop, a receive loop that dies, or 2 s of spinning in it each fail it (checked by mutation)."""
     sim = sim_factory(clock=clock, count=2, lockstep_timeout=1.0)
     _running(sim)  # a burst into a running simulator (not into one still loading its kernels)
+    (th,) = [t for t in threading.enumerate() if t.name == "vehicle-sim"]
+    assert th.native_id is not None
     ctl = EchoController(sim.ports).start() if held else None
     try:
         if held:
-            deadline = time.monotonic() + 5
+            deadline = time.monotonic() + 30
             while sim.clock.controlled() < 2 and time.monotonic() < deadline:
                 time.sleep(0.02)
             assert sim.clock.controlled() == 2
-        # the machine's own delay first: a new station's answer time without a flood (the worst of three), a few
-        # ms on an idle machine; the flood may add at most 1 s to it, and the time the flood itself took to send
-        # (the simulator reads it meanwhile, in this process: what it has not read by the flood's end takes about
-        # as long again on a loaded machine; 0.1-0.2 s on an idle one). The bound was a flat 0.5 s, which a
-        # loaded machine alone exceeds: 0.65-0.88 s after the flood at a load average of 15-25 on 2 cores; then
-        # 0.5 s + twice the base, exceeded by 0.02 s with 4 test workers beside a paper run; then 1 s + twice
-        # the base, exceeded (1.25-1.83 s) in the suite beside the other tenant's sweeps or two busy loops; a
-        # flood that held the endpoint would take seconds
-        base = max(_answer_time(sim.ports[0]) for _ in range(3))
-        t0 = time.monotonic()
-        _flood(sim.ports[0])
-        sending = time.monotonic() - t0
-        dt = _answer_time(sim.ports[0])
-        assert dt < 1.0 + 2.0 * base + sending, \
-            f"GCS answered after {dt:.2f} s (without a flood: {base:.3f} s; the flood took {sending:.2f} s to send)"
+        _answer_time(sim.ports[0], timeout=ANSWER_DEADLINE)  # a first station: whatever its answer loads, before
+        station = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        station.bind(("127.0.0.1", 0))
+        addr = station.getsockname()
+        ep = sim._eps[0]
+        send_to = ep.send_to
+        answered: list[tuple[float, float, float]] = []  # (wall, CPU s, CPU-wait s) at the simulator's answer
+
+        def spy(data: bytes, to: tuple[str, int]) -> bool:
+            if not answered and tuple(to) == addr:
+                answered.append((time.monotonic(), *_sched(th.native_id)))
+            return send_to(data, to)
+
+        ep.send_to = spy  # type: ignore[method-assign]
+        try:
+            t0 = time.monotonic()
+            run0, wait0 = _sched(th.native_id)
+            _flood(sim.ports[0])
+            sending = time.monotonic() - t0
+            dt = _answer_time(sim.ports[0], timeout=ANSWER_DEADLINE, sock=station)
+        finally:
+            del ep.send_to
+        assert answered, "the station got a datagram the simulator did not send it"
+        wall, run1, wait1 = answered[0]
+        cpu, waited = run1 - run0, wait1 - wait0
+        idle = (wall - t0) - cpu - waited
+        what = (f"answered {dt:.2f} s after the flood ({sending:.2f} s to send); from its start the simulator ran "
+                f"{cpu:.3f} s, waited for a CPU {waited:.3f} s, neither {idle:.3f} s")
+        assert cpu < ANSWER_CPU and idle < ANSWER_IDLE, what
         assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
+        assert sim.input_errors == 0
+        frame = sim.core.frame  # and its clock runs on
+        deadline = time.monotonic() + ANSWER_DEADLINE
+        while sim.core.frame < frame + 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert sim.core.frame >= frame + 3, what
     finally:
         if ctl is not None:
             ctl.stop()
