@@ -125,6 +125,57 @@ def _flood(port: int, n: int = 20000) -> None:
     s.close()
 
 
+def _burst_from_new_peers(port: int, n: int = 20000, peers: int = 24, seed: int = 17) -> None:
+    """``n`` datagrams to 127.0.0.1:``port`` from ``peers`` new peers at once, after issue 17 item 0 (the burst that
+    killed the simulator): first 300 malformed ones (the endpoint is drained in bursts from then on), then from each
+    peer a HEARTBEAT and right after it a setpoint with a NaN speed (a new peer's row and its setpoint in one batch;
+    more peers than the peer table's first 16 rows, so that it grows meanwhile: the IndexError), then 40 % random
+    bytes and 60 % a HEARTBEAT, a NaN / 1e9 setpoint or a COMMAND_LONG, half of them with 1-4 bytes changed, a fifth
+    truncated."""
+    import random
+
+    from pymavlink.dialects.v20 import common as v20
+
+    from vehicle_sim.testing import body_rate_setpoint
+
+    rng = random.Random(seed)
+    encs = [Encoder(230 - k, 190) for k in range(peers)]
+    junk = bytes([0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0]) + os.urandom(40)
+    nan = float("nan")
+    items: list[tuple[int, bytes]] = [(0, junk)] * 300
+    for k, enc in enumerate(encs):
+        items.append((k, bytes(enc.encode(v20.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)))))
+        items.append((k, bytes(enc.encode(body_rate_setpoint(0, nan, 0.0, target_system=1)))))
+    while len(items) < n:
+        k = rng.randrange(peers)
+        if rng.random() < 0.4:
+            items.append((k, rng.randbytes(rng.randint(1, 80))))
+            continue
+        kind = rng.randrange(3)
+        if kind == 0:
+            msg = v20.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+        elif kind == 1:
+            msg = body_rate_setpoint(rng.randrange(2**32), nan, 1e9, target_system=rng.choice([0, 1, 2]))
+        else:
+            msg = v20.MAVLink_command_long_message(1, 1, rng.choice([176, 400, 11, 246]), 0,
+                                                   *[rng.uniform(-1e9, 1e9) for _ in range(7)])
+        b = bytearray(encs[k].encode(msg))
+        if rng.random() < 0.5:
+            for _ in range(rng.randint(1, 4)):
+                b[rng.randrange(len(b))] = rng.randrange(256)
+        if rng.random() < 0.2:
+            b = b[: rng.randint(1, len(b) - 1)]
+        items.append((k, bytes(b)))
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(peers)]
+    for k, data in items:
+        try:
+            socks[k].sendto(data, ("127.0.0.1", port))
+        except BlockingIOError:  # pragma: no cover - the local send buffer is full
+            time.sleep(0.001)
+    for sock in socks:
+        sock.close()
+
+
 def _answer_time(port: int, timeout: float = 30.0, every: float = 0.1,
                  sock: socket.socket | None = None) -> float:
     """Wall seconds from a new ground station's first HEARTBEAT to the first datagram back (``sock``: the station's
@@ -170,16 +221,21 @@ kernel counts apart (``/proc/self/task/TID/schedstat``)."""
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs /proc (Linux)")
-@pytest.mark.parametrize("clock, held", [("lockstep", False), ("lockstep", True), ("realtime", False)],
-                         ids=["lockstep-paced", "lockstep-held-by-controller", "realtime"])
-def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
-    """After 20 000 malformed datagrams the endpoint answers a new ground station and its clock runs on.
+@pytest.mark.parametrize("clock, held, flood", [("lockstep", False, "junk"), ("lockstep", True, "junk"),
+                                                ("realtime", False, "junk"), ("lockstep", False, "new-peers")],
+                         ids=["lockstep-paced", "lockstep-held-by-controller", "realtime", "new-peers-burst"])
+def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held, flood):
+    """After 20 000 malformed datagrams (:func:`_flood`; or issue 17's burst from 24 new peers,
+    :func:`_burst_from_new_peers`) the endpoint answers a new ground station, no datagram's handling raised, and its
+    clock runs on.
 
     "Quickly" is measured in what the simulator did, not in wall time alone (a wall-time bound failed beside other
-    work: 3.36 s against 2.68 s; there the simulator waited for a CPU): between the flood's start and its answer the
-    simulator spent at most :data:`ANSWER_CPU` of CPU and at most :data:`ANSWER_IDLE` neither running nor waiting
-    for a CPU, answered within the generous :data:`ANSWER_DEADLINE`, and its clock runs on. A 2 s sleep in its
-    receive loop, a receive loop that dies, or 2 s of spinning in it each fail it (checked by mutation)."""
+    work: 3.36 s against 2.68 s; there the simulator waited for a CPU): between the flood's start (the burst's end:
+    its valid frames cost the simulator as they come) and its answer the simulator spent at most :data:`ANSWER_CPU`
+    of CPU and at most :data:`ANSWER_IDLE` neither running nor waiting for a CPU, and answered within the generous
+    :data:`ANSWER_DEADLINE` (held by a controller: only the deadline). A 2 s sleep in its receive loop or 2 s of
+    spinning in it fail the paced and real-time cases, a receive loop that dies every case, issue 17's bug (the peer
+    table's array taken before the loop) the burst (checked by mutation)."""
     sim = sim_factory(clock=clock, count=2, lockstep_timeout=1.0)
     _running(sim)  # a burst into a running simulator (not into one still loading its kernels)
     (th,) = [t for t in threading.enumerate() if t.name == "vehicle-sim"]
@@ -208,8 +264,12 @@ def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
         try:
             t0 = time.monotonic()
             run0, wait0 = _sched(th.native_id)
-            _flood(sim.ports[0])
+            (_flood if flood == "junk" else _burst_from_new_peers)(sim.ports[0])
             sending = time.monotonic() - t0
+            assert th.is_alive(), "the simulator's thread ended (its log says why)"
+            if flood != "junk":
+                t0 = time.monotonic()
+                run0, wait0 = _sched(th.native_id)
             dt = _answer_time(sim.ports[0], timeout=ANSWER_DEADLINE, sock=station)
         finally:
             del ep.send_to
@@ -217,9 +277,11 @@ def test_gcs_is_answered_quickly_after_a_flood(sim_factory, clock, held):
         wall, run1, wait1 = answered[0]
         cpu, waited = run1 - run0, wait1 - wait0
         idle = (wall - t0) - cpu - waited
-        what = (f"answered {dt:.2f} s after the flood ({sending:.2f} s to send); from its start the simulator ran "
-                f"{cpu:.3f} s, waited for a CPU {waited:.3f} s, neither {idle:.3f} s")
-        assert cpu < ANSWER_CPU and idle < ANSWER_IDLE, what
+        what = (f"answered {dt:.2f} s after the flood ({sending:.2f} s to send); the simulator ran {cpu:.3f} s, "
+                f"waited for a CPU {waited:.3f} s, neither {idle:.3f} s")
+        if not held:  # (held: the simulator free-runs on the answers of a controller, a thread of this process: its
+            # CPU is then its speed, and its waits for that thread are the machine's scheduling)
+            assert cpu < ANSWER_CPU and idle < ANSWER_IDLE, what
         assert sim.datagrams_in > 1000  # the flood reached the simulator (the kernel may drop some)
         assert sim.input_errors == 0
         frame = sim.core.frame  # and its clock runs on
