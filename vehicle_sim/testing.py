@@ -135,20 +135,21 @@ class EchoController:
                         self.answers += 1
 
 
-def connect(port: int, **kw: Any) -> Any:
+def connect(port: int, timeout: float = 30.0, **kw: Any) -> Any:
     """pymavlink ``udpout`` client (sysid 255) that has announced itself and seen a vehicle HEARTBEAT.
 
     Args:
         port: the aircraft's UDP port on 127.0.0.1.
+        timeout: wall seconds to wait for the HEARTBEAT (generous: a loaded machine; it takes milliseconds).
         **kw: passed to ``mavutil.mavlink_connection``.
 
     Raises:
-        TimeoutError: no HEARTBEAT within 5 s.
+        TimeoutError: no HEARTBEAT within ``timeout`` s.
     """
     from pymavlink import mavutil  # imported lazily: mavutil has import-time side effects
 
     m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, **kw)
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
@@ -159,8 +160,9 @@ def connect(port: int, **kw: Any) -> Any:
     raise TimeoutError(f"no HEARTBEAT from 127.0.0.1:{port}")
 
 
-def wait_msg(m: Any, mtype: str, timeout: float = 3.0, cond: Callable[[Any], bool] | None = None) -> Any:
-    """Wait for a message of ``mtype`` satisfying ``cond`` on a pymavlink connection.
+def wait_msg(m: Any, mtype: str, timeout: float = 30.0, cond: Callable[[Any], bool] | None = None) -> Any:
+    """Wait for a message of ``mtype`` satisfying ``cond`` on a pymavlink connection (``timeout``: wall s, generous
+    for a loaded machine; the wait ends with the message).
 
     Raises:
         TimeoutError: nothing matching within ``timeout`` seconds.

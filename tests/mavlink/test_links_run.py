@@ -62,7 +62,7 @@ def _vehicles(out: Path, *extra: str) -> tuple[subprocess.Popen[bytes], Path]:
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log, stdin=subprocess.DEVNULL,
                             start_new_session=True, preexec_fn=background_priority)  # (lockstep: CPU only)
     log.close()
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # (generous: its imports alone, beside a loaded suite)
     while not ports.exists():
         if proc.poll() is not None or time.monotonic() > deadline:
             stop(proc)
@@ -434,7 +434,7 @@ def test_mavproxy_lists_the_route_from_a_controller(tmp_path: Path, monkeypatch:
     parser = Parser(dialect=fwd)
     mp = None
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 300  # (generous: the controller's start and kernels, beside a loaded suite)
         while not st.ctl_assigned[0]:
             assert time.monotonic() < deadline and proc.poll() is None, "the controller was never assigned"
             now = time.monotonic()

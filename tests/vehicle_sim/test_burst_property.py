@@ -5,7 +5,7 @@ UDP. Each hypothesis example opens several *new* peer sockets at once and sends 
 datagrams from them to both endpoints as fast as the kernel takes them (so they arrive in the same poll):
 random bytes, valid frames (HEARTBEAT, SET_POSITION_TARGET_LOCAL_NED with NaN / 1e9 / ordinary values,
 COMMAND_LONG of random commands and parameters, SET_MODE, PARAM_SET) as they are, with 1-4 bytes changed,
-or truncated. Afterwards every endpoint answers a fresh peer's HEARTBEAT (in milliseconds; the test allows 3 s for
+or truncated. Afterwards every endpoint answers a fresh peer's HEARTBEAT (in milliseconds; the test allows 10 s for
 a loaded machine), the simulated clock has advanced, the sim thread is alive and no datagram's handling raised
 (``input_errors`` 0).
 
@@ -32,9 +32,10 @@ from vehicle_sim.config import SimConfig
 from vehicle_sim.server import VehicleSim
 from vehicle_sim.testing import body_rate_setpoint
 
-ANSWER_WITHIN = 3.0
+ANSWER_WITHIN = 10.0
 """Wall seconds an endpoint may take to answer a new peer's HEARTBEAT after a burst (it takes milliseconds on an
-idle machine; the failure this catches is a dead or stalled simulator, which never answers)."""
+idle machine; the failure this catches is a dead or stalled simulator, which never answers: generous, as for the
+clock; it was 1 s, then 3 s)."""
 CLOCK_DEADLINE = 10.0
 """Generous wall-clock deadline (s) for the simulated clock to advance after a burst (loaded machine)."""
 

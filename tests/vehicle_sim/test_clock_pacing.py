@@ -80,7 +80,7 @@ def test_rejected_setpoints_do_not_hold_the_clock(sim_factory):
     t0, w0 = sim.core.fleet.t, time.monotonic()
     for _ in range(6):  # one burst of bad setpoints every 0.25 s for 1.5 s
         _rejected_setpoints(gcs, sim)
-        ack = wait_msg(gcs, "COMMAND_ACK", timeout=2, cond=lambda a: a.command == mav.MAV_CMD_GUIDED_CHANGE_SPEED)
+        ack = wait_msg(gcs, "COMMAND_ACK", cond=lambda a: a.command == mav.MAV_CMD_GUIDED_CHANGE_SPEED)
         assert ack.result == mav.MAV_RESULT_DENIED
         time.sleep(0.25)
     ran, wall = sim.core.fleet.t - t0, time.monotonic() - w0
@@ -106,7 +106,7 @@ def test_rejected_setpoints_do_not_hold_the_clock(sim_factory):
     wait_msg(gcs, "COMMAND_ACK", cond=lambda a: a.command == mav.MAV_CMD_DO_SET_MODE)
     gcs.mav.set_position_target_local_ned_send(sim.core.time_boot_ms, 1, 1, mav.MAV_FRAME_BODY_NED, 1479,
                                                0, 0, 0, 0.5, 0, 0, 0, 0, 0, 0, 0)
-    deadline = time.monotonic() + 3
+    deadline = time.monotonic() + 30
     while not sim.clock.controller_keys() and time.monotonic() < deadline:
         time.sleep(0.02)
     assert len(sim.clock.controller_keys()) == 1

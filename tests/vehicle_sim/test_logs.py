@@ -15,7 +15,7 @@ from vehicle_sim.autopilot import Fleet
 from vehicle_sim.clock import LockstepClock
 from vehicle_sim.config import SimConfig
 from vehicle_sim.logfold import FoldedLog, index_ranges
-from vehicle_sim.testing import EchoController, body_rate_setpoint
+from vehicle_sim.testing import EchoController, body_rate_setpoint, connect
 
 
 def test_index_ranges() -> None:
@@ -125,7 +125,17 @@ def test_a_starved_real_time_simulator_says_how_late_its_frames_went_out(tmp_pat
         while not ports_file.exists():
             assert proc.poll() is None and time.monotonic() < end, "the simulator did not bind its ports"
             time.sleep(0.05)
-        time.sleep(1.5)
+        # until its real-time clock runs (it binds its ports before it loads its kernels: a fixed 1.5 s here was
+        # still the loading on a loaded machine, and a stop then is no late frame)
+        gcs = connect(json.loads(ports_file.read_text())["ports"][0], timeout=120)
+        try:
+            while True:
+                assert proc.poll() is None and time.monotonic() < end, "the simulator's clock did not run"
+                msg = gcs.recv_match(type=["GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME"], blocking=True, timeout=0.5)
+                if msg is not None and msg.time_boot_ms >= 1000:
+                    break
+        finally:
+            gcs.close()
         os.kill(proc.pid, signal.SIGSTOP)
         time.sleep(1.0)
         os.kill(proc.pid, signal.SIGCONT)
