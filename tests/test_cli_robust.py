@@ -157,6 +157,15 @@ _CTRL_C_INSIDE = {
                         "    def __del__(self):\n"
                         "        os.kill(os.getpid(), signal.SIGINT)\n"
                         "_O()\n"),
+    # an object's construction cut short (pyparsing's Forward, building a grammar while drawing): its __del__ then
+    # raised AttributeError, printed after the one line ("Exception ignored in: <function Forward.__del__ ...>")
+    "half-built-object": ("call", "class _O:\n"
+                                  "    def __init__(self):\n"
+                                  "        os.kill(os.getpid(), signal.SIGINT)\n"
+                                  "        self.expr = None\n"
+                                  "    def __del__(self):\n"
+                                  "        self.expr is None\n"
+                                  "_O()\n"),
 }
 
 

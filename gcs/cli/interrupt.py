@@ -12,7 +12,8 @@ with a traceback and exit status 1 instead of one line and 130.
 the interrupted code is one of those places (:func:`unsafe_to_raise`), or an import is in progress (module code runs
 class bodies, and an import is short); then it tries again every 50 ms (SIGALRM) until it is. Should a raise still
 land where the interpreter drops it (an interpreter callback not recognised by its frames), the process's
-unraisable hook sees it, prints nothing and tries again.
+unraisable hook sees it, prints nothing and tries again; after a Ctrl-C it prints no other unraisable exception
+either (the ``__del__`` of an object whose construction the Ctrl-C cut short).
 
 ``fwswarm`` installs one for the whole command (:func:`gcs.cli.main.main`, as a program); a command that needs a
 Ctrl-C to be something else installs its own signal handlers meanwhile (``fwswarm run``, ``vehicles``, ``gcs``).
@@ -130,10 +131,15 @@ class SafeInterrupt:
             self._raise_when_safe(frame)
 
     def _unraisable(self, unraisable: Any) -> None:
-        """A ``KeyboardInterrupt`` of ours that the interpreter could not raise (a callback it does not recognise):
-        nothing printed, raised again on the next try; anything else goes to the previous hook."""
+        """An exception the interpreter could not raise. A ``KeyboardInterrupt`` of ours (a callback not recognised by
+        its frames): nothing printed, raised again on the next try. Anything else after a Ctrl-C: nothing printed
+        either -- the ``__del__`` of an object whose construction the Ctrl-C cut short (seen: pyparsing's
+        ``Forward.__del__``, "AttributeError: 'Forward' object has no attribute 'expr'", after the one line of an
+        interrupted ``fwswarm sim``); the command is on its way out. Before a Ctrl-C: the previous hook."""
         if self.got and isinstance(unraisable.exc_value, KeyboardInterrupt):
             self._pending = True
             signal.setitimer(signal.ITIMER_REAL, RETRY_S)
+            return
+        if self.got:
             return
         self._hook(unraisable)
