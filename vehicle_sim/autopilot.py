@@ -690,6 +690,17 @@ class Fleet:
         zero for collided aircraft."""
         return np.where(self.s.alive, np.arctan(self.s.v * (-self.s.n_psi) / G0), 0.0)
 
+    @property
+    def min_separation(self) -> float:
+        """Smallest distance between two airborne, alive aircraft so far (m, exact, from the physics substeps); inf
+        when no two came within the tracking range, max(2 m, 5 d_coll) (:data:`vehicle_sim.model._NEAR`)."""
+        return float(self._st.min_sep[0])
+
+    @property
+    def min_obstacle_gap(self) -> float:
+        """Smallest surface gap between an aircraft and an obstacle so far (m); inf: none came near one."""
+        return float(self._st.min_obs_gap[0])
+
     def counter_totals(self) -> dict[str, int]:
         """Sum of every per-aircraft counter, plus the number of collisions."""
         out = {k: int(v.sum()) for k, v in self.counters.items()}

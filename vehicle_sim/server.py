@@ -862,7 +862,12 @@ class VehicleSim:
         """What happened so far, by global aircraft index (JSON-ready)::
 
             {"t_end": s, "collisions": [{"t": s, "i": idx, "j": idx | None, "obstacle": idx | None,
-             "kind": "aircraft" | "obstacle", "distance": m}], "breakdowns": [{"i": idx, "t": s}]}
+             "kind": "aircraft" | "obstacle", "distance": m}], "breakdowns": [{"i": idx, "t": s}],
+             "min_separation": m | None, "min_obstacle_gap": m | None}
+
+        ``min_separation`` is the physics' closest approach of two airborne aircraft (exact within max(2 m,
+        5 d_coll); None: no two came that close), ``min_obstacle_gap`` the closest surface gap to an obstacle
+        (None: none came near one) -- what the flight did, whatever the ground side saw of it.
 
         Breakdown times are when the simulator started the breakdown (a physics substep time). With late
         launches (``SimConfig.launch``) also ``"launches": [{"i": idx, "t": s}]`` (the frame time at which the
@@ -873,8 +878,11 @@ class VehicleSim:
             is_ac = e.kind == "aircraft"
             coll.append({"t": float(e.t), "i": int(e.i), "j": int(e.j) if is_ac else None,
                          "obstacle": None if is_ac else int(e.j), "kind": e.kind, "distance": float(e.distance)})
-        out: dict[str, Any] = {"t_end": float(self.core.fleet.t), "collisions": coll,
-                               "breakdowns": [{"i": int(i), "t": float(t)} for i, t in self.breakdowns]}
+        fleet = self.core.fleet
+        out: dict[str, Any] = {"t_end": float(fleet.t), "collisions": coll,
+                               "breakdowns": [{"i": int(i), "t": float(t)} for i, t in self.breakdowns],
+                               "min_separation": _finite_or_none(fleet.min_separation),
+                               "min_obstacle_gap": _finite_or_none(fleet.min_obstacle_gap)}
         if self.config.launch:
             out["launches"] = [{"i": int(i), "t": float(t)} for i, t in self.launches]
         return out
@@ -960,3 +968,8 @@ def _raise_fd_limit(want: int) -> None:
                 log.warning("open-file limit %d < %d sockets needed; raise ulimit -n", new, want)
     except (ImportError, ValueError, OSError) as exc:  # pragma: no cover - platform dependent
         log.debug("cannot raise the open-file limit: %s", exc)
+
+
+def _finite_or_none(x: float) -> float | None:
+    """``x``, or None when it is inf or NaN (JSON has no infinity)."""
+    return float(x) if np.isfinite(x) else None

@@ -147,6 +147,28 @@ def test_ground_truth_lists_aircraft_and_obstacle_collisions_by_global_index() -
     assert ("aircraft", 0, 1, None) in kinds and ("obstacle", 3, None, 0) in kinds
     assert doc["breakdowns"] == [{"i": 2, "t": pytest.approx(0.1, abs=1e-9)}]
     assert doc["t_end"] == pytest.approx(0.3)
+    # the physics' closest approach: the collided pair's 0.1 m at the first substep; the obstacle gap below zero
+    assert doc["min_separation"] == pytest.approx(0.1, abs=1e-9)
+    assert doc["min_obstacle_gap"] is not None and doc["min_obstacle_gap"] < 0.0
+
+
+def test_ground_truth_closest_approach_is_the_physics_minimum_or_none() -> None:
+    """Two aircraft 30 m apart on parallel straight courses (both east) at d_coll 0.4 m: the tracking range is 2 m,
+    so no closest approach is recorded (None, not inf: JSON). 1.5 m apart: it is 1.5 m (they fly parallel)."""
+    for gap, want in ((30.0, None), (1.5, 1.5)):
+        pos = np.array([[0.0, 0.0], [0.0, gap]])
+        cfg = SimConfig(count=2, base_port=0, networks="1", clock="realtime", speedup=100.0, initial_pos=pos,
+                        initial_phi=np.zeros(2))
+        sim = VehicleSim(cfg)
+        with sim:
+            sim.run_for(frames=5)
+        doc = sim.ground_truth()
+        json.dumps(doc, allow_nan=False)
+        assert doc["collisions"] == [] and doc["min_obstacle_gap"] is None
+        if want is None:
+            assert doc["min_separation"] is None
+        else:
+            assert doc["min_separation"] == pytest.approx(want, abs=1e-6)
 
 
 @pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
