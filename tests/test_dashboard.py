@@ -24,6 +24,7 @@ from gcs.dashboard.render import (
     Dashboard,
     PlainReporter,
     event_line,
+    event_lines,
     make_reporter,
     progress_line,
     render,
@@ -456,6 +457,22 @@ def test_event_subjects() -> None:
     assert event_line(EventRecord(1.0, "controller_lost", 7, "silent")) == "t=1.00 s controller_lost group 7: silent"
     assert event_line(EventRecord(2.5, "collision", 12, "with 13")) == "t=2.50 s collision aircraft 12: with 13"
     assert event_line(EventRecord(0.0, "info", -1, "start")) == "t=0.00 s info swarm: start"
+
+
+def test_a_burst_of_one_event_about_many_aircraft_is_one_line() -> None:
+    """A group's controller lost: one event per member (events.jsonl keeps them), one line in the log."""
+    why = "uncontrolled (its controller is lost)"
+    evs = [EventRecord(31.7, "controller_lost", 0, "no status for 1.90 s")]
+    evs += [EventRecord(31.7, "info", i, why) for i in [*range(9), 12, 14, 15]]
+    evs += [EventRecord(31.7, "info", 20, "something else"), EventRecord(31.8, "info", 21, why),
+            EventRecord(32.0, "info", -1, "start"), EventRecord(32.0, "info", -1, "start")]
+    assert event_lines(evs) == [
+        "t=31.70 s controller_lost group 0: no status for 1.90 s",
+        f"t=31.70 s info aircraft 0-8, 12, 14-15 (12): {why}",
+        "t=31.70 s info aircraft 20: something else",
+        f"t=31.80 s info aircraft 21: {why}",  # another time: not folded
+        "t=32.00 s info swarm: start", "t=32.00 s info swarm: start"]  # about the swarm: never folded
+    assert event_lines([]) == [] and event_lines(evs[:1]) == [event_line(evs[0])]
 
 
 def test_aircraft_not_heard_yet_count_as_waiting_not_ok() -> None:

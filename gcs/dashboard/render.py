@@ -58,7 +58,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from types import TracebackType
 from typing import TextIO
 
@@ -94,7 +94,7 @@ from gcs.dashboard.status import (
 )
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
-           "time_left", "duration", "demo_snapshot", "STATE_LETTER"]
+           "event_lines", "time_left", "duration", "demo_snapshot", "STATE_LETTER"]
 
 STATE_LETTER: dict[str, str] = {"waiting": "W", "ok": "O", "degraded": "D", "broken": "B", "lost": "L"}
 """One-letter group states of the compact grid."""
@@ -196,6 +196,41 @@ def _subject(ev: EventRecord) -> str:
 def event_line(ev: EventRecord) -> str:
     """One event as a log line: ``t=12.35 s breakdown aircraft 157: motor failure``."""
     return f"t={ev.t:.2f} s {_clean(ev.kind)} {_subject(ev)}: {_clean(ev.detail)}"
+
+
+def event_lines(events: Sequence[EventRecord]) -> list[str]:
+    """The events as log lines (:func:`event_line`), a run of consecutive events of one time, kind and detail about
+    several aircraft (or groups) folded into one: ``t=31.70 s info aircraft 0-8 (9): uncontrolled (its controller is
+    lost)``. (A group's controller lost gave one line per member; events.jsonl keeps every event.)"""
+    out: list[str] = []
+    k = 0
+    while k < len(events):
+        ev = events[k]
+        m = k + 1
+        while (m < len(events) and events[m].t == ev.t and events[m].kind == ev.kind
+               and events[m].detail == ev.detail and ev.who >= 0 and events[m].who >= 0):
+            m += 1
+        if m - k == 1:
+            out.append(event_line(ev))
+        else:
+            subject = _subject(ev).split(" ")[0]
+            whos = _ranges(sorted({e.who for e in events[k:m]}))
+            out.append(f"t={ev.t:.2f} s {_clean(ev.kind)} {subject} {whos} ({m - k}): {_clean(ev.detail)}")
+        k = m
+    return out
+
+
+def _ranges(ids: Sequence[int]) -> str:
+    """``0-8, 12, 14-15`` for [0..8, 12, 14, 15]."""
+    parts: list[str] = []
+    k = 0
+    while k < len(ids):
+        m = k
+        while m + 1 < len(ids) and ids[m + 1] == ids[m] + 1:
+            m += 1
+        parts.append(str(ids[k]) if m == k else f"{ids[k]}-{ids[m]}")
+        k = m + 1
+    return ", ".join(parts)
 
 
 def _bar(frac: float, width: int) -> str:
@@ -716,9 +751,11 @@ class PlainReporter:
         if self._closed:
             return
         self._latest = snapshot
-        for ev in self._new_events(snapshot.events):
-            self._write(event_line(ev))
-            self._last_event = ev
+        new = list(self._new_events(snapshot.events))
+        for line in event_lines(new):
+            self._write(line)
+        if new:
+            self._last_event = new[-1]
         now = self._clock()
         if now - self._last_progress >= self._every:
             self._last_progress = now

@@ -494,7 +494,7 @@ class StationHost:
     # ------------------------------------------------------------------ loop
     def run(self, reporter: Any, stop: dict[str, bool]) -> str:
         """Fly until the mission ends or ``stop['now']``; returns ``"end"``, ``"interrupted"`` or a failure."""
-        from gcs.dashboard.render import event_line
+        from gcs.dashboard.render import event_lines
 
         st = self.st
         sel = selectors.DefaultSelector()
@@ -576,7 +576,8 @@ class StationHost:
                 new_events = st.drain_events()
                 for ev in new_events:
                     self.events_f.write(json.dumps(ev.as_dict()) + "\n")
-                    log.info("event %s", event_line(ev))
+                for line in event_lines(new_events):
+                    log.info("event %s", line)
                 if new_events or now - last_flush_events >= _SHED_SNAPSHOT_PERIOD:  # shed: at most once a second
                     if not watch.active or now - last_flush_events >= _SHED_SNAPSHOT_PERIOD:
                         last_flush_events = now
@@ -892,7 +893,7 @@ def fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path)
 
 def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path) -> int:
     from gcs.controller.host import process_logging
-    from gcs.dashboard.render import event_line
+    from gcs.dashboard.render import event_lines
 
     rate = float(args.rate) if args.rate else 1.0 / m.time.control_period
     lockstep = args.clock == "lockstep"
@@ -936,9 +937,11 @@ def _fly(m: Any, args: argparse.Namespace, vehicles: list[Connection], out: Path
         log.info("flight ended (%s) at t = %.2f s after %.1f s wall; stopping the controllers", outcome, st.sim_time, wall)
         host.stop_controllers(0.5 if outcome == "interrupted" else 1.5)
         host.check_children()
-        for ev in st.drain_events():
+        last = st.drain_events()
+        for ev in last:
             host.events_f.write(json.dumps(ev.as_dict()) + "\n")
-            log.info("event %s", event_line(ev))
+        for line in event_lines(last):
+            log.info("event %s", line)
         host.close()
         reporter.update(st.snapshot(wall_time=wall, realtime_factor=st.sim_time / wall if wall > 0 else 0.0,
                                     msgs_in_per_s=host.msgs_in / wall if wall > 0 else 0.0,
