@@ -70,7 +70,7 @@ def test_signal_stops_cleanly_and_writes_truth(tmp_path: Path, sig: signal.Signa
     assert "Traceback" not in err
     assert f"stopped by {sig.name}" in err
     doc = json.loads(truth.read_text())
-    assert set(doc) == {"t_end", "collisions", "breakdowns"}
+    assert set(doc) == {"t_end", "collisions", "breakdowns", "min_separation", "min_obstacle_gap"}
     assert doc["t_end"] > 0.3
     assert doc["breakdowns"] == [{"i": 1, "t": pytest.approx(0.3, abs=1e-9)}]
     assert not [p for p in tmp_path.iterdir() if p.name != "truth.json"]  # no temporary file left
