@@ -47,6 +47,9 @@ class RunDiff:
         events_equal: the event sequences (t, kind, who) are the same (None: a run has no events).
         first_event_diff: (index, event A, event B) of the first differing event, or None.
         table_diff: Table I keys whose values differ -> (A, B).
+        closest: the physics' closest approach of two aircraft in each run (m, ``sim_truth.json``
+            ``min_separation``; None: nothing came within 5 d_coll), or None when a run has no such figure (an
+            in-process run, or a simulator that did not keep it).
     """
 
     records: int
@@ -59,6 +62,7 @@ class RunDiff:
     events_equal: bool | None
     first_event_diff: tuple[int, Any, Any] | None
     table_diff: dict[str, tuple[Any, Any]] = field(default_factory=dict)
+    closest: tuple[float | None, float | None] | None = None
 
     @property
     def agree(self) -> bool:
@@ -80,6 +84,10 @@ class RunDiff:
         ca, cb = self.collisions
         out.append(f"collisions: {len(ca)} vs {len(cb)}, " + ("same list" if self.collisions_equal else
                                                                f"differ: {ca[:5]} vs {cb[:5]}"))
+        if self.closest is not None:
+            fa, fb = (f"{x:.4f} m" if x is not None else "none within 5 d_coll" for x in self.closest)
+            out.append(f"closest approach (sim_truth.json): {fa} vs {fb}"
+                       + (", same" if self.closest[0] == self.closest[1] else ""))
         if self.events_equal is not None:
             if self.events_equal:
                 out.append("events: same (t, kind, who) sequence")
@@ -171,7 +179,21 @@ def diff_runs(a: Path, b: Path, tolerance_m: float = 0.01) -> RunDiff:
                 table[key] = (va, vb)
     return RunDiff(records=r, max_pos_m=max_pos, tolerance_m=tolerance_m, first_diff=first_diff,
                    first_over=first_over, collisions_equal=ca == cb, collisions=(ca, cb), events_equal=events_equal,
-                   first_event_diff=first_ev, table_diff=table)
+                   first_event_diff=first_ev, table_diff=table, closest=_closest(a, b))
+
+
+def _closest(a: Path, b: Path) -> tuple[float | None, float | None] | None:
+    """Both runs' ``sim_truth.json`` ``min_separation`` (see :class:`RunDiff`), or None."""
+    out: list[float | None] = []
+    for run in (a, b):
+        path = run / "sim_truth.json"
+        if not path.is_file():
+            return None
+        doc = json.loads(path.read_text())
+        if "min_separation" not in doc:
+            return None
+        out.append(None if doc["min_separation"] is None else float(doc["min_separation"]))
+    return out[0], out[1]
 
 
 def add_parser(subparsers: Any) -> None:

@@ -57,6 +57,9 @@ def _assert_same(udp: Path, loop: Path) -> None:
     assert d.max_pos_m == 0.0 and d.first_diff is None, "\n".join(d.lines())
     assert d.events_equal, "\n".join(d.lines())
     assert not d.table_diff, d.table_diff
+    # the physics' closest approach too (both write sim_truth.json), and the report says it
+    assert d.closest is not None and d.closest[0] == d.closest[1], d.closest
+    assert any(ln.startswith("closest approach (sim_truth.json): ") and ln.endswith(", same") for ln in d.lines())
     a = np.load(udp / "trajectory.npz")
     b = np.load(loop / "trajectory.npz")
     assert np.array_equal(a["log"], b["log"], equal_nan=True)
@@ -140,6 +143,8 @@ def test_diff_reports_the_first_difference(tmp_path: Path) -> None:
     assert "first differing value: t = " in proc.stdout
     d = diff_runs(ideal, loop)
     assert d.first_diff is not None and 0.0 < d.max_pos_m < 0.05
+    assert d.closest is None  # the in-process run has no simulator, so no sim_truth.json
+    assert not [ln for ln in d.lines() if ln.startswith("closest approach")]
     proc = _cli("diff", str(ideal), str(tmp_path / "nowhere"))
     assert proc.returncode == 2 and "fwswarm diff:" in proc.stderr
 
