@@ -88,6 +88,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_adapter
 from gcs.controller.params import ParamTable
+from gcs.ids import id_ranges
 from gcs.mission.schema import Mission
 from protocol import frames
 from protocol.codec import Parser
@@ -285,6 +286,7 @@ class GroupController:
         self.bringup_timeout = float(mission.mavlink_bringup_timeout)
         """Wall seconds a member may take to come up before it is failed (``mavlink.bringup_timeout``)."""
         self._flown = False  # flying was reached once: members brought up again later do not hold the group
+        self._up_logged = False  # the group's one "members up" line was written (_log_group_up)
         self.sysid = gcs_sysid_of_group(group)
         self.params = ParamTable(mission)
         self._prm_version = -1
@@ -720,6 +722,7 @@ class GroupController:
                 m.failed = self._why_not_up(m, step)
                 log.error("group %d: aircraft %d not up: %s", self.group, m.aircraft, m.failed)
                 _ = self.flying  # latch: the others fly now, whatever this one does next
+                self._log_group_up(now)
                 break
             if step == "climb":  # no command: done when the member reports the altitude
                 done = m.alt >= CLIMB_SHARE * m.tkoff_alt
@@ -805,12 +808,28 @@ class GroupController:
                      m.aircraft, m.adapter.name if m.adapter else "?", how)
         m.up = True
         m.up_wall = now
-        log.info("group %d: member %d (aircraft %d) up, adapter %s", self.group, m.index, m.aircraft,
-                 m.adapter.name if m.adapter else "?")
-        if self.flying and self.ground_start:
-            log.info("group %d: every member airborne and up (%d aircraft)", self.group, self.n_members)
+        again = m.reported == "restarted"  # brought up again: one line of its own; the first time, one for the group
+        (log.info if again else log.debug)("group %d: member %d (aircraft %d) up%s, adapter %s", self.group, m.index,
+                                           m.aircraft, " again" if again else "", m.adapter.name if m.adapter else "?")
+        self._log_group_up(now)
         if m.reported and m.reported != "up":
             m.report_at = -math.inf  # tell the ground station now
+
+    def _log_group_up(self, now: float) -> None:
+        """Once, when every member is up or failed: one line for the group ("group 3: 9 of 9 members up (aircraft
+        27-35), adapter arduplane, 2.1 s after the first bring-up step"), instead of one per member."""
+        if self._up_logged or not (self.assigned and all(m is not None and (m.up or m.failed) for m in self.members)):
+            return
+        self._up_logged = True
+        ms = self._members()
+        ups = [m for m in ms if m.up]
+        names = sorted({m.adapter.name for m in ups if m.adapter is not None})
+        t0 = min((m.bring_t0 for m in ms if math.isfinite(m.bring_t0)), default=now)
+        failed = [m.aircraft for m in ms if m.failed]
+        log.info("group %d: %d of %d members up (aircraft %s)%s, adapter %s, %.1f s after the first bring-up step%s",
+                 self.group, len(ups), self.n_members, id_ranges([m.aircraft for m in ups]),
+                 " and airborne" if self.ground_start else "", "/".join(names) or "?", now - t0,
+                 f"; not up: aircraft {id_ranges(failed)}" if failed else "")
 
     def _choose_adapter(self, m: Member) -> None:
         name = self.adapter_choice

@@ -92,6 +92,7 @@ from gcs.dashboard.status import (
     GroupStatus,
     SwarmSnapshot,
 )
+from gcs.ids import id_ranges
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
            "event_lines", "time_left", "duration", "demo_snapshot", "STATE_LETTER"]
@@ -214,23 +215,10 @@ def event_lines(events: Sequence[EventRecord]) -> list[str]:
             out.append(event_line(ev))
         else:
             subject = _subject(ev).split(" ")[0]
-            whos = _ranges(sorted({e.who for e in events[k:m]}))
+            whos = id_ranges(e.who for e in events[k:m])
             out.append(f"t={ev.t:.2f} s {_clean(ev.kind)} {subject} {whos} ({m - k}): {_clean(ev.detail)}")
         k = m
     return out
-
-
-def _ranges(ids: Sequence[int]) -> str:
-    """``0-8, 12, 14-15`` for [0..8, 12, 14, 15]."""
-    parts: list[str] = []
-    k = 0
-    while k < len(ids):
-        m = k
-        while m + 1 < len(ids) and ids[m + 1] == ids[m] + 1:
-            m += 1
-        parts.append(str(ids[k]) if m == k else f"{ids[k]}-{ids[m]}")
-        k = m + 1
-    return ", ".join(parts)
 
 
 def _bar(frac: float, width: int) -> str:

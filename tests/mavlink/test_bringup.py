@@ -10,6 +10,7 @@ serial ports) and ``fwswarm gcs`` with one aircraft's port closed.
 from __future__ import annotations
 
 import json
+import logging
 import socket
 import subprocess
 import sys
@@ -301,11 +302,13 @@ def test_gcs_names_a_vehicle_that_never_answers_and_flies_the_others(tmp_path: P
     assert np.isfinite(tr.pos[-1][alive]).all()
 
 
-def test_a_member_that_never_answers_autopilot_version_is_still_commanded() -> None:
+def test_a_member_that_never_answers_autopilot_version_is_still_commanded(caplog: pytest.LogCaptureFixture) -> None:
     """AUTOPILOT_VERSION is optional in the bring-up (many autopilots do not answer REQUEST_MESSAGE): a member
     whose answer never comes goes on without it, gets its adapter from its HEARTBEAT and is commanded like the
     others. (Found at 1 008 and 1 980 aircraft: the answers lost under load left 355 and 1 369 members without an
-    adapter; the controller never commanded them and the simulator held frame 0 for them for good.)"""
+    adapter; the controller never commanded them and the simulator held frame 0 for them for good.) The log says
+    so in one line, and the group's bring-up in one more (not one per member)."""
+    caplog.set_level(logging.INFO, logger="gcs.controller.group")
     m = load_mission(ROOT / "tests" / "mavlink" / "mini.yaml")
     st = GroundStation(m, StationConfig(rate=20.0, lockstep=True))
     for i in range(st.n):
@@ -342,6 +345,15 @@ def test_a_member_that_never_answers_autopilot_version_is_still_commanded() -> N
             ctl.on_vehicle_message(mem.index, _wire(core.message_now(i, "HEARTBEAT"), int(fl.ident.sysid[i]), 1), now)
         now += 0.1
     assert ctl.flying and all(mem.up for mem in members), now
+    lines = [r.getMessage() for r in caplog.records if r.levelno >= logging.INFO]
+    ups = [ln for ln in lines if "members up" in ln]
+    aircraft = sorted(glob.values())
+    assert len(ups) == 1, lines
+    assert ups[0].startswith(f"group 0: {len(members)} of {len(members)} members up (aircraft {aircraft[0]}-"
+                             f"{aircraft[-1]}), adapter speed_yawrate, "), ups
+    assert ups[0].endswith(" s after the first bring-up step"), ups
+    assert not [ln for ln in lines if ln.endswith("up, adapter speed_yawrate")], lines  # no line per member
+    assert len([ln for ln in lines if "no AUTOPILOT_VERSION" in ln]) == 1, lines
     by = {mem.aircraft: mem for mem in members}
     assert by[silent_version].vendor_id is None  # it never said
     assert {mem.adapter.name for mem in members if mem.adapter} == {"speed_yawrate"}
