@@ -88,7 +88,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_adapter
 from gcs.controller.params import ParamTable
-from gcs.ids import id_ranges
+from gcs.dashboard.ids import id_ranges
 from gcs.mission.schema import Mission
 from protocol import frames
 from protocol.codec import Parser

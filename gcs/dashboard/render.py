@@ -71,6 +71,7 @@ from rich.segment import Segment
 from rich.style import Style
 
 from gcs.dashboard.demo import demo_snapshot
+from gcs.dashboard.ids import id_ranges
 from gcs.dashboard.mapview import (
     MARK_BROKEN,
     MARK_CHAR,
@@ -92,7 +93,6 @@ from gcs.dashboard.status import (
     GroupStatus,
     SwarmSnapshot,
 )
-from gcs.ids import id_ranges
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
            "event_lines", "time_left", "duration", "demo_snapshot", "STATE_LETTER"]

@@ -1,4 +1,4 @@
-"""Lists of aircraft or group indices as text, for log lines and the dashboard."""
+"""Lists of aircraft or group indices as text, for log lines and the dashboard (no rich: the controllers import it)."""
 
 from __future__ import annotations
 
