@@ -51,6 +51,16 @@ def _wait_sim_time(proc: subprocess.Popen[str], line: str, t_s: float, timeout: 
             m.close()
 
 
+def _ended_stderr(proc: subprocess.Popen[str]) -> str:
+    """Kill ``proc`` if it still runs; its standard error, which must hold no traceback."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    err = proc.stderr.read() if proc.stderr else ""
+    assert "Traceback" not in err
+    return err
+
+
 @pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 0), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
 def test_signal_stops_cleanly_and_writes_truth(tmp_path: Path, sig: signal.Signals, status: int) -> None:
     truth = tmp_path / "truth.json"
@@ -63,11 +73,7 @@ def test_signal_stops_cleanly_and_writes_truth(tmp_path: Path, sig: signal.Signa
         proc.send_signal(sig)
         assert proc.wait(timeout=10) == status
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    err = proc.stderr.read() if proc.stderr else ""
-    assert "Traceback" not in err
+        err = _ended_stderr(proc)
     assert f"stopped by {sig.name}" in err
     doc = json.loads(truth.read_text())
     assert set(doc) == {"t_end", "collisions", "breakdowns", "min_separation", "min_obstacle_gap"}
@@ -96,11 +102,7 @@ def test_a_sigterm_while_the_truth_is_written_does_not_lose_it(tmp_path: Path) -
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 130
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    err = proc.stderr.read() if proc.stderr else ""
-    assert "Traceback" not in err
+        err = _ended_stderr(proc)
     assert "stopped by SIGINT" in err
     assert json.loads(truth.read_text())["t_end"] > 0.4  # (flown to 0.5 s: a sum of steps, 0.49999...)
     assert not [p for p in tmp_path.iterdir() if p.name != "truth.json"]  # no temporary file left
