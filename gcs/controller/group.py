@@ -41,6 +41,15 @@ relative_alt or -LOCAL_POSITION_NED z), then GUIDED. A member is *up* when its l
 controller is *flying* (FWSWARM_CONTROLLER_FLYING) when every member is up: the ground station starts the
 formation flight (tick 0) on that.
 
+Retries: a step that is not answered is sent again after a wait that doubles with every unanswered send (0.5 s,
+1 s, 2 s, ... up to :data:`STEP_TIMEOUT_MAX`), and an answered step starts the next one's wait at twice the time
+its answer took (at least 0.5 s): retries are paced by the answers, as TCP's retransmission timer is. A fixed
+0.5 s pace does not survive a busy autopilot: at 1 980 aircraft the simulator's receive queues held up to 200 MB,
+most of it copies of requests it had not reached yet, every copy answered in turn (the AUTOPILOT_VERSION answers
+came later than the optional step waited), and the further it fell behind the more copies came. An optional step
+(AUTOPILOT_VERSION, parameter reads) is skipped :data:`_OPTIONAL_WAIT` s after its first send without an answer;
+a refusal is an answer (the step is retried at the first pace).
+
 Bring-up that names what is wrong (the mission's ``mavlink.bringup_timeout`` T, :meth:`GroupController.poll`): a
 member that is not up T wall seconds after its first bring-up step is *failed*, with the reason of the step it
 is stuck in -- "no heartbeat for 60 s", "arming refused: PreArm: ..." (the last STATUSTEXT it sent, quoted),
@@ -129,8 +138,13 @@ _LPN_ID = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 _ADSB_ID = mav.MAVLINK_MSG_ID_ADSB_VEHICLE
 _VFR_ID = mav.MAVLINK_MSG_ID_VFR_HUD
 _ACK_ID = mav.MAVLINK_MSG_ID_COMMAND_ACK
-_STEP_TIMEOUT = 0.5  # wall s before a bring-up step is re-sent
-_STEP_RETRIES = 20
+_STEP_TIMEOUT = 0.5
+"""Wall s before an unanswered bring-up step is first re-sent; every re-send that goes unanswered doubles the wait,
+up to :data:`STEP_TIMEOUT_MAX` (module docstring, "Retries")."""
+STEP_TIMEOUT_MAX = 8.0
+"""The longest wait (wall s) before a bring-up step is re-sent."""
+_OPTIONAL_WAIT = 10.0
+"""Wall s an optional step (:data:`_OPTIONAL_STEPS`) waits for its answer, from its first send, before it is skipped."""
 _HEARTBEAT_PERIOD = 1.0  # wall s
 _STATUS_PERIOD = 0.2  # wall s (before flying, and as a keep-alive)
 _STATUS_SIM_PERIOD = 0.25  # simulated s between two status messages while flying
@@ -163,6 +177,9 @@ class Member:
         traffic: the traffic of the member's last complete frame.
         state: FWSWARM_AIRCRAFT_* as the ground station last said (effective now).
         system_status: MAV_STATE from the last HEARTBEAT.
+        sent_at, tries: the last send of the bring-up step in progress (wall s) and the sends so far; wait: how
+            long its answer is waited for before the next send (wall s); asked_at: the first send of the step since
+            its last answer (NaN: not sent yet).
         silent: missed a frame deadline; not waited for until it reports again.
         gs_ratio: VFR_HUD groundspeed / airspeed (the ArduPlane adapter commands airspeed = v_sp / gs_ratio).
         seen_ms, stale: arrival timing: frame_ms at the last computed frame, frames computed since it changed.
@@ -192,6 +209,8 @@ class Member:
     step: int = 0
     sent_at: float = -math.inf
     tries: int = 0
+    wait: float = _STEP_TIMEOUT
+    asked_at: float = math.nan
     param_ok: bool = False
     crs_tau: float = 0.5
     frame_ms: int = -1
@@ -227,6 +246,8 @@ BRINGUP_GROUND = ("heartbeat", "version", "interval_pos", "interval_adsb", "inte
                   "tkoff_alt", "arm", "takeoff", "climb", "mode")
 """Bring-up steps of an aircraft on the ground (``mavlink.start: ground``): arm, TAKEOFF, climb, then GUIDED."""
 _OPTIONAL_STEPS = ("version", "param", "crs_tau", "interval_off", "tkoff_alt")
+_NOT_REPLIES = ("heartbeat", "climb")
+"""Steps done by what the member reports anyway (its HEARTBEAT, its altitude), not by a reply to a request."""
 CLIMB_SHARE = 0.9
 """A member taking off is switched to GUIDED once it reports this share of its TKOFF_ALT."""
 _SAFETY_LOG_PERIOD = 1.0
@@ -737,14 +758,20 @@ class GroupController:
                     break
                 log.debug("group %d: member %d: %s done", self.group, m.index, step)
                 continue
-            if now - m.sent_at < _STEP_TIMEOUT:
-                break
-            if m.tries >= _STEP_RETRIES and step in _OPTIONAL_STEPS:
+            if m.tries and step in _OPTIONAL_STEPS and now - m.asked_at >= _OPTIONAL_WAIT:
                 # optional steps: the autopilot does not answer them
-                log.info("group %d: member %d did not answer %s; going on", self.group, m.index, step)
+                log.info("group %d: member %d did not answer %s in %.1f s (%d sends); going on", self.group, m.index,
+                         step, now - m.asked_at, m.tries)
+                m.asked_at = math.nan  # no round trip measured: the next step starts at the wait reached
                 if self._next_step(m, len(steps), now):
                     break
                 continue
+            if now - m.sent_at < m.wait:
+                break
+            if math.isnan(m.asked_at):
+                m.asked_at = now
+            elif m.tries and m.sent_at >= m.asked_at:  # the last send went unanswered: wait twice as long
+                m.wait = min(2.0 * m.wait, STEP_TIMEOUT_MAX)
             m.tries += 1
             m.sent_at = now
             out += [(m.index, x) for x in self._step_messages(m, step)]
@@ -775,6 +802,7 @@ class GroupController:
         if m.up:
             m.reported = "restarted"  # so that "up" is reported when it is up again
         m.up, m.failed, m.step, m.tries, m.sent_at, m.refused = False, "", 0, 0, -math.inf, -1
+        m.wait, m.asked_at = _STEP_TIMEOUT, math.nan
         m.bring_t0 = now
         m.up_wall = math.nan
 
@@ -885,9 +913,12 @@ class GroupController:
     def _next_step(self, m: Member, n_steps: int, now: float) -> bool:
         """Move member ``m`` to its next bring-up step (fresh tries and send time); True when that was its last
         of ``n_steps`` and it is now up."""
+        if math.isfinite(m.asked_at) and self.steps[m.step] not in _NOT_REPLIES:  # answered: the next step's
+            m.wait = min(max(2.0 * (now - m.asked_at), _STEP_TIMEOUT), STEP_TIMEOUT_MAX)  # first wait from it
         m.step += 1
         m.tries = 0
         m.sent_at = -math.inf
+        m.asked_at = math.nan
         if m.step == n_steps:
             self._member_up(m, now)
             return True
@@ -915,6 +946,8 @@ class GroupController:
             log.warning("group %d: member %d answered %s with result %d; retrying", self.group, m.index, step,
                         int(reply.result))
             m.refused = int(reply.result)
+            m.wait = _STEP_TIMEOUT  # an answer: the link is not what is slow; retry at the first pace
+            m.asked_at = math.nan
             return False
         if step in ("param", "crs_tau", "tkoff_alt"):
             pid = {"param": "GUID_SP_TIMEOUT", "crs_tau": "GUID_CRS_TAU", "tkoff_alt": "TKOFF_ALT"}[step]

@@ -6,8 +6,13 @@ socket host (:class:`gcs.station.host.StationHost`) and the in-process loopback 
 it, so both paths handle every message the same way.
 
 Per vehicle: a HEARTBEAT every second (autopilots stop streaming to a silent peer); until it is identified
-(AUTOPILOT_VERSION, asked with MAV_CMD_REQUEST_MESSAGE) and its streams are set, the greeting and the requests
-every 0.5 s; once flying, a TIMESYNC latency probe with each greeting (when ``latency_probes``).
+(AUTOPILOT_VERSION, asked with MAV_CMD_REQUEST_MESSAGE) and its streams are set, the greeting every 0.5 s and the
+requests paced by the answers: an unanswered request is sent again after 0.5 s, then after twice the previous
+wait each time (up to :data:`ASK_MAX`), and the stream requests that follow an identification wait twice as long
+as the identity's answer took (at least 0.5 s). With requests every 0.5 s whatever came back, a 1 980-aircraft
+start sent 31 identity requests and 27 rounds of the six stream requests per vehicle (450 000 datagrams in 100 s):
+the simulator, answering each copy in turn, fell further behind with every round. Once flying, a TIMESYNC latency
+probe with each greeting (when ``latency_probes``).
 
 Streams (:meth:`StationWire.streams`, on the station's own link of each vehicle; ``docs/protocol.md`` "Stream
 configuration"): REQUEST_DATA_STREAM MAV_DATA_STREAM_ALL at rate 0 turns the port's default streams off
@@ -55,6 +60,9 @@ HELLO_PERIOD = 0.5
 """Wall seconds between greetings of a vehicle that is not identified and set up yet."""
 GREET_PERIOD = 1.0
 """Wall seconds between heartbeats to every vehicle."""
+ASK_MAX = 8.0
+"""The longest wait (wall s) before an unanswered identity or stream request to a vehicle is sent again: each
+unanswered request doubles the wait from :data:`HELLO_PERIOD` (module docstring)."""
 UNUSED_GRACE = 3.0
 """Wall seconds after the streams were set before an unused message that still arrives is switched off alone."""
 OFF_TRIES = 3
@@ -136,6 +144,14 @@ class StationWire:
         n = station.n
         self.hello_at = np.full(n, -math.inf)
         self.stream_ok = np.zeros(n, dtype=bool)
+        self.asked_at = np.full(n, -math.inf)
+        """Per vehicle, the last identity or stream request (wall s)."""
+        self.ask_wait = np.full(n, HELLO_PERIOD)
+        """Per vehicle, the wait (wall s) before that request is sent again."""
+        self._ask_t0 = np.full(n, math.nan)  # first send of the request in progress (NaN: none)
+        self._now = -math.inf  # the last greeting's wall time (the answers between greetings are timed by it)
+        self.requests_sent = 0
+        """Identity requests and stream-request rounds sent to the vehicles."""
         self.vparsers = [Parser(fast=True) for _ in range(station.n_groups)]
         self.cparser = Parser(fast=True, dialect=fwd)
         self.ctl_seq = _Seq()
@@ -167,6 +183,7 @@ class StationWire:
         ts1 = self.clock_ns()
         shared = self.shared_with
         hb_at, ts_at = self._addr_hb_at, self._addr_ts_at
+        self._now = now
         for i in due.tolist():
             self.hello_at[i] = now
             addr = i if shared is None else shared[i]
@@ -180,15 +197,41 @@ class StationWire:
                 ts_at[addr] = now
                 self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
             if not st.known[i] and st.sysid[i] > 0:
-                self.send_vehicle(i, mav.MAVLink_command_long_message(
-                    int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                    0, 0, 0, 0, 0, 0))
-            if st.known[i] and not self.stream_ok[i]:
-                self.streams(i, now)
+                if self._ask(i, now):
+                    self.send_vehicle(i, mav.MAVLink_command_long_message(
+                        int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                        0, 0, 0, 0, 0, 0))
+            elif st.known[i] and not self.stream_ok[i]:
+                if self._ask(i, now):
+                    self.streams(i, now)
             elif self.stream_ok[i]:
                 if math.isinf(self._streams_at[i]):  # set on a reply, between two greetings
                     self._streams_at[i] = now
                 self._unused_off(i, now)
+
+    def _ask(self, i: int, now: float) -> bool:
+        """True when vehicle ``i``'s request in progress is due (it is then counted as sent now): the first send at
+        once, a send again :attr:`ask_wait` s after the last, each of those doubling the wait (up to :data:`ASK_MAX`)."""
+        if not math.isfinite(now):  # an answer before the first greeting (a replay): sent, nothing timed
+            return True
+        if now - self.asked_at[i] < self.ask_wait[i]:
+            return False
+        if math.isnan(self._ask_t0[i]):
+            self._ask_t0[i] = now
+        else:  # the last one went unanswered
+            self.ask_wait[i] = min(2.0 * self.ask_wait[i], ASK_MAX)
+        self.asked_at[i] = now
+        self.requests_sent += 1
+        return True
+
+    def _answered(self, i: int) -> None:
+        """Vehicle ``i`` answered its request in progress: the next one's first wait is twice this round trip
+        (timed by the last greeting, at least :data:`HELLO_PERIOD`), and is sent at once."""
+        t0 = self._ask_t0[i]
+        if math.isfinite(t0):
+            self.ask_wait[i] = min(max(2.0 * (self._now - t0), HELLO_PERIOD), ASK_MAX)
+        self._ask_t0[i] = math.nan
+        self.asked_at[i] = -math.inf
 
     def streams(self, i: int, now: float | None = None) -> None:
         """Set vehicle ``i``'s streams on the station's link: the default streams off, the position message at
@@ -239,6 +282,7 @@ class StationWire:
         """Vehicle ``i``'s link (re)connected: greet it and set its streams again."""
         self.stream_ok[i] = False
         self.hello_at[i] = -math.inf
+        self.asked_at[i], self.ask_wait[i], self._ask_t0[i] = -math.inf, HELLO_PERIOD, math.nan
         self._off[i].clear()
         self._unused_seen[i].clear()
         self._streams_at[i] = math.inf
@@ -309,10 +353,13 @@ class StationWire:
             if name == "HEARTBEAT" and msg.get_srcComponent() == 1 and st.sysid[i] == 0:
                 st.sysid[i] = msg.get_srcSystem()
                 self.hello_at[i] = -math.inf
+                self.asked_at[i], self.ask_wait[i], self._ask_t0[i] = -math.inf, HELLO_PERIOD, math.nan
                 if st.late[i]:
                     log.info("vehicle %d (group %d, joining) heard: system %d", i, int(st.group[i]), st.sysid[i])
             elif name == "AUTOPILOT_VERSION" and not st.known[i]:
                 st.identify(i, msg.get_srcSystem(), int(msg.uid) & 0xFFFFFF)
+                self._answered(i)
+                self._ask(i, self._now)  # the stream requests at once, their wait from this round trip
                 self.streams(i)
                 if st.known.all():
                     log.info("every vehicle identified after %.2f s", (self.clock_ns() - self._started_ns) / 1e9)
@@ -320,6 +367,8 @@ class StationWire:
                 st.note_round_trip((self.clock_ns() - int(msg.ts1)) / 1e6, vehicle=i)
             elif (name == "COMMAND_ACK" and int(msg.command) == mav.MAV_CMD_SET_MESSAGE_INTERVAL
                   and int(msg.result) == mav.MAV_RESULT_ACCEPTED):
+                if not self.stream_ok[i]:
+                    self._answered(i)
                 self.stream_ok[i] = True
             st.on_vehicle_message(i, msg)
 
