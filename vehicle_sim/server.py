@@ -135,6 +135,10 @@ class VehicleSim:
         """Per endpoint: system id -> aircraft."""
         self._pending: list[tuple[int, bytes, Hashable, int]] = []
         self._pending_idx: set[int] = set()
+        self._catchup: list[int] = []
+        """Peer rows that became active after their frame was sent: the frame's telemetry goes to them once the
+        datagram that introduced them is handled (:meth:`_flush_outbox`), all of them in one
+        :meth:`AutopilotCore.telemetry_due`."""
         self._stop = threading.Event()
         self._frame_sent = -1
         self._rt_start: float | None = None
@@ -828,12 +832,18 @@ class VehicleSim:
             for r in replies:
                 self._send(i, core.encode_for(row, r), addr)
                 self.messages_out += 1
-        if new and self._frame_sent == core.frame:
-            row = core.peers.rows[(i, addr)]
-            self._send_telemetry([row])
+        if new and self._frame_sent == core.frame:  # the frame already sent, for the newcomer (after this datagram)
+            self._catchup.append(core.peers.rows[(i, addr)])
 
     def _flush_outbox(self) -> None:
+        """The frame's telemetry to the peers that are new since it was sent (one call for every row a datagram
+        introduced: a HEARTBEAT to a network's address makes its sender the new peer of all 9 aircraft behind it,
+        and each call builds the traffic lists of the whole fleet), then the broadcasts of the core's outbox."""
         core = self.core
+        if self._catchup:
+            rows, self._catchup = self._catchup, []
+            if self._frame_sent == core.frame:
+                self._send_telemetry(rows)
         for i, msg in core.drain_outbox():
             rows = core.peers.rows_of(i)
             if not rows:
