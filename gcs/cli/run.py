@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.cli.sim import load_for_cli
     from gcs.report.outdir import claim_output_dir, run_stem
 
-    m = load_for_cli(args.mission, args.method, args.seed, t_end=args.t_end)
+    m = load_for_cli(args.mission, args.method, args.seed, t_end=args.t_end, mavlink=True)
     if m is None:
         return 2
     args.clock = args.clock or m.mavlink_clock

@@ -97,14 +97,15 @@ def mission_data_as_flown(data: Any, t_end: float) -> Any:
 
 
 def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: str | None = None,
-                 t_end: float | None = None) -> Any:
+                 t_end: float | None = None, mavlink: bool = False) -> Any:
     """Load a mission and apply --method/--seed/--t-end; None (after printing the one-line error to
-    stderr) when the mission is invalid or unreadable, or when ``ideal_only`` names a command that
-    runs only the ideal compiled path and the mission asks for ``observation: mavlink``."""
+    stderr) when the mission is invalid or unreadable, when ``ideal_only`` names a command that
+    runs only the ideal compiled path and the mission asks for ``observation: mavlink``, or when ``mavlink`` (it is
+    to fly over MAVLink) and it has more groups than MAVLink's system ids allow."""
     import yaml
 
     from gcs.mission.load import load_mission, mission_from_mapping
-    from gcs.mission.schema import MissionError
+    from gcs.mission.schema import MissionError, mavlink_group_problem
 
     try:
         m = load_mission(path)
@@ -119,6 +120,9 @@ def load_for_cli(path: str, method: str | None, seed: int | None, ideal_only: st
             if seed < 0:
                 raise MissionError(f"{path}: --seed: must be a non-negative integer, got {seed}")
             m = m.with_seed(seed)
+        why = mavlink_group_problem(m.structure.n_groups, path) if mavlink else None
+        if why is not None:
+            raise MissionError(why)
         warn_pinches(m, path)
     except MissionError as exc:
         sys.stderr.write(f"fwswarm: {exc}\n")
@@ -240,6 +244,12 @@ def run(args: argparse.Namespace) -> int:
     observation = args.observation or m.observation
     profile = args.profile or m.mavlink_profile
     if observation == "mavlink":
+        from gcs.mission.schema import mavlink_group_problem
+
+        why = mavlink_group_problem(m.structure.n_groups, args.mission)
+        if why is not None:
+            sys.stderr.write(f"fwswarm sim: {why}\n")
+            return 2
         if m.mavlink_start == "ground":  # a take-off before t = 0 has no place in the loopback's lockstep frames
             sys.stderr.write(f"fwswarm sim: {m.source}: mavlink.start: ground needs real time (fwswarm run); the "
                              "loopback runs lockstep\n")

@@ -98,7 +98,7 @@ from pymavlink.dialects.v20 import common as mav
 from gcs.controller.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_adapter
 from gcs.controller.params import ParamTable
 from gcs.dashboard.ids import id_ranges
-from gcs.mission.schema import Mission
+from gcs.mission.schema import MAVLINK_MAX_GROUPS, Mission
 from protocol import frames
 from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
@@ -151,8 +151,9 @@ _STATUS_SIM_PERIOD = 0.25  # simulated s between two status messages while flyin
 
 
 def gcs_sysid_of_group(group: int) -> int:
-    """System id of group ``group``'s controller on the ground-station network (1..254)."""
-    if not 0 <= group < 254:
+    """System id of group ``group``'s controller on the ground-station network (1..254; missions with more groups
+    are refused before they start: :func:`gcs.mission.schema.mavlink_group_problem`)."""
+    if not 0 <= group < MAVLINK_MAX_GROUPS:
         raise ValueError(f"group id {group} does not fit a MAVLink system id (0..253)")
     return group + 1
 

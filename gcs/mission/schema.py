@@ -22,6 +22,7 @@ from swarm.params import LawParams, OlfatiParams, PlannerParams, SafetyParams
 from swarm.structure import Structure, build_structure, middle_groups
 
 __all__ = [
+    "MAVLINK_MAX_GROUPS", "mavlink_group_problem",
     "OBSERVATIONS",
     "MissionError",
     "Mission",
@@ -42,6 +43,20 @@ OBSERVATIONS = ("ideal", "mavlink")
 
 class MissionError(ValueError):
     """An invalid mission: the message says which field and why."""
+
+
+MAVLINK_MAX_GROUPS = 254
+"""Groups a mission may have over MAVLink: each group's controller has its own system id (1..254) on the ground
+station's network (:func:`gcs.controller.group.gcs_sysid_of_group`)."""
+
+
+def mavlink_group_problem(n_groups: int, where: str) -> str | None:
+    """Why a mission of ``n_groups`` groups cannot fly over MAVLink (None: it can); ``where`` names the mission."""
+    if n_groups <= MAVLINK_MAX_GROUPS:
+        return None
+    return (f"{where}: structure: {n_groups} groups, but over MAVLink every group's controller needs a system id of "
+            f"its own on the ground station's network: at most {MAVLINK_MAX_GROUPS} groups (fewer or larger blocks; "
+            "`fwswarm sim` flies it in-process)")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -844,10 +844,13 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """``fwswarm gcs``: returns the exit status."""
     from gcs.mission.load import load_mission
-    from gcs.mission.schema import MissionError
+    from gcs.mission.schema import MissionError, mavlink_group_problem
 
     try:
         m = load_mission(args.mission)
+        why = mavlink_group_problem(m.structure.n_groups, args.mission)
+        if why is not None:
+            raise MissionError(why)
         vehicles = expand_vehicle_args(args.vehicles)
         ctl = getattr(args, "controller_links", None)
         args.controller_conns = expand_vehicle_args(ctl, "--controller-links") if ctl else None
