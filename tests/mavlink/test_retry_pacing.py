@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import heapq
 import json
+import re
 import selectors
 import socket
 import subprocess
@@ -176,7 +177,8 @@ def test_bring_up_requests_are_paced_by_the_answers_of_a_slow_autopilot(tmp_path
     metrics = json.loads((out / "run" / "metrics.json").read_text())
     assert metrics["outcome"] == "end" and metrics["n_survived"] == N, metrics.get("outcome")
     logs = "".join(p.read_text() for p in (out / "run" / "logs").glob("controller-*.log"))
-    assert logs.count(" up, adapter ") == N, logs[-3000:]
+    ups = [int(m.group(1)) for m in re.finditer(r"group \d+: (\d+) of \d+ members up", logs)]
+    assert sum(ups) == N, logs[-3000:]  # one line per group (its members' own lines are at DEBUG)
     assert "did not answer" not in logs and "no AUTOPILOT_VERSION" not in logs, logs[-3000:]
     # what each sender sent per aircraft: every aircraft was asked, and at most about once more than needed
     for sender, needs in ((255, STATION_NEEDS), (250, CONTROLLER_NEEDS)):
