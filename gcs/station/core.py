@@ -448,8 +448,11 @@ class GroundStation:
             while own in taken or own == icao:
                 own = (own + 0x1000) & 0xFFFFFF
             why = "no address (uid 0)" if icao == 0 else f"the address {icao:06X} of another vehicle"
-            self.event("info", i, f"identified with {why}; the station calls it {own:06X}")
-            log.warning("vehicle %d reported %s; using ICAO %06X", i, why, own)
+            # the usual name in words, so that the events of many such vehicles (SITL instances all report uid 0)
+            # read as one line in the log (gcs.dashboard.render.event_lines); the event has it, the log the rest
+            name = "F00000 + its index" if own == 0xF00000 + i else f"{own:06X}"
+            self.event("info", i, f"identified with {why}; the station calls it {name}")
+            log.debug("vehicle %d reported %s; using ICAO %06X", i, why, own)
             icao = own
         self.icao[i] = icao
         if (i in self.not_up or i in self._slotted_silent) and not self.known[i]:

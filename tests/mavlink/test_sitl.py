@@ -112,7 +112,13 @@ def test_station_gives_unique_addresses_to_vehicles_that_report_none_or_the_same
     assert st.icao[:5].tolist() == [0xF10000, 0xF00001, 0xF00002, 0xF00003, 0xF10004]
     info = [(e.who, e.detail) for e in st.events if e.kind == "info"]
     assert [w for w, _ in info] == [1, 2, 3] and "no address (uid 0)" in info[0][1]
-    assert "F10000 of another vehicle" in info[1][1] and info[1][1].endswith("calls it F00002")
+    assert info[0][1].endswith("calls it F00000 + its index")  # the rule, in words: the same line for every such one
+    assert "F10000 of another vehicle" in info[1][1] and info[1][1].endswith("calls it F00000 + its index")
+    assert info[2][1].endswith("calls it F00000 + its index")
+    st.identify(5, 6, 0xF00006)  # its own address, which is the rule's name of vehicle 6
+    st.identify(6, 7, 0)
+    assert st.icao[6] == 0xF01006  # the rule's F00006 is taken: the next free one, named as it is
+    assert st.events[-1].detail.endswith("calls it F01006")
 
 
 def test_eas2tas_commands_airspeed_and_flies_true_airspeed() -> None:
