@@ -468,7 +468,7 @@ def test_a_burst_of_one_event_about_many_aircraft_is_one_line() -> None:
             EventRecord(32.0, "info", -1, "start"), EventRecord(32.0, "info", -1, "start")]
     assert event_lines(evs) == [
         "t=31.70 s controller_lost group 0: no status for 1.90 s",
-        f"t=31.70 s info aircraft 0-8, 12, 14-15 (12): {why}",
+        f"t=31.70 s info aircraft 0-8,12,14-15 (12): {why}",
         "t=31.70 s info aircraft 20: something else",
         f"t=31.80 s info aircraft 21: {why}",  # another time: not folded
         "t=32.00 s info swarm: start", "t=32.00 s info swarm: start"]  # about the swarm: never folded

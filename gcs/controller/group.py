@@ -97,7 +97,6 @@ from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_adapter
 from gcs.controller.params import ParamTable
-from gcs.dashboard.ids import id_ranges
 from gcs.mission.schema import MAVLINK_MAX_GROUPS, Mission
 from protocol import frames
 from protocol.codec import Parser
@@ -122,6 +121,7 @@ from swarm.safety import (
     safety_screen_many,
 )
 from swarm.structure import block_edges
+from vehicle_sim.logfold import index_ranges
 
 __all__ = ["GroupController", "Member", "CONTROLLER_COMPONENT", "VEHICLE_LINK_SYSID", "gcs_sysid_of_group", "warm_up",
            "BRINGUP", "BRINGUP_GROUND", "CLIMB_SHARE", "TKOFF_ALT_DEFAULT", "statustext_chunks"]
@@ -847,7 +847,7 @@ class GroupController:
     def _log_group_up(self, now: float) -> None:
         """Once, when every member is up or failed: one line for the group ("group 3: 9 of 9 members up (aircraft
         27-35), adapter arduplane, 2.1 s after the first bring-up step"), instead of one per member."""
-        if self._up_logged or not (self.assigned and all(m is not None and (m.up or m.failed) for m in self.members)):
+        if self._up_logged or not self.flying:  # (flying: assigned, and every member up or failed)
             return
         self._up_logged = True
         ms = self._members()
@@ -856,9 +856,9 @@ class GroupController:
         t0 = min((m.bring_t0 for m in ms if math.isfinite(m.bring_t0)), default=now)
         failed = [m.aircraft for m in ms if m.failed]
         log.info("group %d: %d of %d members up (aircraft %s)%s, adapter %s, %.1f s after the first bring-up step%s",
-                 self.group, len(ups), self.n_members, id_ranges([m.aircraft for m in ups]),
+                 self.group, len(ups), self.n_members, index_ranges(m.aircraft for m in ups) or "none",
                  " and airborne" if self.ground_start else "", "/".join(names) or "?", now - t0,
-                 f"; not up: aircraft {id_ranges(failed)}" if failed else "")
+                 f"; not up: aircraft {index_ranges(failed)}" if failed else "")
 
     def _choose_adapter(self, m: Member) -> None:
         name = self.adapter_choice

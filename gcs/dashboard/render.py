@@ -71,7 +71,6 @@ from rich.segment import Segment
 from rich.style import Style
 
 from gcs.dashboard.demo import demo_snapshot
-from gcs.dashboard.ids import id_ranges
 from gcs.dashboard.mapview import (
     MARK_BROKEN,
     MARK_CHAR,
@@ -93,6 +92,7 @@ from gcs.dashboard.status import (
     GroupStatus,
     SwarmSnapshot,
 )
+from vehicle_sim.logfold import index_ranges
 
 __all__ = ["render", "Screen", "Dashboard", "PlainReporter", "make_reporter", "summary_line", "progress_line", "event_line",
            "event_lines", "time_left", "duration", "demo_snapshot", "STATE_LETTER"]
@@ -201,8 +201,9 @@ def event_line(ev: EventRecord) -> str:
 
 def event_lines(events: Sequence[EventRecord]) -> list[str]:
     """The events as log lines (:func:`event_line`), a run of consecutive events of one time, kind and detail about
-    several aircraft (or groups) folded into one: ``t=31.70 s info aircraft 0-8 (9): uncontrolled (its controller is
-    lost)``. (A group's controller lost gave one line per member; events.jsonl keeps every event.)"""
+    several aircraft (or groups) folded into one: ``t=31.70 s info aircraft 0-8,12 (10): uncontrolled (its
+    controller is lost)``, the indices as :func:`vehicle_sim.logfold.index_ranges` writes them. (A group's controller
+    lost gave one line per member; events.jsonl keeps every event.)"""
     out: list[str] = []
     k = 0
     while k < len(events):
@@ -215,7 +216,7 @@ def event_lines(events: Sequence[EventRecord]) -> list[str]:
             out.append(event_line(ev))
         else:
             subject = _subject(ev).split(" ")[0]
-            whos = id_ranges(e.who for e in events[k:m])
+            whos = index_ranges(e.who for e in events[k:m])
             out.append(f"t={ev.t:.2f} s {_clean(ev.kind)} {subject} {whos} ({m - k}): {_clean(ev.detail)}")
         k = m
     return out
