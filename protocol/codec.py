@@ -34,6 +34,7 @@ datagram -- partial frames never leak into the next call.  Use ``datagram=False`
 from __future__ import annotations
 
 import logging
+import operator
 import struct
 import time
 from collections.abc import Callable, Iterable
@@ -61,9 +62,9 @@ from .signing import SigningConfig, apply_signing
 __all__ = ["Encoder", "Parser", "ParserStats", "Message"]
 
 
-def _scalar_packer(cls: type) -> tuple[Any, tuple[str, ...], bytes, int] | None:
-    """``(payload struct, field names in wire order, CRC_EXTRA byte, message id)`` of a pymavlink message class whose
-    fields are all scalars (no arrays, no strings), or None (pymavlink packs those)."""
+def _scalar_packer(cls: type) -> tuple[Any, Callable[[Any], tuple[Any, ...]], bytes, int] | None:
+    """``(payload struct, the field values in wire order of a message, CRC_EXTRA byte, message id)`` of a pymavlink
+    message class whose fields are all scalars (no arrays, no strings), or None (pymavlink packs those)."""
     try:
         lengths = list(cls.array_lengths)  # type: ignore[attr-defined]
         fmt = bytes(cls.native_format).decode().lstrip("<")  # type: ignore[attr-defined]
@@ -76,7 +77,13 @@ def _scalar_packer(cls: type) -> tuple[Any, tuple[str, ...], bytes, int] | None:
     if (not names or any(lengths) or "c" in fmt or "s" in fmt or len(names) != len(fmt)
             or unpacker.format.lstrip("<") != fmt):
         return None
-    return unpacker, names, extra, msgid
+    return unpacker, operator.attrgetter(*names) if len(names) > 1 else _one_value(names[0]), extra, msgid
+
+
+def _one_value(name: str) -> Callable[[Any], tuple[Any, ...]]:
+    """What ``operator.attrgetter(*names)`` gives for two or more names, for one: the value as a 1-tuple."""
+    get = operator.attrgetter(name)
+    return lambda msg: (get(msg),)
 
 log = logging.getLogger(__name__)
 
@@ -121,7 +128,7 @@ class Encoder:
         self.system_id = system_id
         self.component_id = component_id
         self.signing = signing
-        self._packers: dict[type, tuple[Any, tuple[str, ...], bytes, int] | None] | None = (
+        self._packers: dict[type, tuple[Any, Callable[[Any], tuple[Any, ...]], bytes, int] | None] | None = (
             {} if signing is None else None)
         """Unsigned: per message class, what :meth:`encode` packs it with (None: through pymavlink)."""
 
@@ -177,13 +184,13 @@ class Encoder:
         self._mav.seq = (self._mav.seq + 1) & 0xFF
         return bytes(buf)
 
-    def _pack_scalars(self, msg: Any, spec: tuple[Any, tuple[str, ...], bytes, int]) -> bytes | None:
+    def _pack_scalars(self, msg: Any, spec: tuple[Any, Callable[[Any], tuple[Any, ...]], bytes, int]) -> bytes | None:
         """The unsigned MAVLink 2 frame of ``msg`` (a message of scalar fields only), byte for byte what pymavlink's
         ``pack`` gives (payload packed in wire order, trailing zero bytes cut to at least one, CRC with CRC_EXTRA),
         without its per-message objects; None if a value does not pack (pymavlink's path then says why)."""
-        unpacker, names, extra, msgid = spec
+        unpacker, values, extra, msgid = spec
         try:
-            payload = unpacker.pack(*[getattr(msg, n) for n in names])
+            payload = unpacker.pack(*values(msg))
         except (struct.error, OverflowError, TypeError, AttributeError, ValueError):
             return None
         body = payload.rstrip(b"\x00") or payload[:1]

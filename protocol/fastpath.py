@@ -29,7 +29,9 @@ import struct
 from collections.abc import Iterable
 from typing import Any
 
+import numpy as np
 from fastcrc import crc16
+from numba import njit
 from pymavlink.dialects.v20 import common as _mav
 
 from ._layout import MessageLayout, build_layout, message_class
@@ -356,56 +358,130 @@ def scan_network_datagram(data: bytes) -> list[SourceRun] | None:
 
     Returns the runs of consecutive frames from one sender system, in order, each ``(sysid, traffic, positions,
     seqs, counts)``: the run's :func:`scan_traffic_datagram` rows, ``seq | sysid << 8 | compid << 16`` of each of
-    its frames, and its frames per ``(sysid, compid, message id)``. None when any frame is not an unsigned MAVLink
-    2 ADSB_VEHICLE or LOCAL_POSITION_NED with a correct CRC (or there are bytes outside frames): the caller then
-    splits and sifts the datagram the normal way, so that every frame is still accounted for exactly once.
+    its frames, and its frames per ``(sysid, compid, message id)`` (in the order of their first frame). None when
+    any frame is not an unsigned MAVLink 2 ADSB_VEHICLE or LOCAL_POSITION_NED with a correct CRC (or there are bytes
+    outside frames): the caller then splits and sifts the datagram the normal way, so that every frame is still
+    accounted for exactly once.
+
+    The walk, the CRC checks and the payloads' values are one compiled pass (:func:`_walk_network`); what is left in
+    Python is one tuple per frame.
     """
+    k, hdr, adsb, lp_ms, lp_f = _walk_network(np.frombuffer(data, dtype=np.uint8), _ADSB_ID, _ADSB_EXTRA[0], _LPN_ID,
+                                              _LPN_EXTRA[0])
+    if k < 0:
+        return None
     runs: list[SourceRun] = []
-    i = 0
-    n = len(data)
-    crc = crc16.mcrf4xx
     cur = -1
     traffic: list[tuple[int, int, int, int, int]] = []
     positions: list[tuple[int, int, tuple[float, ...]]] = []
     seqs: list[int] = []
     counts: dict[tuple[int, int, int], int] = {}
-    while i < n:
-        if data[i] != 0xFD or i + 12 > n or data[i + 2] != 0:
-            return None
-        plen = data[i + 1]
-        end = i + 12 + plen
-        if end > n:
-            return None
-        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
-        if msgid == _ADSB_ID:
-            extra = _ADSB_EXTRA
-        elif msgid == _LPN_ID:
-            extra = _LPN_EXTRA
-        else:
-            return None
-        if crc(extra, crc(data[i + 1:i + 10 + plen], 0xFFFF)) != (data[end - 2] | (data[end - 1] << 8)):
-            return None
-        sysid = data[i + 5]
+    adsb_rows = adsb.tolist()
+    ms_rows = lp_ms.tolist()
+    f_rows = lp_f.tolist()
+    for sysid, compid, packed, msgid, j in hdr.tolist():
         if sysid != cur:
             traffic, positions, seqs, counts = [], [], [], {}
             runs.append((sysid, traffic, positions, seqs, counts))
             cur = sysid
-        compid = data[i + 6]
-        seqs.append(data[i + 4] | (sysid << 8) | (compid << 16))
+        seqs.append(packed)
         key = (sysid, compid, msgid)
         counts[key] = counts.get(key, 0) + 1
-        payload = data[i + 10:i + 10 + plen]
         if msgid == _ADSB_ID:
-            if plen < 20:
-                payload = payload + bytes(20 - plen)
-            icao, lat, lon, _, hdg, hv = _ADSB_HEAD.unpack_from(payload)
-            traffic.append((icao, lat, lon, hdg, hv))
+            traffic.append(tuple(adsb_rows[j]))  # type: ignore[arg-type]
         else:
-            if plen < 28:
-                payload = payload + bytes(28 - plen)
-            positions.append((sysid, compid, _LPN.unpack_from(payload)))
-        i = end
+            positions.append((sysid, compid, (ms_rows[j], *f_rows[j])))
     return runs
+
+
+@njit(cache=True)
+def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, lpn_extra: int
+                  ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The compiled walk of :func:`scan_network_datagram` over ``buf`` (uint8 [n], whole frames).
+
+    Returns ``(k, hdr, adsb, lp_ms, lp_f)``: ``k`` frames (-1: a frame that is not an unsigned MAVLink 2
+    ADSB_VEHICLE or LOCAL_POSITION_NED with a correct CRC, or bytes outside frames); ``hdr`` int64 [k, 5] per frame
+    ``(sysid, compid, seq | sysid << 8 | compid << 16, msgid, j)`` with ``j`` its row in ``adsb`` (int64 [ka, 5]:
+    ICAO address, lat and lon (degE7), heading (cdeg), horizontal speed (cm/s)) or in ``lp_ms`` (int64 [kl]:
+    time_boot_ms) and ``lp_f`` (float32 [kl, 6]: x, y, z (m, NED), vx, vy, vz (m/s, NED)). A truncated payload's
+    missing bytes are zeros (MAVLink 2)."""
+    table = np.zeros(256, dtype=np.int64)  # CRC-16/MCRF4XX, reflected 0x1021
+    for t in range(256):
+        c = t
+        for _ in range(8):
+            c = (c >> 1) ^ 0x8408 if c & 1 else c >> 1
+        table[t] = c
+    n = buf.size
+    cap = n // 12 + 1
+    hdr = np.empty((cap, 5), dtype=np.int64)
+    adsb = np.empty((cap, 5), dtype=np.int64)
+    lp_ms = np.empty(cap, dtype=np.int64)
+    lp_bits = np.zeros(cap * 6, dtype=np.uint32)
+    k = 0
+    ka = 0
+    kl = 0
+    i = 0
+    while i < n:
+        if buf[i] != 0xFD or i + 12 > n or buf[i + 2] != 0:
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+        plen = np.int64(buf[i + 1])
+        end = i + 12 + plen
+        if end > n:
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+        msgid = np.int64(buf[i + 7]) | (np.int64(buf[i + 8]) << 8) | (np.int64(buf[i + 9]) << 16)
+        if msgid == adsb_id:
+            extra = adsb_extra
+        elif msgid == lpn_id:
+            extra = lpn_extra
+        else:
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+        crc = 0xFFFF
+        for j in range(i + 1, i + 10 + plen):
+            crc = (crc >> 8) ^ table[(crc ^ np.int64(buf[j])) & 0xFF]
+        crc = (crc >> 8) ^ table[(crc ^ extra) & 0xFF]
+        if crc != (np.int64(buf[end - 2]) | (np.int64(buf[end - 1]) << 8)):
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+        sysid = np.int64(buf[i + 5])
+        compid = np.int64(buf[i + 6])
+        p = i + 10
+        hdr[k, 0] = sysid
+        hdr[k, 1] = compid
+        hdr[k, 2] = np.int64(buf[i + 4]) | (sysid << 8) | (compid << 16)
+        hdr[k, 3] = msgid
+        if msgid == adsb_id:  # ICAO_address u32, lat i32, lon i32, altitude i32, heading u16, hor_velocity u16
+            hdr[k, 4] = ka
+            adsb[ka, 0] = _le(buf, p, 0, 4, plen)
+            adsb[ka, 1] = _signed32(_le(buf, p, 4, 4, plen))
+            adsb[ka, 2] = _signed32(_le(buf, p, 8, 4, plen))
+            adsb[ka, 3] = _le(buf, p, 16, 2, plen)
+            adsb[ka, 4] = _le(buf, p, 18, 2, plen)
+            ka += 1
+        else:  # time_boot_ms u32, then x, y, z, vx, vy, vz float32
+            hdr[k, 4] = kl
+            lp_ms[kl] = _le(buf, p, 0, 4, plen)
+            for f in range(6):
+                lp_bits[kl * 6 + f] = np.uint32(_le(buf, p, 4 + 4 * f, 4, plen))
+            kl += 1
+        k += 1
+        i = end
+    return k, hdr[:k], adsb[:ka], lp_ms[:kl], lp_bits[:kl * 6].view(np.float32).reshape(kl, 6)
+
+
+@njit(cache=True, inline="always")
+def _le(buf: np.ndarray, p: int, off: int, size: int, plen: int) -> int:
+    """The little-endian unsigned integer of ``size`` bytes at payload offset ``off`` (payload at ``buf[p:]``, ``plen``
+    bytes long; bytes past it read as zero)."""
+    v = 0
+    for b in range(size):
+        if off + b < plen:
+            v |= np.int64(buf[p + off + b]) << (8 * b)
+    return v
+
+
+@njit(cache=True, inline="always")
+def _signed32(v: int) -> int:
+    """``v`` (0..2^32-1) as a signed 32-bit integer."""
+    return v - (1 << 32) if v >= (1 << 31) else v
 
 
 # ---------------------------------------------------------------- records: what a group controller and the simulator

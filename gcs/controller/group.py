@@ -317,6 +317,8 @@ class GroupController:
         self._safety_prm = pack_safety_params(mission.safety, mission.metrics.r_uav)
         self._lim = limits_array(mission.airframe)
         self._lim2 = self._lim.reshape(1, -1)  # the same row for every member (safety_screen_many)
+        self._cands: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        """(members, view size) -> :func:`_all_candidates` (read-only arrays; the view size follows the traffic)."""
         self.safety_outcomes = [0] * len(SAFETY_OUTCOMES)
         """Member control steps of the safety layer by outcome (:data:`swarm.safety.SAFETY_OUTCOMES`)."""
         self.members: list[Member | None] = []
@@ -1119,7 +1121,7 @@ class GroupController:
         ctrl = np.flatnonzero(alive[:n] & ~failed[:n]).astype(np.int64)
         self.n_controlled = int(ctrl.size)
         u = np.zeros((max(1, ctrl.size), 2))
-        cand_ptr, cand_idx = _all_candidates(n, mv)
+        cand_ptr, cand_idx = self._candidates(n, mv)
         obs_c = np.ascontiguousarray(self.obstacles[:, :2])
         obs_r = np.ascontiguousarray(self.obstacles[:, 2])
         if ctrl.size:
@@ -1138,24 +1140,28 @@ class GroupController:
                 qg = np.array([qr[0] + cx, qr[1] + cy])
                 olfati_kernel(ctrl, q, p, alive, cand_ptr, cand_idx, obs_c, obs_r, qg, pr, self._os_prm, u)
         out: list[tuple[Any, Any]] = []
-        uk = {int(k): u[t] for t, k in enumerate(ctrl.tolist())}
+        u_rows = u.tolist()  # Python floats, as float(u[t][c])
+        uk = dict(zip(ctrl.tolist(), range(ctrl.size), strict=True))  # member -> its row of u
+        hl = heading.tolist()
         lim = self.mission.airframe
+        v_min, v_max, w_max = lim.v_min, lim.v_max, lim.w_max
         tau_v = self.mission.time.tau_v
         stall = self.mission.time.stall_turn
         dt = self.mission.time.dt
         safety = self.mission.safety.enabled and ctrl.size > 0
+        commanding = self.lockstep
         nominal: dict[int, tuple[float, float]] = {}  # member -> the law's (n_v, n_psi) after (50)
         for k, m in enumerate(members):
-            if m.adapter is None or not (m.up or self.lockstep) or k not in uk:
+            if m.adapter is None or not (m.up or commanding) or k not in uk:
                 continue
             v = math.hypot(m.vx, m.vy)
             if v > 0.0:
-                ux, uy = float(uk[k][0]), float(uk[k][1])
-                c, s = math.cos(heading[k]), math.sin(heading[k])
+                ux, uy = u_rows[uk[k]]
+                c, s = math.cos(hl[k]), math.sin(hl[k])
                 nvc = c * ux + s * uy
                 npc = (-s * ux + c * uy) / v
                 if stall:
-                    unmet = -nvc - (v - lim.v_min) / dt
+                    unmet = -nvc - (v - v_min) / dt
                     if unmet > 0.0:
                         npc = npc - unmet / v if npc < 0.0 else npc + unmet / v
                 nominal[k] = (nvc, npc)
@@ -1173,26 +1179,27 @@ class GroupController:
             self.safety_outcomes[SAFETY_SCREENED] += rows.size - n_near
             near_rows = set(rows[near].tolist())
         for k, m in enumerate(members):
-            if m.adapter is None or not (m.up or self.lockstep):  # not brought up (yet): not ours to command
+            adapter = m.adapter
+            if adapter is None or not (m.up or commanding):  # not brought up (yet): not ours to command
                 continue
             v = math.hypot(m.vx, m.vy)
-            phi = heading[k]
-            if k in nominal:
-                nvc, npc = nominal[k]
+            got = nominal.get(k)
+            if got is not None:
+                nvc, npc = got
                 outcome = SAFETY_SCREENED
                 if k in near_rows:  # not cleared by the screen: check, search, refine
                     nvc, npc, outcome = safety_resolve_s(k, q, heading, speed, p, alive, cand_ptr, cand_idx, obs_c,
                                                          obs_r, nvc, npc, self._lim, self._safety_prm)
                     self.safety_outcomes[outcome] += 1
-                v_sp = min(max(v + nvc * tau_v, lim.v_min), lim.v_max)
-                r_sp = min(max(npc, -lim.w_max), lim.w_max)
+                v_sp = min(max(v + nvc * tau_v, v_min), v_max)
+                r_sp = min(max(npc, -w_max), w_max)
                 if safety and outcome >= SAFETY_MODIFIED and now - m.safety_logged >= _SAFETY_LOG_PERIOD:
                     m.safety_logged = now
                     self._log_safety(ms, k, m, outcome, q, p, alive, keys, relayed, n, v_sp, r_sp)
             else:  # broken down, lost, or not heard: a hold command that answers the frame
-                v_sp = min(max(v, lim.v_min), lim.v_max)
+                v_sp = min(max(v, v_min), v_max)
                 r_sp = 0.0
-            for msg in m.adapter.commands(ms, m.sysid, phi, _commanded_speed(m, v_sp, lim), r_sp, m.crs_tau):
+            for msg in adapter.commands(ms, m.sysid, hl[k], _commanded_speed(m, v_sp, lim), r_sp, m.crs_tau):
                 out.append((k, msg))
         self.frames += 1
         us = int((time.perf_counter() - t0) * 1e6)
@@ -1226,6 +1233,16 @@ class GroupController:
         log.info("group %d: frame %d ms: the safety layer %s member %d (aircraft %d): %.1f m/s, turn %.3f rad/s "
                  "sent; nearest %s at %.1f m, closing at %.1f m/s", self.group, ms, what, k, m.aircraft, v_sp, r_sp,
                  who, float(d[j]), closing)
+
+    def _candidates(self, n: int, mv: int) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_all_candidates` ``(n, mv)``, built once per pair (at most 256 kept: the view size follows the
+        traffic heard, so the pairs seen are few)."""
+        got = self._cands.get((n, mv))
+        if got is None:
+            if len(self._cands) >= 256:
+                self._cands.clear()
+            got = self._cands[(n, mv)] = _all_candidates(n, mv)
+        return got
 
     def _member_lists(self, n: int) -> tuple[np.ndarray, ...]:
         """In-group lists of (16) and (42) over view indices 0..n-1 (as :func:`swarm.structure.member_lists`)."""
