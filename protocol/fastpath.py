@@ -424,11 +424,11 @@ def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, l
     while i < n:
         if buf[i] != 0xFD or i + 12 > n or buf[i + 2] != 0:
             return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
-        plen = np.int64(buf[i + 1])
+        plen = int(buf[i + 1])
         end = i + 12 + plen
         if end > n:
             return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
-        msgid = np.int64(buf[i + 7]) | (np.int64(buf[i + 8]) << 8) | (np.int64(buf[i + 9]) << 16)
+        msgid = int(buf[i + 7]) | (int(buf[i + 8]) << 8) | (int(buf[i + 9]) << 16)
         if msgid == adsb_id:
             extra = adsb_extra
         elif msgid == lpn_id:
@@ -437,16 +437,16 @@ def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, l
             return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
         crc = 0xFFFF
         for j in range(i + 1, i + 10 + plen):
-            crc = (crc >> 8) ^ table[(crc ^ np.int64(buf[j])) & 0xFF]
+            crc = (crc >> 8) ^ table[(crc ^ int(buf[j])) & 0xFF]
         crc = (crc >> 8) ^ table[(crc ^ extra) & 0xFF]
-        if crc != (np.int64(buf[end - 2]) | (np.int64(buf[end - 1]) << 8)):
+        if crc != (int(buf[end - 2]) | (int(buf[end - 1]) << 8)):
             return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
-        sysid = np.int64(buf[i + 5])
-        compid = np.int64(buf[i + 6])
+        sysid = int(buf[i + 5])
+        compid = int(buf[i + 6])
         p = i + 10
         hdr[k, 0] = sysid
         hdr[k, 1] = compid
-        hdr[k, 2] = np.int64(buf[i + 4]) | (sysid << 8) | (compid << 16)
+        hdr[k, 2] = int(buf[i + 4]) | (sysid << 8) | (compid << 16)
         hdr[k, 3] = msgid
         if msgid == adsb_id:  # ICAO_address u32, lat i32, lon i32, altitude i32, heading u16, hor_velocity u16
             hdr[k, 4] = ka
@@ -474,7 +474,7 @@ def _le(buf: np.ndarray, p: int, off: int, size: int, plen: int) -> int:
     v = 0
     for b in range(size):
         if off + b < plen:
-            v |= np.int64(buf[p + off + b]) << (8 * b)
+            v |= int(buf[p + off + b]) << (8 * b)
     return v
 
 

@@ -96,6 +96,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from gcs.controller.adapters import ADAPTER_NAMES, Adapter, adapter_from_identity, make_adapter
+from gcs.controller.commands import command_rows
 from gcs.controller.params import ParamTable
 from gcs.mission.schema import MAVLINK_MAX_GROUPS, Mission
 from protocol import frames
@@ -115,7 +116,6 @@ from swarm.safety import (
     SAFETY_INFEASIBLE,
     SAFETY_MODIFIED,
     SAFETY_OUTCOMES,
-    SAFETY_SCREENED,
     pack_safety_params,
     safety_resolve_s,
     safety_screen_many,
@@ -318,6 +318,7 @@ class GroupController:
         self._lim = limits_array(mission.airframe)
         self._lim2 = self._lim.reshape(1, -1)  # the same row for every member (safety_screen_many)
         self._cands: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._no_speed = np.zeros(0)  # command_rows' speeds when the safety layer is off (not read)
         """(members, view size) -> :func:`_all_candidates` (read-only arrays; the view size follows the traffic)."""
         self.safety_outcomes = [0] * len(SAFETY_OUTCOMES)
         """Member control steps of the safety layer by outcome (:data:`swarm.safety.SAFETY_OUTCOMES`)."""
@@ -1140,66 +1141,36 @@ class GroupController:
                 qg = np.array([qr[0] + cx, qr[1] + cy])
                 olfati_kernel(ctrl, q, p, alive, cand_ptr, cand_idx, obs_c, obs_r, qg, pr, self._os_prm, u)
         out: list[tuple[Any, Any]] = []
-        u_rows = u.tolist()  # Python floats, as float(u[t][c])
-        uk = dict(zip(ctrl.tolist(), range(ctrl.size), strict=True))  # member -> its row of u
-        hl = heading.tolist()
         lim = self.mission.airframe
-        v_min, v_max, w_max = lim.v_min, lim.v_max, lim.w_max
-        tau_v = self.mission.time.tau_v
-        stall = self.mission.time.stall_turn
-        dt = self.mission.time.dt
-        safety = self.mission.safety.enabled and ctrl.size > 0
         commanding = self.lockstep
-        nominal: dict[int, tuple[float, float]] = {}  # member -> the law's (n_v, n_psi) after (50)
-        for k, m in enumerate(members):
-            if m.adapter is None or not (m.up or commanding) or k not in uk:
-                continue
-            v = math.hypot(m.vx, m.vy)
-            if v > 0.0:
-                ux, uy = u_rows[uk[k]]
-                c, s = math.cos(hl[k]), math.sin(hl[k])
-                nvc = c * ux + s * uy
-                npc = (-s * ux + c * uy) / v
-                if stall:
-                    unmet = -nvc - (v - v_min) / dt
-                    if unmet > 0.0:
-                        npc = npc - unmet / v if npc < 0.0 else npc + unmet / v
-                nominal[k] = (nvc, npc)
-        near_rows: set[int] = set()
-        if safety and nominal:  # swarm.safety's layer, from what this controller observes: one screen for all
-            speed = np.hypot(p[:, 0], p[:, 1])  # the same inputs as the engine's
-            rows = np.fromiter(nominal, dtype=np.int64, count=len(nominal))
-            nv_all = np.zeros(q.shape[0])
-            npsi_all = np.zeros(q.shape[0])
-            nv_all[rows] = [nominal[k][0] for k in rows.tolist()]
-            npsi_all[rows] = [nominal[k][1] for k in rows.tolist()]
-            near = np.zeros(rows.size, dtype=np.bool_)
-            n_near = safety_screen_many(rows, nv_all, npsi_all, q, heading, speed, p, alive, cand_ptr, cand_idx,
-                                        obs_c, obs_r, self._lim2, self._safety_prm, near)
-            self.safety_outcomes[SAFETY_SCREENED] += rows.size - n_near
-            near_rows = set(rows[near].tolist())
-        for k, m in enumerate(members):
-            adapter = m.adapter
-            if adapter is None or not (m.up or commanding):  # not brought up (yet): not ours to command
-                continue
-            v = math.hypot(m.vx, m.vy)
-            got = nominal.get(k)
-            if got is not None:
-                nvc, npc = got
-                outcome = SAFETY_SCREENED
-                if k in near_rows:  # not cleared by the screen: check, search, refine
-                    nvc, npc, outcome = safety_resolve_s(k, q, heading, speed, p, alive, cand_ptr, cand_idx, obs_c,
-                                                         obs_r, nvc, npc, self._lim, self._safety_prm)
-                    self.safety_outcomes[outcome] += 1
-                v_sp = min(max(v + nvc * tau_v, v_min), v_max)
-                r_sp = min(max(npc, -w_max), w_max)
-                if safety and outcome >= SAFETY_MODIFIED and now - m.safety_logged >= _SAFETY_LOG_PERIOD:
-                    m.safety_logged = now
-                    self._log_safety(ms, k, m, outcome, q, p, alive, keys, relayed, n, v_sp, r_sp)
-            else:  # broken down, lost, or not heard: a hold command that answers the frame
-                v_sp = min(max(v, v_min), v_max)
-                r_sp = 0.0
-            for msg in adapter.commands(ms, m.sysid, hl[k], _commanded_speed(m, v_sp, lim), r_sp, m.crs_tau):
+        commanded = np.array([m.adapter is not None and (m.up or commanding) for m in members], dtype=np.bool_)
+        row_of = np.full(n, -1, dtype=np.int64)
+        row_of[ctrl] = np.arange(ctrl.size, dtype=np.int64)
+        v = np.array([math.hypot(m.vx, m.vy) for m in members], dtype=np.float64)  # CPython's hypot, as ever
+        safety = self.mission.safety.enabled and ctrl.size > 0
+        speed = np.hypot(p[:, 0], p[:, 1]) if safety else self._no_speed  # the same inputs as the engine's
+        v_sp = np.zeros(n)
+        r_sp = np.zeros(n)
+        outcome = np.zeros(n, dtype=np.int64)
+        tm = self.mission.time
+        command_rows(commanded, row_of, u, heading, v, q, speed, p, alive, cand_ptr, cand_idx, obs_c, obs_r,
+                     self._lim, self._lim2, self._safety_prm, safety, tm.stall_turn, lim.v_min, lim.v_max, lim.w_max,
+                     tm.tau_v, tm.dt, v_sp, r_sp, outcome)
+        if safety:
+            counts = np.bincount(outcome[commanded & (outcome >= 0)], minlength=len(self.safety_outcomes))
+            for c in np.flatnonzero(counts).tolist():
+                self.safety_outcomes[c] += int(counts[c])
+        hl = heading.tolist()
+        vl = v_sp.tolist()
+        rl = r_sp.tolist()
+        ol = outcome.tolist()
+        for k in np.flatnonzero(commanded).tolist():
+            m = members[k]
+            if safety and ol[k] >= SAFETY_MODIFIED and now - m.safety_logged >= _SAFETY_LOG_PERIOD:
+                m.safety_logged = now
+                self._log_safety(ms, k, m, ol[k], q, p, alive, keys, relayed, n, vl[k], rl[k])
+            assert m.adapter is not None
+            for msg in m.adapter.commands(ms, m.sysid, hl[k], _commanded_speed(m, vl[k], lim), rl[k], m.crs_tau):
                 out.append((k, msg))
         self.frames += 1
         us = int((time.perf_counter() - t0) * 1e6)
@@ -1412,6 +1383,9 @@ def warm_up() -> None:
     safety_screen_many(rows, np.zeros(m), np.zeros(m), q, heading, speed, p, alive, cp, ci, obs_c, obs_r,
                        lim.reshape(1, -1), sp, np.zeros(2, dtype=np.bool_))
     safety_resolve_s(0, q, heading, speed, p, alive, cp, ci, obs_c, obs_r, 0.0, 0.0, lim, sp)
+    command_rows(np.ones(2, dtype=np.bool_), np.array([0, 1], dtype=np.int64), u, heading, np.ones(2), q, speed, p,
+                 alive, cp, ci, obs_c, obs_r, lim, lim.reshape(1, -1), sp, True, True, 0.2, 1.0, 0.4, 0.5, 0.05,
+                 np.zeros(2), np.zeros(2), np.zeros(2, dtype=np.int64))
     law41_kernel(ctrl, q, p, heading, group, flags, alive, slot, mp, mi, one, one, one, cp, ci, obs_c, obs_r, qr, pr,
                  pack_law_params(LawParams()), u, np.zeros((2, _nd)))
     olfati_kernel(ctrl, q, p, alive, cp, ci, obs_c, obs_r, qr, pr, pack_olfati_params(OlfatiParams()), u)
