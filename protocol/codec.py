@@ -56,7 +56,7 @@ from .errors import (
     UnknownMessageError,
     UnsignedRejectedError,
 )
-from .fastpath import FastDecoder
+from .fastpath import FastDecoder, FastMessage
 from .signing import SigningConfig, apply_signing
 
 __all__ = ["Encoder", "Parser", "ParserStats", "Message"]
@@ -78,6 +78,11 @@ def _scalar_packer(cls: type) -> tuple[Any, Callable[[Any], tuple[Any, ...]], by
             or unpacker.format.lstrip("<") != fmt):
         return None
     return unpacker, operator.attrgetter(*names) if len(names) > 1 else _one_value(names[0]), extra, msgid
+
+
+def _fast_values(msg: Any) -> tuple[Any, ...]:
+    """The wire-order values of an outgoing :class:`protocol.fastpath.FastMessage`."""
+    return msg._values  # type: ignore[no-any-return]
 
 
 def _one_value(name: str) -> Callable[[Any], tuple[Any, ...]]:
@@ -162,8 +167,16 @@ class Encoder:
                 includes the field values.
         """
         packers = self._packers
-        if packers is not None:
+        cls = type(msg)
+        if cls is FastMessage:  # an outgoing message of scalar fields (fastpath.outgoing_type), values in wire order
+            if packers is not None:
+                t = msg._t
+                frame = self._pack_scalars(msg, (t.unpacker, _fast_values, t.crc_extra, t.msgid))
+                if frame is not None:
+                    return frame
+            msg = msg.to_mavlink()  # signed, or a value that does not pack: pymavlink says why
             cls = type(msg)
+        if packers is not None:
             if cls in packers:
                 spec = packers[cls]
             else:

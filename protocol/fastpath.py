@@ -43,7 +43,7 @@ from .errors import (
     UnknownMessageError,
 )
 
-__all__ = ["FastMessage", "FastDecoder", "HOT_MESSAGES", "scan_traffic_datagram", "scan_network_datagram",
+__all__ = ["FastMessage", "FastDecoder", "outgoing_type", "HOT_MESSAGES", "scan_traffic_datagram", "scan_network_datagram",
            "SourceRun", "scan_records", "Record", "RecordRun", "RECORD_IDS", "scan_command_int", "CommandFrame"]
 
 #: Names of the messages decoded on the fast path by default.
@@ -110,7 +110,9 @@ class _FastType:
 class FastMessage:
     """Lightweight decoded message (see module docstring for the duck-typed API).
 
-    Field values are read as attributes (``m.lat``); header values through the pymavlink-style getters.
+    Field values are read as attributes (``m.lat``); header values through the pymavlink-style getters. An outgoing
+    message of scalar fields may be one too (:func:`outgoing_type`, values in wire order, header values 0):
+    :meth:`protocol.codec.Encoder.encode` packs it straight from its values, without a pymavlink object.
     """
 
     __slots__ = ("_t", "_values", "_sysid", "_compid", "_seq")
@@ -158,6 +160,11 @@ class FastMessage:
         """Return the field names in pymavlink (XML) order."""
         return list(self._t.fieldnames)
 
+    def to_mavlink(self) -> Any:
+        """The pymavlink message object with the same field values (header values are not carried over)."""
+        t = self._t
+        return message_class(t.name)(*[getattr(self, name) for name in t.fieldnames])
+
     def to_dict(self) -> dict[str, Any]:
         """Return ``{"mavpackettype": name, field: value, ...}`` like pymavlink's ``to_dict``."""
         t = self._t
@@ -180,6 +187,22 @@ class FastMessage:
         )
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def outgoing_type(name: str, wire_fields: tuple[str, ...]) -> _FastType:
+    """The table for outgoing :class:`FastMessage` of message ``name``, whose values the caller gives in wire order.
+
+    Raises:
+        InvalidArgumentError: ``name`` is not in the common dialect.
+        ValueError: the message has array or char fields (pymavlink packs those), or its wire order is not
+            ``wire_fields`` (a pymavlink whose message definition changed).
+    """
+    t = _FastType(build_layout(name))
+    if t.groups is not None:
+        raise ValueError(f"{name} has array or char fields: not an outgoing fast message")
+    if tuple(t.layout.wire_fields) != tuple(wire_fields):
+        raise ValueError(f"{name}'s wire order is {t.layout.wire_fields}, not {wire_fields}")
+    return t
 
 
 class FastDecoder:

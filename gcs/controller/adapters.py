@@ -34,6 +34,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mav
 
 from protocol.dialects import fwswarm as fwd
+from protocol.fastpath import FastMessage, outgoing_type
 
 __all__ = ["Adapter", "SpeedYawRate", "VelocityVector", "ArduPlaneGuided", "ADAPTER_NAMES", "make_adapter",
            "adapter_from_identity", "MASK_SPEED_YAWRATE", "MASK_VELOCITY"]
@@ -55,19 +56,37 @@ class Adapter:
         raise NotImplementedError
 
 
-class SpeedYawRate(Adapter):
+_SETPOINT_WIRE = ("time_boot_ms", "x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz", "yaw", "yaw_rate",
+                  "type_mask", "target_system", "target_component", "coordinate_frame")
+"""SET_POSITION_TARGET_LOCAL_NED's fields in wire order (checked against pymavlink's when an adapter first sends)."""
+
+
+class _Setpoints(Adapter):
+    """An adapter that sends one SET_POSITION_TARGET_LOCAL_NED per frame, as a :class:`protocol.fastpath.FastMessage`
+    (what :class:`protocol.codec.Encoder` packs without a pymavlink object; the same bytes)."""
+
+    def __init__(self) -> None:
+        self._type: Any = None
+
+    def _setpoint(self, ms: int, sysid: int, frame: int, mask: int, vx: float, vy: float, yaw_rate: float) -> Any:
+        t = self._type
+        if t is None:
+            t = self._type = outgoing_type("SET_POSITION_TARGET_LOCAL_NED", _SETPOINT_WIRE)
+        return FastMessage(t, (ms, 0.0, 0.0, 0.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rate, mask, sysid, 1, frame),
+                           0, 0, 0)
+
+
+class SpeedYawRate(_Setpoints):
     """SET_POSITION_TARGET_LOCAL_NED, BODY_NED, mask 1479."""
 
     name = "speed_yawrate"
     code = fwd.FWSWARM_ADAPTER_SPEED_YAWRATE
 
     def commands(self, ms: int, sysid: int, phi: float, v_sp: float, r_sp: float, tau_chi: float) -> list[Any]:
-        return [mav.MAVLink_set_position_target_local_ned_message(
-            ms, sysid, 1, mav.MAV_FRAME_BODY_NED, MASK_SPEED_YAWRATE, 0.0, 0.0, 0.0, v_sp, 0.0, 0.0, 0.0, 0.0, 0.0,
-            0.0, -r_sp)]
+        return [self._setpoint(ms, sysid, mav.MAV_FRAME_BODY_NED, MASK_SPEED_YAWRATE, v_sp, 0.0, -r_sp)]
 
 
-class VelocityVector(Adapter):
+class VelocityVector(_Setpoints):
     """SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED, mask 3527."""
 
     name = "velocity"
@@ -76,8 +95,7 @@ class VelocityVector(Adapter):
     def commands(self, ms: int, sysid: int, phi: float, v_sp: float, r_sp: float, tau_chi: float) -> list[Any]:
         chi = phi + r_sp * tau_chi
         ve, vn = v_sp * math.cos(chi), v_sp * math.sin(chi)
-        return [mav.MAVLink_set_position_target_local_ned_message(
-            ms, sysid, 1, mav.MAV_FRAME_LOCAL_NED, MASK_VELOCITY, 0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]
+        return [self._setpoint(ms, sysid, mav.MAV_FRAME_LOCAL_NED, MASK_VELOCITY, vn, ve, 0.0)]
 
 
 @dataclass
