@@ -389,45 +389,38 @@ def scan_network_datagram(data: bytes) -> list[SourceRun] | None:
     The walk, the CRC checks and the payloads' values are one compiled pass (:func:`_walk_network`); what is left in
     Python is one tuple per frame.
     """
-    k, hdr, adsb, lp_ms, lp_f = _walk_network(np.frombuffer(data, dtype=np.uint8), _ADSB_ID, _ADSB_EXTRA[0], _LPN_ID,
-                                              _LPN_EXTRA[0])
+    k, hdr, adsb, lp_ms, lp_f, runs_at = _walk_network(np.frombuffer(data, dtype=np.uint8), _ADSB_ID, _ADSB_EXTRA[0],
+                                                        _LPN_ID, _LPN_EXTRA[0])
     if k < 0:
         return None
+    traffic = list(map(tuple, adsb.tolist()))
+    cols = hdr.T.tolist()  # sysid, compid, packed seq, msgid, row
+    sysids, compids, packed, msgids = cols[0], cols[1], cols[2], cols[3]
+    lpn = [j for j in range(k) if msgids[j] != _ADSB_ID]
+    positions = [(sysids[j], compids[j], (ms, *f)) for j, ms, f in zip(lpn, lp_ms.tolist(), lp_f.tolist(), strict=True)]
     runs: list[SourceRun] = []
-    cur = -1
-    traffic: list[tuple[int, int, int, int, int]] = []
-    positions: list[tuple[int, int, tuple[float, ...]]] = []
-    seqs: list[int] = []
-    counts: dict[tuple[int, int, int], int] = {}
-    adsb_rows = adsb.tolist()
-    ms_rows = lp_ms.tolist()
-    f_rows = lp_f.tolist()
-    for sysid, compid, packed, msgid, j in hdr.tolist():
-        if sysid != cur:
-            traffic, positions, seqs, counts = [], [], [], {}
-            runs.append((sysid, traffic, positions, seqs, counts))
-            cur = sysid
-        seqs.append(packed)
-        key = (sysid, compid, msgid)
-        counts[key] = counts.get(key, 0) + 1
-        if msgid == _ADSB_ID:
-            traffic.append(tuple(adsb_rows[j]))  # type: ignore[arg-type]
-        else:
-            positions.append((sysid, compid, (ms_rows[j], *f_rows[j])))
+    for r0, r1, t0, t1, l0, l1 in runs_at.tolist():
+        sysid = sysids[r0]
+        counts: dict[tuple[int, int], int] = {}
+        for key in zip(compids[r0:r1], msgids[r0:r1], strict=True):
+            counts[key] = counts.get(key, 0) + 1
+        runs.append((sysid, traffic[t0:t1], positions[l0:l1], packed[r0:r1],  # type: ignore[arg-type]
+                     {(sysid, c, m): n for (c, m), n in counts.items()}))
     return runs
 
 
 @njit(cache=True)
 def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, lpn_extra: int
-                  ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                  ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The compiled walk of :func:`scan_network_datagram` over ``buf`` (uint8 [n], whole frames).
 
-    Returns ``(k, hdr, adsb, lp_ms, lp_f)``: ``k`` frames (-1: a frame that is not an unsigned MAVLink 2
+    Returns ``(k, hdr, adsb, lp_ms, lp_f, runs)``: ``k`` frames (-1: a frame that is not an unsigned MAVLink 2
     ADSB_VEHICLE or LOCAL_POSITION_NED with a correct CRC, or bytes outside frames); ``hdr`` int64 [k, 5] per frame
     ``(sysid, compid, seq | sysid << 8 | compid << 16, msgid, j)`` with ``j`` its row in ``adsb`` (int64 [ka, 5]:
     ICAO address, lat and lon (degE7), heading (cdeg), horizontal speed (cm/s)) or in ``lp_ms`` (int64 [kl]:
-    time_boot_ms) and ``lp_f`` (float32 [kl, 6]: x, y, z (m, NED), vx, vy, vz (m/s, NED)). A truncated payload's
-    missing bytes are zeros (MAVLink 2)."""
+    time_boot_ms) and ``lp_f`` (float32 [kl, 6]: x, y, z (m, NED), vx, vy, vz (m/s, NED)); ``runs`` int64 [r, 6]
+    per run of consecutive frames from one system: its frames ``[f0, f1)``, ADSB rows ``[a0, a1)`` and
+    LOCAL_POSITION_NED rows ``[l0, l1)``. A truncated payload's missing bytes are zeros (MAVLink 2)."""
     table = np.zeros(256, dtype=np.int64)  # CRC-16/MCRF4XX, reflected 0x1021
     for t in range(256):
         c = t
@@ -440,32 +433,43 @@ def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, l
     adsb = np.empty((cap, 5), dtype=np.int64)
     lp_ms = np.empty(cap, dtype=np.int64)
     lp_bits = np.zeros(cap * 6, dtype=np.uint32)
+    runs = np.empty((cap, 6), dtype=np.int64)
+    nr = 0
     k = 0
     ka = 0
     kl = 0
     i = 0
     while i < n:
         if buf[i] != 0xFD or i + 12 > n or buf[i + 2] != 0:
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
         plen = int(buf[i + 1])
         end = i + 12 + plen
         if end > n:
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
         msgid = int(buf[i + 7]) | (int(buf[i + 8]) << 8) | (int(buf[i + 9]) << 16)
         if msgid == adsb_id:
             extra = adsb_extra
         elif msgid == lpn_id:
             extra = lpn_extra
         else:
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
         crc = 0xFFFF
         for j in range(i + 1, i + 10 + plen):
             crc = (crc >> 8) ^ table[(crc ^ int(buf[j])) & 0xFF]
         crc = (crc >> 8) ^ table[(crc ^ extra) & 0xFF]
         if crc != (int(buf[end - 2]) | (int(buf[end - 1]) << 8)):
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6)
+            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
         sysid = int(buf[i + 5])
         compid = int(buf[i + 6])
+        if nr == 0 or hdr[k - 1, 0] != sysid:  # a new run: close the last one
+            if nr > 0:
+                runs[nr - 1, 1] = k
+                runs[nr - 1, 3] = ka
+                runs[nr - 1, 5] = kl
+            runs[nr, 0] = k
+            runs[nr, 2] = ka
+            runs[nr, 4] = kl
+            nr += 1
         p = i + 10
         hdr[k, 0] = sysid
         hdr[k, 1] = compid
@@ -487,7 +491,11 @@ def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, l
             kl += 1
         k += 1
         i = end
-    return k, hdr[:k], adsb[:ka], lp_ms[:kl], lp_bits[:kl * 6].view(np.float32).reshape(kl, 6)
+    if nr > 0:
+        runs[nr - 1, 1] = k
+        runs[nr - 1, 3] = ka
+        runs[nr - 1, 5] = kl
+    return k, hdr[:k], adsb[:ka], lp_ms[:kl], lp_bits[:kl * 6].view(np.float32).reshape(kl, 6), runs[:nr]
 
 
 @njit(cache=True, inline="always")
