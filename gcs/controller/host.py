@@ -47,6 +47,11 @@ log = logging.getLogger(__name__)
 
 _TIMER_PERIOD = 0.02  # wall s: frames that became ready by a timeout are computed at least this often
 _POLL_PERIOD = 0.1
+_LINGER_S = 0.001
+"""Lockstep: wall s a controller host waits, once woken by a datagram, for the rest of its burst before it reads
+(unless every network socket it serves is ready already): a frame's telemetry leaves the simulator as one burst of
+one datagram per network, and read in one pass it costs the host one wake-up instead of several, and the simulator
+no switch to the host after each datagram it sends."""
 """Wall s between two calls of each controller's timers (heartbeats 1 s, status 0.2 s, bring-up retries 0.5 s):
 every 20 ms before, which cost 110 controllers of a 1 980-aircraft host about as much as their frames."""
 
@@ -339,11 +344,16 @@ class ControllerHost:
             h.sync_links(sync, time.monotonic())
         last_timer = last_poll = 0.0
         last_parent = time.monotonic()
+        linger = bool(self.controllers) and all(h.ctl.lockstep for h in self.controllers)
+        n_udp = sum(1 for h in self.controllers for _, role, _ in h.sockets() if role == "udp")  # network sockets
         try:
             while not self._stop:
                 now = time.monotonic()
                 timeout = max(0.0, _TIMER_PERIOD - (now - last_timer))
                 events = sel.select(timeout)
+                if linger and events and 0 < sum(1 for key, _ in events if key.data[1] == "udp") < n_udp:
+                    time.sleep(_LINGER_S)  # the rest of the burst is on its way
+                    events = sel.select(0)
                 now = time.monotonic()
                 touched: list[HostedController] = []
                 for key, ev in events:
