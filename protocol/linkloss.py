@@ -11,6 +11,10 @@ reconnects starts afresh (:meth:`LinkLoss.reset`), so the jump of its counter is
 counts of the current judging window (:meth:`LinkLoss.judge`), which marks a link degraded when at
 least ``degraded`` of its packets in the window were lost and ok again below ``recovered`` -- the
 hysteresis keeps a link near the threshold from flapping.
+
+:class:`ArrayLinkLoss` is the same accounting with its per-link state in numpy arrays, so that compiled code can
+note the packets of many links in one call (the ground station, one batch of datagrams from every vehicle at a time);
+:class:`LinkLoss` keeps Python lists, cheaper for one packet at a time from Python.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LinkLoss", "LinkChange", "sequence_gap"]
+__all__ = ["LinkLoss", "ArrayLinkLoss", "LinkChange", "sequence_gap"]
 
 
 def sequence_gap(last: int, seq: int) -> int:
@@ -157,3 +161,53 @@ class LinkLoss:
         """Share lost of every packet sent on every link since the start (0 before any)."""
         recv, lost = self.totals()
         return lost / (recv + lost) if recv + lost else 0.0
+
+
+class ArrayLinkLoss(LinkLoss):
+    """:class:`LinkLoss` with its per-link state in numpy arrays (module docstring): compiled code that notes
+    packets itself (:mod:`gcs.station.rxbatch`) updates :attr:`seq_last`, :attr:`recv_pending` and
+    :attr:`lost_pending` exactly as :meth:`note` does, and any mix of the two counts as :meth:`note` alone would.
+
+    Attributes:
+        seq_last: [n] int64, the last sequence number taken on each link (-1: none since the start or a reset).
+        recv_pending: [n] int64, packets received since the last :meth:`take`.
+        lost_pending: [n] int64, packets lost since the last :meth:`take`.
+    """
+
+    def __init__(self, n: int, *, degraded: float = 0.2, recovered: float = 0.1, min_packets: int = 10) -> None:
+        super().__init__(n, degraded=degraded, recovered=recovered, min_packets=min_packets)
+        self.seq_last = np.full(n, -1, dtype=np.int64)
+        self.recv_pending = np.zeros(n, dtype=np.int64)
+        self.lost_pending = np.zeros(n, dtype=np.int64)
+
+    def note(self, link: int, seq: int) -> None:
+        """As :meth:`LinkLoss.note`."""
+        prev = int(self.seq_last[link])
+        self.recv_pending[link] += 1
+        if prev < 0:
+            self.seq_last[link] = seq
+            return
+        gap = sequence_gap(prev, seq)
+        if gap >= 0:
+            self.lost_pending[link] += gap
+            self.seq_last[link] = seq
+
+    def reset(self, link: int) -> None:
+        """As :meth:`LinkLoss.reset`."""
+        self.seq_last[link] = -1
+
+    def take(self) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`LinkLoss.take`."""
+        recv, lost = self.recv_pending.copy(), self.lost_pending.copy()
+        self.recv_pending[:] = 0  # (in place: compiled callers hold these arrays)
+        self.lost_pending[:] = 0
+        self.received += recv
+        self.lost += lost
+        self._w_recv += recv
+        self._w_lost += lost
+        return recv, lost
+
+    def totals(self) -> tuple[int, int]:
+        """As :meth:`LinkLoss.totals`."""
+        return (int(self.received.sum() + self.recv_pending.sum()),
+                int(self.lost.sum() + self.lost_pending.sum()))

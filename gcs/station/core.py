@@ -104,10 +104,12 @@ from pymavlink.dialects.v20 import common as mav
 from gcs.controller.group import CONTROLLER_COMPONENT, gcs_sysid_of_group
 from gcs.dashboard.status import AIRCRAFT_BROKEN, AIRCRAFT_LOST, AIRCRAFT_OK, EventRecord, GroupStatus, SwarmSnapshot
 from gcs.mission.schema import Mission, generate_obstacles
+from gcs.station import rxbatch
+from gcs.station.rxbatch import KIND_COUNT, KIND_HEARTBEAT, KIND_POSITION, take_reports
 from protocol import frames
 from protocol.dialects import fwswarm as fwd
 from protocol.frames import MissionOrigin
-from protocol.linkloss import LinkLoss
+from protocol.linkloss import ArrayLinkLoss
 from protocol.mission_xfer import MissionSender, fence_circles_to_items, route_to_items
 from swarm.detour import N_PLAN_STATE, group_centres, pack_planner_params, plan_detours
 from swarm.neighbors import nearest_distances
@@ -220,10 +222,10 @@ class GroundStation:
         self.link_loss = np.zeros(self.n_groups)
         """[G] recent share of the packets lost on the group's links -- each member's link to the station and
         to its controller (as the controller reports it) -- from sequence gaps (moving average, ~1 s)."""
-        self.vlink = LinkLoss(n, degraded=config.link_degraded, recovered=config.link_recovered)
+        self.vlink = ArrayLinkLoss(n, degraded=config.link_degraded, recovered=config.link_recovered)
         """Sequence-gap loss on each vehicle's link to the station (fed by the host, :meth:`note_vehicle_seq`)."""
         self._link_every = max(1, round(config.link_window * config.rate))
-        self._ctl_pk = np.zeros((self.n_groups, 2), dtype=np.int64)  # controllers' member-link totals (rx, lost)
+        self._ctl_pk = [(0, 0)] * self.n_groups  # controllers' member-link totals (rx, lost)
         self._ctl_pend = np.zeros((self.n_groups, 2), dtype=np.int64)  # ... not yet in link_loss
         self.reports_expected = 0
         self.rtt_ms = np.full(n, np.nan)
@@ -259,6 +261,13 @@ class GroundStation:
         self._plan_state = np.zeros((self.n_groups, N_PLAN_STATE))
         self.offset = np.zeros((self.n_groups, 4))
         self._centre = group_centres(self.group, self.slot, self.n_groups)
+        self._group_size = np.bincount(self.group, minlength=self.n_groups).tolist()
+        """[G] members per group."""
+        self._members: np.ndarray | None = None
+        """[G, S] each group's members in ascending order, when every group has S (the dashboard's figures at once,
+        :meth:`_group_stats`); None otherwise."""
+        if self.n and min(self._group_size) == max(self._group_size):
+            self._members = np.argsort(self.group, kind="stable").reshape(self.n_groups, -1)
         self._plan_every = max(1, round(mission.planner.period * config.rate))
         if self.planner_on:  # compile / load the planner now, not in the middle of a frame
             warm_up(self._plan_prm)
@@ -520,6 +529,33 @@ class GroundStation:
         if self.silent[i]:
             self.silent[i] = False
 
+    def on_reports(self, idx: np.ndarray, kind: np.ndarray, ints: np.ndarray, floats: np.ndarray,
+                   arrival: np.ndarray) -> None:
+        """HEARTBEATs and LOCAL_POSITION_NEDs of a receive batch (:class:`gcs.station.rxbatch.BatchScan` rows), taken
+        one after another as :meth:`on_vehicle_message` takes each: ``idx`` [K] vehicles, ``kind`` [K], ``ints`` /
+        ``floats`` [K, 2] / [K, 4] their fields, ``arrival`` [K] the wall s each was read (:attr:`arrival_time`).
+        With frame timing in one compiled pass (:func:`gcs.station.rxbatch.take_reports`)."""
+        if self.arrival:  # its frame is the one it arrives in: by the station's clock, message by message
+            keep = self.arrival_time
+            for k in np.flatnonzero((kind == KIND_HEARTBEAT) | (kind == KIND_POSITION)).tolist():
+                i = int(idx[k])
+                if kind[k] == KIND_HEARTBEAT:
+                    self._hb_status[i], self._hb_mode[i] = int(ints[k, 1]), int(ints[k, 0])
+                elif not self.position_global:
+                    self.arrival_time = float(arrival[k])
+                    self._position(i, int(ints[k, 0]), float(floats[k, 1]), float(floats[k, 0]), float(floats[k, 3]),
+                                   float(floats[k, 2]))
+            self.arrival_time = keep
+            return
+        if self.position_global:  # (LOCAL_POSITION_NED is then not the position: only heartbeats here)
+            kind = np.where(kind == KIND_POSITION, KIND_COUNT, kind).astype(np.int8)
+        overrun = np.zeros((idx.size, 2), dtype=np.int64)
+        n_over = take_reports(idx, kind, ints, floats, float(self.cfg.rate), int(self.closed), self.last_fix,
+                              self.last_frame, self._ring_frame, self._have, self._pos, self._status_at,
+                              self._hb_status, self._hb_mode, self.silent, overrun)
+        for old, new in overrun[:n_over].tolist():
+            log.warning("frame ring overrun: frame %d not closed when %d arrived", old, new)
+
     def link_down(self, i: int) -> None:
         """Vehicle ``i``'s own link closed (a TCP server went away): stop waiting for its frames now. It
         counts as silent until it reports again, and is lost after ``lost_after`` simulated seconds."""
@@ -533,6 +569,17 @@ class GroundStation:
         if k is None or not (rtt_ms >= 0.0):
             return
         arr[k] = rtt_ms if not np.isfinite(arr[k]) else 0.8 * arr[k] + 0.2 * rtt_ms
+
+    def note_round_trips(self, vehicles: np.ndarray, rtt_ms: np.ndarray) -> None:
+        """TIMESYNC answers: ``rtt_ms`` [K] wall ms to ``vehicles`` [K], as :meth:`note_round_trip` of each in turn."""
+        if np.bincount(vehicles, minlength=1).max() > 1:  # one vehicle twice: one after another
+            for i, rtt in zip(vehicles.tolist(), rtt_ms.tolist(), strict=True):
+                self.note_round_trip(rtt, vehicle=i)
+            return
+        ok = rtt_ms >= 0.0
+        i, rtt = vehicles[ok], rtt_ms[ok]
+        old = self.rtt_ms[i]
+        self.rtt_ms[i] = np.where(np.isfinite(old), 0.8 * old + 0.2 * rtt, rtt)
 
     def expected(self, f: int) -> np.ndarray:
         """[N] bool: vehicles that owe frame ``f``: the identified ones flying by then, and in lockstep every
@@ -561,10 +608,12 @@ class GroundStation:
             recent[int(msg.time_boot_ms)] = msg
             while len(recent) > 16:
                 del recent[min(recent)]
-            pk = np.array([int(msg.member_packets), int(msg.member_packets_lost)], dtype=np.int64)
-            if np.all(pk >= self._ctl_pk[g]):  # (a restarted controller counts from 0 again)
-                self._ctl_pend[g] += pk - self._ctl_pk[g]
-            self._ctl_pk[g] = pk
+            rx, lost = int(msg.member_packets), int(msg.member_packets_lost)
+            rx0, lost0 = self._ctl_pk[g]
+            if rx >= rx0 and lost >= lost0:  # (a restarted controller counts from 0 again)
+                self._ctl_pend[g, 0] += rx - rx0
+                self._ctl_pend[g, 1] += lost - lost0
+            self._ctl_pk[g] = (rx, lost)
             self.ctl_assigned[g] = bool(msg.assigned)
             if self.ground_start and np.isnan(self.up_wall[g]) and int(msg.state) in _UP_STATES:
                 self.up_wall[g] = now
@@ -915,15 +964,19 @@ class GroundStation:
                            f"sequence gaps: {c.lost} of {c.total} packets lost in the last {w:g} s", t=t)
         # (1) aircraft states from what they report, as of this frame
         st = np.where(valid, self._status_at[r], -1)
-        for i in np.flatnonzero(valid & (self.state != AIRCRAFT_LOST)).tolist():
-            s = int(st[i])
-            if s == mav.MAV_STATE_FLIGHT_TERMINATION or (s == mav.MAV_STATE_EMERGENCY and speed[i] < 1e-6):
+        still = speed < 1e-6
+        emergency = st == mav.MAV_STATE_EMERGENCY
+        collided = (st == mav.MAV_STATE_FLIGHT_TERMINATION) | (emergency & still)
+        # a fixed wing reporting zero ground speed is not flying any more (the heartbeat that says so comes at 1 Hz;
+        # the position report comes every frame)
+        down = still & self.known
+        broke = emergency & (self.state == AIRCRAFT_OK)
+        for i in np.flatnonzero(valid & (self.state != AIRCRAFT_LOST) & (collided | down | broke)).tolist():
+            if collided[i]:  # (each one's own state only changes here: the masks hold for the ones after it)
                 self._set_state(i, AIRCRAFT_LOST, "reports flight termination (collided)", kind="vehicle_lost")
-            elif speed[i] < 1e-6 and self.known[i]:
-                # a fixed wing reporting zero ground speed is not flying any more (the heartbeat that says
-                # so comes at 1 Hz; the position report comes every frame)
+            elif down[i]:
                 self._set_state(i, AIRCRAFT_LOST, "reports zero ground speed (down)", kind="vehicle_lost")
-            elif s == mav.MAV_STATE_EMERGENCY and self.state[i] == AIRCRAFT_OK:
+            else:
                 self._set_state(i, AIRCRAFT_BROKEN, "reports an emergency and no longer obeys", kind="breakdown")
         crit = valid & (st == mav.MAV_STATE_CRITICAL) & ~self._failsafe
         for i in np.flatnonzero(crit).tolist():
@@ -1060,16 +1113,16 @@ class GroundStation:
         speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
         live = np.isfinite(self.pos[:, 0]) & (self.state != AIRCRAFT_LOST)
         sep = _nearest_distances(self.pos, live)
+        alive = (self.state == AIRCRAFT_OK) & live
+        stats = self._group_stats(alive, err, speed, sep)
+        n_broken = np.bincount(self.group[self.state == AIRCRAFT_BROKEN], minlength=self.n_groups).tolist()
+        n_lost = np.bincount(self.group[self.state == AIRCRAFT_LOST], minlength=self.n_groups).tolist()
         out = []
         now_ms = self.frame_ms(max(self.closed, 0))
-        for g in range(self.n_groups):
-            mem = self.group == g
-            alive = mem & (self.state == AIRCRAFT_OK) & live
-            n_alive = int(alive.sum())
-            n_broken = int((mem & (self.state == AIRCRAFT_BROKEN)).sum())
-            n_lost = int((mem & (self.state == AIRCRAFT_LOST)).sum())
+        ctl_ms = self.ctl_last_ms.tolist()
+        for g, (n_alive, e_mean, e_max, spread, min_sep, latency) in enumerate(stats):
             # (a controller's status may already answer a frame the station has not closed yet: age 0, not < 0)
-            age = max(0.0, (now_ms - self.ctl_last_ms[g]) / 1000.0) if self.ctl_last_ms[g] >= 0 else math.inf
+            age = max(0.0, (now_ms - ctl_ms[g]) / 1000.0) if ctl_ms[g] >= 0 else math.inf
             ll = float(loss[g]) if loss is not None else 0.0
             if self.ctl_lost[g]:
                 state = "lost"
@@ -1077,21 +1130,56 @@ class GroundStation:
                 state = "waiting"
             elif n_alive == 0:
                 state = "broken"
-            elif n_broken or n_lost or ll > 0.05:
+            elif n_broken[g] or n_lost[g] or ll > 0.05:
                 state = "degraded"
             else:
                 state = "ok"
-            e = err[alive]
-            v = speed[alive]
             out.append(GroupStatus(
-                group=g, state=state, size=int(mem.sum()), alive=n_alive, broken=n_broken, lost=n_lost,
-                formation_error_mean=float(e.mean()) if e.size else math.nan,
-                formation_error_max=float(e.max()) if e.size else math.nan,
-                speed_spread=float(v.max() - v.min()) if v.size else math.nan,
-                min_separation=float(sep[alive].min()) if n_alive else math.nan, controller_age=age, link_loss=ll,
-                latency_ms=float(np.nanmean(self.rtt_ms[mem])) if np.isfinite(self.rtt_ms[mem]).any() else math.nan,
-                controller_latency_ms=float(self.ctl_rtt_ms[g])))
+                group=g, state=state, size=self._group_size[g], alive=n_alive, broken=n_broken[g], lost=n_lost[g],
+                formation_error_mean=e_mean, formation_error_max=e_max, speed_spread=spread, min_separation=min_sep,
+                controller_age=age, link_loss=ll, latency_ms=latency, controller_latency_ms=float(self.ctl_rtt_ms[g])))
         return tuple(out)
+
+    def _group_stats(self, alive: np.ndarray, err: np.ndarray, speed: np.ndarray,
+                     sep: np.ndarray) -> list[tuple[int, float, float, float, float, float]]:
+        """Per group: (members alive, mean and largest formation error (m), speed spread (m/s), smallest separation
+        (m), mean latency (ms)) over its ``alive`` [N] members (NaN where none; the latency over every member that
+        has one). Rows of :attr:`_members` give every value at once; a group's mean formation error comes from its
+        row only when all its members are alive (the row is then the array ``np.mean`` would sum, in its order, so
+        the same number), else from its own members."""
+        rows = self._members
+        if rows is None:  # groups of different sizes: one by one
+            return [self._group_stat(self.group == g, alive, err, speed, sep) for g in range(self.n_groups)]
+        ok = alive[rows]
+        n_alive = ok.sum(axis=1)
+        some = n_alive > 0
+        with np.errstate(invalid="ignore"):
+            e_mean = np.where(some, np.where(ok, err[rows], 0.0).sum(axis=1) / np.maximum(n_alive, 1), np.nan)
+        e_max = np.where(some, np.where(ok, err[rows], -np.inf).max(axis=1), np.nan)
+        spread = np.where(some, np.where(ok, speed[rows], -np.inf).max(axis=1)
+                          - np.where(ok, speed[rows], np.inf).min(axis=1), np.nan)
+        min_sep = np.where(some, np.where(ok, sep[rows], np.inf).min(axis=1), np.nan)
+        rtt = self.rtt_ms[rows]
+        heard = np.isfinite(rtt).any(axis=1)
+        with np.errstate(invalid="ignore"):  # np.nanmean: the sum over every member (NaN as 0) / those heard
+            latency = np.where(heard, np.where(np.isnan(rtt), 0.0, rtt).sum(axis=1)
+                               / np.maximum((~np.isnan(rtt)).sum(axis=1), 1), np.nan)
+        full = n_alive == rows.shape[1]
+        for g in np.flatnonzero(some & ~full).tolist():
+            e_mean[g] = float(err[rows[g][ok[g]]].mean())
+        return list(zip(n_alive.tolist(), e_mean.tolist(), e_max.tolist(), spread.tolist(), min_sep.tolist(),
+                        latency.tolist(), strict=True))
+
+    def _group_stat(self, mem: np.ndarray, alive: np.ndarray, err: np.ndarray, speed: np.ndarray,
+                    sep: np.ndarray) -> tuple[int, float, float, float, float, float]:
+        """:meth:`_group_stats` of one group (``mem``: [N] its members)."""
+        live = mem & alive
+        n_alive = int(live.sum())
+        e = err[live]
+        v = speed[live]
+        return (n_alive, float(e.mean()) if e.size else math.nan, float(e.max()) if e.size else math.nan,
+                float(v.max() - v.min()) if v.size else math.nan, float(sep[live].min()) if n_alive else math.nan,
+                float(np.nanmean(self.rtt_ms[mem])) if np.isfinite(self.rtt_ms[mem]).any() else math.nan)
 
     def startup_phase(self) -> str:
         """What the run waits for before t = 0, with how far it is (empty once the first frame has closed):
@@ -1146,8 +1234,9 @@ class GroundStation:
 
 def warm_up(planner_params: np.ndarray | None = None) -> None:
     """Compile (or load from the cache) the planner's kernel on a one-aircraft input (``planner_params``: packed
-    by :func:`swarm.detour.pack_planner_params`, default the defaults') and the separation check's, so that no
-    frame waits for them."""
+    by :func:`swarm.detour.pack_planner_params`, default the defaults'), the separation check's and the receive
+    batch's (:mod:`gcs.station.rxbatch`), so that no frame waits for them."""
+    rxbatch.warm_up()
     if planner_params is None:
         from swarm.params import PlannerParams
 

@@ -66,6 +66,7 @@ import numpy as np
 
 from gcs.station.args import TLOG_CHOICES, add_station_arguments, default_out
 from gcs.station.core import GroundStation, StationConfig
+from gcs.station.rxbatch import DatagramBatch
 from gcs.station.spawn import ForkedProcess, fork_controller
 from gcs.station.wire import GCS_COMPID, GCS_SYSID, StationWire, overall_loss, vehicle_link_stats
 from protocol.codec import Encoder
@@ -86,6 +87,15 @@ _FLUSH_PERIOD = 0.25  # wall s between tlog flushes (and the children check)
 _SHED_SNAPSHOT_PERIOD = 1.0  # ... while overloaded (optional work first)
 _SHED_FLUSH_PERIOD = 5.0
 _UDP_BURST = 4096  # datagrams read from one socket per pass; a socket still full after it is a backlog
+_TIMER_S = 0.02
+"""Wall s between the loop's periodic work (:meth:`StationHost._timer_period`)."""
+_FLYING_TIMER_S = 0.05
+"""... once a lockstep flight runs, with every vehicle on a UDP address (a greeting is due once a second)."""
+_LINGER_S = 0.001
+"""Lockstep: wall s the station waits, once woken by a datagram, for the rest of its burst before it reads (unless
+every vehicle network's socket is ready already): a frame's telemetry (one datagram per network) leaves the simulator
+as a burst, the controllers' statuses leave each controller host as one, and read in one pass they cost one wake-up
+and one batch instead of several (the station's CPU; a tick is needed only several ms later)."""
 
 
 _NO_FRAME_S = 30.0
@@ -300,6 +310,27 @@ class StationHost:
             for sk in self.net_socks:
                 sk.close()
             raise
+        self._addr_row: dict[tuple[str, int], int] = {}
+        """Each vehicle address's row of the batch's system id map (:class:`gcs.station.rxbatch.DatagramBatch`)."""
+        self._row_addr: list[tuple[str, int]] = []
+        vmap = []
+        for addr, by_sys in self.addr_shared.items():
+            row = [-1] * 256
+            for sysid, i in by_sys.items():
+                row[sysid] = i
+            vmap.append(row)
+            self._addr_row[addr] = len(self._row_addr)
+            self._row_addr.append(addr)
+        for addr, i in self.addr_vehicle.items():
+            vmap.append([i] * 256)
+            self._addr_row[addr] = len(self._row_addr)
+            self._row_addr.append(addr)
+        self.batch = DatagramBatch(np.array(vmap, dtype=np.int64).reshape(-1, 256))
+        """The vehicles' datagrams of the read pass in progress (:meth:`_read_ready`)."""
+        self._vehicle_socks = len({int(station.group[i]) for i in self.vaddr})
+        """Network sockets that vehicle addresses send to."""
+        self._linger = station.cfg.lockstep
+        """Wait for the rest of a burst of telemetry before reading it (:data:`_LINGER_S`; lockstep only)."""
         station.names = [str(c) for c in vehicles]
         self.enc = Encoder(GCS_SYSID, GCS_COMPID, dialect=fwd)
         self.wire = StationWire(station, self.send_vehicle, self.send_controller)
@@ -378,16 +409,49 @@ class StationHost:
         return self.wire.msgs_in
 
     def _on_vehicle(self, g: int, data: bytes, addr: tuple[str, int]) -> None:
+        """A datagram from a vehicle address on network ``g``'s socket: into the tlog (``--tlog all``) and the
+        station, message by message."""
         key = (addr[0], addr[1])
-        i = self.addr_vehicle.get(key)
-        if i is not None:
-            self._on_vehicle_data(i, g, data)
-            return
-        by_sys = self.addr_shared.get(key)
-        if by_sys is None:
+        if key not in self._addr_row:
             return
         if self._tlog_rx:
             _write_datagram(self.tlogs[g], data, self._now_us())
+        self._vehicle_datagram(data, key)
+
+    def _read_vehicle(self, g: int, data: bytes, addr: tuple[str, int], t_read: float) -> None:
+        """A datagram read off network ``g``'s socket at ``t_read``: into the tlog (``--tlog all``) and the batch of
+        this read pass (:meth:`_flush_vehicles`)."""
+        row = self._addr_row.get((addr[0], addr[1]))
+        if row is None:
+            return
+        if self._tlog_rx:
+            _write_datagram(self.tlogs[g], data, self._now_us())
+        self.batch.add(data, row, t_read)
+
+    def _flush_vehicles(self) -> None:
+        """The batch of vehicle datagrams into the station (:meth:`gcs.station.wire.StationWire.on_vehicle_batch`):
+        the usual traffic together, anything else datagram by datagram in its place."""
+        batch = self.batch
+        if not len(batch):
+            return
+        st = self.st
+
+        def slow(d: int) -> None:
+            st.arrival_time = batch.times[d]
+            self._vehicle_datagram(batch.data[d], self._row_addr[batch.rows[d]])
+
+        try:
+            self.wire.on_vehicle_batch(batch, slow)
+        finally:
+            batch.clear()
+
+    def _vehicle_datagram(self, data: bytes, key: tuple[str, int]) -> None:
+        """A datagram from vehicle address ``key`` into the station, message by message (its tlog already written)."""
+        i = self.addr_vehicle.get(key)
+        if i is not None:
+            self.wire.on_vehicle_data(i, data)
+            return
+        by_sys = self.addr_shared[key]
         runs = scan_network_datagram(data)  # the per-frame telemetry, in one walk
         if runs is not None:
             self.foreign_frames += self.wire.on_network_runs(runs, by_sys)
@@ -527,9 +591,11 @@ class StationHost:
                 if prev_loop is not None:
                     self._overload_event(watch.stalled(now, now - prev_loop))
                 prev_loop = now
-                self._read_ready(sel, sync, 0.01)
+                period = self._timer_period()
+                wait = 0.01 if period <= _TIMER_S else min(period, max(0.0, last_timer + period - now))
+                self._read_ready(sel, sync, wait)
                 t = time.monotonic()
-                self._overload_event(watch.stalled(t, t - now - 0.01))  # stopped in the select or the reads
+                self._overload_event(watch.stalled(t, t - now - wait))  # stopped in the select or the reads
                 if watch.active:  # behind: read everything that is waiting before judging anyone's silence
                     drain_end = time.monotonic() + 0.2
                     while self._read_ready(sel, sync, 0.0) and time.monotonic() < drain_end:
@@ -559,7 +625,7 @@ class StationHost:
                     st.shed = False
                     st.event("caught_up", -1, f"the ground station keeps up again (overloaded for {lasted:.1f} s)")
                     log.info("caught up after %.1f s of overload", lasted)
-                if now - last_timer >= 0.02:
+                if now - last_timer >= period:
                     last_timer = now
                     self._poll_links(now, sync)
                     self.wire.greet(now)
@@ -633,6 +699,9 @@ class StationHost:
         is processed."""
         st = self.st
         ready = sel.select(timeout)
+        if timeout > 0 and self._linger and ready and self._vehicle_socks_ready(ready) < self._vehicle_socks:
+            time.sleep(_LINGER_S)  # the rest of the burst is on its way (_LINGER_S; a controllers' burst too)
+            ready = sel.select(0)
         for key, events in ready:
             t_read = time.monotonic()
             st.arrival_time = t_read
@@ -652,13 +721,28 @@ class StationHost:
                 except OSError:
                     break
                 if key.data >= 0:
-                    self._on_vehicle(key.data, data, addr)
+                    self._read_vehicle(key.data, data, addr, t_read)
                 else:
                     self._on_controller(data, addr, t_read)
             else:
                 self._overload_sign(t_read, f"a backlog of more than {_UDP_BURST} datagrams on one socket")
+        # the vehicles' datagrams of this pass together (their order among themselves kept; the controllers' were
+        # read on another socket, in an order the kernel chose, and nothing of theirs depends on them)
+        self._flush_vehicles()
         st.arrival_time = None
         return len(ready)
+
+    def _timer_period(self) -> float:
+        """Wall s between the loop's periodic work (greetings, assignment repeats, link polls, tick 0):
+        :data:`_TIMER_S`; :data:`_FLYING_TIMER_S` in a lockstep flight without links of their own (nothing of it
+        is then waited for, and a loop that wakes for it costs CPU every time)."""
+        st = self.st
+        return _FLYING_TIMER_S if st.cfg.lockstep and st.flying and st.closed >= 1 and not self.links else _TIMER_S
+
+    @staticmethod
+    def _vehicle_socks_ready(ready: list[tuple[selectors.SelectorKey, int]]) -> int:
+        """How many of the vehicle networks' sockets are among ``ready``."""
+        return sum(1 for key, _ in ready if type(key.data) is int and key.data >= 0)
 
     def _overload_sign(self, now: float, why: str) -> None:
         """A sign that the station falls behind: the ``overloaded`` event when it starts, and shed optional work."""

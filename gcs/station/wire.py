@@ -25,7 +25,9 @@ stream groups) is switched off by itself with SET_MESSAGE_INTERVAL -1, up to :da
 
 Receiving: every frame passes :func:`protocol.rxfilter.sift_frames` first -- its sequence number counts for
 the link's loss whatever its id, it is counted per (source, message id), and only the ids of
-:attr:`StationWire.wanted` are decoded.
+:attr:`StationWire.wanted` are decoded. The per-frame traffic of a read pass over the sockets (positions, heartbeats,
+latency answers) takes :meth:`StationWire.on_vehicle_batch` instead: the same counts and the same calls on the
+station, with array operations over every vehicle's frames at once (:mod:`gcs.station.rxbatch`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from gcs.station.core import GroundStation
+from gcs.station.ctlrx import ControllerDecoder
+from gcs.station.rxbatch import KIND_COUNT, KIND_TIMESYNC, BatchScan, DatagramBatch, count_frames, crc_extra_array, kind_table
 from protocol.codec import Parser
 from protocol.dialects import fwswarm as fwd
 from protocol.fastpath import SourceRun, scan_traffic_datagram
@@ -68,6 +72,8 @@ UNUSED_GRACE = 3.0
 OFF_TRIES = 3
 """SET_MESSAGE_INTERVAL -1 requests per unused message and vehicle, at least :data:`UNUSED_GRACE` s apart."""
 _STREAMS_OFF = mav.MAV_DATA_STREAM_ALL
+_N_KINDS = 4  # KIND_COUNT .. KIND_TIMESYNC of gcs.station.rxbatch
+_KIND_MSGID = (-1, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav.MAVLINK_MSG_ID_HEARTBEAT, mav.MAVLINK_MSG_ID_TIMESYNC)
 _STREAK = 3  # checks in a row in which an unused message arrived before it is switched off alone
 _NEVER_OFF = frozenset({mav.MAVLINK_MSG_ID_STATUSTEXT, mav.MAVLINK_MSG_ID_PARAM_VALUE, mav.MAVLINK_MSG_ID_COMMAND_ACK,
                         mav.MAVLINK_MSG_ID_HOME_POSITION, mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
@@ -128,8 +134,6 @@ class StationWire:
         msgs_in: MAVLink frames received (vehicles and controllers), decoded or not.
         ctl_seq: sequence-gap loss on the controller link.
         wanted: message ids decoded from the vehicles (:func:`station_msgids`); the others are dropped unread.
-        rx_counts: per vehicle, (sysid, compid, message id) -> frames received on its link.
-        sift: per vehicle, the receive sieve's counters (frames, kept, dropped, garbage bytes).
         off_sent: SET_MESSAGE_INTERVAL -1 requests sent for unused messages that kept arriving.
     """
 
@@ -154,11 +158,18 @@ class StationWire:
         """Identity requests and stream-request rounds sent to the vehicles."""
         self.vparsers = [Parser(fast=True) for _ in range(station.n_groups)]
         self.cparser = Parser(fast=True, dialect=fwd)
+        self.cdecoder = ControllerDecoder()
         self.ctl_seq = _Seq()
         self.msgs_in = 0
         self.wanted = station_msgids(station.position_msgid)
-        self.rx_counts: list[dict[tuple[int, int, int], int]] = [{} for _ in range(n)]
-        self.sift = [SiftStats() for _ in range(n)]
+        self._rx_counts: list[dict[tuple[int, int, int], int]] = [{} for _ in range(n)]
+        self._sift = [SiftStats() for _ in range(n)]
+        # the batch path's counts not folded into those yet (:attr:`rx_counts`, :attr:`sift`): per vehicle, frames
+        # and frames kept, and frames per kind of the decoded ids from (the system id then, component 1)
+        self._pend_frames = np.zeros(n, dtype=np.int64)
+        self._pend_kept = np.zeros(n, dtype=np.int64)
+        self._pend_counts = np.zeros((n, _N_KINDS), dtype=np.int64)
+        self._pend_sysid = np.zeros(n, dtype=np.int64)
         self.off_sent = 0
         self.shared_with: list[int] | None = None
         """Per vehicle, the first vehicle of the address it shares with others (itself if it has its own), or None
@@ -167,9 +178,15 @@ class StationWire:
         self._addr_hb_at: dict[int, float] = {}  # shared addresses (by :attr:`shared_with`): last HEARTBEAT, wall s
         self._addr_ts_at: dict[int, float] = {}  # and last TIMESYNC probe
         self._crc_extra = crc_extra_table()
+        self._kinds = kind_table(self.wanted, self._crc_extra)  # the batch path's tables (gcs.station.rxbatch)
+        self._extras = crc_extra_array(self._crc_extra)
         self._streams_at = np.full(n, math.inf)  # wall s the streams of a vehicle were last set
         self._unused_seen: list[dict[int, tuple[int, int]]] = [{} for _ in range(n)]  # msgid -> (count, streak)
         self._off: list[dict[int, tuple[int, float]]] = [{} for _ in range(n)]  # msgid -> (tries, wall s)
+        # _unused_off's shortcut: per vehicle, frames of ids it does not decode were counted since its last check;
+        # one of them arrived in the last check (only then can a check change anything or send a request)
+        self._unused_new = np.ones(n, dtype=bool)
+        self._unused_streak = np.zeros(n, dtype=bool)
         self._seqs: list[int] = []
         self._started_ns = clock_ns()
 
@@ -258,15 +275,20 @@ class StationWire:
         streams were set; replies and texts (:data:`_NEVER_OFF`) are left alone."""
         if now - self._streams_at[i] < UNUSED_GRACE:
             return
+        if not (self._unused_new[i] or self._unused_streak[i]):  # nothing counted since the last check: no change
+            return
+        self._unused_new[i] = False
         sysid = int(self.st.sysid[i])
         seen = self._unused_seen[i]
         off = self._off[i]
-        for (src, comp, msgid), c in self.rx_counts[i].items():
+        streaks = False
+        for (src, comp, msgid), c in self._rx_counts[i].items():  # (the batch's pending counts: ids it uses)
             if src != sysid or comp != 1 or msgid in self.wanted or msgid in _NEVER_OFF:
                 continue
             before, streak = seen.get(msgid, (0, 0))
             streak = streak + 1 if c > before else 0
             seen[msgid] = (c, streak)
+            streaks |= streak > 0
             tries, at = off.get(msgid, (0, -math.inf))
             if streak < _STREAK or tries >= OFF_TRIES or now - at < UNUSED_GRACE:
                 continue
@@ -277,6 +299,7 @@ class StationWire:
                             i, message_name(msgid), OFF_TRIES)
             self.send_vehicle(i, mav.MAVLink_command_long_message(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msgid,
                                                                   -1.0, 0, 0, 0, 0, 0))
+        self._unused_streak[i] = streaks
 
     def link_up(self, i: int) -> None:
         """Vehicle ``i``'s link (re)connected: greet it and set its streams again."""
@@ -285,6 +308,7 @@ class StationWire:
         self.asked_at[i], self.ask_wait[i], self._ask_t0[i] = -math.inf, HELLO_PERIOD, math.nan
         self._off[i].clear()
         self._unused_seen[i].clear()
+        self._unused_new[i] = True
         self._streams_at[i] = math.inf
         self.st.vlink.reset(i)
 
@@ -294,7 +318,8 @@ class StationWire:
         st = self.st
         seqs = self._seqs
         seqs.clear()
-        data = sift_frames(data, self.wanted, seqs, self.rx_counts[i], self.sift[i], self._crc_extra)
+        self._unused_new[i] = True
+        data = sift_frames(data, self.wanted, seqs, self._rx_counts[i], self._sift[i], self._crc_extra)
         self.msgs_in += len(seqs)
         known = int(st.sysid[i])
         if known:
@@ -325,13 +350,14 @@ class StationWire:
             if i is None:
                 foreign += 1
                 continue
-            rc = self.rx_counts[i]
+            rc = self._rx_counts[i]
+            self._unused_new[i] = True
             for key, c in counts.items():
                 rc[key] = rc.get(key, 0) + c
             n = len(seqs)
             n_lpn = len(positions)
             kept = (n_lpn if lpn_kept else 0) + ((n - n_lpn) if adsb_kept else 0)
-            sift = self.sift[i]
+            sift = self._sift[i]
             sift.frames += n
             sift.kept += kept
             sift.dropped += n - kept
@@ -344,6 +370,93 @@ class StationWire:
                     if compid == 1 and src == known:
                         st.on_vehicle_position(i, int(ms), x, y, vx, vy)
         return foreign
+
+    @property
+    def rx_counts(self) -> list[dict[tuple[int, int, int], int]]:
+        """Per vehicle, (sysid, compid, message id) -> frames received on its link."""
+        self._fold(np.flatnonzero(self._pend_counts.any(axis=1)))
+        return self._rx_counts
+
+    @property
+    def sift(self) -> list[SiftStats]:
+        """Per vehicle, the receive sieve's counters (frames, kept, dropped, garbage bytes)."""
+        for i in np.flatnonzero(self._pend_frames).tolist():
+            s = self._sift[i]
+            frames, kept = int(self._pend_frames[i]), int(self._pend_kept[i])
+            s.frames += frames
+            s.kept += kept
+            s.dropped += frames - kept
+        self._pend_frames[:] = 0
+        self._pend_kept[:] = 0
+        return self._sift
+
+    def _fold(self, idx: np.ndarray) -> None:
+        """Fold the batch path's pending frame counts of vehicles ``idx`` into :attr:`rx_counts`."""
+        for i in idx.tolist():
+            rc = self._rx_counts[i]
+            src = int(self._pend_sysid[i])
+            for k in np.flatnonzero(self._pend_counts[i]).tolist():
+                key = (src, 1, _KIND_MSGID[k])
+                rc[key] = rc.get(key, 0) + int(self._pend_counts[i, k])
+            self._pend_counts[i] = 0
+
+    def on_vehicle_batch(self, batch: DatagramBatch, slow: Callable[[int], None]) -> None:
+        """The datagrams of ``batch`` (:mod:`gcs.station.rxbatch`), in order: those its scan takes applied together
+        (:meth:`_apply`), every other one handed to ``slow(d)`` (its index in the batch) in its place, to go the
+        message-by-message way; what follows a datagram that changed a vehicle's system id is scanned again."""
+        st = self.st
+        first = 0
+        while first < len(batch):
+            scan = batch.scan(st.sysid, self._kinds, self._extras, first)
+            bad = np.flatnonzero(~scan.ok)
+            if not bad.size:
+                self._apply(scan, 0, scan.vehicle.size)
+                return
+            row = 0
+            for d in bad.tolist():
+                end = int(np.searchsorted(scan.dgram, d))
+                self._apply(scan, row, end)
+                row = end
+                before = st.sysid.copy()
+                slow(first + d)
+                if not np.array_equal(before, st.sysid):
+                    first += d + 1
+                    break
+            else:
+                self._apply(scan, row, scan.vehicle.size)
+                return
+
+    def _apply(self, scan: BatchScan, a: int, b: int) -> None:
+        """Frames ``a:b`` of ``scan``: counted and noted as :meth:`on_vehicle_data` counts them
+        (:func:`gcs.station.rxbatch.count_frames`), their heartbeats and positions to the station one after another
+        (:meth:`gcs.station.core.GroundStation.on_reports`), its latency probes' answers timed."""
+        if b <= a:
+            return
+        st = self.st
+        v, kind = scan.vehicle[a:b], scan.kind[a:b]
+        self.msgs_in += b - a
+        moved = np.flatnonzero(self._pend_sysid != st.sysid)  # (counted under the system id they come from)
+        if moved.size:
+            self._fold(moved)
+            self._pend_sysid[moved] = st.sysid[moved]
+        vl = st.vlink
+        count_frames(v, kind, scan.seq[a:b], self._pend_frames, self._pend_kept, self._pend_counts, vl.seq_last,
+                     vl.recv_pending, vl.lost_pending)
+        ints = scan.ints[a:b]
+        st.on_reports(v, kind, ints, scan.floats[a:b], scan.times[scan.dgram[a:b]])
+        other = np.flatnonzero(kind <= KIND_COUNT)
+        if other.size:  # an id the station does not decode: counted only (nothing of it pending)
+            msgid = scan.msgid[a:b]
+            for k in other.tolist():
+                i = int(v[k])
+                key = (int(st.sysid[i]), 1, int(msgid[k]))
+                rc = self._rx_counts[i]
+                rc[key] = rc.get(key, 0) + 1
+                self._unused_new[i] = True
+        ts = np.flatnonzero((kind == KIND_TIMESYNC) & (ints[:, 0] != 0))
+        if ts.size:
+            now_ns = self.clock_ns()
+            st.note_round_trips(v[ts], np.array([(now_ns - ts1) / 1e6 for ts1 in ints[ts, 1].tolist()]))
 
     def _decode(self, i: int, data: bytes) -> None:
         """Decode the frames vehicle ``i``'s link kept (:attr:`wanted`) and act on them."""
@@ -382,7 +495,8 @@ class StationWire:
     def on_controller_data(self, data: bytes, addr: Hashable, now: float) -> None:
         """MAVLink frames received on the controller socket from ``addr`` (``now``: wall s)."""
         st = self.st
-        for msg in self.cparser.feed(data):
+        msgs = self.cdecoder.decode(data)  # the usual statuses without pymavlink's decoder (gcs.station.ctlrx)
+        for msg in self.cparser.feed(data) if msgs is None else msgs:
             self.msgs_in += 1
             self.ctl_seq.note(msg)
             g = msg.get_srcSystem() - 1
