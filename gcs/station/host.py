@@ -702,35 +702,59 @@ class StationHost:
         if timeout > 0 and self._linger and ready and self._vehicle_socks_ready(ready) < self._vehicle_socks:
             time.sleep(_LINGER_S)  # the rest of the burst is on its way (_LINGER_S; a controllers' burst too)
             ready = sel.select(0)
-        for key, events in ready:
-            t_read = time.monotonic()
-            st.arrival_time = t_read
-            if isinstance(key.data, _ChildExit):  # a controller process exited: judged now, not at the next check
-                sel.unregister(key.fileobj)
-                self.check_children()
-                continue
-            if isinstance(key.data, tuple):  # a vehicle's own link (tcp, udpin)
-                self._on_link(key.data[1], events, sync)
-                continue
-            sock = key.fileobj
-            for _ in range(_UDP_BURST):
-                try:
-                    data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:
-                    break
-                if key.data >= 0:
-                    self._read_vehicle(key.data, data, addr, t_read)
-                else:
-                    self._on_controller(data, addr, t_read)
-            else:
-                self._overload_sign(t_read, f"a backlog of more than {_UDP_BURST} datagrams on one socket")
+        count = 0
+        for _ in range(_UDP_BURST):
+            count += len(ready)
+            if not self._read_round(sel, sync, ready):
+                break
+            ready = sel.select(0)  # the vehicle sockets still holding datagrams (and whatever came meanwhile)
+            if not ready:
+                break
+        else:
+            self._overload_sign(time.monotonic(), f"a backlog of more than {_UDP_BURST} datagrams on one socket")
         # the vehicles' datagrams of this pass together (their order among themselves kept; the controllers' were
         # read on another socket, in an order the kernel chose, and nothing of theirs depends on them)
         self._flush_vehicles()
         st.arrival_time = None
-        return len(ready)
+        return count
+
+    def _read_round(self, sel: selectors.BaseSelector, sync: SelectorSync,
+                    ready: list[tuple[selectors.SelectorKey, int]]) -> bool:
+        """One round of :meth:`_read_ready` over the ``ready`` keys: one datagram from each vehicle network's socket
+        (it gets one per network and frame: reading until it is empty cost a failed call, an exception, per socket
+        and pass), the controllers' socket until it is empty, every ready link. Returns whether a vehicle socket gave
+        a datagram (it may hold more: another round)."""
+        st = self.st
+        more = False
+        for key, events in ready:
+            t_read = time.monotonic()
+            st.arrival_time = t_read
+            data_key = key.data
+            if isinstance(data_key, _ChildExit):  # a controller process exited: judged now, not at the next check
+                sel.unregister(key.fileobj)
+                self.check_children()
+                continue
+            if isinstance(data_key, tuple):  # a vehicle's own link (tcp, udpin)
+                self._on_link(data_key[1], events, sync)
+                continue
+            sock = key.fileobj
+            if data_key >= 0:
+                try:
+                    data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
+                except OSError:  # (BlockingIOError, InterruptedError: nothing after all)
+                    continue
+                self._read_vehicle(data_key, data, addr, t_read)
+                more = True
+                continue
+            for _ in range(_UDP_BURST):
+                try:
+                    data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
+                except OSError:  # (BlockingIOError, InterruptedError: empty)
+                    break
+                self._on_controller(data, addr, t_read)
+            else:
+                self._overload_sign(t_read, f"a backlog of more than {_UDP_BURST} datagrams on one socket")
+        return more
 
     def _timer_period(self) -> float:
         """Wall s between the loop's periodic work (greetings, assignment repeats, link polls, tick 0):

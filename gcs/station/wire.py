@@ -201,27 +201,31 @@ class StationWire:
         shared = self.shared_with
         hb_at, ts_at = self._addr_hb_at, self._addr_ts_at
         self._now = now
-        for i in due.tolist():
-            self.hello_at[i] = now
+        if not due.size:
+            return
+        self.hello_at[due] = now
+        probes = self.latency_probes and st.flying  # once flying: start-up is not the link
+        # (what each due vehicle is, read once: nothing below changes another vehicle's)
+        for i, known, sysid, set_up in zip(due.tolist(), st.known[due].tolist(), st.sysid[due].tolist(),
+                                          self.stream_ok[due].tolist(), strict=True):
             addr = i if shared is None else shared[i]
             # one HEARTBEAT reaches every vehicle behind a shared address: at most every HELLO_PERIOD there (what a
             # vehicle not yet set up needs), a TIMESYNC probe at most every GREET_PERIOD
             if shared is None or now - hb_at.get(addr, -math.inf) >= HELLO_PERIOD:
                 hb_at[addr] = now
                 self.send_vehicle(i, hb)
-            if (self.latency_probes and st.known[i] and st.flying  # once flying: start-up is not the link
-                    and (shared is None or now - ts_at.get(addr, -math.inf) >= GREET_PERIOD)):
+            if probes and known and (shared is None or now - ts_at.get(addr, -math.inf) >= GREET_PERIOD):
                 ts_at[addr] = now
                 self.send_vehicle(i, mav.MAVLink_timesync_message(0, ts1))
-            if not st.known[i] and st.sysid[i] > 0:
+            if not known and sysid > 0:
                 if self._ask(i, now):
                     self.send_vehicle(i, mav.MAVLink_command_long_message(
-                        int(st.sysid[i]), 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                        sysid, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
                         0, 0, 0, 0, 0, 0))
-            elif st.known[i] and not self.stream_ok[i]:
+            elif known and not set_up:
                 if self._ask(i, now):
                     self.streams(i, now)
-            elif self.stream_ok[i]:
+            elif set_up:
                 if math.isinf(self._streams_at[i]):  # set on a reply, between two greetings
                     self._streams_at[i] = now
                 self._unused_off(i, now)
