@@ -28,6 +28,7 @@ the jax-md "errors are data" style) and the payload matrix is viewed as the stru
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -39,7 +40,7 @@ from ._layout import MessageLayout, build_layout, x25_table
 from .errors import EncodeError, InvalidArgumentError
 
 __all__ = ["BatchEncoder", "BatchDecoder", "EncodedBatch", "DecodedBatch", "x25_crc_rows", "restamp_frames", "restamp_frame",
-           "seq_crc_table"]
+           "seq_crc_table", "unpack_payloads", "scan_datagram"]
 
 
 @dataclass(frozen=True)
@@ -184,10 +185,11 @@ def _as_column(layout: MessageLayout, name: str, code: str, alen: int, value: An
     if a.ndim == 0 and n:
         # a scalar: check it once, the structured assignment broadcasts it to every row
         return _as_column(layout, name, code, alen, a.reshape(1), 1).reshape(())
-    try:
-        a = np.broadcast_to(a, shape)
-    except ValueError:
-        raise EncodeError(layout.name, name, f"shape {a.shape} does not broadcast to {shape}") from None
+    if a.shape != shape:
+        try:
+            a = np.broadcast_to(a, shape)
+        except ValueError:
+            raise EncodeError(layout.name, name, f"shape {a.shape} does not broadcast to {shape}") from None
     base = target.base if alen else target
     if code in "fd":
         if a.dtype.kind not in "fiub":
@@ -200,7 +202,7 @@ def _as_column(layout: MessageLayout, name: str, code: str, alen: int, value: An
             raise EncodeError(layout.name, name, f"value {a[tuple(k)]!r} at {tuple(int(x) for x in k)} "
                                                  f"overflows {base}")
         return out
-    info = np.iinfo(base)
+    info = _iinfo(base)
     if a.dtype.kind == "f":
         if not np.all(np.isfinite(a)) or np.any(a != np.floor(a)):
             k = np.argwhere(~np.isfinite(a) | (a != np.floor(a)))[0]
@@ -214,6 +216,16 @@ def _as_column(layout: MessageLayout, name: str, code: str, alen: int, value: An
             raise EncodeError(layout.name, name, f"value {bad_v} out of range [{info.min}, {info.max}] "
                                                  f"for {base}")
     return a.astype(base)
+
+
+@functools.cache
+def _iinfo(dtype: np.dtype) -> Any:
+    """``np.iinfo(dtype)``, made once per integer dtype."""
+    return np.iinfo(dtype)
+
+
+_SCALAR_CACHE_SIZE = 4096
+"""Converted scalar field values one :class:`BatchEncoder` keeps (a bound: floats of a scalar field may vary)."""
 
 
 def _ids(name: str, value: Any, n: int) -> np.ndarray:
@@ -238,6 +250,24 @@ class BatchEncoder:
     def __init__(self, message: str | int | type) -> None:
         self.layout = build_layout(message)
         self._table = x25_table()
+        self._wire = frozenset(self.layout.wire_fields)
+        self._columns = tuple(zip(self.layout.wire_fields, self.layout.wire_codes, self.layout.array_lengths,
+                                  strict=True))
+        self._scalars: dict[tuple[str, type, Any], np.ndarray] = {}
+        """(field, type, value) of a Python or numpy scalar -> its checked column (:meth:`_column`)."""
+
+    def _column(self, name: str, code: str, alen: int, value: Any, n: int) -> np.ndarray:
+        """:func:`_as_column`, with the checked conversion of a scalar (the same for every ``n``) kept."""
+        if n and not alen and code != "c" and isinstance(value, int | float | np.number):
+            key = (name, type(value), value)
+            col = self._scalars.get(key)
+            if col is None:
+                col = _as_column(self.layout, name, code, alen, value, n)
+                if len(self._scalars) >= _SCALAR_CACHE_SIZE:
+                    self._scalars.clear()
+                self._scalars[key] = col
+            return col
+        return _as_column(self.layout, name, code, alen, value, n)
 
     def encode(
         self, fields: Mapping[str, Any], *, sysid: Any, compid: Any, seq: Any, n: int | None = None
@@ -261,7 +291,7 @@ class BatchEncoder:
             InvalidArgumentError: bad sysid/compid/seq.
         """
         lay = self.layout
-        unknown = set(fields) - set(lay.wire_fields)
+        unknown = set(fields) - self._wire
         if unknown:
             raise EncodeError(lay.name, sorted(unknown)[0], f"unknown field(s) {sorted(unknown)}")
         if n is None:
@@ -273,14 +303,14 @@ class BatchEncoder:
                 if shape:
                     n = max(n, shape[0])
         rec = np.zeros(n, dtype=lay.dtype)
-        for name, code, alen in zip(lay.wire_fields, lay.wire_codes, lay.array_lengths, strict=True):
+        for name, code, alen in self._columns:
             if name in fields:
                 value = fields[name]
             elif name in lay.defaults:
                 value = lay.defaults[name]
             else:
                 raise EncodeError(lay.name, name, "missing field (no default)")
-            rec[name] = _as_column(lay, name, code, alen, value, n)
+            rec[name] = self._column(name, code, alen, value, n)
         L = lay.payload_len
         payload = rec.view(np.uint8).reshape(n, L)
         buf, offsets = _pack_frames(payload, _ids("seq", seq, n), _ids("sysid", sysid, n), _ids("compid", compid, n),
@@ -413,6 +443,117 @@ def _restamp(buffer: np.ndarray, start: np.ndarray, seq: np.ndarray, dtable: np.
         buffer[o + 4] = new
         buffer[o + 10 + k] ^= delta & 0xFF
         buffer[o + 11 + k] ^= delta >> 8
+
+
+def unpack_payloads(buffer: np.ndarray, start: np.ndarray, payload_len: int, crc_extra: int,
+                    table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """CRC check and zero-padded payloads of unsigned MAVLink 2 frames of one message type stored in ``buffer``.
+
+    For frames whose header the caller has already checked (start marker, unsigned, the message id): one compiled
+    pass, no per-frame Python.
+
+    Args:
+        buffer: uint8 array [B] holding the frames.
+        start: int64 [K] byte offset of each frame (its 0xFD).
+        payload_len: the message's full payload length ``L`` (bytes).
+        crc_extra: the message's CRC_EXTRA byte.
+        table: :func:`protocol._layout.x25_table`.
+
+    Returns:
+        ``(valid [K] bool, payload [K, L] uint8)``: ``valid`` is False for a frame that runs past the buffer, whose
+        payload is longer than ``L`` or whose CRC is wrong (its payload row is then unspecified); a valid row holds
+        the frame's payload, zero-padded to ``L`` (MAVLink 2 truncates trailing zeros), ready to view as the
+        layout's dtype.
+    """
+    start = np.ascontiguousarray(start, dtype=np.int64)
+    return _unpack_payloads(buffer, start, payload_len, np.uint16(crc_extra), table)
+
+
+@njit(cache=True)
+def _unpack_payloads(buffer: np.ndarray, start: np.ndarray, payload_len: int, extra: np.uint16,
+                     table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    k = start.shape[0]
+    n = buffer.shape[0]
+    valid = np.zeros(k, dtype=np.bool_)
+    out = np.zeros((k, payload_len), dtype=np.uint8)
+    for f in range(k):
+        o = start[f]
+        if o < 0 or o + 12 > n:
+            continue
+        plen = np.int64(buffer[o + 1])
+        if plen > payload_len or o + 12 + plen > n:
+            continue
+        crc = np.uint16(0xFFFF)
+        for j in range(1, 10 + plen):
+            crc = (crc >> np.uint16(8)) ^ table[(crc ^ np.uint16(buffer[o + j])) & np.uint16(0xFF)]
+        crc = (crc >> np.uint16(8)) ^ table[(crc ^ extra) & np.uint16(0xFF)]
+        if crc != (np.uint16(buffer[o + 10 + plen]) | (np.uint16(buffer[o + 11 + plen]) << np.uint16(8))):
+            continue
+        valid[f] = True
+        for j in range(plen):
+            out[f, j] = buffer[o + 10 + j]
+    return valid, out
+
+
+def scan_datagram(data: bytes, msgid: int, payload_len: int, crc_extra: int,
+                  table: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The frames of a datagram that holds nothing but whole unsigned MAVLink 2 frames of message ``msgid``.
+
+    Args:
+        data: the datagram.
+        msgid: the message id every frame must have.
+        payload_len: the message's full payload length ``L`` (bytes).
+        crc_extra: the message's CRC_EXTRA byte.
+        table: :func:`protocol._layout.x25_table`.
+
+    Returns:
+        None if ``data`` is empty or anything but such frames back to back (signed, another message, a frame
+        cut short), else ``(bounds [K, 2] int64, valid [K] bool, payload [K, L] uint8)``: frame ``k`` is
+        ``data[bounds[k, 0]:bounds[k, 1]]``; ``valid`` as :func:`unpack_payloads` (a correct CRC and a payload of at
+        most ``L`` bytes); ``payload`` its first ``L`` payload bytes, zero-padded (whatever the CRC).
+    """
+    buf = np.frombuffer(data, dtype=np.uint8)
+    bounds, valid, payload = _scan_datagram(buf, msgid, payload_len, np.uint16(crc_extra), table)
+    if bounds.shape[0] == 0:
+        return None
+    return bounds, valid, payload
+
+
+@njit(cache=True)
+def _scan_datagram(buf: np.ndarray, msgid: int, payload_len: int, extra: np.uint16,
+                   table: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n = buf.shape[0]
+    k = 0
+    i = np.int64(0)
+    while i < n:  # count the frames (and check their headers)
+        if (n - i < 12 or buf[i] != 0xFD or buf[i + 2] != 0 or buf[i + 7] != (msgid & 0xFF)
+                or buf[i + 8] != ((msgid >> 8) & 0xFF) or buf[i + 9] != ((msgid >> 16) & 0xFF)):
+            k = 0
+            break
+        end = i + 12 + np.int64(buf[i + 1])
+        if end > n:
+            k = 0
+            break
+        k += 1
+        i = end
+    bounds = np.empty((k, 2), dtype=np.int64)
+    valid = np.zeros(k, dtype=np.bool_)
+    out = np.zeros((k, payload_len), dtype=np.uint8)
+    o = np.int64(0)
+    for f in range(k):
+        plen = np.int64(buf[o + 1])
+        bounds[f, 0] = o
+        bounds[f, 1] = o + 12 + plen
+        for j in range(plen if plen < payload_len else payload_len):
+            out[f, j] = buf[o + 10 + j]
+        if plen <= payload_len:
+            crc = np.uint16(0xFFFF)
+            for j in range(1, 10 + plen):
+                crc = (crc >> np.uint16(8)) ^ table[(crc ^ np.uint16(buf[o + j])) & np.uint16(0xFF)]
+            crc = (crc >> np.uint16(8)) ^ table[(crc ^ extra) & np.uint16(0xFF)]
+            valid[f] = crc == (np.uint16(buf[o + 10 + plen]) | (np.uint16(buf[o + 11 + plen]) << np.uint16(8)))
+        o += 12 + plen
+    return bounds, valid, out
 
 
 class BatchDecoder:

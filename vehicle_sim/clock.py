@@ -129,6 +129,34 @@ class LockstepClock:
                               _peer_text(peer), frame=self.frame, now=self.started_at)
         return answers
 
+    def answer(self, i: int, peer: Hashable, time_boot_ms: int) -> bool:
+        """:meth:`note_fields` of a setpoint carrying ``time_boot_ms`` from ``peer`` to aircraft ``i``, if ``peer``
+        is already a controller of ``i`` (then whether the autopilot applies it does not matter); returns
+        False, noting nothing, if it is not."""
+        c = self._ctl.get((i, peer))
+        if c is None:
+            return False
+        if time_boot_ms == self.frame_ms:
+            c.answered = self.frame
+            if not c.live:
+                c.live = True
+                self._log.add(logging.INFO, i, "controller answered again at {frame}, holding the clock",
+                              _peer_text(peer), frame=self.frame, now=self.started_at)
+        return True
+
+    def note_setpoints(self, keys: list[tuple[int, Hashable]], time_boot_ms: list[int]) -> None:
+        """:meth:`note_fields` of applied setpoints carrying a ``time_boot_ms`` (the batched setpoint path), in
+        order: ``keys[k]`` = ``(aircraft, peer)`` sent ``time_boot_ms[k]``."""
+        ctl = self._ctl
+        f, ms = self.frame, self.frame_ms
+        for key, tb in zip(keys, time_boot_ms, strict=True):
+            c = ctl.get(key)
+            if c is not None and c.live:
+                if tb == ms:
+                    c.answered = f
+                continue
+            self.note_fields(key[0], key[1], True, tb)
+
     def ready(self) -> bool:
         """True when every live controller has answered the current frame."""
         f = self.frame
@@ -188,6 +216,10 @@ class LockstepClock:
     def controller_keys(self) -> list[tuple[int, Hashable]]:
         """``(aircraft, peer)`` of every known controller (live or silent)."""
         return list(self._ctl)
+
+    def controller_keys_view(self) -> Any:
+        """:meth:`controller_keys` without a copy (a live view: controllers are only ever added)."""
+        return self._ctl.keys()
 
 
 def _peer_text(peer: Hashable) -> str:

@@ -69,6 +69,10 @@ _MODE_COMMANDS = {mav.MAV_CMD_NAV_LOITER_UNLIM: 12, mav.MAV_CMD_NAV_RETURN_TO_LA
 """COMMAND_INT/LONG that switch mode, as ArduPlane: LOITER, RTL, AUTO."""
 _MASK_VELOCITY = 3527
 _MASK_SPEED_YAWRATE = 1479
+_GUIDED = int(PlaneMode.GUIDED)
+_SP_RATE = int(SP_RATE)
+_FRAME_BODY_NED = int(mav.MAV_FRAME_BODY_NED)
+_FRAME_BODY_FRD = int(mav.MAV_FRAME_BODY_FRD)
 _MISSION_TYPES = (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY)
 _MAX_MISSION_ITEMS = 1000
 _TIME_STREAMS = [STREAM_INDEX[n] for n in ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE",
@@ -117,6 +121,54 @@ def _datagram_cuts(row: np.ndarray, length: np.ndarray, limit: int) -> np.ndarra
 
 
 @njit(cache=True)
+def _joined_cuts(row: np.ndarray, key: np.ndarray, length: np.ndarray, limit: int, join_limit: int) -> np.ndarray:
+    """Indices of the frames that start a joined datagram: frames are first cut into datagrams as by
+    :func:`_datagram_cuts` (``limit``), then consecutive datagrams of one key are joined greedily in order into
+    datagrams of at most ``join_limit`` bytes (a datagram longer than that goes alone)."""
+    n = row.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    m = 0
+    size = 0  # bytes of the current datagram (limit)
+    joined = 0  # bytes of the current joined datagram, without the current datagram
+    f = 0
+    while f < n:
+        # the datagram that starts at f
+        g = f
+        size = 0
+        while g < n and (g == f or (row[g] == row[g - 1] and size + length[g] <= limit)):
+            size += length[g]
+            g += 1
+        if f == 0 or key[f] != key[f - 1] or (joined > 0 and joined + size > join_limit):
+            out[m] = f
+            m += 1
+            joined = 0
+        joined += size
+        f = g
+    return out[:m]
+
+
+def _group_order(key: np.ndarray) -> np.ndarray | None:
+    """A stable permutation of ``key`` [F] that brings equal keys together, keys in the order they first appear
+    (None: they already are together)."""
+    if key.size < 2 or np.count_nonzero(key[1:] != key[:-1]) + 1 == np.unique(key).size:
+        return None
+    uniq, first = np.unique(key, return_index=True)
+    rank = np.empty(uniq.size, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(uniq.size)
+    return np.argsort(rank[np.searchsorted(uniq, key)], kind="stable")
+
+
+def _senders(veh: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(senders, where)`` of aircraft indices ``veh`` [K] in 0..n-1: the distinct ones ascending (as
+    ``np.unique``) and each entry's place among them (as ``np.searchsorted(senders, veh)``)."""
+    mark = np.zeros(n, dtype=np.bool_)
+    mark[veh] = True
+    senders = np.flatnonzero(mark)
+    pos = np.cumsum(mark) - 1
+    return senders, pos[veh]
+
+
+@njit(cache=True)
 def _gather(src: np.ndarray, start: np.ndarray, length: np.ndarray, total: int) -> np.ndarray:
     """Concatenate ``src[start[f]:start[f] + length[f]]`` for every f."""
     out = np.empty(total, dtype=np.uint8)
@@ -127,6 +179,43 @@ def _gather(src: np.ndarray, start: np.ndarray, length: np.ndarray, total: int) 
             out[k] = src[a + b]
             k += 1
     return out
+
+
+@njit(cache=True)
+def _accept_rate_setpoints(idx: np.ndarray, valid: np.ndarray, ts: np.ndarray, tc: np.ndarray, cframe: np.ndarray,
+                           mask: np.ndarray, vx: np.ndarray, yr: np.ndarray, sysid: np.ndarray, mode: np.ndarray,
+                           faults: np.ndarray, alive: np.ndarray, failed: np.ndarray, armed: np.ndarray,
+                           lo: np.ndarray, hi: np.ndarray, tol: np.ndarray, rmax: np.ndarray, t: float,
+                           sp_kind: np.ndarray, v_sp: np.ndarray, r_sp: np.ndarray, last_sp_t: np.ndarray,
+                           accepted: np.ndarray, ok: np.ndarray) -> None:
+    """:meth:`AutopilotCore.accept_setpoints` in one compiled pass: ``ok[r]`` for the rows it applies, and applies
+    them (the same float64 operations as :meth:`AutopilotCore._h_setpoint`)."""
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        if not valid[r]:
+            continue
+        t_sys = np.int64(ts[r])
+        t_comp = np.int64(tc[r])
+        fr = np.int64(cframe[r])
+        if not ((t_sys == 0 or t_sys == np.int64(sysid[i])) and (t_comp == 0 or t_comp == 1)):
+            continue
+        if not (mode[i] == _GUIDED and faults[i] == 0 and alive[i] and not failed[i] and armed[i]):
+            continue
+        if not ((fr == _FRAME_BODY_NED or fr == _FRAME_BODY_FRD) and np.int64(mask[r]) == _MASK_SPEED_YAWRATE):
+            continue
+        v = np.float64(vx[r])
+        w = np.float64(yr[r])
+        if not (np.isfinite(v) and np.isfinite(w)):
+            continue
+        if not (v >= lo[i] - tol[i] and v <= hi[i] + tol[i] and abs(w) <= rmax[i]):
+            continue
+        ok[r] = True
+        m = v if v >= lo[i] else lo[i]  # np.minimum(np.maximum(v, lo), hi)
+        sp_kind[i] = _SP_RATE
+        v_sp[i] = m if m <= hi[i] else hi[i]
+        r_sp[i] = -w  # protocol.frames.yaw_rate_to_heading_rate
+        last_sp_t[i] = t
+        accepted[i] += 1
 
 
 def _text(s: str) -> bytes:
@@ -250,29 +339,82 @@ class AutopilotCore:
         return out
 
     def telemetry_due(self, frame: int | None = None, rows: list[int] | None = None,
-                      need_time: set[int] | None = None) -> list[tuple[int, Hashable, bytes]]:
+                      need_time: set[int] | np.ndarray | None = None) -> list[tuple[int, Hashable, bytes]]:
         """Build the telemetry datagrams due at ``frame`` (default: the current frame).
 
         Args:
             frame: frame number.
             rows: only these peer rows (a new peer's catch-up); default every active pair.
             need_time: peer rows that must get a message carrying ``time_boot_ms`` in every frame
-                (lockstep controllers); SYSTEM_TIME is added when none of their due streams has one.
+                (lockstep controllers), as a set of rows or a bool mask over the rows; SYSTEM_TIME is added when
+                none of their due streams has one.
 
         Returns:
             ``(aircraft, peer, datagram)`` triples in deterministic order (by pair registration).
         """
+        built = self._telemetry_frames(frame, rows, need_time)
+        if built is None:
+            return []
+        prow, veh, buf, fpos, flen, frow = built
+        data = buf.tobytes()
+        cuts = _datagram_cuts(frow, flen, MAX_DATAGRAM)  # first output frame of every datagram
+        d_start = fpos[cuts].tolist()
+        d_end = d_start[1:] + [len(data)]
+        d_row = frow[cuts].tolist()
+        vl = veh.tolist()
+        pl = prow.tolist()
+        peer = self.peers.peer
+        return [(vl[r], peer[pl[r]], data[a:b]) for r, a, b in zip(d_row, d_start, d_end, strict=True)]
+
+    def telemetry_joined(self, key_of_row: np.ndarray, limit: int, rows: list[int] | None = None,
+                         need_time: set[int] | np.ndarray | None = None) -> list[tuple[int, bytes]]:
+        """:meth:`telemetry_due` with the datagrams of every key joined: the datagrams of the rows that share a key
+        (e.g. one endpoint's aircraft to one peer), in order, into as few datagrams of at most ``limit`` bytes as
+        possible without splitting one (one longer than ``limit`` goes alone); keys in the order their first
+        datagram comes in :meth:`telemetry_due`. The same bytes, numbers and order as joining its result.
+
+        Args:
+            key_of_row: int64 [P] a key per peer row (at least every row of the table).
+            limit: largest joined datagram (bytes).
+            rows, need_time: as :meth:`telemetry_due`.
+
+        Returns:
+            ``(key, datagram)`` pairs in sending order.
+        """
+        built = self._telemetry_frames(None, rows, need_time, key_of_row)
+        if built is None:
+            return []
+        prow, _, buf, fpos, flen, frow = built
+        fkey = key_of_row[prow[frow]]
+        cuts = _joined_cuts(frow, fkey, flen, MAX_DATAGRAM, limit)
+        data = buf.tobytes()
+        d_start = fpos[cuts].tolist()
+        d_end = d_start[1:] + [len(data)]
+        return [(k, data[a:b]) for k, a, b in zip(fkey[cuts].tolist(), d_start, d_end, strict=True)]
+
+    def _telemetry_frames(self, frame: int | None, rows: list[int] | None, need_time: set[int] | np.ndarray | None,
+                          key_of_row: np.ndarray | None = None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The frames :meth:`telemetry_due` sends, numbered on their links: ``(prow [R], veh [R], buffer [B] uint8,
+        start [F], length [F], row [F])`` (``row`` indexes ``prow``; a row's frames are contiguous and in order), or
+        None when nothing is due. With ``key_of_row`` the rows come grouped by key (keys in the order of their first
+        row, rows in order within a key)."""
         frame = self.frame if frame is None else frame
         ms = int(round(frame * 1000.0 / self.config.rate))
         prow, due = self.peers.due(self.fleet, frame, None if rows is None else np.asarray(rows))
         if prow.size == 0:
-            return []
-        if need_time:
+            return None
+        if need_time is not None and len(need_time):
             has_time = due[:, _TIME_STREAMS].any(axis=1)
-            force = np.isin(prow, list(need_time)) & ~has_time
+            if isinstance(need_time, np.ndarray):
+                need = np.zeros(max(int(prow.max()) + 1, need_time.size), dtype=np.bool_)
+                need[:need_time.size] = need_time
+                force = need[prow] & ~has_time
+            else:
+                force = np.isin(prow, list(need_time)) & ~has_time
             due[force, STREAM_INDEX["SYSTEM_TIME"]] = True
         if not due.any():
-            return []
+            return None
         veh = self.peers.veh[prow]
         rr, kk = np.nonzero(due)  # due (row, stream) pairs in output order: by row, then by stream
         start = np.zeros(rr.size, dtype=np.int64)  # first global frame index of each pair
@@ -282,13 +424,16 @@ class AutopilotCore:
         g0 = 0  # global index of the next stream's first frame
         b0 = 0  # byte offset of the next stream's buffer in the joined buffer
         adsb_g0, adsb_icao = 0, np.zeros(0, dtype=np.int64)  # global frames adsb_g0.. are traffic reports of these
+        prev_v: np.ndarray | None = None
+        senders = where = np.zeros(0, dtype=np.int64)
         for k, name in enumerate(STREAMS):
             sel = kk == k
             if not sel.any():
                 continue
             vk = veh[rr[sel]]
-            senders = np.unique(vk)
-            where = np.searchsorted(senders, vk)
+            if prev_v is None or vk.size != prev_v.size or not np.array_equal(vk, prev_v):
+                senders, where = _senders(vk, self.fleet.n)
+                prev_v = vk
             if name == "ADSB_VEHICLE":
                 ptr, heard = traffic_lists(self.fleet, senders)
                 owner = np.repeat(senders, np.diff(ptr))
@@ -308,7 +453,7 @@ class AutopilotCore:
                 b0 += len(enc.buffer)
             g0 += nf
         if g0 == 0:
-            return []
+            return None
         goff = np.concatenate(offs)
         glen = np.diff(np.r_[goff, b0])
         total = int(count.sum())
@@ -322,24 +467,22 @@ class AutopilotCore:
                 fidx, frow = fidx[keep], frow[keep]
                 total = int(fidx.size)
                 self.frames_out -= int(keep.size - total)
+        if total == 0:
+            return None
+        if key_of_row is not None:  # rows grouped by key, keys in the order of their first row
+            order = _group_order(key_of_row[prow[frow]])
+            if order is not None:
+                fidx, frow = fidx[order], frow[order]
         flen = glen[fidx]
         fend = np.cumsum(flen)
         fpos = fend - flen
         buf = _gather(np.frombuffer(b"".join(bufs), dtype=np.uint8), goff[fidx], flen, int(fend[-1]))
-        # number every copy on its own link: rows' frames are contiguous, rows in ascending order
+        # number every copy on its own link: rows' frames are contiguous
         first = np.flatnonzero(np.r_[True, frow[1:] != frow[:-1]])
         nrow = np.diff(np.r_[first, total])
         seq0 = self.peers.take_seq(prow[frow[first]], nrow)
         self.tx.stamp(buf, fpos, flen, np.repeat(seq0 - first, nrow) + np.arange(total))
-        data = buf.tobytes()
-        cuts = _datagram_cuts(frow, flen, MAX_DATAGRAM)  # first output frame of every datagram
-        d_start = fpos[cuts].tolist()
-        d_end = d_start[1:] + [int(fend[-1])]
-        d_row = frow[cuts].tolist()
-        vl = veh.tolist()
-        pl = prow.tolist()
-        peer = self.peers.peer
-        return [(vl[r], peer[pl[r]], data[a:b]) for r, a, b in zip(d_row, d_start, d_end, strict=True)]
+        return prow, veh, buf, fpos, flen, frow
 
     def _first_reports(self, fidx: np.ndarray, frow: np.ndarray, prow: np.ndarray, veh: np.ndarray, adsb_g0: int,
                        adsb_icao: np.ndarray) -> np.ndarray | None:
@@ -351,12 +494,10 @@ class AutopilotCore:
         if not is_adsb.any():
             return None
         f = np.flatnonzero(is_adsb)
-        peers = self.peers.peer
-        pid: dict[Hashable, int] = {}
-        row_pid = np.array([pid.setdefault(peers[r], len(pid)) for r in prow.tolist()], dtype=np.int64)
+        row_pid = self.peers.peer_id[prow]  # the same peer address, the same id
         r = frow[f]
         net = self.fleet.ident.network[veh[r]]
-        key = (net * len(pid) + row_pid[r]) * (1 << 24) + adsb_icao[g[f]]
+        key = (net * self.peers.n_peer_ids + row_pid[r]) * (1 << 24) + adsb_icao[g[f]]
         _, first = np.unique(key, return_index=True)
         if first.size == f.size:
             return None
@@ -497,28 +638,14 @@ class AutopilotCore:
             return np.zeros(len(idx), dtype=np.bool_)
         s = fl.s
         p = fl.params
-        ts = fields["target_system"].astype(np.int64)
-        tc = fields["target_component"].astype(np.int64)
-        cframe = fields["coordinate_frame"].astype(np.int64)
-        mask = fields["type_mask"].astype(np.int64)
-        vx = fields["vx"].astype(np.float64)
-        yr = fields["yaw_rate"].astype(np.float64)
-        lo, hi = p.col("AIRSPEED_MIN")[idx], p.col("AIRSPEED_MAX")[idx]
-        tol, rmax = p.col("GUID_SPD_TOL")[idx], p.col("GUID_RATE_MAX")[idx]
-        with np.errstate(invalid="ignore"):
-            ok = (np.asarray(valid, dtype=np.bool_) & ((ts == 0) | (ts == fl.ident.sysid[idx])) & ((tc == 0) | (tc == 1))
-                  & (s.mode[idx] == PlaneMode.GUIDED) & (s.faults[idx] == 0) & s.alive[idx] & ~s.failed[idx]
-                  & s.armed[idx]
-                  & ((cframe == mav.MAV_FRAME_BODY_NED) | (cframe == mav.MAV_FRAME_BODY_FRD))
-                  & (mask == _MASK_SPEED_YAWRATE) & np.isfinite(vx) & np.isfinite(yr)
-                  & (vx >= lo - tol) & (vx <= hi + tol) & (np.abs(yr) <= rmax))
-        a = idx[ok]
-        if a.size:
-            s.sp_kind[a] = SP_RATE
-            s.v_sp[a] = np.minimum(np.maximum(vx[ok], lo[ok]), hi[ok])
-            s.r_sp[a] = frames.yaw_rate_to_heading_rate(yr[ok])
-            s.last_sp_t[a] = fl.t
-            fl.counters["accepted_setpoints"][a] += 1
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        ok = np.zeros(idx.size, dtype=np.bool_)
+        _accept_rate_setpoints(
+            idx, np.ascontiguousarray(valid, dtype=np.bool_), fields["target_system"], fields["target_component"],
+            fields["coordinate_frame"], fields["type_mask"], fields["vx"], fields["yaw_rate"], fl.ident.sysid,
+            s.mode, s.faults, s.alive, s.failed, s.armed, p.col("AIRSPEED_MIN"), p.col("AIRSPEED_MAX"),
+            p.col("GUID_SPD_TOL"), p.col("GUID_RATE_MAX"), float(fl.t), s.sp_kind, s.v_sp, s.r_sp, s.last_sp_t,
+            fl.counters["accepted_setpoints"], ok)
         return ok
 
     def _guided_command(self, i: int, msg: Any, cmd: int, p: list[float], z: float, cframe: int) -> int:

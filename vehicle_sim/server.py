@@ -48,9 +48,9 @@ from collections.abc import Callable, Hashable
 from typing import Any
 
 import numpy as np
-from fastcrc.crc16 import mcrf4xx
 
-from protocol.batch import BatchEncoder
+from protocol._layout import x25_table
+from protocol.batch import BatchEncoder, scan_datagram, unpack_payloads
 from protocol.codec import Parser
 from protocol.fastpath import CommandFrame, FastDecoder, scan_command_int
 from protocol.signing import SigningConfig
@@ -79,6 +79,8 @@ _LATE_SEND = 0.25
 got too little CPU), and logged once per episode: what the peers saw as the vehicles' silence."""
 _HOLD_RESEND = 0.5
 """Wall seconds between two sends of the held frame 0 (real-time clock, waiting for the controllers)."""
+_SP_FIELDS = ("target_system", "target_component", "coordinate_frame", "type_mask", "vx", "yaw_rate")
+"""The SET_POSITION_TARGET_LOCAL_NED fields :meth:`AutopilotCore.accept_setpoints` reads."""
 
 
 class VehicleSim:
@@ -112,11 +114,7 @@ class VehicleSim:
         """Serial peers connected but not heard yet: they get the current frame again when they first speak
         (a client that connected before it knew what to listen for, e.g. a controller not yet assigned)."""
         self._sp_layout = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
-        self._sp_extra = bytes([self._sp_layout.crc_extra])
-        sp_fields = self._sp_layout.dtype.fields
-        assert sp_fields is not None
-        self._sp_target_at = int(sp_fields["target_system"][1])
-        """Byte offset of target_system in the SET_POSITION_TARGET_LOCAL_NED payload."""
+        self._x25 = x25_table()
         self._cmd_decoder = FastDecoder(["COMMAND_INT"])
         """Decodes a COMMAND_INT of a command datagram that the batch path hands on (:meth:`_take_commands`)."""
         self._ack_frames: dict[tuple[int, int, int, int, int], bytes] = {}
@@ -129,12 +127,24 @@ class VehicleSim:
         sysid = self.core.fleet.ident.sysid.tolist()
         self._ep_of: list[int] = [e for e, r in enumerate(nets) for _ in r]
         """[N] the endpoint of every aircraft (the aircraft itself unless endpoints are shared)."""
+        self._ep_of_arr = np.array(self._ep_of, dtype=np.int64)
         self._ep_members: list[list[int]] = [list(r) for r in nets]
         """Per endpoint: its aircraft, ascending."""
         self._ep_sys: list[dict[int, int]] = [{sysid[i]: i for i in r} for r in nets]
         """Per endpoint: system id -> aircraft."""
-        self._pending: list[tuple[int, bytes, Hashable, int]] = []
+        self._pending: list[tuple[int, bytes, Hashable, int, bool]] = []
+        """Setpoint frames collected for :meth:`_flush_setpoints`: ``(aircraft, frame, sender, peer row, noted)``,
+        ``noted`` when the frame has already answered the clock (:meth:`_take_setpoints`)."""
         self._pending_idx: set[int] = set()
+        self._must_flush = False
+        """A frame in the batch has not answered the clock yet: handle it at the end of the poll."""
+        self._row_key_list: list[int] = []
+        self._row_key = np.zeros(0, dtype=np.int64)
+        """[P] the link key of every peer row (:meth:`_link_keys`)."""
+        self._key_ids: dict[tuple[int, Hashable], int] = {}
+        self._keys: list[tuple[int, Hashable]] = []
+        self._ctl_rows_key: tuple[int, int] | None = None
+        self._ctl_rows = np.zeros(0, dtype=np.bool_)
         self._catchup: list[int] = []
         """Peer rows that became active after their frame was sent: the frame's telemetry goes to them once the
         datagram that introduced them is handled (:meth:`_flush_outbox`), all of them in one
@@ -418,34 +428,58 @@ class VehicleSim:
         self._send_telemetry(None, need_time=self._controller_rows())
         self._flush_outbox()
 
-    def _send_telemetry(self, rows: list[int] | None, need_time: set[int] | None = None) -> None:
+    def _send_telemetry(self, rows: list[int] | None, need_time: set[int] | np.ndarray | None = None) -> None:
         """Send the telemetry due now to peer ``rows`` (all active pairs if None; :meth:`AutopilotCore.telemetry_due`).
         With shared endpoints the datagrams of one endpoint to one peer are joined, in order, into datagrams of
-        up to :data:`NETWORK_DATAGRAM` bytes."""
-        due = self.core.telemetry_due(rows=rows, need_time=need_time)
+        up to :data:`NETWORK_DATAGRAM` bytes (:meth:`AutopilotCore.telemetry_joined`)."""
         if not self._shared:
-            for i, peer, data in due:
+            for i, peer, data in self.core.telemetry_due(rows=rows, need_time=need_time):
                 self._send(i, data, peer)
             return
-        joined: dict[tuple[int, Hashable], list[bytes]] = {}
-        ep_of = self._ep_of
-        for i, peer, data in due:
-            key = (ep_of[i], peer)
-            lst = joined.get(key)
-            if lst is None:
-                joined[key] = [data]
-            else:
-                lst.append(data)
-        for (e, peer), chunks in joined.items():
-            for data in _join_datagrams(chunks, NETWORK_DATAGRAM):
-                self.datagrams_out += 1
-                self._eps[e].send_to(data, peer)
+        keys = self._link_keys()
+        joined = self.core.telemetry_joined(self._row_key, NETWORK_DATAGRAM, rows=rows, need_time=need_time)
+        self.datagrams_out += len(joined)
+        eps = self._eps
+        for k, data in joined:
+            e, peer = keys[k]
+            eps[e].send_to(data, peer)
 
-    def _controller_rows(self) -> set[int]:
+    def _link_keys(self) -> list[tuple[int, Hashable]]:
+        """Shared endpoints: ``(endpoint, peer)`` of every key of :attr:`_row_key` (the key of each peer row: the
+        rows of one endpoint's aircraft to one peer share it), extended to the rows added since the last call."""
+        peers = self.core.peers
+        p = len(peers.peer)
+        done = len(self._row_key_list)
+        if done < p:
+            ids = self._key_ids
+            veh = peers.veh[done:p].tolist()
+            for r, i in enumerate(veh, start=done):
+                self._row_key_list.append(ids.setdefault((self._ep_of[i], peers.peer[r]), len(ids)))
+            self._row_key = np.array(self._row_key_list, dtype=np.int64)
+            self._keys = list(ids)
+        return self._keys
+
+    def _controller_rows(self) -> np.ndarray:
+        """Bool mask over the peer rows: the links of the clock's controllers (kept until a controller or a row
+        is added)."""
         rows = self.core.peers.rows
-        return {rows[k] for k in self.clock.controller_keys() if k in rows}
+        keys = self.clock.controller_keys_view()
+        if self._ctl_rows_key != (len(keys), len(rows)):
+            self._ctl_rows_key = (len(keys), len(rows))
+            mask = np.zeros(len(self.core.peers.peer), dtype=np.bool_)
+            mask[[rows[k] for k in keys if k in rows]] = True
+            self._ctl_rows = mask
+        return self._ctl_rows
 
     def _wait_lockstep(self) -> None:
+        """Receive and handle input until the frame may be stepped (see the module docstring); the setpoints
+        collected meanwhile are applied before it returns."""
+        try:
+            self._wait_lockstep_loop()
+        finally:
+            self._flush_pending()
+
+    def _wait_lockstep_loop(self) -> None:
         cfg = self.config
         clock = self.clock
         stop = self._stop
@@ -500,7 +534,7 @@ class VehicleSim:
                     if clock.holding():
                         return
                     continue  # the last live controller fell silent: pace this frame
-                self._pump(min(clock.deadline() - now, _STOP_POLL))
+                self._pump(min(clock.deadline() - now, _STOP_POLL), defer=True)
                 continue
             until = self._pace_deadline(now)  # nobody holds the clock: real time x speedup
             if now >= until:
@@ -570,13 +604,16 @@ class VehicleSim:
                 return
 
     # ------------------------------------------------------------------ input
-    def _pump(self, timeout: float) -> None:
+    def _pump(self, timeout: float, defer: bool = False) -> None:
         """Receive and handle everything that arrives within ``timeout`` s.
 
         Datagrams that are exactly one unsigned SET_POSITION_TARGET_LOCAL_NED frame from a known
         peer are collected (at most one per aircraft) and handled together by
         :meth:`_flush_setpoints`; any other datagram first flushes that batch, so every aircraft
-        sees its messages in arrival order.
+        sees its messages in arrival order. The batch is handled at the end of the call, or with ``defer``
+        (the lockstep clock free-running on its controllers' answers) later, once per frame, when every frame in
+        it has already answered the clock (:meth:`_take_setpoints`): :meth:`_wait_lockstep` handles it before the
+        frame is stepped.
         """
         if self._mux is None:
             return
@@ -598,8 +635,9 @@ class VehicleSim:
                         and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
                     row = rows.get((idx, addr))
                     if row is not None and peers.active[row]:
-                        pending.append((idx, data, addr, row))
+                        pending.append((idx, data, addr, row, False))
                         pidx.add(idx)
+                        self._must_flush = True
                         continue
                 if batching and data[:1] == b"\xfd" and self.core.fleet.powered(idx):
                     cmds = scan_command_int(data)
@@ -609,7 +647,12 @@ class VehicleSim:
                 self.feed(idx, data, addr)
             except Exception as exc:  # no datagram may end the simulator: log it, drop it, fly on
                 self._input_error(idx, addr, exc)
-        if pending:
+        if pending and (not defer or self._must_flush):
+            self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        """:meth:`_flush_setpoints` of the batch collected so far, if any (an error is logged, never raised)."""
+        if self._pending:
             try:
                 self._flush_setpoints()
             except Exception as exc:
@@ -623,28 +666,10 @@ class VehicleSim:
         arrival order."""
         pending = self._pending
         if batching:
-            frames = _setpoint_frames(data, self._sp_target_at)
-            if frames is not None:
-                peers = self.core.peers
-                rows = peers.rows
-                active = peers.active
-                sysmap = self._ep_sys[e]
-                take: list[tuple[int, bytes, Hashable, int]] = []
-                for t, a, b in frames:
-                    i = sysmap.get(t, -1)
-                    row = rows.get((i, addr)) if i >= 0 else None
-                    if row is None or not active[row]:
-                        break
-                    take.append((i, data[a:b], addr, row))
-                else:
-                    self.datagrams_in += 1
-                    pidx = self._pending_idx
-                    for item in take:
-                        if item[0] in pidx:
-                            self._flush_setpoints()
-                        pending.append(item)
-                        pidx.add(item[0])
-                    return
+            lay = self._sp_layout
+            scan = scan_datagram(data, lay.msgid, lay.payload_len, lay.crc_extra, self._x25)
+            if scan is not None and self._take_setpoints(e, data, addr, scan):
+                return
         if pending:
             self._flush_setpoints()
         if batching:
@@ -653,6 +678,44 @@ class VehicleSim:
                 self._take_commands(e, data, addr, cmds)
                 return
         self._feed_endpoint(e, data, addr)
+
+    def _take_setpoints(self, e: int, data: bytes, addr: Hashable,
+                        scan: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
+        """:meth:`_take_shared` of a datagram of nothing but SET_POSITION_TARGET_LOCAL_NED frames (``scan``:
+        :func:`protocol.batch.scan_datagram`): if each frame is to an aircraft of ``e`` that has ``addr`` as an
+        active peer, they join the batch (each frame answering the clock now when it can) and
+        True is returned; else nothing is done (False)."""
+        bounds, valid, payload = scan
+        rec = payload.view(self._sp_layout.dtype).reshape(len(valid))
+        peers = self.core.peers
+        rows = peers.rows
+        active = peers.active
+        sysmap = self._ep_sys[e]
+        take: list[tuple[int, int]] = []
+        for t in rec["target_system"].tolist():
+            i = sysmap.get(t, -1)
+            row = rows.get((i, addr)) if i >= 0 else None
+            if row is None or not active[row]:
+                return False
+            take.append((i, row))
+        self.datagrams_in += 1
+        pending = self._pending
+        pidx = self._pending_idx
+        launched = self.core.fleet.s.launched
+        answer = self.clock.answer
+        for (i, row), (a, b), ok, tc, tb in zip(take, bounds.tolist(), valid.tolist(),
+                                                rec["target_component"].tolist(), rec["time_boot_ms"].tolist(),
+                                                strict=True):
+            if i in pidx:
+                self._flush_setpoints()
+            # answers the clock now if the frame will reach it when the batch is handled: a correct CRC, the
+            # aircraft powered, a target component of 0 or 1 (applied or not), and addr already a controller
+            noted = ok and tc <= 1 and bool(launched[i]) and answer(i, addr, tb)
+            pending.append((i, data[a:b], addr, row, noted))
+            pidx.add(i)
+            if not noted:
+                self._must_flush = True
+        return True
 
     def _take_commands(self, e: int, data: bytes, addr: Hashable, cmds: list[CommandFrame]) -> None:
         """A datagram on endpoint ``e`` from ``addr`` that is nothing but unsigned COMMAND_INT frames with correct
@@ -751,48 +814,53 @@ class VehicleSim:
         items = list(self._pending)
         self._pending.clear()  # in place: _pump holds a reference
         self._pending_idx.clear()
+        self._must_flush = False
+        if not items:
+            return
         core = self.core
         now = self._now()
         lay = self._sp_layout
-        plen_full = lay.payload_len
-        pad = bytes(plen_full)
-        extra = self._sp_extra
-        crc16 = mcrf4xx
-        payloads = []
-        good = []
-        for i, data, addr, row in items:
-            plen = data[1]
-            if crc16(extra, crc16(data[1 : 10 + plen], 0xFFFF)) == (data[10 + plen] | (data[11 + plen] << 8)):
-                payloads.append(data[10 : 10 + plen] + pad[plen:])
-                good.append((i, data, addr, row))
-            else:
-                self.feed(i, data, addr, counted=self._shared)  # counts the bad CRC
-        if not good:
-            return
-        rec = np.frombuffer(b"".join(payloads), dtype=lay.dtype)
-        fields = {name: rec[name] for name in lay.wire_fields}
-        idx = np.fromiter((it[0] for it in good), dtype=np.int64, count=len(good))
-        ok = core.accept_setpoints(idx, fields, np.ones(len(good), dtype=np.bool_)).tolist()
-        tbs = fields["time_boot_ms"].tolist()
-        last_heard = core.peers.last_heard
-        note = self.clock.note_fields
-        parsers = self._parsers
-        rest = []
         shared = self._shared
-        ep_of = self._ep_of
-        for k, (i, data, addr, row) in enumerate(good):
-            if not ok[k]:
-                rest.append((i, data, addr))
-                continue
+        n = len(items)
+        lens = np.fromiter((len(it[1]) for it in items), dtype=np.int64, count=n)
+        start = np.zeros(n, dtype=np.int64)
+        np.cumsum(lens[:-1], out=start[1:])
+        buf = np.frombuffer(b"".join([it[1] for it in items]), dtype=np.uint8)
+        valid, payload = unpack_payloads(buf, start, lay.payload_len, lay.crc_extra, self._x25)
+        if not valid.all():
+            for k in np.flatnonzero(~valid).tolist():
+                i, data, addr = items[k][:3]
+                self.feed(i, data, addr, counted=shared)  # counts the bad CRC
+            keep = np.flatnonzero(valid)
+            if keep.size == 0:
+                return
+            items = [items[k] for k in keep.tolist()]
+            payload, lens = payload[keep], lens[keep]
+        rec = payload.view(lay.dtype).reshape(len(items))
+        fields = {name: rec[name] for name in _SP_FIELDS}
+        idx = np.fromiter((it[0] for it in items), dtype=np.int64, count=len(items))
+        ok = core.accept_setpoints(idx, fields, np.ones(len(items), dtype=np.bool_))
+        tbs = rec["time_boot_ms"].tolist()
+        good = np.flatnonzero(ok)
+        if good.size:
+            core.peers.last_heard[np.fromiter((it[3] for it in items), dtype=np.int64, count=len(items))[good]] = now
             if not shared:  # a shared endpoint's datagram was counted once for all its frames
-                self.datagrams_in += 1
-            st = parsers[ep_of[i]].stats
-            st.ok += 1
-            st.bytes_in += len(data)
-            last_heard[row] = now
-            note(i, addr, True, tbs[k])
-        for i, data, addr in rest:
-            self.feed(i, data, addr, counted=shared)
+                self.datagrams_in += int(good.size)
+            ep = self._ep_of_arr[idx[good]]
+            n_ok = np.bincount(ep, minlength=len(self._parsers))
+            n_bytes = np.bincount(ep, weights=lens[good], minlength=len(self._parsers))
+            parsers = self._parsers
+            for e in np.flatnonzero(n_ok).tolist():
+                st = parsers[e].stats
+                st.ok += int(n_ok[e])
+                st.bytes_in += int(n_bytes[e])
+        okl = ok.tolist()
+        self.clock.note_setpoints([(it[0], it[2]) for it, o in zip(items, okl, strict=True) if o and not it[4]],
+                                  [tb for tb, it, o in zip(tbs, items, okl, strict=True) if o and not it[4]])
+        if good.size < len(items):
+            for it, o in zip(items, okl, strict=True):
+                if not o:
+                    self.feed(it[0], it[1], it[2], counted=shared)
 
     def feed(self, i: int, data: bytes, addr: Hashable, *, counted: bool = False) -> None:
         """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets; with shared
@@ -943,26 +1011,6 @@ def _join_datagrams(chunks: list[bytes], limit: int) -> list[bytes]:
     if cur:
         out.append(b"".join(cur))
     return out
-
-
-def _setpoint_frames(data: bytes, target_at: int) -> list[tuple[int, int, int]] | None:
-    """``(target_system, start, end)`` of every frame if ``data`` is nothing but whole unsigned MAVLink 2
-    SET_POSITION_TARGET_LOCAL_NED frames (CRC not checked here), else None. ``target_at``: the byte offset of
-    target_system in the payload (a truncated payload that ends before it targets 0)."""
-    out: list[tuple[int, int, int]] = []
-    i = 0
-    n = len(data)
-    while i < n:
-        if (n - i < 12 or data[i] != 0xFD or data[i + 2] != 0 or data[i + 7] != 84 or data[i + 8] != 0
-                or data[i + 9] != 0):
-            return None
-        plen = data[i + 1]
-        end = i + 12 + plen
-        if end > n:
-            return None
-        out.append((data[i + 10 + target_at] if target_at < plen else 0, i, end))
-        i = end
-    return out or None
 
 
 def _raise_fd_limit(want: int) -> None:

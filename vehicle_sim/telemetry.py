@@ -434,7 +434,14 @@ class PeerTable:
         self.active = np.zeros(0, dtype=np.bool_)
         self.seq = np.zeros(0, dtype=np.int64)
         """[P] sequence number of the next packet on each pair's link (0..255)."""
+        self.peer_id = np.zeros(0, dtype=np.int64)
+        """[P] a number per distinct peer address (0, 1, ... in the order they first appeared)."""
         self.peer: list[Hashable] = []
+        self._peer_ids: dict[Hashable, int] = {}
+        self._rates_version = 0
+        """Incremented by every :meth:`set_rate` (the cached intervals of :meth:`due` are then made again)."""
+        self._steps_key: tuple[int, int, int, int] | None = None
+        self._steps = np.zeros((0, m), dtype=np.int64)
 
     def _grow(self) -> None:
         new = max(16, 2 * self._cap)
@@ -451,6 +458,7 @@ class PeerTable:
         self.last_heard = ext(self.last_heard, -math.inf, (new,))
         self.active = ext(self.active, False, (new,))
         self.seq = ext(self.seq, 0, (new,))
+        self.peer_id = ext(self.peer_id, -1, (new,))
         self._cap = new
 
     def touch(self, i: int, peer: Hashable, now: float, frame: int) -> tuple[int, bool]:
@@ -474,6 +482,7 @@ class PeerTable:
             self.rows[(i, peer)] = row
             self.peer.append(peer)
             self.veh[row] = i
+            self.peer_id[row] = self._peer_ids.setdefault(peer, len(self._peer_ids))
             new = True
         if not self.active[row]:
             self.active[row] = True
@@ -481,6 +490,11 @@ class PeerTable:
             new = True
         self.last_heard[row] = now
         return row, new
+
+    @property
+    def n_peer_ids(self) -> int:
+        """How many distinct peer addresses :attr:`peer_id` numbers."""
+        return len(self._peer_ids)
 
     def take_seq(self, rows: np.ndarray, counts: np.ndarray) -> np.ndarray:
         """Reserve ``counts[k]`` consecutive sequence numbers on link ``rows[k]`` (rows distinct).
@@ -535,6 +549,7 @@ class PeerTable:
 
     def set_rate(self, row: int, names: Sequence[str], hz: float | None, frame: int) -> None:
         """Override (``hz`` >= 0; 0 disables) or reset to default (``None``) the rate of streams for a row."""
+        self._rates_version += 1
         for name in names:
             k = STREAM_INDEX[name]
             self.override[row, k] = math.nan if hz is None else hz
@@ -545,6 +560,18 @@ class PeerTable:
     def interval_frames(self, hz: float) -> int:
         """Frames between two messages of a stream at ``hz`` (>= 1)."""
         return max(1, int(round(self.rate / hz))) if hz > 0 else 0
+
+    def _intervals(self, fleet: Fleet) -> np.ndarray:
+        """[P, M] frames between two messages of every row's streams (0: off), from :meth:`hz`; made again only when
+        a row was added, a rate set or a parameter changed."""
+        key = (id(fleet), fleet.params.version, len(self.peer), self._rates_version)
+        if key != self._steps_key:
+            hz = self.hz(fleet)
+            with np.errstate(divide="ignore"):
+                self._steps = np.where(hz > 0, np.maximum(1, np.rint(self.rate / np.where(hz > 0, hz, 1.0))),
+                                       0).astype(np.int64)
+            self._steps_key = key
+        return self._steps
 
     def due(self, fleet: Fleet, frame: int, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Streams due at ``frame`` and advance their schedule.
@@ -561,11 +588,9 @@ class PeerTable:
         rows = np.flatnonzero(self.active[:p]) if rows is None else np.asarray(rows, dtype=np.int64)
         if rows.size == 0:
             return rows, np.zeros((0, len(STREAMS)), dtype=np.bool_)
-        hz = self.hz(fleet, rows)
-        with np.errstate(divide="ignore"):
-            step = np.where(hz > 0, np.maximum(1, np.rint(self.rate / np.where(hz > 0, hz, 1.0))), 0).astype(np.int64)
-        due = (step > 0) & (self.next_due[rows] <= frame)
+        step = self._intervals(fleet)[rows]
         nd = self.next_due[rows]
+        due = (step > 0) & (nd <= frame)
         nd[due] = frame + step[due]
         self.next_due[rows] = nd
         if "sitl_streams" in fleet.quirks:  # ArduPlane sends its navigation targets only in a navigating mode
