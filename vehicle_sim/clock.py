@@ -103,6 +103,8 @@ class LockstepClock:
                 setpoint as accepted, for callers that do not know).
         """
         setpoint = is_setpoint(msg)
+        if not setpoint and (i, peer) not in self._ctl:  # neither a controller nor making one
+            return False
         return self.note_fields(i, peer, setpoint, getattr(msg, "time_boot_ms", None),
                                 setpoint if accepted is None else accepted)
 

@@ -35,6 +35,7 @@ from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mav
 
 from protocol import frames
+from protocol.batch import EncodedBatch
 from protocol.ftp import ftp_nak
 from protocol.signing import SigningConfig
 
@@ -314,7 +315,13 @@ class AutopilotCore:
         if not self.target_ok(i, msg):
             self.fleet.counters["wrong_target"][i] += 1
             return []
-        self._row, _ = self.peers.touch(i, peer, now, self.frame)
+        row, _ = self.peers.touch(i, peer, now, self.frame)
+        return self.handle_touched(i, msg, peer, row)
+
+    def handle_touched(self, i: int, msg: Any, peer: Hashable, row: int) -> list[Any]:
+        """:meth:`handle_message` of a message its caller has checked (aircraft ``i`` powered, :meth:`target_ok`)
+        and whose pair it has touched (``row``: ``peers.touch(i, peer, now, frame)``)."""
+        self._row = row
         self._peer = peer
         name = msg.get_type()
         h = self._handlers.get(name)
@@ -423,7 +430,6 @@ class AutopilotCore:
         offs: list[np.ndarray] = []
         g0 = 0  # global index of the next stream's first frame
         b0 = 0  # byte offset of the next stream's buffer in the joined buffer
-        adsb_g0, adsb_icao = 0, np.zeros(0, dtype=np.int64)  # global frames adsb_g0.. are traffic reports of these
         prev_v: np.ndarray | None = None
         senders = where = np.zeros(0, dtype=np.int64)
         for k, name in enumerate(STREAMS):
@@ -434,11 +440,13 @@ class AutopilotCore:
             if prev_v is None or vk.size != prev_v.size or not np.array_equal(vk, prev_v):
                 senders, where = _senders(vk, self.fleet.n)
                 prev_v = vk
-            if name == "ADSB_VEHICLE":
+            if name == "ADSB_VEHICLE" and self.traffic_once_per_network:
+                start[sel], count[sel], enc = self._first_traffic(prow, veh, rr[sel], senders, where, g0)
+                nf = int(count[sel].sum())
+            elif name == "ADSB_VEHICLE":
                 ptr, heard = traffic_lists(self.fleet, senders)
                 owner = np.repeat(senders, np.diff(ptr))
                 enc = self.tx.encode_batch(name, traffic_fields(self.fleet, heard), owner)
-                adsb_g0, adsb_icao = g0, self.fleet.ident.icao[heard]
                 start[sel] = g0 + ptr[where]
                 count[sel] = ptr[where + 1] - ptr[where]
                 nf = int(ptr[-1])
@@ -461,12 +469,6 @@ class AutopilotCore:
         # global frame index of every output frame, rows' frames contiguous and in order
         fidx = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)
         frow = np.repeat(rr, count)
-        if self.traffic_once_per_network and adsb_icao.size:
-            keep = self._first_reports(fidx, frow, prow, veh, adsb_g0, adsb_icao)
-            if keep is not None:
-                fidx, frow = fidx[keep], frow[keep]
-                total = int(fidx.size)
-                self.frames_out -= int(keep.size - total)
         if total == 0:
             return None
         if key_of_row is not None:  # rows grouped by key, keys in the order of their first row
@@ -484,26 +486,31 @@ class AutopilotCore:
         self.tx.stamp(buf, fpos, flen, np.repeat(seq0 - first, nrow) + np.arange(total))
         return prow, veh, buf, fpos, flen, frow
 
-    def _first_reports(self, fidx: np.ndarray, frow: np.ndarray, prow: np.ndarray, veh: np.ndarray, adsb_g0: int,
-                       adsb_icao: np.ndarray) -> np.ndarray | None:
-        """:attr:`traffic_once_per_network`: the output frames to keep (a bool mask over ``fidx``), or None to keep
-        all. A traffic report is dropped when the same aircraft was reported earlier in this frame to the same
-        peer by an aircraft of the same network."""
-        g = fidx - adsb_g0
-        is_adsb = (g >= 0) & (g < adsb_icao.size)
-        if not is_adsb.any():
-            return None
-        f = np.flatnonzero(is_adsb)
-        row_pid = self.peers.peer_id[prow]  # the same peer address, the same id
-        r = frow[f]
-        net = self.fleet.ident.network[veh[r]]
-        key = (net * self.peers.n_peer_ids + row_pid[r]) * (1 << 24) + adsb_icao[g[f]]
-        _, first = np.unique(key, return_index=True)
-        if first.size == f.size:
-            return None
-        keep = ~is_adsb
-        keep[f[first]] = True
-        return keep
+    def _first_traffic(self, prow: np.ndarray, veh: np.ndarray, rsel: np.ndarray, senders: np.ndarray,
+                       where: np.ndarray, g0: int) -> tuple[np.ndarray, np.ndarray, EncodedBatch]:
+        """:attr:`traffic_once_per_network`: the traffic reports of the rows ``rsel`` (indices into ``prow``, in
+        order; ``where`` their place in ``senders``), each aircraft reported once per network and peer: by the
+        first of the network's rows, in row order, whose aircraft hears it. Only the reports kept are encoded, a
+        row's contiguous in order.
+
+        Returns:
+            ``(start [R], count [R], encoded)``: row ``rsel[r]``'s reports are the global frames ``start[r]`` ..
+            ``start[r] + count[r] - 1`` (the encoding's frames from global index ``g0`` on).
+        """
+        ptr, heard = traffic_lists(self.fleet, senders)
+        cnt = ptr[where + 1] - ptr[where]  # reports each row hears
+        tot = int(cnt.sum())
+        first = np.cumsum(cnt) - cnt
+        rep_row = np.repeat(rsel, cnt)
+        heard_r = heard[np.repeat(ptr[where] - first, cnt) + np.arange(tot)]
+        peers = self.peers
+        key = ((self.fleet.ident.network[veh[rep_row]] * peers.n_peer_ids + peers.peer_id[prow[rep_row]]) * (1 << 24)
+               + self.fleet.ident.icao[heard_r])
+        keep = np.zeros(tot, dtype=np.bool_)
+        keep[np.unique(key, return_index=True)[1]] = True
+        kept = np.bincount(np.repeat(np.arange(rsel.size), cnt)[keep], minlength=rsel.size)
+        enc = self.tx.encode_batch("ADSB_VEHICLE", traffic_fields(self.fleet, heard_r[keep]), veh[rep_row[keep]])
+        return g0 + np.cumsum(kept) - kept, kept, enc
 
     def encode_for(self, row: int, msg: Any) -> bytes:
         """Encode ``msg`` from the aircraft of peer row ``row``, numbered on that link."""

@@ -887,13 +887,13 @@ class VehicleSim:
             core.handle_message(i, msg, addr, now)  # counts the drop
             return
         accepted = core.fleet.counters["accepted_setpoints"]  # a setpoint applied counts here
-        _, new = core.peers.touch(i, addr, now, core.frame)
+        row, new = core.peers.touch(i, addr, now, core.frame)
         if self._serial_fresh and addr in self._serial_fresh:  # its first words since it connected:
             self._serial_fresh.discard(addr)  # everything due again, as for a new UDP peer
-            core.peers.next_due[core.peers.rows[(i, addr)]] = core.frame
+            core.peers.next_due[row] = core.frame
             new = True
         before = int(accepted[i])
-        replies = core.handle_message(i, msg, addr, now)
+        replies = core.handle_touched(i, msg, addr, row)
         self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
         if replies:
             row = core.peers.rows[(i, addr)]
