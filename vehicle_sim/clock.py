@@ -146,6 +146,27 @@ class LockstepClock:
                               _peer_text(peer), frame=self.frame, now=self.started_at)
         return True
 
+    def answer_many(self, aircraft: list[int], peer: Hashable, time_boot_ms: list[int],
+                    eligible: list[bool]) -> list[bool]:
+        """:meth:`answer` of the setpoints ``peer`` sent ``aircraft[k]``, for the ``eligible`` ones (the others
+        are not noted: False)."""
+        out = [False] * len(aircraft)
+        ctl = self._ctl
+        f, ms = self.frame, self.frame_ms
+        for k, (i, tb, ok) in enumerate(zip(aircraft, time_boot_ms, eligible, strict=True)):
+            if not ok:
+                continue
+            c = ctl.get((i, peer))
+            if c is None:
+                continue
+            out[k] = True
+            if tb == ms:
+                if c.live:
+                    c.answered = f
+                else:
+                    self.answer(i, peer, tb)
+        return out
+
     def note_setpoints(self, keys: list[tuple[int, Hashable]], time_boot_ms: list[int]) -> None:
         """:meth:`note_fields` of applied setpoints carrying a ``time_boot_ms`` (the batched setpoint path), in
         order: ``keys[k]`` = ``(aircraft, peer)`` sent ``time_boot_ms[k]``."""

@@ -38,6 +38,8 @@ or as a subprocess: ``fwswarm vehicles --count 9 --base-port 14600 --clock realt
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import logging
 import os
 import select
@@ -45,6 +47,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Hashable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -132,10 +135,23 @@ class VehicleSim:
         """Per endpoint: its aircraft, ascending."""
         self._ep_sys: list[dict[int, int]] = [{sysid[i]: i for i in r} for r in nets]
         """Per endpoint: system id -> aircraft."""
-        self._pending: list[tuple[int, bytes, Hashable, int, bool]] = []
-        """Setpoint frames collected for :meth:`_flush_setpoints`: ``(aircraft, frame, sender, peer row, noted)``,
-        ``noted`` when the frame has already answered the clock (:meth:`_take_setpoints`)."""
-        self._pending_idx: set[int] = set()
+        self._pending: list[_Setpoints] = []
+        """Setpoint frames collected for :meth:`_flush_setpoints`, datagram by datagram."""
+        self._pending_single: list[tuple[int, bytes, Hashable, int]] = []
+        """Endpoints of one aircraft: ``(aircraft, datagram, sender, peer row)`` of each setpoint datagram collected
+        (:meth:`_single_setpoints`)."""
+        self._pending_mark = np.zeros(config.count, dtype=np.bool_)
+        """[N] aircraft with a setpoint in :attr:`_pending`."""
+        self._sys_lut = np.full((len(self._ep_sys), 256), -1, dtype=np.int64)
+        """[endpoints, 256] the aircraft of every system id on each endpoint (-1: none)."""
+        for e, m in enumerate(self._ep_sys):
+            for sid, i in m.items():
+                if 0 <= sid < 256:
+                    self._sys_lut[e, sid] = i
+        self._addr_rows: dict[tuple[int, Hashable], np.ndarray] = {}
+        """(endpoint, sender) -> [N] the peer row of every aircraft with that sender (-1: none), while no row is
+        added (:meth:`_rows_of_sender`)."""
+        self._addr_rows_at = -1
         self._must_flush = False
         """A frame in the batch has not answered the clock yet: handle it at the end of the poll."""
         self._row_key_list: list[int] = []
@@ -623,20 +639,21 @@ class VehicleSim:
         peers = self.core.peers  # not peers.active: a new peer's touch() in feed() may grow (replace) that array
         rows = peers.rows
         pending = self._pending
-        pidx = self._pending_idx
+        single = self._pending_single
+        mark = self._pending_mark
         for idx, data, addr in self._poll(timeout):
             try:
                 if self._shared:
                     self._take_shared(idx, data, addr, batching)
                     continue
-                if idx in pidx:  # keep this aircraft's arrival order
+                if mark[idx]:  # keep this aircraft's arrival order
                     self._flush_setpoints()
                 if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
                         and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
                     row = rows.get((idx, addr))
                     if row is not None and peers.active[row]:
-                        pending.append((idx, data, addr, row, False))
-                        pidx.add(idx)
+                        single.append((idx, data, addr, row))
+                        mark[idx] = True
                         self._must_flush = True
                         continue
                 if batching and data[:1] == b"\xfd" and self.core.fleet.powered(idx):
@@ -647,12 +664,12 @@ class VehicleSim:
                 self.feed(idx, data, addr)
             except Exception as exc:  # no datagram may end the simulator: log it, drop it, fly on
                 self._input_error(idx, addr, exc)
-        if pending and (not defer or self._must_flush):
+        if (pending or single) and (not defer or self._must_flush):
             self._flush_pending()
 
     def _flush_pending(self) -> None:
         """:meth:`_flush_setpoints` of the batch collected so far, if any (an error is logged, never raised)."""
-        if self._pending:
+        if self._pending or self._pending_single:
             try:
                 self._flush_setpoints()
             except Exception as exc:
@@ -683,39 +700,82 @@ class VehicleSim:
                         scan: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
         """:meth:`_take_shared` of a datagram of nothing but SET_POSITION_TARGET_LOCAL_NED frames (``scan``:
         :func:`protocol.batch.scan_datagram`): if each frame is to an aircraft of ``e`` that has ``addr`` as an
-        active peer, they join the batch (each frame answering the clock now when it can) and
-        True is returned; else nothing is done (False)."""
+        active peer, they join the batch and True is returned; else nothing is done (False).
+
+        A frame answers the clock at once when it will reach the clock once the batch is handled (a correct CRC,
+        the aircraft powered, a target component of 0 or 1; applied or not) and ``addr`` is already a controller
+        of its aircraft (:meth:`LockstepClock.answer`); the batch then need not be handled before the frame is
+        stepped. A second setpoint for an aircraft in the batch handles the batch before it, as when they
+        arrive in two datagrams."""
         bounds, valid, payload = scan
         rec = payload.view(self._sp_layout.dtype).reshape(len(valid))
+        idx = self._sys_lut[e][rec["target_system"]]
+        if (idx < 0).any():
+            return False
+        rows = self._rows_of_sender(e, addr)[idx]
         peers = self.core.peers
-        rows = peers.rows
-        active = peers.active
-        sysmap = self._ep_sys[e]
-        take: list[tuple[int, int]] = []
-        for t in rec["target_system"].tolist():
-            i = sysmap.get(t, -1)
-            row = rows.get((i, addr)) if i >= 0 else None
-            if row is None or not active[row]:
-                return False
-            take.append((i, row))
+        if (rows < 0).any() or not peers.active[rows].all():
+            return False
         self.datagrams_in += 1
-        pending = self._pending
-        pidx = self._pending_idx
-        launched = self.core.fleet.s.launched
-        answer = self.clock.answer
-        for (i, row), (a, b), ok, tc, tb in zip(take, bounds.tolist(), valid.tolist(),
-                                                rec["target_component"].tolist(), rec["time_boot_ms"].tolist(),
-                                                strict=True):
-            if i in pidx:
+        eligible = valid & (rec["target_component"] <= 1) & self.core.fleet.s.launched[idx]
+        noted = np.array(self.clock.answer_many(idx.tolist(), addr, rec["time_boot_ms"].tolist(), eligible.tolist()),
+                         dtype=np.bool_)
+        mark = self._pending_mark
+        lo = 0
+        k = len(idx)
+        while lo < k:
+            part = idx[lo:]
+            again = mark[part]
+            if part.size > 1:  # an aircraft twice in this datagram: its second frame comes after a flush
+                _, first = np.unique(part, return_index=True)
+                seen = np.ones(part.size, dtype=np.bool_)
+                seen[first] = False
+                again |= seen
+            hi = lo + int(np.argmax(again)) if again.any() else k
+            if hi == lo:
                 self._flush_setpoints()
-            # answers the clock now if the frame will reach it when the batch is handled: a correct CRC, the
-            # aircraft powered, a target component of 0 or 1 (applied or not), and addr already a controller
-            noted = ok and tc <= 1 and bool(launched[i]) and answer(i, addr, tb)
-            pending.append((i, data[a:b], addr, row, noted))
-            pidx.add(i)
-            if not noted:
+                hi = lo + 1
+            self._pending.append(_Setpoints(idx[lo:hi], rows[lo:hi], payload[lo:hi], valid[lo:hi], noted[lo:hi], addr,
+                                            data, bounds[lo:hi]))
+            mark[idx[lo:hi]] = True
+            if not noted[lo:hi].all():
                 self._must_flush = True
+            lo = hi
         return True
+
+    def _single_setpoints(self) -> _Setpoints:
+        """The datagrams of one setpoint frame each collected on endpoints of one aircraft (:meth:`_pump`), as one
+        :class:`_Setpoints` (they are never collected with those of shared endpoints); empties the list."""
+        items = list(self._pending_single)
+        self._pending_single.clear()
+        lay = self._sp_layout
+        n = len(items)
+        lens = np.fromiter((len(it[1]) for it in items), dtype=np.int64, count=n)
+        bounds = np.zeros((n, 2), dtype=np.int64)
+        np.cumsum(lens, out=bounds[:, 1])
+        bounds[1:, 0] = bounds[:-1, 1]
+        data = b"".join([it[1] for it in items])
+        valid, payload = unpack_payloads(np.frombuffer(data, dtype=np.uint8), bounds[:, 0], lay.payload_len,
+                                         lay.crc_extra, self._x25)
+        return _Setpoints(np.fromiter((it[0] for it in items), dtype=np.int64, count=n),
+                          np.fromiter((it[3] for it in items), dtype=np.int64, count=n), payload, valid,
+                          np.zeros(n, dtype=np.bool_), None, data, bounds, [it[2] for it in items])
+
+    def _rows_of_sender(self, e: int, addr: Hashable) -> np.ndarray:
+        """[N] the peer row of ``addr`` at every aircraft of endpoint ``e`` (-1 elsewhere and where it is no peer),
+        kept while the peer table gains no row."""
+        peers = self.core.peers
+        if self._addr_rows_at != len(peers.peer):
+            self._addr_rows.clear()
+            self._addr_rows_at = len(peers.peer)
+        out = self._addr_rows.get((e, addr))
+        if out is None:
+            out = np.full(self.config.count, -1, dtype=np.int64)
+            rows = peers.rows
+            for i in self._ep_members[e]:
+                out[i] = rows.get((i, addr), -1)
+            self._addr_rows[(e, addr)] = out
+        return out
 
     def _take_commands(self, e: int, data: bytes, addr: Hashable, cmds: list[CommandFrame]) -> None:
         """A datagram on endpoint ``e`` from ``addr`` that is nothing but unsigned COMMAND_INT frames with correct
@@ -811,56 +871,65 @@ class VehicleSim:
         """Handle the collected setpoint datagrams: the ones with a correct CRC that
         :meth:`AutopilotCore.accept_setpoints` accepts are accounted here exactly as :meth:`feed`
         would; the rest go through :meth:`feed` (which counts and answers them)."""
-        items = list(self._pending)
+        batch = list(self._pending)
         self._pending.clear()  # in place: _pump holds a reference
-        self._pending_idx.clear()
+        if self._pending_single:
+            batch.append(self._single_setpoints())
         self._must_flush = False
-        if not items:
+        if not batch:
             return
+        for b in batch:
+            self._pending_mark[b.idx] = False
         core = self.core
         now = self._now()
-        lay = self._sp_layout
         shared = self._shared
-        n = len(items)
-        lens = np.fromiter((len(it[1]) for it in items), dtype=np.int64, count=n)
-        start = np.zeros(n, dtype=np.int64)
-        np.cumsum(lens[:-1], out=start[1:])
-        buf = np.frombuffer(b"".join([it[1] for it in items]), dtype=np.uint8)
-        valid, payload = unpack_payloads(buf, start, lay.payload_len, lay.crc_extra, self._x25)
-        if not valid.all():
+        one = len(batch) == 1
+        idx = batch[0].idx if one else np.concatenate([b.idx for b in batch])
+        valid = batch[0].valid if one else np.concatenate([b.valid for b in batch])
+        first = list(itertools.accumulate((len(b.idx) for b in batch), initial=0))  # each datagram's first item
+
+        def frame_of(k: int) -> tuple[int, bytes, Hashable]:
+            """Item ``k``: its aircraft, frame and sender."""
+            j = bisect.bisect_right(first, k) - 1
+            b, f = batch[j], k - first[j]
+            return (int(b.idx[f]), b.data[int(b.bounds[f, 0]):int(b.bounds[f, 1])],
+                    b.addr if b.senders is None else b.senders[f])
+
+        good = np.flatnonzero(valid)
+        if good.size < valid.size:
             for k in np.flatnonzero(~valid).tolist():
-                i, data, addr = items[k][:3]
-                self.feed(i, data, addr, counted=shared)  # counts the bad CRC
-            keep = np.flatnonzero(valid)
-            if keep.size == 0:
+                self.feed(*frame_of(k), counted=shared)  # counts the bad CRC
+            if good.size == 0:
                 return
-            items = [items[k] for k in keep.tolist()]
-            payload, lens = payload[keep], lens[keep]
-        rec = payload.view(lay.dtype).reshape(len(items))
-        fields = {name: rec[name] for name in _SP_FIELDS}
-        idx = np.fromiter((it[0] for it in items), dtype=np.int64, count=len(items))
-        ok = core.accept_setpoints(idx, fields, np.ones(len(items), dtype=np.bool_))
-        tbs = rec["time_boot_ms"].tolist()
-        good = np.flatnonzero(ok)
-        if good.size:
-            core.peers.last_heard[np.fromiter((it[3] for it in items), dtype=np.int64, count=len(items))[good]] = now
+        payload = batch[0].payload if one else np.concatenate([b.payload for b in batch])
+        rows = batch[0].rows if one else np.concatenate([b.rows for b in batch])
+        noted = batch[0].noted if one else np.concatenate([b.noted for b in batch])
+        bounds = batch[0].bounds if one else np.concatenate([b.bounds for b in batch])
+        lens = bounds[:, 1] - bounds[:, 0]
+        if good.size < valid.size:
+            idx, payload, rows, noted, lens = idx[good], payload[good], rows[good], noted[good], lens[good]
+        rec = payload.view(self._sp_layout.dtype).reshape(idx.size)
+        ok = core.accept_setpoints(idx, {name: rec[name] for name in _SP_FIELDS}, np.ones(idx.size, dtype=np.bool_))
+        applied = np.flatnonzero(ok)
+        if applied.size:
+            core.peers.last_heard[rows[applied]] = now
             if not shared:  # a shared endpoint's datagram was counted once for all its frames
-                self.datagrams_in += int(good.size)
-            ep = self._ep_of_arr[idx[good]]
+                self.datagrams_in += int(applied.size)
+            ep = self._ep_of_arr[idx[applied]]
             n_ok = np.bincount(ep, minlength=len(self._parsers))
-            n_bytes = np.bincount(ep, weights=lens[good], minlength=len(self._parsers))
+            n_bytes = np.bincount(ep, weights=lens[applied], minlength=len(self._parsers))
             parsers = self._parsers
             for e in np.flatnonzero(n_ok).tolist():
                 st = parsers[e].stats
                 st.ok += int(n_ok[e])
                 st.bytes_in += int(n_bytes[e])
-        okl = ok.tolist()
-        self.clock.note_setpoints([(it[0], it[2]) for it, o in zip(items, okl, strict=True) if o and not it[4]],
-                                  [tb for tb, it, o in zip(tbs, items, okl, strict=True) if o and not it[4]])
-        if good.size < len(items):
-            for it, o in zip(items, okl, strict=True):
-                if not o:
-                    self.feed(it[0], it[1], it[2], counted=shared)
+            late = applied[~noted[applied]]  # applied, and not yet noted by the clock
+            if late.size:
+                self.clock.note_setpoints([frame_of(k)[::2] for k in good[late].tolist()],  # (aircraft, sender)
+                                          rec["time_boot_ms"][late].tolist())
+        if applied.size < ok.size:
+            for k in good[~ok].tolist():
+                self.feed(*frame_of(k), counted=shared)
 
     def feed(self, i: int, data: bytes, addr: Hashable, *, counted: bool = False) -> None:
         """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets; with shared
@@ -987,6 +1056,33 @@ class VehicleSim:
         out["realtime_late_frames"] = self.late_frames
         out["realtime_max_lag_ms"] = int(round(self.max_lag * 1000.0))
         return out
+
+
+@dataclass
+class _Setpoints:
+    """SET_POSITION_TARGET_LOCAL_NED frames of one datagram waiting for :meth:`VehicleSim._flush_setpoints`.
+
+    Attributes:
+        idx: [K] the aircraft of each frame (each at most once in the whole batch).
+        rows: [K] its peer row of ``addr``.
+        payload: [K, L] the frames' payloads, zero-padded (:func:`protocol.batch.scan_datagram`).
+        valid: [K] a correct CRC and a payload of at most L bytes.
+        noted: [K] already noted by the clock (:meth:`LockstepClock.answer`).
+        addr: the sender.
+        data: the datagram (or the datagrams of one frame each, back to back).
+        bounds: [K, 2] each frame's place in ``data``.
+        senders: [K] each frame's sender instead of ``addr`` (datagrams of one frame each from several senders).
+    """
+
+    idx: np.ndarray
+    rows: np.ndarray
+    payload: np.ndarray
+    valid: np.ndarray
+    noted: np.ndarray
+    addr: Hashable
+    data: bytes
+    bounds: np.ndarray
+    senders: list[Hashable] | None = None
 
 
 NETWORK_DATAGRAM = 16384
