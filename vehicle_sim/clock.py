@@ -103,6 +103,8 @@ class LockstepClock:
                 setpoint as accepted, for callers that do not know).
         """
         setpoint = is_setpoint(msg)
+        if not setpoint and (i, peer) not in self._ctl:  # neither a controller nor making one
+            return False
         return self.note_fields(i, peer, setpoint, getattr(msg, "time_boot_ms", None),
                                 setpoint if accepted is None else accepted)
 
@@ -128,6 +130,55 @@ class LockstepClock:
                 self._log.add(logging.INFO, i, "controller answered again at {frame}, holding the clock",
                               _peer_text(peer), frame=self.frame, now=self.started_at)
         return answers
+
+    def answer(self, i: int, peer: Hashable, time_boot_ms: int) -> bool:
+        """:meth:`note_fields` of a setpoint carrying ``time_boot_ms`` from ``peer`` to aircraft ``i``, if ``peer``
+        is already a controller of ``i`` (then whether the autopilot applies it does not matter); returns
+        False, noting nothing, if it is not."""
+        c = self._ctl.get((i, peer))
+        if c is None:
+            return False
+        if time_boot_ms == self.frame_ms:
+            c.answered = self.frame
+            if not c.live:
+                c.live = True
+                self._log.add(logging.INFO, i, "controller answered again at {frame}, holding the clock",
+                              _peer_text(peer), frame=self.frame, now=self.started_at)
+        return True
+
+    def answer_many(self, aircraft: list[int], peer: Hashable, time_boot_ms: list[int],
+                    eligible: list[bool]) -> list[bool]:
+        """:meth:`answer` of the setpoints ``peer`` sent ``aircraft[k]``, for the ``eligible`` ones (the others
+        are not noted: False)."""
+        out = [False] * len(aircraft)
+        ctl = self._ctl
+        f, ms = self.frame, self.frame_ms
+        for k, (i, tb, ok) in enumerate(zip(aircraft, time_boot_ms, eligible, strict=True)):
+            if not ok:
+                continue
+            c = ctl.get((i, peer))
+            if c is None:
+                continue
+            out[k] = True
+            if tb == ms:
+                if c.live:
+                    c.answered = f
+                else:
+                    self.answer(i, peer, tb)
+        return out
+
+    def note_setpoints(self, keys: list[tuple[int, Hashable]], time_boot_ms: list[int]) -> None:
+        """:meth:`note_fields` of applied setpoints carrying a ``time_boot_ms`` (the batched setpoint path), in
+        order: ``keys[k]`` = ``(aircraft, peer)`` sent ``time_boot_ms[k]``."""
+        ctl = self._ctl
+        f, ms = self.frame, self.frame_ms
+        for key, tb in zip(keys, time_boot_ms, strict=True):
+            c = ctl.get(key)
+            if c is not None and c.live:
+                if tb == ms:
+                    c.answered = f
+                continue
+            self.note_fields(key[0], key[1], True, tb)
 
     def ready(self) -> bool:
         """True when every live controller has answered the current frame."""
@@ -188,6 +239,10 @@ class LockstepClock:
     def controller_keys(self) -> list[tuple[int, Hashable]]:
         """``(aircraft, peer)`` of every known controller (live or silent)."""
         return list(self._ctl)
+
+    def controller_keys_view(self) -> Any:
+        """:meth:`controller_keys` without a copy (a live view: controllers are only ever added)."""
+        return self._ctl.keys()
 
 
 def _peer_text(peer: Hashable) -> str:

@@ -38,6 +38,8 @@ or as a subprocess: ``fwswarm vehicles --count 9 --base-port 14600 --clock realt
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import logging
 import os
 import select
@@ -45,12 +47,13 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Hashable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from fastcrc.crc16 import mcrf4xx
 
-from protocol.batch import BatchEncoder
+from protocol._layout import x25_table
+from protocol.batch import BatchEncoder, scan_datagram, unpack_payloads
 from protocol.codec import Parser
 from protocol.fastpath import CommandFrame, FastDecoder, scan_command_int
 from protocol.signing import SigningConfig
@@ -79,6 +82,8 @@ _LATE_SEND = 0.25
 got too little CPU), and logged once per episode: what the peers saw as the vehicles' silence."""
 _HOLD_RESEND = 0.5
 """Wall seconds between two sends of the held frame 0 (real-time clock, waiting for the controllers)."""
+_SP_FIELDS = ("target_system", "target_component", "coordinate_frame", "type_mask", "vx", "yaw_rate")
+"""The SET_POSITION_TARGET_LOCAL_NED fields :meth:`AutopilotCore.accept_setpoints` reads."""
 
 
 class VehicleSim:
@@ -112,11 +117,7 @@ class VehicleSim:
         """Serial peers connected but not heard yet: they get the current frame again when they first speak
         (a client that connected before it knew what to listen for, e.g. a controller not yet assigned)."""
         self._sp_layout = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
-        self._sp_extra = bytes([self._sp_layout.crc_extra])
-        sp_fields = self._sp_layout.dtype.fields
-        assert sp_fields is not None
-        self._sp_target_at = int(sp_fields["target_system"][1])
-        """Byte offset of target_system in the SET_POSITION_TARGET_LOCAL_NED payload."""
+        self._x25 = x25_table()
         self._cmd_decoder = FastDecoder(["COMMAND_INT"])
         """Decodes a COMMAND_INT of a command datagram that the batch path hands on (:meth:`_take_commands`)."""
         self._ack_frames: dict[tuple[int, int, int, int, int], bytes] = {}
@@ -129,12 +130,37 @@ class VehicleSim:
         sysid = self.core.fleet.ident.sysid.tolist()
         self._ep_of: list[int] = [e for e, r in enumerate(nets) for _ in r]
         """[N] the endpoint of every aircraft (the aircraft itself unless endpoints are shared)."""
+        self._ep_of_arr = np.array(self._ep_of, dtype=np.int64)
         self._ep_members: list[list[int]] = [list(r) for r in nets]
         """Per endpoint: its aircraft, ascending."""
         self._ep_sys: list[dict[int, int]] = [{sysid[i]: i for i in r} for r in nets]
         """Per endpoint: system id -> aircraft."""
-        self._pending: list[tuple[int, bytes, Hashable, int]] = []
-        self._pending_idx: set[int] = set()
+        self._pending: list[_Setpoints] = []
+        """Setpoint frames collected for :meth:`_flush_setpoints`, datagram by datagram."""
+        self._pending_single: list[tuple[int, bytes, Hashable, int]] = []
+        """Endpoints of one aircraft: ``(aircraft, datagram, sender, peer row)`` of each setpoint datagram collected
+        (:meth:`_single_setpoints`)."""
+        self._pending_mark = np.zeros(config.count, dtype=np.bool_)
+        """[N] aircraft with a setpoint in :attr:`_pending`."""
+        self._sys_lut = np.full((len(self._ep_sys), 256), -1, dtype=np.int64)
+        """[endpoints, 256] the aircraft of every system id on each endpoint (-1: none)."""
+        for e, m in enumerate(self._ep_sys):
+            for sid, i in m.items():
+                if 0 <= sid < 256:
+                    self._sys_lut[e, sid] = i
+        self._addr_rows: dict[tuple[int, Hashable], np.ndarray] = {}
+        """(endpoint, sender) -> [N] the peer row of every aircraft with that sender (-1: none), while no row is
+        added (:meth:`_rows_of_sender`)."""
+        self._addr_rows_at = -1
+        self._must_flush = False
+        """A frame in the batch has not answered the clock yet: handle it at the end of the poll."""
+        self._row_key_list: list[int] = []
+        self._row_key = np.zeros(0, dtype=np.int64)
+        """[P] the link key of every peer row (:meth:`_link_keys`)."""
+        self._key_ids: dict[tuple[int, Hashable], int] = {}
+        self._keys: list[tuple[int, Hashable]] = []
+        self._ctl_rows_key: tuple[int, int] | None = None
+        self._ctl_rows = np.zeros(0, dtype=np.bool_)
         self._catchup: list[int] = []
         """Peer rows that became active after their frame was sent: the frame's telemetry goes to them once the
         datagram that introduced them is handled (:meth:`_flush_outbox`), all of them in one
@@ -418,34 +444,58 @@ class VehicleSim:
         self._send_telemetry(None, need_time=self._controller_rows())
         self._flush_outbox()
 
-    def _send_telemetry(self, rows: list[int] | None, need_time: set[int] | None = None) -> None:
+    def _send_telemetry(self, rows: list[int] | None, need_time: set[int] | np.ndarray | None = None) -> None:
         """Send the telemetry due now to peer ``rows`` (all active pairs if None; :meth:`AutopilotCore.telemetry_due`).
         With shared endpoints the datagrams of one endpoint to one peer are joined, in order, into datagrams of
-        up to :data:`NETWORK_DATAGRAM` bytes."""
-        due = self.core.telemetry_due(rows=rows, need_time=need_time)
+        up to :data:`NETWORK_DATAGRAM` bytes (:meth:`AutopilotCore.telemetry_joined`)."""
         if not self._shared:
-            for i, peer, data in due:
+            for i, peer, data in self.core.telemetry_due(rows=rows, need_time=need_time):
                 self._send(i, data, peer)
             return
-        joined: dict[tuple[int, Hashable], list[bytes]] = {}
-        ep_of = self._ep_of
-        for i, peer, data in due:
-            key = (ep_of[i], peer)
-            lst = joined.get(key)
-            if lst is None:
-                joined[key] = [data]
-            else:
-                lst.append(data)
-        for (e, peer), chunks in joined.items():
-            for data in _join_datagrams(chunks, NETWORK_DATAGRAM):
-                self.datagrams_out += 1
-                self._eps[e].send_to(data, peer)
+        keys = self._link_keys()
+        joined = self.core.telemetry_joined(self._row_key, NETWORK_DATAGRAM, rows=rows, need_time=need_time)
+        self.datagrams_out += len(joined)
+        eps = self._eps
+        for k, data in joined:
+            e, peer = keys[k]
+            eps[e].send_to(data, peer)
 
-    def _controller_rows(self) -> set[int]:
+    def _link_keys(self) -> list[tuple[int, Hashable]]:
+        """Shared endpoints: ``(endpoint, peer)`` of every key of :attr:`_row_key` (the key of each peer row: the
+        rows of one endpoint's aircraft to one peer share it), extended to the rows added since the last call."""
+        peers = self.core.peers
+        p = len(peers.peer)
+        done = len(self._row_key_list)
+        if done < p:
+            ids = self._key_ids
+            veh = peers.veh[done:p].tolist()
+            for r, i in enumerate(veh, start=done):
+                self._row_key_list.append(ids.setdefault((self._ep_of[i], peers.peer[r]), len(ids)))
+            self._row_key = np.array(self._row_key_list, dtype=np.int64)
+            self._keys = list(ids)
+        return self._keys
+
+    def _controller_rows(self) -> np.ndarray:
+        """Bool mask over the peer rows: the links of the clock's controllers (kept until a controller or a row
+        is added)."""
         rows = self.core.peers.rows
-        return {rows[k] for k in self.clock.controller_keys() if k in rows}
+        keys = self.clock.controller_keys_view()
+        if self._ctl_rows_key != (len(keys), len(rows)):
+            self._ctl_rows_key = (len(keys), len(rows))
+            mask = np.zeros(len(self.core.peers.peer), dtype=np.bool_)
+            mask[[rows[k] for k in keys if k in rows]] = True
+            self._ctl_rows = mask
+        return self._ctl_rows
 
     def _wait_lockstep(self) -> None:
+        """Receive and handle input until the frame may be stepped (see the module docstring); the setpoints
+        collected meanwhile are applied before it returns."""
+        try:
+            self._wait_lockstep_loop()
+        finally:
+            self._flush_pending()
+
+    def _wait_lockstep_loop(self) -> None:
         cfg = self.config
         clock = self.clock
         stop = self._stop
@@ -500,7 +550,7 @@ class VehicleSim:
                     if clock.holding():
                         return
                     continue  # the last live controller fell silent: pace this frame
-                self._pump(min(clock.deadline() - now, _STOP_POLL))
+                self._pump(min(clock.deadline() - now, _STOP_POLL), defer=True)
                 continue
             until = self._pace_deadline(now)  # nobody holds the clock: real time x speedup
             if now >= until:
@@ -570,13 +620,16 @@ class VehicleSim:
                 return
 
     # ------------------------------------------------------------------ input
-    def _pump(self, timeout: float) -> None:
+    def _pump(self, timeout: float, defer: bool = False) -> None:
         """Receive and handle everything that arrives within ``timeout`` s.
 
         Datagrams that are exactly one unsigned SET_POSITION_TARGET_LOCAL_NED frame from a known
         peer are collected (at most one per aircraft) and handled together by
         :meth:`_flush_setpoints`; any other datagram first flushes that batch, so every aircraft
-        sees its messages in arrival order.
+        sees its messages in arrival order. The batch is handled at the end of the call, or with ``defer``
+        (the lockstep clock free-running on its controllers' answers) later, once per frame, when every frame in
+        it has already answered the clock (:meth:`_take_setpoints`): :meth:`_wait_lockstep` handles it before the
+        frame is stepped.
         """
         if self._mux is None:
             return
@@ -586,20 +639,22 @@ class VehicleSim:
         peers = self.core.peers  # not peers.active: a new peer's touch() in feed() may grow (replace) that array
         rows = peers.rows
         pending = self._pending
-        pidx = self._pending_idx
+        single = self._pending_single
+        mark = self._pending_mark
         for idx, data, addr in self._poll(timeout):
             try:
                 if self._shared:
                     self._take_shared(idx, data, addr, batching)
                     continue
-                if idx in pidx:  # keep this aircraft's arrival order
+                if mark[idx]:  # keep this aircraft's arrival order
                     self._flush_setpoints()
                 if (batching and 12 <= len(data) <= 65 and data[0] == 0xFD and data[2] == 0 and data[7] == 84
                         and data[8] == 0 and data[9] == 0 and len(data) == data[1] + 12):
                     row = rows.get((idx, addr))
                     if row is not None and peers.active[row]:
-                        pending.append((idx, data, addr, row))
-                        pidx.add(idx)
+                        single.append((idx, data, addr, row))
+                        mark[idx] = True
+                        self._must_flush = True
                         continue
                 if batching and data[:1] == b"\xfd" and self.core.fleet.powered(idx):
                     cmds = scan_command_int(data)
@@ -609,7 +664,12 @@ class VehicleSim:
                 self.feed(idx, data, addr)
             except Exception as exc:  # no datagram may end the simulator: log it, drop it, fly on
                 self._input_error(idx, addr, exc)
-        if pending:
+        if (pending or single) and (not defer or self._must_flush):
+            self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        """:meth:`_flush_setpoints` of the batch collected so far, if any (an error is logged, never raised)."""
+        if self._pending or self._pending_single:
             try:
                 self._flush_setpoints()
             except Exception as exc:
@@ -623,28 +683,10 @@ class VehicleSim:
         arrival order."""
         pending = self._pending
         if batching:
-            frames = _setpoint_frames(data, self._sp_target_at)
-            if frames is not None:
-                peers = self.core.peers
-                rows = peers.rows
-                active = peers.active
-                sysmap = self._ep_sys[e]
-                take: list[tuple[int, bytes, Hashable, int]] = []
-                for t, a, b in frames:
-                    i = sysmap.get(t, -1)
-                    row = rows.get((i, addr)) if i >= 0 else None
-                    if row is None or not active[row]:
-                        break
-                    take.append((i, data[a:b], addr, row))
-                else:
-                    self.datagrams_in += 1
-                    pidx = self._pending_idx
-                    for item in take:
-                        if item[0] in pidx:
-                            self._flush_setpoints()
-                        pending.append(item)
-                        pidx.add(item[0])
-                    return
+            lay = self._sp_layout
+            scan = scan_datagram(data, lay.msgid, lay.payload_len, lay.crc_extra, self._x25)
+            if scan is not None and self._take_setpoints(e, data, addr, scan):
+                return
         if pending:
             self._flush_setpoints()
         if batching:
@@ -653,6 +695,87 @@ class VehicleSim:
                 self._take_commands(e, data, addr, cmds)
                 return
         self._feed_endpoint(e, data, addr)
+
+    def _take_setpoints(self, e: int, data: bytes, addr: Hashable,
+                        scan: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
+        """:meth:`_take_shared` of a datagram of nothing but SET_POSITION_TARGET_LOCAL_NED frames (``scan``:
+        :func:`protocol.batch.scan_datagram`): if each frame is to an aircraft of ``e`` that has ``addr`` as an
+        active peer, they join the batch and True is returned; else nothing is done (False).
+
+        A frame answers the clock at once when it will reach the clock once the batch is handled (a correct CRC,
+        the aircraft powered, a target component of 0 or 1; applied or not) and ``addr`` is already a controller
+        of its aircraft (:meth:`LockstepClock.answer`); the batch then need not be handled before the frame is
+        stepped. A second setpoint for an aircraft in the batch handles the batch before it, as when they
+        arrive in two datagrams."""
+        bounds, valid, payload = scan
+        rec = payload.view(self._sp_layout.dtype).reshape(len(valid))
+        idx = self._sys_lut[e][rec["target_system"]]
+        if (idx < 0).any():
+            return False
+        rows = self._rows_of_sender(e, addr)[idx]
+        peers = self.core.peers
+        if (rows < 0).any() or not peers.active[rows].all():
+            return False
+        self.datagrams_in += 1
+        eligible = valid & (rec["target_component"] <= 1) & self.core.fleet.s.launched[idx]
+        noted = np.array(self.clock.answer_many(idx.tolist(), addr, rec["time_boot_ms"].tolist(), eligible.tolist()),
+                         dtype=np.bool_)
+        mark = self._pending_mark
+        lo = 0
+        k = len(idx)
+        while lo < k:
+            part = idx[lo:]
+            again = mark[part]
+            if part.size > 1:  # an aircraft twice in this datagram: its second frame comes after a flush
+                _, first = np.unique(part, return_index=True)
+                seen = np.ones(part.size, dtype=np.bool_)
+                seen[first] = False
+                again |= seen
+            hi = lo + int(np.argmax(again)) if again.any() else k
+            if hi == lo:
+                self._flush_setpoints()
+                hi = lo + 1
+            self._pending.append(_Setpoints(idx[lo:hi], rows[lo:hi], payload[lo:hi], valid[lo:hi], noted[lo:hi], addr,
+                                            data, bounds[lo:hi]))
+            mark[idx[lo:hi]] = True
+            if not noted[lo:hi].all():
+                self._must_flush = True
+            lo = hi
+        return True
+
+    def _single_setpoints(self) -> _Setpoints:
+        """The datagrams of one setpoint frame each collected on endpoints of one aircraft (:meth:`_pump`), as one
+        :class:`_Setpoints` (they are never collected with those of shared endpoints); empties the list."""
+        items = list(self._pending_single)
+        self._pending_single.clear()
+        lay = self._sp_layout
+        n = len(items)
+        lens = np.fromiter((len(it[1]) for it in items), dtype=np.int64, count=n)
+        bounds = np.zeros((n, 2), dtype=np.int64)
+        np.cumsum(lens, out=bounds[:, 1])
+        bounds[1:, 0] = bounds[:-1, 1]
+        data = b"".join([it[1] for it in items])
+        valid, payload = unpack_payloads(np.frombuffer(data, dtype=np.uint8), bounds[:, 0], lay.payload_len,
+                                         lay.crc_extra, self._x25)
+        return _Setpoints(np.fromiter((it[0] for it in items), dtype=np.int64, count=n),
+                          np.fromiter((it[3] for it in items), dtype=np.int64, count=n), payload, valid,
+                          np.zeros(n, dtype=np.bool_), None, data, bounds, [it[2] for it in items])
+
+    def _rows_of_sender(self, e: int, addr: Hashable) -> np.ndarray:
+        """[N] the peer row of ``addr`` at every aircraft of endpoint ``e`` (-1 elsewhere and where it is no peer),
+        kept while the peer table gains no row."""
+        peers = self.core.peers
+        if self._addr_rows_at != len(peers.peer):
+            self._addr_rows.clear()
+            self._addr_rows_at = len(peers.peer)
+        out = self._addr_rows.get((e, addr))
+        if out is None:
+            out = np.full(self.config.count, -1, dtype=np.int64)
+            rows = peers.rows
+            for i in self._ep_members[e]:
+                out[i] = rows.get((i, addr), -1)
+            self._addr_rows[(e, addr)] = out
+        return out
 
     def _take_commands(self, e: int, data: bytes, addr: Hashable, cmds: list[CommandFrame]) -> None:
         """A datagram on endpoint ``e`` from ``addr`` that is nothing but unsigned COMMAND_INT frames with correct
@@ -748,51 +871,65 @@ class VehicleSim:
         """Handle the collected setpoint datagrams: the ones with a correct CRC that
         :meth:`AutopilotCore.accept_setpoints` accepts are accounted here exactly as :meth:`feed`
         would; the rest go through :meth:`feed` (which counts and answers them)."""
-        items = list(self._pending)
+        batch = list(self._pending)
         self._pending.clear()  # in place: _pump holds a reference
-        self._pending_idx.clear()
+        if self._pending_single:
+            batch.append(self._single_setpoints())
+        self._must_flush = False
+        if not batch:
+            return
+        for b in batch:
+            self._pending_mark[b.idx] = False
         core = self.core
         now = self._now()
-        lay = self._sp_layout
-        plen_full = lay.payload_len
-        pad = bytes(plen_full)
-        extra = self._sp_extra
-        crc16 = mcrf4xx
-        payloads = []
-        good = []
-        for i, data, addr, row in items:
-            plen = data[1]
-            if crc16(extra, crc16(data[1 : 10 + plen], 0xFFFF)) == (data[10 + plen] | (data[11 + plen] << 8)):
-                payloads.append(data[10 : 10 + plen] + pad[plen:])
-                good.append((i, data, addr, row))
-            else:
-                self.feed(i, data, addr, counted=self._shared)  # counts the bad CRC
-        if not good:
-            return
-        rec = np.frombuffer(b"".join(payloads), dtype=lay.dtype)
-        fields = {name: rec[name] for name in lay.wire_fields}
-        idx = np.fromiter((it[0] for it in good), dtype=np.int64, count=len(good))
-        ok = core.accept_setpoints(idx, fields, np.ones(len(good), dtype=np.bool_)).tolist()
-        tbs = fields["time_boot_ms"].tolist()
-        last_heard = core.peers.last_heard
-        note = self.clock.note_fields
-        parsers = self._parsers
-        rest = []
         shared = self._shared
-        ep_of = self._ep_of
-        for k, (i, data, addr, row) in enumerate(good):
-            if not ok[k]:
-                rest.append((i, data, addr))
-                continue
+        one = len(batch) == 1
+        idx = batch[0].idx if one else np.concatenate([b.idx for b in batch])
+        valid = batch[0].valid if one else np.concatenate([b.valid for b in batch])
+        first = list(itertools.accumulate((len(b.idx) for b in batch), initial=0))  # each datagram's first item
+
+        def frame_of(k: int) -> tuple[int, bytes, Hashable]:
+            """Item ``k``: its aircraft, frame and sender."""
+            j = bisect.bisect_right(first, k) - 1
+            b, f = batch[j], k - first[j]
+            return (int(b.idx[f]), b.data[int(b.bounds[f, 0]):int(b.bounds[f, 1])],
+                    b.addr if b.senders is None else b.senders[f])
+
+        good = np.flatnonzero(valid)
+        if good.size < valid.size:
+            for k in np.flatnonzero(~valid).tolist():
+                self.feed(*frame_of(k), counted=shared)  # counts the bad CRC
+            if good.size == 0:
+                return
+        payload = batch[0].payload if one else np.concatenate([b.payload for b in batch])
+        rows = batch[0].rows if one else np.concatenate([b.rows for b in batch])
+        noted = batch[0].noted if one else np.concatenate([b.noted for b in batch])
+        bounds = batch[0].bounds if one else np.concatenate([b.bounds for b in batch])
+        lens = bounds[:, 1] - bounds[:, 0]
+        if good.size < valid.size:
+            idx, payload, rows, noted, lens = idx[good], payload[good], rows[good], noted[good], lens[good]
+        rec = payload.view(self._sp_layout.dtype).reshape(idx.size)
+        ok = core.accept_setpoints(idx, {name: rec[name] for name in _SP_FIELDS}, np.ones(idx.size, dtype=np.bool_))
+        applied = np.flatnonzero(ok)
+        if applied.size:
+            core.peers.last_heard[rows[applied]] = now
             if not shared:  # a shared endpoint's datagram was counted once for all its frames
-                self.datagrams_in += 1
-            st = parsers[ep_of[i]].stats
-            st.ok += 1
-            st.bytes_in += len(data)
-            last_heard[row] = now
-            note(i, addr, True, tbs[k])
-        for i, data, addr in rest:
-            self.feed(i, data, addr, counted=shared)
+                self.datagrams_in += int(applied.size)
+            ep = self._ep_of_arr[idx[applied]]
+            n_ok = np.bincount(ep, minlength=len(self._parsers))
+            n_bytes = np.bincount(ep, weights=lens[applied], minlength=len(self._parsers))
+            parsers = self._parsers
+            for e in np.flatnonzero(n_ok).tolist():
+                st = parsers[e].stats
+                st.ok += int(n_ok[e])
+                st.bytes_in += int(n_bytes[e])
+            late = applied[~noted[applied]]  # applied, and not yet noted by the clock
+            if late.size:
+                self.clock.note_setpoints([frame_of(k)[::2] for k in good[late].tolist()],  # (aircraft, sender)
+                                          rec["time_boot_ms"][late].tolist())
+        if applied.size < ok.size:
+            for k in good[~ok].tolist():
+                self.feed(*frame_of(k), counted=shared)
 
     def feed(self, i: int, data: bytes, addr: Hashable, *, counted: bool = False) -> None:
         """Handle one datagram received by aircraft ``i`` from ``addr`` (also usable without sockets; with shared
@@ -819,13 +956,13 @@ class VehicleSim:
             core.handle_message(i, msg, addr, now)  # counts the drop
             return
         accepted = core.fleet.counters["accepted_setpoints"]  # a setpoint applied counts here
-        _, new = core.peers.touch(i, addr, now, core.frame)
+        row, new = core.peers.touch(i, addr, now, core.frame)
         if self._serial_fresh and addr in self._serial_fresh:  # its first words since it connected:
             self._serial_fresh.discard(addr)  # everything due again, as for a new UDP peer
-            core.peers.next_due[core.peers.rows[(i, addr)]] = core.frame
+            core.peers.next_due[row] = core.frame
             new = True
         before = int(accepted[i])
-        replies = core.handle_message(i, msg, addr, now)
+        replies = core.handle_touched(i, msg, addr, row)
         self.clock.note(i, addr, msg, accepted=int(accepted[i]) > before)
         if replies:
             row = core.peers.rows[(i, addr)]
@@ -921,6 +1058,33 @@ class VehicleSim:
         return out
 
 
+@dataclass
+class _Setpoints:
+    """SET_POSITION_TARGET_LOCAL_NED frames of one datagram waiting for :meth:`VehicleSim._flush_setpoints`.
+
+    Attributes:
+        idx: [K] the aircraft of each frame (each at most once in the whole batch).
+        rows: [K] its peer row of ``addr``.
+        payload: [K, L] the frames' payloads, zero-padded (:func:`protocol.batch.scan_datagram`).
+        valid: [K] a correct CRC and a payload of at most L bytes.
+        noted: [K] already noted by the clock (:meth:`LockstepClock.answer`).
+        addr: the sender.
+        data: the datagram (or the datagrams of one frame each, back to back).
+        bounds: [K, 2] each frame's place in ``data``.
+        senders: [K] each frame's sender instead of ``addr`` (datagrams of one frame each from several senders).
+    """
+
+    idx: np.ndarray
+    rows: np.ndarray
+    payload: np.ndarray
+    valid: np.ndarray
+    noted: np.ndarray
+    addr: Hashable
+    data: bytes
+    bounds: np.ndarray
+    senders: list[Hashable] | None = None
+
+
 NETWORK_DATAGRAM = 16384
 """Largest datagram a shared endpoint joins its aircraft's telemetry into (bytes; loopback's MTU is 64 kB, so one
 datagram per peer and frame for a group of 9 there; a LAN fragments it at the IP level)."""
@@ -943,26 +1107,6 @@ def _join_datagrams(chunks: list[bytes], limit: int) -> list[bytes]:
     if cur:
         out.append(b"".join(cur))
     return out
-
-
-def _setpoint_frames(data: bytes, target_at: int) -> list[tuple[int, int, int]] | None:
-    """``(target_system, start, end)`` of every frame if ``data`` is nothing but whole unsigned MAVLink 2
-    SET_POSITION_TARGET_LOCAL_NED frames (CRC not checked here), else None. ``target_at``: the byte offset of
-    target_system in the payload (a truncated payload that ends before it targets 0)."""
-    out: list[tuple[int, int, int]] = []
-    i = 0
-    n = len(data)
-    while i < n:
-        if (n - i < 12 or data[i] != 0xFD or data[i + 2] != 0 or data[i + 7] != 84 or data[i + 8] != 0
-                or data[i + 9] != 0):
-            return None
-        plen = data[i + 1]
-        end = i + 12 + plen
-        if end > n:
-            return None
-        out.append((data[i + 10 + target_at] if target_at < plen else 0, i, end))
-        i = end
-    return out or None
 
 
 def _raise_fd_limit(want: int) -> None:
