@@ -113,6 +113,10 @@ _WARM_UP = (
     ("in-process engine", ["-m", "gcs.cli.main", "sim", str(Path(__file__).parent / "mavlink" / "mini.yaml"),
                            "--no-figures", "--out"]),
 )
+_WARM_UP_FLIGHT = ("a MAVLink run", ["-m", "gcs.cli.main", "run", str(Path(__file__).parent / "mavlink" / "mini.yaml"),
+                                     "--t-end", "3", "--no-dashboard", "--no-figures", "--tlog", "none", "--out"])
+"""After :data:`_WARM_UP`: a short lockstep flight of simulator, station and controllers, which compiles the kernels
+only their per-frame paths call (the receive batches, the setpoint intake) before a timed test needs them."""
 WARM_UP_LIMIT = 900.0  # wall s for all of it (measured: 80 s with a cold cache under a load average of 18)
 
 
@@ -161,11 +165,30 @@ def _warm_jit_cache() -> None:
                 logger.warning("numba warm-up (%s) failed (exit %d): %s", what, proc.returncode,
                                err.strip().splitlines()[-1:] or "")
                 ok = False
+    if ok:
+        ok = _warm_flight()
     if ok and stamp is not None:
         try:
             stamp.touch()
         except OSError:
             pass
+
+
+def _warm_flight() -> bool:
+    """Fly :data:`_WARM_UP_FLIGHT` once (its kernels then load from the cache); False (logged) if it failed."""
+    what, args = _WARM_UP_FLIGHT
+    with tempfile.TemporaryDirectory(prefix="fwswarm-warm-") as tmp:
+        try:
+            proc = subprocess.run([sys.executable, *args, str(Path(tmp) / "run")], stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.PIPE, text=True, timeout=WARM_UP_LIMIT)
+        except subprocess.TimeoutExpired:
+            logger.warning("numba warm-up (%s) took longer than %.0f s; stopped", what, WARM_UP_LIMIT)
+            return False
+    if proc.returncode != 0:
+        logger.warning("numba warm-up (%s) failed (exit %d): %s", what, proc.returncode,
+                       proc.stderr.strip().splitlines()[-1:] or "")
+        return False
+    return True
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

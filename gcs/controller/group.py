@@ -1390,6 +1390,7 @@ def warm_up() -> None:
                  pack_law_params(LawParams()), u, np.zeros((2, _nd)))
     olfati_kernel(ctrl, q, p, alive, cp, ci, obs_c, obs_r, qr, pr, pack_olfati_params(OlfatiParams()), u)
     frames.adsb_rows_to_enu(np.zeros((1, 5), dtype=np.int64), frames.MissionOrigin(47.0, 8.0, 0.0))
+    scan_network_datagram(b"")  # its compiled walk
 
 
 def _all_candidates(n: int, mv: int) -> tuple[np.ndarray, np.ndarray]:
