@@ -272,7 +272,41 @@ def _warm_up(config: SimConfig) -> None:
                                initial_alt=None, breakdown=(), launch=(), base_port=0,
                                spawn_spacing=None)  # the default layout: no collision
     Fleet(tiny).step(config.dt)
-    log.info("fleet step compiled (or loaded from the cache) in %.1f s", time.monotonic() - t0)
+    _warm_frame_paths()
+    log.info("fleet step compiled (or loaded from the cache), with the per-frame paths, in %.1f s",
+             time.monotonic() - t0)
+
+
+def _warm_frame_paths() -> None:
+    """Compile (or load) the kernels of a lockstep frame's telemetry and setpoint paths on a two-aircraft core with
+    a station and a controller peer: the joined telemetry (traffic filter, datagram cuts, gather), the setpoint scan
+    and the compiled acceptance, so that no frame of the run waits for them."""
+    import numpy as np
+
+    from protocol._layout import x25_table
+    from protocol.batch import BatchEncoder, scan_datagram
+    from protocol.codec import Encoder
+
+    from .core import MAX_DATAGRAM, AutopilotCore
+    from .testing import body_rate_setpoint
+
+    core = AutopilotCore(SimConfig(count=2, base_port=0, initial_pos=np.array([[0.0, 0.0], [1.5, 0.0]]),
+                                   initial_phi=np.zeros(2), initial_v=np.full(2, 0.4), networks="0-1",
+                                   endpoints="network"))
+    station, controller = ("127.0.0.1", 1), ("127.0.0.1", 2)
+    for i in range(2):
+        core.peers.touch(i, station, 0.0, 0)
+        core.peers.touch(i, controller, 0.0, 0)
+    need = np.zeros(len(core.peers.peer), dtype=np.bool_)
+    core.telemetry_due()
+    core.telemetry_joined(np.zeros(len(core.peers.peer), dtype=np.int64), MAX_DATAGRAM, need_time=need)
+    lay = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
+    data = Encoder(255, 190).encode(body_rate_setpoint(0, 0.45, 0.0, 1))
+    scan = scan_datagram(data, lay.msgid, lay.payload_len, lay.crc_extra, x25_table())
+    if scan is not None:
+        rec = scan[2].view(lay.dtype).reshape(1)
+        core.accept_setpoints(np.zeros(1, dtype=np.int64), {k: rec[k] for k in lay.wire_fields},
+                              np.ones(1, dtype=np.bool_))
 
 
 def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], SimConfig] | None = None) -> int:

@@ -1235,8 +1235,12 @@ class GroundStation:
 def warm_up(planner_params: np.ndarray | None = None) -> None:
     """Compile (or load from the cache) the planner's kernel on a one-aircraft input (``planner_params``: packed
     by :func:`swarm.detour.pack_planner_params`, default the defaults'), the separation check's and the receive
-    batch's (:mod:`gcs.station.rxbatch`), so that no frame waits for them."""
+    batch's (:mod:`gcs.station.rxbatch`) and the network walk of its other path
+    (:func:`protocol.fastpath.scan_network_datagram`), so that no frame waits for them."""
+    from protocol.fastpath import scan_network_datagram
+
     rxbatch.warm_up()
+    scan_network_datagram(b"")
     if planner_params is None:
         from swarm.params import PlannerParams
 
