@@ -434,6 +434,7 @@ def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, l
     lp_ms = np.empty(cap, dtype=np.int64)
     lp_bits = np.zeros(cap * 6, dtype=np.uint32)
     runs = np.empty((cap, 6), dtype=np.int64)
+    none = (-1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0])  # not for us
     nr = 0
     k = 0
     ka = 0
@@ -441,24 +442,24 @@ def _walk_network(buf: np.ndarray, adsb_id: int, adsb_extra: int, lpn_id: int, l
     i = 0
     while i < n:
         if buf[i] != 0xFD or i + 12 > n or buf[i + 2] != 0:
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
+            return none
         plen = int(buf[i + 1])
         end = i + 12 + plen
         if end > n:
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
+            return none
         msgid = int(buf[i + 7]) | (int(buf[i + 8]) << 8) | (int(buf[i + 9]) << 16)
         if msgid == adsb_id:
             extra = adsb_extra
         elif msgid == lpn_id:
             extra = lpn_extra
         else:
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
+            return none
         crc = 0xFFFF
         for j in range(i + 1, i + 10 + plen):
             crc = (crc >> 8) ^ table[(crc ^ int(buf[j])) & 0xFF]
         crc = (crc >> 8) ^ table[(crc ^ extra) & 0xFF]
         if crc != (int(buf[end - 2]) | (int(buf[end - 1]) << 8)):
-            return -1, hdr[:0], adsb[:0], lp_ms[:0], lp_bits[:0].view(np.float32).reshape(0, 6), runs[:0]
+            return none
         sysid = int(buf[i + 5])
         compid = int(buf[i + 6])
         if nr == 0 or hdr[k - 1, 0] != sysid:  # a new run: close the last one

@@ -303,10 +303,10 @@ def _warm_frame_paths() -> None:
     lay = BatchEncoder("SET_POSITION_TARGET_LOCAL_NED").layout
     data = Encoder(255, 190).encode(body_rate_setpoint(0, 0.45, 0.0, 1))
     scan = scan_datagram(data, lay.msgid, lay.payload_len, lay.crc_extra, x25_table())
-    if scan is not None:
-        rec = scan[2].view(lay.dtype).reshape(1)
-        core.accept_setpoints(np.zeros(1, dtype=np.int64), {k: rec[k] for k in lay.wire_fields},
-                              np.ones(1, dtype=np.bool_))
+    if scan is None:
+        raise RuntimeError("the setpoint scan refused a well-formed SET_POSITION_TARGET_LOCAL_NED datagram")
+    rec = scan[2].view(lay.dtype).reshape(1)
+    core.accept_setpoints(np.zeros(1, dtype=np.int64), {k: rec[k] for k in lay.wire_fields}, np.ones(1, dtype=np.bool_))
 
 
 def run(args: argparse.Namespace, build_config: Callable[[argparse.Namespace], SimConfig] | None = None) -> int:

@@ -318,8 +318,8 @@ class GroupController:
         self._lim = limits_array(mission.airframe)
         self._lim2 = self._lim.reshape(1, -1)  # the same row for every member (safety_screen_many)
         self._cands: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-        self._no_speed = np.zeros(0)  # command_rows' speeds when the safety layer is off (not read)
         """(members, view size) -> :func:`_all_candidates` (read-only arrays; the view size follows the traffic)."""
+        self._no_speed = np.zeros(0)  # command_rows' speeds when the safety layer is off (not read)
         self.safety_outcomes = [0] * len(SAFETY_OUTCOMES)
         """Member control steps of the safety layer by outcome (:data:`swarm.safety.SAFETY_OUTCOMES`)."""
         self.members: list[Member | None] = []
@@ -1142,8 +1142,7 @@ class GroupController:
                 olfati_kernel(ctrl, q, p, alive, cand_ptr, cand_idx, obs_c, obs_r, qg, pr, self._os_prm, u)
         out: list[tuple[Any, Any]] = []
         lim = self.mission.airframe
-        commanding = self.lockstep
-        commanded = np.array([m.adapter is not None and (m.up or commanding) for m in members], dtype=np.bool_)
+        commanded = np.array([m.adapter is not None and (m.up or self.lockstep) for m in members], dtype=np.bool_)
         row_of = np.full(n, -1, dtype=np.int64)
         row_of[ctrl] = np.arange(ctrl.size, dtype=np.int64)
         v = np.array([math.hypot(m.vx, m.vy) for m in members], dtype=np.float64)  # CPython's hypot, as ever

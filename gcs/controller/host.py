@@ -47,13 +47,13 @@ log = logging.getLogger(__name__)
 
 _TIMER_PERIOD = 0.02  # wall s: frames that became ready by a timeout are computed at least this often
 _POLL_PERIOD = 0.1
+"""Wall s between two calls of each controller's timers (heartbeats 1 s, status 0.2 s, bring-up retries 0.5 s):
+every 20 ms before, which cost 110 controllers of a 1 980-aircraft host about as much as their frames."""
 _LINGER_S = 0.001
 """Lockstep: wall s a controller host waits, once woken by a datagram, for the rest of its burst before it reads
 (unless every network socket it serves is ready already): a frame's telemetry leaves the simulator as one burst of
 one datagram per network, and read in one pass it costs the host one wake-up instead of several, and the simulator
 no switch to the host after each datagram it sends."""
-"""Wall s between two calls of each controller's timers (heartbeats 1 s, status 0.2 s, bring-up retries 0.5 s):
-every 20 ms before, which cost 110 controllers of a 1 980-aircraft host about as much as their frames."""
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 """The log-file line of the station and controller processes (one record a line, wall time first)."""
