@@ -117,7 +117,7 @@ _WARM_UP_FLIGHT = ("a MAVLink run", ["-m", "gcs.cli.main", "run", str(Path(__fil
                                      "--t-end", "3", "--no-dashboard", "--no-figures", "--tlog", "none", "--out"])
 """After :data:`_WARM_UP`: a short lockstep flight of simulator, station and controllers, which compiles the kernels
 only their per-frame paths call (the receive batches, the setpoint intake) before a timed test needs them."""
-WARM_UP_LIMIT = 900.0  # wall s for all of it (measured: 80 s with a cold cache under a load average of 18)
+WARM_UP_LIMIT = 900.0  # wall s for each stage (measured for the first: 80 s with a cold cache under a load average of 18)
 
 
 def _warm_stamp() -> Path | None:
@@ -139,34 +139,17 @@ def _warm_stamp() -> Path | None:
 
 
 def _warm_jit_cache() -> None:
-    """Fill the numba cache (:data:`_WARM_UP`) in child processes unless it was filled for these sources (10 s of
-    CPU even when every kernel is cached: three imports and a flight); a failure is logged, never fatal (the
-    tests that use the failing part will then say what is wrong)."""
+    """Fill the numba cache (:data:`_WARM_UP` in parallel, then :data:`_WARM_UP_FLIGHT`) in child processes unless it
+    was filled for these sources (10 s of CPU even when every kernel is cached: three imports and two flights); a
+    failure is logged, never fatal (the tests that use the failing part will then say what is wrong)."""
     stamp = _warm_stamp()
     if stamp is not None and stamp.exists():
         return
     ok = True
     with tempfile.TemporaryDirectory(prefix="fwswarm-warm-") as tmp:
-        procs = []
-        for what, args in _WARM_UP:
-            cmd = [sys.executable, *args] + ([str(Path(tmp) / "sim")] if args[-1] == "--out" else [])
-            procs.append((what, subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)))
-        deadline = time.monotonic() + WARM_UP_LIMIT
-        for what, proc in procs:
-            try:
-                _, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.communicate()
-                logger.warning("numba warm-up (%s) took longer than %.0f s; stopped", what, WARM_UP_LIMIT)
-                ok = False
-                continue
-            if proc.returncode != 0:
-                logger.warning("numba warm-up (%s) failed (exit %d): %s", what, proc.returncode,
-                               err.strip().splitlines()[-1:] or "")
-                ok = False
-    if ok:
-        ok = _warm_flight()
+        for stage in (_WARM_UP, (_WARM_UP_FLIGHT,)):
+            if ok:
+                ok = _warm_stage(stage, Path(tmp))
     if ok and stamp is not None:
         try:
             stamp.touch()
@@ -174,21 +157,29 @@ def _warm_jit_cache() -> None:
             pass
 
 
-def _warm_flight() -> bool:
-    """Fly :data:`_WARM_UP_FLIGHT` once (its kernels then load from the cache); False (logged) if it failed."""
-    what, args = _WARM_UP_FLIGHT
-    with tempfile.TemporaryDirectory(prefix="fwswarm-warm-") as tmp:
+def _warm_stage(stage: tuple[tuple[str, list[str]], ...], tmp: Path) -> bool:
+    """Run the commands of ``stage`` at once (an ``--out`` last gets a folder of its own under ``tmp``) and wait for
+    all of them, :data:`WARM_UP_LIMIT` s at most; False (logged) if one failed or ran out of time."""
+    ok = True
+    deadline = time.monotonic() + WARM_UP_LIMIT
+    procs = []
+    for what, args in stage:
+        cmd = [sys.executable, *args] + ([str(tmp / what.replace(" ", "-"))] if args[-1] == "--out" else [])
+        procs.append((what, subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)))
+    for what, proc in procs:
         try:
-            proc = subprocess.run([sys.executable, *args, str(Path(tmp) / "run")], stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.PIPE, text=True, timeout=WARM_UP_LIMIT)
+            _, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
             logger.warning("numba warm-up (%s) took longer than %.0f s; stopped", what, WARM_UP_LIMIT)
-            return False
-    if proc.returncode != 0:
-        logger.warning("numba warm-up (%s) failed (exit %d): %s", what, proc.returncode,
-                       proc.stderr.strip().splitlines()[-1:] or "")
-        return False
-    return True
+            ok = False
+            continue
+        if proc.returncode != 0:
+            logger.warning("numba warm-up (%s) failed (exit %d): %s", what, proc.returncode,
+                           err.strip().splitlines()[-1:] or "")
+            ok = False
+    return ok
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
