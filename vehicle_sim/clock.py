@@ -124,12 +124,16 @@ class LockstepClock:
                           frame=self.frame, now=self.started_at)
         answers = (time_boot_ms == self.frame_ms) if time_boot_ms is not None else setpoint
         if answers:
-            c.answered = self.frame
-            if not c.live:
-                c.live = True
-                self._log.add(logging.INFO, i, "controller answered again at {frame}, holding the clock",
-                              _peer_text(peer), frame=self.frame, now=self.started_at)
+            self._answered(c, i, peer)
         return answers
+
+    def _answered(self, c: _Controller, i: int, peer: Hashable) -> None:
+        """Controller ``c`` (``peer`` of aircraft ``i``) answered the current frame: live again if it was not."""
+        c.answered = self.frame
+        if not c.live:
+            c.live = True
+            self._log.add(logging.INFO, i, "controller answered again at {frame}, holding the clock",
+                          _peer_text(peer), frame=self.frame, now=self.started_at)
 
     def answer(self, i: int, peer: Hashable, time_boot_ms: int) -> bool:
         """:meth:`note_fields` of a setpoint carrying ``time_boot_ms`` from ``peer`` to aircraft ``i``, if ``peer``
@@ -139,11 +143,7 @@ class LockstepClock:
         if c is None:
             return False
         if time_boot_ms == self.frame_ms:
-            c.answered = self.frame
-            if not c.live:
-                c.live = True
-                self._log.add(logging.INFO, i, "controller answered again at {frame}, holding the clock",
-                              _peer_text(peer), frame=self.frame, now=self.started_at)
+            self._answered(c, i, peer)
         return True
 
     def answer_many(self, aircraft: list[int], peer: Hashable, time_boot_ms: list[int],
